@@ -1,0 +1,48 @@
+"""Validation at the Python boundary: every error names the argument and shows the value."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def as_box(lo, hi, name: str = "input box") -> tuple[np.ndarray, np.ndarray]:
+    """Return ``(lo, hi)`` as float arrays of shape ``(n,)``; raise on an empty or reversed box."""
+    lo_arr = np.atleast_1d(np.asarray(lo, dtype=float))
+    hi_arr = np.atleast_1d(np.asarray(hi, dtype=float))
+    if lo_arr.ndim != 1 or lo_arr.shape != hi_arr.shape or lo_arr.size == 0:
+        raise ValueError(
+            f"{name}: lo and hi must be 1-D of equal, non-zero length; got lo={lo!r}, hi={hi!r}"
+        )
+    if not (np.all(np.isfinite(lo_arr)) and np.all(np.isfinite(hi_arr))):
+        raise ValueError(f"{name}: bounds must be finite; got lo={lo!r}, hi={hi!r}")
+    if np.any(lo_arr >= hi_arr):
+        raise ValueError(f"{name}: need lo < hi in every channel; got lo={lo!r}, hi={hi!r}")
+    return lo_arr, hi_arr
+
+
+def positive_int(value, name: str, minimum: int = 1) -> int:
+    """An integer ``>= minimum`` (bools rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+    return int(value)
+
+
+def finite_array(value, name: str, ndim: int | None = None) -> np.ndarray:
+    """A finite float array, optionally of a given rank."""
+    arr = np.asarray(value, dtype=float)
+    if ndim is not None and arr.ndim != ndim:
+        raise ValueError(f"{name} must have {ndim} dimensions; got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[:5].tolist()
+        raise ValueError(f"{name} contains NaN or inf (first positions {bad})")
+    return arr
+
+
+def as_signal(value, name: str) -> np.ndarray:
+    """A recorded signal as ``(T, n)``: a 1-D array is one channel."""
+    arr = finite_array(value, name)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2:
+        raise ValueError(f"{name} must have shape (T,) or (T, n); got shape {arr.shape}")
+    return arr

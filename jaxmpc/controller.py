@@ -1,0 +1,150 @@
+"""The data-driven NMPC decision (paper eq. 15): minimise the learned cost over knot values.
+
+At decision sample ``k`` the controller sees the last ``N`` measurements ``y_past: (N, n_y)``
+(``y[k-N+1 .. k]``) and the last ``N`` applied inputs ``u_past: (N, n_u)`` (``u[k-N .. k-1]``),
+builds the regressor ``[phi(y_past), phi(u_past), phi(U(p))]`` exactly as the learning set does,
+and minimises ``predict(params, regressor)`` over ``p: (n_knots, n_u)`` in the input box with
+multi-start Torczon. It applies ``U(p*)[0] = p*[0]``.
+
+The profile features are linear in ``p`` (``phi(U(p)) = W A p``), so the search never builds a
+length-``N`` profile; the past features are computed once per decision.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc._checks import as_box, positive_int
+from jaxmpc.features import check_moment_settings, moment_features, moment_matrix
+from jaxmpc.optimisers.torczon import multistart_torczon
+from jaxmpc.parameterisation import check_knots, interpolation_matrix
+
+Predict = Callable[[Any, jax.Array], jax.Array]
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerSettings:
+    """Static settings (they fix shapes and loop lengths).
+
+    Attributes:
+        horizon: ``N``.
+        knots: knot indices of the piecewise-linear profile, e.g. ``(0, 10)``.
+        n_moments: ``m``; smoothing: moving-average width (must match the learning set).
+        n_starts, n_iterations: Torczon budget (first start = warm start).
+        initial_step: initial simplex edge as a fraction of the box width.
+    """
+
+    horizon: int = 100
+    knots: tuple[int, ...] = (0, 10)
+    n_moments: int = 3
+    smoothing: int = 1
+    n_starts: int = 1
+    n_iterations: int = 30
+    initial_step: float = 0.25
+
+    def __post_init__(self):
+        positive_int(self.horizon, "horizon (N)")
+        object.__setattr__(self, "knots", check_knots(self.knots, self.horizon))
+        check_moment_settings(self.horizon, self.n_moments, self.smoothing)
+        positive_int(self.n_starts, "n_starts")
+        positive_int(self.n_iterations, "n_iterations", minimum=0)
+        if not 0.0 < self.initial_step <= 1.0:
+            raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
+
+
+class Decision(NamedTuple):
+    """One decision: ``u: (n_u,)`` to apply, ``p: (n_knots, n_u)``, predicted cost,
+    number of surrogate evaluations, solver status (0 = ok)."""
+
+    u: jax.Array
+    p: jax.Array
+    predicted_cost: jax.Array
+    n_evals: jax.Array
+    status: jax.Array
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Controller:
+    """Features + surrogate + optimiser. Build with :func:`make_controller`."""
+
+    settings: ControllerSettings
+    predict: Predict
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+    n_y: int
+    knot_features: np.ndarray  # (m, n_knots): knot values of one channel -> profile features
+    shift: np.ndarray  # (n_knots, n_knots): knot values of the profile delayed by one sample
+
+    @property
+    def n_u(self) -> int:
+        return int(self.u_lo.shape[0])
+
+    @property
+    def n_knots(self) -> int:
+        return len(self.settings.knots)
+
+    def initial_guess(self):
+        """Box centre at every knot, ``(n_knots, n_u)``."""
+        centre = 0.5 * (self.u_lo + self.u_hi)
+        return jnp.asarray(np.tile(centre, (self.n_knots, 1)))
+
+    def objective(self, x, args):
+        """Predicted cost of the flat decision ``x: (n_knots * n_u,)``;
+        ``args = (params, past_features)``."""
+        params, past_features = args
+        p = x.reshape(self.n_knots, self.n_u)
+        future_features = (jnp.asarray(self.knot_features, p.dtype) @ p).T.reshape(-1)
+        return self.predict(params, jnp.concatenate([past_features, future_features]))
+
+    def decide(self, params, y_past, u_past, warm_p, key) -> Decision:
+        """Solve one decision (pure, jit-able, vmap-able).
+
+        Args:
+            params: surrogate parameters (pytree) for ``self.predict``.
+            y_past: ``(N, n_y)``; u_past: ``(N, n_u)``; warm_p: ``(n_knots, n_u)``; key.
+        """
+        s = self.settings
+        past_features = jnp.concatenate(
+            [
+                moment_features(y_past, s.n_moments, s.smoothing),
+                moment_features(u_past, s.n_moments, s.smoothing),
+            ]
+        )
+        lo = jnp.asarray(np.tile(self.u_lo, self.n_knots), y_past.dtype)
+        hi = jnp.asarray(np.tile(self.u_hi, self.n_knots), y_past.dtype)
+        result = multistart_torczon(
+            self.objective,
+            key,
+            warm_p.reshape(-1).astype(y_past.dtype),
+            (params, past_features),
+            lo,
+            hi,
+            s.n_starts,
+            s.n_iterations,
+            s.initial_step * (hi - lo),
+        )
+        p = result.x.reshape(self.n_knots, self.n_u)
+        return Decision(p[0], p, result.f, result.n_evals, result.status)
+
+    def warm_start(self, p):
+        """The previous solution shifted by one sample, ``(n_knots, n_u)``."""
+        return jnp.asarray(self.shift, p.dtype) @ p
+
+
+def make_controller(
+    settings: ControllerSettings, predict: Predict, u_lo, u_hi, n_y: int
+) -> Controller:
+    """A controller for a surrogate ``predict(params, features)`` and an input box."""
+    lo, hi = as_box(u_lo, u_hi)
+    positive_int(n_y, "n_y")
+    s = settings
+    with jax.ensure_compile_time_eval():
+        weights = np.asarray(moment_matrix(s.horizon, s.n_moments, s.smoothing))
+    knot_features = weights @ interpolation_matrix(s.knots, s.horizon)
+    shift = interpolation_matrix(s.knots, s.horizon, offset=1)[list(s.knots)]
+    return Controller(settings, predict, lo, hi, int(n_y), knot_features, shift)

@@ -1,0 +1,115 @@
+"""The learning set: rolling windows over recorded ``(y, u)`` reduced to moment features.
+
+For a decision at sample ``k`` (see :mod:`jaxmpc.plant` for the index convention):
+
+* past outputs   ``y[k-N+1 .. k]``   (the last ``N`` measurements, ``y[k]`` included),
+* past inputs    ``u[k-N .. k-1]``,
+* future inputs  ``u[k .. k+N-1]``   (the decision),
+* future outputs ``y[k+1 .. k+N]``   (enter the label only).
+
+Valid ``k`` run over ``[N, T-N-1]``, i.e. ``T - 2N`` windows (paper: ``n_r = T - 2N``).
+The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` (:func:`regressor`), the label
+``cost(y_future, u_future)``. The controller builds its regressor with the same function.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc._checks import as_signal, positive_int
+from jaxmpc.costs import Cost, check_cost
+from jaxmpc.features import check_moment_settings, moment_features
+
+
+class LearningSet(NamedTuple):
+    """``features: (n_r, n_features)``, ``labels: (n_r,)``, ``decision_index: (n_r,)`` (k)."""
+
+    features: np.ndarray
+    labels: np.ndarray
+    decision_index: np.ndarray
+
+
+def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int):
+    """``[phi(y_past), phi(u_past), phi(u_future)]`` for windows ``(N, n_y)``, ``(N, n_u)``."""
+    return jnp.concatenate(
+        [
+            moment_features(y_past, n_moments, smoothing),
+            moment_features(u_past, n_moments, smoothing),
+            moment_features(u_future, n_moments, smoothing),
+        ]
+    )
+
+
+def build_learning_set(
+    y,
+    u,
+    horizon: int,
+    cost: Cost,
+    n_moments: int = 3,
+    smoothing: int = 1,
+    stride: int = 1,
+    chunk: int = 4096,
+) -> LearningSet:
+    """Features and labels from recorded ``y: (T, n_y)`` and ``u: (T, n_u)``.
+
+    Raises:
+        ValueError: for data shorter than ``2N + 1``, NaN/inf in the data, mismatched lengths,
+            bad moment settings, a stride < 1 or a cost that does not return a scalar.
+    """
+    y = as_signal(y, "y")
+    u = as_signal(u, "u")
+    horizon = positive_int(horizon, "horizon (N)")
+    stride = positive_int(stride, "stride")
+    check_moment_settings(horizon, n_moments, smoothing)
+    if y.shape[0] != u.shape[0]:
+        raise ValueError(f"y and u must have the same length; got {y.shape[0]} and {u.shape[0]}")
+    if y.shape[0] < 2 * horizon + 1:
+        raise ValueError(
+            f"data too short: need at least 2N + 1 = {2 * horizon + 1} samples for "
+            f"horizon N={horizon}; got {y.shape[0]}"
+        )
+    check_cost(cost, horizon, y.shape[1], u.shape[1])
+
+    decision_index = np.arange(horizon, y.shape[0] - horizon, stride)
+    y_j, u_j = jnp.asarray(y), jnp.asarray(u)
+
+    @jax.jit
+    def window_rows(ks):
+        def one(k):
+            y_past = jax.lax.dynamic_slice_in_dim(y_j, k - horizon + 1, horizon)
+            u_past = jax.lax.dynamic_slice_in_dim(u_j, k - horizon, horizon)
+            u_future = jax.lax.dynamic_slice_in_dim(u_j, k, horizon)
+            y_future = jax.lax.dynamic_slice_in_dim(y_j, k + 1, horizon)
+            return (
+                regressor(y_past, u_past, u_future, n_moments, smoothing),
+                cost(y_future, u_future),
+            )
+
+        return jax.vmap(one)(ks)
+
+    features, labels = [], []
+    for start in range(0, decision_index.size, chunk):
+        ks = decision_index[start : start + chunk]
+        # Pad the last chunk to a fixed size so window_rows compiles once.
+        padded = np.pad(ks, (0, chunk - ks.size), mode="edge")
+        f, lab = window_rows(jnp.asarray(padded))
+        features.append(np.asarray(f)[: ks.size])
+        labels.append(np.asarray(lab)[: ks.size])
+    features = np.concatenate(features)
+    labels = np.concatenate(labels)
+    if not np.all(np.isfinite(labels)):
+        raise ValueError("cost returned non-finite labels on the learning data")
+    return LearningSet(features, labels, decision_index)
+
+
+def train_test_split(n_rows: int, test_fraction: float, seed: int):
+    """Random ``(train_idx, test_idx)`` for a 66/33-style split, from an explicit seed."""
+    if not 0.0 < test_fraction < 1.0:
+        raise ValueError(f"test_fraction must be in (0, 1); got {test_fraction!r}")
+    order = np.random.default_rng(seed).permutation(n_rows)
+    n_test = int(round(test_fraction * n_rows))
+    return np.sort(order[n_test:]), np.sort(order[:n_test])

@@ -1,0 +1,199 @@
+"""Plants: a sampled system ``x[k+1] = step(x[k], u[k])``, ``y[k] = output(x[k])``.
+
+Sample-index convention (used everywhere in jaxmpc, training windows and controller alike):
+``y[k]`` is measured at the *start* of sampling interval ``k``, i.e. at time ``k * tau``, and
+``u[k]`` is then held constant (zero-order hold) on ``[k tau, (k+1) tau)``. A recorded data set
+is therefore two arrays of equal length, ``y: (T, n_y)`` and ``u: (T, n_u)``.
+
+A :class:`Plant` is built either from a continuous vector field (integrated over one sample by
+diffrax, see :func:`vector_field_plant`) or from a discrete step function
+(:func:`step_plant`). Everything downstream (excitation, closed loop) only calls
+``plant.step`` and ``plant.output``, so the Bailey CSTR is just one instance
+(:func:`jaxmpc.plants.bailey_cstr`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc._checks import as_box
+
+# Status codes of a plant step, kept per scenario inside jit (diffrax's RESULTS collapsed to two).
+PLANT_OK = 0
+PLANT_SOLVE_FAILED = 1
+
+INTEGRATORS = ("kvaerno5", "tsit5", "rk4")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Plant:
+    """A sampled plant with an input box.
+
+    Attributes:
+        step: ``step(x: (n_x,), u: (n_u,)) -> (x_next: (n_x,), status: int32 scalar)``;
+            status is :data:`PLANT_OK` or :data:`PLANT_SOLVE_FAILED` (failure is data in jit).
+        output: ``output(x: (n_x,)) -> y: (n_y,)``.
+        u_lo, u_hi: input box, NumPy arrays of shape ``(n_u,)``.
+        tau: sampling period.
+        n_x, n_u, n_y: dimensions (static).
+        name: label used in reports.
+    """
+
+    step: Callable[[Any, Any], tuple[Any, Any]]
+    output: Callable[[Any], Any]
+    u_lo: np.ndarray
+    u_hi: np.ndarray
+    tau: float
+    n_x: int
+    n_u: int
+    n_y: int
+    name: str = "plant"
+
+    def check_state(self, x0, name: str = "x0") -> np.ndarray:
+        """Validate initial states at the Python edge: returns ``(B, n_x)`` float array."""
+        arr = np.asarray(x0, dtype=float)
+        if arr.ndim == 1:
+            arr = arr[None, :]
+        if arr.ndim != 2 or arr.shape[1] != self.n_x:
+            raise ValueError(
+                f"{name} must have shape (n_x,) or (B, n_x) with n_x={self.n_x}; "
+                f"got shape {np.shape(x0)}: {x0!r}"
+            )
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"{name} must be finite; got {arr.tolist()}")
+        return arr
+
+
+def _rk4(vector_field, x, u, tau):
+    k1 = vector_field(x, u)
+    k2 = vector_field(x + 0.5 * tau * k1, u)
+    k3 = vector_field(x + 0.5 * tau * k2, u)
+    k4 = vector_field(x + tau * k3, u)
+    return x + tau / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def vector_field_plant(
+    vector_field: Callable[[Any, Any], Any],
+    output: Callable[[Any], Any],
+    u_lo,
+    u_hi,
+    tau: float,
+    n_x: int,
+    n_y: int,
+    integrator: str = "kvaerno5",
+    rtol: float = 1e-6,
+    atol: float = 1e-9,
+    max_steps: int = 4096,
+    post_step: Callable[[Any], Any] | None = None,
+    name: str = "plant",
+) -> Plant:
+    """A plant from a continuous vector field ``dx/dt = vector_field(x, u)`` under zero-order hold.
+
+    Args:
+        vector_field: ``(x: (n_x,), u: (n_u,)) -> (n_x,)``, jit-able.
+        output: ``(x: (n_x,)) -> (n_y,)``.
+        u_lo, u_hi: input box, shape ``(n_u,)`` (scalars accepted for one input).
+        tau: sampling period (> 0).
+        integrator: ``"kvaerno5"`` (default; adaptive, L-stable implicit, for stiff plants),
+            ``"tsit5"`` (adaptive explicit, cheaper for non-stiff plants) or ``"rk4"`` (one
+            classical RK4 step per sample, the paper's discretisation; can be unstable).
+        rtol, atol: tolerances of the adaptive step-size controller.
+        max_steps: maximum internal steps per sample; exceeding it is a failed solve.
+        post_step: optional map applied to the state after each sample (the paper's RK4 plant
+            clamps ``x1 = max(x1, 0)``).
+
+    Raises:
+        ValueError: on an unknown integrator, a non-positive ``tau`` or a bad input box.
+    """
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
+    if not tau > 0:
+        raise ValueError(f"tau must be > 0; got {tau!r}")
+    lo, hi = as_box(u_lo, u_hi)
+    post = post_step if post_step is not None else (lambda x: x)
+
+    if integrator == "rk4":
+
+        def step(x, u):
+            x_next = post(_rk4(vector_field, x, u, tau))
+            ok = jnp.all(jnp.isfinite(x_next))
+            return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
+
+    else:
+        solver = diffrax.Kvaerno5() if integrator == "kvaerno5" else diffrax.Tsit5()
+        term = diffrax.ODETerm(lambda t, x, u: vector_field(x, u))
+        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+
+        def step(x, u):
+            solution = diffrax.diffeqsolve(
+                term,
+                solver,
+                t0=0.0,
+                t1=tau,
+                dt0=tau / 4,
+                y0=x,
+                args=u,
+                stepsize_controller=controller,
+                saveat=diffrax.SaveAt(t1=True),
+                max_steps=max_steps,
+                throw=False,  # failure is data: the status travels with the scenario
+            )
+            x_next = post(solution.ys[-1])
+            ok = (solution.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(x_next))
+            return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
+
+    return Plant(step, output, lo, hi, float(tau), int(n_x), lo.shape[0], int(n_y), name)
+
+
+def step_plant(
+    step: Callable[[Any, Any], Any],
+    output: Callable[[Any], Any],
+    u_lo,
+    u_hi,
+    tau: float,
+    n_x: int,
+    n_y: int,
+    name: str = "plant",
+) -> Plant:
+    """A plant from a discrete step function ``x_next = step(x, u)`` (no integrator involved).
+
+    A non-finite next state is reported as :data:`PLANT_SOLVE_FAILED` for that scenario.
+    """
+    if not tau > 0:
+        raise ValueError(f"tau must be > 0; got {tau!r}")
+    lo, hi = as_box(u_lo, u_hi)
+
+    def checked_step(x, u):
+        x_next = step(x, u)
+        ok = jnp.all(jnp.isfinite(x_next))
+        return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
+
+    return Plant(checked_step, output, lo, hi, float(tau), int(n_x), lo.shape[0], int(n_y), name)
+
+
+def simulate(plant: Plant, x0, u):
+    """Open-loop simulation as one ``lax.scan``.
+
+    Args:
+        x0: ``(n_x,)`` initial state.
+        u: ``(T, n_u)`` inputs, ``u[k]`` held on ``[k tau, (k+1) tau)``.
+
+    Returns:
+        ``(x, y, status)``: states ``(T + 1, n_x)`` (``x[k]`` at time ``k tau``), outputs
+        ``y: (T, n_y)`` with ``y[k] = output(x[k])`` (measured before ``u[k]`` is applied), and
+        the worst plant status over the run (int32 scalar).
+    """
+
+    def body(carry, u_k):
+        x, status = carry
+        x_next, step_status = plant.step(x, u_k)
+        return (x_next, jnp.maximum(status, step_status)), (x, plant.output(x))
+
+    (x_last, status), (xs, ys) = jax.lax.scan(body, (x0, jnp.int32(PLANT_OK)), u)
+    return jnp.concatenate([xs, x_last[None]], axis=0), ys, status

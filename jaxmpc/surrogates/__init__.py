@@ -1,0 +1,12 @@
+"""Cost surrogates. Each is a pytree of parameters and a pure ``predict(params, features)``
+returning the predicted horizon cost (scalar) for one regressor ``features: (n_features,)``."""
+
+from jaxmpc.surrogates.forest import (
+    ClusteredForest,
+    ForestParams,
+    fit_forest,
+    forest_predict,
+    forest_to_jax,
+)
+
+__all__ = ["ClusteredForest", "ForestParams", "fit_forest", "forest_predict", "forest_to_jax"]
