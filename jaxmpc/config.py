@@ -1,0 +1,217 @@
+"""Experiment configuration: typed, frozen dataclasses with defaults; TOML files only override.
+
+Everything that fixes a shape or a loop length (horizon, knots, starts, iterations, forest
+size) is static config. A config is validated when it is built, before anything is traced;
+an unknown section or key, or a bad value, raises ``ValueError`` naming it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import typing
+from pathlib import Path
+
+import numpy as np
+
+from jaxmpc._checks import positive_int
+from jaxmpc.controller import ControllerSettings
+from jaxmpc.plants.cstr import CSTR_INITIAL_STATES
+
+PLANTS = ("cstr",)
+SURROGATES = ("forest",)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantConfig:
+    """Which plant and how it is integrated (``integrator``: kvaerno5 | tsit5 | rk4)."""
+
+    name: str = "cstr"
+    integrator: str = "kvaerno5"
+    rtol: float = 1e-6
+    atol: float = 1e-9
+
+    def __post_init__(self):
+        if self.name not in PLANTS:
+            raise ValueError(f"plant.name must be one of {PLANTS}; got {self.name!r}")
+        if self.integrator not in ("kvaerno5", "tsit5", "rk4"):
+            raise ValueError(f"plant.integrator must be kvaerno5, tsit5 or rk4; "
+                             f"got {self.integrator!r}")
+        for key in ("rtol", "atol"):
+            if not getattr(self, key) > 0:
+                raise ValueError(f"plant.{key} must be > 0; got {getattr(self, key)!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExcitationConfig:
+    """The open-loop learning experiment: random piecewise-constant input over the whole box."""
+
+    n_samples: int = 50_000
+    min_duration: int = 1
+    max_duration: int = 100
+    seed: int = 0
+    x0: tuple[float, ...] = (0.1, 0.1, 0.15)
+
+    def __post_init__(self):
+        positive_int(self.n_samples, "excitation.n_samples")
+        positive_int(self.min_duration, "excitation.min_duration")
+        positive_int(self.max_duration, "excitation.max_duration")
+        if self.max_duration < self.min_duration:
+            raise ValueError(f"excitation.max_duration ({self.max_duration}) must be >= "
+                             f"excitation.min_duration ({self.min_duration})")
+
+
+@dataclasses.dataclass(frozen=True)
+class LearningConfig:
+    """Windows, features and label. ``alpha`` is the terminal weight (see ``economic_cost``)."""
+
+    horizon: int = 100
+    n_moments: int = 3
+    smoothing: int = 1
+    stride: int = 1
+    alpha: float = 0.0
+    test_fraction: float = 0.33
+    split_seed: int = 0
+
+    def __post_init__(self):
+        positive_int(self.horizon, "learning.horizon")
+        positive_int(self.n_moments, "learning.n_moments")
+        positive_int(self.smoothing, "learning.smoothing")
+        positive_int(self.stride, "learning.stride")
+        if not np.isfinite(self.alpha):
+            raise ValueError(f"learning.alpha must be finite; got {self.alpha!r}")
+        if not 0.0 < self.test_fraction < 1.0:
+            raise ValueError(f"learning.test_fraction must be in (0, 1); "
+                             f"got {self.test_fraction!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class SurrogateConfig:
+    """The cost model. ``n_clusters > 1`` is the paper's piecewise (KMeans) forest."""
+
+    kind: str = "forest"
+    n_estimators: int = 100
+    max_leaf_nodes: int = 1200
+    n_clusters: int = 1
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.kind not in SURROGATES:
+            raise ValueError(f"surrogate.kind must be one of {SURROGATES}; got {self.kind!r}")
+        positive_int(self.n_estimators, "surrogate.n_estimators")
+        positive_int(self.max_leaf_nodes, "surrogate.max_leaf_nodes", minimum=2)
+        positive_int(self.n_clusters, "surrogate.n_clusters")
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerConfig:
+    """Parameterisation and search budget (the paper's settings A and B)."""
+
+    knots: tuple[int, ...] = (0, 10)
+    n_starts: int = 1
+    n_iterations: int = 30
+    initial_step: float = 0.25
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedLoopConfig:
+    """Closed-loop scenarios: ``t_final`` time units from each initial state."""
+
+    t_final: float = 10.0
+    seed: int = 1
+    initial_states: tuple[tuple[float, ...], ...] = CSTR_INITIAL_STATES
+
+    def __post_init__(self):
+        if not self.t_final > 0:
+            raise ValueError(f"closed_loop.t_final must be > 0; got {self.t_final!r}")
+        if len(self.initial_states) == 0:
+            raise ValueError("closed_loop.initial_states must not be empty")
+
+
+@dataclasses.dataclass(frozen=True)
+class ExperimentConfig:
+    name: str = "paper_dof2"
+    plant: PlantConfig = PlantConfig()
+    excitation: ExcitationConfig = ExcitationConfig()
+    learning: LearningConfig = LearningConfig()
+    surrogate: SurrogateConfig = SurrogateConfig()
+    controller: ControllerConfig = ControllerConfig()
+    closed_loop: ClosedLoopConfig = ClosedLoopConfig()
+
+    def __post_init__(self):
+        # Cross-section checks: build the controller settings once to validate knots etc.
+        self.controller_settings()
+
+    def controller_settings(self) -> ControllerSettings:
+        c, lrn = self.controller, self.learning
+        return ControllerSettings(
+            horizon=lrn.horizon,
+            knots=tuple(c.knots),
+            n_moments=lrn.n_moments,
+            smoothing=lrn.smoothing,
+            n_starts=c.n_starts,
+            n_iterations=c.n_iterations,
+            initial_step=c.initial_step,
+        )
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _coerce(value, annotation, where: str):
+    """Check / convert one TOML value against a dataclass field annotation."""
+    origin = typing.get_origin(annotation)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{where} must be a number; got {value!r}")
+        return float(value)
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ValueError(f"{where} must be an integer; got {value!r}")
+        return value
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{where} must be a string; got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ValueError(f"{where} must be a list; got {value!r}")
+        (item,) = [a for a in typing.get_args(annotation) if a is not Ellipsis]
+        return tuple(_coerce(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+    raise TypeError(f"unsupported annotation {annotation!r} for {where}")
+
+
+def _build(cls, table: dict, where: str):
+    if not isinstance(table, dict):
+        raise ValueError(f"[{where}] must be a table; got {table!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(table) - fields)
+    if unknown:
+        raise ValueError(f"unknown key(s) {unknown} in [{where}]; known keys: {sorted(fields)}")
+    kwargs = {}
+    for key, value in table.items():
+        hint = hints[key]
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = _build(hint, value, key)
+        else:
+            kwargs[key] = _coerce(value, hint, f"{where}.{key}" if where else key)
+    return cls(**kwargs)
+
+
+def config_from_dict(data: dict) -> ExperimentConfig:
+    """Validate a nested dict (as read from TOML) into an :class:`ExperimentConfig`."""
+    return _build(ExperimentConfig, data, "")
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a TOML config file."""
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"config file not found: {str(path)!r}")
+    with path.open("rb") as handle:
+        try:
+            data = tomllib.load(handle)
+        except tomllib.TOMLDecodeError as err:
+            raise ValueError(f"config {str(path)!r} is not valid TOML: {err}") from err
+    return config_from_dict(data)

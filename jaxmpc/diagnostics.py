@@ -1,0 +1,44 @@
+"""Fit diagnostics of a surrogate on held-out rows (paper Fig. 4) and closed-loop summaries."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def fit_metrics(true, predicted) -> dict:
+    """MAE, R² and error statistics of ``predicted`` against ``true`` (1-D arrays)."""
+    true = np.asarray(true, dtype=float)
+    predicted = np.asarray(predicted, dtype=float)
+    error = predicted - true
+    ss_res = float(np.sum(error**2))
+    ss_tot = float(np.sum((true - true.mean()) ** 2))
+    return {
+        "mae": float(np.mean(np.abs(error))),
+        "r2": 1.0 - ss_res / ss_tot if ss_tot > 0 else float("nan"),
+        "error_mean": float(np.mean(error)),
+        "error_std": float(np.std(error)),
+        "error_p05": float(np.percentile(error, 5)),
+        "error_p95": float(np.percentile(error, 95)),
+        "n_rows": int(true.size),
+    }
+
+
+def window_means(y, tau: float, windows) -> list[dict]:
+    """Mean of output 0 over time windows, per scenario.
+
+    Args:
+        y: ``(B, T, n_y)`` closed-loop outputs, ``y[:, k]`` at time ``k tau``.
+        windows: ``[(t_start, t_end), ...]``; samples with ``t_start <= k tau < t_end``.
+
+    Returns:
+        one dict per scenario, ``{"mean_y_<a>_<b>": value}``.
+    """
+    y = np.asarray(y)[:, :, 0]
+    times = np.arange(y.shape[1]) * tau
+    out = [dict() for _ in range(y.shape[0])]
+    for a, b in windows:
+        # A small slack keeps k tau == a inside despite rounding of k * tau.
+        mask = (times >= a - 1e-9) & (times < b - 1e-9)
+        for i in range(y.shape[0]):
+            out[i][f"mean_y_{a:g}_{b:g}"] = float(y[i, mask].mean())
+    return out

@@ -1,0 +1,223 @@
+"""The paper's experiment end to end: excite, learn, fit, close the loop, report.
+
+This is the top layer: it reads configs, shows progress, times phases and writes files.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxmpc.closed_loop import ClosedLoopResult, batched_closed_loop
+from jaxmpc.config import ExperimentConfig
+from jaxmpc.controller import Controller, make_controller
+from jaxmpc.costs import economic_cost
+from jaxmpc.diagnostics import fit_metrics, window_means
+from jaxmpc.excitation import n_segments_used, random_piecewise_constant
+from jaxmpc.learning_set import LearningSet, build_learning_set, train_test_split
+from jaxmpc.plant import PLANT_OK, Plant, simulate
+from jaxmpc.plants.cstr import CSTR_Y_PERIODIC_OPT, CSTR_Y_STEADY_OPT, bailey_cstr
+from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
+
+
+def enable_x64() -> None:
+    """Experiments run in float64: the stiff plant solve needs it at the default tolerances."""
+    jax.config.update("jax_enable_x64", True)
+
+
+def make_plant(config: ExperimentConfig) -> Plant:
+    pc = config.plant
+    return bailey_cstr(integrator=pc.integrator, rtol=pc.rtol, atol=pc.atol)
+
+
+def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int = 10,
+                           progress: bool = True):
+    """Random piecewise-constant excitation and the open-loop response, ``(y, u)``.
+
+    Simulated in ``n_chunks`` scans (same numbers as one scan) so that a progress bar can move.
+    """
+    ex = config.excitation
+    x0 = plant.check_state(ex.x0, "excitation.x0")[0]
+    u = random_piecewise_constant(
+        jax.random.PRNGKey(ex.seed), ex.n_samples, plant.u_lo, plant.u_hi,
+        ex.min_duration, ex.max_duration,
+    )
+    run_chunk = jax.jit(lambda x, uc: simulate(plant, x, uc))
+    bounds = np.linspace(0, ex.n_samples, n_chunks + 1).astype(int)
+    x = jnp.asarray(x0)
+    ys = []
+    for a, b in tqdm(list(zip(bounds[:-1], bounds[1:])), desc="simulate excitation",
+                     disable=not progress):
+        xs, y_chunk, status = run_chunk(x, u[a:b])
+        if int(status) != PLANT_OK:
+            raise RuntimeError(f"plant solve failed during the excitation (samples {a}-{b})")
+        x = xs[-1]
+        ys.append(np.asarray(y_chunk))
+    return np.concatenate(ys), np.asarray(u)
+
+
+class FittedSurrogate(NamedTuple):
+    reference: ClusteredForest  # the scikit-learn model
+    params: ForestParams  # its JAX form
+    test_true: np.ndarray
+    test_predicted: np.ndarray  # by the JAX form
+    metrics: dict
+    fit_s: float
+
+
+def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig) -> FittedSurrogate:
+    """Fit on the train split, convert to JAX, evaluate on the test split."""
+    lrn, sc = config.learning, config.surrogate
+    train, test = train_test_split(len(learning_set.labels), lrn.test_fraction, lrn.split_seed)
+    start = time.perf_counter()
+    reference = fit_forest(
+        learning_set.features[train], learning_set.labels[train],
+        n_estimators=sc.n_estimators, max_leaf_nodes=sc.max_leaf_nodes,
+        n_clusters=sc.n_clusters, seed=sc.seed,
+    )
+    params = forest_to_jax(reference)
+    fit_s = time.perf_counter() - start
+    predict_rows = jax.jit(jax.vmap(lambda f: forest_predict(params, f)))
+    predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[test])))
+    true = learning_set.labels[test]
+    return FittedSurrogate(reference, params, true, predicted, fit_metrics(true, predicted),
+                           fit_s)
+
+
+def closed_loop_inputs(plant: Plant, config: ExperimentConfig):
+    """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``."""
+    x0s = plant.check_state(config.closed_loop.initial_states, "closed_loop.initial_states")
+    keys = jax.random.split(jax.random.PRNGKey(config.closed_loop.seed), 2 * x0s.shape[0])
+    warmup_keys, search_keys = keys[: x0s.shape[0]], keys[x0s.shape[0]:]
+    ex = config.excitation
+    warmup = jnp.stack([
+        random_piecewise_constant(k, config.learning.horizon, plant.u_lo, plant.u_hi,
+                                  ex.min_duration, ex.max_duration)
+        for k in warmup_keys
+    ])
+    return jnp.asarray(x0s), warmup, search_keys
+
+
+def run_closed_loop(plant: Plant, controller: Controller, params, config: ExperimentConfig):
+    """Compile and run the batched closed loop; returns ``(result, compile_s, run_s)``."""
+    n_steps = int(round(config.closed_loop.t_final / plant.tau))
+    x0s, warmup, keys = closed_loop_inputs(plant, config)
+    run = batched_closed_loop(plant, controller, n_steps)
+    start = time.perf_counter()
+    compiled = run.lower(params, x0s, warmup, keys).compile()
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    result = jax.block_until_ready(compiled(params, x0s, warmup, keys))
+    run_s = time.perf_counter() - start
+    return jax.tree_util.tree_map(np.asarray, result), compile_s, run_s
+
+
+def metric_windows(t_final: float) -> list[tuple[float, float]]:
+    """[2, 10] and [6, 10] (the paper's), plus [10, 20] for long runs."""
+    windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
+    if t_final >= 20.0:
+        windows.append((10.0, 20.0))
+    return [(a, b) for a, b in windows if b > a]
+
+
+def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
+              fitted: FittedSurrogate, timing: dict, data_info: dict) -> dict:
+    per_state = window_means(result.y, plant.tau, metric_windows(config.closed_loop.t_final))
+    horizon = config.learning.horizon
+    n_control_steps = result.y.shape[1] - horizon
+    for i, row in enumerate(per_state):
+        row["mean_evals_per_step"] = float(result.n_evals[i, horizon:].mean())
+        row["solver_failures"] = int(np.count_nonzero(result.solver_status[i]))
+        row["plant_status"] = int(result.plant_status[i])
+    keys = [k for k in per_state[0] if k.startswith("mean_y_")]
+    averages = {k: float(np.mean([row[k] for row in per_state])) for k in keys}
+    worst = {k: float(np.min([row[k] for row in per_state])) for k in keys}
+    batched_steps = n_control_steps
+    return {
+        "name": config.name,
+        "initial_states": [list(map(float, x)) for x in config.closed_loop.initial_states],
+        "per_state": per_state,
+        "average": averages,
+        "worst": worst,
+        "y_steady_opt": CSTR_Y_STEADY_OPT,
+        "y_periodic_opt": CSTR_Y_PERIODIC_OPT,
+        "fraction_of_steady_opt": {k: v / CSTR_Y_STEADY_OPT for k, v in averages.items()},
+        "surrogate": {
+            "kind": config.surrogate.kind,
+            "test_mae": fitted.metrics["mae"],
+            "test_r2": fitted.metrics["r2"],
+            **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},
+            "depth": fitted.params.depth,
+        },
+        "data": data_info,
+        "timing": {
+            **timing,
+            "closed_loop_s_per_step": timing["closed_loop_s"] / batched_steps,
+        },
+        "config": config.to_dict(),
+    }
+
+
+def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
+                   plots: bool = True) -> dict:
+    """Run the whole pipeline for ``config`` and write ``metrics.json`` and figures to
+    ``out_dir``. Returns the metrics dict."""
+    from jaxmpc import plots as figures  # matplotlib only where figures are made
+
+    enable_x64()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = print if progress else (lambda *a, **k: None)
+    plant = make_plant(config)
+    lrn = config.learning
+
+    start = time.perf_counter()
+    y, u = generate_learning_data(plant, config, progress=progress)
+    simulate_s = time.perf_counter() - start
+    start = time.perf_counter()
+    learning_set = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
+                                      lrn.n_moments, lrn.smoothing, lrn.stride)
+    features_s = time.perf_counter() - start
+    log(f"learning set: {learning_set.features.shape[0]} windows x "
+        f"{learning_set.features.shape[1]} features")
+
+    log(f"fitting {config.surrogate.kind} ({config.surrogate.n_estimators} trees, "
+        f"{config.surrogate.max_leaf_nodes} leaves) ...")
+    fitted = fit_surrogate(learning_set, config)
+    log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}")
+
+    controller = make_controller(config.controller_settings(), forest_predict,
+                                 plant.u_lo, plant.u_hi, plant.n_y)
+    log(f"closed loop: {len(config.closed_loop.initial_states)} scenarios x "
+        f"{config.closed_loop.t_final} time units (compiling, then one batched run) ...")
+    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config)
+    timing = {"simulate_s": simulate_s, "features_s": features_s, "fit_s": fitted.fit_s,
+              "compile_s": compile_s, "closed_loop_s": run_s}
+    data_info = {"n_samples": int(y.shape[0]), "n_segments": n_segments_used(u),
+                 "n_windows": int(learning_set.features.shape[0])}
+    metrics = summarise(result, plant, config, fitted, timing, data_info)
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    np.savez_compressed(out / "closed_loop.npz", x=result.x, y=result.y, u=result.u,
+                        predicted_cost=result.predicted_cost, n_evals=result.n_evals)
+    if plots:
+        figures.plot_learning_data(y, u, plant.tau, out / "learning_data.png")
+        figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
+                         out / "fit.png", title=config.surrogate.kind)
+        figures.plot_closed_loop_grid(
+            result.y, result.u, plant.tau, config.closed_loop.initial_states,
+            CSTR_Y_STEADY_OPT, out / "closed_loop.png",
+            title=f"{config.name}: knots {tuple(config.controller.knots)}, "
+                  f"{config.controller.n_starts} start(s), "
+                  f"{config.controller.n_iterations} iterations",
+        )
+    log(f"mean y [6,10]: average {metrics['average'].get('mean_y_6_10', float('nan')):.4f} "
+        f"({metrics['fraction_of_steady_opt'].get('mean_y_6_10', float('nan')):.3f} of steady "
+        f"optimum); closed loop {run_s:.2f} s after {compile_s:.1f} s compile; wrote {out}")
+    return metrics

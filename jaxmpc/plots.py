@@ -1,0 +1,76 @@
+"""Figures (PNG): learning data, fit diagnostic, closed-loop grid. Only the experiment layer
+calls these; the library modules never plot."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def plot_learning_data(y, u, tau: float, path: Path, max_samples: int = 10_000) -> None:
+    """Output and input of the open-loop experiment over time (first ``max_samples``)."""
+    n = min(max_samples, y.shape[0])
+    t = np.arange(n) * tau
+    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
+    axes[0].plot(t, y[:n, 0], lw=0.6)
+    axes[0].set_ylabel("y")
+    axes[1].plot(t, u[:n, 0], lw=0.6, color="tab:orange")
+    axes[1].set_ylabel("u")
+    axes[1].set_xlabel("time")
+    axes[0].set_title(f"Learning data (first {n} of {y.shape[0]} samples)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> None:
+    """True vs predicted cost on the test rows, with error statistics (paper Fig. 4)."""
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2))
+    lo, hi = float(np.min(true)), float(np.max(true))
+    axes[0].plot(true, predicted, ".", ms=1.5, alpha=0.4)
+    axes[0].plot([lo, hi], [lo, hi], "k--", lw=1)
+    axes[0].set_xlabel("true cost")
+    axes[0].set_ylabel("predicted cost")
+    axes[0].set_title(f"{title} test MAE={metrics['mae']:.2e}, R²={metrics['r2']:.3f}")
+    err = np.asarray(predicted) - np.asarray(true)
+    axes[1].hist(err, bins=100)
+    axes[1].set_xlabel("prediction error")
+    axes[1].set_title(
+        f"mean={metrics['error_mean']:.1e}, std={metrics['error_std']:.1e}, "
+        f"5-95%=[{metrics['error_p05']:.1e}, {metrics['error_p95']:.1e}]"
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_closed_loop_grid(y, u, tau, initial_states, y_ref, path: Path, title: str = "") -> None:
+    """One panel per scenario (3 columns): output with the reference level, input below it."""
+    n = y.shape[0]
+    cols = 3
+    rows = -(-n // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(13, 3.2 * rows), squeeze=False)
+    t = np.arange(y.shape[1]) * tau
+    for i in range(rows * cols):
+        ax = axes[i // cols][i % cols]
+        if i >= n:
+            ax.axis("off")
+            continue
+        ax.plot(t, y[i, :, 0], lw=1.0, label="y")
+        ax.axhline(y_ref, color="k", ls="--", lw=0.8, label=f"steady opt {y_ref:.4f}")
+        ax.set_ylim(0, max(0.15, float(np.nanmax(y[i, :, 0])) * 1.05))
+        ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
+        twin = ax.twinx()
+        twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7)
+        twin.set_ylim(0, 0.5)
+        if i == 0:
+            ax.legend(fontsize=7, loc="upper right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
