@@ -8,8 +8,9 @@ One iteration on the simplex ``S: (n+1, n)`` whose best vertex ``s0`` is kept in
 * otherwise contraction ``S + D / 2`` towards ``s0``.
 
 Box constraints are hard: the objective is only ever evaluated at points projected onto the box
-(the search runs on ``f o proj``, which has the same minimisers in the box), and the returned
-point is projected too. Unlike the reference, vertex values are carried over instead of being
+(the search runs on ``f o proj`` plus a vanishing tie-break on the distance outside the box,
+which has the same minimisers in the box and lets the search land exactly on a bound), and the
+returned point is projected too. Unlike the reference, vertex values are carried over instead of being
 re-evaluated and the best point ever seen is returned, so an iteration costs ``2 n``
 evaluations (reflection, then expansion *or* contraction) and the result never gets worse.
 
@@ -35,7 +36,7 @@ class TorczonState(NamedTuple):
     """Immutable search state. ``n`` decision variables."""
 
     simplex: jax.Array  # (n+1, n), unprojected geometry
-    values: jax.Array  # (n+1,) f(proj(simplex))
+    values: jax.Array  # (n+1,) ranking values: f(proj(simplex)) + tie-break outside the box
     best_x: jax.Array  # (n,) best projected point seen
     best_f: jax.Array  # () its value
     iteration: jax.Array  # () int32
@@ -43,9 +44,21 @@ class TorczonState(NamedTuple):
     status: jax.Array  # () int32
 
 
+# Relative weight of the distance outside the box, added to f(proj(x)). It only breaks the
+# ties that the projection creates (all points beyond a face share one value), so that the
+# simplex is pulled back to the box instead of drifting away from it.
+_OUTSIDE_PENALTY = 1e-6
+
+
 def _evaluate(fn: Objective, points, args, lo, hi):
-    values = jax.vmap(lambda x: fn(jnp.clip(x, lo, hi), args))(points)
-    return jnp.where(jnp.isnan(values), jnp.inf, values)
+    def one(x):
+        inside = jnp.clip(x, lo, hi)
+        f = fn(inside, args)
+        f = jnp.where(jnp.isnan(f), jnp.inf, f)
+        outside = jnp.sum(jnp.abs(x - inside) / (hi - lo))
+        return f + _OUTSIDE_PENALTY * (1.0 + jnp.abs(f)) * outside, f
+
+    return jax.vmap(one)(points)  # (ranking values, f at the projected points)
 
 
 def _status(best_f):
@@ -53,7 +66,7 @@ def _status(best_f):
 
 
 def torczon_init(fn: Objective, x0, args, lo, hi, initial_step) -> TorczonState:
-    """Initial simplex: ``x0`` (projected) and ``x0 + initial_step_i e_i``.
+    """Initial simplex: ``x0`` (projected) and ``x0 +/- initial_step_i e_i``.
 
     Args:
         x0: ``(n,)`` start; lo, hi: ``(n,)`` box; initial_step: scalar or ``(n,)`` edge lengths.
@@ -61,13 +74,14 @@ def torczon_init(fn: Objective, x0, args, lo, hi, initial_step) -> TorczonState:
     x0 = jnp.clip(x0, lo, hi)
     n = x0.shape[0]
     step = jnp.broadcast_to(jnp.asarray(initial_step, x0.dtype), (n,))
-    # Point the edges into the box so the first simplex is not flattened by the projection.
-    room_up = hi - x0 >= x0 - lo
+    # Edges along +e_i as in the reference, flipped where that would leave the box (the
+    # projection would flatten the first simplex).
+    room_up = x0 + step <= hi
     edges = jnp.diag(jnp.where(room_up, step, -step))
     simplex = jnp.concatenate([x0[None], x0[None] + edges], axis=0)
-    values = _evaluate(fn, simplex, args, lo, hi)
+    values, raw = _evaluate(fn, simplex, args, lo, hi)
     best = jnp.argmin(values)
-    best_f = values[best]
+    best_f = raw[best]
     return TorczonState(
         simplex,
         values,
@@ -89,25 +103,27 @@ def torczon_step(fn: Objective, state: TorczonState, args, lo, hi) -> TorczonSta
     direction = s0[None] - simplex[1:]  # (n, n)
 
     reflected = simplex[1:] + 2.0 * direction
-    f_reflected = _evaluate(fn, reflected, args, lo, hi)
+    f_reflected, raw_reflected = _evaluate(fn, reflected, args, lo, hi)
     reflection_wins = jnp.min(f_reflected) < f0
 
     # Expansion if the reflection succeeded, contraction otherwise: one batch of n evaluations.
     second = jnp.where(
         reflection_wins, simplex[1:] + 4.0 * direction, simplex[1:] + 0.5 * direction
     )
-    f_second = _evaluate(fn, second, args, lo, hi)
+    f_second, raw_second = _evaluate(fn, second, args, lo, hi)
     expansion_wins = reflection_wins & (jnp.min(f_second) < jnp.min(f_reflected))
     keep_reflection = reflection_wins & ~expansion_wins
     new_rest = jnp.where(keep_reflection, reflected, second)
     new_values_rest = jnp.where(keep_reflection, f_reflected, f_second)
+    new_raw_rest = jnp.where(keep_reflection, raw_reflected, raw_second)
 
     new_simplex = jnp.concatenate([s0[None], new_rest], axis=0)
     new_values = jnp.concatenate([f0[None], new_values_rest])
-    i = jnp.argmin(new_values)
-    improved = new_values[i] < state.best_f
-    best_f = jnp.where(improved, new_values[i], state.best_f)
-    best_x = jnp.where(improved, jnp.clip(new_simplex[i], lo, hi), state.best_x)
+    # The best vertex of the new simplex is s0 or one of the new points.
+    i = jnp.argmin(new_values_rest)
+    improved = new_raw_rest[i] < state.best_f
+    best_f = jnp.where(improved, new_raw_rest[i], state.best_f)
+    best_x = jnp.where(improved, jnp.clip(new_rest[i], lo, hi), state.best_x)
     n = s0.shape[0]
     return TorczonState(
         new_simplex,

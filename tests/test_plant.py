@@ -1,0 +1,69 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, simulate, step_plant, vector_field_plant
+from jaxmpc.plants import CSTR_INITIAL_STATES, bailey_cstr, cstr_vector_field
+
+
+def reference_solve(x0, u, tau):
+    """High-accuracy scipy Radau solve, sample by sample (zero-order hold)."""
+    xs = [np.asarray(x0, float)]
+    for u_k in u:
+        sol = solve_ivp(lambda t, x: np.asarray(cstr_vector_field(x, u_k)), (0, tau), xs[-1],
+                        method="Radau", rtol=1e-11, atol=1e-13)
+        xs.append(sol.y[:, -1])
+    return np.stack(xs)
+
+
+@pytest.mark.parametrize("x0", [(0.5, 0.0, 0.3), (0.08, 0.08, 0.4), (0.05, 0.05, 0.10)])
+def test_default_plant_matches_radau_reference_at_every_sample(x0):
+    plant = bailey_cstr()
+    u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(3), 60, plant.u_lo, plant.u_hi,
+                                             1, 20))
+    xs, ys, status = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.asarray(x0), u)
+    ref = reference_solve(x0, u, plant.tau)
+    assert int(status) == PLANT_OK
+    np.testing.assert_allclose(np.asarray(xs), ref, rtol=1e-4, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(ys)[:, 0], ref[:-1, 1], rtol=1e-4, atol=1e-7)
+
+
+def test_rk4_option_is_the_papers_discretisation_and_unstable_when_hot():
+    rk4 = bailey_cstr(integrator="rk4")
+    # From the hot, reactant-rich state one RK4 step of 0.02 overshoots x2 wildly (~15).
+    x1, _ = rk4.step(jnp.array([0.5, 0.0, 0.3]), jnp.array([0.2]))
+    assert float(x1[1]) > 5.0 and float(x1[0]) == 0.0
+    # From a mild state it agrees with the accurate solve.
+    accurate = bailey_cstr()
+    x0 = jnp.array([0.1, 0.1, 0.15])
+    np.testing.assert_allclose(rk4.step(x0, jnp.array([0.15]))[0],
+                               accurate.step(x0, jnp.array([0.15]))[0], rtol=1e-4)
+
+
+def test_step_plant_and_failure_is_data():
+    plant = step_plant(lambda x, u: 0.5 * x + u, lambda x: x, 0.0, 1.0, 1.0, n_x=1, n_y=1)
+    xs, ys, status = simulate(plant, jnp.array([1.0]), jnp.ones((3, 1)))
+    np.testing.assert_allclose(np.asarray(xs)[:, 0], [1.0, 1.5, 1.75, 1.875])
+    assert int(status) == PLANT_OK
+    bad = step_plant(lambda x, u: x / 0.0 * 0.0, lambda x: x, 0.0, 1.0, 1.0, n_x=1, n_y=1)
+    assert int(simulate(bad, jnp.array([1.0]), jnp.ones((2, 1)))[2]) == PLANT_SOLVE_FAILED
+
+
+@pytest.mark.parametrize("lo, hi", [(0.5, 0.1), (0.2, 0.2), ([], []), (0.0, np.inf)])
+def test_bad_input_box_is_a_clear_error(lo, hi):
+    with pytest.raises(ValueError, match="input box"):
+        vector_field_plant(cstr_vector_field, lambda x: x[1:2], lo, hi, 0.02, 3, 1)
+
+
+def test_bad_initial_state_and_integrator():
+    plant = bailey_cstr()
+    with pytest.raises(ValueError, match="x0 must have shape"):
+        plant.check_state([0.1, 0.2])
+    with pytest.raises(ValueError, match="finite"):
+        plant.check_state([0.1, np.nan, 0.2])
+    assert plant.check_state(CSTR_INITIAL_STATES).shape == (9, 3)
+    with pytest.raises(ValueError, match="integrator"):
+        bailey_cstr(integrator="euler")
