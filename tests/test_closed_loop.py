@@ -1,0 +1,102 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmpc.closed_loop import batched_closed_loop, closed_loop
+from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.costs import economic_cost
+from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.learning_set import build_learning_set, regressor
+from jaxmpc.parameterisation import piecewise_linear_profile
+from jaxmpc.plant import simulate
+from jaxmpc.plants import bailey_cstr
+from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+
+HORIZON = 20
+
+
+@pytest.fixture(scope="module")
+def small_problem():
+    jax.config.update("jax_enable_x64", True)
+    plant = bailey_cstr(integrator="tsit5")
+    u = random_piecewise_constant(jax.random.PRNGKey(0), 3000, plant.u_lo, plant.u_hi, 1, 20)
+    _, y, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.array([0.1, 0.1, 0.15]), u)
+    ls = build_learning_set(y, u, HORIZON, economic_cost(0.0))
+    params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=5,
+                                      max_leaf_nodes=200))
+    settings = ControllerSettings(horizon=HORIZON, knots=(0, 4), n_starts=2, n_iterations=8)
+    controller = make_controller(settings, forest_predict, plant.u_lo, plant.u_hi, 1)
+    return plant, controller, params
+
+
+def test_objective_builds_the_learning_set_regressor(small_problem, rng):
+    plant, controller, params = small_problem
+    y_past, u_past = jnp.asarray(rng.uniform(size=(HORIZON, 1))), jnp.asarray(
+        rng.uniform(0.05, 0.45, size=(HORIZON, 1)))
+    p = jnp.asarray(rng.uniform(0.05, 0.45, size=(2, 1)))
+    profile = piecewise_linear_profile(p, (0, 4), HORIZON)
+    full = forest_predict(params, regressor(y_past, u_past, profile, 3, 1))
+    s = controller.settings
+    past = regressor(y_past, u_past, profile, s.n_moments, s.smoothing)[:6]
+    assert float(controller.objective(p.reshape(-1), (params, past))) == pytest.approx(
+        float(full), rel=1e-12)
+
+
+def test_decision_stays_in_the_box_and_beats_the_warm_start(small_problem, key, rng):
+    plant, controller, params = small_problem
+    y_past = jnp.asarray(rng.uniform(0, 0.1, size=(HORIZON, 1)))
+    u_past = jnp.asarray(rng.uniform(0.05, 0.45, size=(HORIZON, 1)))
+    warm = controller.initial_guess()
+    d = jax.jit(controller.decide)(params, y_past, u_past, warm, key)
+    assert np.all(np.asarray(d.p) >= plant.u_lo - 1e-15) and np.all(
+        np.asarray(d.p) <= plant.u_hi + 1e-15)
+    past = regressor(y_past, u_past, jnp.zeros((HORIZON, 1)), 3, 1)[:6]
+    assert float(d.predicted_cost) <= float(controller.objective(warm.reshape(-1),
+                                                                 (params, past)))
+    np.testing.assert_allclose(d.u, d.p[0])
+
+
+def test_batched_closed_loop_equals_looped_runs(small_problem):
+    plant, controller, params = small_problem
+    x0s = jnp.array([[0.05, 0.05, 0.1], [0.5, 0.0, 0.3], [0.2, 0.1, 0.1]])
+    keys = jax.random.split(jax.random.PRNGKey(4), 3)
+    warm = jnp.stack([random_piecewise_constant(k, HORIZON, plant.u_lo, plant.u_hi, 1, 20)
+                      for k in keys])
+    n_steps = 60
+    batched = batched_closed_loop(plant, controller, n_steps)(params, x0s, warm, keys)
+    single = jax.jit(lambda x0, w, k: closed_loop(plant, controller, params, x0, w, k, n_steps))
+    for i in range(3):
+        one = single(x0s[i], warm[i], keys[i])
+        np.testing.assert_allclose(batched.y[i], one.y, rtol=1e-10, atol=1e-13)
+        np.testing.assert_allclose(batched.u[i], one.u, rtol=1e-10, atol=1e-13)
+    assert batched.x.shape == (3, n_steps + 1, 3) and batched.y.shape == (3, n_steps, 1)
+    assert np.all(np.isnan(np.asarray(batched.predicted_cost[:, :HORIZON])))
+    assert np.all(np.asarray(batched.n_evals[:, HORIZON:]) == 2 * (3 + 8 * 2 * 2))
+    np.testing.assert_allclose(batched.u[:, :HORIZON], warm)
+    assert np.all(np.asarray(batched.plant_status) == 0)
+    # The plant is really driven by the applied inputs.
+    xs, ys, _ = simulate(plant, x0s[1], batched.u[1])
+    np.testing.assert_allclose(ys, batched.y[1], rtol=1e-9, atol=1e-12)
+
+
+def test_jitted_decision_does_not_recompile(small_problem, key, rng):
+    plant, controller, params = small_problem
+    decide = jax.jit(controller.decide)
+    args = [jnp.asarray(rng.uniform(size=(HORIZON, 1))),
+            jnp.asarray(rng.uniform(0.05, 0.45, size=(HORIZON, 1))), controller.initial_guess()]
+    decide(params, *args, key)
+    before = decide._cache_size()
+    decide(params, args[0] * 0.5, args[1], args[2], jax.random.PRNGKey(9))
+    assert decide._cache_size() == before == 1
+
+
+def test_bad_controller_settings():
+    with pytest.raises(ValueError, match="knots"):
+        ControllerSettings(horizon=10, knots=(0, 10))
+    with pytest.raises(ValueError, match="n_starts"):
+        ControllerSettings(n_starts=0)
+    with pytest.raises(ValueError, match="n_moments"):
+        ControllerSettings(n_moments=0)
+    with pytest.raises(ValueError, match="input box"):
+        make_controller(ControllerSettings(), forest_predict, 0.4, 0.1, 1)

@@ -1,0 +1,67 @@
+import json
+from pathlib import Path
+
+import pytest
+
+from jaxmpc.cli import main
+from jaxmpc.config import config_from_dict, load_config
+from jaxmpc.experiment import run_experiment
+
+TINY = {
+    "name": "tiny",
+    "plant": {"integrator": "tsit5"},
+    "excitation": {"n_samples": 2500, "max_duration": 20},
+    "learning": {"horizon": 20},
+    "surrogate": {"n_estimators": 4, "max_leaf_nodes": 100},
+    "controller": {"knots": [0, 4], "n_iterations": 5},
+    "closed_loop": {"t_final": 1.2, "initial_states": [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]},
+}
+
+
+def test_tiny_experiment_writes_metrics_and_figures(tmp_path):
+    metrics = run_experiment(config_from_dict(TINY), tmp_path, progress=False)
+    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+    assert on_disk["initial_states"] == [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
+    for key in ("y_steady_opt", "surrogate", "timing", "per_state"):
+        assert key in on_disk
+    assert {"test_mae", "test_r2"} <= set(on_disk["surrogate"])
+    assert {"fit_s", "compile_s", "closed_loop_s"} <= set(on_disk["timing"])
+    for name in ("learning_data.png", "fit.png", "closed_loop.png"):
+        assert (tmp_path / name).stat().st_size > 1000
+    # Same config, same numbers (timings aside).
+    again = run_experiment(config_from_dict(TINY), tmp_path / "again", progress=False,
+                           plots=False)
+    assert again["per_state"] == metrics["per_state"]
+    assert again["surrogate"] == metrics["surrogate"]
+
+
+def test_window_metrics_for_the_paper_horizon(tmp_path):
+    config = dict(TINY, closed_loop=dict(TINY["closed_loop"], t_final=10.0,
+                                         initial_states=[[0.1, 0.1, 0.15]]))
+    metrics = run_experiment(config_from_dict(config), tmp_path, progress=False, plots=False)
+    row = metrics["per_state"][0]
+    assert {"mean_y_2_10", "mean_y_6_10"} <= set(row)
+    assert 0.0 < row["mean_y_6_10"] < 0.2
+
+
+def test_bad_initial_state_length_is_a_clear_error(tmp_path):
+    config = dict(TINY, closed_loop={"initial_states": [[0.1, 0.2]]})
+    with pytest.raises(ValueError, match="closed_loop.initial_states must have shape"):
+        run_experiment(config_from_dict(config), tmp_path, progress=False)
+
+
+def test_cli_reports_bad_config(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[learning]\nhorizonn = 3\n")
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    assert "horizonn" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["paper_dof2", "paper_dof4"])
+def test_paper_configs_reach_the_steady_optimum(name, tmp_path):
+    config = load_config(Path(__file__).resolve().parent.parent / "configs" / f"{name}.toml")
+    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
+    means = [row["mean_y_6_10"] for row in metrics["per_state"]]
+    assert sum(means) / len(means) >= 0.96 * 0.0846
+    assert min(means) >= 0.93 * 0.0846
