@@ -111,6 +111,7 @@ class ControllerConfig:
     n_starts: int = 1
     n_iterations: int = 30
     initial_step: float = 0.25
+    move_penalty: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -152,6 +153,7 @@ class ExperimentConfig:
             n_starts=c.n_starts,
             n_iterations=c.n_iterations,
             initial_step=c.initial_step,
+            move_penalty=c.move_penalty,
         )
 
     def to_dict(self) -> dict:

@@ -37,6 +37,11 @@ class ControllerSettings:
         n_moments: ``m``; smoothing: moving-average width (must match the learning set).
         n_starts, n_iterations: Torczon budget (first start = warm start).
         initial_step: initial simplex edge as a fraction of the box width.
+        move_penalty: weight of ``mean(((p - p_warm) / box width)^2)`` added to the predicted
+            cost (move suppression). Moment features see only a few combinations of the knot
+            values, so with more knots than independent features a whole line of profiles
+            shares one predicted cost; the penalty picks the one closest to the previous plan
+            instead of an arbitrary one, which stops the applied input from chattering.
     """
 
     horizon: int = 100
@@ -46,6 +51,7 @@ class ControllerSettings:
     n_starts: int = 1
     n_iterations: int = 30
     initial_step: float = 0.25
+    move_penalty: float = 0.0
 
     def __post_init__(self):
         positive_int(self.horizon, "horizon (N)")
@@ -55,6 +61,8 @@ class ControllerSettings:
         positive_int(self.n_iterations, "n_iterations", minimum=0)
         if not 0.0 < self.initial_step <= 1.0:
             raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
+        if not (self.move_penalty >= 0.0 and np.isfinite(self.move_penalty)):
+            raise ValueError(f"move_penalty must be finite and >= 0; got {self.move_penalty!r}")
 
 
 class Decision(NamedTuple):
@@ -94,12 +102,16 @@ class Controller:
         return jnp.asarray(np.tile(centre, (self.n_knots, 1)))
 
     def objective(self, x, args):
-        """Predicted cost of the flat decision ``x: (n_knots * n_u,)``;
-        ``args = (params, past_features)``."""
-        params, past_features = args
+        """Predicted cost of the flat decision ``x: (n_knots * n_u,)`` plus the move penalty;
+        ``args = (params, past_features, warm_x)``."""
+        params, past_features, warm_x = args
         p = x.reshape(self.n_knots, self.n_u)
         future_features = (jnp.asarray(self.knot_features, p.dtype) @ p).T.reshape(-1)
-        return self.predict(params, jnp.concatenate([past_features, future_features]))
+        predicted = self.predict(params, jnp.concatenate([past_features, future_features]))
+        if self.settings.move_penalty == 0.0:
+            return predicted
+        width = jnp.asarray(np.tile(self.u_hi - self.u_lo, self.n_knots), x.dtype)
+        return predicted + self.settings.move_penalty * jnp.mean(((x - warm_x) / width) ** 2)
 
     def decide(self, params, y_past, u_past, warm_p, key) -> Decision:
         """Solve one decision (pure, jit-able, vmap-able).
@@ -117,11 +129,12 @@ class Controller:
         )
         lo = jnp.asarray(np.tile(self.u_lo, self.n_knots), y_past.dtype)
         hi = jnp.asarray(np.tile(self.u_hi, self.n_knots), y_past.dtype)
+        warm_x = warm_p.reshape(-1).astype(y_past.dtype)
         result = multistart_torczon(
             self.objective,
             key,
-            warm_p.reshape(-1).astype(y_past.dtype),
-            (params, past_features),
+            warm_x,
+            (params, past_features, warm_x),
             lo,
             hi,
             s.n_starts,

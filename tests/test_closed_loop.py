@@ -39,7 +39,7 @@ def test_objective_builds_the_learning_set_regressor(small_problem, rng):
     full = forest_predict(params, regressor(y_past, u_past, profile, 3, 1))
     s = controller.settings
     past = regressor(y_past, u_past, profile, s.n_moments, s.smoothing)[:6]
-    assert float(controller.objective(p.reshape(-1), (params, past))) == pytest.approx(
+    assert float(controller.objective(p.reshape(-1), (params, past, p.reshape(-1)))) == pytest.approx(
         float(full), rel=1e-12)
 
 
@@ -52,8 +52,8 @@ def test_decision_stays_in_the_box_and_beats_the_warm_start(small_problem, key, 
     assert np.all(np.asarray(d.p) >= plant.u_lo - 1e-15) and np.all(
         np.asarray(d.p) <= plant.u_hi + 1e-15)
     past = regressor(y_past, u_past, jnp.zeros((HORIZON, 1)), 3, 1)[:6]
-    assert float(d.predicted_cost) <= float(controller.objective(warm.reshape(-1),
-                                                                 (params, past)))
+    warm_x = warm.reshape(-1)
+    assert float(d.predicted_cost) <= float(controller.objective(warm_x, (params, past, warm_x)))
     np.testing.assert_allclose(d.u, d.p[0])
 
 
