@@ -102,8 +102,9 @@ def paper_stack_steps(forest, config, x0, warmup_u, n_control_steps, seed=0):
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=str(ROOT / "benchmarks"))
-    parser.add_argument("--paper-steps", type=int, default=12,
-                        help="control steps of the paper's stack to time per state")
+    parser.add_argument("--paper-steps", type=int, nargs=2, default=(12, 3),
+                        metavar=("A", "B"),
+                        help="control steps of the paper's stack to time per state, A and B")
     parser.add_argument("--paper-states", type=int, default=2,
                         help="initial states on which the paper's stack is timed")
     parser.add_argument("--full", action="store_true", help="run the paper's stack fully")
@@ -112,7 +113,7 @@ def main(argv=None) -> None:
 
     rows = []
     shared = {}
-    for setting, name in (("A", "paper_dof2"), ("B", "paper_dof4")):
+    for index, (setting, name) in enumerate((("A", "paper_dof2"), ("B", "paper_dof4"))):
         config = load_config(ROOT / "configs" / f"{name}.toml")
         plant = make_plant(config)
         key = (config.excitation, config.learning, config.surrogate)
@@ -146,7 +147,7 @@ def main(argv=None) -> None:
 
         # The paper's stack.
         paper_states = n_states if args.full else min(args.paper_states, n_states)
-        paper_steps = n_control if args.full else min(args.paper_steps, n_control)
+        paper_steps = n_control if args.full else min(args.paper_steps[index], n_control)
         per_step = [
             paper_stack_steps(forest, config, np.asarray(x0s[i]), np.asarray(warmup[i, :, 0]),
                               paper_steps, seed=i)

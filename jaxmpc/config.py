@@ -94,8 +94,12 @@ class SurrogateConfig:
     max_leaf_nodes: int = 1200
     n_clusters: int = 1
     seed: int = 0
+    spread_weight: float = 0.0
 
     def __post_init__(self):
+        if not (np.isfinite(self.spread_weight) and self.spread_weight >= 0):
+            raise ValueError(f"surrogate.spread_weight must be finite and >= 0; "
+                             f"got {self.spread_weight!r}")
         if self.kind not in SURROGATES:
             raise ValueError(f"surrogate.kind must be one of {SURROGATES}; got {self.kind!r}")
         positive_int(self.n_estimators, "surrogate.n_estimators")

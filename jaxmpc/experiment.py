@@ -82,9 +82,11 @@ def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig) -> Fitted
         n_estimators=sc.n_estimators, max_leaf_nodes=sc.max_leaf_nodes,
         n_clusters=sc.n_clusters, seed=sc.seed,
     )
-    params = forest_to_jax(reference)
+    params = forest_to_jax(reference, sc.spread_weight)
     fit_s = time.perf_counter() - start
-    predict_rows = jax.jit(jax.vmap(lambda f: forest_predict(params, f)))
+    # Diagnostics are of the forest's mean prediction (scikit-learn's), whatever the weight.
+    mean_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
+    predict_rows = jax.jit(jax.vmap(lambda f: forest_predict(mean_params, f)))
     predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[test])))
     true = learning_set.labels[test]
     return FittedSurrogate(reference, params, true, predicted, fit_metrics(true, predicted),

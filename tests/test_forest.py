@@ -63,3 +63,15 @@ def test_bad_fit_inputs(rng):
         fit_forest(x, y[:-1])
     with pytest.raises(ValueError, match="n_estimators"):
         fit_forest(x, y, n_estimators=0)
+
+
+def test_spread_weight_adds_the_std_over_trees(rng):
+    x, y = data(rng, n=1500)
+    model = fit_forest(x[:1000], y[:1000], n_estimators=7, max_leaf_nodes=100)
+    per_tree = np.stack([t.predict(x[1000:].astype(np.float32)) for t in
+                         model.forests[0].estimators_])
+    params = forest_to_jax(model, spread_weight=0.7)
+    np.testing.assert_allclose(predict_rows(params, x[1000:]),
+                               per_tree.mean(0) + 0.7 * per_tree.std(0), rtol=1e-10)
+    with pytest.raises(ValueError, match="spread_weight"):
+        forest_to_jax(model, spread_weight=-1.0)

@@ -66,6 +66,7 @@ class ForestParams(NamedTuple):
     nodes: jax.Array  # (K, M, 4) int32: feature, float32 threshold bits, left, right
     roots: jax.Array  # (K, E) int32
     value: jax.Array  # (K, M) float: leaf values (0 on internal nodes)
+    spread_weight: jax.Array  # () float: predict mean + spread_weight * std over trees
     depth: int  # static: levels to walk
 
     @property
@@ -75,7 +76,7 @@ class ForestParams(NamedTuple):
 
 jax.tree_util.register_pytree_node(
     ForestParams,
-    lambda p: (tuple(p[:4]), p.depth),
+    lambda p: (tuple(p[:5]), p.depth),
     lambda depth, leaves: ForestParams(*leaves, depth),
 )
 
@@ -172,8 +173,18 @@ def _node_table(trees) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return records, roots, values
 
 
-def forest_to_jax(model: ClusteredForest) -> ForestParams:
-    """Convert a fitted :class:`ClusteredForest` into :class:`ForestParams` (done once)."""
+def forest_to_jax(model: ClusteredForest, spread_weight: float = 0.0) -> ForestParams:
+    """Convert a fitted :class:`ClusteredForest` into :class:`ForestParams` (done once).
+
+    Args:
+        spread_weight: ``kappa`` in ``predict = mean + kappa * std`` over the trees. 0 (default)
+            gives scikit-learn's prediction. A positive value makes the cost pessimistic where
+            the trees disagree (little data), which counters the optimiser's tendency to pick
+            profiles whose cost the forest underestimates (the "winner's curse" of a search over
+            a noisy model): the more search, the larger that bias.
+    """
+    if not (np.isfinite(spread_weight) and spread_weight >= 0):
+        raise ValueError(f"spread_weight must be finite and >= 0; got {spread_weight!r}")
     trees = [[est.tree_ for est in forest.estimators_] for forest in model.forests]
     if len({len(forest) for forest in trees}) != 1:
         raise ValueError("all clusters must have the same number of trees")
@@ -199,12 +210,14 @@ def forest_to_jax(model: ClusteredForest) -> ForestParams:
         jnp.asarray(records),
         jnp.asarray(roots),
         jnp.asarray(values, float_dtype),
+        jnp.asarray(spread_weight, float_dtype),
         int(depth),
     )
 
 
 def forest_predict(params: ForestParams, features):
-    """Predicted cost for one regressor ``features: (n_features,)`` -> scalar.
+    """Predicted cost for one regressor ``features: (n_features,)`` -> scalar: the mean over
+    trees (scikit-learn's ``predict``) plus ``spread_weight`` times their standard deviation.
 
     Walks all trees of the selected cluster in lock-step for ``params.depth`` levels.
     """
@@ -224,4 +237,6 @@ def forest_predict(params: ForestParams, features):
         return jnp.where(goes_left, record[:, 2], record[:, 3])
 
     leaves = jax.lax.fori_loop(0, params.depth, descend, params.roots[cluster])
-    return jnp.mean(params.value.at[cluster, leaves].get(mode=in_bounds))
+    per_tree = params.value.at[cluster, leaves].get(mode=in_bounds)
+    mean = jnp.mean(per_tree)
+    return mean + params.spread_weight * jnp.sqrt(jnp.mean((per_tree - mean) ** 2))
