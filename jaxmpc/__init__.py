@@ -1,2 +1,73 @@
-"""jaxmpc: data-driven economic NMPC by cost-function identification (Alamir), in JAX."""
+"""jaxmpc: data-driven economic NMPC by cost-function identification (Alamir), in JAX.
+
+Notation (used throughout):
+
+* ``y: (T, n_y)`` outputs, ``u: (T, n_u)`` inputs; ``y[k]`` measured at time ``k tau``, then
+  ``u[k]`` held on ``[k tau, (k+1) tau)``.
+* ``N`` horizon; a decision at ``k`` sees ``y[k-N+1..k]``, ``u[k-N..k-1]`` and chooses
+  ``u[k..k+N-1]``, scored on ``y[k+1..k+N]``.
+* ``m`` moments per signal; features ``(m * (n_y + 2 n_u),)``.
+* ``p: (n_knots, n_u)`` knot values of the piecewise-linear future input.
+* ``key``: a ``jax.random`` key; every random draw takes one.
+"""
+
+from jaxmpc.closed_loop import ClosedLoopResult, batched_closed_loop, closed_loop
+from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
+from jaxmpc.costs import check_cost, economic_cost
+from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.features import moment_features, moment_matrix
+from jaxmpc.learning_set import LearningSet, build_learning_set, regressor, train_test_split
+from jaxmpc.optimisers.torczon import (
+    TorczonResult,
+    TorczonState,
+    multistart_torczon,
+    torczon,
+    torczon_init,
+    torczon_step,
+)
+from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
+from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
+from jaxmpc.plants import bailey_cstr
+from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "PLANT_OK",
+    "PLANT_SOLVE_FAILED",
+    "ClosedLoopResult",
+    "ClusteredForest",
+    "Controller",
+    "ControllerSettings",
+    "Decision",
+    "ForestParams",
+    "LearningSet",
+    "Plant",
+    "TorczonResult",
+    "TorczonState",
+    "__version__",
+    "bailey_cstr",
+    "batched_closed_loop",
+    "build_learning_set",
+    "check_cost",
+    "closed_loop",
+    "economic_cost",
+    "fit_forest",
+    "forest_predict",
+    "forest_to_jax",
+    "interpolation_matrix",
+    "make_controller",
+    "moment_features",
+    "moment_matrix",
+    "multistart_torczon",
+    "piecewise_linear_profile",
+    "random_piecewise_constant",
+    "regressor",
+    "simulate",
+    "step_plant",
+    "torczon",
+    "torczon_init",
+    "torczon_step",
+    "train_test_split",
+    "vector_field_plant",
+]
