@@ -19,7 +19,7 @@ from jaxmpc.controller import ControllerSettings
 from jaxmpc.plants.cstr import CSTR_INITIAL_STATES
 
 PLANTS = ("cstr",)
-SURROGATES = ("forest",)
+SURROGATES = ("forest", "mlp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -87,14 +87,36 @@ class LearningConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SurrogateConfig:
-    """The cost model. ``n_clusters > 1`` is the paper's piecewise (KMeans) forest."""
+    """The cost model: ``kind = "forest"`` (scikit-learn, evaluated in JAX; ``n_clusters > 1``
+    is the paper's piecewise KMeans variant) or ``"mlp"`` (flax, trained with optax)."""
 
     kind: str = "forest"
+    seed: int = 0
+    # forest
     n_estimators: int = 100
     max_leaf_nodes: int = 1200
     n_clusters: int = 1
-    seed: int = 0
     spread_weight: float = 0.0
+    # mlp
+    widths: tuple[int, ...] = (64, 64)
+    activation: str = "swish"
+    learning_rate: float = 3e-3
+    batch_size: int = 256
+    max_epochs: int = 300
+    patience: int = 25
+    validation_fraction: float = 0.15
+    weight_decay: float = 1e-5
+
+    def mlp_settings(self):
+        from jaxmpc.surrogates.mlp import MLPTrainSettings
+
+        return MLPTrainSettings(
+            widths=tuple(self.widths), activation=self.activation,
+            learning_rate=self.learning_rate, batch_size=self.batch_size,
+            max_epochs=self.max_epochs, patience=self.patience,
+            validation_fraction=self.validation_fraction, weight_decay=self.weight_decay,
+            seed=self.seed,
+        )
 
     def __post_init__(self):
         if not (np.isfinite(self.spread_weight) and self.spread_weight >= 0):
@@ -105,6 +127,10 @@ class SurrogateConfig:
         positive_int(self.n_estimators, "surrogate.n_estimators")
         positive_int(self.max_leaf_nodes, "surrogate.max_leaf_nodes", minimum=2)
         positive_int(self.n_clusters, "surrogate.n_clusters")
+        try:
+            self.mlp_settings()
+        except ValueError as err:
+            raise ValueError(f"surrogate: {err}") from err
 
 
 @dataclasses.dataclass(frozen=True)
@@ -116,6 +142,9 @@ class ControllerConfig:
     n_iterations: int = 30
     initial_step: float = 0.25
     move_penalty: float = 0.0
+    solver: str = "torczon"
+    gradient_steps: int = 30
+    gradient_learning_rate: float = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,6 +175,9 @@ class ExperimentConfig:
     def __post_init__(self):
         # Cross-section checks: build the controller settings once to validate knots etc.
         self.controller_settings()
+        if "gradient" in self.controller.solver and self.surrogate.kind != "mlp":
+            raise ValueError(f"controller.solver = {self.controller.solver!r} needs a smooth "
+                             f"surrogate (surrogate.kind = 'mlp'); got {self.surrogate.kind!r}")
 
     def controller_settings(self) -> ControllerSettings:
         c, lrn = self.controller, self.learning
@@ -158,6 +190,9 @@ class ExperimentConfig:
             n_iterations=c.n_iterations,
             initial_step=c.initial_step,
             move_penalty=c.move_penalty,
+            solver=c.solver,
+            gradient_steps=c.gradient_steps,
+            gradient_learning_rate=c.gradient_learning_rate,
         )
 
     def to_dict(self) -> dict:

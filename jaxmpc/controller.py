@@ -21,10 +21,13 @@ import numpy as np
 
 from jaxmpc._checks import as_box, positive_int
 from jaxmpc.features import check_moment_settings, moment_features, moment_matrix
+from jaxmpc.optimisers.gradient import multistart_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
 from jaxmpc.parameterisation import check_knots, interpolation_matrix
 
 Predict = Callable[[Any, jax.Array], jax.Array]
+
+SOLVERS = ("torczon", "gradient", "torczon+gradient")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -42,6 +45,10 @@ class ControllerSettings:
             values, so with more knots than independent features a whole line of profiles
             shares one predicted cost; the penalty picks the one closest to the previous plan
             instead of an arbitrary one, which stops the applied input from chattering.
+        solver: ``"torczon"`` (derivative-free, any surrogate), ``"gradient"`` (multi-start
+            projected Adam; needs a differentiable surrogate) or ``"torczon+gradient"``
+            (Torczon, then gradient refinement of its best point, kept only if better).
+        gradient_steps, gradient_learning_rate: the gradient phase (box-normalised units).
     """
 
     horizon: int = 100
@@ -52,8 +59,17 @@ class ControllerSettings:
     n_iterations: int = 30
     initial_step: float = 0.25
     move_penalty: float = 0.0
+    solver: str = "torczon"
+    gradient_steps: int = 30
+    gradient_learning_rate: float = 0.02
 
     def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}; got {self.solver!r}")
+        positive_int(self.gradient_steps, "gradient_steps", minimum=0)
+        if not self.gradient_learning_rate > 0:
+            raise ValueError(f"gradient_learning_rate must be > 0; "
+                             f"got {self.gradient_learning_rate!r}")
         positive_int(self.horizon, "horizon (N)")
         object.__setattr__(self, "knots", check_knots(self.knots, self.horizon))
         check_moment_settings(self.horizon, self.n_moments, self.smoothing)
@@ -130,17 +146,16 @@ class Controller:
         lo = jnp.asarray(np.tile(self.u_lo, self.n_knots), y_past.dtype)
         hi = jnp.asarray(np.tile(self.u_hi, self.n_knots), y_past.dtype)
         warm_x = warm_p.reshape(-1).astype(y_past.dtype)
-        result = multistart_torczon(
-            self.objective,
-            key,
-            warm_x,
-            (params, past_features, warm_x),
-            lo,
-            hi,
-            s.n_starts,
-            s.n_iterations,
-            s.initial_step * (hi - lo),
-        )
+        args = (params, past_features, warm_x)
+        if s.solver == "gradient":
+            result = multistart_gradient(self.objective, key, warm_x, args, lo, hi, s.n_starts,
+                                         s.gradient_steps, s.gradient_learning_rate)
+        else:
+            result = multistart_torczon(self.objective, key, warm_x, args, lo, hi, s.n_starts,
+                                        s.n_iterations, s.initial_step * (hi - lo))
+            if s.solver == "torczon+gradient":
+                result = refine(self.objective, result, args, lo, hi, s.gradient_steps,
+                                s.gradient_learning_rate)
         p = result.x.reshape(self.n_knots, self.n_u)
         return Decision(p[0], p, result.f, result.n_evals, result.status)
 

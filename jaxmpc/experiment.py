@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import time
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +24,8 @@ from jaxmpc.excitation import n_segments_used, random_piecewise_constant
 from jaxmpc.learning_set import LearningSet, build_learning_set, train_test_split
 from jaxmpc.plant import PLANT_OK, Plant, simulate
 from jaxmpc.plants.cstr import CSTR_Y_PERIODIC_OPT, CSTR_Y_STEADY_OPT, bailey_cstr
-from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
+from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+from jaxmpc.surrogates.mlp import check_mlp_params, fit_mlp, mlp_predict
 
 
 def enable_x64() -> None:
@@ -64,33 +65,43 @@ def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int
 
 
 class FittedSurrogate(NamedTuple):
-    reference: ClusteredForest  # the scikit-learn model
-    params: ForestParams  # its JAX form
+    kind: str
+    predict: Callable  # predict(params, features) -> scalar
+    params: Any  # ForestParams or MLPParams
+    reference: Any  # the scikit-learn model for a forest, None for an MLP
     test_true: np.ndarray
-    test_predicted: np.ndarray  # by the JAX form
+    test_predicted: np.ndarray  # by the JAX surrogate (a forest's plain mean)
     metrics: dict
     fit_s: float
 
 
-def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig) -> FittedSurrogate:
-    """Fit on the train split, convert to JAX, evaluate on the test split."""
+def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig,
+                  progress: bool = False) -> FittedSurrogate:
+    """Fit on the train split, convert / check, evaluate on the test split (66/33 default)."""
     lrn, sc = config.learning, config.surrogate
     train, test = train_test_split(len(learning_set.labels), lrn.test_fraction, lrn.split_seed)
+    x_train, y_train = learning_set.features[train], learning_set.labels[train]
     start = time.perf_counter()
-    reference = fit_forest(
-        learning_set.features[train], learning_set.labels[train],
-        n_estimators=sc.n_estimators, max_leaf_nodes=sc.max_leaf_nodes,
-        n_clusters=sc.n_clusters, seed=sc.seed,
-    )
-    params = forest_to_jax(reference, sc.spread_weight)
+    if sc.kind == "forest":
+        reference = fit_forest(x_train, y_train, n_estimators=sc.n_estimators,
+                               max_leaf_nodes=sc.max_leaf_nodes, n_clusters=sc.n_clusters,
+                               seed=sc.seed)
+        params = forest_to_jax(reference, sc.spread_weight)
+        predict = forest_predict
+        # Diagnostics are of the forest's mean prediction (scikit-learn's), whatever the weight.
+        diagnostic_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
+    else:
+        reference = None
+        params = fit_mlp(x_train, y_train, sc.mlp_settings(), progress=progress).params
+        check_mlp_params(params, learning_set.features.shape[1])
+        predict = mlp_predict
+        diagnostic_params = params
     fit_s = time.perf_counter() - start
-    # Diagnostics are of the forest's mean prediction (scikit-learn's), whatever the weight.
-    mean_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
-    predict_rows = jax.jit(jax.vmap(lambda f: forest_predict(mean_params, f)))
+    predict_rows = jax.jit(jax.vmap(lambda f: predict(diagnostic_params, f)))
     predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[test])))
     true = learning_set.labels[test]
-    return FittedSurrogate(reference, params, true, predicted, fit_metrics(true, predicted),
-                           fit_s)
+    return FittedSurrogate(sc.kind, predict, params, reference, true, predicted,
+                           fit_metrics(true, predicted), fit_s)
 
 
 def closed_loop_inputs(plant: Plant, config: ExperimentConfig):
@@ -156,7 +167,7 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
             "test_mae": fitted.metrics["mae"],
             "test_r2": fitted.metrics["r2"],
             **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},
-            "depth": fitted.params.depth,
+            **({"depth": fitted.params.depth} if fitted.kind == "forest" else {}),
         },
         "data": data_info,
         "timing": {
@@ -190,12 +201,14 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
     log(f"learning set: {learning_set.features.shape[0]} windows x "
         f"{learning_set.features.shape[1]} features")
 
-    log(f"fitting {config.surrogate.kind} ({config.surrogate.n_estimators} trees, "
-        f"{config.surrogate.max_leaf_nodes} leaves) ...")
-    fitted = fit_surrogate(learning_set, config)
+    sc = config.surrogate
+    log(f"fitting {sc.kind} "
+        + (f"({sc.n_estimators} trees, {sc.max_leaf_nodes} leaves) ..." if sc.kind == "forest"
+           else f"(widths {tuple(sc.widths)}, {sc.activation}) ..."))
+    fitted = fit_surrogate(learning_set, config, progress=progress)
     log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}")
 
-    controller = make_controller(config.controller_settings(), forest_predict,
+    controller = make_controller(config.controller_settings(), fitted.predict,
                                  plant.u_lo, plant.u_hi, plant.n_y)
     log(f"closed loop: {len(config.closed_loop.initial_states)} scenarios x "
         f"{config.closed_loop.t_final} time units (compiling, then one batched run) ...")
@@ -215,8 +228,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
         figures.plot_closed_loop_grid(
             result.y, result.u, plant.tau, config.closed_loop.initial_states,
             CSTR_Y_STEADY_OPT, out / "closed_loop.png",
-            title=f"{config.name}: knots {tuple(config.controller.knots)}, "
-                  f"{config.controller.n_starts} start(s), "
+            title=f"{config.name}: {sc.kind}, {config.controller.solver}, knots "
+                  f"{tuple(config.controller.knots)}, {config.controller.n_starts} start(s), "
                   f"{config.controller.n_iterations} iterations",
         )
     log(f"mean y [6,10]: average {metrics['average'].get('mean_y_6_10', float('nan')):.4f} "
