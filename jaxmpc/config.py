@@ -92,11 +92,12 @@ class SurrogateConfig:
 
     kind: str = "forest"
     seed: int = 0
+    # both: predict mean + spread_weight * std over trees / ensemble members
+    spread_weight: float = 0.0
     # forest
     n_estimators: int = 100
     max_leaf_nodes: int = 1200
     n_clusters: int = 1
-    spread_weight: float = 0.0
     # mlp
     widths: tuple[int, ...] = (64, 64)
     activation: str = "swish"
@@ -106,6 +107,8 @@ class SurrogateConfig:
     patience: int = 25
     validation_fraction: float = 0.15
     weight_decay: float = 1e-5
+    n_members: int = 5
+    dtype: str = "float32"
 
     def mlp_settings(self):
         from jaxmpc.surrogates.mlp import MLPTrainSettings
@@ -115,6 +118,7 @@ class SurrogateConfig:
             learning_rate=self.learning_rate, batch_size=self.batch_size,
             max_epochs=self.max_epochs, patience=self.patience,
             validation_fraction=self.validation_fraction, weight_decay=self.weight_decay,
+            n_members=self.n_members, spread_weight=self.spread_weight, dtype=self.dtype,
             seed=self.seed,
         )
 

@@ -88,14 +88,14 @@ def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig,
                                seed=sc.seed)
         params = forest_to_jax(reference, sc.spread_weight)
         predict = forest_predict
-        # Diagnostics are of the forest's mean prediction (scikit-learn's), whatever the weight.
+        # Diagnostics are of the mean prediction (scikit-learn's for a forest), whatever the weight.
         diagnostic_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
     else:
         reference = None
         params = fit_mlp(x_train, y_train, sc.mlp_settings(), progress=progress).params
         check_mlp_params(params, learning_set.features.shape[1])
         predict = mlp_predict
-        diagnostic_params = params
+        diagnostic_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
     fit_s = time.perf_counter() - start
     predict_rows = jax.jit(jax.vmap(lambda f: predict(diagnostic_params, f)))
     predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[test])))
@@ -178,10 +178,38 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
     }
 
 
+class LearningData(NamedTuple):
+    """The open-loop record and its learning set, with how long each took."""
+
+    y: np.ndarray
+    u: np.ndarray
+    learning_set: LearningSet
+    simulate_s: float
+    features_s: float
+
+    def info(self) -> dict:
+        return {"n_samples": int(self.y.shape[0]), "n_segments": n_segments_used(self.u),
+                "n_windows": int(self.learning_set.features.shape[0])}
+
+
+def prepare_learning_data(plant: Plant, config: ExperimentConfig,
+                          progress: bool = True) -> LearningData:
+    """Excite the plant and build the learning set (features and labels) for ``config``."""
+    lrn = config.learning
+    start = time.perf_counter()
+    y, u = generate_learning_data(plant, config, progress=progress)
+    simulate_s = time.perf_counter() - start
+    start = time.perf_counter()
+    learning_set = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
+                                      lrn.n_moments, lrn.smoothing, lrn.stride)
+    return LearningData(y, u, learning_set, simulate_s, time.perf_counter() - start)
+
+
 def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-                   plots: bool = True) -> dict:
+                   plots: bool = True, data: LearningData | None = None) -> dict:
     """Run the whole pipeline for ``config`` and write ``metrics.json`` and figures to
-    ``out_dir``. Returns the metrics dict."""
+    ``out_dir``. ``data`` reuses a learning record made for the same plant, excitation and
+    learning settings (as the surrogate comparison does). Returns the metrics dict."""
     from jaxmpc import plots as figures  # matplotlib only where figures are made
 
     enable_x64()
@@ -189,35 +217,28 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
     out.mkdir(parents=True, exist_ok=True)
     log = print if progress else (lambda *a, **k: None)
     plant = make_plant(config)
-    lrn = config.learning
-
-    start = time.perf_counter()
-    y, u = generate_learning_data(plant, config, progress=progress)
-    simulate_s = time.perf_counter() - start
-    start = time.perf_counter()
-    learning_set = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
-                                      lrn.n_moments, lrn.smoothing, lrn.stride)
-    features_s = time.perf_counter() - start
+    if data is None:
+        data = prepare_learning_data(plant, config, progress=progress)
+    y, u, learning_set = data.y, data.u, data.learning_set
     log(f"learning set: {learning_set.features.shape[0]} windows x "
         f"{learning_set.features.shape[1]} features")
 
     sc = config.surrogate
     log(f"fitting {sc.kind} "
         + (f"({sc.n_estimators} trees, {sc.max_leaf_nodes} leaves) ..." if sc.kind == "forest"
-           else f"(widths {tuple(sc.widths)}, {sc.activation}) ..."))
+           else f"(widths {tuple(sc.widths)}, {sc.activation}, {sc.n_members} members) ..."))
     fitted = fit_surrogate(learning_set, config, progress=progress)
-    log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}")
+    log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, "
+        f"fit {fitted.fit_s:.1f} s")
 
     controller = make_controller(config.controller_settings(), fitted.predict,
                                  plant.u_lo, plant.u_hi, plant.n_y)
     log(f"closed loop: {len(config.closed_loop.initial_states)} scenarios x "
         f"{config.closed_loop.t_final} time units (compiling, then one batched run) ...")
     result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config)
-    timing = {"simulate_s": simulate_s, "features_s": features_s, "fit_s": fitted.fit_s,
-              "compile_s": compile_s, "closed_loop_s": run_s}
-    data_info = {"n_samples": int(y.shape[0]), "n_segments": n_segments_used(u),
-                 "n_windows": int(learning_set.features.shape[0])}
-    metrics = summarise(result, plant, config, fitted, timing, data_info)
+    timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
+              "fit_s": fitted.fit_s, "compile_s": compile_s, "closed_loop_s": run_s}
+    metrics = summarise(result, plant, config, fitted, timing, data.info())
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     np.savez_compressed(out / "closed_loop.npz", x=result.x, y=result.y, u=result.u,
                         predicted_cost=result.predicted_cost, n_evals=result.n_evals)

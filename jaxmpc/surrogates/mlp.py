@@ -6,6 +6,13 @@ wide multi-start search can be polished with gradients (:mod:`jaxmpc.optimisers.
 
 Inputs and labels are standardised with statistics of the training rows; the statistics live
 in :class:`MLPParams` with the network weights, so prediction needs nothing else.
+
+The surrogate is a small *deep ensemble*: ``n_members`` networks trained together (one
+``vmap``), differing by initialisation and minibatch order. The prediction is the members'
+mean plus ``spread_weight`` times their standard deviation: members agree where data are dense
+and disagree where the network would extrapolate, so a positive weight keeps the search away
+from profiles whose cost is only optimistically guessed (the same role as the forest's
+``spread_weight``).
 """
 
 from __future__ import annotations
@@ -39,13 +46,15 @@ class _Network(nn.Module):
 
 
 class MLPParams(NamedTuple):
-    """Weights and standardisation of a fitted MLP (a pytree; ``widths``/``activation`` static)."""
+    """Weights (stacked over ``n_members``) and standardisation of a fitted MLP ensemble
+    (a pytree; ``widths`` and ``activation`` are static)."""
 
-    weights: dict
+    weights: dict  # flax params, every leaf with a leading (n_members,) axis
     x_mean: jax.Array  # (n_features,)
     x_std: jax.Array  # (n_features,)
     y_mean: jax.Array  # ()
     y_std: jax.Array  # ()
+    spread_weight: jax.Array  # ()
     widths: tuple[int, ...]
     activation: str
 
@@ -53,24 +62,35 @@ class MLPParams(NamedTuple):
     def n_features(self) -> int:
         return int(self.x_mean.shape[0])
 
+    @property
+    def n_members(self) -> int:
+        return int(self.weights["Dense_0"]["kernel"].shape[0])
+
 
 jax.tree_util.register_pytree_node(
     MLPParams,
-    lambda p: (tuple(p[:5]), (p.widths, p.activation)),
+    lambda p: (tuple(p[:6]), (p.widths, p.activation)),
     lambda aux, leaves: MLPParams(*leaves, *aux),
 )
 
 
 def mlp_predict(params: MLPParams, features):
-    """Predicted cost for one regressor ``features: (n_features,)`` -> scalar (smooth)."""
-    z = (features - params.x_mean) / params.x_std
-    out = _Network(params.widths, params.activation).apply({"params": params.weights}, z)
-    return out * params.y_std + params.y_mean
+    """Predicted cost for one regressor ``features: (n_features,)`` -> scalar (smooth):
+    the ensemble mean plus ``spread_weight`` times the ensemble standard deviation."""
+    dtype = params.weights["Dense_0"]["kernel"].dtype
+    z = ((features - params.x_mean) / params.x_std).astype(dtype)
+    network = _Network(params.widths, params.activation)
+    members = jax.vmap(lambda w: network.apply({"params": w}, z))(params.weights)
+    members = members.astype(features.dtype) * params.y_std + params.y_mean
+    mean = jnp.mean(members)
+    # sqrt(var + tiny) keeps the gradient finite when all members agree exactly.
+    spread = jnp.sqrt(jnp.mean((members - mean) ** 2) + 1e-30)
+    return mean + params.spread_weight * spread
 
 
 def check_mlp_params(params: MLPParams, n_features: int) -> None:
     """Raise ``ValueError`` if ``params`` do not fit regressors of width ``n_features``."""
-    first = params.weights["Dense_0"]["kernel"].shape[0]
+    first = params.weights["Dense_0"]["kernel"].shape[1]
     shapes = {"x_mean": params.x_mean.shape, "x_std": params.x_std.shape}
     if first != n_features or any(s != (n_features,) for s in shapes.values()):
         raise ValueError(
@@ -95,9 +115,17 @@ class MLPTrainSettings:
     patience: int = 25
     validation_fraction: float = 0.15
     weight_decay: float = 1e-5
+    n_members: int = 5
+    spread_weight: float = 0.0
+    dtype: str = "float32"
     seed: int = 0
 
     def __post_init__(self):
+        positive_int(self.n_members, "n_members")
+        if not (np.isfinite(self.spread_weight) and self.spread_weight >= 0):
+            raise ValueError(f"spread_weight must be finite and >= 0; got {self.spread_weight!r}")
+        if self.dtype not in ("float32", "float64"):
+            raise ValueError(f"dtype must be float32 or float64; got {self.dtype!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}; "
                              f"got {self.activation!r}")
@@ -117,15 +145,17 @@ class MLPTrainSettings:
 
 class MLPFit(NamedTuple):
     params: MLPParams
-    history: list  # validation MSE (standardised units) per epoch
+    history: list  # validation MSE (standardised units, mean over members) per epoch
     best_epoch: int
     train_s: float
 
 
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             progress: bool = True) -> MLPFit:
-    """Fit the MLP with Adam(W), a warm-up + cosine learning-rate schedule, minibatches and
-    early stopping on a validation split; returns the best-validation weights.
+    """Fit the MLP ensemble with AdamW, a warm-up + cosine learning-rate schedule, minibatches
+    and early stopping on a validation split (each member keeps its best-validation weights;
+    training stops when the members' mean validation loss has not improved for ``patience``
+    epochs). Training runs in ``settings.dtype`` (float32 by default: 2-3x faster on CPU).
 
     Raises:
         ValueError: non-finite features or labels, mismatched rows, too few rows, or a
@@ -150,25 +180,29 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     x_std = np.where(x_std > 0, x_std, 1.0)  # a constant feature carries no information
     y_mean, y_std = labels[train_idx].mean(), labels[train_idx].std()
     y_std = y_std if y_std > 0 else 1.0
-    dtype = jnp.asarray(0.0).dtype
+    if not np.all(np.isfinite([*x_mean, *x_std, y_mean, y_std])):
+        raise ValueError("feature or label standardisation is not finite (values too large "
+                         "to standardise); rescale the cost or the data")
+    dtype = jnp.dtype(s.dtype) if jax.config.jax_enable_x64 else jnp.float32
     xs = jnp.asarray((features - x_mean) / x_std, dtype)
     ys = jnp.asarray((labels - y_mean) / y_std, dtype)
     x_train, y_train, x_val, y_val = xs[train_idx], ys[train_idx], xs[val_idx], ys[val_idx]
 
     network = _Network(tuple(s.widths), s.activation)
-    weights = network.init(jax.random.PRNGKey(s.seed), x_train[:1])["params"]
+    member_keys = jax.random.split(jax.random.PRNGKey(s.seed), s.n_members)
+    weights = jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
+    weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
     steps_per_epoch = x_train.shape[0] // s.batch_size
     schedule = optax.warmup_cosine_decay_schedule(
         0.0, s.learning_rate, warmup_steps=steps_per_epoch,
         decay_steps=steps_per_epoch * s.max_epochs, end_value=s.learning_rate * 1e-2)
     optimiser = optax.adamw(schedule, weight_decay=s.weight_decay)
-    opt_state = optimiser.init(weights)
+    opt_state = jax.vmap(optimiser.init)(weights)
 
     def loss_fn(w, x, y):
         return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
 
-    @jax.jit
-    def epoch(w, opt_state, key):
+    def member_epoch(w, opt_state, key):
         perm = jax.random.permutation(key, x_train.shape[0])[: steps_per_epoch * s.batch_size]
         batches = perm.reshape(steps_per_epoch, s.batch_size)
 
@@ -181,25 +215,41 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         (w, opt_state), losses = jax.lax.scan(step, (w, opt_state), batches)
         return w, opt_state, jnp.mean(losses), loss_fn(w, x_val, y_val)
 
+    @jax.jit
+    def epoch(w, opt_state, best_w, best_val, key):
+        # All members in one vmap; each keeps its own best-validation weights.
+        w, opt_state, train_loss, val_loss = jax.vmap(member_epoch)(
+            w, opt_state, jax.random.split(key, s.n_members))
+        better = val_loss < best_val
+        best_w = jax.tree_util.tree_map(
+            lambda new, old: jnp.where(better.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
+            w, best_w)
+        return w, opt_state, best_w, jnp.minimum(best_val, val_loss), train_loss, val_loss
+
     start = time.perf_counter()
     key = jax.random.PRNGKey(s.seed + 1)
-    best_val, best_weights, best_epoch, history = np.inf, weights, 0, []
-    bar = tqdm(range(s.max_epochs), desc="fit mlp", disable=not progress)
+    best_weights, best_val = weights, jnp.full(s.n_members, jnp.inf, dtype)
+    best_mean, best_epoch, history = np.inf, 0, []
+    bar = tqdm(range(s.max_epochs), desc="fit mlp", disable=not progress, mininterval=1.0)
     for i in bar:
         key, sub = jax.random.split(key)
-        weights, opt_state, train_loss, val_loss = epoch(weights, opt_state, sub)
-        train_loss, val_loss = float(train_loss), float(val_loss)
-        if not (np.isfinite(train_loss) and np.isfinite(val_loss)):
-            raise ValueError(f"MLP training loss is not finite at epoch {i} (train {train_loss},"
-                             f" validation {val_loss}); lower learning_rate")
-        history.append(val_loss)
-        if val_loss < best_val:
-            best_val, best_weights, best_epoch = val_loss, weights, i
-        bar.set_postfix(val=f"{val_loss:.2e}", best=f"{best_val:.2e}")
+        weights, opt_state, best_weights, best_val, train_loss, val_loss = epoch(
+            weights, opt_state, best_weights, best_val, sub)
+        train_loss, val_loss = np.asarray(train_loss), np.asarray(val_loss)
+        if not (np.all(np.isfinite(train_loss)) and np.all(np.isfinite(val_loss))):
+            raise ValueError(f"MLP training loss is not finite at epoch {i} (train "
+                             f"{train_loss.tolist()}, validation {val_loss.tolist()}); lower "
+                             f"learning_rate")
+        history.append(float(val_loss.mean()))
+        if history[-1] < best_mean:
+            best_mean, best_epoch = history[-1], i
+        bar.set_postfix(val=f"{history[-1]:.2e}", best=f"{best_mean:.2e}")
         if i - best_epoch >= s.patience:
             break
     bar.close()
-    params = MLPParams(best_weights, jnp.asarray(x_mean, dtype), jnp.asarray(x_std, dtype),
-                       jnp.asarray(y_mean, dtype), jnp.asarray(y_std, dtype),
+    stats_dtype = jnp.asarray(0.0).dtype
+    params = MLPParams(best_weights, jnp.asarray(x_mean, stats_dtype),
+                       jnp.asarray(x_std, stats_dtype), jnp.asarray(y_mean, stats_dtype),
+                       jnp.asarray(y_std, stats_dtype), jnp.asarray(s.spread_weight, stats_dtype),
                        tuple(s.widths), s.activation)
     return MLPFit(params, history, best_epoch, time.perf_counter() - start)

@@ -1,0 +1,142 @@
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
+from jaxmpc.optimisers.torczon import multistart_torczon
+from jaxmpc.surrogates.mlp import MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
+
+SETTINGS = MLPTrainSettings(widths=(32, 32), max_epochs=40, patience=10, batch_size=128,
+                            n_members=3)
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    rng = np.random.default_rng(1)
+    x = rng.uniform(-1, 1, size=(3000, 9))
+    y = 0.08 + 0.01 * (np.sin(2 * x[:, 6]) * x[:, 7] + x[:, 8] ** 2 - 0.3 * x[:, 0])
+    return x, y, fit_mlp(x[:2000], y[:2000], SETTINGS, progress=False)
+
+
+def test_mlp_fits_a_smooth_function(fitted):
+    x, y, fit = fitted
+    pred = np.asarray(jax.vmap(lambda f: mlp_predict(fit.params, f))(jnp.asarray(x[2000:])))
+    r2 = 1 - np.sum((pred - y[2000:]) ** 2) / np.sum((y[2000:] - y[2000:].mean()) ** 2)
+    assert r2 > 0.95
+    assert len(fit.history) >= fit.best_epoch + 1 and fit.train_s > 0
+
+
+def test_training_is_reproducible(fitted):
+    x, y, fit = fitted
+    again = fit_mlp(x[:2000], y[:2000], SETTINGS, progress=False)
+    for a, b in zip(jax.tree_util.tree_leaves(fit.params), jax.tree_util.tree_leaves(again.params)):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("spread_weight", [0.0, 1.0])
+def test_gradient_through_features_and_mlp_matches_finite_differences(fitted, rng,
+                                                                      spread_weight):
+    _, _, fit = fitted
+    # In float64 so that central differences are accurate.
+    params = fit.params._replace(
+        weights=jax.tree_util.tree_map(lambda a: a.astype(jnp.float64), fit.params.weights),
+        spread_weight=jnp.asarray(spread_weight))
+    settings = ControllerSettings(horizon=50, knots=(0, 5, 10, 20), n_moments=3)
+    ctrl = make_controller(settings, mlp_predict, 0.049, 0.449, n_y=1)
+    past = jnp.asarray(rng.uniform(-1, 1, size=6))
+    x = jnp.asarray(rng.uniform(0.1, 0.4, size=4))
+    args = (params, past, x)
+    grad = np.asarray(jax.grad(ctrl.objective)(x, args))
+    eps = 1e-6
+    fd = [(ctrl.objective(x.at[i].add(eps), args) - ctrl.objective(x.at[i].add(-eps), args))
+          / (2 * eps) for i in range(4)]
+    np.testing.assert_allclose(grad, np.asarray(fd), rtol=1e-5, atol=1e-9)
+
+
+def test_projected_gradient_finds_box_constrained_minimum():
+    def fn(x, c):
+        return jnp.sum((x - c) ** 2)
+
+    lo, hi = jnp.zeros(3), jnp.ones(3)
+    result = projected_gradient(fn, jnp.array([0.5, 0.5, 0.5]), jnp.array([0.2, 1.5, -0.3]),
+                                lo, hi, 400, 0.02)
+    np.testing.assert_allclose(result.x, [0.2, 1.0, 0.0], atol=1e-3)
+    assert int(result.n_evals) == 401
+
+
+def test_refinement_is_never_worse_on_random_problems(fitted, rng):
+    _, _, fit = fitted
+    settings = ControllerSettings(horizon=50, knots=(0, 10), n_moments=3)
+    ctrl = make_controller(settings, mlp_predict, 0.049, 0.449, n_y=1)
+    lo, hi = jnp.full(2, 0.049), jnp.full(2, 0.449)
+
+    @jax.jit
+    def both(past, warm, key):
+        args = (fit.params, past, warm)
+        base = multistart_torczon(ctrl.objective, key, warm, args, lo, hi, 3, 10, 0.1)
+        return base, refine(ctrl.objective, base, args, lo, hi, 20, 0.05)
+
+    improved = 0
+    for i in range(25):
+        past = jnp.asarray(rng.uniform(-1, 1, size=6))
+        warm = jnp.asarray(rng.uniform(0.049, 0.449, size=2))
+        base, refined = both(past, warm, jax.random.PRNGKey(i))
+        assert float(refined.f) <= float(base.f)
+        assert float(refined.f) == pytest.approx(
+            float(ctrl.objective(refined.x, (fit.params, past, warm))), rel=1e-6)  # float32 net
+        assert np.all(np.asarray(refined.x) >= 0.049) and np.all(np.asarray(refined.x) <= 0.449)
+        improved += float(refined.f) < float(base.f)
+    assert improved > 0  # refinement does something on a smooth cost
+
+
+def test_multistart_gradient_vmapped_equals_looped(key):
+    def fn(x, args):
+        return jnp.sin(5 * x[0]) + (x[1] - 0.3) ** 2
+
+    lo, hi = jnp.zeros(2), jnp.ones(2)
+    warm = jnp.array([0.9, 0.9])
+    multi = multistart_gradient(fn, key, warm, None, lo, hi, 4, 30)
+    starts = jnp.concatenate([warm[None], jax.random.uniform(key, (3, 2), warm.dtype, lo, hi)])
+    looped = [projected_gradient(fn, s, None, lo, hi, 30) for s in starts]
+    best = int(np.argmin([float(r.f) for r in looped]))
+    np.testing.assert_allclose(multi.x, looped[best].x, rtol=1e-12)
+
+
+def test_bad_inputs_are_clear_errors(fitted):
+    x, y, fit = fitted
+    with pytest.raises(ValueError, match="labels contains NaN"):
+        fit_mlp(x[:500], np.where(np.arange(500) == 7, np.nan, y[:500]), SETTINGS, progress=False)
+    with pytest.raises(ValueError, match="standardisation is not finite"):
+        fit_mlp(x[:1000], y[:1000] * 1e300, SETTINGS, progress=False)
+    with pytest.raises(ValueError, match="training loss is not finite"):
+        fit_mlp(x[:1000], y[:1000], MLPTrainSettings(widths=(8,), max_epochs=5, batch_size=64,
+                                                     learning_rate=1e150), progress=False)
+    with pytest.raises(ValueError, match="expects 9 features"):
+        check_mlp_params(fit.params, 12)
+    with pytest.raises(ValueError, match="standardisation"):
+        check_mlp_params(fit.params._replace(x_std=fit.params.x_std[:5]), 9)
+    with pytest.raises(ValueError, match="positive scales"):
+        check_mlp_params(fit.params._replace(y_std=jnp.asarray(0.0)), 9)
+    with pytest.raises(ValueError, match="activation"):
+        MLPTrainSettings(activation="relu6")
+    with pytest.raises(ValueError, match="solver"):
+        ControllerSettings(solver="newton")
+    with pytest.raises(ValueError, match="n_members"):
+        MLPTrainSettings(n_members=0)
+
+
+def test_ensemble_prediction_is_mean_plus_weighted_spread(fitted):
+    x, _, fit = fitted
+    row = jnp.asarray(x[0])
+    members = []
+    for m in range(fit.params.n_members):
+        one = fit.params._replace(
+            weights=jax.tree_util.tree_map(lambda a: a[m : m + 1], fit.params.weights))
+        members.append(float(mlp_predict(one, row)))
+    members = np.asarray(members)
+    assert float(mlp_predict(fit.params, row)) == pytest.approx(members.mean(), rel=1e-6)
+    weighted = fit.params._replace(spread_weight=jnp.asarray(2.0))
+    assert float(mlp_predict(weighted, row)) == pytest.approx(
+        members.mean() + 2.0 * members.std(), rel=1e-5)
