@@ -137,7 +137,8 @@ def metric_windows(t_final: float) -> list[tuple[float, float]]:
     windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
     if t_final >= 20.0:
         windows.append((10.0, 20.0))
-    return [(a, b) for a, b in windows if b > a]
+    windows = [(a, b) for a, b in windows if b > a]
+    return windows or [(0.0, t_final)]  # short runs: the whole run
 
 
 def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
