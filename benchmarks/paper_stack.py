@@ -39,7 +39,6 @@ from jaxmpc.experiment import (
 )
 from jaxmpc.learning_set import build_learning_set
 from jaxmpc.parameterisation import interpolation_matrix
-from jaxmpc.surrogates import forest_predict
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -99,6 +98,27 @@ def paper_stack_steps(forest, config, x0, warmup_u, n_control_steps, seed=0):
     return (time.perf_counter() - start) / n_control_steps
 
 
+CONFIGS = (  # (name, paper setting it is compared with)
+    ("paper_dof2", "A"),
+    ("paper_dof4", "B"),
+    ("mlp_dof2", "A"),
+    ("mlp_dof4", "B"),
+    ("mlp_wide", "A"),
+)
+
+
+def time_decision(controller, params, result, keys, horizon, repeats=20) -> float:
+    """Seconds for one decision of one state, after compilation."""
+    decide = jax.jit(controller.decide)
+    args = (params, jnp.asarray(result.y[0, :horizon]), jnp.asarray(result.u[0, :horizon]),
+            controller.initial_guess(), keys[0])
+    jax.block_until_ready(decide(*args))
+    start = time.perf_counter()
+    for _ in range(repeats):
+        jax.block_until_ready(decide(*args))
+    return (time.perf_counter() - start) / repeats
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--out", default=str(ROOT / "benchmarks"))
@@ -108,99 +128,102 @@ def main(argv=None) -> None:
     parser.add_argument("--paper-states", type=int, default=2,
                         help="initial states on which the paper's stack is timed")
     parser.add_argument("--full", action="store_true", help="run the paper's stack fully")
+    parser.add_argument("--configs", nargs="*", default=[name for name, _ in CONFIGS])
     args = parser.parse_args(argv)
     enable_x64()
 
-    rows = []
-    shared = {}
-    for index, (setting, name) in enumerate((("A", "paper_dof2"), ("B", "paper_dof4"))):
+    rows, data_cache, fit_cache, paper = [], {}, {}, {}
+    for name, setting in CONFIGS:
+        if name not in args.configs:
+            continue
         config = load_config(ROOT / "configs" / f"{name}.toml")
         plant = make_plant(config)
-        key = (config.excitation, config.learning, config.surrogate)
-        if key not in shared:  # both settings learn from the same data and forest
+        data_key = (config.excitation, config.learning)
+        if data_key not in data_cache:  # every config learns from the same record
             y, u = generate_learning_data(plant, config, progress=False)
             lrn = config.learning
-            ls = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha), lrn.n_moments)
-            shared[key] = fit_surrogate(ls, config)
-        fitted = shared[key]
-        forest = fitted.reference.forests[0]
-        forest.n_jobs = 1  # one-row predict: joblib threads only add overhead
-
-        controller = make_controller(config.controller_settings(), forest_predict,
+            data_cache[data_key] = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
+                                                      lrn.n_moments)
+        fit_key = (data_key, config.surrogate)
+        if fit_key not in fit_cache:
+            fit_cache[fit_key] = fit_surrogate(data_cache[data_key], config)
+        fitted = fit_cache[fit_key]
+        controller = make_controller(config.controller_settings(), fitted.predict,
                                      plant.u_lo, plant.u_hi, plant.n_y)
         result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config)
         n_states = result.y.shape[0]
-        n_control = result.y.shape[1] - config.learning.horizon
-
-        # One decision for one state, after compilation.
+        horizon = config.learning.horizon
+        n_control = result.y.shape[1] - horizon
         x0s, warmup, keys = closed_loop_inputs(plant, config)
-        decide = jax.jit(controller.decide)
-        y_past = jnp.asarray(result.y[0, :config.learning.horizon])
-        u_past = jnp.asarray(result.u[0, :config.learning.horizon])
-        args_ = (fitted.params, y_past, u_past, controller.initial_guess(), keys[0])
-        jax.block_until_ready(decide(*args_))
-        start = time.perf_counter()
-        repeats = 20
-        for _ in range(repeats):
-            jax.block_until_ready(decide(*args_))
-        decision_s = (time.perf_counter() - start) / repeats
+        decision_s = time_decision(controller, fitted.params, result, keys, horizon)
 
-        # The paper's stack.
-        paper_states = n_states if args.full else min(args.paper_states, n_states)
-        paper_steps = n_control if args.full else min(args.paper_steps[index], n_control)
-        per_step = [
-            paper_stack_steps(forest, config, np.asarray(x0s[i]), np.asarray(warmup[i, :, 0]),
-                              paper_steps, seed=i)
-            for i in range(paper_states)
-        ]
-        paper_step_s = float(np.mean(per_step))
-        paper_total_s = paper_step_s * n_control * n_states
+        if fitted.kind == "forest":  # the paper's stack on the same forest
+            forest = fitted.reference.forests[0]
+            forest.n_jobs = 1  # one-row predict: joblib threads only add overhead
+            index = 0 if setting == "A" else 1
+            paper_states = n_states if args.full else min(args.paper_states, n_states)
+            paper_steps = n_control if args.full else min(args.paper_steps[index], n_control)
+            per_step = [
+                paper_stack_steps(forest, config, np.asarray(x0s[i]),
+                                  np.asarray(warmup[i, :, 0]), paper_steps, seed=i)
+                for i in range(paper_states)
+            ]
+            paper[setting] = {"s_per_step": float(np.mean(per_step)),
+                              "timed": f"{paper_states} states x {paper_steps} steps",
+                              "total_s": float(np.mean(per_step)) * n_control * n_states}
+        reference = paper.get(setting)
         rows.append({
-            "setting": setting,
             "config": name,
+            "setting": setting,
+            "surrogate": fitted.kind,
+            "solver": config.controller.solver,
             "knots": list(config.controller.knots),
             "n_starts": config.controller.n_starts,
             "n_iterations": config.controller.n_iterations,
-            "n_trees": config.surrogate.n_estimators,
             "states": n_states,
             "control_steps": n_control,
-            "jaxmpc_compile_s": compile_s,
-            "jaxmpc_closed_loop_s": run_s,
-            "jaxmpc_s_per_batched_step": run_s / n_control,
-            "jaxmpc_decision_one_state_ms": 1e3 * decision_s,
-            "jaxmpc_evals_per_step": float(result.n_evals[0, config.learning.horizon:].mean()),
-            "paper_s_per_step": paper_step_s,
-            "paper_timed": f"{paper_states} states x {paper_steps} steps",
-            "paper_closed_loop_s": paper_total_s,
-            "paper_extrapolated": not args.full,
-            "speedup": paper_total_s / run_s,
+            "fit_s": fitted.fit_s,
+            "compile_s": compile_s,
+            "closed_loop_s": run_s,
+            "s_per_batched_step": run_s / n_control,
+            "decision_one_state_ms": 1e3 * decision_s,
+            "evals_per_step": float(result.n_evals[0, horizon:].mean()),
             "mean_y_6_10": float(result.y[:, 300:, 0].mean()),
+            "paper_s_per_step": reference["s_per_step"] if reference else None,
+            "paper_timed": reference["timed"] if reference else None,
+            "paper_closed_loop_s": reference["total_s"] if reference else None,
+            "paper_extrapolated": not args.full,
+            "speedup": reference["total_s"] / run_s if reference else None,
         })
-        print(json.dumps(rows[-1], indent=1))
+        print(json.dumps(rows[-1], indent=1), flush=True)
 
-    machine = f"{platform.processor() or platform.machine()}, {jax.device_count()} JAX " \
-              f"device(s) ({jax.devices()[0].platform}), jax {jax.__version__}"
+    machine = (f"{platform.processor() or platform.machine()}, {jax.device_count()} JAX "
+               f"device(s) ({jax.devices()[0].platform}), jax {jax.__version__}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "paper_stack.json").write_text(json.dumps({"machine": machine, "rows": rows},
                                                      indent=2))
     lines = [
-        f"Machine: {machine}; 2 CPU cores.",
+        f"Machine: {machine}; 2 CPU cores. 9 initial states x 500 samples (400 controlled).",
         "",
-        "| setting | knots | starts x iters | trees | jaxmpc compile (s) | jaxmpc 9 states x "
-        "400 steps (s) | jaxmpc one decision, one state (ms) | paper stack s / step / state | "
-        "paper stack 9 x 400 (s) | speed-up |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| config | surrogate, solver | knots | starts x iters | evals / step | fit (s) | "
+        "compile (s) | closed loop, 9 states (s) | one decision, one state (ms) | "
+        "paper stack s / step / state | paper stack, 9 states (s) | speed-up |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        paper_cells = (f"{r['paper_s_per_step']:.3f} ({r['paper_timed']}) | "
+                       f"{r['paper_closed_loop_s']:.0f}"
+                       f"{' (extrapolated)' if r['paper_extrapolated'] else ''} | "
+                       f"**{r['speedup']:.0f}x**") if r["speedup"] else "| |"
         lines.append(
-            f"| {r['setting']} | {r['knots']} | {r['n_starts']} x {r['n_iterations']} | "
-            f"{r['n_trees']} | {r['jaxmpc_compile_s']:.1f} | {r['jaxmpc_closed_loop_s']:.2f} | "
-            f"{r['jaxmpc_decision_one_state_ms']:.2f} | {r['paper_s_per_step']:.3f} "
-            f"({r['paper_timed']}) | {r['paper_closed_loop_s']:.0f}"
-            f"{' (extrapolated)' if r['paper_extrapolated'] else ''} | "
-            f"**{r['speedup']:.0f}x** |"
+            f"| {r['config']} | {r['surrogate']}, {r['solver']} | {r['knots']} | "
+            f"{r['n_starts']} x {r['n_iterations']} | {r['evals_per_step']:.0f} | "
+            f"{r['fit_s']:.1f} | {r['compile_s']:.1f} | {r['closed_loop_s']:.2f} | "
+            f"{r['decision_one_state_ms']:.2f} | {paper_cells} |"
         )
+    lines += ["", "Speed-ups compare with the paper's stack on the paper setting of the same knots "
+              "(A: {0,10}, 1 x 30; B: {0,5,10,20}, 3 x 50), measured in the same run."]
     (out / "paper_stack.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 

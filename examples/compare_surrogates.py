@@ -6,6 +6,9 @@ on [2,10] and [6,10], fit errors, time per closed-loop step, evaluations per ste
 ``comparison.png`` (the closed-loop outputs of both paths overlaid).
 
     python examples/compare_surrogates.py [--setting dof2|dof4|both] [--out runs/compare]
+
+Setting dof2 compares paper_dof2 (forest), mlp_dof2 (MLP, same budget) and mlp_wide (MLP,
+32 starts); dof4 compares paper_dof4 and mlp_dof4.
 """
 
 from __future__ import annotations
@@ -17,7 +20,13 @@ from pathlib import Path
 import numpy as np
 
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
-from jaxmpc.experiment import enable_x64, make_plant, prepare_learning_data, run_experiment
+from jaxmpc.experiment import (
+    enable_x64,
+    fit_surrogate,
+    make_plant,
+    prepare_learning_data,
+    run_experiment,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -60,10 +69,12 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     out.mkdir(parents=True, exist_ok=True)
     plant = make_plant(configs[0])
     data = prepare_learning_data(plant, configs[0], progress=progress)
-    results = []
+    results, fits = [], {}
     for config in configs:
+        if config.surrogate not in fits:  # configs differing only in the search share a fit
+            fits[config.surrogate] = fit_surrogate(data.learning_set, config, progress=progress)
         metrics = run_experiment(config, out / config.name, progress=progress, plots=False,
-                                 data=data)
+                                 data=data, fitted=fits[config.surrogate])
         metrics["trajectory"] = np.load(out / config.name / "closed_loop.npz")["y"][:, :, 0]
         results.append(metrics)
 
@@ -121,9 +132,9 @@ def main(argv=None) -> None:
     parser.add_argument("--out", default="runs/compare")
     args = parser.parse_args(argv)
     settings = ("dof2", "dof4") if args.setting == "both" else (args.setting,)
+    names = {"dof2": ("paper_dof2", "mlp_dof2", "mlp_wide"), "dof4": ("paper_dof4", "mlp_dof4")}
     for setting in settings:
-        configs = [load_config(ROOT / "configs" / f"{prefix}_{setting}.toml")
-                   for prefix in ("paper", "mlp")]
+        configs = [load_config(ROOT / "configs" / f"{name}.toml") for name in names[setting]]
         run(configs, Path(args.out) / setting)
 
 

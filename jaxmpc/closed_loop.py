@@ -103,4 +103,15 @@ def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int):
             lambda x0, w, k: closed_loop(plant, controller, params, x0, w, k, n_steps)
         )(x0s, warmup_u, keys)
 
-    return jax.jit(run)
+    jitted = jax.jit(run)
+
+    def checked(params, x0s, warmup_u, keys):
+        controller.check_params(params)
+        return jitted(params, x0s, warmup_u, keys)
+
+    def lower(params, *args):
+        controller.check_params(params)
+        return jitted.lower(params, *args)
+
+    checked.lower = lower  # compile ahead of time: run.lower(...).compile()
+    return checked

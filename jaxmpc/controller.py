@@ -112,6 +112,22 @@ class Controller:
     def n_knots(self) -> int:
         return len(self.settings.knots)
 
+    @property
+    def n_features(self) -> int:
+        """Width of the regressor the surrogate is fed, ``m * (n_y + 2 n_u)``."""
+        return self.settings.n_moments * (self.n_y + 2 * self.n_u)
+
+    def check_params(self, params) -> None:
+        """Raise ``ValueError`` if surrogate ``params`` expect another regressor width
+        (checked at the Python edge: inside jit a wrong width would index garbage)."""
+        width = getattr(params, "n_features", None)
+        if width is not None and width != self.n_features:
+            raise ValueError(
+                f"surrogate expects {width} features but the controller builds regressors of "
+                f"{self.n_features} (n_moments={self.settings.n_moments}, n_y={self.n_y}, "
+                f"n_u={self.n_u})"
+            )
+
     def initial_guess(self):
         """Box centre at every knot, ``(n_knots, n_u)``."""
         centre = 0.5 * (self.u_lo + self.u_hi)

@@ -207,10 +207,12 @@ def prepare_learning_data(plant: Plant, config: ExperimentConfig,
 
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-                   plots: bool = True, data: LearningData | None = None) -> dict:
+                   plots: bool = True, data: LearningData | None = None,
+                   fitted: FittedSurrogate | None = None) -> dict:
     """Run the whole pipeline for ``config`` and write ``metrics.json`` and figures to
     ``out_dir``. ``data`` reuses a learning record made for the same plant, excitation and
-    learning settings (as the surrogate comparison does). Returns the metrics dict."""
+    learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings
+    (as the surrogate comparison does). Returns the metrics dict (``"fitted"`` not included)."""
     from jaxmpc import plots as figures  # matplotlib only where figures are made
 
     enable_x64()
@@ -228,7 +230,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
     log(f"fitting {sc.kind} "
         + (f"({sc.n_estimators} trees, {sc.max_leaf_nodes} leaves) ..." if sc.kind == "forest"
            else f"(widths {tuple(sc.widths)}, {sc.activation}, {sc.n_members} members) ..."))
-    fitted = fit_surrogate(learning_set, config, progress=progress)
+    if fitted is None:
+        fitted = fit_surrogate(learning_set, config, progress=progress)
     log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, "
         f"fit {fitted.fit_s:.1f} s")
 

@@ -91,6 +91,16 @@ def test_jitted_decision_does_not_recompile(small_problem, key, rng):
     assert decide._cache_size() == before == 1
 
 
+def test_surrogate_of_the_wrong_width_is_a_clear_error(small_problem):
+    plant, controller, params = small_problem
+    wide = make_controller(ControllerSettings(horizon=HORIZON, knots=(0, 4), n_moments=4),
+                           forest_predict, plant.u_lo, plant.u_hi, 1)
+    run = batched_closed_loop(plant, wide, 40)
+    x0s = jnp.array([[0.05, 0.05, 0.1]])
+    with pytest.raises(ValueError, match="surrogate expects 9 features .* 12"):
+        run(params, x0s, jnp.full((1, HORIZON, 1), 0.2), jax.random.split(jax.random.PRNGKey(0), 1))
+
+
 def test_bad_controller_settings():
     with pytest.raises(ValueError, match="knots"):
         ControllerSettings(horizon=10, knots=(0, 10))
