@@ -28,7 +28,9 @@ from jaxmpc.optimisers.torczon import (
 from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
 from jaxmpc.plants import bailey_cstr
+from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
+from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
 
 __version__ = "0.1.0"
 
@@ -42,6 +44,8 @@ __all__ = [
     "Decision",
     "ForestParams",
     "LearningSet",
+    "MLPParams",
+    "MLPTrainSettings",
     "Plant",
     "TorczonResult",
     "TorczonState",
@@ -50,18 +54,24 @@ __all__ = [
     "batched_closed_loop",
     "build_learning_set",
     "check_cost",
+    "check_mlp_params",
     "closed_loop",
     "economic_cost",
     "fit_forest",
+    "fit_mlp",
     "forest_predict",
     "forest_to_jax",
     "interpolation_matrix",
     "make_controller",
+    "mlp_predict",
     "moment_features",
     "moment_matrix",
+    "multistart_gradient",
     "multistart_torczon",
     "piecewise_linear_profile",
+    "projected_gradient",
     "random_piecewise_constant",
+    "refine",
     "regressor",
     "simulate",
     "step_plant",

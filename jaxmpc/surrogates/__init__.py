@@ -10,3 +10,12 @@ from jaxmpc.surrogates.forest import (
 )
 
 __all__ = ["ClusteredForest", "ForestParams", "fit_forest", "forest_predict", "forest_to_jax"]
+from jaxmpc.surrogates.mlp import (  # noqa: E402
+    MLPParams,
+    MLPTrainSettings,
+    check_mlp_params,
+    fit_mlp,
+    mlp_predict,
+)
+
+__all__ += ["MLPParams", "MLPTrainSettings", "check_mlp_params", "fit_mlp", "mlp_predict"]
