@@ -16,8 +16,9 @@ def test_readme_first_lines_are_the_two_commands():
     assert len(lines) == 2 and "jaxmpc run" in lines[0] and "pytest" in lines[1]
 
 
-def test_library_example_runs():
+def test_library_examples_run_in_order():
     blocks = python_blocks()
     assert blocks
+    namespace = {}  # later snippets build on earlier ones, as a reader would run them
     for block in blocks:
-        exec(compile(block, str(README), "exec"), {})
+        exec(compile(block, str(README), "exec"), namespace)
