@@ -36,13 +36,16 @@ def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> Non
     axes[0].plot([lo, hi], [lo, hi], "k--", lw=1)
     axes[0].set_xlabel("true cost")
     axes[0].set_ylabel("predicted cost")
-    axes[0].set_title(f"{title} test MAE={metrics['mae']:.2e}, R²={metrics['r2']:.3f}")
+    axes[0].set_title(f"{title} test MAE={metrics['mae']:.2e}, R²={metrics['r2']:.3f}",
+                      fontsize=10)
     err = np.asarray(predicted) - np.asarray(true)
     axes[1].hist(err, bins=100)
-    axes[1].set_xlabel("prediction error")
+    axes[1].set_xlabel("prediction error (predicted - true)")
+    axes[1].locator_params(axis="x", nbins=5)
     axes[1].set_title(
-        f"mean={metrics['error_mean']:.1e}, std={metrics['error_std']:.1e}, "
-        f"5-95%=[{metrics['error_p05']:.1e}, {metrics['error_p95']:.1e}]"
+        f"error mean={metrics['error_mean']:.1e}, std={metrics['error_std']:.1e}\n"
+        f"5-95% = [{metrics['error_p05']:.1e}, {metrics['error_p95']:.1e}]",
+        fontsize=10,
     )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
