@@ -152,6 +152,21 @@ class ControllerConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class GuardConfig:
+    """Trust guard (see :class:`jaxmpc.closed_loop.Guard`): a decision whose regressor lies
+    more than ``drift_threshold`` (in units of each feature's training range) outside the
+    training features, or whose predicted cost is not finite, is replaced by ``fallback``
+    (empty: the last trusted input). ``drift_threshold = inf`` only guards non-finite costs."""
+
+    drift_threshold: float = float("inf")
+    fallback: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        if not self.drift_threshold >= 0:
+            raise ValueError(f"guard.drift_threshold must be >= 0; got {self.drift_threshold!r}")
+
+
+@dataclasses.dataclass(frozen=True)
 class ClosedLoopConfig:
     """Closed-loop scenarios: ``t_final`` time units from each initial state."""
 
@@ -175,6 +190,7 @@ class ExperimentConfig:
     surrogate: SurrogateConfig = SurrogateConfig()
     controller: ControllerConfig = ControllerConfig()
     closed_loop: ClosedLoopConfig = ClosedLoopConfig()
+    guard: GuardConfig = GuardConfig()
 
     def __post_init__(self):
         # Cross-section checks: build the controller settings once to validate knots etc.

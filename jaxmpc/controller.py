@@ -83,13 +83,15 @@ class ControllerSettings:
 
 class Decision(NamedTuple):
     """One decision: ``u: (n_u,)`` to apply, ``p: (n_knots, n_u)``, predicted cost,
-    number of surrogate evaluations, solver status (0 = ok)."""
+    number of surrogate evaluations, solver status (0 = ok), and the regressor
+    ``features: (n_features,)`` of the chosen profile (for drift checks)."""
 
     u: jax.Array
     p: jax.Array
     predicted_cost: jax.Array
     n_evals: jax.Array
     status: jax.Array
+    features: jax.Array
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -133,13 +135,17 @@ class Controller:
         centre = 0.5 * (self.u_lo + self.u_hi)
         return jnp.asarray(np.tile(centre, (self.n_knots, 1)))
 
+    def regressor_of(self, x, past_features):
+        """The regressor ``[past_features, phi(U(p))]`` of the flat decision ``x``."""
+        p = x.reshape(self.n_knots, self.n_u)
+        future_features = (jnp.asarray(self.knot_features, p.dtype) @ p).T.reshape(-1)
+        return jnp.concatenate([past_features, future_features])
+
     def objective(self, x, args):
         """Predicted cost of the flat decision ``x: (n_knots * n_u,)`` plus the move penalty;
         ``args = (params, past_features, warm_x)``."""
         params, past_features, warm_x = args
-        p = x.reshape(self.n_knots, self.n_u)
-        future_features = (jnp.asarray(self.knot_features, p.dtype) @ p).T.reshape(-1)
-        predicted = self.predict(params, jnp.concatenate([past_features, future_features]))
+        predicted = self.predict(params, self.regressor_of(x, past_features))
         if self.settings.move_penalty == 0.0:
             return predicted
         width = jnp.asarray(np.tile(self.u_hi - self.u_lo, self.n_knots), x.dtype)
@@ -173,7 +179,8 @@ class Controller:
                 result = refine(self.objective, result, args, lo, hi, s.gradient_steps,
                                 s.gradient_learning_rate)
         p = result.x.reshape(self.n_knots, self.n_u)
-        return Decision(p[0], p, result.f, result.n_evals, result.status)
+        return Decision(p[0], p, result.f, result.n_evals, result.status,
+                        self.regressor_of(result.x, past_features))
 
     def warm_start(self, p):
         """The previous solution shifted by one sample, ``(n_knots, n_u)``."""

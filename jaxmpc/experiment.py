@@ -15,14 +15,14 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxmpc.closed_loop import ClosedLoopResult, batched_closed_loop
+from jaxmpc.closed_loop import ClosedLoopResult, Guard, batched_closed_loop, failed_scenarios
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import fit_metrics, window_means
 from jaxmpc.excitation import n_segments_used, random_piecewise_constant
 from jaxmpc.learning_set import LearningSet, build_learning_set, train_test_split
-from jaxmpc.plant import PLANT_OK, Plant, simulate
+from jaxmpc.plant import PLANT_OK, Plant, check_rk4_stability, simulate
 from jaxmpc.plants.cstr import CSTR_Y_PERIODIC_OPT, CSTR_Y_STEADY_OPT, bailey_cstr
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import check_mlp_params, fit_mlp, mlp_predict
@@ -118,16 +118,28 @@ def closed_loop_inputs(plant: Plant, config: ExperimentConfig):
     return jnp.asarray(x0s), warmup, search_keys
 
 
-def run_closed_loop(plant: Plant, controller: Controller, params, config: ExperimentConfig):
+def make_guard(config: ExperimentConfig, plant: Plant, training_features) -> Guard:
+    """The trust guard of ``config`` over the training features' range."""
+    gc = config.guard
+    fallback = None if len(gc.fallback) == 0 else np.asarray(gc.fallback)
+    return Guard.from_features(training_features, gc.drift_threshold, fallback, plant.n_u)
+
+
+def run_closed_loop(plant: Plant, controller: Controller, params, config: ExperimentConfig,
+                    guard: Guard | None = None):
     """Compile and run the batched closed loop; returns ``(result, compile_s, run_s)``."""
     n_steps = int(round(config.closed_loop.t_final / plant.tau))
     x0s, warmup, keys = closed_loop_inputs(plant, config)
-    run = batched_closed_loop(plant, controller, n_steps)
+    check_rk4_stability(plant, x0s)  # warns only for the paper's RK4 discretisation
+    run = batched_closed_loop(plant, controller, n_steps,
+                              cost=economic_cost(config.learning.alpha))
     start = time.perf_counter()
-    compiled = run.lower(params, x0s, warmup, keys).compile()
+    compiled = run.lower(params, x0s, warmup, keys, guard).compile()
     compile_s = time.perf_counter() - start
+    if guard is None:
+        guard = Guard.disabled(controller.n_features, controller.n_u)
     start = time.perf_counter()
-    result = jax.block_until_ready(compiled(params, x0s, warmup, keys))
+    result = jax.block_until_ready(compiled(params, x0s, warmup, keys, guard))
     run_s = time.perf_counter() - start
     return jax.tree_util.tree_map(np.asarray, result), compile_s, run_s
 
@@ -146,18 +158,31 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
     per_state = window_means(result.y, plant.tau, metric_windows(config.closed_loop.t_final))
     horizon = config.learning.horizon
     n_control_steps = result.y.shape[1] - horizon
+    failures = failed_scenarios(result, config.closed_loop.initial_states)
+    failed = {f["scenario"] for f in failures}
     for i, row in enumerate(per_state):
         row["mean_evals_per_step"] = float(result.n_evals[i, horizon:].mean())
         row["solver_failures"] = int(np.count_nonzero(result.solver_status[i]))
         row["plant_status"] = int(result.plant_status[i])
+        row["guarded_steps"] = int(np.count_nonzero(result.guarded[i]))
+        row["max_drift"] = float(np.max(result.drift[i]))
+        gap = result.predicted_cost[i] - result.realised_cost[i]
+        row["mean_abs_cost_gap"] = (float(np.nanmean(np.abs(gap))) if np.any(np.isfinite(gap))
+                                    else None)
+        row["failed"] = i in failed
     keys = [k for k in per_state[0] if k.startswith("mean_y_")]
-    averages = {k: float(np.mean([row[k] for row in per_state])) for k in keys}
-    worst = {k: float(np.min([row[k] for row in per_state])) for k in keys}
+    kept = [row for row in per_state if not row["failed"]] or per_state
+    averages = {k: float(np.mean([row[k] for row in kept])) for k in keys}
+    worst = {k: float(np.min([row[k] for row in kept])) for k in keys}
+    gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
     batched_steps = n_control_steps
     return {
         "name": config.name,
         "initial_states": [list(map(float, x)) for x in config.closed_loop.initial_states],
         "per_state": per_state,
+        "failed_scenarios": failures,
+        "guarded_steps": int(sum(row["guarded_steps"] for row in per_state)),
+        "mean_abs_cost_gap": float(np.mean(gaps)) if gaps else None,
         "average": averages,
         "worst": worst,
         "y_steady_opt": CSTR_Y_STEADY_OPT,
@@ -239,13 +264,17 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
                                  plant.u_lo, plant.u_hi, plant.n_y)
     log(f"closed loop: {len(config.closed_loop.initial_states)} scenarios x "
         f"{config.closed_loop.t_final} time units (compiling, then one batched run) ...")
-    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config)
+    guard = make_guard(config, plant, learning_set.features)
+    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config, guard)
     timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
               "fit_s": fitted.fit_s, "compile_s": compile_s, "closed_loop_s": run_s}
     metrics = summarise(result, plant, config, fitted, timing, data.info())
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     np.savez_compressed(out / "closed_loop.npz", x=result.x, y=result.y, u=result.u,
-                        predicted_cost=result.predicted_cost, n_evals=result.n_evals)
+                        predicted_cost=result.predicted_cost, n_evals=result.n_evals,
+                        realised_cost=result.realised_cost, drift=result.drift,
+                        feature_drift=result.feature_drift, guarded=result.guarded,
+                        solver_status=result.solver_status, plant_status=result.plant_status)
     if plots:
         figures.plot_learning_data(y, u, plant.tau, out / "learning_data.png")
         figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
@@ -257,6 +286,11 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
                   f"{tuple(config.controller.knots)}, {config.controller.n_starts} start(s), "
                   f"{config.controller.n_iterations} iterations",
         )
+        figures.plot_diagnostics(result, plant.tau, config.closed_loop.initial_states,
+                                 config.guard.drift_threshold, out / "diagnostics.png")
+    for failure in metrics["failed_scenarios"]:
+        log(f"scenario {failure['scenario']} {failure['initial_state']} failed: "
+            f"{failure['reason']} (the other scenarios are kept)")
     log(f"mean y [6,10]: average {metrics['average'].get('mean_y_6_10', float('nan')):.4f} "
         f"({metrics['fraction_of_steady_opt'].get('mean_y_6_10', float('nan')):.3f} of steady "
         f"optimum); closed loop {run_s:.2f} s after {compile_s:.1f} s compile; wrote {out}")

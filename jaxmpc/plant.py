@@ -15,6 +15,7 @@ diffrax, see :func:`vector_field_plant`) or from a discrete step function
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from typing import Any, Callable
 
 import diffrax
@@ -125,6 +126,11 @@ def vector_field_plant(
             ok = jnp.all(jnp.isfinite(x_next))
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
+        # Kept to check, at the Python edge, where the single step is trustworthy.
+        step.reference = vector_field_plant(
+            vector_field, output, lo, hi, tau, n_x, n_y, "kvaerno5", rtol, atol, max_steps,
+            post_step, name).step
+
     else:
         solver = diffrax.Kvaerno5() if integrator == "kvaerno5" else diffrax.Tsit5()
         term = diffrax.ODETerm(lambda t, x, u: vector_field(x, u))
@@ -197,3 +203,35 @@ def simulate(plant: Plant, x0, u):
 
     (x_last, status), (xs, ys) = jax.lax.scan(body, (x0, jnp.int32(PLANT_OK)), u)
     return jnp.concatenate([xs, x_last[None]], axis=0), ys, status
+
+
+def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
+    """Warn where the paper's single RK4 step is outside its stable region.
+
+    For a plant built with ``integrator="rk4"``, compares one RK4 step from each state in
+    ``x0s: (B, n_x)`` (input at the box centre and at both bounds) with an accurate adaptive
+    step; returns the indices whose relative difference exceeds ``rtol`` and issues a
+    ``UserWarning`` naming them. Other plants return ``[]``.
+    """
+    reference = getattr(plant.step, "reference", None)
+    if reference is None:
+        return []
+    x0s = plant.check_state(x0s, "x0s")
+    bad = []
+    for i, x0 in enumerate(x0s):
+        for u in (plant.u_lo, 0.5 * (plant.u_lo + plant.u_hi), plant.u_hi):
+            fast = np.asarray(plant.step(jnp.asarray(x0), jnp.asarray(u))[0])
+            accurate = np.asarray(reference(jnp.asarray(x0), jnp.asarray(u))[0])
+            scale = np.maximum(np.abs(accurate), 1e-3)
+            if not np.all(np.abs(fast - accurate) <= rtol * scale):
+                bad.append(i)
+                break
+    if bad:
+        warnings.warn(
+            f"one RK4 step of tau={plant.tau} is unstable from initial state(s) "
+            f"{[x0s[i].tolist() for i in bad]} (differs from an accurate solve by more than "
+            f"{rtol:.0%}); use integrator='kvaerno5'",
+            UserWarning,
+            stacklevel=2,
+        )
+    return bad

@@ -77,3 +77,32 @@ def plot_closed_loop_grid(y, u, tau, initial_states, y_ref, path: Path, title: s
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path) -> None:
+    """Per scenario: predicted vs realised horizon cost over time (top) and the drift score
+    with guarded steps marked (bottom)."""
+    n = result.y.shape[0]
+    t = np.arange(result.y.shape[1]) * tau
+    fig, axes = plt.subplots(2, n, figsize=(2.6 * n, 5), squeeze=False, sharex=True)
+    for i in range(n):
+        ax = axes[0][i]
+        ax.plot(t, result.predicted_cost[i], lw=0.8, label="predicted")
+        ax.plot(t, result.realised_cost[i], lw=0.8, label="realised")
+        ax.set_title(f"{tuple(round(v, 2) for v in initial_states[i])}", fontsize=8)
+        if i == 0:
+            ax.set_ylabel("horizon cost")
+            ax.legend(fontsize=7)
+        ax2 = axes[1][i]
+        ax2.plot(t, result.drift[i], lw=0.8, color="tab:red")
+        guarded = np.asarray(result.guarded[i], bool)
+        if guarded.any():
+            ax2.plot(t[guarded], result.drift[i][guarded], "k.", ms=2, label="guarded")
+        if np.isfinite(drift_threshold):
+            ax2.axhline(drift_threshold, color="k", ls="--", lw=0.7)
+        ax2.set_xlabel("time")
+        if i == 0:
+            ax2.set_ylabel("drift score")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)

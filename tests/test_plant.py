@@ -5,7 +5,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from jaxmpc.excitation import random_piecewise_constant
-from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, simulate, step_plant, vector_field_plant
+from jaxmpc.plant import (
+    PLANT_OK,
+    PLANT_SOLVE_FAILED,
+    check_rk4_stability,
+    simulate,
+    step_plant,
+    vector_field_plant,
+)
 from jaxmpc.plants import CSTR_INITIAL_STATES, bailey_cstr, cstr_vector_field
 
 
@@ -67,3 +74,11 @@ def test_bad_initial_state_and_integrator():
     assert plant.check_state(CSTR_INITIAL_STATES).shape == (9, 3)
     with pytest.raises(ValueError, match="integrator"):
         bailey_cstr(integrator="euler")
+
+
+def test_rk4_warns_outside_its_stable_region():
+    rk4 = bailey_cstr(integrator="rk4")
+    with pytest.warns(UserWarning, match=r"unstable from initial state\(s\) \[\[0.5, 0.0, 0.3\]\]"):
+        bad = check_rk4_stability(rk4, [(0.05, 0.05, 0.10), (0.5, 0.0, 0.3)])
+    assert bad == [1]
+    assert check_rk4_stability(bailey_cstr(), [(0.5, 0.0, 0.3)]) == []
