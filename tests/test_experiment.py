@@ -28,11 +28,14 @@ def test_tiny_experiment_writes_metrics_and_figures(tmp_path):
     assert {"fit_s", "compile_s", "closed_loop_s"} <= set(on_disk["timing"])
     for name in ("learning_data.png", "fit.png", "closed_loop.png"):
         assert (tmp_path / name).stat().st_size > 1000
-    # Same config, same numbers (timings aside).
+    # Same config, same numbers (timings aside), and the file says the same.
     again = run_experiment(config_from_dict(TINY), tmp_path / "again", progress=False,
                            plots=False)
-    assert again["per_state"] == metrics["per_state"]
-    assert again["surrogate"] == metrics["surrogate"]
+    on_disk_again = json.loads((tmp_path / "again" / "metrics.json").read_text())
+    for m in (metrics, again, on_disk, on_disk_again):
+        m.pop("timing")
+    assert again == metrics
+    assert on_disk_again == on_disk
 
 
 def test_window_metrics_for_the_paper_horizon(tmp_path):
