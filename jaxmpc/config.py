@@ -22,6 +22,14 @@ PLANTS = ("cstr",)
 SURROGATES = ("forest", "mlp")
 
 
+def _shared_fields(section, target) -> dict:
+    """The fields of config ``section`` that ``target`` (a library settings dataclass) takes,
+    so each config section maps onto its library settings by name, with nothing to forget."""
+    names = {f.name for f in dataclasses.fields(target)}
+    return {f.name: getattr(section, f.name) for f in dataclasses.fields(section)
+            if f.name in names}
+
+
 @dataclasses.dataclass(frozen=True)
 class PlantConfig:
     """Which plant and how it is integrated (``integrator``: kvaerno5 | tsit5 | rk4)."""
@@ -111,16 +119,10 @@ class SurrogateConfig:
     dtype: str = "float32"
 
     def mlp_settings(self):
+        """The MLP training settings: this section's fields of the same names."""
         from jaxmpc.surrogates.mlp import MLPTrainSettings
 
-        return MLPTrainSettings(
-            widths=tuple(self.widths), activation=self.activation,
-            learning_rate=self.learning_rate, batch_size=self.batch_size,
-            max_epochs=self.max_epochs, patience=self.patience,
-            validation_fraction=self.validation_fraction, weight_decay=self.weight_decay,
-            n_members=self.n_members, spread_weight=self.spread_weight, dtype=self.dtype,
-            seed=self.seed,
-        )
+        return MLPTrainSettings(**_shared_fields(self, MLPTrainSettings))
 
     def __post_init__(self):
         if not (np.isfinite(self.spread_weight) and self.spread_weight >= 0):
@@ -200,19 +202,12 @@ class ExperimentConfig:
                              f"surrogate (surrogate.kind = 'mlp'); got {self.surrogate.kind!r}")
 
     def controller_settings(self) -> ControllerSettings:
-        c, lrn = self.controller, self.learning
+        """The controller's static settings: [controller] plus the horizon and moment
+        settings of [learning], which must be the same at training and at control time."""
+        lrn = self.learning
         return ControllerSettings(
-            horizon=lrn.horizon,
-            knots=tuple(c.knots),
-            n_moments=lrn.n_moments,
-            smoothing=lrn.smoothing,
-            n_starts=c.n_starts,
-            n_iterations=c.n_iterations,
-            initial_step=c.initial_step,
-            move_penalty=c.move_penalty,
-            solver=c.solver,
-            gradient_steps=c.gradient_steps,
-            gradient_learning_rate=c.gradient_learning_rate,
+            horizon=lrn.horizon, n_moments=lrn.n_moments, smoothing=lrn.smoothing,
+            **_shared_fields(self.controller, ControllerSettings),
         )
 
     def to_dict(self) -> dict:
