@@ -16,6 +16,7 @@ from jaxmpc.controller import Controller, ControllerSettings, Decision, make_con
 from jaxmpc.costs import check_cost, economic_cost
 from jaxmpc.excitation import random_piecewise_constant
 from jaxmpc.features import moment_features, moment_matrix
+from jaxmpc.live import LiveController, load_recording
 from jaxmpc.learning_set import LearningSet, build_learning_set, regressor, train_test_split
 from jaxmpc.optimisers.torczon import (
     TorczonResult,
@@ -44,6 +45,7 @@ __all__ = [
     "Decision",
     "ForestParams",
     "LearningSet",
+    "LiveController",
     "MLPParams",
     "MLPTrainSettings",
     "Plant",
@@ -62,6 +64,7 @@ __all__ = [
     "forest_predict",
     "forest_to_jax",
     "interpolation_matrix",
+    "load_recording",
     "make_controller",
     "mlp_predict",
     "moment_features",

@@ -16,7 +16,8 @@ def test_readme_first_lines_are_the_two_commands():
     assert len(lines) == 2 and "jaxmpc run" in lines[0] and "pytest" in lines[1]
 
 
-def test_library_examples_run_in_order():
+def test_library_examples_run_in_order(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the snippets write files
     blocks = python_blocks()
     assert blocks
     namespace = {}  # later snippets build on earlier ones, as a reader would run them

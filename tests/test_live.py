@@ -1,0 +1,85 @@
+"""Learn from a recorded CSV alone and drive the plant step by step outside the library."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.costs import economic_cost
+from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.learning_set import build_learning_set
+from jaxmpc.live import LiveController, load_recording
+from jaxmpc.plant import simulate
+from jaxmpc.plants import bailey_cstr
+from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+
+HORIZON = 20
+
+
+def write_csv(path, t, y, u):
+    rows = ["time,product,heat"] + [f"{float(a)!r},{float(b)!r},{float(c)!r}"
+                                    for a, b, c in zip(t, y, u)]
+    path.write_text("\n".join(rows) + "\n")
+
+
+def test_controller_from_csv_drives_the_plant_like_the_library_loop(tmp_path):
+    plant = bailey_cstr(integrator="tsit5")
+    u = random_piecewise_constant(jax.random.PRNGKey(0), 3000, plant.u_lo, plant.u_hi, 1, 20)
+    _, y, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.array([0.1, 0.1, 0.15]), u)
+    csv = tmp_path / "record.csv"
+    write_csv(csv, np.arange(3000) * plant.tau, np.asarray(y)[:, 0], np.asarray(u)[:, 0])
+
+    # From here on only the file: no plant in the learning.
+    y_rec, u_rec = load_recording(csv, ["product"], ["heat"])
+    np.testing.assert_array_equal(y_rec, np.asarray(y))
+    ls = build_learning_set(y_rec, u_rec, HORIZON, economic_cost(0.0))
+    params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=5,
+                                      max_leaf_nodes=200))
+    controller = make_controller(ControllerSettings(horizon=HORIZON, knots=(0, 4),
+                                                    n_iterations=8),
+                                 forest_predict, 0.049, 0.449, n_y=1)
+
+    n_steps, x0 = 100, jnp.array([0.3, 0.05, 0.05])
+    key = jax.random.PRNGKey(7)
+    warmup = random_piecewise_constant(jax.random.PRNGKey(3), HORIZON, plant.u_lo, plant.u_hi,
+                                       1, 20)
+    inside = batched_closed_loop(plant, controller, n_steps)(params, x0[None], warmup[None],
+                                                              key[None])
+
+    # The same plant simulated by the user, sample by sample, with the live controller.
+    live = LiveController(controller, params, key)
+    keys = jax.random.split(key, n_steps - HORIZON)  # the loop's key for each decision
+    x, ys, us = x0, [], []
+    for k in range(n_steps):
+        ys.append(np.asarray(plant.output(x)))
+        if k < HORIZON:
+            u_k = np.asarray(warmup[k])
+        else:
+            u_k = live(np.stack(ys[-HORIZON:]), np.stack(us[-HORIZON:]), key=keys[k - HORIZON])
+        us.append(u_k)
+        x, _ = plant.step(x, jnp.asarray(u_k))
+    np.testing.assert_allclose(np.stack(us), inside.u[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.stack(ys), inside.y[0], rtol=1e-9, atol=1e-12)
+    assert live.last["n_evals"] == 3 + 8 * 4 and not live.last["guarded"]
+    with pytest.raises(ValueError, match=r"y_past must have shape \(20, 1\)"):
+        live(np.zeros((5, 1)), np.zeros((HORIZON, 1)))
+
+
+def test_recordings_with_bad_columns_or_cells_are_clear_errors(tmp_path):
+    csv = tmp_path / "r.csv"
+    csv.write_text("time,y,u\n0,0.1,0.2\n1,0.2,abc\n")
+    with pytest.raises(ValueError, match=r"row 3, column 'u': not a number: 'abc'"):
+        load_recording(csv, ["y"], ["u"])
+    with pytest.raises(ValueError, match=r"missing column\(s\) \['temp'\]"):
+        load_recording(csv, ["y"], ["temp"])
+    with pytest.raises(ValueError, match="not found"):
+        load_recording(tmp_path / "none.csv", ["y"], ["u"])
+    npz = tmp_path / "r.npz"
+    np.savez(npz, y=np.array([0.1, np.nan]), u=np.array([0.2, 0.3]))
+    with pytest.raises(ValueError, match="NaN or inf"):
+        load_recording(npz, ["y"], ["u"])
+    np.savez(npz, y=np.array([0.1, 0.2]), u=np.array([0.2, 0.3]))
+    y, u = load_recording(npz, ["y"], ["u"])
+    assert y.shape == (2, 1) and u.shape == (2, 1)
