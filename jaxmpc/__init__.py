@@ -27,6 +27,7 @@ from jaxmpc.optimisers.torczon import (
     torczon_step,
 )
 from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
+from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
 from jaxmpc.plants import bailey_cstr
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
@@ -64,6 +65,7 @@ __all__ = [
     "forest_predict",
     "forest_to_jax",
     "interpolation_matrix",
+    "load_controller",
     "load_recording",
     "make_controller",
     "mlp_predict",
@@ -76,6 +78,7 @@ __all__ = [
     "random_piecewise_constant",
     "refine",
     "regressor",
+    "save_controller",
     "simulate",
     "step_plant",
     "torczon",
