@@ -46,6 +46,7 @@ def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int
     """
     ex = config.excitation
     x0 = plant.check_state(ex.x0, "excitation.x0")[0]
+    plant.check(x0)
     u = random_piecewise_constant(
         jax.random.PRNGKey(ex.seed), ex.n_samples, plant.u_lo, plant.u_hi,
         ex.min_duration, ex.max_duration,

@@ -56,6 +56,26 @@ class Plant:
     n_y: int
     name: str = "plant"
 
+    def check(self, x0) -> None:
+        """Run one step and the output map eagerly from ``x0`` at the box centre: raise
+        ``ValueError`` (naming the function) for a wrong shape or non-finite values, before
+        anything is traced into a long computation."""
+        x0 = jnp.asarray(self.check_state(x0)[0])
+        u = jnp.asarray(0.5 * (self.u_lo + self.u_hi))
+        x_next, _ = self.step(x0, u)
+        if jnp.shape(x_next) != (self.n_x,):
+            raise ValueError(f"plant step must return a state of shape ({self.n_x},); "
+                             f"got {jnp.shape(x_next)}")
+        if not bool(jnp.all(jnp.isfinite(x_next))):
+            raise ValueError(f"plant step returned non-finite values from x0={x0.tolist()}, "
+                             f"u={u.tolist()}: {np.asarray(x_next).tolist()}")
+        y = self.output(x0)
+        if jnp.shape(y) != (self.n_y,):
+            raise ValueError(f"plant output must have shape ({self.n_y},); got {jnp.shape(y)}")
+        if not bool(jnp.all(jnp.isfinite(y))):
+            raise ValueError(f"plant output is not finite at x0={x0.tolist()}: "
+                             f"{np.asarray(y).tolist()}")
+
     def check_state(self, x0, name: str = "x0") -> np.ndarray:
         """Validate initial states at the Python edge: returns ``(B, n_x)`` float array."""
         arr = np.asarray(x0, dtype=float)

@@ -82,3 +82,55 @@ def test_rk4_warns_outside_its_stable_region():
         bad = check_rk4_stability(rk4, [(0.05, 0.05, 0.10), (0.5, 0.0, 0.3)])
     assert bad == [1]
     assert check_rk4_stability(bailey_cstr(), [(0.5, 0.0, 0.3)]) == []
+
+
+def test_user_plant_errors_are_caught_before_tracing():
+    wrong_shape = step_plant(lambda x, u: jnp.concatenate([x, u]), lambda x: x, 0.0, 1.0, 1.0,
+                             n_x=1, n_y=1)
+    with pytest.raises(ValueError, match=r"state of shape \(1,\); got \(2,\)"):
+        wrong_shape.check([0.5])
+    blows_up = step_plant(lambda x, u: x / 0.0, lambda x: x, 0.0, 1.0, 1.0, n_x=1, n_y=1)
+    with pytest.raises(ValueError, match="non-finite values"):
+        blows_up.check([0.5])
+    bad_output = step_plant(lambda x, u: x, lambda x: jnp.concatenate([x, x]), 0.0, 1.0, 1.0,
+                            n_x=1, n_y=1)
+    with pytest.raises(ValueError, match=r"output must have shape \(1,\)"):
+        bad_output.check([0.5])
+    bailey_cstr().check([0.1, 0.1, 0.15])  # a good plant passes
+
+
+def test_a_two_input_two_output_plant_runs_through_the_same_api():
+    import jax
+
+    from jaxmpc.closed_loop import batched_closed_loop
+    from jaxmpc.controller import ControllerSettings, make_controller
+    from jaxmpc.costs import check_cost
+    from jaxmpc.learning_set import build_learning_set
+    from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+
+    # Two tanks fed by two pumps; profit = outflow value minus pumping cost.
+    def step(x, u):
+        return x + 0.1 * (u - 0.5 * jnp.sqrt(jnp.maximum(x, 0.0)) + jnp.array([0.0, 0.2]) * x[::-1])
+
+    plant = step_plant(step, lambda x: 0.5 * jnp.sqrt(jnp.maximum(x, 0.0)), [0.0, 0.0],
+                       [1.0, 0.5], 0.1, n_x=2, n_y=2)
+    plant.check([0.5, 0.5])
+
+    def profit_cost(y_future, u_future):
+        return -(jnp.mean(y_future @ jnp.array([1.0, 2.0])) - jnp.mean(u_future ** 2))
+
+    check_cost(profit_cost, 10, 2, 2)
+    u = random_piecewise_constant(jax.random.PRNGKey(0), 1500, plant.u_lo, plant.u_hi, 1, 15)
+    _, y, _ = simulate(plant, jnp.array([0.5, 0.5]), u)
+    ls = build_learning_set(y, u, 10, profit_cost)
+    assert ls.features.shape[1] == 3 * (2 + 2 * 2)
+    params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=3,
+                                      max_leaf_nodes=50))
+    controller = make_controller(ControllerSettings(horizon=10, knots=(0, 3), n_iterations=5),
+                                 forest_predict, plant.u_lo, plant.u_hi, n_y=2)
+    run = batched_closed_loop(plant, controller, 40, cost=profit_cost)
+    result = run(params, jnp.array([[0.2, 0.2], [0.8, 0.4]]), jnp.full((2, 10, 2), 0.3),
+                 jax.random.split(jax.random.PRNGKey(1), 2))
+    assert result.u.shape == (2, 40, 2) and result.y.shape == (2, 40, 2)
+    assert np.all(np.asarray(result.u[:, 10:, 1]) <= 0.5 + 1e-12)  # per-channel box
+    assert np.all(np.isfinite(np.asarray(result.realised_cost[:, 10:29])))
