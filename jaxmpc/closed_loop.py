@@ -64,6 +64,30 @@ def drift_score(guard: Guard, features):
     return outside / width
 
 
+class GuardedInput(NamedTuple):
+    """The input to apply after the guard has looked at a decision."""
+
+    u: jax.Array  # (n_u,) the decision's input, or the fallback
+    last_good_u: jax.Array  # (n_u,) the last input that was not overridden
+    drift: jax.Array  # () drift score of the decision
+    feature_drift: jax.Array  # (n_features,)
+    distrusted: jax.Array  # () bool: the fallback was applied
+
+
+def guard_decision(guard: Guard, decision, last_good_u) -> GuardedInput:
+    """Apply ``guard`` to a :class:`~jaxmpc.controller.Decision` (pure, jit-able): the
+    fallback replaces a decision that drifts too far, has a non-finite predicted cost or
+    input, or whose solver failed."""
+    feature_drift = drift_score(guard, decision.features)
+    drift = jnp.max(feature_drift)
+    distrusted = ((drift > guard.threshold) | ~jnp.isfinite(decision.predicted_cost)
+                  | (decision.status != 0) | ~jnp.all(jnp.isfinite(decision.u)))
+    fallback = jnp.where(jnp.isnan(guard.fallback), last_good_u, guard.fallback)
+    u = jnp.where(distrusted, fallback.astype(decision.u.dtype), decision.u)
+    return GuardedInput(u, jnp.where(distrusted, last_good_u, decision.u), drift,
+                        feature_drift, distrusted)
+
+
 class ClosedLoopResult(NamedTuple):
     """Trajectories of one scenario (a leading ``B`` axis when batched).
 
@@ -138,23 +162,19 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
         y_k = plant.output(x)
         y_buffer = jnp.concatenate([y_buffer[1:], y_k[None]], axis=0)
         decision = controller.decide(params, y_buffer, u_buffer, warm_p, key_k)
-        feature_drift = drift_score(guard, decision.features)
-        drift = jnp.max(feature_drift)
-        distrusted = ((drift > guard.threshold) | ~jnp.isfinite(decision.predicted_cost)
-                      | (decision.status != 0) | ~jnp.all(jnp.isfinite(decision.u)))
-        fallback = jnp.where(jnp.isnan(guard.fallback), last_good_u, guard.fallback)
-        u_k = jnp.where(distrusted, fallback.astype(dtype), decision.u)
+        guarded = guard_decision(guard, decision, last_good_u)
+        u_k = guarded.u
         x_next, step_status = plant.step(x, u_k)
         carry = (
             x_next,
             y_buffer,
             jnp.concatenate([u_buffer[1:], u_k[None]], axis=0),
             controller.warm_start(decision.p),
-            jnp.where(distrusted, last_good_u, decision.u),
+            guarded.last_good_u,
             jnp.maximum(status, step_status),
         )
-        out = (x, y_k, u_k, decision.predicted_cost, decision.n_evals, decision.status, drift,
-               feature_drift, distrusted)
+        out = (x, y_k, u_k, decision.predicted_cost, decision.n_evals, decision.status,
+               guarded.drift, guarded.feature_drift, guarded.distrusted)
         return carry, out
 
     keys = jax.random.split(key, n_steps - horizon)

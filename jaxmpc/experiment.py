@@ -176,7 +176,6 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
     averages = {k: float(np.mean([row[k] for row in kept])) for k in keys}
     worst = {k: float(np.min([row[k] for row in kept])) for k in keys}
     gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
-    batched_steps = n_control_steps
     return {
         "name": config.name,
         "initial_states": [list(map(float, x)) for x in config.closed_loop.initial_states],
@@ -199,7 +198,7 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
         "data": data_info,
         "timing": {
             **timing,
-            "closed_loop_s_per_step": timing["closed_loop_s"] / batched_steps,
+            "closed_loop_s_per_step": timing["closed_loop_s"] / n_control_steps,
         },
         "config": config.to_dict(),
     }

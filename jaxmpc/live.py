@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import as_signal
-from jaxmpc.closed_loop import Guard, drift_score
+from jaxmpc.closed_loop import Guard, guard_decision
 from jaxmpc.controller import Controller
 
 
@@ -95,15 +95,9 @@ class LiveController:
         self._decide = jax.jit(self._step)
 
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, key):
-        c = self.controller
-        decision = c.decide(params, y_past, u_past, warm_p, key)
-        drift = jnp.max(drift_score(guard, decision.features))
-        distrusted = ((drift > guard.threshold) | ~jnp.isfinite(decision.predicted_cost)
-                      | (decision.status != 0) | ~jnp.all(jnp.isfinite(decision.u)))
-        fallback = jnp.where(jnp.isnan(guard.fallback), last_good_u, guard.fallback)
-        u = jnp.where(distrusted, fallback.astype(decision.u.dtype), decision.u)
-        return u, c.warm_start(decision.p), jnp.where(distrusted, last_good_u, decision.u), \
-            decision, drift, distrusted
+        decision = self.controller.decide(params, y_past, u_past, warm_p, key)
+        guarded = guard_decision(guard, decision, last_good_u)
+        return self.controller.warm_start(decision.p), decision, guarded
 
     def __call__(self, y_past, u_past, key=None):
         """One decision; ``key`` overrides the controller's own key stream for this call."""
@@ -117,10 +111,11 @@ class LiveController:
         if key is None:
             self._key, key = jax.random.split(self._key)
         last_good = u_past[-1] if self.last_good_u is None else self.last_good_u
-        u, self.warm_p, self.last_good_u, decision, drift, distrusted = self._decide(
+        self.warm_p, decision, guarded = self._decide(
             self.params, self.guard, jnp.asarray(y_past), jnp.asarray(u_past), self.warm_p,
             jnp.asarray(last_good), key)
+        self.last_good_u = guarded.last_good_u
         self.last = {"predicted_cost": float(decision.predicted_cost),
-                     "n_evals": int(decision.n_evals), "drift": float(drift),
-                     "guarded": bool(distrusted)}
-        return np.asarray(u)
+                     "n_evals": int(decision.n_evals), "drift": float(guarded.drift),
+                     "guarded": bool(guarded.distrusted)}
+        return np.asarray(guarded.u)
