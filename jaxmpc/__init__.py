@@ -13,7 +13,7 @@ Notation (used throughout):
 
 from jaxmpc.closed_loop import ClosedLoopResult, batched_closed_loop, closed_loop
 from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
-from jaxmpc.costs import check_cost, economic_cost
+from jaxmpc.costs import check_cost, economic_cost, tracking_cost, with_output_bounds
 from jaxmpc.excitation import random_piecewise_constant
 from jaxmpc.features import moment_features, moment_matrix
 from jaxmpc.live import LiveController, load_recording
@@ -29,7 +29,7 @@ from jaxmpc.optimisers.torczon import (
 from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
 from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
-from jaxmpc.plants import bailey_cstr
+from jaxmpc.plants import bailey_cstr, chemostat
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
@@ -54,12 +54,15 @@ __all__ = [
     "TorczonState",
     "__version__",
     "bailey_cstr",
+    "chemostat",
     "batched_closed_loop",
     "build_learning_set",
     "check_cost",
     "check_mlp_params",
     "closed_loop",
     "economic_cost",
+    "tracking_cost",
+    "with_output_bounds",
     "fit_forest",
     "fit_mlp",
     "forest_predict",

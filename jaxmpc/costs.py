@@ -35,6 +35,58 @@ def economic_cost(alpha: float = 0.0, output_index: int = 0) -> Cost:
     return cost
 
 
+def tracking_cost(reference, input_weight: float = 0.0, input_reference=None) -> Cost:
+    """Quadratic tracking ``mean(|y - r|^2) + input_weight * mean(|u - u_r|^2)``.
+
+    Args:
+        reference: output set point, shape ``(n_y,)`` (a scalar for one output).
+        input_weight: weight of the input term (>= 0).
+        input_reference: input set point ``(n_u,)``; ``None`` penalises ``u`` itself.
+    """
+    r = np.atleast_1d(np.asarray(reference, dtype=float))
+    if r.ndim != 1 or not np.all(np.isfinite(r)):
+        raise ValueError(f"reference must be a finite vector (n_y,); got {reference!r}")
+    if not (input_weight >= 0 and np.isfinite(input_weight)):
+        raise ValueError(f"input_weight must be finite and >= 0; got {input_weight!r}")
+    u_r = None if input_reference is None else np.atleast_1d(np.asarray(input_reference, float))
+
+    def cost(y_future, u_future):
+        du = u_future if u_r is None else u_future - u_r
+        return (jnp.mean(jnp.sum((y_future - r) ** 2, axis=-1))
+                + input_weight * jnp.mean(jnp.sum(du**2, axis=-1)))
+
+    return cost
+
+
+def with_output_bounds(cost: Cost, lo=None, hi=None, weight: float = 100.0) -> Cost:
+    """``cost`` plus a soft output constraint ``lo <= y <= hi`` by an exterior penalty
+    ``weight * mean(sum(max(0, lo - y, y - hi)^2))``; ``None`` leaves a side open.
+
+    A hard constraint on a *learned* cost would have to trust the surrogate's extrapolation;
+    as a penalty it becomes part of the labels, so the surrogate learns it from data.
+    """
+    lo_ = None if lo is None else np.atleast_1d(np.asarray(lo, dtype=float))
+    hi_ = None if hi is None else np.atleast_1d(np.asarray(hi, dtype=float))
+    for name, bound in (("lo", lo_), ("hi", hi_)):
+        if bound is not None and (bound.ndim != 1 or np.any(np.isnan(bound))):
+            raise ValueError(f"output bound {name} must be a vector (n_y,) without NaN; "
+                             f"got {bound!r}")
+    if lo_ is not None and hi_ is not None and np.any(lo_ > hi_):
+        raise ValueError(f"output bounds need lo <= hi; got lo={lo!r}, hi={hi!r}")
+    if not (weight >= 0 and np.isfinite(weight)):
+        raise ValueError(f"weight must be finite and >= 0; got {weight!r}")
+
+    def penalised(y_future, u_future):
+        violation = jnp.zeros_like(y_future)
+        if lo_ is not None:
+            violation = jnp.maximum(violation, lo_ - y_future)
+        if hi_ is not None:
+            violation = jnp.maximum(violation, y_future - hi_)
+        return cost(y_future, u_future) + weight * jnp.mean(jnp.sum(violation**2, axis=-1))
+
+    return penalised
+
+
 def check_cost(cost: Cost, horizon: int, n_y: int, n_u: int) -> None:
     """Raise ``ValueError`` unless ``cost`` maps ``((N, n_y), (N, n_u))`` to a scalar."""
     try:

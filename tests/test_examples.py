@@ -2,6 +2,10 @@
 
 import importlib.util
 import json
+import sys
+
+import numpy as np
+import pytest
 from pathlib import Path
 
 from jaxmpc.config import load_config
@@ -20,6 +24,7 @@ TINY = {
 def load_example(name):
     spec = importlib.util.spec_from_file_location(name, ROOT / "examples" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module  # dataclasses look their module up while the file executes
     spec.loader.exec_module(module)
     return module
 
@@ -39,3 +44,28 @@ def test_compare_surrogates_runs_tiny(tmp_path):
     assert "paper_dof2" in table and "mlp_dof2" in table and "evals / step" in table
     assert (tmp_path / "comparison.png").stat().st_size > 1000
     assert len(json.loads((tmp_path / "comparison.json").read_text())) == 2
+
+
+def test_chemostat_example_runs_tiny_for_both_cases(tmp_path):
+    chemostat = load_example("chemostat")
+    tiny = chemostat.Study(n_samples=3000, horizon=20, knots=(0, 19), n_iterations=5,
+                           n_estimators=5, max_leaf_nodes=50, t_final=6.0, t_score=3.0,
+                           grid_points=5)
+    for case in ("siso", "mimo"):
+        summary = chemostat.run_case(case, tmp_path, tiny, progress=False)
+        assert len(summary["closed_loop_rate"]) == 6 and summary["plant_status"] == [0] * 6
+        assert np.isfinite(summary["ratio_to_best_constant"])
+        assert len(summary["best_constant_input"]) == (1 if case == "siso" else 2)
+        assert (tmp_path / f"{case}.png").stat().st_size > 1000
+        assert "best constant input" in (tmp_path / f"{case}.md").read_text()
+
+
+def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
+    # Long runs scored late: the best constant input is the best steady state, D* = 0.7818.
+    chemostat = load_example("chemostat")
+    study = chemostat.Study(t_final=150.0, t_score=100.0, grid_points=171)
+    case = chemostat.make_case("siso")
+    x0s = np.array([[2.0, 5.0]])
+    u_best, rate, _ = chemostat.best_constant_input(case, x0s, study)
+    assert abs(u_best[0] - 0.7818) <= 0.0026  # grid spacing 0.005
+    assert rate == pytest.approx(3.2087, abs=2e-3)

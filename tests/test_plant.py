@@ -14,13 +14,21 @@ from jaxmpc.plant import (
     vector_field_plant,
 )
 from jaxmpc.plants import CSTR_INITIAL_STATES, bailey_cstr, cstr_vector_field
+from jaxmpc.plants.chemostat import (
+    CHEMOSTAT_FEED,
+    CHEMOSTAT_KS,
+    CHEMOSTAT_MU_MAX,
+    CHEMOSTAT_YIELD,
+    chemostat,
+    chemostat_vector_field,
+)
 
 
-def reference_solve(x0, u, tau):
+def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
     """High-accuracy scipy Radau solve, sample by sample (zero-order hold)."""
     xs = [np.asarray(x0, float)]
     for u_k in u:
-        sol = solve_ivp(lambda t, x: np.asarray(cstr_vector_field(x, u_k)), (0, tau), xs[-1],
+        sol = solve_ivp(lambda t, x: np.asarray(vector_field(x, u_k)), (0, tau), xs[-1],
                         method="Radau", rtol=1e-11, atol=1e-13)
         xs.append(sol.y[:, -1])
     return np.stack(xs)
@@ -134,3 +142,23 @@ def test_a_two_input_two_output_plant_runs_through_the_same_api():
     assert result.u.shape == (2, 40, 2) and result.y.shape == (2, 40, 2)
     assert np.all(np.asarray(result.u[:, 10:, 1]) <= 0.5 + 1e-12)  # per-channel box
     assert np.all(np.isfinite(np.asarray(result.realised_cost[:, 10:29])))
+
+
+@pytest.mark.parametrize("feed_input", [False, True])
+def test_chemostat_matches_radau_reference_and_its_steady_state(feed_input):
+    plant = chemostat(feed_input=feed_input)
+    x0 = np.array([0.5, 9.0])
+    u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(4), 80, plant.u_lo, plant.u_hi,
+                                             1, 20))
+    xs, ys, status = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.asarray(x0), u)
+    ref = reference_solve(x0, u, plant.tau, chemostat_vector_field)
+    assert int(status) == PLANT_OK and ys.shape == (80, plant.n_y)
+    np.testing.assert_allclose(np.asarray(xs), ref, rtol=1e-5, atol=1e-8)
+    np.testing.assert_allclose(np.asarray(ys), ref[:-1, : plant.n_y], rtol=1e-5, atol=1e-8)
+    # Held at D = 0.6 the culture settles where mu(S) = D and X = Y (S_f - S).
+    d = 0.6
+    u_const = np.tile([d, CHEMOSTAT_FEED][: plant.n_u], (1500, 1))
+    xs, _, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.asarray(x0), u_const)
+    s_star = CHEMOSTAT_KS * d / (CHEMOSTAT_MU_MAX - d)
+    np.testing.assert_allclose(np.asarray(xs[-1]),
+                               [CHEMOSTAT_YIELD * (CHEMOSTAT_FEED - s_star), s_star], rtol=1e-6)

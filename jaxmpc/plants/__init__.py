@@ -11,8 +11,14 @@ from jaxmpc.plants.cstr import (
     cstr_output,
     cstr_vector_field,
 )
+from jaxmpc.plants.chemostat import (
+    CHEMOSTAT_INITIAL_STATES,
+    chemostat,
+    chemostat_vector_field,
+)
 
 __all__ = [
+    "CHEMOSTAT_INITIAL_STATES",
     "CSTR_INITIAL_STATES",
     "CSTR_TAU",
     "CSTR_U_HI",
@@ -20,6 +26,8 @@ __all__ = [
     "CSTR_Y_PERIODIC_OPT",
     "CSTR_Y_STEADY_OPT",
     "bailey_cstr",
+    "chemostat",
+    "chemostat_vector_field",
     "cstr_output",
     "cstr_vector_field",
 ]

@@ -1,0 +1,74 @@
+"""A continuous bioreactor (chemostat) with Monod growth: the second example plant.
+
+    X' = (mu(S) - D) X                    biomass
+    S' = D (S_f - S) - mu(S) X / Y        substrate,   mu(S) = mu_max S / (K_s + S)
+
+Inputs: the dilution rate ``D`` (and, in the two-input variant, the feed concentration
+``S_f``). Outputs: the biomass ``X`` (and the substrate ``S`` in the two-input variant).
+Its economic objective is the biomass productivity ``D X``: washing the culture out faster
+produces more until the growth can no longer keep up (at ``D`` close to ``mu(S_f)``), so the
+best steady dilution rate sits close to a cliff. Nothing in the library knows this plant: it
+is built with :func:`jaxmpc.plant.vector_field_plant` like any user plant.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+from jaxmpc.plant import Plant, vector_field_plant
+
+CHEMOSTAT_MU_MAX = 1.0
+CHEMOSTAT_KS = 0.5
+CHEMOSTAT_YIELD = 0.5
+CHEMOSTAT_FEED = 10.0
+CHEMOSTAT_TAU = 0.1
+#: Dilution-rate box of the one-input variant (washout starts near D = 0.95).
+CHEMOSTAT_D_BOX = (0.05, 0.9)
+#: Feed-concentration box of the two-input variant.
+CHEMOSTAT_FEED_BOX = (5.0, 15.0)
+
+#: Initial states (X, S) of the example study: lean, rich, nearly washed out, ...
+CHEMOSTAT_INITIAL_STATES = (
+    (0.5, 9.0),
+    (4.5, 0.5),
+    (2.0, 5.0),
+    (0.2, 1.0),
+    (3.0, 3.0),
+    (1.0, 0.2),
+)
+
+
+def monod_growth(s):
+    """Specific growth rate ``mu(S)``."""
+    return CHEMOSTAT_MU_MAX * s / (CHEMOSTAT_KS + s)
+
+
+def chemostat_vector_field(x, u):
+    """``dx/dt`` for ``x = (X, S)`` and ``u = (D,)`` or ``u = (D, S_f)``."""
+    biomass, substrate = x[0], jnp.maximum(x[1], 0.0)
+    dilution = u[0]
+    feed = u[1] if u.shape[0] > 1 else CHEMOSTAT_FEED
+    growth = monod_growth(substrate) * biomass
+    return jnp.stack([growth - dilution * biomass,
+                      dilution * (feed - substrate) - growth / CHEMOSTAT_YIELD])
+
+
+def chemostat(feed_input: bool = False, integrator: str = "tsit5", rtol: float = 1e-7,
+              atol: float = 1e-9) -> Plant:
+    """The chemostat as a :class:`~jaxmpc.plant.Plant`, sampled every 0.1 time units.
+
+    Args:
+        feed_input: ``False``: one input ``D``, one output ``X``. ``True``: inputs
+            ``(D, S_f)``, outputs ``(X, S)`` (the MIMO example).
+        integrator: the plant is not stiff, so the explicit adaptive Tsit5 is the default.
+    """
+    if feed_input:
+        lo = (CHEMOSTAT_D_BOX[0], CHEMOSTAT_FEED_BOX[0])
+        hi = (CHEMOSTAT_D_BOX[1], CHEMOSTAT_FEED_BOX[1])
+        output, n_y = (lambda x: x), 2
+    else:
+        lo, hi = CHEMOSTAT_D_BOX
+        output, n_y = (lambda x: x[:1]), 1
+    return vector_field_plant(chemostat_vector_field, output, lo, hi, CHEMOSTAT_TAU, n_x=2,
+                              n_y=n_y, integrator=integrator, rtol=rtol, atol=atol,
+                              name="chemostat_mimo" if feed_input else "chemostat")
