@@ -154,7 +154,8 @@ def main(argv=None) -> None:
         n_states = result.y.shape[0]
         horizon = config.learning.horizon
         n_control = result.y.shape[1] - horizon
-        x0s, warmup, keys = closed_loop_inputs(plant, config)
+        scenarios = closed_loop_inputs(plant, config)
+        x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
         decision_s = time_decision(controller, fitted.params, result, keys, horizon)
 
         if fitted.kind == "forest":  # the paper's stack on the same forest

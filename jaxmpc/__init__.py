@@ -11,7 +11,7 @@ Notation (used throughout):
 * ``key``: a ``jax.random`` key; every random draw takes one.
 """
 
-from jaxmpc.closed_loop import ClosedLoopResult, batched_closed_loop, closed_loop
+from jaxmpc.closed_loop import BatchedClosedLoop, ClosedLoopResult, batched_closed_loop, closed_loop
 from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
 from jaxmpc.costs import check_cost, economic_cost, tracking_cost, with_output_bounds
 from jaxmpc.excitation import random_piecewise_constant
@@ -39,6 +39,7 @@ __version__ = "0.1.0"
 __all__ = [
     "PLANT_OK",
     "PLANT_SOLVE_FAILED",
+    "BatchedClosedLoop",
     "ClosedLoopResult",
     "ClusteredForest",
     "Controller",

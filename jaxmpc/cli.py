@@ -20,7 +20,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
 
     from jaxmpc.config import ExperimentConfig, load_config
-    from jaxmpc.experiment import run_experiment
+    from jaxmpc.experiment import run_experiment, run_sweep
 
     try:
         if args.config is not None:
@@ -33,7 +33,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"jaxmpc: bad config: {err}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs") / config.name
-    run_experiment(config, out, plots=not args.no_plots)
+    if config.sweep.parameter:
+        run_sweep(config, out, plots=not args.no_plots)
+    else:
+        run_experiment(config, out, plots=not args.no_plots)
     return 0
 
 

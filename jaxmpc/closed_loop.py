@@ -204,38 +204,108 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
     )
 
 
-def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int,
-                        cost: Callable | None = None):
-    """A jit-compiled ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,),
-    guard=None)``.
+class BatchedClosedLoop:
+    """Closed loops from many initial states as one jit-compiled, ``vmap``-ed computation.
 
-    All scenarios run as one computation (``vmap`` over the leading axis); ``guard`` (one
-    :class:`Guard` shared by all scenarios) and the surrogate are traced, so changing their
-    numbers does not recompile. ``cost`` records the realised horizon cost.
+    Call it as ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,), guard=None)``
+    -> :class:`ClosedLoopResult` with a leading ``B`` axis. ``guard`` (one :class:`Guard`
+    shared by all scenarios) and the surrogate are traced, so changing their numbers does not
+    recompile; shapes (``B``, horizon, knots, ...) are static.
+
+    With several JAX devices (GPUs, TPU cores, or CPU devices under
+    ``XLA_FLAGS=--xla_force_host_platform_device_count=K``) the scenario axis is sharded over
+    all of them: ``B`` is padded to a multiple of the device count (repeating the last
+    scenario) and the padding is dropped from the result. Scenarios are independent, so the
+    sharded run gives the same numbers as one device. :meth:`run_chunked` runs a large batch
+    in chunks of a fixed size (one compilation) when it does not fit in memory at once.
     """
 
-    def run(params, x0s, warmup_u, keys, guard):
-        return jax.vmap(
-            lambda x0, w, k: closed_loop(plant, controller, params, x0, w, k, n_steps, guard,
-                                         cost)
-        )(x0s, warmup_u, keys)
+    def __init__(self, plant: Plant, controller: Controller, n_steps: int,
+                 cost: Callable | None = None, devices=None):
+        self.plant, self.controller, self.n_steps, self.cost = plant, controller, n_steps, cost
+        self.devices = list(jax.devices() if devices is None else devices)
+        self._mesh = jax.sharding.Mesh(np.array(self.devices), ("scenario",))
 
-    jitted = jax.jit(run)
+        def run(params, x0s, warmup_u, keys, guard):
+            return jax.vmap(
+                lambda x0, w, k: closed_loop(plant, controller, params, x0, w, k, n_steps,
+                                             guard, cost)
+            )(x0s, warmup_u, keys)
 
-    def full_guard(guard):
-        return guard if guard is not None else Guard.disabled(controller.n_features,
-                                                              controller.n_u)
+        self._jitted = jax.jit(run)
 
-    def checked(params, x0s, warmup_u, keys, guard=None):
-        controller.check_params(params)
-        return jitted(params, x0s, warmup_u, keys, full_guard(guard))
+    @property
+    def n_devices(self) -> int:
+        return len(self.devices)
 
-    def lower(params, x0s, warmup_u, keys, guard=None):
-        controller.check_params(params)
-        return jitted.lower(params, x0s, warmup_u, keys, full_guard(guard))
+    def _guard(self, guard):
+        return guard if guard is not None else Guard.disabled(self.controller.n_features,
+                                                              self.controller.n_u)
 
-    checked.lower = lower  # compile ahead of time: run.lower(...).compile()
-    return checked
+    def _place(self, x0s, warmup_u, keys):
+        """Pad the scenario axis to a multiple of the device count and shard it."""
+        n = x0s.shape[0]
+        if not (warmup_u.shape[0] == n and keys.shape[0] == n):
+            raise ValueError(f"x0s, warmup_u and keys need the same number of scenarios; got "
+                             f"{x0s.shape[0]}, {warmup_u.shape[0]}, {keys.shape[0]}")
+        pad = (-n) % self.n_devices
+        arrays = [jnp.asarray(a) for a in (x0s, warmup_u, keys)]
+        if pad:
+            arrays = [jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) for a in arrays]
+        if self.n_devices > 1:
+            sharding = jax.sharding.NamedSharding(self._mesh,
+                                                  jax.sharding.PartitionSpec("scenario"))
+            arrays = [jax.device_put(a, sharding) for a in arrays]
+        return arrays, n
+
+    def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
+        self.controller.check_params(params)
+        (x0s, warmup_u, keys), n = self._place(x0s, warmup_u, keys)
+        result = self._jitted(params, x0s, warmup_u, keys, self._guard(guard))
+        return jax.tree_util.tree_map(lambda a: a[:n], result)
+
+    def compile(self, params, x0s, warmup_u, keys, guard=None) -> Callable:
+        """Compile ahead of time for these shapes; returns a callable with the same signature
+        as the run itself (padding and sharding included), which does not recompile."""
+        self.controller.check_params(params)
+        placed, _ = self._place(x0s, warmup_u, keys)
+        compiled = self._jitted.lower(params, *placed, self._guard(guard)).compile()
+
+        def call(params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
+            (x0s, warmup_u, keys), n = self._place(x0s, warmup_u, keys)
+            result = compiled(params, x0s, warmup_u, keys, self._guard(guard))
+            return jax.tree_util.tree_map(lambda a: a[:n], result)
+
+        return call
+
+    def run_chunked(self, params, x0s, warmup_u, keys, guard=None, chunk_size: int | None = None,
+                    progress: bool = False) -> ClosedLoopResult:
+        """Run ``B`` scenarios ``chunk_size`` at a time (the last chunk padded, so one
+        compilation serves all chunks) and concatenate the results on the host (NumPy)."""
+        n = x0s.shape[0]
+        chunk = n if not chunk_size else min(int(chunk_size), n)
+        if chunk < 1:
+            raise ValueError(f"chunk_size must be >= 1; got {chunk_size!r}")
+        from tqdm.auto import tqdm
+
+        pieces = []
+        starts = range(0, n, chunk)
+        for a in tqdm(starts, desc=f"closed loop ({chunk} scenarios per chunk)",
+                      disable=not progress or len(starts) == 1):
+            idx = np.minimum(np.arange(a, a + chunk), n - 1)  # pad the last chunk
+            result = jax.block_until_ready(
+                self(params, x0s[idx], warmup_u[idx], keys[idx], guard))
+            keep = min(chunk, n - a)
+            pieces.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[:keep], result))
+        return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces)
+
+
+def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int,
+                        cost: Callable | None = None, devices=None) -> BatchedClosedLoop:
+    """A jit-compiled ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,),
+    guard=None)`` over all scenarios at once, sharded over ``devices`` (default: all JAX
+    devices); see :class:`BatchedClosedLoop`. ``cost`` records the realised horizon cost."""
+    return BatchedClosedLoop(plant, controller, n_steps, cost, devices)
 
 
 def failed_scenarios(result: ClosedLoopResult, initial_states=None) -> list[dict]:

@@ -170,17 +170,83 @@ class GuardConfig:
 
 @dataclasses.dataclass(frozen=True)
 class ClosedLoopConfig:
-    """Closed-loop scenarios: ``t_final`` time units from each initial state."""
+    """Closed-loop scenarios: ``t_final`` time units from each initial state.
+
+    The initial states are ``initial_states``, plus a grid of ``state_grid[i]`` points per
+    state coordinate over the box ``[state_lo, state_hi]``, plus ``n_random_states`` uniform
+    draws from that box (seeded by ``seed``). Every state runs once per seed of ``seeds``
+    (default: ``seed`` alone); the seed draws the warm-up input and the search keys.
+    ``chunk_size > 0`` runs the scenarios that many at a time (memory); 0 runs all at once.
+    """
 
     t_final: float = 10.0
     seed: int = 1
     initial_states: tuple[tuple[float, ...], ...] = CSTR_INITIAL_STATES
+    state_grid: tuple[int, ...] = ()
+    n_random_states: int = 0
+    state_lo: tuple[float, ...] = ()
+    state_hi: tuple[float, ...] = ()
+    seeds: tuple[int, ...] = ()
+    chunk_size: int = 0
 
     def __post_init__(self):
         if not self.t_final > 0:
             raise ValueError(f"closed_loop.t_final must be > 0; got {self.t_final!r}")
-        if len(self.initial_states) == 0:
-            raise ValueError("closed_loop.initial_states must not be empty")
+        positive_int(self.n_random_states, "closed_loop.n_random_states", minimum=0)
+        positive_int(self.chunk_size, "closed_loop.chunk_size", minimum=0)
+        for i, n in enumerate(self.state_grid):
+            positive_int(n, f"closed_loop.state_grid[{i}]")
+        if self.state_grid or self.n_random_states:
+            lo, hi = np.asarray(self.state_lo, float), np.asarray(self.state_hi, float)
+            if lo.shape != hi.shape or lo.size == 0 or not np.all(lo <= hi):
+                raise ValueError(f"closed_loop.state_lo / state_hi must be a box (lo <= hi) for "
+                                 f"a grid or random states; got {self.state_lo!r}, "
+                                 f"{self.state_hi!r}")
+            if self.state_grid and len(self.state_grid) != lo.size:
+                raise ValueError(f"closed_loop.state_grid needs one count per state "
+                                 f"coordinate ({lo.size}); got {self.state_grid!r}")
+        if len(self.initial_states) == 0 and not self.state_grid and not self.n_random_states:
+            raise ValueError("closed_loop: no initial states (initial_states is empty and no "
+                             "state_grid or n_random_states is given)")
+
+    def scenario_states(self) -> np.ndarray:
+        """All initial states ``(S, n_x)``: the listed ones, then the grid, then the draws."""
+        parts = [np.asarray(self.initial_states, float).reshape(len(self.initial_states), -1)]
+        lo, hi = np.asarray(self.state_lo, float), np.asarray(self.state_hi, float)
+        if self.state_grid:
+            axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, self.state_grid)]
+            parts.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, lo.size))
+        if self.n_random_states:
+            rng = np.random.default_rng(self.seed)
+            parts.append(rng.uniform(lo, hi, size=(self.n_random_states, lo.size)))
+        parts = [p for p in parts if p.size]
+        widths = {p.shape[1] for p in parts}
+        if len(widths) != 1:
+            raise ValueError(f"closed_loop: initial states of different lengths {sorted(widths)}")
+        return np.concatenate(parts)
+
+    def scenario_seeds(self) -> tuple[int, ...]:
+        return self.seeds or (self.seed,)
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A sweep: run the experiment once per value of ``parameter`` (``"section.key"``, e.g.
+    ``"learning.alpha"`` or ``"controller.knots"``). Empty ``parameter``: no sweep. Runs that
+    share data (same plant, excitation and learning sections) reuse it, and the same fitted
+    surrogate where the surrogate section is the same too."""
+
+    parameter: str = ""
+    values: tuple[typing.Any, ...] = ()
+
+    def __post_init__(self):
+        if bool(self.parameter) != bool(self.values):
+            raise ValueError(f"sweep needs both parameter and values; got "
+                             f"parameter={self.parameter!r}, values={self.values!r}")
+        if self.parameter:
+            section, _, key = self.parameter.partition(".")
+            if not key or section in ("sweep", "name"):
+                raise ValueError(f"sweep.parameter must be 'section.key'; got {self.parameter!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -193,6 +259,7 @@ class ExperimentConfig:
     controller: ControllerConfig = ControllerConfig()
     closed_loop: ClosedLoopConfig = ClosedLoopConfig()
     guard: GuardConfig = GuardConfig()
+    sweep: SweepConfig = SweepConfig()
 
     def __post_init__(self):
         # Cross-section checks: build the controller settings once to validate knots etc.
@@ -213,6 +280,27 @@ class ExperimentConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def with_value(self, parameter: str, value) -> "ExperimentConfig":
+        """This config with ``parameter`` (``"section.key"``) set to ``value``, validated."""
+        section, _, key = parameter.partition(".")
+        data = self.to_dict()
+        if section not in data or not isinstance(data[section], dict):
+            raise ValueError(f"unknown config section {section!r} in {parameter!r}")
+        data[section] = {**data[section], key: value}
+        return config_from_dict(data)
+
+    def sweep_configs(self) -> list["ExperimentConfig"]:
+        """One config per sweep value (named ``<name>_<key>=<value>``), without the sweep."""
+        sw = self.sweep
+        key = sw.parameter.partition(".")[2]
+        configs = []
+        for value in sw.values:
+            cfg = self.with_value(sw.parameter, value)
+            label = "-".join(map(str, value)) if isinstance(value, (list, tuple)) else value
+            configs.append(dataclasses.replace(cfg, name=f"{self.name}_{key}={label}",
+                                               sweep=SweepConfig()))
+        return configs
+
 
 def _coerce(value, annotation, where: str):
     """Check / convert one TOML value against a dataclass field annotation."""
@@ -225,6 +313,8 @@ def _coerce(value, annotation, where: str):
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"{where} must be an integer; got {value!r}")
         return value
+    if annotation is typing.Any:
+        return tuple(value) if isinstance(value, list) else value
     if annotation is str:
         if not isinstance(value, str):
             raise ValueError(f"{where} must be a string; got {value!r}")

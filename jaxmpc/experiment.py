@@ -105,18 +105,37 @@ def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig,
                            fit_metrics(true, predicted), fit_s)
 
 
-def closed_loop_inputs(plant: Plant, config: ExperimentConfig):
-    """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``."""
-    x0s = plant.check_state(config.closed_loop.initial_states, "closed_loop.initial_states")
-    keys = jax.random.split(jax.random.PRNGKey(config.closed_loop.seed), 2 * x0s.shape[0])
-    warmup_keys, search_keys = keys[: x0s.shape[0]], keys[x0s.shape[0]:]
-    ex = config.excitation
-    warmup = jnp.stack([
-        random_piecewise_constant(k, config.learning.horizon, plant.u_lo, plant.u_hi,
-                                  ex.min_duration, ex.max_duration)
-        for k in warmup_keys
-    ])
-    return jnp.asarray(x0s), warmup, search_keys
+class Scenarios(NamedTuple):
+    """The closed-loop scenarios of a config: ``S`` initial states times the seeds."""
+
+    x0s: jax.Array  # (B, n_x), B = S * n_seeds, seed-major
+    warmup: jax.Array  # (B, N, n_u)
+    keys: jax.Array  # (B,) search keys
+    seeds: np.ndarray  # (B,) the seed of each scenario
+
+    @property
+    def initial_states(self) -> list[list[float]]:
+        return np.asarray(self.x0s).tolist()
+
+
+def closed_loop_inputs(plant: Plant, config: ExperimentConfig) -> Scenarios:
+    """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``:
+    every initial state of the config once per seed (one seed: the states in order)."""
+    states = plant.check_state(config.closed_loop.scenario_states(), "closed_loop.initial_states")
+    ex, n = config.excitation, states.shape[0]
+    x0s, warmups, search, seeds = [], [], [], []
+    for seed in config.closed_loop.scenario_seeds():
+        keys = jax.random.split(jax.random.PRNGKey(seed), 2 * n)
+        warmup_keys = keys[:n]
+        draw = jax.jit(jax.vmap(lambda k: random_piecewise_constant(
+            k, config.learning.horizon, plant.u_lo, plant.u_hi, ex.min_duration,
+            ex.max_duration)))
+        x0s.append(states)
+        warmups.append(draw(warmup_keys))
+        search.append(keys[n:])
+        seeds.append(np.full(n, seed))
+    return Scenarios(jnp.asarray(np.concatenate(x0s)), jnp.concatenate(warmups),
+                     jnp.concatenate(search), np.concatenate(seeds))
 
 
 def make_guard(config: ExperimentConfig, plant: Plant, training_features) -> Guard:
@@ -127,22 +146,34 @@ def make_guard(config: ExperimentConfig, plant: Plant, training_features) -> Gua
 
 
 def run_closed_loop(plant: Plant, controller: Controller, params, config: ExperimentConfig,
-                    guard: Guard | None = None):
-    """Compile and run the batched closed loop; returns ``(result, compile_s, run_s)``."""
+                    guard: Guard | None = None, progress: bool = False,
+                    scenarios: Scenarios | None = None):
+    """Compile and run the batched closed loop over all scenarios (in chunks of
+    ``closed_loop.chunk_size`` if set, sharded over all JAX devices); returns
+    ``(result, compile_s, run_s)`` with NumPy arrays."""
     n_steps = int(round(config.closed_loop.t_final / plant.tau))
-    x0s, warmup, keys = closed_loop_inputs(plant, config)
+    if scenarios is None:
+        scenarios = closed_loop_inputs(plant, config)
+    x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
     check_rk4_stability(plant, x0s)  # warns only for the paper's RK4 discretisation
     run = batched_closed_loop(plant, controller, n_steps,
                               cost=economic_cost(config.learning.alpha))
+    chunk = config.closed_loop.chunk_size or x0s.shape[0]
+    chunk = min(chunk, x0s.shape[0])
     start = time.perf_counter()
-    compiled = run.lower(params, x0s, warmup, keys, guard).compile()
+    compiled = run.compile(params, x0s[:chunk], warmup[:chunk], keys[:chunk], guard)
     compile_s = time.perf_counter() - start
-    if guard is None:
-        guard = Guard.disabled(controller.n_features, controller.n_u)
     start = time.perf_counter()
-    result = jax.block_until_ready(compiled(params, x0s, warmup, keys, guard))
+    pieces = []
+    bounds = list(range(0, x0s.shape[0], chunk))
+    for a in tqdm(bounds, desc=f"closed loop, {chunk} scenarios per chunk",
+                  disable=not progress or len(bounds) == 1):
+        idx = np.minimum(np.arange(a, a + chunk), x0s.shape[0] - 1)  # pad the last chunk
+        result = jax.block_until_ready(compiled(params, x0s[idx], warmup[idx], keys[idx], guard))
+        keep = min(chunk, x0s.shape[0] - a)
+        pieces.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[:keep], result))
     run_s = time.perf_counter() - start
-    return jax.tree_util.tree_map(np.asarray, result), compile_s, run_s
+    return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces), compile_s, run_s
 
 
 def metric_windows(t_final: float) -> list[tuple[float, float]]:
@@ -155,13 +186,16 @@ def metric_windows(t_final: float) -> list[tuple[float, float]]:
 
 
 def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
-              fitted: FittedSurrogate, timing: dict, data_info: dict) -> dict:
+              fitted: FittedSurrogate, timing: dict, data_info: dict,
+              scenarios: Scenarios) -> dict:
     per_state = window_means(result.y, plant.tau, metric_windows(config.closed_loop.t_final))
     horizon = config.learning.horizon
     n_control_steps = result.y.shape[1] - horizon
-    failures = failed_scenarios(result, config.closed_loop.initial_states)
+    failures = failed_scenarios(result, scenarios.initial_states)
     failed = {f["scenario"] for f in failures}
     for i, row in enumerate(per_state):
+        row["initial_state"] = scenarios.initial_states[i]
+        row["seed"] = int(scenarios.seeds[i])
         row["mean_evals_per_step"] = float(result.n_evals[i, horizon:].mean())
         row["solver_failures"] = int(np.count_nonzero(result.solver_status[i]))
         row["plant_status"] = int(result.plant_status[i])
@@ -178,7 +212,8 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
     gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
     return {
         "name": config.name,
-        "initial_states": [list(map(float, x)) for x in config.closed_loop.initial_states],
+        "initial_states": scenarios.initial_states,
+        "n_scenarios": len(per_state),
         "per_state": per_state,
         "failed_scenarios": failures,
         "guarded_steps": int(sum(row["guarded_steps"] for row in per_state)),
@@ -262,13 +297,15 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
 
     controller = make_controller(config.controller_settings(), fitted.predict,
                                  plant.u_lo, plant.u_hi, plant.n_y)
-    log(f"closed loop: {len(config.closed_loop.initial_states)} scenarios x "
-        f"{config.closed_loop.t_final} time units (compiling, then one batched run) ...")
+    scenarios = closed_loop_inputs(plant, config)
+    log(f"closed loop: {scenarios.x0s.shape[0]} scenarios x {config.closed_loop.t_final} time "
+        f"units on {jax.device_count()} device(s) (compiling, then batched runs) ...")
     guard = make_guard(config, plant, learning_set.features)
-    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config, guard)
+    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config, guard,
+                                               progress=progress, scenarios=scenarios)
     timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
               "fit_s": fitted.fit_s, "compile_s": compile_s, "closed_loop_s": run_s}
-    metrics = summarise(result, plant, config, fitted, timing, data.info())
+    metrics = summarise(result, plant, config, fitted, timing, data.info(), scenarios)
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     np.savez_compressed(out / "closed_loop.npz", x=result.x, y=result.y, u=result.u,
                         predicted_cost=result.predicted_cost, n_evals=result.n_evals,
@@ -279,14 +316,18 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
         figures.plot_learning_data(y, u, plant.tau, out / "learning_data.png")
         figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
                          out / "fit.png", title=config.surrogate.kind)
+        # At most 12 panels: a large sweep shows its first scenarios (all are in the files).
+        shown = slice(0, min(12, scenarios.x0s.shape[0]))
+        shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
+        shown_states = scenarios.initial_states[shown]
         figures.plot_closed_loop_grid(
-            result.y, result.u, plant.tau, config.closed_loop.initial_states,
+            shown_result.y, shown_result.u, plant.tau, shown_states,
             CSTR_Y_STEADY_OPT, out / "closed_loop.png",
             title=f"{config.name}: {sc.kind}, {config.controller.solver}, knots "
                   f"{tuple(config.controller.knots)}, {config.controller.n_starts} start(s), "
                   f"{config.controller.n_iterations} iterations",
         )
-        figures.plot_diagnostics(result, plant.tau, config.closed_loop.initial_states,
+        figures.plot_diagnostics(shown_result, plant.tau, shown_states,
                                  config.guard.drift_threshold, out / "diagnostics.png")
     for failure in metrics["failed_scenarios"]:
         log(f"scenario {failure['scenario']} {failure['initial_state']} failed: "
@@ -295,3 +336,42 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
         f"({metrics['fraction_of_steady_opt'].get('mean_y_6_10', float('nan')):.3f} of steady "
         f"optimum); closed loop {run_s:.2f} s after {compile_s:.1f} s compile; wrote {out}")
     return metrics
+
+
+def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
+              plots: bool = True) -> list[dict]:
+    """Run ``config`` once per value of its ``[sweep]`` (each a batched closed loop in
+    ``out_dir/<name>_<key>=<value>/``), reusing the learning data and the fitted surrogate
+    where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    results, data, fitted, previous = [], None, None, None
+    for cfg in config.sweep_configs():
+        same_data = previous is not None and all(
+            getattr(previous, s) == getattr(cfg, s) for s in ("plant", "excitation", "learning"))
+        same_fit = same_data and previous.surrogate == cfg.surrogate
+        data = data if same_data else None
+        fitted = fitted if same_fit else None
+        if data is None:
+            enable_x64()
+            data = prepare_learning_data(make_plant(cfg), cfg, progress=progress)
+        if fitted is None:
+            fitted = fit_surrogate(data.learning_set, cfg, progress=progress)
+        metrics = run_experiment(cfg, out / cfg.name, progress, plots, data, fitted)
+        results.append(metrics)
+        previous = cfg
+    sw = config.sweep
+    summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],
+                "fraction_of_steady_opt": m["fraction_of_steady_opt"],
+                "closed_loop_s": m["timing"]["closed_loop_s"]}
+               for v, m in zip(sw.values, results)]
+    (out / "sweep.json").write_text(json.dumps(summary, indent=2))
+    keys = [k for k in results[0]["average"]]
+    rows = [f"| {sw.parameter} | " + " | ".join(f"{k} (avg / worst)" for k in keys)
+            + " | closed loop (s) |", "|---" * (len(keys) + 2) + "|"]
+    for v, m in zip(sw.values, results):
+        rows.append(f"| {v} | " + " | ".join(f"{m['average'][k]:.4f} / {m['worst'][k]:.4f}"
+                                             for k in keys)
+                    + f" | {m['timing']['closed_loop_s']:.2f} |")
+    (out / "sweep.md").write_text("\n".join(rows) + "\n")
+    return results

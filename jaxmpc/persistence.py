@@ -21,7 +21,7 @@ from jaxmpc.surrogates.forest import ForestParams, forest_predict
 from jaxmpc.surrogates.mlp import MLPParams, check_mlp_params, mlp_predict
 
 FORMAT = "jaxmpc-controller"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: forest node records of two int32 (siblings adjacent)
 
 
 def _arrays_of(params) -> tuple[str, dict, dict]:

@@ -56,14 +56,15 @@ class ForestParams(NamedTuple):
     """Array form of a (clustered) forest: ``K`` clusters of ``E`` trees, ``M`` nodes in all.
 
     Each cluster's trees share one node table, laid out level by level across all trees (the
-    roots first, then every tree's depth-1 nodes, ...), so the nodes visited together at one
-    level of the lock-step walk lie close together in memory. A node record is
-    ``(feature, threshold bits, left, right)`` in one int32 row, so each level costs one gather
-    of records and one of the input. Leaves point to themselves.
+    roots first, then every tree's depth-1 nodes, ...) with the two children of a node next to
+    each other, so the nodes visited together at one level of the lock-step walk lie close
+    together in memory and a step is ``child = left + (x[feature] > threshold)``. A node record
+    is two int32: the float32 threshold's bits and ``left << 8 | feature``; a leaf has
+    threshold ``+inf`` and points to itself. One gather of a record per level.
     """
 
     centers: jax.Array  # (K, n_features)
-    nodes: jax.Array  # (K, M, 4) int32: feature, float32 threshold bits, left, right
+    nodes: jax.Array  # (K, M, 2) int32: float32 threshold bits, left child << 8 | feature
     roots: jax.Array  # (K, E) int32
     value: jax.Array  # (K, M) float: leaf values (0 on internal nodes)
     spread_weight: jax.Array  # () float: predict mean + spread_weight * std over trees
@@ -72,6 +73,12 @@ class ForestParams(NamedTuple):
     @property
     def n_features(self) -> int:
         return int(self.centers.shape[1])
+
+
+#: Bits of a node record that hold the split feature (the rest hold the left child's index).
+FEATURE_BITS = 8
+MAX_FEATURES = 1 << FEATURE_BITS
+MAX_NODES = 1 << (31 - FEATURE_BITS)
 
 
 jax.tree_util.register_pytree_node(
@@ -140,36 +147,35 @@ def _threshold_float32_down(threshold: np.ndarray) -> np.ndarray:
 
 
 def _node_table(trees) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """One cluster's trees as a level-major node table ``(records (M, 4), roots (E,), values)``."""
-    tree_of, local, depth_of = [], [], []
-    for e, tree in enumerate(trees):
-        depth = np.zeros(tree.node_count, np.int64)
-        for i in range(tree.node_count):  # children always follow their parent in sklearn
-            for child in (tree.children_left[i], tree.children_right[i]):
-                if child >= 0:
-                    depth[child] = depth[i] + 1
-        tree_of.append(np.full(tree.node_count, e))
-        local.append(np.arange(tree.node_count))
-        depth_of.append(depth)
-    tree_of, local, depth_of = map(np.concatenate, (tree_of, local, depth_of))
-    order = np.lexsort((local, tree_of, depth_of))  # by depth, then tree, then sklearn order
-    offsets = np.concatenate([[0], np.cumsum([t.node_count for t in trees])])
-    new_index = np.empty(order.size, np.int64)
-    new_index[order] = np.arange(order.size)
-    records = np.zeros((order.size, 4), np.int32)
-    values = np.zeros(order.size, np.float64)
-    for e, tree in enumerate(trees):
-        rows = new_index[offsets[e] : offsets[e + 1]]
-        internal = tree.children_left >= 0
-        thresholds = np.where(internal, _threshold_float32_down(tree.threshold), np.inf)
-        left = np.where(internal, new_index[offsets[e] + np.maximum(tree.children_left, 0)], rows)
-        right = np.where(internal, new_index[offsets[e] + np.maximum(tree.children_right, 0)], rows)
-        records[rows, 0] = np.where(internal, tree.feature, 0)
-        records[rows, 1] = thresholds.astype(np.float32).view(np.int32)
-        records[rows, 2] = left
-        records[rows, 3] = right
-        values[rows] = tree.value[:, 0, 0]
-    roots = new_index[offsets[:-1]].astype(np.int32)
+    """One cluster's trees as a level-major node table ``(records (M, 2), roots (E,), values)``
+    with siblings adjacent (see :class:`ForestParams`)."""
+    # Breadth-first over all trees at once: level d holds every tree's depth-d nodes, in tree
+    # order, and each internal node's children are appended as an adjacent (left, right) pair.
+    level = [(e, 0) for e in range(len(trees))]
+    order = list(level)
+    while level:
+        level = [(e, child) for e, i in level if trees[e].children_left[i] >= 0
+                 for child in (trees[e].children_left[i], trees[e].children_right[i])]
+        order.extend(level)
+    if len(order) > MAX_NODES:
+        raise ValueError(f"forest too large for the node table: {len(order)} nodes per cluster "
+                         f"(at most {MAX_NODES})")
+    new_index = [dict() for _ in trees]
+    for row, (e, i) in enumerate(order):
+        new_index[e][i] = row
+    records = np.zeros((len(order), 2), np.int32)
+    values = np.zeros(len(order), np.float64)
+    for row, (e, i) in enumerate(order):
+        tree = trees[e]
+        if tree.children_left[i] >= 0:
+            threshold = _threshold_float32_down(np.array([tree.threshold[i]]))[0]
+            left, feature = new_index[e][tree.children_left[i]], int(tree.feature[i])
+        else:
+            threshold, left, feature = np.float32(np.inf), row, 0
+        records[row, 0] = np.float32(threshold).view(np.int32)
+        records[row, 1] = (left << FEATURE_BITS) | feature
+        values[row] = tree.value[i, 0, 0]
+    roots = np.array([new_index[e][0] for e in range(len(trees))], np.int32)
     return records, roots, values
 
 
@@ -188,11 +194,14 @@ def forest_to_jax(model: ClusteredForest, spread_weight: float = 0.0) -> ForestP
     trees = [[est.tree_ for est in forest.estimators_] for forest in model.forests]
     if len({len(forest) for forest in trees}) != 1:
         raise ValueError("all clusters must have the same number of trees")
+    if model.n_features > MAX_FEATURES:
+        raise ValueError(f"at most {MAX_FEATURES} features; got {model.n_features}")
     tables = [_node_table(forest) for forest in trees]
     n_nodes = max(records.shape[0] for records, _, _ in tables)
     # Pad clusters to a common node count with self-pointing leaves of value 0 (never reached).
-    records = np.zeros((len(tables), n_nodes, 4), np.int32)
-    records[:, :, 2] = records[:, :, 3] = np.arange(n_nodes, dtype=np.int32)
+    records = np.zeros((len(tables), n_nodes, 2), np.int32)
+    records[:, :, 0] = np.float32(np.inf).view(np.int32)
+    records[:, :, 1] = np.arange(n_nodes, dtype=np.int32) << FEATURE_BITS
     values = np.zeros((len(tables), n_nodes))
     for k, (rec, _, val) in enumerate(tables):
         records[k, : rec.shape[0]] = rec
@@ -230,11 +239,15 @@ def forest_predict(params: ForestParams, features):
     # table per evaluation under vmap. Indices are valid by construction.
     in_bounds = "promise_in_bounds"
 
+    feature_mask = MAX_FEATURES - 1
+
     def descend(_, node):
-        record = params.nodes.at[cluster, node].get(mode=in_bounds)  # (E, 4)
-        threshold = jax.lax.bitcast_convert_type(record[:, 1], jnp.float32)
-        goes_left = x32.at[record[:, 0]].get(mode=in_bounds) <= threshold
-        return jnp.where(goes_left, record[:, 2], record[:, 3])
+        record = params.nodes.at[cluster, node].get(mode=in_bounds)  # (E, 2)
+        threshold = jax.lax.bitcast_convert_type(record[:, 0], jnp.float32)
+        feature, left = record[:, 1] & feature_mask, record[:, 1] >> FEATURE_BITS
+        # scikit-learn goes left where x <= threshold; the right child sits next to the left.
+        goes_right = x32.at[feature].get(mode=in_bounds) > threshold
+        return left + goes_right.astype(jnp.int32)
 
     leaves = jax.lax.fori_loop(0, params.depth, descend, params.roots[cluster])
     per_tree = params.value.at[cluster, leaves].get(mode=in_bounds)

@@ -1,0 +1,111 @@
+"""Scale: sharding over devices, chunks, scenario grids / draws / seeds, parameter sweeps."""
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import numpy as np
+import pytest
+
+from jaxmpc.config import config_from_dict
+from jaxmpc.experiment import closed_loop_inputs, make_plant, run_sweep
+
+from test_experiment import TINY
+
+SHARDED_RUN = textwrap.dedent("""
+    import sys, jax, jax.numpy as jnp, numpy as np
+    jax.config.update("jax_enable_x64", True)
+    from jaxmpc import (ControllerSettings, batched_closed_loop, bailey_cstr, build_learning_set,
+                        economic_cost, fit_forest, forest_predict, forest_to_jax, make_controller,
+                        random_piecewise_constant, simulate)
+    plant = bailey_cstr(integrator="tsit5")
+    u = random_piecewise_constant(jax.random.PRNGKey(0), 2000, plant.u_lo, plant.u_hi, 1, 20)
+    _, y, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.array([0.1, 0.1, 0.15]), u)
+    ls = build_learning_set(y, u, 20, economic_cost())
+    params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=4,
+                                      max_leaf_nodes=100, n_jobs=1), 1.0)
+    controller = make_controller(ControllerSettings(horizon=20, knots=(0, 4), n_iterations=6,
+                                                    n_starts=2), forest_predict,
+                                 plant.u_lo, plant.u_hi, 1)
+    x0s = jnp.asarray(np.random.default_rng(0).uniform([0, 0, 0.05], [0.5, 0.3, 0.4], (7, 3)))
+    keys = jax.random.split(jax.random.PRNGKey(1), 7)
+    warm = jnp.full((7, 20, 1), 0.2)
+    run = batched_closed_loop(plant, controller, 50, cost=economic_cost())
+    result = run(params, x0s, warm, keys)
+    assert run.n_devices == jax.device_count()
+    np.savez(sys.argv[1], y=result.y, u=result.u, cost=result.predicted_cost,
+             devices=jax.device_count())
+""")
+
+
+def run_with_devices(tmp_path, n_devices):
+    script = tmp_path / "sharded.py"
+    script.write_text(SHARDED_RUN)
+    out = tmp_path / f"run_{n_devices}.npz"
+    env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
+    subprocess.run([sys.executable, str(script), str(out)], check=True, env=env, timeout=600)
+    return np.load(out)
+
+
+def test_sharded_over_four_devices_equals_one_device(tmp_path):
+    one, four = run_with_devices(tmp_path, 1), run_with_devices(tmp_path, 4)
+    assert int(one["devices"]) == 1 and int(four["devices"]) == 4
+    # 7 scenarios over 4 devices: padded to 8, the padding dropped.
+    assert four["y"].shape == one["y"].shape == (7, 50, 1)
+    # Every decision is the same; the plant's float64 arithmetic may round differently in the
+    # last bit (XLA vectorises a batch of 2 per device differently from a batch of 7).
+    np.testing.assert_array_equal(four["u"], one["u"])
+    np.testing.assert_allclose(four["y"], one["y"], rtol=1e-13, atol=1e-16)
+    np.testing.assert_allclose(four["cost"], one["cost"], rtol=1e-12)
+
+
+def test_scenario_grid_random_draws_and_seeds():
+    cl = {"t_final": 1.2, "initial_states": [[0.05, 0.05, 0.1]], "state_grid": [2, 1, 3],
+          "state_lo": [0.0, 0.1, 0.05], "state_hi": [0.4, 0.1, 0.35], "n_random_states": 4,
+          "seeds": [3, 4]}
+    config = config_from_dict(dict(TINY, closed_loop=cl))
+    states = config.closed_loop.scenario_states()
+    assert states.shape == (1 + 6 + 4, 3)
+    np.testing.assert_allclose(states[1:7, 2], [0.05, 0.2, 0.35, 0.05, 0.2, 0.35])
+    assert np.all((states[7:] >= [0, 0.1, 0.05]) & (states[7:] <= [0.4, 0.1, 0.35]))
+    jax.config.update("jax_enable_x64", True)
+    scenarios = closed_loop_inputs(make_plant(config), config)
+    assert scenarios.x0s.shape == (22, 3) and list(np.unique(scenarios.seeds)) == [3, 4]
+    # Two seeds: the same states, other warm-up inputs and search keys.
+    np.testing.assert_array_equal(scenarios.x0s[:11], scenarios.x0s[11:])
+    assert not np.array_equal(scenarios.warmup[:11], scenarios.warmup[11:])
+    with pytest.raises(ValueError, match="state_lo / state_hi"):
+        config_from_dict(dict(TINY, closed_loop={"n_random_states": 3}))
+    with pytest.raises(ValueError, match="one count per state"):
+        config_from_dict(dict(TINY, closed_loop={**cl, "state_grid": [2, 2]}))
+
+
+def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
+    config = config_from_dict(dict(
+        TINY,
+        closed_loop=dict(TINY["closed_loop"], n_random_states=3, state_lo=[0.0, 0.0, 0.05],
+                         state_hi=[0.4, 0.2, 0.35], chunk_size=2),
+        sweep={"parameter": "controller.knots", "values": [[0, 4], [0, 2, 6]]}))
+    results = run_sweep(config, tmp_path, progress=False, plots=False)
+    assert [list(r["config"]["controller"]["knots"]) for r in results] == [[0, 4], [0, 2, 6]]
+    assert all(r["n_scenarios"] == 5 and len(r["per_state"]) == 5 for r in results)
+    assert json.loads((tmp_path / "sweep.json").read_text())[1]["value"] == [0, 2, 6]
+    assert "controller.knots" in (tmp_path / "sweep.md").read_text()
+    # Chunks of 2 (one compilation, the last chunk padded) give the all-at-once numbers.
+    whole = config_from_dict(dict(config.sweep_configs()[0].to_dict(),
+                                  closed_loop=dict(config.to_dict()["closed_loop"],
+                                                   chunk_size=0)))
+    from jaxmpc.experiment import run_experiment
+    at_once = run_experiment(whole, tmp_path / "whole", progress=False, plots=False)
+    for a, b in zip(at_once["per_state"], results[0]["per_state"]):
+        assert a.keys() == b.keys()
+        for k in a:  # equal up to the last bit of float64 rounding (batch-size codegen)
+            assert a[k] == (pytest.approx(b[k], rel=1e-12) if isinstance(b[k], float) else b[k])
+    with pytest.raises(ValueError, match="sweep needs both"):
+        config_from_dict(dict(TINY, sweep={"parameter": "learning.alpha"}))
+    with pytest.raises(ValueError, match="learning.horizon"):
+        config_from_dict(dict(TINY, sweep={"parameter": "learning.horizon",
+                                           "values": [0]})).sweep_configs()
