@@ -204,6 +204,16 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
     )
 
 
+def _memory_bytes(compiled) -> int | None:
+    """Arguments + outputs + temporaries of a compiled computation (XLA's own accounting)."""
+    try:
+        stats = compiled.memory_analysis()
+        return int(stats.argument_size_in_bytes + stats.output_size_in_bytes
+                   + stats.temp_size_in_bytes)
+    except Exception:  # not every backend reports it
+        return None
+
+
 class BatchedClosedLoop:
     """Closed loops from many initial states as one jit-compiled, ``vmap``-ed computation.
 
@@ -276,6 +286,7 @@ class BatchedClosedLoop:
             result = compiled(params, x0s, warmup_u, keys, self._guard(guard))
             return jax.tree_util.tree_map(lambda a: a[:n], result)
 
+        call.memory_bytes = _memory_bytes(compiled)
         return call
 
     def run_chunked(self, params, x0s, warmup_u, keys, guard=None, chunk_size: int | None = None,

@@ -211,7 +211,7 @@ class ClosedLoopConfig:
 
     def scenario_states(self) -> np.ndarray:
         """All initial states ``(S, n_x)``: the listed ones, then the grid, then the draws."""
-        parts = [np.asarray(self.initial_states, float).reshape(len(self.initial_states), -1)]
+        parts = [np.asarray(self.initial_states, float)] if self.initial_states else []
         lo, hi = np.asarray(self.state_lo, float), np.asarray(self.state_hi, float)
         if self.state_grid:
             axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, self.state_grid)]

@@ -1,0 +1,346 @@
+"""The benchmark suite: where time goes, from one cost evaluation to thousands of closed loops.
+
+    python -m benchmarks [--out benchmarks] [--quick] [--only SECTION ...]
+
+Sections (each a table in ``benchmarks/results.md``, all numbers in ``results.json``):
+
+* ``evaluation``: one cost evaluation — scikit-learn ``predict`` on one row, the JAX forest
+  and the MLP ensemble, one row at a time (jit, latency) and in a batch (per row).
+* ``decision``: one MPC decision for one state, the paper's settings A (``{0,10}``, 1 x 30)
+  and B (``{0,5,10,20}``, 3 x 50): the paper's stack (PyPI torczon + scikit-learn) against
+  jaxmpc's forest and MLP with the same Torczon budget.
+* ``closed_loop``: the batched closed loop, 9 states x 500 samples, both settings, both
+  surrogates; compile and run separately, controlled state-steps per second, speed-up over
+  the paper's stack measured in the same run (timed on a few steps, multiplied out).
+* ``states``: time per controlled step against the number of initial states ``B``
+  (forest A: 1, 9, 100, 1000 at 500 samples, the 1000-state run is the headline number;
+  MLP A: up to 10,000 states on a shorter run), with XLA's memory accounting per run.
+* ``horizon``: time per controlled step against ``N`` in {50, 100, 200} (a forest fitted per
+  ``N`` on the same record).
+
+Peak host memory (``ru_maxrss``) is reported after each section. ``--quick`` shrinks every
+size (a smoke test of the script, not a measurement).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import platform
+import resource
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks.paper_stack import paper_stack_steps
+from jaxmpc.config import ExperimentConfig, load_config
+from jaxmpc.controller import make_controller
+from jaxmpc.costs import economic_cost
+from jaxmpc.experiment import (
+    closed_loop_inputs,
+    enable_x64,
+    fit_surrogate,
+    make_plant,
+    prepare_learning_data,
+)
+from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.learning_set import build_learning_set
+
+ROOT = Path(__file__).resolve().parent.parent
+SETTINGS = {"A": "paper_dof2", "B": "paper_dof4"}
+
+
+def peak_rss_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def median_time(fn, repeats: int) -> float:
+    """Median wall time of ``fn()`` (results blocked on) over ``repeats`` calls, after one."""
+    jax.block_until_ready(fn())
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return float(np.median(times))
+
+
+def with_sections(config: ExperimentConfig, **sections) -> ExperimentConfig:
+    """``config`` with some fields of some sections replaced (validated)."""
+    changes = {name: dataclasses.replace(getattr(config, name), **values)
+               for name, values in sections.items()}
+    return dataclasses.replace(config, **changes)
+
+
+class Bench:
+    """Shared state: one learning record, one forest and one MLP per setting."""
+
+    def __init__(self, quick: bool):
+        self.quick = quick
+        self.configs = {s: self._sized(load_config(ROOT / "configs" / f"{name}.toml"))
+                        for s, name in SETTINGS.items()}
+        base = self.configs["A"]
+        self.plant = make_plant(base)
+        self.data = prepare_learning_data(self.plant, base, progress=False)
+        self.forest = fit_surrogate(self.data.learning_set, base)
+        mlp_config = with_sections(base, surrogate=dict(
+            kind="mlp", spread_weight=1.0, **({"max_epochs": 3, "n_members": 2}
+                                              if quick else {"max_epochs": 100})))
+        self.mlp = fit_surrogate(self.data.learning_set, mlp_config)
+        self.n_steps = int(round(base.closed_loop.t_final / self.plant.tau))
+
+    def _sized(self, config):
+        if not self.quick:
+            return config
+        return with_sections(
+            config, excitation=dict(n_samples=3000, max_duration=20),
+            learning=dict(horizon=20),
+            controller=dict(knots=tuple(k // 5 for k in config.controller.knots)),
+            surrogate=dict(n_estimators=5, max_leaf_nodes=100),
+            closed_loop=dict(t_final=1.0, initial_states=config.closed_loop.initial_states[:3]))
+
+    def controller(self, setting: str, fitted):
+        config = self.configs[setting]
+        return make_controller(config.controller_settings(), fitted.predict, self.plant.u_lo,
+                               self.plant.u_hi, self.plant.n_y)
+
+    def surrogates(self):
+        return [("forest", self.forest), ("mlp", self.mlp)]
+
+
+def bench_evaluation(b: Bench) -> list[dict]:
+    features = b.data.learning_set.features
+    rng = np.random.default_rng(0)
+    batch = features[rng.choice(len(features), 512 if b.quick else 4096)]
+    one = jnp.asarray(batch[0])
+    rows = []
+    sk = b.forest.reference.forests[0]
+    sk.n_jobs = 1
+    t_one = median_time(lambda: sk.predict(batch[:1]), 5 if b.quick else 50)
+    t_batch = median_time(lambda: sk.predict(batch), 3)
+    rows.append({"model": "scikit-learn forest predict", "one_row_us": 1e6 * t_one,
+                 "batched_per_row_us": 1e6 * t_batch / len(batch)})
+    for name, fitted in b.surrogates():
+        single = jax.jit(lambda f, p=fitted: fitted.predict(fitted.params, f))
+        batched = jax.jit(jax.vmap(lambda f, p=fitted: fitted.predict(fitted.params, f)))
+        xb = jnp.asarray(batch)
+        rows.append({"model": f"jaxmpc {name}",
+                     "one_row_us": 1e6 * median_time(lambda: single(one), 20 if b.quick else 200),
+                     "batched_per_row_us": 1e6 * median_time(lambda: batched(xb), 5) / len(batch)})
+    return rows
+
+
+def bench_decision(b: Bench, paper: dict) -> list[dict]:
+    """One decision for one state; the paper's stack per control step from ``paper``."""
+    rows = []
+    horizon = b.configs["A"].learning.horizon
+    y_past = jnp.asarray(b.data.y[200 - horizon + 1: 201])
+    u_past = jnp.asarray(b.data.u[200 - horizon: 200])
+    for setting in SETTINGS:
+        row = {"setting": setting, "paper_stack_ms": 1e3 * paper[setting]["s_per_step"]}
+        for name, fitted in b.surrogates():
+            controller = b.controller(setting, fitted)
+            decide = jax.jit(controller.decide)
+            args = (fitted.params, y_past, u_past, controller.initial_guess(),
+                    jax.random.PRNGKey(0))
+            row[f"{name}_ms"] = 1e3 * median_time(lambda: decide(*args), 5 if b.quick else 50)
+        row["speedup_forest"] = row["paper_stack_ms"] / row["forest_ms"]
+        rows.append(row)
+    return rows
+
+
+def paper_stack_per_step(b: Bench) -> dict:
+    """The paper's stack: seconds per control step, timed on a few steps of two states."""
+    out = {}
+    for setting, config in b.configs.items():
+        scenarios = closed_loop_inputs(b.plant, config)
+        n_steps = 2 if b.quick else (12 if setting == "A" else 3)
+        sk = b.forest.reference.forests[0]
+        sk.n_jobs = 1
+        per_step = [paper_stack_steps(sk, config, np.asarray(scenarios.x0s[i]),
+                                      np.asarray(scenarios.warmup[i, :, 0]), n_steps, seed=i)
+                    for i in range(2)]
+        out[setting] = {"s_per_step": float(np.mean(per_step)), "timed": f"2 states x {n_steps}"}
+    return out
+
+
+def time_closed_loop(b: Bench, setting: str, fitted, x0s, warmup, keys, n_steps: int) -> dict:
+    controller = b.controller(setting, fitted)
+    run = batched_closed_loop(b.plant, controller, n_steps,
+                              cost=economic_cost(b.configs[setting].learning.alpha))
+    start = time.perf_counter()
+    compiled = run.compile(fitted.params, x0s, warmup, keys)
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    result = jax.block_until_ready(compiled(fitted.params, x0s, warmup, keys))
+    run_s = time.perf_counter() - start
+    n_control = n_steps - controller.settings.horizon
+    return {"states": int(x0s.shape[0]), "samples": n_steps, "controlled_steps": n_control,
+            "compile_s": compile_s, "run_s": run_s,
+            "ms_per_controlled_step": 1e3 * run_s / n_control,
+            "state_steps_per_s": x0s.shape[0] * n_control / run_s,
+            "evals_per_decision": float(np.asarray(result.n_evals)[0, -1]),
+            "xla_memory_mb": (compiled.memory_bytes or 0) / 2**20,
+            "mean_y_last_40pc": float(np.asarray(result.y)[:, int(0.6 * n_steps):, 0].mean()),
+            "devices": run.n_devices}
+
+
+def bench_closed_loop(b: Bench, paper: dict) -> list[dict]:
+    rows = []
+    for setting, config in b.configs.items():
+        scenarios = closed_loop_inputs(b.plant, config)
+        for name, fitted in b.surrogates():
+            row = time_closed_loop(b, setting, fitted, scenarios.x0s, scenarios.warmup,
+                                   scenarios.keys, b.n_steps)
+            paper_total = paper[setting]["s_per_step"] * row["controlled_steps"] * row["states"]
+            rows.append({"setting": setting, "surrogate": name, **row,
+                         "paper_stack_s": paper_total, "speedup": paper_total / row["run_s"]})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def scenario_inputs(b: Bench, setting: str, n: int):
+    """``n`` initial states drawn from the box spanned by the 9 reference states."""
+    config = b.configs[setting]
+    states = np.asarray(config.closed_loop.initial_states)
+    draw = with_sections(config, closed_loop=dict(
+        initial_states=(), n_random_states=n, state_lo=tuple(states.min(0)),
+        state_hi=tuple(states.max(0))))
+    s = closed_loop_inputs(b.plant, draw)
+    return s.x0s, s.warmup, s.keys
+
+
+def bench_states(b: Bench) -> list[dict]:
+    rows = []
+    sizes = {"forest": [1, 9, 100, 1000], "mlp": [1, 9, 100, 1000, 10_000]}
+    if b.quick:
+        sizes = {"forest": [1, 4], "mlp": [1, 4]}
+    horizon = b.configs["A"].learning.horizon
+    for name, fitted in b.surrogates():
+        for n in sizes[name]:
+            # The MLP's 10,000 states on a shorter run: 100 controlled steps.
+            n_steps = b.n_steps if n <= 1000 else horizon + 100
+            row = time_closed_loop(b, "A", fitted, *scenario_inputs(b, "A", n), n_steps)
+            rows.append({"surrogate": name, **row})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def bench_horizon(b: Bench) -> list[dict]:
+    rows = []
+    horizons = [10, 20] if b.quick else [50, 100, 200]
+    base = b.configs["A"]
+    for horizon in horizons:
+        config = with_sections(base, learning=dict(horizon=horizon))
+        lrn = config.learning
+        learning_set = build_learning_set(b.data.y, b.data.u, horizon, economic_cost(lrn.alpha),
+                                          lrn.n_moments, lrn.smoothing, lrn.stride)
+        fitted = fit_surrogate(learning_set, config)
+        saved = b.configs["A"]
+        b.configs["A"] = config
+        try:
+            scenarios = closed_loop_inputs(b.plant, config)
+            n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))
+            row = time_closed_loop(b, "A", fitted, scenarios.x0s, scenarios.warmup,
+                                   scenarios.keys, n_steps)
+        finally:
+            b.configs["A"] = saved
+        rows.append({"horizon": horizon, "forest_depth": fitted.params.depth, **row})
+        print(json.dumps(rows[-1]), flush=True)
+    return rows
+
+
+def to_markdown(results: dict) -> str:
+    lines = [f"Machine: {results['machine']}. Every number from one run of "
+             f"`python -m benchmarks` ({results['date']}); wall times, medians where repeated.", ""]
+    if "evaluation" in results:
+        lines += ["### One cost evaluation", "",
+                  "| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
+        lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
+                  for r in results["evaluation"]]
+        lines.append("")
+    if "decision" in results:
+        lines += ["### One MPC decision, one state", "",
+                  "| setting | paper's stack (ms) | jaxmpc forest (ms) | jaxmpc MLP (ms) | "
+                  "forest speed-up |", "|---|---|---|---|---|"]
+        lines += [f"| {r['setting']} | {r['paper_stack_ms']:.0f} | {r['forest_ms']:.2f} | "
+                  f"{r['mlp_ms']:.2f} | {r['speedup_forest']:.0f}x |" for r in results["decision"]]
+        lines.append("")
+    if "closed_loop" in results:
+        lines += ["### Batched closed loop, 9 states x 500 samples (400 controlled)", "",
+                  "| setting | surrogate | compile (s) | run (s) | state-steps / s | evals / "
+                  "decision | XLA memory (MB) | paper's stack (s, extrapolated) | speed-up |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['setting']} | {r['surrogate']} | {r['compile_s']:.1f} | {r['run_s']:.2f} "
+                  f"| {r['state_steps_per_s']:.0f} | {r['evals_per_decision']:.0f} | "
+                  f"{r['xla_memory_mb']:.1f} | {r['paper_stack_s']:.0f} | **{r['speedup']:.0f}x** |"
+                  for r in results["closed_loop"]]
+        lines.append("")
+    if "states" in results:
+        lines += ["### Scaling with the number of initial states (setting A)", "",
+                  "| surrogate | states | samples | compile (s) | run (s) | ms / controlled step "
+                  "| state-steps / s | XLA memory (MB) |", "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['surrogate']} | {r['states']} | {r['samples']} | {r['compile_s']:.1f} | "
+                  f"{r['run_s']:.1f} | {r['ms_per_controlled_step']:.1f} | "
+                  f"{r['state_steps_per_s']:.0f} | {r['xla_memory_mb']:.1f} |"
+                  for r in results["states"]]
+        lines.append("")
+    if "horizon" in results:
+        lines += ["### Scaling with the horizon N (setting A, forest, 9 states)", "",
+                  "| N | forest depth | samples | run (s) | ms / controlled step | "
+                  "state-steps / s |", "|---|---|---|---|---|---|"]
+        lines += [f"| {r['horizon']} | {r['forest_depth']} | {r['samples']} | {r['run_s']:.2f} | "
+                  f"{r['ms_per_controlled_step']:.1f} | {r['state_steps_per_s']:.0f} |"
+                  for r in results["horizon"]]
+        lines.append("")
+    lines.append("Peak host memory (ru_maxrss) after each section (MB): "
+                 + ", ".join(f"{k} {v:.0f}" for k, v in results["peak_rss_mb"].items()))
+    return "\n".join(lines) + "\n"
+
+
+SECTIONS = ("evaluation", "decision", "closed_loop", "states", "horizon")
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default=str(ROOT / "benchmarks"))
+    parser.add_argument("--quick", action="store_true", help="tiny sizes (a smoke test)")
+    parser.add_argument("--only", nargs="*", choices=SECTIONS, default=list(SECTIONS))
+    args = parser.parse_args(argv)
+    enable_x64()
+    import os
+
+    results = {
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores, {jax.device_count()} JAX "
+                   f"device(s) ({jax.devices()[0].platform}), jax {jax.__version__}",
+        "date": time.strftime("%Y-%m-%d"),
+        "quick": args.quick,
+        "peak_rss_mb": {},
+    }
+    b = Bench(args.quick)
+    results["peak_rss_mb"]["setup"] = peak_rss_mb()
+    paper = paper_stack_per_step(b) if {"decision", "closed_loop"} & set(args.only) else None
+    results["paper_stack"] = paper
+    for section in args.only:
+        print(f"== {section}", flush=True)
+        if section == "evaluation":
+            results[section] = bench_evaluation(b)
+        elif section == "decision":
+            results[section] = bench_decision(b, paper)
+        elif section == "closed_loop":
+            results[section] = bench_closed_loop(b, paper)
+        elif section == "states":
+            results[section] = bench_states(b)
+        elif section == "horizon":
+            results[section] = bench_horizon(b)
+        results["peak_rss_mb"][section] = peak_rss_mb()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    (out / "results.md").write_text(to_markdown(results))
+    print(to_markdown(results))
+    return results
