@@ -1,19 +1,21 @@
 """``python -m benchmarks``: the benchmark suite (see :mod:`benchmarks.suite`).
 
-On a CPU-only machine every core becomes a JAX device (``--xla_force_host_platform_device_count``)
-so that the batched closed loop is sharded over all of them, as it is over several GPUs;
-``--one-device`` (or an ``XLA_FLAGS`` of your own) keeps the default single CPU device.
+``--host-devices K`` splits the CPU into ``K`` JAX devices
+(``--xla_force_host_platform_device_count``), so that the batched closed loop is sharded over
+them as it is over several GPUs; by default JAX's single CPU device is used (on 2 cores the
+sharded run is slower, see the README).
 """
 
 import os
 import sys
 
-if "--one-device" in sys.argv:
-    sys.argv.remove("--one-device")
-elif "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+if "--host-devices" in sys.argv:
+    i = sys.argv.index("--host-devices")
+    count = int(sys.argv[i + 1])
+    del sys.argv[i: i + 2]
     # Read when the backend starts, i.e. at the first computation, not at import.
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_"
-                               f"device_count={os.cpu_count() or 1}").strip()
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "")
+                               + f" --xla_force_host_platform_device_count={count}").strip()
 
 from benchmarks.suite import main  # noqa: E402
 

@@ -13,8 +13,8 @@ Sections (each a table in ``benchmarks/results.md``, all numbers in ``results.js
   surrogates; compile and run separately, controlled state-steps per second, speed-up over
   the paper's stack measured in the same run (timed on a few steps, multiplied out).
 * ``states``: time per controlled step against the number of initial states ``B``
-  (forest A: 1, 9, 100, 1000 at 500 samples, the 1000-state run is the headline number;
-  MLP A: up to 10,000 states on a shorter run), with XLA's memory accounting per run.
+  (setting A, 500 samples: 1, 9, 100 states at once, 1000 states in chunks of 100; forest
+  and MLP), with XLA's memory accounting per compiled chunk.
 * ``horizon``: time per controlled step against ``N`` in {50, 100, 200} (a forest fitted per
   ``N`` on the same record).
 
@@ -158,7 +158,7 @@ def paper_stack_per_step(b: Bench) -> dict:
     out = {}
     for setting, config in b.configs.items():
         scenarios = closed_loop_inputs(b.plant, config)
-        n_steps = 2 if b.quick else (12 if setting == "A" else 3)
+        n_steps = 2 if b.quick else (8 if setting == "A" else 2)
         sk = b.forest.reference.forests[0]
         sk.n_jobs = 1
         per_step = [paper_stack_steps(sk, config, np.asarray(scenarios.x0s[i]),
@@ -168,18 +168,26 @@ def paper_stack_per_step(b: Bench) -> dict:
     return out
 
 
-def time_closed_loop(b: Bench, setting: str, fitted, x0s, warmup, keys, n_steps: int) -> dict:
+def time_closed_loop(b: Bench, setting: str, fitted, x0s, warmup, keys, n_steps: int,
+                     chunk: int | None = None) -> dict:
+    """Compile, then run all scenarios (``chunk`` at a time if given: one compilation)."""
     controller = b.controller(setting, fitted)
     run = batched_closed_loop(b.plant, controller, n_steps,
                               cost=economic_cost(b.configs[setting].learning.alpha))
+    chunk = min(chunk or x0s.shape[0], x0s.shape[0])
     start = time.perf_counter()
-    compiled = run.compile(fitted.params, x0s, warmup, keys)
+    compiled = run.compile(fitted.params, x0s[:chunk], warmup[:chunk], keys[:chunk])
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    result = jax.block_until_ready(compiled(fitted.params, x0s, warmup, keys))
+    pieces = [jax.block_until_ready(compiled(fitted.params, x0s[a:a + chunk],
+                                             warmup[a:a + chunk], keys[a:a + chunk]))
+              for a in range(0, x0s.shape[0], chunk)]
     run_s = time.perf_counter() - start
+    result = jax.tree_util.tree_map(lambda *v: np.concatenate([np.asarray(a) for a in v]),
+                                    *pieces)
     n_control = n_steps - controller.settings.horizon
-    return {"states": int(x0s.shape[0]), "samples": n_steps, "controlled_steps": n_control,
+    return {"states": int(x0s.shape[0]), "chunk": chunk, "samples": n_steps,
+            "controlled_steps": n_control,
             "compile_s": compile_s, "run_s": run_s,
             "ms_per_controlled_step": 1e3 * run_s / n_control,
             "state_steps_per_s": x0s.shape[0] * n_control / run_s,
@@ -215,16 +223,16 @@ def scenario_inputs(b: Bench, setting: str, n: int):
 
 
 def bench_states(b: Bench) -> list[dict]:
+    """Setting A, 500 samples: 1, 9, 100 states at once, 1000 states in chunks of 100 (the
+    vmapped adaptive plant solve runs in lock-step over a batch, so one batch of 1000 pays
+    for its stiffest scenario at every sample: 595 s at once against about 5x less chunked)."""
     rows = []
-    sizes = {"forest": [1, 9, 100, 1000], "mlp": [1, 9, 100, 1000, 10_000]}
+    sizes = [(1, None), (9, None), (100, None), (1000, 100)]
     if b.quick:
-        sizes = {"forest": [1, 4], "mlp": [1, 4]}
-    horizon = b.configs["A"].learning.horizon
+        sizes = [(1, None), (4, 2)]
     for name, fitted in b.surrogates():
-        for n in sizes[name]:
-            # The MLP's 10,000 states on a shorter run: 100 controlled steps.
-            n_steps = b.n_steps if n <= 1000 else horizon + 100
-            row = time_closed_loop(b, "A", fitted, *scenario_inputs(b, "A", n), n_steps)
+        for n, chunk in sizes:
+            row = time_closed_loop(b, "A", fitted, *scenario_inputs(b, "A", n), b.n_steps, chunk)
             rows.append({"surrogate": name, **row})
             print(json.dumps(rows[-1]), flush=True)
     return rows
@@ -282,9 +290,11 @@ def to_markdown(results: dict) -> str:
         lines.append("")
     if "states" in results:
         lines += ["### Scaling with the number of initial states (setting A)", "",
-                  "| surrogate | states | samples | compile (s) | run (s) | ms / controlled step "
-                  "| state-steps / s | XLA memory (MB) |", "|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['surrogate']} | {r['states']} | {r['samples']} | {r['compile_s']:.1f} | "
+                  "| surrogate | states | per chunk | samples | compile (s) | run (s) | ms / "
+                  "controlled step | state-steps / s | XLA memory per chunk (MB) |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['surrogate']} | {r['states']} | {r['chunk']} | {r['samples']} | "
+                  f"{r['compile_s']:.1f} | "
                   f"{r['run_s']:.1f} | {r['ms_per_controlled_step']:.1f} | "
                   f"{r['state_steps_per_s']:.0f} | {r['xla_memory_mb']:.1f} |"
                   for r in results["states"]]

@@ -52,8 +52,13 @@ def _clamp_reactant(x):
     return x.at[0].set(jnp.maximum(x[0], 0.0))
 
 
-def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e-9) -> Plant:
+def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e-9,
+                max_steps: int = 4096) -> Plant:
     """The CSTR as a :class:`~jaxmpc.plant.Plant`.
+
+    ``max_steps`` bounds the solver's internal steps per sample (more is a failed solve); a
+    small bound (e.g. 16: one sample rarely needs more than a few steps) makes gradients
+    through the solve much cheaper, as the perfect-model reference controller needs.
 
     ``integrator="rk4"`` reproduces the paper's discretisation (one RK4 step of ``tau`` then
     ``x1 = max(x1, 0)``); it is unstable for hot, reactant-rich states such as (0.5, 0, 0.3).
@@ -69,6 +74,7 @@ def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 
         integrator=integrator,
         rtol=rtol,
         atol=atol,
+        max_steps=max_steps,
         post_step=_clamp_reactant if integrator == "rk4" else None,
         name="bailey_cstr",
     )

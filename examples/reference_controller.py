@@ -1,0 +1,128 @@
+"""The perfect-model yardstick on the CSTR: how much production the receding-horizon problem
+itself allows, before any learning.
+
+The same horizon (``N = 100``), the same box and the same cost as the data-driven controller,
+solved on the true plant model (gradients through the diffrax solve) from the 9 reference
+initial states, in one batched run per setting:
+
+* ``knots``: the paper's two knots ``{0, 10}``, ``alpha = 0``, a thorough multi-start search;
+* ``free``: all ``N`` inputs free, terminal weight ``alpha = 0.3``.
+
+Writes ``reference.md`` / ``reference.json`` (mean y over [2,10] and [6,10] per state, as a
+fraction of the steady and of the periodic optimum) and ``reference.png``.
+
+    python examples/reference_controller.py [--out runs/reference] [--t-final 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc.costs import economic_cost
+from jaxmpc.diagnostics import window_means
+from jaxmpc.model_controller import (
+    ModelControllerSettings,
+    batched_model_closed_loop,
+    make_model_controller,
+)
+from jaxmpc.plants import (
+    CSTR_INITIAL_STATES,
+    CSTR_Y_PERIODIC_OPT,
+    CSTR_Y_STEADY_OPT,
+    bailey_cstr,
+)
+
+#: name -> (settings, terminal weight alpha)
+SETTINGS = {
+    "knots": (ModelControllerSettings(horizon=100, knots=(0, 10), n_starts=4,
+                                      gradient_steps=30, learning_rate=0.05), 0.0),
+    "free": (ModelControllerSettings(horizon=100, knots=None, n_starts=1, gradient_steps=30,
+                                     learning_rate=0.05), 0.3),
+}
+
+
+def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
+        initial_states=CSTR_INITIAL_STATES, progress: bool = True) -> dict:
+    """Run each named setting's reference closed loop; returns ``{name: summary}``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    jax.config.update("jax_enable_x64", True)
+    settings = SETTINGS if settings is None else settings
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plant = bailey_cstr()  # the plant in the loop
+    model = bailey_cstr(max_steps=16)  # the controller's model: same solver, cheap gradients
+    x0s = jnp.asarray(initial_states, float)
+    n_steps = int(round(t_final / plant.tau))
+    windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
+    if t_final >= 20:
+        windows.append((10.0, 20.0))
+    summaries = {}
+    fig, axes = plt.subplots(len(names), 1, figsize=(9, 3 * len(names)), squeeze=False)
+    for ax, name in zip(axes[:, 0], names):
+        s, alpha = settings[name]
+        controller = make_model_controller(s, model, economic_cost(alpha))
+        loop = batched_model_closed_loop(plant, controller, n_steps)
+        keys = jax.random.split(jax.random.PRNGKey(0), x0s.shape[0])
+        start = time.perf_counter()
+        xs, ys, us, costs, status = jax.block_until_ready(loop(x0s, keys))
+        seconds = time.perf_counter() - start
+        rows = window_means(np.asarray(ys), plant.tau, windows)
+        averages = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
+        summaries[name] = {
+            "settings": {"knots": list(s.knots) if name != "free" else "all",
+                         "n_starts": s.n_starts, "gradient_steps": s.gradient_steps,
+                         "alpha": alpha},
+            "per_state": rows, "average": averages,
+            "fraction_of_steady": {k: v / CSTR_Y_STEADY_OPT for k, v in averages.items()},
+            "fraction_of_periodic": {k: v / CSTR_Y_PERIODIC_OPT for k, v in averages.items()},
+            "plant_status": np.asarray(status).tolist(),
+            "run_s_including_compile": seconds,
+        }
+        if progress:
+            print(f"[{name}] mean y {averages} ({seconds:.0f} s)", flush=True)
+        t = np.arange(n_steps) * plant.tau
+        ax.plot(t, np.asarray(ys)[:, :, 0].T, lw=0.8)
+        ax.axhline(CSTR_Y_STEADY_OPT, color="k", ls="--", lw=1, label="steady optimum")
+        ax.axhline(CSTR_Y_PERIODIC_OPT, color="r", ls=":", lw=1, label="periodic optimum")
+        ax.set_title(f"perfect-model reference, {name}: knots "
+                     f"{summaries[name]['settings']['knots']}, alpha {alpha}", fontsize=9)
+        ax.set_ylabel("y = x2")
+        ax.legend(loc="upper right", fontsize=8)
+    axes[-1, 0].set_xlabel("time")
+    fig.tight_layout()
+    fig.savefig(out / "reference.png", dpi=110)
+    plt.close(fig)
+    (out / "reference.json").write_text(json.dumps(summaries, indent=2))
+    keys = list(next(iter(summaries.values()))["average"])
+    lines = ["| setting | " + " | ".join(f"{k}: y (of steady / of periodic)" for k in keys)
+             + " |", "|---" * (len(keys) + 1) + "|"]
+    for name, sm in summaries.items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{sm['average'][k]:.4f} ({sm['fraction_of_steady'][k]:.3f} / "
+            f"{sm['fraction_of_periodic'][k]:.3f})" for k in keys) + " |")
+    (out / "reference.md").write_text("\n".join(lines) + "\n")
+    return summaries
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="runs/reference")
+    parser.add_argument("--t-final", type=float, default=10.0)
+    parser.add_argument("--settings", nargs="*", default=list(SETTINGS), choices=list(SETTINGS))
+    args = parser.parse_args(argv)
+    run(args.settings, args.out, args.t_final)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,82 @@
+"""The perfect-model reference controller: gradients through the plant, decisions, closed loop."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmpc.costs import economic_cost
+from jaxmpc.model_controller import (
+    ModelControllerSettings,
+    batched_model_closed_loop,
+    make_model_controller,
+    model_closed_loop,
+)
+from jaxmpc.plant import simulate
+from jaxmpc.plants import bailey_cstr
+
+HORIZON = 15
+
+
+@pytest.fixture(scope="module")
+def reference():
+    jax.config.update("jax_enable_x64", True)
+    plant = bailey_cstr(max_steps=16)  # cheap gradients through the solve
+    settings = ModelControllerSettings(horizon=HORIZON, knots=(0, 5), n_starts=3,
+                                       gradient_steps=15, learning_rate=0.1)
+    return plant, make_model_controller(settings, plant, economic_cost(0.3))
+
+
+def test_horizon_cost_is_the_simulated_cost_and_its_gradient_matches_finite_differences(
+        reference):
+    plant, controller = reference
+    x_state = jnp.array([0.1, 0.08, 0.2])
+    p = jnp.array([0.12, 0.3])
+    u = jnp.asarray(controller.profile) @ p[:, None]
+    xs, ys, _ = simulate(plant, x_state, u)
+    expected = -(np.mean(np.asarray(xs[1:, 1])) + 0.3 * float(xs[-1, 1]))
+    assert float(controller.horizon_cost(p, x_state)) == pytest.approx(expected, rel=1e-12)
+    grad = jax.grad(controller.horizon_cost)(p, x_state)
+    h = 1e-6
+    fd = [(controller.horizon_cost(p.at[i].add(h), x_state)
+           - controller.horizon_cost(p.at[i].add(-h), x_state)) / (2 * h) for i in range(2)]
+    np.testing.assert_allclose(np.asarray(grad), np.asarray(fd), rtol=2e-4, atol=1e-8)
+
+
+def test_decision_beats_every_start_and_stays_in_the_box(reference):
+    plant, controller = reference
+    x_state = jnp.array([0.1, 0.08, 0.2])
+    warm = controller.initial_guess()
+    decision = jax.jit(controller.decide)(x_state, warm, jax.random.PRNGKey(0))
+    assert np.all(np.asarray(decision.p) >= plant.u_lo - 1e-12)
+    assert np.all(np.asarray(decision.p) <= plant.u_hi + 1e-12)
+    assert float(decision.predicted_cost) <= float(controller.horizon_cost(warm.reshape(-1),
+                                                                           x_state))
+    # A grid over the two knot values finds nothing better than a few percent.
+    grid = np.linspace(plant.u_lo[0], plant.u_hi[0], 15)
+    best = min(float(controller.horizon_cost(jnp.array([a, b]), x_state))
+               for a in grid for b in grid)
+    assert float(decision.predicted_cost) <= best + 0.02 * abs(best)
+
+
+def test_batched_reference_loop_equals_the_single_loop_and_drives_the_plant(reference):
+    plant, controller = reference
+    x0s = jnp.array([[0.05, 0.05, 0.1], [0.3, 0.05, 0.05]])
+    keys = jax.random.split(jax.random.PRNGKey(1), 2)
+    xs, ys, us, costs, status = batched_model_closed_loop(plant, controller, 30)(x0s, keys)
+    assert xs.shape == (2, 31, 3) and us.shape == (2, 30, 1) and np.all(np.asarray(status) == 0)
+    single = jax.jit(lambda x0, k: model_closed_loop(plant, controller, x0, k, 30))(x0s[1],
+                                                                                     keys[1])
+    np.testing.assert_allclose(us[1], single[2], rtol=1e-10)
+    _, y_sim, _ = simulate(plant, x0s[0], us[0])
+    np.testing.assert_allclose(ys[0], y_sim, rtol=1e-9, atol=1e-12)
+
+
+def test_bad_reference_settings_name_the_argument():
+    with pytest.raises(ValueError, match="knots"):
+        ModelControllerSettings(horizon=10, knots=(0, 10))
+    with pytest.raises(ValueError, match="learning_rate"):
+        ModelControllerSettings(learning_rate=0.0)
+    with pytest.raises(ValueError, match="scalar"):
+        make_model_controller(ModelControllerSettings(horizon=5, knots=None), bailey_cstr(),
+                              lambda y, u: y)
