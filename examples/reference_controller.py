@@ -61,7 +61,7 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plant = bailey_cstr()  # the plant in the loop
-    model = bailey_cstr(max_steps=16)  # the controller's model: same solver, cheap gradients
+    model = bailey_cstr(max_steps=64)  # the controller's model: same solver, cheap gradients
     x0s = jnp.asarray(initial_states, float)
     n_steps = int(round(t_final / plant.tau))
     windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]

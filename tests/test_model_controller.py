@@ -21,7 +21,9 @@ HORIZON = 15
 @pytest.fixture(scope="module")
 def reference():
     jax.config.update("jax_enable_x64", True)
-    plant = bailey_cstr(max_steps=16)  # cheap gradients through the solve
+    # The paper's single RK4 step as the model: gradients through it are cheap, and the
+    # states below are cool ones where it is stable (the Kvaerno5 path is the same code).
+    plant = bailey_cstr(integrator="rk4")
     settings = ModelControllerSettings(horizon=HORIZON, knots=(0, 5), n_starts=3,
                                        gradient_steps=15, learning_rate=0.1)
     return plant, make_model_controller(settings, plant, economic_cost(0.3))
@@ -54,8 +56,8 @@ def test_decision_beats_every_start_and_stays_in_the_box(reference):
                                                                            x_state))
     # A grid over the two knot values finds nothing better than a few percent.
     grid = np.linspace(plant.u_lo[0], plant.u_hi[0], 15)
-    best = min(float(controller.horizon_cost(jnp.array([a, b]), x_state))
-               for a in grid for b in grid)
+    pairs = jnp.asarray(np.stack(np.meshgrid(grid, grid), -1).reshape(-1, 2))
+    best = float(jnp.min(jax.jit(jax.vmap(lambda p: controller.horizon_cost(p, x_state)))(pairs)))
     assert float(decision.predicted_cost) <= best + 0.02 * abs(best)
 
 

@@ -57,7 +57,7 @@ def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 
     """The CSTR as a :class:`~jaxmpc.plant.Plant`.
 
     ``max_steps`` bounds the solver's internal steps per sample (more is a failed solve); a
-    small bound (e.g. 16: one sample rarely needs more than a few steps) makes gradients
+    small bound (e.g. 64: one sample needs some 20 steps at the default tolerances) makes gradients
     through the solve much cheaper, as the perfect-model reference controller needs.
 
     ``integrator="rk4"`` reproduces the paper's discretisation (one RK4 step of ``tau`` then
