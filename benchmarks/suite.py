@@ -47,7 +47,7 @@ from jaxmpc.experiment import (
     make_plant,
     prepare_learning_data,
 )
-from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.learning_set import build_learning_set
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -179,12 +179,8 @@ def time_closed_loop(b: Bench, setting: str, fitted, x0s, warmup, keys, n_steps:
     compiled = run.compile(fitted.params, x0s[:chunk], warmup[:chunk], keys[:chunk])
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    pieces = [jax.block_until_ready(compiled(fitted.params, x0s[a:a + chunk],
-                                             warmup[a:a + chunk], keys[a:a + chunk]))
-              for a in range(0, x0s.shape[0], chunk)]
+    result = run_in_chunks(compiled, fitted.params, x0s, warmup, keys, chunk_size=chunk)
     run_s = time.perf_counter() - start
-    result = jax.tree_util.tree_map(lambda *v: np.concatenate([np.asarray(a) for a in v]),
-                                    *pieces)
     n_control = n_steps - controller.settings.horizon
     return {"states": int(x0s.shape[0]), "chunk": chunk, "samples": n_steps,
             "controlled_steps": n_control,

@@ -226,7 +226,7 @@ class BatchedClosedLoop:
     ``XLA_FLAGS=--xla_force_host_platform_device_count=K``) the scenario axis is sharded over
     all of them: ``B`` is padded to a multiple of the device count (repeating the last
     scenario) and the padding is dropped from the result. Scenarios are independent, so the
-    sharded run gives the same numbers as one device. :meth:`run_chunked` runs a large batch
+    sharded run gives the same numbers as one device. :func:`run_in_chunks` runs a large batch
     in chunks of a fixed size (one compilation) when it does not fit in memory at once.
     """
 
@@ -289,26 +289,27 @@ class BatchedClosedLoop:
         call.memory_bytes = _memory_bytes(compiled)
         return call
 
-    def run_chunked(self, params, x0s, warmup_u, keys, guard=None, chunk_size: int | None = None,
-                    progress: bool = False) -> ClosedLoopResult:
-        """Run ``B`` scenarios ``chunk_size`` at a time (the last chunk padded, so one
-        compilation serves all chunks) and concatenate the results on the host (NumPy)."""
-        n = x0s.shape[0]
-        chunk = n if not chunk_size else min(int(chunk_size), n)
-        if chunk < 1:
-            raise ValueError(f"chunk_size must be >= 1; got {chunk_size!r}")
-        from tqdm.auto import tqdm
 
-        pieces = []
-        starts = range(0, n, chunk)
-        for a in tqdm(starts, desc=f"closed loop ({chunk} scenarios per chunk)",
-                      disable=not progress or len(starts) == 1):
-            idx = np.minimum(np.arange(a, a + chunk), n - 1)  # pad the last chunk
-            result = jax.block_until_ready(
-                self(params, x0s[idx], warmup_u[idx], keys[idx], guard))
-            keep = min(chunk, n - a)
-            pieces.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[:keep], result))
-        return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces)
+def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
+                  chunk_size: int | None = None, progress: bool = False) -> ClosedLoopResult:
+    """Call ``run`` (a :class:`BatchedClosedLoop` or its ``compile``-d form) on ``chunk_size``
+    scenarios at a time, the last chunk padded so that one compilation serves all chunks, and
+    concatenate the results on the host (NumPy arrays)."""
+    n = x0s.shape[0]
+    chunk = min(int(chunk_size) if chunk_size else n, n)
+    if chunk < 1:
+        raise ValueError(f"chunk_size must be >= 1; got {chunk_size!r}")
+    from tqdm.auto import tqdm
+
+    pieces = []
+    starts = range(0, n, chunk)
+    for a in tqdm(starts, desc=f"closed loop, {chunk} scenarios per chunk",
+                  disable=not progress or len(starts) == 1):
+        idx = np.minimum(np.arange(a, a + chunk), n - 1)  # pad the last chunk
+        result = jax.block_until_ready(run(params, x0s[idx], warmup_u[idx], keys[idx], guard))
+        keep = min(chunk, n - a)
+        pieces.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[:keep], result))
+    return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces)
 
 
 def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int,

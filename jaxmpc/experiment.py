@@ -15,7 +15,13 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
-from jaxmpc.closed_loop import ClosedLoopResult, Guard, batched_closed_loop, failed_scenarios
+from jaxmpc.closed_loop import (
+    ClosedLoopResult,
+    Guard,
+    batched_closed_loop,
+    failed_scenarios,
+    run_in_chunks,
+)
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import economic_cost
@@ -164,16 +170,8 @@ def run_closed_loop(plant: Plant, controller: Controller, params, config: Experi
     compiled = run.compile(params, x0s[:chunk], warmup[:chunk], keys[:chunk], guard)
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
-    pieces = []
-    bounds = list(range(0, x0s.shape[0], chunk))
-    for a in tqdm(bounds, desc=f"closed loop, {chunk} scenarios per chunk",
-                  disable=not progress or len(bounds) == 1):
-        idx = np.minimum(np.arange(a, a + chunk), x0s.shape[0] - 1)  # pad the last chunk
-        result = jax.block_until_ready(compiled(params, x0s[idx], warmup[idx], keys[idx], guard))
-        keep = min(chunk, x0s.shape[0] - a)
-        pieces.append(jax.tree_util.tree_map(lambda v: np.asarray(v)[:keep], result))
-    run_s = time.perf_counter() - start
-    return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces), compile_s, run_s
+    result = run_in_chunks(compiled, params, x0s, warmup, keys, guard, chunk, progress)
+    return result, compile_s, time.perf_counter() - start
 
 
 def metric_windows(t_final: float) -> list[tuple[float, float]]:
