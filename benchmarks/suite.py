@@ -103,8 +103,7 @@ class Bench:
             surrogate=dict(n_estimators=5, max_leaf_nodes=100),
             closed_loop=dict(t_final=1.0, initial_states=config.closed_loop.initial_states[:3]))
 
-    def controller(self, setting: str, fitted):
-        config = self.configs[setting]
+    def controller(self, config: ExperimentConfig, fitted):
         return make_controller(config.controller_settings(), fitted.predict, self.plant.u_lo,
                                self.plant.u_hi, self.plant.n_y)
 
@@ -143,7 +142,7 @@ def bench_decision(b: Bench, paper: dict) -> list[dict]:
     for setting in SETTINGS:
         row = {"setting": setting, "paper_stack_ms": 1e3 * paper[setting]["s_per_step"]}
         for name, fitted in b.surrogates():
-            controller = b.controller(setting, fitted)
+            controller = b.controller(b.configs[setting], fitted)
             decide = jax.jit(controller.decide)
             args = (fitted.params, y_past, u_past, controller.initial_guess(),
                     jax.random.PRNGKey(0))
@@ -168,12 +167,12 @@ def paper_stack_per_step(b: Bench) -> dict:
     return out
 
 
-def time_closed_loop(b: Bench, setting: str, fitted, x0s, warmup, keys, n_steps: int,
+def time_closed_loop(b: Bench, config: ExperimentConfig, fitted, x0s, warmup, keys, n_steps: int,
                      chunk: int | None = None) -> dict:
     """Compile, then run all scenarios (``chunk`` at a time if given: one compilation)."""
-    controller = b.controller(setting, fitted)
+    controller = b.controller(config, fitted)
     run = batched_closed_loop(b.plant, controller, n_steps,
-                              cost=economic_cost(b.configs[setting].learning.alpha))
+                              cost=economic_cost(config.learning.alpha))
     chunk = min(chunk or x0s.shape[0], x0s.shape[0])
     start = time.perf_counter()
     compiled = run.compile(fitted.params, x0s[:chunk], warmup[:chunk], keys[:chunk])
@@ -198,7 +197,7 @@ def bench_closed_loop(b: Bench, paper: dict) -> list[dict]:
     for setting, config in b.configs.items():
         scenarios = closed_loop_inputs(b.plant, config)
         for name, fitted in b.surrogates():
-            row = time_closed_loop(b, setting, fitted, scenarios.x0s, scenarios.warmup,
+            row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
                                    scenarios.keys, b.n_steps)
             paper_total = paper[setting]["s_per_step"] * row["controlled_steps"] * row["states"]
             rows.append({"setting": setting, "surrogate": name, **row,
@@ -228,7 +227,8 @@ def bench_states(b: Bench) -> list[dict]:
         sizes = [(1, None), (4, 2)]
     for name, fitted in b.surrogates():
         for n, chunk in sizes:
-            row = time_closed_loop(b, "A", fitted, *scenario_inputs(b, "A", n), b.n_steps, chunk)
+            row = time_closed_loop(b, b.configs["A"], fitted, *scenario_inputs(b, "A", n),
+                                   b.n_steps, chunk)
             rows.append({"surrogate": name, **row})
             print(json.dumps(rows[-1]), flush=True)
     return rows
@@ -244,15 +244,10 @@ def bench_horizon(b: Bench) -> list[dict]:
         learning_set = build_learning_set(b.data.y, b.data.u, horizon, economic_cost(lrn.alpha),
                                           lrn.n_moments, lrn.smoothing, lrn.stride)
         fitted = fit_surrogate(learning_set, config)
-        saved = b.configs["A"]
-        b.configs["A"] = config
-        try:
-            scenarios = closed_loop_inputs(b.plant, config)
-            n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))
-            row = time_closed_loop(b, "A", fitted, scenarios.x0s, scenarios.warmup,
-                                   scenarios.keys, n_steps)
-        finally:
-            b.configs["A"] = saved
+        scenarios = closed_loop_inputs(b.plant, config)
+        n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))
+        row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
+                               scenarios.keys, n_steps)
         rows.append({"horizon": horizon, "forest_depth": fitted.params.depth, **row})
         print(json.dumps(rows[-1]), flush=True)
     return rows
