@@ -242,7 +242,8 @@ def bench_horizon(b: Bench) -> list[dict]:
         config = with_sections(base, learning=dict(horizon=horizon))
         lrn = config.learning
         learning_set = build_learning_set(b.data.y, b.data.u, horizon, economic_cost(lrn.alpha),
-                                          lrn.n_moments, lrn.smoothing, lrn.stride)
+                                          lrn.n_moments, lrn.smoothing, lrn.stride,
+                                      n_subwindows=lrn.n_subwindows)
         fitted = fit_surrogate(learning_set, config)
         scenarios = closed_loop_inputs(b.plant, config)
         n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))

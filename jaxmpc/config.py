@@ -57,6 +57,7 @@ class ExcitationConfig:
     n_samples: int = 50_000
     min_duration: int = 1
     max_duration: int = 100
+    bound_probability: float = 0.0  # pulse-rich: share of segments at a bound of the box
     seed: int = 0
     x0: tuple[float, ...] = (0.1, 0.1, 0.15)
 
@@ -67,6 +68,9 @@ class ExcitationConfig:
         if self.max_duration < self.min_duration:
             raise ValueError(f"excitation.max_duration ({self.max_duration}) must be >= "
                              f"excitation.min_duration ({self.min_duration})")
+        if not 0.0 <= self.bound_probability <= 1.0:
+            raise ValueError(f"excitation.bound_probability must be in [0, 1]; "
+                             f"got {self.bound_probability!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,6 +80,7 @@ class LearningConfig:
     horizon: int = 100
     n_moments: int = 3
     smoothing: int = 1
+    n_subwindows: int = 1
     stride: int = 1
     alpha: float = 0.0
     test_fraction: float = 0.33
@@ -85,6 +90,7 @@ class LearningConfig:
         positive_int(self.horizon, "learning.horizon")
         positive_int(self.n_moments, "learning.n_moments")
         positive_int(self.smoothing, "learning.smoothing")
+        positive_int(self.n_subwindows, "learning.n_subwindows")
         positive_int(self.stride, "learning.stride")
         if not np.isfinite(self.alpha):
             raise ValueError(f"learning.alpha must be finite; got {self.alpha!r}")
@@ -144,6 +150,7 @@ class ControllerConfig:
     """Parameterisation and search budget (the paper's settings A and B)."""
 
     knots: tuple[int, ...] = (0, 10)
+    profile: str = "linear"
     n_starts: int = 1
     n_iterations: int = 30
     initial_step: float = 0.25
@@ -230,6 +237,39 @@ class ClosedLoopConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class IterateConfig:
+    """Iterative learning: ``rounds`` times, run the closed loop with the current surrogate from
+    ``n_states`` random initial states in ``[state_lo, state_hi]`` for ``t_final`` (round ``r``
+    draws states and search keys from ``seed + r``), add the windows of the recorded
+    closed-loop ``(y, u)`` to the learning set and refit. The surrogate then sees the profiles
+    its own optimiser picks, where an open-loop excitation rarely goes. ``rounds = 0``: off.
+    The collection states should differ from the evaluation states (random draws do)."""
+
+    rounds: int = 0
+    n_states: int = 9
+    state_lo: tuple[float, ...] = (0.0, 0.0, 0.05)
+    state_hi: tuple[float, ...] = (0.5, 0.3, 0.4)
+    t_final: float = 10.0
+    seed: int = 100
+
+    def __post_init__(self):
+        positive_int(self.rounds, "iterate.rounds", minimum=0)
+        positive_int(self.n_states, "iterate.n_states")
+        if not self.t_final > 0:
+            raise ValueError(f"iterate.t_final must be > 0; got {self.t_final!r}")
+        self.collection(0)  # validates the box
+
+    def collection(self, round_index: int) -> ClosedLoopConfig:
+        """The closed-loop scenarios of round ``round_index``."""
+        try:
+            return ClosedLoopConfig(t_final=self.t_final, seed=self.seed + round_index,
+                                    initial_states=(), n_random_states=self.n_states,
+                                    state_lo=self.state_lo, state_hi=self.state_hi)
+        except ValueError as err:
+            raise ValueError(f"iterate: {err}".replace("closed_loop.", "iterate.")) from err
+
+
+@dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """A sweep: run the experiment once per value of ``parameter`` (``"section.key"``, e.g.
     ``"learning.alpha"`` or ``"controller.knots"``). Empty ``parameter``: no sweep. Runs that
@@ -259,6 +299,7 @@ class ExperimentConfig:
     controller: ControllerConfig = ControllerConfig()
     closed_loop: ClosedLoopConfig = ClosedLoopConfig()
     guard: GuardConfig = GuardConfig()
+    iterate: IterateConfig = IterateConfig()
     sweep: SweepConfig = SweepConfig()
 
     def __post_init__(self):
@@ -274,7 +315,7 @@ class ExperimentConfig:
         lrn = self.learning
         return ControllerSettings(
             horizon=lrn.horizon, n_moments=lrn.n_moments, smoothing=lrn.smoothing,
-            **_shared_fields(self.controller, ControllerSettings),
+            n_subwindows=lrn.n_subwindows, **_shared_fields(self.controller, ControllerSettings),
         )
 
     def to_dict(self) -> dict:

@@ -20,10 +20,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import as_box, positive_int
-from jaxmpc.features import check_moment_settings, moment_features, moment_matrix
+from jaxmpc.features import check_moment_settings, moment_features, moment_matrix, n_features
 from jaxmpc.optimisers.gradient import multistart_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
-from jaxmpc.parameterisation import check_knots, interpolation_matrix
+from jaxmpc.parameterisation import check_knots, check_profile_kind, interpolation_matrix
 
 Predict = Callable[[Any, jax.Array], jax.Array]
 
@@ -37,7 +37,11 @@ class ControllerSettings:
     Attributes:
         horizon: ``N``.
         knots: knot indices of the piecewise-linear profile, e.g. ``(0, 10)``.
-        n_moments: ``m``; smoothing: moving-average width (must match the learning set).
+        n_moments: ``m``; smoothing: moving-average width; n_subwindows: ``S``, sub-windows
+            the moments are taken on (all three must match the learning set).
+        profile: ``"linear"`` (the paper's piecewise-linear interpolation between knots) or
+            ``"constant"`` (each knot value held until the next knot: free values over a
+            coarse grid, which can express a pulse at the top of the box).
         n_starts, n_iterations: Torczon budget (first start = warm start).
         initial_step: initial simplex edge as a fraction of the box width.
         move_penalty: weight of ``mean(((p - p_warm) / box width)^2)`` added to the predicted
@@ -55,6 +59,8 @@ class ControllerSettings:
     knots: tuple[int, ...] = (0, 10)
     n_moments: int = 3
     smoothing: int = 1
+    n_subwindows: int = 1
+    profile: str = "linear"
     n_starts: int = 1
     n_iterations: int = 30
     initial_step: float = 0.25
@@ -72,7 +78,8 @@ class ControllerSettings:
                              f"got {self.gradient_learning_rate!r}")
         positive_int(self.horizon, "horizon (N)")
         object.__setattr__(self, "knots", check_knots(self.knots, self.horizon))
-        check_moment_settings(self.horizon, self.n_moments, self.smoothing)
+        check_moment_settings(self.horizon, self.n_moments, self.smoothing, self.n_subwindows)
+        check_profile_kind(self.profile)
         positive_int(self.n_starts, "n_starts")
         positive_int(self.n_iterations, "n_iterations", minimum=0)
         if not 0.0 < self.initial_step <= 1.0:
@@ -103,7 +110,7 @@ class Controller:
     u_lo: np.ndarray
     u_hi: np.ndarray
     n_y: int
-    knot_features: np.ndarray  # (m, n_knots): knot values of one channel -> profile features
+    knot_features: np.ndarray  # (S m, n_knots): knot values of one channel -> profile features
     shift: np.ndarray  # (n_knots, n_knots): knot values of the profile delayed by one sample
 
     @property
@@ -116,8 +123,9 @@ class Controller:
 
     @property
     def n_features(self) -> int:
-        """Width of the regressor the surrogate is fed, ``m * (n_y + 2 n_u)``."""
-        return self.settings.n_moments * (self.n_y + 2 * self.n_u)
+        """Width of the regressor the surrogate is fed, ``S m (n_y + 2 n_u)``."""
+        s = self.settings
+        return n_features(self.n_y, self.n_u, s.n_moments, s.n_subwindows)
 
     def check_params(self, params) -> None:
         """Raise ``ValueError`` if surrogate ``params`` expect another regressor width
@@ -126,8 +134,8 @@ class Controller:
         if width is not None and width != self.n_features:
             raise ValueError(
                 f"surrogate expects {width} features but the controller builds regressors of "
-                f"{self.n_features} (n_moments={self.settings.n_moments}, n_y={self.n_y}, "
-                f"n_u={self.n_u})"
+                f"{self.n_features} (n_moments={self.settings.n_moments}, n_subwindows="
+                f"{self.settings.n_subwindows}, n_y={self.n_y}, n_u={self.n_u})"
             )
 
     def initial_guess(self):
@@ -161,8 +169,8 @@ class Controller:
         s = self.settings
         past_features = jnp.concatenate(
             [
-                moment_features(y_past, s.n_moments, s.smoothing),
-                moment_features(u_past, s.n_moments, s.smoothing),
+                moment_features(y_past, s.n_moments, s.smoothing, s.n_subwindows),
+                moment_features(u_past, s.n_moments, s.smoothing, s.n_subwindows),
             ]
         )
         lo = jnp.asarray(np.tile(self.u_lo, self.n_knots), y_past.dtype)
@@ -195,7 +203,7 @@ def make_controller(
     positive_int(n_y, "n_y")
     s = settings
     with jax.ensure_compile_time_eval():
-        weights = np.asarray(moment_matrix(s.horizon, s.n_moments, s.smoothing))
-    knot_features = weights @ interpolation_matrix(s.knots, s.horizon)
-    shift = interpolation_matrix(s.knots, s.horizon, offset=1)[list(s.knots)]
+        weights = np.asarray(moment_matrix(s.horizon, s.n_moments, s.smoothing, s.n_subwindows))
+    knot_features = weights @ interpolation_matrix(s.knots, s.horizon, kind=s.profile)
+    shift = interpolation_matrix(s.knots, s.horizon, offset=1, kind=s.profile)[list(s.knots)]
     return Controller(settings, predict, lo, hi, int(n_y), knot_features, shift)

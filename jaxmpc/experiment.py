@@ -5,6 +5,7 @@ This is the top layer: it reads configs, shows progress, times phases and writes
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -55,7 +56,7 @@ def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int
     plant.check(x0)
     u = random_piecewise_constant(
         jax.random.PRNGKey(ex.seed), ex.n_samples, plant.u_lo, plant.u_hi,
-        ex.min_duration, ex.max_duration,
+        ex.min_duration, ex.max_duration, ex.bound_probability,
     )
     run_chunk = jax.jit(lambda x, uc: simulate(plant, x, uc))
     bounds = np.linspace(0, ex.n_samples, n_chunks + 1).astype(int)
@@ -245,10 +246,12 @@ class LearningData(NamedTuple):
     learning_set: LearningSet
     simulate_s: float
     features_s: float
+    rounds: tuple = ()  # one dict per round of iterative learning (see iterate_learning)
 
     def info(self) -> dict:
         return {"n_samples": int(self.y.shape[0]), "n_segments": n_segments_used(self.u),
-                "n_windows": int(self.learning_set.features.shape[0])}
+                "n_windows": int(self.learning_set.features.shape[0]),
+                "iterate_rounds": list(self.rounds)}
 
 
 def prepare_learning_data(plant: Plant, config: ExperimentConfig,
@@ -260,8 +263,59 @@ def prepare_learning_data(plant: Plant, config: ExperimentConfig,
     simulate_s = time.perf_counter() - start
     start = time.perf_counter()
     learning_set = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
-                                      lrn.n_moments, lrn.smoothing, lrn.stride)
+                                      lrn.n_moments, lrn.smoothing, lrn.stride,
+                                      n_subwindows=lrn.n_subwindows)
     return LearningData(y, u, learning_set, simulate_s, time.perf_counter() - start)
+
+
+def closed_loop_windows(result: ClosedLoopResult, config: ExperimentConfig) -> LearningSet:
+    """The learning-set windows of recorded closed-loop runs (warm-up included), one
+    trajectory at a time so that no window straddles two scenarios; failed plant solves are
+    left out."""
+    lrn = config.learning
+    sets = [build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha), lrn.n_moments,
+                               lrn.smoothing, lrn.stride, n_subwindows=lrn.n_subwindows)
+            for y, u, status in zip(result.y, result.u, result.plant_status)
+            if int(status) == PLANT_OK]
+    return LearningSet(*(np.concatenate(parts) for parts in zip(*sets)))
+
+
+def iterate_learning(plant: Plant, config: ExperimentConfig, data: LearningData,
+                     fitted: FittedSurrogate, progress: bool = True):
+    """``config.iterate.rounds`` rounds of: closed loop with the current surrogate from the
+    round's random states, its windows added to the learning set, refit (same seeds).
+    Returns ``(data, fitted)``: the augmented learning set (``data.rounds`` says what each
+    round ran and added) and the last fit."""
+    log = print if progress else (lambda *a, **k: None)
+    learning_set, rounds = data.learning_set, []
+    for r in range(config.iterate.rounds):
+        collect = dataclasses.replace(config, closed_loop=config.iterate.collection(r))
+        controller = make_controller(config.controller_settings(), fitted.predict,
+                                     plant.u_lo, plant.u_hi, plant.n_y)
+        result, _, run_s = run_closed_loop(plant, controller, fitted.params, collect)
+        added = closed_loop_windows(result, config)
+        learning_set = LearningSet(*(np.concatenate([a, b])
+                                     for a, b in zip(learning_set, added)))
+        windows = metric_windows(collect.closed_loop.t_final)
+        collected = window_means(result.y, plant.tau, windows)
+        mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
+        fitted = fit_surrogate(learning_set, config, progress=progress)
+        rounds.append({"round": r + 1, "collection_mean_y": mean_y,
+                       "windows_added": int(added.labels.size), "closed_loop_s": run_s,
+                       "refit_s": fitted.fit_s, "test_mae": fitted.metrics["mae"]})
+        log(f"iterate round {r + 1}: collection mean y {mean_y}, "
+            f"+{added.labels.size} windows, refit test MAE {fitted.metrics['mae']:.3e}")
+    return data._replace(learning_set=learning_set, rounds=tuple(rounds)), fitted
+
+
+def learn_surrogate(plant: Plant, config: ExperimentConfig, data: LearningData,
+                    progress: bool = True):
+    """Fit the surrogate on ``data`` and, if ``[iterate]`` asks, refine it by iterative
+    learning; returns ``(data, fitted)``."""
+    fitted = fit_surrogate(data.learning_set, config, progress=progress)
+    if config.iterate.rounds:
+        data, fitted = iterate_learning(plant, config, data, fitted, progress)
+    return data, fitted
 
 
 def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
@@ -289,7 +343,8 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
         + (f"({sc.n_estimators} trees, {sc.max_leaf_nodes} leaves) ..." if sc.kind == "forest"
            else f"(widths {tuple(sc.widths)}, {sc.activation}, {sc.n_members} members) ..."))
     if fitted is None:
-        fitted = fit_surrogate(learning_set, config, progress=progress)
+        data, fitted = learn_surrogate(plant, config, data, progress)
+        learning_set = data.learning_set
     log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, "
         f"fit {fitted.fit_s:.1f} s")
 
@@ -345,7 +400,8 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     out.mkdir(parents=True, exist_ok=True)
     results, data, fitted, previous = [], None, None, None
     for cfg in config.sweep_configs():
-        same_data = previous is not None and all(
+        # Iterative learning makes the data depend on the whole config: nothing is reused.
+        same_data = previous is not None and cfg.iterate.rounds == 0 and all(
             getattr(previous, s) == getattr(cfg, s) for s in ("plant", "excitation", "learning"))
         same_fit = same_data and previous.surrogate == cfg.surrogate
         data = data if same_data else None
@@ -354,7 +410,7 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
             enable_x64()
             data = prepare_learning_data(make_plant(cfg), cfg, progress=progress)
         if fitted is None:
-            fitted = fit_surrogate(data.learning_set, cfg, progress=progress)
+            data, fitted = learn_surrogate(make_plant(cfg), cfg, data, progress)
         metrics = run_experiment(cfg, out / cfg.name, progress, plots, data, fitted)
         results.append(metrics)
         previous = cfg

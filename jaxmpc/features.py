@@ -4,6 +4,12 @@ For a window ``s: (N, n)`` and ``m`` moments, channel ``c`` gives
 ``phi_j = mean(diff(smooth(s[:, c]), j))`` for ``j = 0 .. m-1`` (``diff(., 0)`` is the signal).
 Features are ordered channel-major: ``[c0: phi_0..phi_{m-1}, c1: ...]``, shape ``(n * m,)``.
 
+With ``n_subwindows = S > 1`` the window is cut into ``S`` equal consecutive parts and the
+``m`` moments are taken on each part (channel-major, then sub-window, then moment; shape
+``(n * S * m,)``): the features then say *when* inside the window the signal is high or
+rising, which the whole-window moments cannot (a pulse early and a pulse late in the horizon
+have the same mean). ``S = 1`` is the paper's feature map.
+
 Every feature is a linear function of the window, so :func:`moment_matrix` gives the
 ``(m, N)`` matrix ``W`` with ``features = (W @ s).T.ravel()``; the controller uses it to map
 knot values straight to profile features. Both come from the same code path.
@@ -17,15 +23,24 @@ import jax.numpy as jnp
 from jaxmpc._checks import positive_int
 
 
-def check_moment_settings(horizon: int, n_moments: int, smoothing: int) -> None:
-    """Raise ``ValueError`` for ``m < 1``, ``smoothing < 1`` or a window too short for them."""
+def check_moment_settings(horizon: int, n_moments: int, smoothing: int,
+                          n_subwindows: int = 1) -> None:
+    """Raise ``ValueError`` for ``m < 1``, ``smoothing < 1``, ``S < 1``, an ``N`` that ``S``
+    does not divide, or a (sub-)window too short for the moments."""
     positive_int(n_moments, "n_moments (m)")
     positive_int(smoothing, "smoothing")
     positive_int(horizon, "horizon (N)")
-    if horizon - smoothing + 1 < n_moments:
+    positive_int(n_subwindows, "n_subwindows (S)")
+    if horizon % n_subwindows:
         raise ValueError(
-            f"horizon (N)={horizon} too short for n_moments={n_moments} with "
-            f"smoothing={smoothing}: the smoothed window must have at least m samples"
+            f"n_subwindows (S)={n_subwindows} must divide the horizon (N)={horizon}"
+        )
+    length = horizon // n_subwindows
+    if length - smoothing + 1 < n_moments:
+        raise ValueError(
+            f"window of {length} samples (horizon (N)={horizon} / n_subwindows={n_subwindows}) "
+            f"too short for n_moments={n_moments} with smoothing={smoothing}: the smoothed "
+            f"window must have at least m samples"
         )
 
 
@@ -36,31 +51,43 @@ def _smooth(s, width: int):
     return jax.vmap(lambda c: jnp.convolve(c, kernel, mode="valid"), in_axes=1, out_axes=1)(s)
 
 
-def moment_features(s, n_moments: int = 3, smoothing: int = 1):
+def _window_moments(s, n_moments: int, smoothing: int):
+    smoothed = _smooth(s, smoothing)
+    moments = [jnp.mean(jnp.diff(smoothed, n=j, axis=0), axis=0) for j in range(n_moments)]
+    return jnp.stack(moments, axis=1)  # (n, m)
+
+
+def moment_features(s, n_moments: int = 3, smoothing: int = 1, n_subwindows: int = 1):
     """Moment features of one window.
 
     Args:
         s: ``(N, n)`` window (one row per sample).
         n_moments: ``m``, number of moments (static).
         smoothing: moving-average width applied before differencing (static, 1 = none).
+        n_subwindows: ``S``, equal sub-windows the moments are taken on (static, divides N).
 
     Returns:
-        ``(n * m,)`` features, channel-major.
+        ``(n * S * m,)`` features: channel-major, then sub-window, then moment.
     """
-    smoothed = _smooth(s, smoothing)
-    moments = [jnp.mean(jnp.diff(smoothed, n=j, axis=0), axis=0) for j in range(n_moments)]
-    return jnp.stack(moments, axis=1).reshape(-1)
+    parts = s.reshape(n_subwindows, s.shape[0] // n_subwindows, s.shape[1])
+    per_part = jax.vmap(lambda part: _window_moments(part, n_moments, smoothing))(parts)
+    return jnp.transpose(per_part, (1, 0, 2)).reshape(-1)  # (S, n, m) -> (n, S, m)
 
 
-def moment_matrix(horizon: int, n_moments: int = 3, smoothing: int = 1):
-    """The ``(m, N)`` matrix ``W`` with ``moment_features(s) == (W @ s).T.ravel()``."""
+def moment_matrix(horizon: int, n_moments: int = 3, smoothing: int = 1, n_subwindows: int = 1):
+    """The ``(S m, N)`` matrix ``W`` with ``moment_features(s) == (W @ s).T.ravel()``."""
     identity = jnp.eye(horizon)
     # Column i of W is the feature vector of the unit impulse at sample i.
-    return jax.vmap(lambda e: moment_features(e[:, None], n_moments, smoothing), out_axes=1)(
-        identity
-    )
+    return jax.vmap(
+        lambda e: moment_features(e[:, None], n_moments, smoothing, n_subwindows), out_axes=1
+    )(identity)
 
 
-def n_features(n_y: int, n_u: int, n_moments: int) -> int:
+def features_per_channel(n_moments: int, n_subwindows: int = 1) -> int:
+    """``S m``: features per signal channel."""
+    return n_moments * n_subwindows
+
+
+def n_features(n_y: int, n_u: int, n_moments: int, n_subwindows: int = 1) -> int:
     """Width of the regressor ``[phi(y_past), phi(u_past), phi(u_future)]``."""
-    return n_moments * (n_y + 2 * n_u)
+    return features_per_channel(n_moments, n_subwindows) * (n_y + 2 * n_u)

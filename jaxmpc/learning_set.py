@@ -33,13 +33,13 @@ class LearningSet(NamedTuple):
     decision_index: np.ndarray
 
 
-def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int):
+def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int, n_subwindows: int = 1):
     """``[phi(y_past), phi(u_past), phi(u_future)]`` for windows ``(N, n_y)``, ``(N, n_u)``."""
     return jnp.concatenate(
         [
-            moment_features(y_past, n_moments, smoothing),
-            moment_features(u_past, n_moments, smoothing),
-            moment_features(u_future, n_moments, smoothing),
+            moment_features(y_past, n_moments, smoothing, n_subwindows),
+            moment_features(u_past, n_moments, smoothing, n_subwindows),
+            moment_features(u_future, n_moments, smoothing, n_subwindows),
         ]
     )
 
@@ -53,6 +53,7 @@ def build_learning_set(
     smoothing: int = 1,
     stride: int = 1,
     chunk: int = 4096,
+    n_subwindows: int = 1,
 ) -> LearningSet:
     """Features and labels from recorded ``y: (T, n_y)`` and ``u: (T, n_u)``.
 
@@ -64,7 +65,7 @@ def build_learning_set(
     u = as_signal(u, "u")
     horizon = positive_int(horizon, "horizon (N)")
     stride = positive_int(stride, "stride")
-    check_moment_settings(horizon, n_moments, smoothing)
+    check_moment_settings(horizon, n_moments, smoothing, n_subwindows)
     if y.shape[0] != u.shape[0]:
         raise ValueError(f"y and u must have the same length; got {y.shape[0]} and {u.shape[0]}")
     if y.shape[0] < 2 * horizon + 1:
@@ -85,7 +86,7 @@ def build_learning_set(
             u_future = jax.lax.dynamic_slice_in_dim(u_j, k, horizon)
             y_future = jax.lax.dynamic_slice_in_dim(y_j, k + 1, horizon)
             return (
-                regressor(y_past, u_past, u_future, n_moments, smoothing),
+                regressor(y_past, u_past, u_future, n_moments, smoothing, n_subwindows),
                 cost(y_future, u_future),
             )
 

@@ -1,9 +1,11 @@
-"""Piecewise-linear parameterisation of the future input (paper Fig. 5).
+"""Parameterisations of the future input by its values at a few knots (paper Fig. 5).
 
 The decision ``p: (n_knots, n_u)`` holds the input values at knot indices
-``knots = (k_0 = 0 < k_1 < ... )`` inside the horizon ``N``; the profile
-``u: (N, n_u)`` interpolates linearly between knots and is constant after the last one.
-The profile is linear in ``p``: ``u = A @ p`` with ``A = interpolation_matrix(knots, N)``.
+``knots = (k_0 = 0 < k_1 < ... )`` inside the horizon ``N``. The profile ``u: (N, n_u)``
+either interpolates linearly between knots (``kind="linear"``, the paper's) or holds each
+knot value until the next knot (``kind="constant"``: free values over a coarse grid, the
+form that can express a short pulse at the top of the box); both are constant after the last
+knot and linear in ``p``: ``u = A @ p`` with ``A = interpolation_matrix(knots, N, kind=...)``.
 """
 
 from __future__ import annotations
@@ -31,14 +33,30 @@ def check_knots(knots, horizon: int) -> tuple[int, ...]:
     return values
 
 
-def interpolation_matrix(knots, horizon: int, offset: int = 0) -> np.ndarray:
+PROFILE_KINDS = ("linear", "constant")
+
+
+def check_profile_kind(kind: str) -> str:
+    """Raise ``ValueError`` unless ``kind`` is one of :data:`PROFILE_KINDS`."""
+    if kind not in PROFILE_KINDS:
+        raise ValueError(f"profile must be one of {PROFILE_KINDS}; got {kind!r}")
+    return kind
+
+
+def interpolation_matrix(knots, horizon: int, offset: int = 0,
+                         kind: str = "linear") -> np.ndarray:
     """``A: (N, n_knots)`` with ``profile[i] = A[i] @ p`` evaluated at sample ``i + offset``.
 
     ``offset = 1`` gives the shifted profile used to warm-start the next decision.
     """
+    check_profile_kind(kind)
     knots = np.asarray(knots, dtype=float)
     samples = np.arange(horizon, dtype=float) + offset
     matrix = np.zeros((horizon, knots.size))
+    if kind == "constant":
+        segment = np.searchsorted(knots, samples, side="right") - 1  # last knot <= sample
+        matrix[np.arange(horizon), np.clip(segment, 0, knots.size - 1)] = 1.0
+        return matrix
     for j in range(knots.size):
         unit = np.zeros(knots.size)
         unit[j] = 1.0
@@ -47,6 +65,6 @@ def interpolation_matrix(knots, horizon: int, offset: int = 0) -> np.ndarray:
     return matrix
 
 
-def piecewise_linear_profile(p, knots, horizon: int):
+def piecewise_linear_profile(p, knots, horizon: int, kind: str = "linear"):
     """The profile ``(N, n_u)`` for knot values ``p: (n_knots, n_u)``."""
-    return jnp.asarray(interpolation_matrix(knots, horizon)) @ p
+    return jnp.asarray(interpolation_matrix(knots, horizon, kind=kind)) @ p

@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_box
+from jaxmpc._checks import as_box, positive_int
 
 # Status codes of a plant step, kept per scenario inside jit (diffrax's RESULTS collapsed to two).
 PLANT_OK = 0
@@ -113,6 +113,7 @@ def vector_field_plant(
     max_steps: int = 4096,
     post_step: Callable[[Any], Any] | None = None,
     name: str = "plant",
+    fixed_steps: int | None = None,
 ) -> Plant:
     """A plant from a continuous vector field ``dx/dt = vector_field(x, u)`` under zero-order hold.
 
@@ -126,6 +127,12 @@ def vector_field_plant(
             classical RK4 step per sample, the paper's discretisation; can be unstable).
         rtol, atol: tolerances of the adaptive step-size controller.
         max_steps: maximum internal steps per sample; exceeding it is a failed solve.
+        fixed_steps: ``None`` (default) adapts the step size to ``rtol``/``atol`` (``"rk4"``:
+            one step per sample). An integer takes that many equal steps per sample of
+            ``"tsit5"`` or ``"rk4"`` instead: no error control, a fixed and much cheaper cost,
+            e.g. for gradients through a model inside a controller (``"rk4"`` is a plain
+            ``lax.scan``, about 10x cheaper to differentiate than a diffrax solve). Check its
+            accuracy against the adaptive solve.
         post_step: optional map applied to the state after each sample (the paper's RK4 plant
             clamps ``x1 = max(x1, 0)``).
 
@@ -139,10 +146,20 @@ def vector_field_plant(
     lo, hi = as_box(u_lo, u_hi)
     post = post_step if post_step is not None else (lambda x: x)
 
+    if fixed_steps is not None:
+        fixed_steps = positive_int(fixed_steps, "fixed_steps")
+        if integrator == "kvaerno5":
+            raise ValueError("fixed_steps needs an explicit integrator ('tsit5' or 'rk4'); "
+                             "got integrator='kvaerno5' (an implicit step needs error control)")
+
     if integrator == "rk4":
+        n_sub = 1 if fixed_steps is None else fixed_steps
 
         def step(x, u):
-            x_next = post(_rk4(vector_field, x, u, tau))
+            def substep(x, _):
+                return _rk4(vector_field, x, u, tau / n_sub), None
+
+            x_next = post(jax.lax.scan(substep, x, None, length=n_sub)[0])
             ok = jnp.all(jnp.isfinite(x_next))
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
@@ -154,7 +171,13 @@ def vector_field_plant(
     else:
         solver = diffrax.Kvaerno5() if integrator == "kvaerno5" else diffrax.Tsit5()
         term = diffrax.ODETerm(lambda t, x, u: vector_field(x, u))
-        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+        if fixed_steps is None:
+            controller = diffrax.PIDController(rtol=rtol, atol=atol)
+            dt0 = tau / 4
+        else:
+            controller = diffrax.ConstantStepSize()
+            dt0 = tau / fixed_steps
+            max_steps = fixed_steps
 
         def step(x, u):
             solution = diffrax.diffeqsolve(
@@ -162,7 +185,7 @@ def vector_field_plant(
                 solver,
                 t0=0.0,
                 t1=tau,
-                dt0=tau / 4,
+                dt0=dt0,
                 y0=x,
                 args=u,
                 stepsize_controller=controller,

@@ -39,3 +39,34 @@ def test_first_difference_mean_telescopes(rng):
 def test_bad_moment_settings(m, smoothing, horizon):
     with pytest.raises(ValueError, match="n_moments|smoothing|horizon"):
         check_moment_settings(horizon, m, smoothing)
+
+
+@pytest.mark.parametrize("m, smoothing, n_sub", [(2, 1, 5), (3, 2, 4), (1, 1, 50)])
+def test_subwindow_moments_match_numpy_loop_per_part(rng, m, smoothing, n_sub):
+    s = rng.normal(size=(100, 2))
+    length = 100 // n_sub
+    expected = np.concatenate([
+        np.concatenate([numpy_moments(s[i * length:(i + 1) * length, c:c + 1], m, smoothing)
+                        for i in range(n_sub)])
+        for c in range(2)])  # channel-major, then sub-window, then moment
+    got = moment_features(jnp.asarray(s), m, smoothing, n_sub)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-14)
+    w = np.asarray(moment_matrix(100, m, smoothing, n_sub))
+    assert w.shape == (n_sub * m, 100)
+    np.testing.assert_allclose((w @ s).T.ravel(), got, rtol=1e-12, atol=1e-13)
+
+
+def test_subwindows_tell_an_early_pulse_from_a_late_one():
+    early, late = np.zeros((100, 1)), np.zeros((100, 1))
+    early[:15], late[80:95] = 1.0, 1.0
+    whole = [moment_features(jnp.asarray(x), 1) for x in (early, late)]
+    np.testing.assert_allclose(whole[0], whole[1])  # the paper's mean cannot tell them apart
+    parts = [np.asarray(moment_features(jnp.asarray(x), 1, 1, 10)) for x in (early, late)]
+    assert parts[0][0] == 1.0 and parts[1][0] == 0.0 and parts[1][8] == 1.0
+
+
+@pytest.mark.parametrize("horizon, m, n_sub, match", [(100, 2, 3, "divide"), (100, 3, 50, "short"),
+                                                      (100, 2, 0, "n_subwindows")])
+def test_bad_subwindow_settings(horizon, m, n_sub, match):
+    with pytest.raises(ValueError, match=match):
+        check_moment_settings(horizon, m, 1, n_sub)

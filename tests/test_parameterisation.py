@@ -33,3 +33,30 @@ def test_knot_features_are_linear_in_knot_values(rng):
 def test_bad_knots(knots):
     with pytest.raises(ValueError, match="knots"):
         check_knots(knots, 100)
+
+
+def test_constant_profile_holds_each_knot_value_until_the_next_knot():
+    p = jnp.array([[0.1], [0.4], [0.2]])
+    u = np.asarray(piecewise_linear_profile(p, (0, 5, 15), 20, kind="constant"))[:, 0]
+    np.testing.assert_allclose(u, [0.1] * 5 + [0.4] * 10 + [0.2] * 5)
+    a0 = interpolation_matrix((0, 5, 15), 20, kind="constant")
+    a1 = interpolation_matrix((0, 5, 15), 20, offset=1, kind="constant")
+    np.testing.assert_allclose(a1[:-1], a0[1:])
+    np.testing.assert_allclose(a0.sum(axis=1), 1.0)
+
+
+def test_knot_features_of_a_block_profile_with_subwindows(rng):
+    knots = tuple(range(0, 50, 5))
+    settings = ControllerSettings(horizon=50, knots=knots, n_moments=2, n_subwindows=5,
+                                  profile="constant")
+    ctrl = make_controller(settings, lambda params, f: 0.0, [0.0], [1.0], n_y=1)
+    assert ctrl.n_features == 2 * 5 * 3
+    p = rng.uniform(size=(10, 1))
+    profile = piecewise_linear_profile(jnp.asarray(p), knots, 50, kind="constant")
+    np.testing.assert_allclose((ctrl.knot_features @ p).T.ravel(),
+                               moment_features(profile, 2, 1, 5), rtol=1e-12, atol=1e-14)
+
+
+def test_bad_profile_kind():
+    with pytest.raises(ValueError, match="profile"):
+        ControllerSettings(profile="cubic")

@@ -162,3 +162,23 @@ def test_chemostat_matches_radau_reference_and_its_steady_state(feed_input):
     s_star = CHEMOSTAT_KS * d / (CHEMOSTAT_MU_MAX - d)
     np.testing.assert_allclose(np.asarray(xs[-1]),
                                [CHEMOSTAT_YIELD * (CHEMOSTAT_FEED - s_star), s_star], rtol=1e-6)
+
+
+@pytest.mark.parametrize("integrator, n_steps, tol", [("rk4", 8, 5e-4), ("tsit5", 8, 3e-4)])
+def test_fixed_step_plant_stays_close_to_the_adaptive_solve(integrator, n_steps, tol):
+    # A pulse train at the top of the box from the hot, reactant-rich states: where the single
+    # RK4 step of tau blows up, 8 equal steps per sample stay within tol of the adaptive solve.
+    fixed, accurate = bailey_cstr(integrator, fixed_steps=n_steps), bailey_cstr(rtol=1e-10,
+                                                                                 atol=1e-12)
+    u = np.full((300, 1), 0.049)
+    u[:15], u[100:115], u[200:215] = 0.449, 0.449, 0.449
+    x0s = jnp.asarray([(0.5, 0.0, 0.3), (0.08, 0.08, 0.4), (0.05, 0.05, 0.10)])
+    run = lambda p: jax.vmap(lambda x0: simulate(p, x0, jnp.asarray(u))[0])(x0s)  # noqa: E731
+    np.testing.assert_allclose(np.asarray(run(fixed)), np.asarray(run(accurate)), atol=tol)
+
+
+def test_fixed_steps_needs_an_explicit_integrator():
+    with pytest.raises(ValueError, match="fixed_steps"):
+        bailey_cstr("kvaerno5", fixed_steps=8)
+    with pytest.raises(ValueError, match="fixed_steps"):
+        bailey_cstr("rk4", fixed_steps=0)

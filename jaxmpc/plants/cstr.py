@@ -53,12 +53,18 @@ def _clamp_reactant(x):
 
 
 def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e-9,
-                max_steps: int = 4096) -> Plant:
+                max_steps: int = 4096, fixed_steps: int | None = None) -> Plant:
     """The CSTR as a :class:`~jaxmpc.plant.Plant`.
 
     ``max_steps`` bounds the solver's internal steps per sample (more is a failed solve); a
     small bound (e.g. 64: one sample needs some 20 steps at the default tolerances) makes gradients
     through the solve much cheaper, as the perfect-model reference controller needs.
+
+    ``fixed_steps`` replaces the adaptive step by that many equal solver steps per sample (see
+    :func:`~jaxmpc.plant.vector_field_plant`): ``bailey_cstr("rk4", fixed_steps=8)`` (RK4 of
+    tau / 8) is stable over the box and is the cheap model the perfect-model reference
+    controller differentiates through (tests/test_plant.py checks it against the adaptive
+    solve).
 
     ``integrator="rk4"`` reproduces the paper's discretisation (one RK4 step of ``tau`` then
     ``x1 = max(x1, 0)``); it is unstable for hot, reactant-rich states such as (0.5, 0, 0.3).
@@ -77,4 +83,5 @@ def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 
         max_steps=max_steps,
         post_step=_clamp_reactant if integrator == "rk4" else None,
         name="bailey_cstr",
+        fixed_steps=fixed_steps,
     )

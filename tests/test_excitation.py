@@ -1,0 +1,40 @@
+import jax
+import numpy as np
+import pytest
+
+from jaxmpc.excitation import n_segments_used, random_piecewise_constant
+
+
+def segments(u):
+    """(value, duration) of each constant segment of a one-channel signal."""
+    change = np.flatnonzero(np.diff(u[:, 0]) != 0) + 1
+    starts = np.concatenate([[0], change])
+    return u[starts, 0], np.diff(np.concatenate([starts, [u.shape[0]]]))
+
+
+def test_segments_cover_the_box_with_durations_in_range():
+    u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(0), 20000, [0.049], [0.449], 5, 40))
+    values, durations = segments(u)
+    assert u.min() >= 0.049 and u.max() <= 0.449
+    assert np.all(durations[:-1] >= 5) and np.all(durations <= 40)
+    assert values.min() < 0.06 and values.max() > 0.44  # the whole box, not a sub-range
+    assert n_segments_used(u) == values.size
+
+
+def test_bound_probability_puts_that_share_of_segments_at_the_bounds():
+    key = jax.random.PRNGKey(1)
+    plain = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100))
+    zero = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100, 0.0))
+    np.testing.assert_array_equal(plain, zero)  # q = 0 is the paper's signal, bit for bit
+    rich = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100, 0.6))
+    values, _ = segments(rich)
+    at_lo, at_hi = np.mean(values == 0.049), np.mean(values == 0.449)
+    # Adjacent segments at the same bound merge, so the share of distinct segments is lower.
+    assert 0.2 < at_lo < 0.4 and 0.2 < at_hi < 0.4
+    assert np.mean(np.isin(plain, [0.049, 0.449])) == 0.0
+
+
+@pytest.mark.parametrize("q", [-0.1, 1.5, float("nan")])
+def test_bad_bound_probability(q):
+    with pytest.raises(ValueError, match="bound_probability"):
+        random_piecewise_constant(jax.random.PRNGKey(0), 100, [0.0], [1.0], 1, 10, q)
