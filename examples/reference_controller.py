@@ -6,7 +6,8 @@ solved on the true plant model (gradients through the diffrax solve) from the 9 
 initial states, in one batched run per setting:
 
 * ``knots``: the paper's two knots ``{0, 10}``, ``alpha = 0``, a thorough multi-start search;
-* ``free``: all ``N`` inputs free, terminal weight ``alpha = 0.3``.
+* ``free``: all ``N`` inputs free, terminal weight ``alpha = 0.3``, the shifted previous plan
+  and a cold restart from the box centre at every decision.
 
 Writes ``reference.md`` / ``reference.json`` (mean y over [2,10] and [6,10] per state, as a
 fraction of the steady and of the periodic optimum) and ``reference.png``.
@@ -43,8 +44,9 @@ from jaxmpc.plants import (
 SETTINGS = {
     "knots": (ModelControllerSettings(horizon=100, knots=(0, 10), n_starts=4,
                                       gradient_steps=30, learning_rate=0.05), 0.0),
-    "free": (ModelControllerSettings(horizon=100, knots=None, n_starts=1, gradient_steps=30,
-                                     learning_rate=0.05), 0.3),
+    # Warm start plus a cold restart from the box centre at every decision.
+    "free": (ModelControllerSettings(horizon=100, knots=None, n_starts=2, cold_start=True,
+                                     gradient_steps=40, learning_rate=0.05), 0.3),
 }
 
 

@@ -37,6 +37,9 @@ class ModelControllerSettings:
         knots: knot indices of the input profile; ``None`` leaves all ``N`` inputs free.
         n_starts: gradient starts per decision (the first is the shifted previous plan, the
             others uniform in the box).
+        cold_start: make the second start the box centre at every knot, the same every
+            decision (a cold restart: the search does not only follow the previous plan's
+            basin). Needs ``n_starts >= 2``.
         gradient_steps, learning_rate: projected Adam in box-normalised coordinates.
     """
 
@@ -45,12 +48,16 @@ class ModelControllerSettings:
     n_starts: int = 4
     gradient_steps: int = 40
     learning_rate: float = 0.05
+    cold_start: bool = False
 
     def __post_init__(self):
         positive_int(self.horizon, "horizon (N)")
         knots = tuple(range(self.horizon)) if self.knots is None else self.knots
         object.__setattr__(self, "knots", check_knots(knots, self.horizon))
         positive_int(self.n_starts, "n_starts")
+        if self.cold_start and self.n_starts < 2:
+            raise ValueError(f"cold_start needs n_starts >= 2 (the warm start comes first); "
+                             f"got n_starts={self.n_starts}")
         positive_int(self.gradient_steps, "gradient_steps", minimum=0)
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0; got {self.learning_rate!r}")
@@ -90,9 +97,10 @@ class ModelController:
         s, n_u = self.settings, self.plant.n_u
         lo = jnp.asarray(np.tile(self.plant.u_lo, self.n_knots), x_state.dtype)
         hi = jnp.asarray(np.tile(self.plant.u_hi, self.n_knots), x_state.dtype)
+        cold = 0.5 * (lo + hi)[None] if s.cold_start else None
         result = multistart_gradient(self.horizon_cost, key,
                                      warm_p.reshape(-1).astype(x_state.dtype), x_state, lo, hi,
-                                     s.n_starts, s.gradient_steps, s.learning_rate)
+                                     s.n_starts, s.gradient_steps, s.learning_rate, cold)
         p = result.x.reshape(self.n_knots, n_u)
         return Decision(p[0], p, result.f, result.n_evals, result.status, x_state)
 

@@ -36,6 +36,11 @@ def test_paper_settings():
         ({"surrogate": {"kind": "svm"}}, "surrogate.kind"),
         ({"closed_loop": {"t_final": -1.0}}, "closed_loop.t_final"),
         ({"learning": {"test_fraction": 1.5}}, "learning.test_fraction"),
+        ({"learning": {"n_subwindows": 3}}, "n_subwindows"),
+        ({"controller": {"profile": "spline"}}, "profile"),
+        ({"excitation": {"bound_probability": 2.0}}, "excitation.bound_probability"),
+        ({"iterate": {"rounds": -1}}, "iterate.rounds"),
+        ({"iterate": {"state_lo": [0.0, 0.0], "state_hi": [1.0]}}, "iterate.state_lo"),
     ],
 )
 def test_bad_configs_name_the_key(data, message):

@@ -69,3 +69,55 @@ def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
     u_best, rate, _ = chemostat.best_constant_input(case, x0s, study)
     assert abs(u_best[0] - 0.7818) <= 0.0026  # grid spacing 0.005
     assert rate == pytest.approx(3.2087, abs=2e-3)
+
+
+def tiny_study_configs():
+    from jaxmpc.config import config_from_dict
+
+    states = [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
+    paper = config_from_dict({
+        "name": "paper_tiny", "plant": {"integrator": "tsit5"},
+        "excitation": {"n_samples": 2500, "max_duration": 20}, "learning": {"horizon": 20},
+        "surrogate": {"n_estimators": 4, "max_leaf_nodes": 50},
+        "controller": {"knots": [0, 4], "n_iterations": 4},
+        "closed_loop": {"t_final": 10.0, "initial_states": states}})
+    best = config_from_dict({
+        "name": "best_tiny", "plant": {"integrator": "tsit5"},
+        "excitation": {"n_samples": 2500, "max_duration": 20, "bound_probability": 0.5},
+        "learning": {"horizon": 20, "n_moments": 2, "n_subwindows": 4, "alpha": 0.3},
+        "surrogate": {"kind": "mlp", "widths": [8], "max_epochs": 3, "n_members": 1,
+                      "batch_size": 64},
+        "controller": {"knots": [0, 5, 10, 15], "profile": "constant", "n_starts": 2,
+                       "solver": "gradient", "gradient_steps": 3},
+        "iterate": {"rounds": 1, "n_states": 2, "t_final": 1.0},
+        "closed_loop": {"t_final": 10.0, "initial_states": states}})
+    return best, paper
+
+
+def test_beyond_steady_study_runs_tiny_without_reference_and_ablation(tmp_path):
+    study = load_example("beyond_steady")
+    best, paper = tiny_study_configs()
+    result = study.run_study(tmp_path, best, paper, t_long=20.0, reference=False,
+                             ablation=False, log=lambda *a: None)
+    table = (tmp_path / "study.md").read_text()
+    assert "paper (data)" in table and "best (data)" in table and "mean_y_10_20" in table
+    assert len(result["best"]["short"]["per_state"]) == 2
+    assert result["best"]["short"]["data"]["iterate_rounds"][0]["round"] == 1
+    assert set(result["best"]["long"]["per_state"][0]) >= {"mean_y_10_20"}
+    assert (tmp_path / "study.png").stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_beyond_steady_study_runs_tiny_with_reference_and_ablation(tmp_path):
+    from jaxmpc.model_controller import ModelControllerSettings
+
+    study = load_example("beyond_steady")
+    best, paper = tiny_study_configs()
+    reference = {"knots": (ModelControllerSettings(horizon=20, knots=(0, 4), n_starts=2,
+                                                   gradient_steps=2), 0.0)}
+    result = study.run_study(tmp_path, best, paper, t_long=20.0, reference_settings=reference,
+                             log=lambda *a: None)
+    assert [row["lever"] for row in result["ablation"]][:2] == ["none (best setting)",
+                                                                "iterative learning"]
+    assert len(result["ablation"]) == 2 + len(study.ABLATIONS)
+    assert "perfect model, knots" in (tmp_path / "study.md").read_text()

@@ -68,3 +68,42 @@ def test_paper_configs_reach_the_steady_optimum(name, tmp_path):
     means = [row["mean_y_6_10"] for row in metrics["per_state"]]
     assert sum(means) / len(means) >= 0.96 * 0.0846
     assert min(means) >= 0.93 * 0.0846
+
+
+def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
+    from jaxmpc.experiment import (closed_loop_windows, enable_x64, iterate_learning,
+                                   make_plant, prepare_learning_data, fit_surrogate,
+                                   run_closed_loop)
+    from jaxmpc.controller import make_controller
+    from jaxmpc.learning_set import build_learning_set
+    from jaxmpc.costs import economic_cost
+    import dataclasses
+    import numpy as np
+
+    enable_x64()
+    config = config_from_dict(dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0}))
+    plant = make_plant(config)
+    data = prepare_learning_data(plant, config, progress=False)
+    fitted = fit_surrogate(data.learning_set, config)
+    new_data, new_fit = iterate_learning(plant, config, data, fitted, progress=False)
+    n_open_loop = data.learning_set.labels.size
+    added = [r["windows_added"] for r in new_data.rounds]
+    # 3 states x 50 samples (warm-up included), each giving 50 - 2 * 20 windows, per round.
+    assert added == [3 * 10, 3 * 10]
+    assert new_data.learning_set.labels.size == n_open_loop + sum(added)
+    np.testing.assert_array_equal(new_data.learning_set.features[:n_open_loop],
+                                  data.learning_set.features)
+    assert new_fit.params is not fitted.params
+    # The added windows are exactly those of the recorded first-round closed loop.
+    collect = dataclasses.replace(config, closed_loop=config.iterate.collection(0))
+    controller = make_controller(config.controller_settings(), fitted.predict, plant.u_lo,
+                                 plant.u_hi, plant.n_y)
+    result, _, _ = run_closed_loop(plant, controller, fitted.params, collect)
+    first = build_learning_set(result.y[0], result.u[0], 20, economic_cost(0.0))
+    np.testing.assert_allclose(closed_loop_windows(result, config).features[:10], first.features)
+    np.testing.assert_allclose(new_data.learning_set.labels[n_open_loop:n_open_loop + 10],
+                               first.labels)
+    # Through the experiment: the metrics say what each round did.
+    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
+    assert [r["round"] for r in metrics["data"]["iterate_rounds"]] == [1, 2]
+    assert metrics["data"]["n_windows"] == n_open_loop + sum(added)

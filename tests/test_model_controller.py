@@ -82,3 +82,38 @@ def test_bad_reference_settings_name_the_argument():
     with pytest.raises(ValueError, match="scalar"):
         make_model_controller(ModelControllerSettings(horizon=5, knots=None), bailey_cstr(),
                               lambda y, u: y)
+
+
+def test_fixed_starts_are_searched_and_a_cold_start_needs_room():
+    from jaxmpc.optimisers.gradient import multistart_gradient
+
+    # Two basins: the warm start sits in the worse one; only the fixed start is in the better.
+    def fn(x, args):
+        return jnp.minimum((x[0] - 0.1) ** 2 + 0.5, (x[0] - 0.9) ** 2)
+
+    lo, hi = jnp.array([0.0]), jnp.array([1.0])
+    warm = jnp.array([0.1])
+    plain = multistart_gradient(fn, jax.random.PRNGKey(0), warm, None, lo, hi, 1, 0)
+    assert float(plain.f) == pytest.approx(0.5)
+    fixed = multistart_gradient(fn, jax.random.PRNGKey(0), warm, None, lo, hi, 2, 0,
+                                fixed_starts=jnp.array([[0.9]]))
+    assert float(fixed.f) == pytest.approx(0.0) and float(fixed.x[0]) == pytest.approx(0.9)
+    with pytest.raises(ValueError, match="n_starts"):
+        multistart_gradient(fn, jax.random.PRNGKey(0), warm, None, lo, hi, 1, 0,
+                            fixed_starts=jnp.array([[0.9]]))
+    with pytest.raises(ValueError, match="cold_start"):
+        ModelControllerSettings(n_starts=1, cold_start=True)
+
+
+def test_cold_start_decision_is_at_least_as_good_as_the_box_centre(reference):
+    plant, _ = reference
+    settings = ModelControllerSettings(horizon=HORIZON, knots=None, n_starts=2,
+                                       cold_start=True, gradient_steps=0)
+    controller = make_model_controller(settings, plant, economic_cost(0.3))
+    x_state = jnp.array([0.1, 0.08, 0.2])
+    worst_warm = jnp.full((HORIZON, 1), 0.049)  # lowest input everywhere: a poor plan
+    decision = controller.decide(x_state, worst_warm, jax.random.PRNGKey(0))
+    centre = jnp.full(HORIZON, 0.5 * (0.049 + 0.449))
+    assert float(decision.predicted_cost) == pytest.approx(
+        min(float(controller.horizon_cost(centre, x_state)),
+            float(controller.horizon_cost(worst_warm.reshape(-1), x_state))))

@@ -77,11 +77,19 @@ def refine(fn: Objective, start: TorczonResult, args, lo, hi, n_steps: int,
 
 
 def multistart_gradient(fn: Objective, key, warm_start, args, lo, hi, n_starts: int,
-                        n_steps: int, learning_rate: float = 0.02) -> GradientResult:
-    """Projected gradient from the warm start and ``n_starts - 1`` uniform starts (vmapped)."""
-    random_starts = jax.random.uniform(key, (n_starts - 1, warm_start.shape[0]),
-                                       warm_start.dtype, lo, hi)
-    starts = jnp.concatenate([warm_start[None], random_starts], axis=0)
+                        n_steps: int, learning_rate: float = 0.02,
+                        fixed_starts=None) -> GradientResult:
+    """Projected gradient from the warm start, the ``fixed_starts: (k, n)`` (e.g. a cold
+    start at the box centre; none by default) and ``n_starts - 1 - k`` uniform starts, all
+    vmapped."""
+    fixed = (jnp.zeros((0, warm_start.shape[0]), warm_start.dtype) if fixed_starts is None
+             else jnp.asarray(fixed_starts, warm_start.dtype))
+    if fixed.shape[0] > n_starts - 1:
+        raise ValueError(f"n_starts={n_starts} leaves no room for the warm start and "
+                         f"{fixed.shape[0]} fixed start(s)")
+    random_starts = jax.random.uniform(key, (n_starts - 1 - fixed.shape[0],
+                                             warm_start.shape[0]), warm_start.dtype, lo, hi)
+    starts = jnp.concatenate([warm_start[None], fixed, random_starts], axis=0)
     results = jax.vmap(
         lambda x0: projected_gradient(fn, x0, args, lo, hi, n_steps, learning_rate))(starts)
     winner = jnp.argmin(results.f)
