@@ -14,7 +14,7 @@ Notation (used throughout):
 from jaxmpc.closed_loop import BatchedClosedLoop, ClosedLoopResult, batched_closed_loop, closed_loop
 from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
 from jaxmpc.costs import check_cost, economic_cost, tracking_cost, with_output_bounds
-from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.excitation import random_piecewise_constant, random_pulse_train
 from jaxmpc.features import moment_features, moment_matrix
 from jaxmpc.live import LiveController, load_recording
 from jaxmpc.learning_set import LearningSet, build_learning_set, regressor, train_test_split
@@ -80,6 +80,7 @@ __all__ = [
     "piecewise_linear_profile",
     "projected_gradient",
     "random_piecewise_constant",
+    "random_pulse_train",
     "refine",
     "regressor",
     "save_controller",

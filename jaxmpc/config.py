@@ -58,6 +58,11 @@ class ExcitationConfig:
     min_duration: int = 1
     max_duration: int = 100
     bound_probability: float = 0.0  # pulse-rich: share of segments at a bound of the box
+    # "segments" (the paper's) or "pulses" (random_pulse_train: gaps of min..max_duration
+    # samples alternating with pulses of pulse_min_width..pulse_max_width samples)
+    kind: str = "segments"
+    pulse_min_width: int = 5
+    pulse_max_width: int = 30
     seed: int = 0
     x0: tuple[float, ...] = (0.1, 0.1, 0.15)
 
@@ -71,6 +76,14 @@ class ExcitationConfig:
         if not 0.0 <= self.bound_probability <= 1.0:
             raise ValueError(f"excitation.bound_probability must be in [0, 1]; "
                              f"got {self.bound_probability!r}")
+        if self.kind not in ("segments", "pulses"):
+            raise ValueError(f"excitation.kind must be 'segments' or 'pulses'; "
+                             f"got {self.kind!r}")
+        positive_int(self.pulse_min_width, "excitation.pulse_min_width")
+        positive_int(self.pulse_max_width, "excitation.pulse_max_width")
+        if self.pulse_max_width < self.pulse_min_width:
+            raise ValueError(f"excitation.pulse_max_width ({self.pulse_max_width}) must be >= "
+                             f"excitation.pulse_min_width ({self.pulse_min_width})")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -74,3 +74,52 @@ def n_segments_used(u) -> int:
     """Number of constant segments in a recorded ``(T, n_u)`` input (for reports)."""
     u = np.asarray(u)
     return int(1 + np.count_nonzero(np.any(np.diff(u, axis=0) != 0, axis=1)))
+
+
+def random_pulse_train(
+    key,
+    n_samples: int,
+    u_lo,
+    u_hi,
+    min_gap: int = 20,
+    max_gap: int = 150,
+    min_width: int = 5,
+    max_width: int = 30,
+    bound_probability: float = 0.5,
+):
+    """A random pulse train: alternating gaps and pulses (the shape of periodic economic
+    operation, e.g. a short burst at the top of the box, then a long rest at the bottom).
+
+    Gap durations are uniform integers in ``[min_gap, max_gap]`` samples, pulse widths in
+    ``[min_width, max_width]``. A gap sits at the lower bound with probability
+    ``bound_probability`` and is uniform in the box otherwise; a pulse likewise at the upper
+    bound. Every channel pulses at the same times.
+
+    Returns:
+        ``u: (T, n_u)``.
+    """
+    n_samples = positive_int(n_samples, "n_samples")
+    for name, value in (("min_gap", min_gap), ("max_gap", max_gap), ("min_width", min_width),
+                        ("max_width", max_width)):
+        positive_int(value, name)
+    if max_gap < min_gap or max_width < min_width:
+        raise ValueError(f"need min_gap <= max_gap and min_width <= max_width; got gaps "
+                         f"[{min_gap}, {max_gap}], widths [{min_width}, {max_width}]")
+    if not 0.0 <= bound_probability <= 1.0:
+        raise ValueError(f"bound_probability must be in [0, 1]; got {bound_probability!r}")
+    lo, hi = (jnp.asarray(b) for b in as_box(u_lo, u_hi))
+    n_cycles = -(-n_samples // (min_gap + min_width))
+    keys = jax.random.split(key, 6)
+    gaps = jax.random.randint(keys[0], (n_cycles,), min_gap, max_gap + 1)
+    widths = jax.random.randint(keys[1], (n_cycles,), min_width, max_width + 1)
+    shape = (n_cycles, lo.shape[0])
+
+    def level(k_bound, k_value, bound):
+        at_bound = jax.random.bernoulli(k_bound, bound_probability, shape)
+        return jnp.where(at_bound, bound, jax.random.uniform(k_value, shape, minval=lo,
+                                                             maxval=hi))
+
+    values = jnp.stack([level(keys[2], keys[3], lo), level(keys[4], keys[5], hi)], axis=1)
+    ends = jnp.cumsum(jnp.stack([gaps, widths], axis=1).reshape(-1))
+    segment_of_sample = jnp.searchsorted(ends, jnp.arange(n_samples), side="right")
+    return values.reshape(2 * n_cycles, lo.shape[0])[segment_of_sample]

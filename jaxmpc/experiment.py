@@ -27,7 +27,7 @@ from jaxmpc.config import ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import fit_metrics, window_means
-from jaxmpc.excitation import n_segments_used, random_piecewise_constant
+from jaxmpc.excitation import n_segments_used, random_piecewise_constant, random_pulse_train
 from jaxmpc.learning_set import LearningSet, build_learning_set, train_test_split
 from jaxmpc.plant import PLANT_OK, Plant, check_rk4_stability, simulate
 from jaxmpc.plants.cstr import CSTR_Y_PERIODIC_OPT, CSTR_Y_STEADY_OPT, bailey_cstr
@@ -47,17 +47,22 @@ def make_plant(config: ExperimentConfig) -> Plant:
 
 def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int = 10,
                            progress: bool = True):
-    """Random piecewise-constant excitation and the open-loop response, ``(y, u)``.
+    """The excitation of ``config`` (random segments or a random pulse train) and the open-loop
+    response, ``(y, u)``.
 
     Simulated in ``n_chunks`` scans (same numbers as one scan) so that a progress bar can move.
     """
     ex = config.excitation
     x0 = plant.check_state(ex.x0, "excitation.x0")[0]
     plant.check(x0)
-    u = random_piecewise_constant(
-        jax.random.PRNGKey(ex.seed), ex.n_samples, plant.u_lo, plant.u_hi,
-        ex.min_duration, ex.max_duration, ex.bound_probability,
-    )
+    key = jax.random.PRNGKey(ex.seed)
+    if ex.kind == "pulses":
+        u = random_pulse_train(key, ex.n_samples, plant.u_lo, plant.u_hi, ex.min_duration,
+                               ex.max_duration, ex.pulse_min_width, ex.pulse_max_width,
+                               ex.bound_probability)
+    else:
+        u = random_piecewise_constant(key, ex.n_samples, plant.u_lo, plant.u_hi,
+                                      ex.min_duration, ex.max_duration, ex.bound_probability)
     run_chunk = jax.jit(lambda x, uc: simulate(plant, x, uc))
     bounds = np.linspace(0, ex.n_samples, n_chunks + 1).astype(int)
     x = jnp.asarray(x0)

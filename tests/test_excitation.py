@@ -38,3 +38,31 @@ def test_bound_probability_puts_that_share_of_segments_at_the_bounds():
 def test_bad_bound_probability(q):
     with pytest.raises(ValueError, match="bound_probability"):
         random_piecewise_constant(jax.random.PRNGKey(0), 100, [0.0], [1.0], 1, 10, q)
+
+
+def test_pulse_train_alternates_gaps_and_pulses_of_the_asked_lengths():
+    from jaxmpc.excitation import random_pulse_train
+
+    u = np.asarray(random_pulse_train(jax.random.PRNGKey(2), 30000, [0.049], [0.449],
+                                      20, 150, 5, 30, bound_probability=1.0))
+    values, durations = segments(u)
+    # With every level at a bound the signal is a clean bang-bang pulse train.
+    assert set(np.unique(values)) == {0.049, 0.449}
+    np.testing.assert_array_equal(values[::2], 0.049)
+    assert np.all((durations[1:-1:2] >= 5) & (durations[1:-1:2] <= 30))  # pulses
+    assert np.all((durations[2:-1:2] >= 20) & (durations[2:-1:2] <= 150))  # gaps
+    mixed = np.asarray(random_pulse_train(jax.random.PRNGKey(2), 30000, [0.049], [0.449],
+                                          bound_probability=0.5))
+    share_at_bounds = np.mean(np.isin(segments(mixed)[0], [0.049, 0.449]))
+    assert 0.35 < share_at_bounds < 0.65
+    assert mixed.min() >= 0.049 and mixed.max() <= 0.449
+
+
+@pytest.mark.parametrize("kwargs, match", [({"min_gap": 0}, "min_gap"),
+                                           ({"min_width": 9, "max_width": 5}, "max_width"),
+                                           ({"bound_probability": 1.2}, "bound_probability")])
+def test_bad_pulse_train_arguments(kwargs, match):
+    from jaxmpc.excitation import random_pulse_train
+
+    with pytest.raises(ValueError, match=match):
+        random_pulse_train(jax.random.PRNGKey(0), 100, [0.0], [1.0], **kwargs)
