@@ -70,6 +70,18 @@ def test_paper_configs_reach_the_steady_optimum(name, tmp_path):
     assert min(means) >= 0.93 * 0.0846
 
 
+@pytest.mark.slow
+def test_beyond_steady_config_beats_the_steady_optimum_from_data(tmp_path):
+    # Issue 7's target: mean y over [6, 10] >= 0.090 on average over the 9 states, no state
+    # below 0.95 of the steady optimum (about 10 minutes on 2 cores).
+    config = load_config(Path(__file__).resolve().parent.parent / "configs"
+                         / "beyond_steady.toml")
+    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
+    means = [row["mean_y_6_10"] for row in metrics["per_state"]]
+    assert sum(means) / len(means) >= 0.090
+    assert min(means) >= 0.95 * 0.0846
+
+
 def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
     from jaxmpc.experiment import (closed_loop_windows, enable_x64, iterate_learning,
                                    make_plant, prepare_learning_data, fit_surrogate,
