@@ -45,8 +45,9 @@ SETTINGS = {
     "knots": (ModelControllerSettings(horizon=100, knots=(0, 10), n_starts=4,
                                       gradient_steps=30, learning_rate=0.05), 0.0),
     # Warm start plus a cold restart from the box centre at every decision.
+    # 100 steps at 0.1: 40 steps at 0.05 stop short of the bang-bang optimum of a decision.
     "free": (ModelControllerSettings(horizon=100, knots=None, n_starts=2, cold_start=True,
-                                     gradient_steps=40, learning_rate=0.05), 0.3),
+                                     gradient_steps=100, learning_rate=0.1), 0.3),
 }
 
 
