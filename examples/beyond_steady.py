@@ -54,6 +54,8 @@ ABLATIONS = {
     "excitation": ("paper's (uniform values)", [("excitation.bound_probability", 0.0)]),
     "parameterisation": ("paper's knots {0, 10}, linear",
                          [("controller.knots", [0, 10]), ("controller.profile", "linear")]),
+    "data length": ("half the data (25,000 samples)", [("excitation.n_samples", 25000)]),
+    "surrogate size": ("MLP (64, 64)", [("surrogate.widths", [64, 64])]),
 }
 
 

@@ -34,9 +34,12 @@ def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
     return np.stack(xs)
 
 
+@pytest.mark.parametrize("integrator", ["kvaerno5", "tsit5"])
 @pytest.mark.parametrize("x0", [(0.5, 0.0, 0.3), (0.08, 0.08, 0.4), (0.05, 0.05, 0.10)])
-def test_default_plant_matches_radau_reference_at_every_sample(x0):
-    plant = bailey_cstr()
+def test_adaptive_plants_match_radau_reference_at_every_sample(x0, integrator):
+    # Tsit5 (explicit) holds the same accuracy here: the CSTR is only mildly stiff at
+    # tau = 0.02, and batched it is some 40x cheaper than Kvaerno5's Newton iterations.
+    plant = bailey_cstr(integrator)
     u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(3), 60, plant.u_lo, plant.u_hi,
                                              1, 20))
     xs, ys, status = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.asarray(x0), u)
