@@ -383,7 +383,9 @@ def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool
             CSTR_Y_STEADY_OPT, out / "closed_loop.png",
             title=f"{config.name}: {sc.kind}, {config.controller.solver}, knots "
                   f"{tuple(config.controller.knots)}, {config.controller.n_starts} start(s), "
-                  f"{config.controller.n_iterations} iterations",
+                  + (f"{config.controller.gradient_steps} gradient steps"
+                     if config.controller.solver == "gradient"
+                     else f"{config.controller.n_iterations} iterations"),
         )
         figures.plot_diagnostics(shown_result, plant.tau, shown_states,
                                  config.guard.drift_threshold, out / "diagnostics.png")
