@@ -8,7 +8,7 @@ Runs, on the 9 reference initial states:
 * the best data-driven setting (``configs/beyond_steady.toml``: pulse-rich excitation,
   sub-window features, ``alpha = 0.3``, block profile, MLP with multi-start gradient search,
   iterative learning), over 10 time units and again over 20;
-* the ablation: the best setting with one lever at a time set back to the paper's choice.
+* the ablation: the best setting with one lever changed at a time.
 
 Writes ``study.md`` / ``study.json`` (per state, mean y over [2,10] and [6,10] as a fraction
 of the steady and of the periodic optimum; the ablation table) and ``study.png``.
@@ -42,17 +42,21 @@ import reference_controller  # noqa: E402  (the yardstick, a sibling example)
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: lever -> (what it is set back to, [(parameter, value), ...]). Iterative learning is measured
-#: on the best setting; every other lever on the best setting *without* iterative learning (the
-#: "open-loop best"), so each of those rows is one fit and one closed loop.
-ITERATIVE = ("iterative learning", "open-loop data only", [("iterate.rounds", 0)])
+#: lever -> (what it is changed to, [(parameter, value), ...]), each applied to the best config
+#: alone: the levers it uses are set back to the paper's choice (or a smaller one); the two it
+#: leaves out (a wider search, iterative learning) are switched on.
 ABLATIONS = {
-    "search": ("1 start (warm)", [("controller.n_starts", 1)]),
+    "search": ("8 starts (warm + 7 uniform) instead of the warm start alone",
+               [("controller.n_starts", 8)]),
+    "iterative learning": ("2 rounds added (18 closed loops each, refit)",
+                           [("iterate.rounds", 2)]),
     "terminal weight": ("alpha = 0", [("learning.alpha", 0.0)]),
-    "sub-window features": ("whole-window moments (m = 3)",
+    "sub-window features": ("whole-window moments (m = 3, S = 1)",
                             [("learning.n_subwindows", 1), ("learning.n_moments", 3)]),
-    "excitation": ("paper's (uniform values)", [("excitation.bound_probability", 0.0)]),
-    "parameterisation": ("paper's knots {0, 10}, linear",
+    "excitation": ("the paper's (uniform segments of 1-100 samples)",
+                   [("excitation.kind", "segments"), ("excitation.bound_probability", 0.0),
+                    ("excitation.min_duration", 1), ("excitation.max_duration", 100)]),
+    "parameterisation": ("the paper's knots {0, 10}, linear",
                          [("controller.knots", [0, 10]), ("controller.profile", "linear")]),
     "data length": ("half the data (25,000 samples)", [("excitation.n_samples", 25000)]),
     "surrogate size": ("MLP (64, 64)", [("surrogate.widths", [64, 64])]),
@@ -127,20 +131,25 @@ def plot(columns: dict[str, np.ndarray], tau: float, path: Path) -> None:
 
 def run_study(out_dir, best: ExperimentConfig, paper: ExperimentConfig, t_long: float = 20.0,
               reference: bool = True, ablation: bool = True, reference_settings=None,
-              log=print) -> dict:
-    """The whole study; returns what ``study.json`` holds."""
+              reference_from: Path | None = None, log=print) -> dict:
+    """The whole study; returns what ``study.json`` holds. ``reference_from`` reuses the
+    ``reference.json`` of an earlier run (the reference does not depend on the data-driven
+    settings, and it is the study's longest part)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     study: dict = {"steady_optimum": CSTR_Y_STEADY_OPT, "periodic_optimum": CSTR_Y_PERIODIC_OPT}
     keys = ["mean_y_2_10", "mean_y_6_10"]
     columns, trajectories = {}, {}
     start = time.perf_counter()
-    if reference:
+    if reference_from is not None:
+        refs = json.loads(Path(reference_from).read_text())
+    elif reference:
         names = list(reference_settings or reference_controller.SETTINGS)
         refs = reference_controller.run(names, out / "reference", best.closed_loop.t_final,
                                         settings=reference_settings,
                                         initial_states=best.closed_loop.scenario_states(),
                                         progress=False)
+    if reference or reference_from is not None:
         study["reference"] = refs
         for name, summary in refs.items():
             columns[f"perfect model, {name}"] = summary["per_state"]
@@ -171,30 +180,26 @@ def run_study(out_dir, best: ExperimentConfig, paper: ExperimentConfig, t_long: 
     lines += per_state_table({"best (data)": long_rows}, [long_key])
 
     if ablation:
-        open_loop = with_values(best, ITERATIVE[2])
-        open_loop_metrics = run_data_driven(open_loop, out / "ablation" / "open_loop")["short"]
-        rows = [("none (best setting)", "", best_runs["short"], None),
-                (ITERATIVE[0], ITERATIVE[1], open_loop_metrics, best_runs["short"])]
-        log(f"ablation open-loop best: {open_loop_metrics['average']}")
-        for lever, (back_to, changes) in ABLATIONS.items():
-            metrics = run_data_driven(with_values(open_loop, changes),
+        best_metrics = best_runs["short"]
+        rows = [("none (the best setting)", "", best_metrics)]
+        for lever, (change, changes) in ABLATIONS.items():
+            metrics = run_data_driven(with_values(best, changes),
                                       out / "ablation" / lever.replace(" ", "_"))["short"]
-            rows.append((lever, back_to + " (open-loop best)", metrics, open_loop_metrics))
+            rows.append((lever, change, metrics))
             log(f"ablation {lever}: {metrics['average']} ({time.perf_counter() - start:.0f} s)")
-        study["ablation"] = [{"lever": lever, "set_back_to": back_to, "average": m["average"],
-                              "worst": m["worst"]} for lever, back_to, m, _ in rows]
-        lines += ["", "Ablation: one lever set back at a time, one run each, seeds fixed. "
-                      "Iterative learning is removed from the best setting; every other lever "
-                      "from the open-loop best (the best setting without iterative learning). "
-                      "The contribution is the drop in mean y over [6, 10] against that base.",
-                  "", "| lever removed | set back to | mean y [6,10] avg (of steady) | worst | "
-                      "mean y [2,10] avg | contribution to [6,10] |",
+        study["ablation"] = [{"lever": lever, "changed_to": change, "average": m["average"],
+                              "worst": m["worst"]} for lever, change, m in rows]
+        base = best_metrics["average"]["mean_y_6_10"]
+        lines += ["", "Ablation: the best setting with one lever changed at a time, one run "
+                      "each, seeds fixed. The last column is the best setting's mean y over "
+                      "[6, 10] minus the row's: what the best setting's choice is worth.", "",
+                  "| lever | changed to | mean y [6,10] avg (of steady) | worst | "
+                  "mean y [2,10] avg | best minus row, [6,10] |",
                   "|---|---|---|---|---|---|"]
-        for lever, back_to, m, base in rows:
+        for lever, change, m in rows:
             avg, worst = m["average"], m["worst"]
-            gain = ("" if base is None
-                    else f"{base['average']['mean_y_6_10'] - avg['mean_y_6_10']:+.4f}")
-            lines.append(f"| {lever} | {back_to} | {avg['mean_y_6_10']:.4f} "
+            gain = "" if not change else f"{base - avg['mean_y_6_10']:+.4f}"
+            lines.append(f"| {lever} | {change} | {avg['mean_y_6_10']:.4f} "
                          f"({avg['mean_y_6_10'] / CSTR_Y_STEADY_OPT:.3f}) | "
                          f"{worst['mean_y_6_10']:.4f} | {avg['mean_y_2_10']:.4f} | {gain} |")
     study["seconds"] = time.perf_counter() - start
@@ -210,10 +215,13 @@ def main(argv=None):
     parser.add_argument("--config", default=str(ROOT / "configs" / "beyond_steady.toml"))
     parser.add_argument("--paper-config", default=str(ROOT / "configs" / "paper_dof2.toml"))
     parser.add_argument("--no-reference", action="store_true")
+    parser.add_argument("--reference-from", type=Path, default=None,
+                        help="reuse the reference.json of an earlier run")
     parser.add_argument("--no-ablation", action="store_true")
     args = parser.parse_args(argv)
     run_study(args.out, load_config(args.config), load_config(args.paper_config),
-              reference=not args.no_reference, ablation=not args.no_ablation)
+              reference=not args.no_reference, ablation=not args.no_ablation,
+              reference_from=args.reference_from)
 
 
 if __name__ == "__main__":

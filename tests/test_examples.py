@@ -117,7 +117,6 @@ def test_beyond_steady_study_runs_tiny_with_reference_and_ablation(tmp_path):
                                                    gradient_steps=2), 0.0)}
     result = study.run_study(tmp_path, best, paper, t_long=20.0, reference_settings=reference,
                              log=lambda *a: None)
-    assert [row["lever"] for row in result["ablation"]][:2] == ["none (best setting)",
-                                                                "iterative learning"]
-    assert len(result["ablation"]) == 2 + len(study.ABLATIONS)
+    assert [row["lever"] for row in result["ablation"]] == (["none (the best setting)"]
+                                                            + list(study.ABLATIONS))
     assert "perfect model, knots" in (tmp_path / "study.md").read_text()
