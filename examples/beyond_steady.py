@@ -5,9 +5,9 @@ Runs, on the 9 reference initial states:
 * the perfect-model reference (``examples/reference_controller.py``): knots {0, 10} with a
   thorough search, and all ``N`` inputs free with ``alpha = 0.3``;
 * the paper's data-driven setting (``configs/paper_dof2.toml``);
-* the best data-driven setting (``configs/beyond_steady.toml``: pulse-rich excitation,
-  sub-window features, ``alpha = 0.3``, block profile, MLP with multi-start gradient search,
-  iterative learning), over 10 time units and again over 20;
+* the best data-driven setting (``configs/beyond_steady.toml``: pulse-train excitation,
+  sub-window features, ``alpha = 0.3``, block profile, MLP searched by projected gradient from
+  the warm start), over 10 time units and again over 20;
 * the ablation: the best setting with one lever changed at a time.
 
 Writes ``study.md`` / ``study.json`` (per state, mean y over [2,10] and [6,10] as a fraction
