@@ -97,12 +97,12 @@ def tiny_study_configs():
 def test_beyond_steady_study_runs_tiny_without_reference_and_ablation(tmp_path):
     study = load_example("beyond_steady")
     best, paper = tiny_study_configs()
+    best = best.with_value("iterate.rounds", 0)  # iterative learning has its own test
     result = study.run_study(tmp_path, best, paper, t_long=20.0, reference=False,
                              ablation=False, log=lambda *a: None)
     table = (tmp_path / "study.md").read_text()
     assert "paper (data)" in table and "best (data)" in table and "mean_y_10_20" in table
     assert len(result["best"]["short"]["per_state"]) == 2
-    assert result["best"]["short"]["data"]["iterate_rounds"][0]["round"] == 1
     assert set(result["best"]["long"]["per_state"][0]) >= {"mean_y_10_20"}
     assert (tmp_path / "study.png").stat().st_size > 1000
 

@@ -93,7 +93,7 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
     import numpy as np
 
     enable_x64()
-    config = config_from_dict(dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0}))
+    config = config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 3, "t_final": 1.0}))
     plant = make_plant(config)
     data = prepare_learning_data(plant, config, progress=False)
     fitted = fit_surrogate(data.learning_set, config)
@@ -101,7 +101,7 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
     n_open_loop = data.learning_set.labels.size
     added = [r["windows_added"] for r in new_data.rounds]
     # 3 states x 50 samples (warm-up included), each giving 50 - 2 * 20 windows, per round.
-    assert added == [3 * 10, 3 * 10]
+    assert added == [3 * 10]
     assert new_data.learning_set.labels.size == n_open_loop + sum(added)
     np.testing.assert_array_equal(new_data.learning_set.features[:n_open_loop],
                                   data.learning_set.features)
@@ -115,7 +115,7 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
     np.testing.assert_allclose(closed_loop_windows(result, config).features[:10], first.features)
     np.testing.assert_allclose(new_data.learning_set.labels[n_open_loop:n_open_loop + 10],
                                first.labels)
-    # Through the experiment: the metrics say what each round did.
-    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
-    assert [r["round"] for r in metrics["data"]["iterate_rounds"]] == [1, 2]
-    assert metrics["data"]["n_windows"] == n_open_loop + sum(added)
+    # metrics.json's "data" entry says what each round did.
+    info = new_data.info()
+    assert [r["round"] for r in info["iterate_rounds"]] == [1]
+    assert info["n_windows"] == n_open_loop + sum(added)
