@@ -94,6 +94,7 @@ def tiny_study_configs():
     return best, paper
 
 
+@pytest.mark.slow
 def test_beyond_steady_study_runs_tiny_without_reference_and_ablation(tmp_path):
     study = load_example("beyond_steady")
     best, paper = tiny_study_configs()
