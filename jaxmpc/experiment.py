@@ -293,10 +293,11 @@ def iterate_learning(plant: Plant, config: ExperimentConfig, data: LearningData,
     round ran and added) and the last fit."""
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, []
+    # Refits change the parameters only, not the surrogate's predict function: one controller.
+    controller = make_controller(config.controller_settings(), fitted.predict,
+                                 plant.u_lo, plant.u_hi, plant.n_y)
     for r in range(config.iterate.rounds):
         collect = dataclasses.replace(config, closed_loop=config.iterate.collection(r))
-        controller = make_controller(config.controller_settings(), fitted.predict,
-                                     plant.u_lo, plant.u_hi, plant.n_y)
         result, _, run_s = run_closed_loop(plant, controller, fitted.params, collect)
         added = closed_loop_windows(result, config)
         learning_set = LearningSet(*(np.concatenate([a, b])
