@@ -8,13 +8,14 @@ Sections (each a table in ``benchmarks/results.md``, all numbers in ``results.js
   and the MLP ensemble, one row at a time (jit, latency) and in a batch (per row).
 * ``decision``: one MPC decision for one state, the paper's settings A (``{0,10}``, 1 x 30)
   and B (``{0,5,10,20}``, 3 x 50): the paper's stack (PyPI torczon + scikit-learn) against
-  jaxmpc's forest and MLP with the same Torczon budget.
+  jaxmpc's forest and MLP with the same Torczon budget, in this process (XLA on all cores)
+  and in a subprocess pinned to one core (:mod:`benchmarks.latency`).
 * ``closed_loop``: the batched closed loop, 9 states x 500 samples, both settings, both
   surrogates; compile and run separately, controlled state-steps per second, speed-up over
   the paper's stack measured in the same run (timed on a few steps, multiplied out).
 * ``states``: time per controlled step against the number of initial states ``B``
   (setting A, 500 samples: 1, 9, 100 states at once, 1000 states in chunks of 100; forest
-  and MLP), with XLA's memory accounting per compiled chunk.
+  and MLP; 10,000 states for the MLP), with XLA's memory accounting per compiled chunk.
 * ``horizon``: time per controlled step against ``N`` in {50, 100, 200} (a forest fitted per
   ``N`` on the same record).
 
@@ -29,6 +30,9 @@ import dataclasses
 import json
 import platform
 import resource
+import subprocess
+import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -49,6 +53,7 @@ from jaxmpc.experiment import (
 )
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.learning_set import build_learning_set
+from jaxmpc.persistence import save_controller
 
 ROOT = Path(__file__).resolve().parent.parent
 SETTINGS = {"A": "paper_dof2", "B": "paper_dof4"}
@@ -139,17 +144,40 @@ def bench_decision(b: Bench, paper: dict) -> list[dict]:
     horizon = b.configs["A"].learning.horizon
     y_past = jnp.asarray(b.data.y[200 - horizon + 1: 201])
     u_past = jnp.asarray(b.data.u[200 - horizon: 200])
-    for setting in SETTINGS:
-        row = {"setting": setting, "paper_stack_ms": 1e3 * paper[setting]["s_per_step"]}
-        for name, fitted in b.surrogates():
-            controller = b.controller(b.configs[setting], fitted)
-            decide = jax.jit(controller.decide)
-            args = (fitted.params, y_past, u_past, controller.initial_guess(),
-                    jax.random.PRNGKey(0))
-            row[f"{name}_ms"] = 1e3 * median_time(lambda: decide(*args), 5 if b.quick else 50)
+    repeats = 5 if b.quick else 50
+    saved = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for setting in SETTINGS:
+            row = {"setting": setting, "paper_stack_ms": 1e3 * paper[setting]["s_per_step"]}
+            for name, fitted in b.surrogates():
+                controller = b.controller(b.configs[setting], fitted)
+                decide = jax.jit(controller.decide)
+                args = (fitted.params, y_past, u_past, controller.initial_guess(),
+                        jax.random.PRNGKey(0))
+                row[f"{name}_ms"] = 1e3 * median_time(lambda: decide(*args), repeats)
+                path = Path(tmp) / f"{setting}_{name}.npz"
+                save_controller(path, controller, fitted.params)
+                saved.append(f"{setting}_{name}={path}")
+            rows.append(row)
+        np.savez(Path(tmp) / "inputs.npz", y_past=np.asarray(y_past), u_past=np.asarray(u_past))
+        pinned = one_core_latency(saved, Path(tmp) / "inputs.npz", repeats)
+    for row in rows:
+        for name, _ in b.surrogates():
+            row[f"{name}_1core_ms"] = pinned[f"{row['setting']}_{name}"]["ms"]
         row["speedup_forest"] = row["paper_stack_ms"] / row["forest_ms"]
-        rows.append(row)
+        row["speedup_forest_1core"] = row["paper_stack_ms"] / row["forest_1core_ms"]
     return rows
+
+
+def one_core_latency(controllers: list[str], inputs: Path, repeats: int) -> dict:
+    """Decision times (ms) of saved controllers in a subprocess pinned to core 0
+    (:mod:`benchmarks.latency`)."""
+    command = [sys.executable, "-m", "benchmarks.latency", "--cores", "0", "--inputs",
+               str(inputs), "--repeats", str(repeats), *controllers]
+    done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"pinned latency run failed:\n{done.stderr[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def paper_stack_per_step(b: Bench) -> dict:
@@ -218,15 +246,16 @@ def scenario_inputs(b: Bench, setting: str, n: int):
 
 
 def bench_states(b: Bench) -> list[dict]:
-    """Setting A, 500 samples: 1, 9, 100 states at once, 1000 states in chunks of 100 (the
-    vmapped adaptive plant solve runs in lock-step over a batch, so one batch of 1000 pays
-    for its stiffest scenario at every sample: 595 s at once against about 5x less chunked)."""
+    """Setting A, 500 samples: 1, 9, 100 states at once, 1000 states (and 10,000 for the MLP)
+    in chunks of 100: one compilation, memory bounded by the chunk (a batch runs the vmapped
+    adaptive plant solve in lock-step, paying for its stiffest scenario at every sample)."""
     rows = []
     sizes = [(1, None), (9, None), (100, None), (1000, 100)]
+    extra = {"mlp": [(10000, 100)]}  # the MLP path alone goes to 10,000 states
     if b.quick:
-        sizes = [(1, None), (4, 2)]
+        sizes, extra = [(1, None), (4, 2)], {"mlp": [(6, 3)]}
     for name, fitted in b.surrogates():
-        for n, chunk in sizes:
+        for n, chunk in sizes + extra.get(name, []):
             row = time_closed_loop(b, b.configs["A"], fitted, *scenario_inputs(b, "A", n),
                                    b.n_steps, chunk)
             rows.append({"surrogate": name, **row})
@@ -265,10 +294,15 @@ def to_markdown(results: dict) -> str:
         lines.append("")
     if "decision" in results:
         lines += ["### One MPC decision, one state", "",
+                  "Two threads (the default process) and pinned to one core (a subprocess, "
+                  "`benchmarks/latency.py`; XLA then runs the decision on one thread).", "",
                   "| setting | paper's stack (ms) | jaxmpc forest (ms) | jaxmpc MLP (ms) | "
-                  "forest speed-up |", "|---|---|---|---|---|"]
+                  "forest, 1 core (ms) | MLP, 1 core (ms) | forest speed-up (1 core) |",
+                  "|---|---|---|---|---|---|---|"]
         lines += [f"| {r['setting']} | {r['paper_stack_ms']:.0f} | {r['forest_ms']:.2f} | "
-                  f"{r['mlp_ms']:.2f} | {r['speedup_forest']:.0f}x |" for r in results["decision"]]
+                  f"{r['mlp_ms']:.2f} | {r['forest_1core_ms']:.2f} | {r['mlp_1core_ms']:.2f} | "
+                  f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x) |"
+                  for r in results["decision"]]
         lines.append("")
     if "closed_loop" in results:
         lines += ["### Batched closed loop, 9 states x 500 samples (400 controlled)", "",

@@ -18,3 +18,31 @@ def test_benchmark_suite_quick_writes_every_section(tmp_path):
         assert heading in table
     assert all(r["speedup"] > 1 for r in results["closed_loop"])
     assert [r["chunk"] for r in results["states"] if r["states"] == 4] == [2, 2]
+
+
+def test_pinned_latency_process_makes_the_same_decision(tmp_path):
+    """benchmarks.latency reloads a saved controller in a process pinned to one core and
+    times it; its decision must be the one made here."""
+    import jax
+    import jax.numpy as jnp
+    import numpy as np
+
+    from benchmarks.suite import one_core_latency
+    from jaxmpc.controller import ControllerSettings, make_controller
+    from jaxmpc.persistence import save_controller
+    from jaxmpc.surrogates.forest import fit_forest, forest_predict, forest_to_jax
+
+    rng = np.random.default_rng(0)
+    features = rng.uniform(-1, 1, (300, 6))
+    model = fit_forest(features, (features ** 2).sum(1), n_estimators=5, max_leaf_nodes=20)
+    settings = ControllerSettings(horizon=10, knots=(0, 5), n_moments=2, n_iterations=5)
+    controller = make_controller(settings, forest_predict, [-1.0], [1.0], 1)
+    params = forest_to_jax(model)
+    save_controller(tmp_path / "c.npz", controller, params)
+    y_past, u_past = rng.uniform(-1, 1, (10, 1)), rng.uniform(-1, 1, (10, 1))
+    np.savez(tmp_path / "inputs.npz", y_past=y_past, u_past=u_past)
+    pinned = one_core_latency([f"c={tmp_path / 'c.npz'}"], tmp_path / "inputs.npz", repeats=3)
+    here = controller.decide(params, jnp.asarray(y_past), jnp.asarray(u_past),
+                             controller.initial_guess(), jax.random.PRNGKey(0))
+    assert pinned["c"]["ms"] > 0
+    np.testing.assert_array_equal(pinned["c"]["u"], np.asarray(here.u))
