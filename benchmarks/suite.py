@@ -135,7 +135,19 @@ def bench_evaluation(b: Bench) -> list[dict]:
         rows.append({"model": f"jaxmpc {name}",
                      "one_row_us": 1e6 * median_time(lambda: single(one), 20 if b.quick else 200),
                      "batched_per_row_us": 1e6 * median_time(lambda: batched(xb), 5) / len(batch)})
+    rows[1].update(forest_walk_statistics(sk, batch, b.forest.params.depth,
+                                          rows[1]["batched_per_row_us"]))
     return rows
+
+
+def forest_walk_statistics(forest, rows: np.ndarray, depth: int, per_row_us: float) -> dict:
+    """The lock-step walk visits ``trees x depth`` nodes per row; a row's own path through a
+    tree is shorter. Their ratio bounds what any early exit could save."""
+    n_trees = len(forest.estimators_)
+    indicator, _ = forest.decision_path(rows.astype(np.float32))
+    mean_path = indicator.nnz / rows.shape[0] / n_trees - 1.0  # internal nodes per tree
+    return {"trees": n_trees, "levels_walked": depth, "mean_path_levels": mean_path,
+            "ns_per_node_visit": 1e3 * per_row_us / (n_trees * depth)}
 
 
 def bench_decision(b: Bench, paper: dict) -> list[dict]:
@@ -291,7 +303,12 @@ def to_markdown(results: dict) -> str:
                   "| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
         lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
                   for r in results["evaluation"]]
-        lines.append("")
+        walk = results["evaluation"][1]
+        lines += ["", f"The JAX forest walks {walk['trees']} trees x {walk['levels_walked']} "
+                  f"levels in lock-step ({walk['ns_per_node_visit']:.2f} ns per node visit, "
+                  f"batched); a row's own path is {walk['mean_path_levels']:.1f} levels on "
+                  f"average, {walk['mean_path_levels'] / walk['levels_walked']:.0%} of the "
+                  "lock-step work.", ""]
     if "decision" in results:
         lines += ["### One MPC decision, one state", "",
                   "Two threads (the default process) and pinned to one core (a subprocess, "

@@ -5,6 +5,12 @@
 ``u = controller(y_past, u_past)``, and keeps its own warm start and random key between
 calls. It runs the same jitted decision (and guard) as the batched closed loop, so a plant
 driven step by step gets the same inputs as :func:`jaxmpc.closed_loop.closed_loop`.
+
+Latency: one decision is a small computation, and on a multi-core CPU XLA splits it over its
+thread pool, whose hand-offs then cost more than the work (and vary with the other cores'
+load). A real-time controller process is best pinned to one core before JAX starts, e.g.
+``taskset -c 2 python my_loop.py`` or ``os.sched_setaffinity(0, {2})`` before the first JAX
+computation (``python -m benchmarks`` measures both; see the README, "Speed and scale").
 """
 
 from __future__ import annotations

@@ -36,7 +36,8 @@ def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
 
 @pytest.mark.parametrize("integrator, x0", [
     ("kvaerno5", (0.5, 0.0, 0.3)), ("kvaerno5", (0.08, 0.08, 0.4)),
-    ("kvaerno5", (0.05, 0.05, 0.10)), ("tsit5", (0.5, 0.0, 0.3))])
+    pytest.param("kvaerno5", (0.05, 0.05, 0.10), marks=pytest.mark.slow),  # the mild state
+    ("tsit5", (0.5, 0.0, 0.3))])
 def test_adaptive_plants_match_radau_reference_at_every_sample(x0, integrator):
     # Tsit5 (explicit) holds the same accuracy here: the CSTR is only mildly stiff at
     # tau = 0.02, and batched it is some 40x cheaper than Kvaerno5's Newton iterations.
