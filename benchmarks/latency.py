@@ -26,7 +26,8 @@ import time
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cores", default="0", help="comma-separated CPU cores, e.g. 0 or 0,1")
-    parser.add_argument("--inputs", required=True, help=".npz with y_past (N, n_y), u_past (N, n_u)")
+    parser.add_argument("--inputs", required=True,
+                        help=".npz with y_past (N, n_y), u_past (N, n_u)")
     parser.add_argument("--repeats", type=int, default=50)
     parser.add_argument("controllers", nargs="+", help="NAME=FILE pairs")
     args = parser.parse_args(argv)
