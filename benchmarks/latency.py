@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import time
 
 
 def main(argv=None) -> dict:
@@ -37,6 +36,7 @@ def main(argv=None) -> dict:
     import jax
     import numpy as np
 
+    from benchmarks.suite import median_time
     from jaxmpc.experiment import enable_x64
     from jaxmpc.persistence import load_controller
 
@@ -49,13 +49,8 @@ def main(argv=None) -> dict:
         controller, params = load_controller(path)
         decide = jax.jit(controller.decide)
         call = (params, y_past, u_past, controller.initial_guess(), jax.random.PRNGKey(0))
-        decision = jax.block_until_ready(decide(*call))
-        times = []
-        for _ in range(args.repeats):
-            start = time.perf_counter()
-            jax.block_until_ready(decide(*call))
-            times.append(time.perf_counter() - start)
-        out[name] = {"ms": 1e3 * float(np.median(times)),
+        decision = decide(*call)
+        out[name] = {"ms": 1e3 * median_time(lambda: decide(*call), args.repeats),
                      "u": np.asarray(decision.u).tolist()}
     print(json.dumps(out), flush=True)
     return out

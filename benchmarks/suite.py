@@ -295,6 +295,18 @@ def bench_horizon(b: Bench) -> list[dict]:
     return rows
 
 
+def walk_sentence(evaluation: list[dict]) -> list[str]:
+    """The forest row's walk statistics as a sentence (none in results that predate them)."""
+    walk = next((r for r in evaluation if "levels_walked" in r), None)
+    if walk is None:
+        return []
+    share = walk["mean_path_levels"] / walk["levels_walked"]
+    return [f"The JAX forest walks {walk['trees']} trees x {walk['levels_walked']} levels in "
+            f"lock-step ({walk['ns_per_node_visit']:.2f} ns per node visit, batched); a row's "
+            f"own path is {walk['mean_path_levels']:.1f} levels on average, {share:.0%} of the "
+            "lock-step work.", ""]
+
+
 def to_markdown(results: dict) -> str:
     lines = [f"Machine: {results['machine']}. Every number from one run of "
              f"`python -m benchmarks` ({results['date']}); wall times, medians where repeated.", ""]
@@ -303,12 +315,7 @@ def to_markdown(results: dict) -> str:
                   "| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
         lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
                   for r in results["evaluation"]]
-        walk = results["evaluation"][1]
-        lines += ["", f"The JAX forest walks {walk['trees']} trees x {walk['levels_walked']} "
-                  f"levels in lock-step ({walk['ns_per_node_visit']:.2f} ns per node visit, "
-                  f"batched); a row's own path is {walk['mean_path_levels']:.1f} levels on "
-                  f"average, {walk['mean_path_levels'] / walk['levels_walked']:.0%} of the "
-                  "lock-step work.", ""]
+        lines += ["", *walk_sentence(results["evaluation"])]
     if "decision" in results:
         lines += ["### One MPC decision, one state", "",
                   "Two threads (the default process) and pinned to one core (a subprocess, "
