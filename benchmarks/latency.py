@@ -31,6 +31,8 @@ def main(argv=None) -> dict:
     parser.add_argument("controllers", nargs="+", help="NAME=FILE pairs")
     args = parser.parse_args(argv)
     cores = {int(c) for c in args.cores.split(",")}
+    if not hasattr(os, "sched_setaffinity"):
+        parser.error("pinning to cores needs Linux (os.sched_setaffinity)")
     os.sched_setaffinity(0, cores)  # before JAX starts its backend (first computation)
 
     import jax

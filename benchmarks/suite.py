@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import os
 import platform
 import resource
 import subprocess
@@ -172,10 +173,13 @@ def bench_decision(b: Bench, paper: dict) -> list[dict]:
                 saved.append(f"{setting}_{name}={path}")
             rows.append(row)
         np.savez(Path(tmp) / "inputs.npz", y_past=np.asarray(y_past), u_past=np.asarray(u_past))
-        pinned = one_core_latency(saved, Path(tmp) / "inputs.npz", repeats)
+        # Pinning needs Linux's sched_setaffinity; elsewhere the 1-core columns stay NaN.
+        pinned = (one_core_latency(saved, Path(tmp) / "inputs.npz", repeats)
+                  if hasattr(os, "sched_setaffinity") else {})
     for row in rows:
         for name, _ in b.surrogates():
-            row[f"{name}_1core_ms"] = pinned[f"{row['setting']}_{name}"]["ms"]
+            row[f"{name}_1core_ms"] = pinned.get(f"{row['setting']}_{name}",
+                                                 {}).get("ms", float("nan"))
         row["speedup_forest"] = row["paper_stack_ms"] / row["forest_ms"]
         row["speedup_forest_1core"] = row["paper_stack_ms"] / row["forest_1core_ms"]
     return rows
@@ -372,8 +376,6 @@ def main(argv=None) -> dict:
     parser.add_argument("--only", nargs="*", choices=SECTIONS, default=list(SECTIONS))
     args = parser.parse_args(argv)
     enable_x64()
-    import os
-
     results = {
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores, {jax.device_count()} JAX "
                    f"device(s) ({jax.devices()[0].platform}), jax {jax.__version__}",
