@@ -35,8 +35,11 @@ def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
 
 
 @pytest.mark.parametrize("integrator, x0", [
-    ("kvaerno5", (0.5, 0.0, 0.3)), ("kvaerno5", (0.08, 0.08, 0.4)),
-    pytest.param("kvaerno5", (0.05, 0.05, 0.10), marks=pytest.mark.slow),  # the mild state
+    ("kvaerno5", (0.5, 0.0, 0.3)),
+    # Two more states in the slow run (python -m pytest -m slow): the default run keeps the
+    # hardest one for each integrator.
+    pytest.param("kvaerno5", (0.08, 0.08, 0.4), marks=pytest.mark.slow),
+    pytest.param("kvaerno5", (0.05, 0.05, 0.10), marks=pytest.mark.slow),
     ("tsit5", (0.5, 0.0, 0.3))])
 def test_adaptive_plants_match_radau_reference_at_every_sample(x0, integrator):
     # Tsit5 (explicit) holds the same accuracy here: the CSTR is only mildly stiff at
