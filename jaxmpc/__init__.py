@@ -14,10 +14,29 @@ Notation (used throughout):
 from jaxmpc.closed_loop import BatchedClosedLoop, ClosedLoopResult, batched_closed_loop, closed_loop
 from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
 from jaxmpc.costs import check_cost, economic_cost, tracking_cost, with_output_bounds
-from jaxmpc.excitation import random_piecewise_constant, random_pulse_train
-from jaxmpc.features import moment_features, moment_matrix
+from jaxmpc.excitation import Excitation, random_piecewise_constant, random_pulse_train
+from jaxmpc.features import MomentFeatures, moment_features, moment_matrix
+from jaxmpc.guard import Guard, GuardSettings
+from jaxmpc.optimisers import SOLVERS, Search, SearchResult, multistart, register_solver
+from jaxmpc.parameterisation import InputProfile
+from jaxmpc.plant import PlantSpec
+from jaxmpc.receding_horizon import PlanState, receding_horizon_step
+from jaxmpc.registry import CostRef, PlantRef, resolve_factory
+from jaxmpc.surrogates import (
+    SURROGATES,
+    ForestSettings,
+    SurrogateKind,
+    get_surrogate,
+    register_surrogate,
+)
 from jaxmpc.live import LiveController, load_recording
-from jaxmpc.learning_set import LearningSet, build_learning_set, regressor, train_test_split
+from jaxmpc.learning_set import (
+    LearningSet,
+    LearningSettings,
+    build_learning_set,
+    regressor,
+    train_test_split,
+)
 from jaxmpc.optimisers.torczon import (
     TorczonResult,
     TorczonState,
@@ -29,7 +48,7 @@ from jaxmpc.optimisers.torczon import (
 from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
 from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
-from jaxmpc.plants import bailey_cstr, chemostat
+from jaxmpc.plants import bailey_cstr, chemostat, chemostat_spec, cstr_spec
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
@@ -37,6 +56,30 @@ from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params,
 __version__ = "0.1.0"
 
 __all__ = [
+    "SOLVERS",
+    "SURROGATES",
+    "CostRef",
+    "Excitation",
+    "ForestSettings",
+    "Guard",
+    "GuardSettings",
+    "InputProfile",
+    "LearningSettings",
+    "MomentFeatures",
+    "PlanState",
+    "PlantRef",
+    "PlantSpec",
+    "Search",
+    "SearchResult",
+    "SurrogateKind",
+    "chemostat_spec",
+    "cstr_spec",
+    "get_surrogate",
+    "multistart",
+    "receding_horizon_step",
+    "register_solver",
+    "register_surrogate",
+    "resolve_factory",
     "PLANT_OK",
     "PLANT_SOLVE_FAILED",
     "BatchedClosedLoop",

@@ -46,3 +46,12 @@ def as_signal(value, name: str) -> np.ndarray:
     if arr.ndim != 2:
         raise ValueError(f"{name} must have shape (T,) or (T, n); got shape {arr.shape}")
     return arr
+
+
+def check_spread_weight(spread_weight) -> float:
+    """``spread_weight`` (the weight of the ensemble spread added to a surrogate's mean) as a
+    float; ``ValueError`` unless it is a finite number ``>= 0``."""
+    if isinstance(spread_weight, bool) or not isinstance(spread_weight, (int, float, np.number)) \
+            or not (np.isfinite(spread_weight) and spread_weight >= 0):
+        raise ValueError(f"spread_weight must be finite and >= 0; got {spread_weight!r}")
+    return float(spread_weight)

@@ -1,4 +1,10 @@
-"""Command line: ``jaxmpc run [CONFIG] [--out DIR]``."""
+"""Command line: ``jaxmpc run [CONFIG] [--out DIR] [--force] [--no-plots]``.
+
+The whole config is validated against its plant before any data are generated: a bad config
+is one line on stderr naming ``section.key``, with exit status 2. Results are written to a
+temporary folder and moved into place when complete; an existing ``--out`` folder is
+replaced whole only with ``--force``.
+"""
 
 from __future__ import annotations
 
@@ -10,33 +16,37 @@ DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_dof
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="jaxmpc", description=__doc__)
+    parser = argparse.ArgumentParser(prog="jaxmpc", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
     run = sub.add_parser("run", help="data generation, fitting and batched closed loop")
-    run.add_argument("config", nargs="?", default=None,
-                     help="TOML config (default: configs/paper_dof2.toml, else built-in defaults)")
+    run.add_argument("config", nargs="?", default=str(DEFAULT_CONFIG),
+                     help="TOML config (default: configs/paper_dof2.toml)")
     run.add_argument("--out", default=None, help="output folder (default: runs/<config name>)")
+    run.add_argument("--force", action="store_true",
+                     help="replace an --out folder that already holds files")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     args = parser.parse_args(argv)
 
-    from jaxmpc.config import ExperimentConfig, load_config
-    from jaxmpc.experiment import run_experiment, run_sweep
+    from jaxmpc.config import load_config
+    from jaxmpc.experiment import check_output_dir, prepare, run_experiment, run_sweep
 
     try:
-        if args.config is not None:
-            config = load_config(args.config)
-        elif DEFAULT_CONFIG.is_file():
-            config = load_config(DEFAULT_CONFIG)
+        config = load_config(args.config)
+        out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,
+                               force=args.force)
+        if config.sweep.parameter:
+            for cfg in config.sweep_configs():
+                prepare(cfg)
         else:
-            config = ExperimentConfig()
+            setup = prepare(config)
     except ValueError as err:
         print(f"jaxmpc: bad config: {err}", file=sys.stderr)
         return 2
-    out = Path(args.out) if args.out else Path("runs") / config.name
     if config.sweep.parameter:
         run_sweep(config, out, plots=not args.no_plots)
     else:
-        run_experiment(config, out, plots=not args.no_plots)
+        run_experiment(setup, out, plots=not args.no_plots)
     return 0
 
 

@@ -14,78 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._checks import finite_array
 from jaxmpc.controller import Controller
+from jaxmpc.guard import Guard, GuardedInput, drift_score, guard_decision  # noqa: F401 (re-exported)
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant
-
-
-class Guard(NamedTuple):
-    """When to distrust a decision, and what to apply instead (traced numbers).
-
-    The drift score of a decision is ``max_i d_i`` with
-    ``d_i = max(0, lo_i - f_i, f_i - hi_i) / (hi_i - lo_i)``: how far the regressor ``f`` lies
-    outside the training features' range ``[lo, hi]``, in units of that range. A decision is
-    overridden by ``fallback`` when its drift score exceeds ``threshold``, its predicted cost
-    is not finite, or the solver reports a failure. ``fallback: (n_u,)``; NaN entries mean
-    "the last input that was not overridden".
-    """
-
-    feature_lo: jax.Array
-    feature_hi: jax.Array
-    threshold: jax.Array
-    fallback: jax.Array
-
-    @staticmethod
-    def disabled(n_features: int, n_u: int) -> "Guard":
-        """No drift limit; non-finite or failed decisions still fall back to the last input."""
-        return Guard(jnp.full(n_features, -jnp.inf), jnp.full(n_features, jnp.inf),
-                     jnp.asarray(jnp.inf), jnp.full(n_u, jnp.nan))
-
-    @staticmethod
-    def from_features(features, threshold: float, fallback=None, n_u: int = 1) -> "Guard":
-        """The training features' range ``features: (n_rows, n_features)``; raises
-        ``ValueError`` for a negative or NaN threshold."""
-        if not threshold >= 0:
-            raise ValueError(f"drift threshold must be >= 0; got {threshold!r}")
-        features = np.asarray(features)
-        fb = np.full(n_u, np.nan) if fallback is None else np.atleast_1d(
-            np.asarray(fallback, float))
-        if fb.shape != (n_u,):
-            raise ValueError(f"fallback must have shape ({n_u},); got {fb.shape}")
-        return Guard(jnp.asarray(features.min(0)), jnp.asarray(features.max(0)),
-                     jnp.asarray(float(threshold)), jnp.asarray(fb))
-
-
-def drift_score(guard: Guard, features):
-    """Per-feature drift ``(n_features,)`` of a regressor, see :class:`Guard`."""
-    width = guard.feature_hi - guard.feature_lo
-    width = jnp.where(jnp.isfinite(width) & (width > 0), width, 1.0)
-    outside = jnp.maximum(0.0, jnp.maximum(guard.feature_lo - features,
-                                           features - guard.feature_hi))
-    return outside / width
-
-
-class GuardedInput(NamedTuple):
-    """The input to apply after the guard has looked at a decision."""
-
-    u: jax.Array  # (n_u,) the decision's input, or the fallback
-    last_good_u: jax.Array  # (n_u,) the last input that was not overridden
-    drift: jax.Array  # () drift score of the decision
-    feature_drift: jax.Array  # (n_features,)
-    distrusted: jax.Array  # () bool: the fallback was applied
-
-
-def guard_decision(guard: Guard, decision, last_good_u) -> GuardedInput:
-    """Apply ``guard`` to a :class:`~jaxmpc.controller.Decision` (pure, jit-able): the
-    fallback replaces a decision that drifts too far, has a non-finite predicted cost or
-    input, or whose solver failed."""
-    feature_drift = drift_score(guard, decision.features)
-    drift = jnp.max(feature_drift)
-    distrusted = ((drift > guard.threshold) | ~jnp.isfinite(decision.predicted_cost)
-                  | (decision.status != 0) | ~jnp.all(jnp.isfinite(decision.u)))
-    fallback = jnp.where(jnp.isnan(guard.fallback), last_good_u, guard.fallback)
-    u = jnp.where(distrusted, fallback.astype(decision.u.dtype), decision.u)
-    return GuardedInput(u, jnp.where(distrusted, last_good_u, decision.u), drift,
-                        feature_drift, distrusted)
+from jaxmpc.receding_horizon import PlanState, initial_plan, receding_horizon_step
 
 
 class ClosedLoopResult(NamedTuple):
@@ -127,6 +60,52 @@ def realised_costs(cost: Callable, y, u, horizon: int):
     return jnp.where(ks + horizon < n_steps, values, jnp.nan)
 
 
+class LoopCarry(NamedTuple):
+    """The scan carry of the controlled phase."""
+
+    x: jax.Array  # (n_x,) plant state
+    y_buffer: jax.Array  # (N, n_y) the last N measurements
+    u_buffer: jax.Array  # (N, n_u) the last N applied inputs
+    plan: PlanState  # warm start and last trusted input
+    plant_status: jax.Array  # () worst plant status so far
+
+
+def check_loop_inputs(plant: Plant, controller: Controller, x0s, warmup_u, keys=None,
+                      n_steps: int | None = None) -> None:
+    """Raise ``ValueError`` (naming the argument) unless ``x0s: (B, n_x)`` is finite,
+    ``warmup_u: (B, N, n_u)`` is finite and inside the box, ``keys`` holds ``B`` keys and
+    ``n_steps >= N``; unbatched ``(n_x,)``, ``(N, n_u)`` and one key are checked alike
+    when ``x0s`` is 1-D."""
+    horizon = controller.settings.horizon
+    x0s = np.asarray(x0s)
+    batched = x0s.ndim == 2
+    lead = (x0s.shape[0],) if batched else ()
+    if x0s.shape != lead + (plant.n_x,):
+        raise ValueError(f"x0s must have shape (B, n_x={plant.n_x}) (x0: (n_x,)); "
+                         f"got {x0s.shape}")
+    finite_array(x0s, "x0s (initial states)")
+    warmup = np.asarray(warmup_u)
+    if warmup.shape != lead + (horizon, controller.n_u):
+        raise ValueError(f"warmup_u must have shape {lead + (horizon, controller.n_u)} (one "
+                         f"input per sample of the horizon N={horizon}); got {warmup.shape}")
+    finite_array(warmup, "warmup_u")
+    if np.any(warmup < controller.u_lo - 1e-12) or np.any(warmup > controller.u_hi + 1e-12):
+        raise ValueError(f"warmup_u must lie in the input box [{controller.u_lo.tolist()}, "
+                         f"{controller.u_hi.tolist()}]; got values in "
+                         f"[{warmup.min()}, {warmup.max()}]")
+    if keys is not None:
+        shape = jnp.shape(keys)
+        typed = jnp.issubdtype(jnp.asarray(keys).dtype, jax.dtypes.prng_key)
+        expected = lead if typed else lead + (2,)
+        if shape != expected:
+            raise ValueError(f"keys must be {'B' if batched else 'one'} jax.random key(s), "
+                             f"shape {expected}; got {shape} (split a key: "
+                             f"jax.random.split(key, B))")
+    if n_steps is not None and (isinstance(n_steps, bool) or not isinstance(n_steps, int)
+                                or n_steps < horizon):
+        raise ValueError(f"n_steps must be an integer >= horizon N={horizon}; got {n_steps!r}")
+
+
 def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key, n_steps: int,
                 guard: Guard | None = None, cost: Callable | None = None):
     """One closed-loop run (write for one instance; see :func:`batched_closed_loop`).
@@ -137,10 +116,21 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
         warmup_u: ``(N, n_u)`` inputs applied while the buffer fills.
         key: randomness of the multi-start search.
         n_steps: ``T >= N`` total samples (static).
-        guard: drift limit and fallback (:class:`Guard`); default: no drift limit.
+        guard: drift limit and fallback (:class:`~jaxmpc.guard.Guard`); default: no drift
+            limit.
         cost: the horizon cost, to record the realised cost next to the predicted one.
+
+    Raises:
+        ValueError: (at the Python edge, or at trace time under ``vmap``) arguments of the
+            wrong shape, ``n_steps < N``, surrogate parameters of another feature width.
     """
     horizon = controller.settings.horizon
+    if not isinstance(x0, jax.core.Tracer):
+        check_loop_inputs(plant, controller, x0, warmup_u, key, n_steps)
+        controller.check_params(params)
+    elif jnp.shape(warmup_u) != (horizon, controller.n_u) or jnp.shape(x0) != (plant.n_x,):
+        raise ValueError(f"x0 must be ({plant.n_x},) and warmup_u ({horizon}, "
+                         f"{controller.n_u}); got {jnp.shape(x0)}, {jnp.shape(warmup_u)}")
     if n_steps < horizon:
         raise ValueError(f"n_steps must be >= horizon N={horizon}; got {n_steps}")
     dtype = x0.dtype
@@ -157,31 +147,25 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
         warmup_body, (x0, jnp.int32(PLANT_OK)), warmup_u
     )
 
-    def control_body(carry, key_k):
-        x, y_buffer, u_buffer, warm_p, last_good_u, status = carry
-        y_k = plant.output(x)
-        y_buffer = jnp.concatenate([y_buffer[1:], y_k[None]], axis=0)
-        decision = controller.decide(params, y_buffer, u_buffer, warm_p, key_k)
-        guarded = guard_decision(guard, decision, last_good_u)
+    def control_body(carry: LoopCarry, key_k):
+        y_k = plant.output(carry.x)
+        y_buffer = jnp.concatenate([carry.y_buffer[1:], y_k[None]], axis=0)
+        plan, decision, guarded = receding_horizon_step(
+            controller, params, guard, carry.plan, (y_buffer, carry.u_buffer), key_k)
         u_k = guarded.u
-        x_next, step_status = plant.step(x, u_k)
-        carry = (
-            x_next,
-            y_buffer,
-            jnp.concatenate([u_buffer[1:], u_k[None]], axis=0),
-            controller.warm_start(decision.p),
-            guarded.last_good_u,
-            jnp.maximum(status, step_status),
-        )
-        out = (x, y_k, u_k, decision.predicted_cost, decision.n_evals, decision.status,
+        x_next, step_status = plant.step(carry.x, u_k)
+        out = (carry.x, y_k, u_k, decision.predicted_cost, decision.n_evals, decision.status,
                guarded.drift, guarded.feature_drift, guarded.distrusted)
-        return carry, out
+        next_carry = LoopCarry(x_next, y_buffer,
+                          jnp.concatenate([carry.u_buffer[1:], u_k[None]], axis=0), plan,
+                          jnp.maximum(carry.plant_status, step_status))
+        return next_carry, out
 
     keys = jax.random.split(key, n_steps - horizon)
     warmup_u = warmup_u.astype(dtype)
-    init = (x, y_warm, warmup_u, controller.initial_guess().astype(dtype), warmup_u[-1],
-            plant_status)
-    (x_last, *_, plant_status), outs = jax.lax.scan(control_body, init, keys)
+    init = LoopCarry(x, y_warm, warmup_u, initial_plan(controller, warmup_u[-1]), plant_status)
+    last, outs = jax.lax.scan(control_body, init, keys)
+    x_last, plant_status = last.x, last.plant_status
     x_ctl, y_ctl, u_ctl, cost_ctl, evals_ctl, status_ctl, drift_ctl, fdrift_ctl, guard_ctl = outs
     y = jnp.concatenate([y_warm, y_ctl], axis=0)
     u = jnp.concatenate([warmup_u, u_ctl], axis=0)
@@ -254,10 +238,11 @@ class BatchedClosedLoop:
 
     def _place(self, x0s, warmup_u, keys):
         """Pad the scenario axis to a multiple of the device count and shard it."""
+        if np.ndim(x0s) != 2:
+            raise ValueError(f"x0s must have shape (B, n_x={self.plant.n_x}); got "
+                             f"{np.shape(x0s)}")
+        check_loop_inputs(self.plant, self.controller, x0s, warmup_u, keys)
         n = x0s.shape[0]
-        if not (warmup_u.shape[0] == n and keys.shape[0] == n):
-            raise ValueError(f"x0s, warmup_u and keys need the same number of scenarios; got "
-                             f"{x0s.shape[0]}, {warmup_u.shape[0]}, {keys.shape[0]}")
         pad = (-n) % self.n_devices
         arrays = [jnp.asarray(a) for a in (x0s, warmup_u, keys)]
         if pad:
@@ -274,20 +259,29 @@ class BatchedClosedLoop:
         result = self._jitted(params, x0s, warmup_u, keys, self._guard(guard))
         return jax.tree_util.tree_map(lambda a: a[:n], result)
 
-    def compile(self, params, x0s, warmup_u, keys, guard=None) -> Callable:
-        """Compile ahead of time for these shapes; returns a callable with the same signature
-        as the run itself (padding and sharding included), which does not recompile."""
+    def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
+        """Compile ahead of time for these shapes; returns a :class:`CompiledClosedLoop`,
+        called with the same arguments as the run itself (padding and sharding included),
+        which does not recompile."""
         self.controller.check_params(params)
         placed, _ = self._place(x0s, warmup_u, keys)
         compiled = self._jitted.lower(params, *placed, self._guard(guard)).compile()
+        return CompiledClosedLoop(self, compiled)
 
-        def call(params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
-            (x0s, warmup_u, keys), n = self._place(x0s, warmup_u, keys)
-            result = compiled(params, x0s, warmup_u, keys, self._guard(guard))
-            return jax.tree_util.tree_map(lambda a: a[:n], result)
 
-        call.memory_bytes = _memory_bytes(compiled)
-        return call
+class CompiledClosedLoop:
+    """A :class:`BatchedClosedLoop` compiled for one batch shape; ``memory_bytes`` is XLA's
+    own account of its arguments, outputs and temporaries (``None`` where the backend does
+    not report it)."""
+
+    def __init__(self, loop: BatchedClosedLoop, compiled):
+        self.loop, self._compiled = loop, compiled
+        self.memory_bytes = _memory_bytes(compiled)
+
+    def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
+        (x0s, warmup_u, keys), n = self.loop._place(x0s, warmup_u, keys)
+        result = self._compiled(params, x0s, warmup_u, keys, self.loop._guard(guard))
+        return jax.tree_util.tree_map(lambda a: a[:n], result)
 
 
 def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,

@@ -25,10 +25,17 @@ def economic_cost(alpha: float = 0.0, output_index: int = 0) -> Cost:
     ``alpha = 100``; a moderate ``alpha ~ 0.3`` helps rich parameterisations reach periodic
     operation; ``alpha >= 1`` can make a local search fall into the collapse.
     """
-    if not np.isfinite(alpha):
-        raise ValueError(f"alpha must be finite; got {alpha!r}")
+    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.number)) \
+            or not np.isfinite(alpha):
+        raise ValueError(f"alpha must be a finite number; got {alpha!r}")
+    if isinstance(output_index, bool) or not isinstance(output_index, (int, np.integer)) \
+            or output_index < 0:
+        raise ValueError(f"output_index must be an integer >= 0; got {output_index!r}")
 
     def cost(y_future, u_future):
+        if output_index >= jnp.shape(y_future)[-1]:
+            raise ValueError(f"economic_cost: output_index={output_index} but the plant has "
+                             f"n_y={jnp.shape(y_future)[-1]} output(s)")
         y = y_future[:, output_index]
         return -(jnp.mean(y) + alpha * y[-1])
 
@@ -51,6 +58,9 @@ def tracking_cost(reference, input_weight: float = 0.0, input_reference=None) ->
     u_r = None if input_reference is None else np.atleast_1d(np.asarray(input_reference, float))
 
     def cost(y_future, u_future):
+        if jnp.shape(y_future)[-1] != r.shape[0]:
+            raise ValueError(f"tracking_cost: reference has {r.shape[0]} value(s) but the "
+                             f"plant has n_y={jnp.shape(y_future)[-1]} output(s)")
         du = u_future if u_r is None else u_future - u_r
         return (jnp.mean(jnp.sum((y_future - r) ** 2, axis=-1))
                 + input_weight * jnp.mean(jnp.sum(du**2, axis=-1)))
@@ -99,4 +109,10 @@ def check_cost(cost: Cost, horizon: int, n_y: int, n_u: int) -> None:
         raise ValueError(f"cost failed on inputs of shape ({horizon}, {n_y}), ({horizon}, {n_u}): "
                          f"{err}") from err
     if not hasattr(out, "shape") or out.shape != ():
-        raise ValueError(f"cost must return a scalar; got {out!r}")
+        raise ValueError(f"cost must return a scalar for y_future: ({horizon}, {n_y}), "
+                         f"u_future: ({horizon}, {n_u}); got {out!r}")
+
+
+#: Built-in costs by name (``[cost] name`` in a config): factories of a cost, whose keyword
+#: arguments are ``[cost.options]``.
+BUILTIN_COSTS = {"economic": economic_cost, "tracking": tracking_cost}

@@ -1,6 +1,12 @@
-"""Random piecewise-constant excitation (the paper's open-loop learning input)."""
+"""Random excitation signals: the paper's piecewise-constant input and a pulse train.
+
+:class:`Excitation` is the open-loop learning experiment as one value (``[excitation]`` in a
+config); its ``kind`` names a signal in :data:`SIGNALS`.
+"""
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -123,3 +129,64 @@ def random_pulse_train(
     ends = jnp.cumsum(jnp.stack([gaps, widths], axis=1).reshape(-1))
     segment_of_sample = jnp.searchsorted(ends, jnp.arange(n_samples), side="right")
     return values.reshape(2 * n_cycles, lo.shape[0])[segment_of_sample]
+
+
+#: Excitation signals by name: ``signal(settings, key, u_lo, u_hi) -> u: (T, n_u)``.
+SIGNALS = {
+    "segments": lambda s, key, lo, hi: random_piecewise_constant(
+        key, s.n_samples, lo, hi, s.min_duration, s.max_duration, s.bound_probability),
+    "pulses": lambda s, key, lo, hi: random_pulse_train(
+        key, s.n_samples, lo, hi, s.min_duration, s.max_duration, s.pulse_min_width,
+        s.pulse_max_width, s.bound_probability),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class Excitation:
+    """The open-loop learning experiment.
+
+    Attributes:
+        kind: ``"segments"`` (the paper's: random piecewise-constant values over the whole
+            box, segments of ``min_duration..max_duration`` samples) or ``"pulses"`` (gaps of
+            ``min_duration..max_duration`` samples alternating with pulses of
+            ``pulse_min_width..pulse_max_width``), a name in :data:`SIGNALS`.
+        n_samples: length of the record.
+        bound_probability: share of levels at a bound of the box (0 keeps the paper's
+            signal bit for bit).
+        seed: the signal's random key.
+        x0: the plant's state when the record starts; empty: the plant spec's
+            ``excitation_x0``.
+    """
+
+    kind: str = "segments"
+    n_samples: int = 50_000
+    min_duration: int = 1
+    max_duration: int = 100
+    bound_probability: float = 0.0
+    pulse_min_width: int = 5
+    pulse_max_width: int = 30
+    seed: int = 0
+    x0: tuple[float, ...] = ()
+
+    def __post_init__(self):
+        if self.kind not in SIGNALS:
+            raise ValueError(f"kind must be one of {sorted(SIGNALS)}; got {self.kind!r}")
+        positive_int(self.n_samples, "n_samples")
+        positive_int(self.min_duration, "min_duration")
+        positive_int(self.max_duration, "max_duration")
+        if self.max_duration < self.min_duration:
+            raise ValueError(f"max_duration ({self.max_duration}) must be >= min_duration "
+                             f"({self.min_duration})")
+        if not 0.0 <= self.bound_probability <= 1.0:
+            raise ValueError(f"bound_probability must be in [0, 1]; "
+                             f"got {self.bound_probability!r}")
+        positive_int(self.pulse_min_width, "pulse_min_width")
+        positive_int(self.pulse_max_width, "pulse_max_width")
+        if self.pulse_max_width < self.pulse_min_width:
+            raise ValueError(f"pulse_max_width ({self.pulse_max_width}) must be >= "
+                             f"pulse_min_width ({self.pulse_min_width})")
+        positive_int(self.seed, "seed", minimum=0)
+
+    def signal(self, u_lo, u_hi):
+        """The input record ``u: (n_samples, n_u)`` over the box ``[u_lo, u_hi]``."""
+        return SIGNALS[self.kind](self, jax.random.PRNGKey(self.seed), u_lo, u_hi)

@@ -1,12 +1,18 @@
-"""The paper's experiment end to end: excite, learn, fit, close the loop, report.
+"""The experiment end to end: excite, learn, fit, close the loop, report.
 
-This is the top layer: it reads configs, shows progress, times phases and writes files.
+This is the top layer: it reads configs, shows progress, times phases and writes files. It
+knows no plant, cost or surrogate by name: the config names them, :func:`prepare` resolves
+them (through :mod:`jaxmpc.registry` and the surrogate registry) and checks everything that
+needs the plant before any data are generated.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import os
+import shutil
+import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
@@ -18,21 +24,20 @@ from tqdm.auto import tqdm
 
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
-    Guard,
     batched_closed_loop,
     failed_scenarios,
     run_in_chunks,
 )
-from jaxmpc.config import ExperimentConfig
+from jaxmpc.config import ClosedLoopConfig, ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
-from jaxmpc.costs import economic_cost
+from jaxmpc.costs import Cost
 from jaxmpc.diagnostics import fit_metrics, window_means
-from jaxmpc.excitation import n_segments_used, random_piecewise_constant, random_pulse_train
-from jaxmpc.learning_set import LearningSet, build_learning_set, train_test_split
-from jaxmpc.plant import PLANT_OK, Plant, check_rk4_stability, simulate
-from jaxmpc.plants.cstr import CSTR_Y_PERIODIC_OPT, CSTR_Y_STEADY_OPT, bailey_cstr
-from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
-from jaxmpc.surrogates.mlp import check_mlp_params, fit_mlp, mlp_predict
+from jaxmpc.excitation import n_segments_used, random_piecewise_constant
+from jaxmpc.guard import Guard
+from jaxmpc.learning_set import LearningSet, build_learning_set
+from jaxmpc.persistence import save_controller
+from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, check_rk4_stability, simulate
+from jaxmpc.surrogates import SurrogateKind
 
 
 def enable_x64() -> None:
@@ -40,29 +45,70 @@ def enable_x64() -> None:
     jax.config.update("jax_enable_x64", True)
 
 
-def make_plant(config: ExperimentConfig) -> Plant:
-    pc = config.plant
-    return bailey_cstr(integrator=pc.integrator, rtol=pc.rtol, atol=pc.atol)
+class Setup(NamedTuple):
+    """A config resolved against its plant: everything a run needs, checked."""
+
+    config: ExperimentConfig
+    spec: PlantSpec
+    cost: Cost
+    surrogate: SurrogateKind
+
+    @property
+    def plant(self) -> Plant:
+        return self.spec.plant
 
 
-def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int = 10,
-                           progress: bool = True):
-    """The excitation of ``config`` (random segments or a random pulse train) and the open-loop
-    response, ``(y, u)``.
+def prepare(config: ExperimentConfig) -> Setup:
+    """Resolve ``config``'s plant, cost and surrogate and check what needs the plant: the
+    cost's shapes, the initial states (length, finiteness), ``t_final`` against the horizon,
+    the excitation's start state and length, the guard's fallback, the iterative-learning
+    box. Cheap: no data are generated. Raises ``ValueError`` naming ``section.key``."""
+    enable_x64()
+    spec = config.plant.build(config.base_dir)
+    plant, horizon = spec.plant, config.features.horizon
+    cost = config.cost.build(horizon, plant.n_y, plant.n_u, config.base_dir)
+    x0 = config.excitation.x0 or spec.excitation_x0
+    if not x0:
+        raise ValueError("excitation.x0: the plant spec gives no excitation start state; "
+                         "set [excitation] x0")
+    plant.check_state(x0, "excitation.x0")
+    if config.excitation.n_samples < 2 * horizon + 1:
+        raise ValueError(f"excitation.n_samples = {config.excitation.n_samples} is too short "
+                         f"for horizon N = {horizon}: need at least 2N + 1 = {2 * horizon + 1}")
+    closed_loop_checks(config.closed_loop, spec, horizon, "closed_loop")
+    try:
+        config.guard.check(plant.n_u)
+    except ValueError as err:
+        raise ValueError(f"guard.{err}") from err
+    if config.iterate.rounds:
+        closed_loop_checks(config.iterate.collection(0), spec, horizon, "iterate")
+    return Setup(config, spec, cost, config.surrogate.surrogate)
+
+
+def closed_loop_checks(scenarios: ClosedLoopConfig, spec: PlantSpec, horizon: int,
+                       section: str) -> None:
+    """Raise ``ValueError`` naming ``section.*`` unless the scenarios fit the plant and run
+    past the warm-up of ``horizon`` samples."""
+    n_steps = int(round(scenarios.t_final / spec.plant.tau))
+    if n_steps <= horizon:
+        raise ValueError(f"{section}.t_final = {scenarios.t_final} is {n_steps} samples of "
+                         f"tau = {spec.plant.tau}: no longer than the warm-up of the horizon "
+                         f"N = {horizon}; nothing would be controlled")
+    try:
+        scenarios.scenario_states(spec)
+    except ValueError as err:
+        raise ValueError(str(err).replace("closed_loop.", f"{section}.")) from err
+
+
+def generate_learning_data(setup: Setup, n_chunks: int = 10, progress: bool = True):
+    """The excitation of the config and the open-loop response, ``(y, u)``.
 
     Simulated in ``n_chunks`` scans (same numbers as one scan) so that a progress bar can move.
     """
-    ex = config.excitation
-    x0 = plant.check_state(ex.x0, "excitation.x0")[0]
+    plant, ex = setup.plant, setup.config.excitation
+    x0 = plant.check_state(ex.x0 or setup.spec.excitation_x0, "excitation.x0")[0]
     plant.check(x0)
-    key = jax.random.PRNGKey(ex.seed)
-    if ex.kind == "pulses":
-        u = random_pulse_train(key, ex.n_samples, plant.u_lo, plant.u_hi, ex.min_duration,
-                               ex.max_duration, ex.pulse_min_width, ex.pulse_max_width,
-                               ex.bound_probability)
-    else:
-        u = random_piecewise_constant(key, ex.n_samples, plant.u_lo, plant.u_hi,
-                                      ex.min_duration, ex.max_duration, ex.bound_probability)
+    u = ex.signal(plant.u_lo, plant.u_hi)
     run_chunk = jax.jit(lambda x, uc: simulate(plant, x, uc))
     bounds = np.linspace(0, ex.n_samples, n_chunks + 1).astype(int)
     x = jnp.asarray(x0)
@@ -78,42 +124,33 @@ def generate_learning_data(plant: Plant, config: ExperimentConfig, n_chunks: int
 
 
 class FittedSurrogate(NamedTuple):
-    kind: str
-    predict: Callable  # predict(params, features) -> scalar
-    params: Any  # ForestParams or MLPParams
-    reference: Any  # the scikit-learn model for a forest, None for an MLP
+    kind: SurrogateKind
+    params: Any
+    reference: Any  # what the kind fitted from (the scikit-learn forest), or None
     test_true: np.ndarray
-    test_predicted: np.ndarray  # by the JAX surrogate (a forest's plain mean)
+    test_predicted: np.ndarray  # by the JAX surrogate's plain mean
     metrics: dict
     fit_s: float
 
+    @property
+    def predict(self) -> Callable:
+        return self.kind.predict
 
-def fit_surrogate(learning_set: LearningSet, config: ExperimentConfig,
+
+def fit_surrogate(learning_set: LearningSet, setup: Setup,
                   progress: bool = False) -> FittedSurrogate:
-    """Fit on the train split, convert / check, evaluate on the test split (66/33 default)."""
-    lrn, sc = config.learning, config.surrogate
-    train, test = train_test_split(len(learning_set.labels), lrn.test_fraction, lrn.split_seed)
-    x_train, y_train = learning_set.features[train], learning_set.labels[train]
+    """Fit on the train split, evaluate the plain mean on the test split (66/33 default)."""
+    config, kind = setup.config, setup.surrogate
+    train, test = config.learning.split(len(learning_set.labels))
     start = time.perf_counter()
-    if sc.kind == "forest":
-        reference = fit_forest(x_train, y_train, n_estimators=sc.n_estimators,
-                               max_leaf_nodes=sc.max_leaf_nodes, n_clusters=sc.n_clusters,
-                               seed=sc.seed)
-        params = forest_to_jax(reference, sc.spread_weight)
-        predict = forest_predict
-        # Diagnostics are of the mean prediction (scikit-learn's for a forest), whatever the weight.
-        diagnostic_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
-    else:
-        reference = None
-        params = fit_mlp(x_train, y_train, sc.mlp_settings(), progress=progress).params
-        check_mlp_params(params, learning_set.features.shape[1])
-        predict = mlp_predict
-        diagnostic_params = params._replace(spread_weight=jnp.zeros_like(params.spread_weight))
+    fitted = kind.fit(learning_set.features[train], learning_set.labels[train],
+                      config.surrogate.settings, progress)
     fit_s = time.perf_counter() - start
-    predict_rows = jax.jit(jax.vmap(lambda f: predict(diagnostic_params, f)))
+    mean_params = kind.mean_params(fitted.params)
+    predict_rows = jax.jit(jax.vmap(lambda f: kind.predict(mean_params, f)))
     predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[test])))
     true = learning_set.labels[test]
-    return FittedSurrogate(sc.kind, predict, params, reference, true, predicted,
+    return FittedSurrogate(kind, fitted.params, fitted.reference, true, predicted,
                            fit_metrics(true, predicted), fit_s)
 
 
@@ -130,48 +167,40 @@ class Scenarios(NamedTuple):
         return np.asarray(self.x0s).tolist()
 
 
-def closed_loop_inputs(plant: Plant, config: ExperimentConfig) -> Scenarios:
+def closed_loop_inputs(setup: Setup, scenarios: ClosedLoopConfig | None = None) -> Scenarios:
     """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``:
-    every initial state of the config once per seed (one seed: the states in order)."""
-    states = plant.check_state(config.closed_loop.scenario_states(), "closed_loop.initial_states")
-    ex, n = config.excitation, states.shape[0]
+    every initial state once per seed (one seed: the states in order)."""
+    config, plant = setup.config, setup.plant
+    scenarios = scenarios or config.closed_loop
+    states = scenarios.scenario_states(setup.spec)
+    ex, n, horizon = config.excitation, states.shape[0], config.features.horizon
+    draw = jax.jit(jax.vmap(lambda k: random_piecewise_constant(
+        k, horizon, plant.u_lo, plant.u_hi, ex.min_duration, ex.max_duration)))
     x0s, warmups, search, seeds = [], [], [], []
-    for seed in config.closed_loop.scenario_seeds():
+    for seed in scenarios.scenario_seeds():
         keys = jax.random.split(jax.random.PRNGKey(seed), 2 * n)
-        warmup_keys = keys[:n]
-        draw = jax.jit(jax.vmap(lambda k: random_piecewise_constant(
-            k, config.learning.horizon, plant.u_lo, plant.u_hi, ex.min_duration,
-            ex.max_duration)))
         x0s.append(states)
-        warmups.append(draw(warmup_keys))
+        warmups.append(draw(keys[:n]))
         search.append(keys[n:])
         seeds.append(np.full(n, seed))
     return Scenarios(jnp.asarray(np.concatenate(x0s)), jnp.concatenate(warmups),
                      jnp.concatenate(search), np.concatenate(seeds))
 
 
-def make_guard(config: ExperimentConfig, plant: Plant, training_features) -> Guard:
-    """The trust guard of ``config`` over the training features' range."""
-    gc = config.guard
-    fallback = None if len(gc.fallback) == 0 else np.asarray(gc.fallback)
-    return Guard.from_features(training_features, gc.drift_threshold, fallback, plant.n_u)
-
-
-def run_closed_loop(plant: Plant, controller: Controller, params, config: ExperimentConfig,
-                    guard: Guard | None = None, progress: bool = False,
-                    scenarios: Scenarios | None = None):
+def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard | None = None,
+                    progress: bool = False, scenarios: Scenarios | None = None,
+                    scenario_config: ClosedLoopConfig | None = None):
     """Compile and run the batched closed loop over all scenarios (in chunks of
-    ``closed_loop.chunk_size`` if set, sharded over all JAX devices); returns
+    ``chunk_size`` if set, sharded over all JAX devices); returns
     ``(result, compile_s, run_s)`` with NumPy arrays."""
-    n_steps = int(round(config.closed_loop.t_final / plant.tau))
+    scenario_config = scenario_config or setup.config.closed_loop
+    n_steps = int(round(scenario_config.t_final / setup.plant.tau))
     if scenarios is None:
-        scenarios = closed_loop_inputs(plant, config)
+        scenarios = closed_loop_inputs(setup, scenario_config)
     x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
-    check_rk4_stability(plant, x0s)  # warns only for the paper's RK4 discretisation
-    run = batched_closed_loop(plant, controller, n_steps,
-                              cost=economic_cost(config.learning.alpha))
-    chunk = config.closed_loop.chunk_size or x0s.shape[0]
-    chunk = min(chunk, x0s.shape[0])
+    check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
+    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost)
+    chunk = min(scenario_config.chunk_size or x0s.shape[0], x0s.shape[0])
     start = time.perf_counter()
     compiled = run.compile(params, x0s[:chunk], warmup[:chunk], keys[:chunk], guard)
     compile_s = time.perf_counter() - start
@@ -180,20 +209,14 @@ def run_closed_loop(plant: Plant, controller: Controller, params, config: Experi
     return result, compile_s, time.perf_counter() - start
 
 
-def metric_windows(t_final: float) -> list[tuple[float, float]]:
-    """[2, 10] and [6, 10] (the paper's), plus [10, 20] for long runs."""
-    windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
-    if t_final >= 20.0:
-        windows.append((10.0, 20.0))
-    windows = [(a, b) for a, b in windows if b > a]
-    return windows or [(0.0, t_final)]  # short runs: the whole run
-
-
-def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
-              fitted: FittedSurrogate, timing: dict, data_info: dict,
-              scenarios: Scenarios) -> dict:
-    per_state = window_means(result.y, plant.tau, metric_windows(config.closed_loop.t_final))
-    horizon = config.learning.horizon
+def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, timing: dict,
+              data_info: dict, scenarios: Scenarios) -> dict:
+    """The metrics of a run: per scenario and averaged over scenarios (failed ones left out),
+    with fractions of every reference value the plant spec names."""
+    config, spec = setup.config, setup.spec
+    windows = config.closed_loop.report_windows(spec)
+    per_state = window_means(result.y, setup.plant.tau, windows)
+    horizon = config.features.horizon
     n_control_steps = result.y.shape[1] - horizon
     failures = failed_scenarios(result, scenarios.initial_states)
     failed = {f["scenario"] for f in failures}
@@ -216,23 +239,24 @@ def summarise(result: ClosedLoopResult, plant: Plant, config: ExperimentConfig,
     gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
     return {
         "name": config.name,
+        "plant": setup.plant.name,
         "initial_states": scenarios.initial_states,
         "n_scenarios": len(per_state),
+        "windows": [list(w) for w in windows],
         "per_state": per_state,
         "failed_scenarios": failures,
         "guarded_steps": int(sum(row["guarded_steps"] for row in per_state)),
         "mean_abs_cost_gap": float(np.mean(gaps)) if gaps else None,
         "average": averages,
         "worst": worst,
-        "y_steady_opt": CSTR_Y_STEADY_OPT,
-        "y_periodic_opt": CSTR_Y_PERIODIC_OPT,
-        "fraction_of_steady_opt": {k: v / CSTR_Y_STEADY_OPT for k, v in averages.items()},
+        "references": dict(spec.references),
+        "fraction_of": {name: {k: v / value for k, v in averages.items()}
+                        for name, value in spec.references.items()},
         "surrogate": {
-            "kind": config.surrogate.kind,
+            "kind": fitted.kind.name,
             "test_mae": fitted.metrics["mae"],
             "test_r2": fitted.metrics["r2"],
             **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},
-            **({"depth": fitted.params.depth} if fitted.kind == "forest" else {}),
         },
         "data": data_info,
         "timing": {
@@ -259,53 +283,60 @@ class LearningData(NamedTuple):
                 "iterate_rounds": list(self.rounds)}
 
 
-def prepare_learning_data(plant: Plant, config: ExperimentConfig,
-                          progress: bool = True) -> LearningData:
-    """Excite the plant and build the learning set (features and labels) for ``config``."""
-    lrn = config.learning
+def windows_of(setup: Setup, y, u) -> LearningSet:
+    """The learning set of one record ``y: (T, n_y)``, ``u: (T, n_u)`` under the config's
+    features, cost and stride (the same for the excitation and for closed-loop records)."""
+    config = setup.config
+    return build_learning_set(y, u, config.features, setup.cost,
+                              stride=config.learning.stride)
+
+
+def prepare_learning_data(setup: Setup, progress: bool = True) -> LearningData:
+    """Excite the plant and build the learning set (features and labels)."""
     start = time.perf_counter()
-    y, u = generate_learning_data(plant, config, progress=progress)
+    y, u = generate_learning_data(setup, progress=progress)
     simulate_s = time.perf_counter() - start
     start = time.perf_counter()
-    learning_set = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
-                                      lrn.n_moments, lrn.smoothing, lrn.stride,
-                                      n_subwindows=lrn.n_subwindows)
+    learning_set = windows_of(setup, y, u)
     return LearningData(y, u, learning_set, simulate_s, time.perf_counter() - start)
 
 
-def closed_loop_windows(result: ClosedLoopResult, config: ExperimentConfig) -> LearningSet:
+def closed_loop_windows(result: ClosedLoopResult, setup: Setup) -> LearningSet:
     """The learning-set windows of recorded closed-loop runs (warm-up included), one
     trajectory at a time so that no window straddles two scenarios; failed plant solves are
     left out."""
-    lrn = config.learning
-    sets = [build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha), lrn.n_moments,
-                               lrn.smoothing, lrn.stride, n_subwindows=lrn.n_subwindows)
-            for y, u, status in zip(result.y, result.u, result.plant_status)
-            if int(status) == PLANT_OK]
+    sets = [windows_of(setup, y, u) for y, u, status in
+            zip(result.y, result.u, result.plant_status) if int(status) == PLANT_OK]
     return LearningSet(*(np.concatenate(parts) for parts in zip(*sets)))
 
 
-def iterate_learning(plant: Plant, config: ExperimentConfig, data: LearningData,
-                     fitted: FittedSurrogate, progress: bool = True):
-    """``config.iterate.rounds`` rounds of: closed loop with the current surrogate from the
-    round's random states, its windows added to the learning set, refit (same seeds).
-    Returns ``(data, fitted)``: the augmented learning set (``data.rounds`` says what each
-    round ran and added) and the last fit."""
+def make_experiment_controller(setup: Setup, fitted: FittedSurrogate) -> Controller:
+    return make_controller(setup.config.controller, fitted.predict, setup.plant.u_lo,
+                           setup.plant.u_hi, setup.plant.n_y)
+
+
+def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
+                     progress: bool = True):
+    """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
+    random states, its windows added to the learning set, refit (same seeds). Returns
+    ``(data, fitted)``: the augmented learning set (``data.rounds`` says what each round ran
+    and added) and the last fit."""
+    config = setup.config
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, []
     # Refits change the parameters only, not the surrogate's predict function: one controller.
-    controller = make_controller(config.controller_settings(), fitted.predict,
-                                 plant.u_lo, plant.u_hi, plant.n_y)
+    controller = make_experiment_controller(setup, fitted)
     for r in range(config.iterate.rounds):
-        collect = dataclasses.replace(config, closed_loop=config.iterate.collection(r))
-        result, _, run_s = run_closed_loop(plant, controller, fitted.params, collect)
-        added = closed_loop_windows(result, config)
+        collection = config.iterate.collection(r)
+        result, _, run_s = run_closed_loop(setup, controller, fitted.params,
+                                           scenario_config=collection)
+        added = closed_loop_windows(result, setup)
         learning_set = LearningSet(*(np.concatenate([a, b])
                                      for a, b in zip(learning_set, added)))
-        windows = metric_windows(collect.closed_loop.t_final)
-        collected = window_means(result.y, plant.tau, windows)
+        collected = window_means(result.y, setup.plant.tau,
+                                 collection.report_windows(setup.spec))
         mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
-        fitted = fit_surrogate(learning_set, config, progress=progress)
+        fitted = fit_surrogate(learning_set, setup, progress=progress)
         rounds.append({"round": r + 1, "collection_mean_y": mean_y,
                        "windows_added": int(added.labels.size), "closed_loop_s": run_s,
                        "refit_s": fitted.fit_s, "test_mae": fitted.metrics["mae"]})
@@ -314,89 +345,137 @@ def iterate_learning(plant: Plant, config: ExperimentConfig, data: LearningData,
     return data._replace(learning_set=learning_set, rounds=tuple(rounds)), fitted
 
 
-def learn_surrogate(plant: Plant, config: ExperimentConfig, data: LearningData,
-                    progress: bool = True):
+def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
     """Fit the surrogate on ``data`` and, if ``[iterate]`` asks, refine it by iterative
     learning; returns ``(data, fitted)``."""
-    fitted = fit_surrogate(data.learning_set, config, progress=progress)
-    if config.iterate.rounds:
-        data, fitted = iterate_learning(plant, config, data, fitted, progress)
+    fitted = fit_surrogate(data.learning_set, setup, progress=progress)
+    if setup.config.iterate.rounds:
+        data, fitted = iterate_learning(setup, data, fitted, progress)
     return data, fitted
 
 
-def run_experiment(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-                   plots: bool = True, data: LearningData | None = None,
-                   fitted: FittedSurrogate | None = None) -> dict:
-    """Run the whole pipeline for ``config`` and write ``metrics.json`` and figures to
-    ``out_dir``. ``data`` reuses a learning record made for the same plant, excitation and
-    learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings
-    (as the surrogate comparison does). Returns the metrics dict (``"fitted"`` not included)."""
+def check_output_dir(out_dir: str | Path, force: bool = True) -> Path:
+    """``out_dir`` as a path whose parent is writable (created if missing); ``ValueError``
+    if it is a file, not writable, or (with ``force=False``) already holds a run."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+    if out.exists() and not force and any(out.iterdir()):
+        raise ValueError(f"--out {str(out)!r} already holds files; pass --force to replace "
+                         f"it")
+    parent = out.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {str(out)!r}: cannot create {str(parent)!r} ({err})") from err
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(out)!r}: {str(parent)!r} is not writable")
+    return out
+
+
+class _AtomicDir:
+    """Write into a temporary sibling folder; on success it replaces ``final`` whole, on
+    failure it is removed, so a failed run never leaves a complete-looking result."""
+
+    def __init__(self, final: Path):
+        self.final = final
+
+    def __enter__(self) -> Path:
+        self.temporary = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.",
+                                               dir=self.final.resolve().parent))
+        return self.temporary
+
+    def __exit__(self, kind, value, traceback):
+        if kind is not None:
+            shutil.rmtree(self.temporary, ignore_errors=True)
+            return False
+        if self.final.exists():
+            old = self.final.with_name(f".{self.final.name}.old.{os.getpid()}")
+            os.replace(self.final, old)
+            os.replace(self.temporary, self.final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(self.temporary, self.final)
+        return False
+
+
+def _figures(out: Path, setup: Setup, data: LearningData, fitted: FittedSurrogate,
+             result: ClosedLoopResult, scenarios: Scenarios) -> None:
     from jaxmpc import plots as figures  # matplotlib only where figures are made
 
-    enable_x64()
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    log = print if progress else (lambda *a, **k: None)
-    plant = make_plant(config)
-    if data is None:
-        data = prepare_learning_data(plant, config, progress=progress)
-    y, u, learning_set = data.y, data.u, data.learning_set
-    log(f"learning set: {learning_set.features.shape[0]} windows x "
-        f"{learning_set.features.shape[1]} features")
+    config, plant = setup.config, setup.plant
+    search = config.controller.search
+    figures.plot_learning_data(data.y, data.u, plant.tau, out / "learning_data.png")
+    figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
+                     out / "fit.png", title=fitted.kind.name)
+    # At most 12 panels: a large sweep shows its first scenarios (all are in the files).
+    shown = slice(0, min(12, scenarios.x0s.shape[0]))
+    shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
+    shown_states = scenarios.initial_states[shown]
+    budget = (f"{search.gradient_steps} gradient steps" if search.solver == "gradient"
+              else f"{search.n_iterations} iterations")
+    figures.plot_closed_loop_grid(
+        shown_result.y, shown_result.u, plant.tau, shown_states, setup.spec.references,
+        out / "closed_loop.png",
+        title=f"{config.name}: {fitted.kind.name}, {search.solver}, knots "
+              f"{tuple(config.controller.profile.knots)}, {search.n_starts} start(s), {budget}",
+    )
+    figures.plot_diagnostics(shown_result, plant.tau, shown_states,
+                             config.guard.drift_threshold, out / "diagnostics.png")
 
-    sc = config.surrogate
-    log(f"fitting {sc.kind} "
-        + (f"({sc.n_estimators} trees, {sc.max_leaf_nodes} leaves) ..." if sc.kind == "forest"
-           else f"(widths {tuple(sc.widths)}, {sc.activation}, {sc.n_members} members) ..."))
+
+def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
+                   progress: bool = True, plots: bool = True, data: LearningData | None = None,
+                   fitted: FittedSurrogate | None = None) -> dict:
+    """Run the whole pipeline for ``config`` and write ``metrics.json``, ``closed_loop.npz``,
+    ``controller.npz`` (the trained controller, for :func:`jaxmpc.load_controller`) and the
+    figures to ``out_dir``, atomically. ``data`` reuses a learning record made for the same
+    plant, cost, excitation, features and learning settings, ``fitted`` a surrogate fitted on
+    it with the same surrogate settings. Returns the metrics dict."""
+    setup = config if isinstance(config, Setup) else prepare(config)
+    config = setup.config
+    out = check_output_dir(out_dir)
+    log = print if progress else (lambda *a, **k: None)
+    if data is None:
+        data = prepare_learning_data(setup, progress=progress)
+    log(f"learning set: {data.learning_set.features.shape[0]} windows x "
+        f"{data.learning_set.features.shape[1]} features")
     if fitted is None:
-        data, fitted = learn_surrogate(plant, config, data, progress)
-        learning_set = data.learning_set
+        log(f"fitting {setup.surrogate.name} {config.surrogate.settings} ...")
+        data, fitted = learn_surrogate(setup, data, progress)
     log(f"test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, "
         f"fit {fitted.fit_s:.1f} s")
 
-    controller = make_controller(config.controller_settings(), fitted.predict,
-                                 plant.u_lo, plant.u_hi, plant.n_y)
-    scenarios = closed_loop_inputs(plant, config)
+    controller = make_experiment_controller(setup, fitted)
+    scenarios = closed_loop_inputs(setup)
     log(f"closed loop: {scenarios.x0s.shape[0]} scenarios x {config.closed_loop.t_final} time "
         f"units on {jax.device_count()} device(s) (compiling, then batched runs) ...")
-    guard = make_guard(config, plant, learning_set.features)
-    result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config, guard,
+    guard = config.guard.build(data.learning_set.features, setup.plant.n_u)
+    result, compile_s, run_s = run_closed_loop(setup, controller, fitted.params, guard,
                                                progress=progress, scenarios=scenarios)
     timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
               "fit_s": fitted.fit_s, "compile_s": compile_s, "closed_loop_s": run_s}
-    metrics = summarise(result, plant, config, fitted, timing, data.info(), scenarios)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
-    np.savez_compressed(out / "closed_loop.npz", x=result.x, y=result.y, u=result.u,
-                        predicted_cost=result.predicted_cost, n_evals=result.n_evals,
-                        realised_cost=result.realised_cost, drift=result.drift,
-                        feature_drift=result.feature_drift, guarded=result.guarded,
-                        solver_status=result.solver_status, plant_status=result.plant_status)
-    if plots:
-        figures.plot_learning_data(y, u, plant.tau, out / "learning_data.png")
-        figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
-                         out / "fit.png", title=config.surrogate.kind)
-        # At most 12 panels: a large sweep shows its first scenarios (all are in the files).
-        shown = slice(0, min(12, scenarios.x0s.shape[0]))
-        shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
-        shown_states = scenarios.initial_states[shown]
-        figures.plot_closed_loop_grid(
-            shown_result.y, shown_result.u, plant.tau, shown_states,
-            CSTR_Y_STEADY_OPT, out / "closed_loop.png",
-            title=f"{config.name}: {sc.kind}, {config.controller.solver}, knots "
-                  f"{tuple(config.controller.knots)}, {config.controller.n_starts} start(s), "
-                  + (f"{config.controller.gradient_steps} gradient steps"
-                     if config.controller.solver == "gradient"
-                     else f"{config.controller.n_iterations} iterations"),
-        )
-        figures.plot_diagnostics(shown_result, plant.tau, shown_states,
-                                 config.guard.drift_threshold, out / "diagnostics.png")
+    metrics = summarise(result, setup, fitted, timing, data.info(), scenarios)
+    with _AtomicDir(out) as folder:
+        np.savez_compressed(folder / "closed_loop.npz", **result._asdict())
+        save_controller(folder / "controller.npz", controller, fitted.params)
+        if plots:
+            _figures(folder, setup, data, fitted, result, scenarios)
+        # Last: a folder with metrics.json in it is a complete run.
+        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))
     for failure in metrics["failed_scenarios"]:
         log(f"scenario {failure['scenario']} {failure['initial_state']} failed: "
             f"{failure['reason']} (the other scenarios are kept)")
-    log(f"mean y [6,10]: average {metrics['average'].get('mean_y_6_10', float('nan')):.4f} "
-        f"({metrics['fraction_of_steady_opt'].get('mean_y_6_10', float('nan')):.3f} of steady "
-        f"optimum); closed loop {run_s:.2f} s after {compile_s:.1f} s compile; wrote {out}")
+    summary = ", ".join(f"{k} {v:.4f}" for k, v in metrics["average"].items())
+    fractions = "; ".join(f"{v.get(key, float('nan')):.3f} of {name}"
+                          for name, v in metrics["fraction_of"].items()
+                          for key in list(metrics["average"])[-1:])
+    log(f"average {summary}{' (' + fractions + ')' if fractions else ''}; closed loop "
+        f"{run_s:.2f} s after {compile_s:.1f} s compile; wrote {out}")
     return metrics
+
+
+DATA_SECTIONS = ("plant", "cost", "excitation", "features", "learning")
 
 
 def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
@@ -404,31 +483,31 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     """Run ``config`` once per value of its ``[sweep]`` (each a batched closed loop in
     ``out_dir/<name>_<key>=<value>/``), reusing the learning data and the fitted surrogate
     where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``."""
-    out = Path(out_dir)
+    out = check_output_dir(out_dir)
+    configs = config.sweep_configs()
+    setups = [prepare(cfg) for cfg in configs]  # every value checked before any run
     out.mkdir(parents=True, exist_ok=True)
     results, data, fitted, previous = [], None, None, None
-    for cfg in config.sweep_configs():
+    for setup in setups:
+        cfg = setup.config
         # Iterative learning makes the data depend on the whole config: nothing is reused.
-        same_data = previous is not None and cfg.iterate.rounds == 0 and all(
-            getattr(previous, s) == getattr(cfg, s) for s in ("plant", "excitation", "learning"))
+        same_data = (previous is not None and cfg.iterate.rounds == 0
+                     and cfg.same(previous, DATA_SECTIONS))
         same_fit = same_data and previous.surrogate == cfg.surrogate
         data = data if same_data else None
         fitted = fitted if same_fit else None
         if data is None:
-            enable_x64()
-            data = prepare_learning_data(make_plant(cfg), cfg, progress=progress)
+            data = prepare_learning_data(setup, progress=progress)
         if fitted is None:
-            data, fitted = learn_surrogate(make_plant(cfg), cfg, data, progress)
-        metrics = run_experiment(cfg, out / cfg.name, progress, plots, data, fitted)
-        results.append(metrics)
+            data, fitted = learn_surrogate(setup, data, progress)
+        results.append(run_experiment(setup, out / cfg.name, progress, plots, data, fitted))
         previous = cfg
     sw = config.sweep
     summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],
-                "fraction_of_steady_opt": m["fraction_of_steady_opt"],
-                "closed_loop_s": m["timing"]["closed_loop_s"]}
+                "fraction_of": m["fraction_of"], "closed_loop_s": m["timing"]["closed_loop_s"]}
                for v, m in zip(sw.values, results)]
     (out / "sweep.json").write_text(json.dumps(summary, indent=2))
-    keys = [k for k in results[0]["average"]]
+    keys = list(results[0]["average"])
     rows = [f"| {sw.parameter} | " + " | ".join(f"{k} (avg / worst)" for k in keys)
             + " | closed loop (s) |", "|---" * (len(keys) + 2) + "|"]
     for v, m in zip(sw.values, results):

@@ -17,6 +17,8 @@ knot values straight to profile features. Both come from the same code path.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
@@ -69,6 +71,9 @@ def moment_features(s, n_moments: int = 3, smoothing: int = 1, n_subwindows: int
     Returns:
         ``(n * S * m,)`` features: channel-major, then sub-window, then moment.
     """
+    if jnp.ndim(s) != 2:
+        raise ValueError(f"moment_features: s must have shape (N, n); got {jnp.shape(s)}")
+    check_moment_settings(s.shape[0], n_moments, smoothing, n_subwindows)
     parts = s.reshape(n_subwindows, s.shape[0] // n_subwindows, s.shape[1])
     per_part = jax.vmap(lambda part: _window_moments(part, n_moments, smoothing))(parts)
     return jnp.transpose(per_part, (1, 0, 2)).reshape(-1)  # (S, n, m) -> (n, S, m)
@@ -91,3 +96,39 @@ def features_per_channel(n_moments: int, n_subwindows: int = 1) -> int:
 def n_features(n_y: int, n_u: int, n_moments: int, n_subwindows: int = 1) -> int:
     """Width of the regressor ``[phi(y_past), phi(u_past), phi(u_future)]``."""
     return features_per_channel(n_moments, n_subwindows) * (n_y + 2 * n_u)
+
+
+@dataclasses.dataclass(frozen=True)
+class MomentFeatures:
+    """The feature map of one window, shared by the learning set and the controller (they must
+    agree, so one value serves both).
+
+    Attributes:
+        horizon: ``N``, the window length (static).
+        n_moments: ``m``, moments per (sub-)window.
+        smoothing: moving-average width before differencing (1 = none).
+        n_subwindows: ``S``, equal sub-windows the moments are taken on (divides ``N``).
+
+    Raises:
+        ValueError: see :func:`check_moment_settings`.
+    """
+
+    horizon: int = 100
+    n_moments: int = 3
+    smoothing: int = 1
+    n_subwindows: int = 1
+
+    def __post_init__(self):
+        check_moment_settings(self.horizon, self.n_moments, self.smoothing, self.n_subwindows)
+
+    def __call__(self, s):
+        """Features ``(n S m,)`` of one window ``s: (N, n)``."""
+        return moment_features(s, self.n_moments, self.smoothing, self.n_subwindows)
+
+    def matrix(self):
+        """``W: (S m, N)`` with ``self(s) == (W @ s).T.ravel()``."""
+        return moment_matrix(self.horizon, self.n_moments, self.smoothing, self.n_subwindows)
+
+    def width(self, n_y: int, n_u: int) -> int:
+        """Width of the regressor ``[phi(y_past), phi(u_past), phi(u_future)]``."""
+        return n_features(n_y, n_u, self.n_moments, self.n_subwindows)

@@ -14,6 +14,7 @@ The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` (:func:`regressor
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax
@@ -22,7 +23,7 @@ import numpy as np
 
 from jaxmpc._checks import as_signal, positive_int
 from jaxmpc.costs import Cost, check_cost
-from jaxmpc.features import check_moment_settings, moment_features
+from jaxmpc.features import MomentFeatures, check_moment_settings, moment_features
 
 
 class LearningSet(NamedTuple):
@@ -44,10 +45,31 @@ def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int, n_subwin
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class LearningSettings:
+    """How the learning set is cut and split (``[learning]``): a window every ``stride``
+    samples; ``test_fraction`` of the windows held out for the fit diagnostics, drawn with
+    ``split_seed``."""
+
+    stride: int = 1
+    test_fraction: float = 0.33
+    split_seed: int = 0
+
+    def __post_init__(self):
+        positive_int(self.stride, "stride")
+        if not 0.0 < self.test_fraction < 1.0:
+            raise ValueError(f"test_fraction must be in (0, 1); got {self.test_fraction!r}")
+        positive_int(self.split_seed, "split_seed", minimum=0)
+
+    def split(self, n_rows: int):
+        """``(train_idx, test_idx)`` of ``n_rows`` windows."""
+        return train_test_split(n_rows, self.test_fraction, self.split_seed)
+
+
 def build_learning_set(
     y,
     u,
-    horizon: int,
+    horizon: "int | MomentFeatures",
     cost: Cost,
     n_moments: int = 3,
     smoothing: int = 1,
@@ -57,12 +79,17 @@ def build_learning_set(
 ) -> LearningSet:
     """Features and labels from recorded ``y: (T, n_y)`` and ``u: (T, n_u)``.
 
+    ``horizon`` is ``N``, or a :class:`~jaxmpc.features.MomentFeatures` (the controller's
+    feature map: its horizon, moments, smoothing and sub-windows replace the arguments).
+
     Raises:
         ValueError: for data shorter than ``2N + 1``, NaN/inf in the data, mismatched lengths,
             bad moment settings, a stride < 1 or a cost that does not return a scalar.
     """
     y = as_signal(y, "y")
     u = as_signal(u, "u")
+    if isinstance(horizon, MomentFeatures):
+        horizon, n_moments, smoothing, n_subwindows = dataclasses.astuple(horizon)
     horizon = positive_int(horizon, "horizon (N)")
     stride = positive_int(stride, "stride")
     check_moment_settings(horizon, n_moments, smoothing, n_subwindows)
@@ -109,6 +136,7 @@ def build_learning_set(
 
 def train_test_split(n_rows: int, test_fraction: float, seed: int):
     """Random ``(train_idx, test_idx)`` for a 66/33-style split, from an explicit seed."""
+    positive_int(n_rows, "n_rows", minimum=2)
     if not 0.0 < test_fraction < 1.0:
         raise ValueError(f"test_fraction must be in (0, 1); got {test_fraction!r}")
     order = np.random.default_rng(seed).permutation(n_rows)

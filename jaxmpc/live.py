@@ -23,8 +23,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import as_signal
-from jaxmpc.closed_loop import Guard, guard_decision
 from jaxmpc.controller import Controller
+from jaxmpc.guard import Guard
+from jaxmpc.receding_horizon import PlanState, receding_horizon_step
 
 
 def load_recording(path: str | Path, y_columns: Sequence[str], u_columns: Sequence[str]):
@@ -101,9 +102,10 @@ class LiveController:
         self._decide = jax.jit(self._step)
 
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, key):
-        decision = self.controller.decide(params, y_past, u_past, warm_p, key)
-        guarded = guard_decision(guard, decision, last_good_u)
-        return self.controller.warm_start(decision.p), decision, guarded
+        plan, decision, guarded = receding_horizon_step(
+            self.controller, params, guard, PlanState(warm_p, last_good_u), (y_past, u_past),
+            key)
+        return plan.warm_p, decision, guarded
 
     def __call__(self, y_past, u_past, key=None):
         """One decision; ``key`` overrides the controller's own key stream for this call."""

@@ -10,8 +10,12 @@ knot and linear in ``p``: ``u = A @ p`` with ``A = interpolation_matrix(knots, N
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
+
+from jaxmpc._checks import positive_int
 
 
 def check_knots(knots, horizon: int) -> tuple[int, ...]:
@@ -50,7 +54,8 @@ def interpolation_matrix(knots, horizon: int, offset: int = 0,
     ``offset = 1`` gives the shifted profile used to warm-start the next decision.
     """
     check_profile_kind(kind)
-    knots = np.asarray(knots, dtype=float)
+    positive_int(horizon, "horizon (N)")
+    knots = np.asarray(check_knots(knots, horizon), dtype=float)
     samples = np.arange(horizon, dtype=float) + offset
     matrix = np.zeros((horizon, knots.size))
     if kind == "constant":
@@ -67,4 +72,64 @@ def interpolation_matrix(knots, horizon: int, offset: int = 0,
 
 def piecewise_linear_profile(p, knots, horizon: int, kind: str = "linear"):
     """The profile ``(N, n_u)`` for knot values ``p: (n_knots, n_u)``."""
+    if jnp.ndim(p) != 2 or jnp.shape(p)[0] != len(tuple(knots)):
+        raise ValueError(f"p must have shape (n_knots={len(tuple(knots))}, n_u); "
+                         f"got {jnp.shape(p)}")
     return jnp.asarray(interpolation_matrix(knots, horizon, kind=kind)) @ p
+
+
+@dataclasses.dataclass(frozen=True)
+class InputProfile:
+    """The parameterisation of the future input, shared by the data-driven
+    :class:`~jaxmpc.controller.Controller` and the perfect-model
+    :class:`~jaxmpc.model_controller.ModelController`.
+
+    Attributes:
+        horizon: ``N``.
+        knots: knot indices (start at 0, strictly increasing, inside ``[0, N)``). ``None``
+            (the default) is the ramp ``(0, N - 1)``: the applied input and the end of the
+            horizon. A default relative to the horizon suits a plant nobody tuned: with a knot
+            near the start only, the horizon cost depends on the mean of the future input,
+            which the applied first value barely moves, so the applied input would be noise.
+        kind: ``"linear"`` (the paper's interpolation) or ``"constant"`` (each knot value held
+            until the next knot).
+
+    Raises:
+        ValueError: bad knots (named) or an unknown kind.
+    """
+
+    horizon: int = 100
+    knots: tuple[int, ...] | None = None
+    kind: str = "linear"
+
+    def __post_init__(self):
+        positive_int(self.horizon, "horizon (N)")
+        knots = (0, self.horizon - 1) if self.knots is None else self.knots
+        if self.horizon == 1:
+            knots = (0,) if self.knots is None else knots
+        object.__setattr__(self, "knots", check_knots(knots, self.horizon))
+        check_profile_kind(self.kind)
+
+    @property
+    def n_knots(self) -> int:
+        return len(self.knots)
+
+    def matrix(self, offset: int = 0) -> np.ndarray:
+        """``A: (N, n_knots)``, the profile ``A @ p`` at samples ``i + offset``."""
+        return interpolation_matrix(self.knots, self.horizon, offset, self.kind)
+
+    def shift(self) -> np.ndarray:
+        """``(n_knots, n_knots)``: knot values of the plan one sample later (warm start)."""
+        return self.matrix(offset=1)[list(self.knots)]
+
+    def box(self, u_lo, u_hi) -> tuple[np.ndarray, np.ndarray]:
+        """The input box tiled over the knots: flat ``(n_knots * n_u,)`` bounds."""
+        return np.tile(u_lo, self.n_knots), np.tile(u_hi, self.n_knots)
+
+    def initial_guess(self, u_lo, u_hi) -> np.ndarray:
+        """The box centre at every knot, ``(n_knots, n_u)``."""
+        return np.tile(0.5 * (np.asarray(u_lo) + np.asarray(u_hi)), (self.n_knots, 1))
+
+    def __call__(self, p):
+        """The profile ``(N, n_u)`` of knot values ``p: (n_knots, n_u)``."""
+        return jnp.asarray(self.matrix(), p.dtype) @ p

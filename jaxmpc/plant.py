@@ -44,6 +44,9 @@ class Plant:
         tau: sampling period.
         n_x, n_u, n_y: dimensions (static).
         name: label used in reports.
+        reference_step: an accurate step of the same plant, kept where ``step`` is a cheap
+            discretisation (the paper's single RK4 step) so that :func:`check_rk4_stability`
+            can tell where that discretisation is trustworthy; ``None`` otherwise.
     """
 
     step: Callable[[Any, Any], tuple[Any, Any]]
@@ -55,6 +58,7 @@ class Plant:
     n_u: int
     n_y: int
     name: str = "plant"
+    reference_step: Callable[[Any, Any], tuple[Any, Any]] | None = None
 
     def check(self, x0) -> None:
         """Run one step and the output map eagerly from ``x0`` at the box centre: raise
@@ -144,7 +148,10 @@ def vector_field_plant(
     if not tau > 0:
         raise ValueError(f"tau must be > 0; got {tau!r}")
     lo, hi = as_box(u_lo, u_hi)
+    n_x, n_y = positive_int(n_x, "n_x"), positive_int(n_y, "n_y")
+    _check_shapes(vector_field, "vector_field", output, n_x, lo.shape[0], n_y)
     post = post_step if post_step is not None else (lambda x: x)
+    reference_step = None
 
     if fixed_steps is not None:
         fixed_steps = positive_int(fixed_steps, "fixed_steps")
@@ -164,7 +171,7 @@ def vector_field_plant(
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
         # Kept to check, at the Python edge, where the single step is trustworthy.
-        step.reference = vector_field_plant(
+        reference_step = vector_field_plant(
             vector_field, output, lo, hi, tau, n_x, n_y, "kvaerno5", rtol, atol, max_steps,
             post_step, name).step
 
@@ -197,7 +204,25 @@ def vector_field_plant(
             ok = (solution.result == diffrax.RESULTS.successful) & jnp.all(jnp.isfinite(x_next))
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
-    return Plant(step, output, lo, hi, float(tau), int(n_x), lo.shape[0], int(n_y), name)
+    return Plant(step, output, lo, hi, float(tau), int(n_x), lo.shape[0], int(n_y), name,
+                 reference_step)
+
+
+def _check_shapes(step, step_name: str, output, n_x: int, n_u: int, n_y: int) -> None:
+    """Trace ``step(x: (n_x,), u: (n_u,))`` and ``output(x)`` on abstract values (nothing
+    is computed) and raise ``ValueError`` naming the function whose shape is wrong."""
+    x = jax.ShapeDtypeStruct((n_x,), jnp.float32)
+    u = jax.ShapeDtypeStruct((n_u,), jnp.float32)
+    for name, fn, args, shape in ((step_name, step, (x, u), (n_x,)),
+                                  ("output", output, (x,), (n_y,))):
+        try:
+            out = jax.eval_shape(fn, *args)
+        except Exception as err:  # a user function can fail in any way; say which one
+            raise ValueError(f"plant {name} failed on x: ({n_x},)"
+                             + (f", u: ({n_u},)" if len(args) == 2 else "") + f": {err}") from err
+        if getattr(out, "shape", None) != shape:
+            raise ValueError(f"plant {name} must return an array of shape {shape}; got "
+                             f"{getattr(out, 'shape', out)!r}")
 
 
 def step_plant(
@@ -217,6 +242,8 @@ def step_plant(
     if not tau > 0:
         raise ValueError(f"tau must be > 0; got {tau!r}")
     lo, hi = as_box(u_lo, u_hi)
+    n_x, n_y = positive_int(n_x, "n_x"), positive_int(n_y, "n_y")
+    _check_shapes(step, "step", output, n_x, lo.shape[0], n_y)
 
     def checked_step(x, u):
         x_next = step(x, u)
@@ -256,7 +283,7 @@ def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
     step; returns the indices whose relative difference exceeds ``rtol`` and issues a
     ``UserWarning`` naming them. Other plants return ``[]``.
     """
-    reference = getattr(plant.step, "reference", None)
+    reference = plant.reference_step
     if reference is None:
         return []
     x0s = plant.check_state(x0s, "x0s")
@@ -278,3 +305,64 @@ def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
             stacklevel=2,
         )
     return bad
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PlantSpec:
+    """A plant with the defaults an experiment needs (what ``[plant]`` in a config builds).
+
+    Attributes:
+        plant: the :class:`Plant`.
+        initial_states: ``(S, n_x)`` default closed-loop initial states.
+        excitation_x0: ``(n_x,)`` the state the learning record starts from.
+        state_lo, state_hi: ``(n_x,)`` the box random or grid initial states are drawn from.
+        references: named reference values of the mean of output 0 (e.g. a known optimum),
+            which reports and figures compare against; none: no comparison.
+        windows: ``((t_start, t_end), ...)`` the time windows reports average the output over
+            (clipped to the run); none: the second half of the run.
+
+    Raises:
+        ValueError: a state of the wrong length or a non-finite value (named).
+    """
+
+    plant: Plant
+    initial_states: tuple[tuple[float, ...], ...] = ()
+    excitation_x0: tuple[float, ...] = ()
+    state_lo: tuple[float, ...] = ()
+    state_hi: tuple[float, ...] = ()
+    references: dict = dataclasses.field(default_factory=dict)
+    windows: tuple[tuple[float, float], ...] = ()
+
+    def __post_init__(self):
+        if not isinstance(self.plant, Plant):
+            raise ValueError(f"PlantSpec.plant must be a Plant; got {self.plant!r}")
+        n_x = self.plant.n_x
+        if self.initial_states:
+            self.plant.check_state(self.initial_states, "initial_states")
+        for name in ("excitation_x0", "state_lo", "state_hi"):
+            value = getattr(self, name)
+            if value and np.shape(value) != (n_x,):
+                raise ValueError(f"{name} must have {n_x} entries; got {value!r}")
+        if self.state_lo and self.state_hi and np.any(np.asarray(self.state_lo)
+                                                      > np.asarray(self.state_hi)):
+            raise ValueError(f"state_lo must be <= state_hi; got {self.state_lo!r}, "
+                             f"{self.state_hi!r}")
+        for name, value in self.references.items():
+            if not (isinstance(name, str) and np.isfinite(value)):
+                raise ValueError(f"references must map names to finite numbers; got "
+                                 f"{name!r}: {value!r}")
+        for window in self.windows:
+            if len(window) != 2 or not window[0] < window[1]:
+                raise ValueError(f"windows must be (start, end) pairs with start < end; "
+                                 f"got {window!r}")
+
+    @staticmethod
+    def of(value, where: str = "plant factory") -> "PlantSpec":
+        """``value`` as a spec: a :class:`PlantSpec` as it is, a bare :class:`Plant` with no
+        defaults; ``ValueError`` naming ``where`` for anything else."""
+        if isinstance(value, PlantSpec):
+            return value
+        if isinstance(value, Plant):
+            return PlantSpec(value)
+        raise ValueError(f"{where} must return a jaxmpc Plant or PlantSpec; got "
+                         f"{type(value).__name__}: {value!r}")

@@ -52,8 +52,10 @@ def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> Non
     plt.close(fig)
 
 
-def plot_closed_loop_grid(y, u, tau, initial_states, y_ref, path: Path, title: str = "") -> None:
-    """One panel per scenario (3 columns): output with the reference level, input below it."""
+def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Path,
+                          title: str = "") -> None:
+    """One panel per scenario (3 columns): output 0 with the plant's named reference levels
+    (none: no line), input 0 on a second axis."""
     n = y.shape[0]
     cols = 3
     rows = -(-n // cols)
@@ -65,12 +67,11 @@ def plot_closed_loop_grid(y, u, tau, initial_states, y_ref, path: Path, title: s
             ax.axis("off")
             continue
         ax.plot(t, y[i, :, 0], lw=1.0, label="y")
-        ax.axhline(y_ref, color="k", ls="--", lw=0.8, label=f"steady opt {y_ref:.4f}")
-        ax.set_ylim(0, max(0.15, float(np.nanmax(y[i, :, 0])) * 1.05))
+        for (name, value), style in zip(references.items(), ("--", ":", "-.", "-")):
+            ax.axhline(value, color="k", ls=style, lw=0.8, label=f"{name} {value:.4g}")
         ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
         twin = ax.twinx()
         twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7)
-        twin.set_ylim(0, 0.5)
         if i == 0:
             ax.legend(fontsize=7, loc="upper right")
     fig.suptitle(title)

@@ -14,9 +14,18 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from jaxmpc.optimisers.torczon import TORCZON_NONFINITE, TORCZON_OK, Objective, TorczonResult
+from jaxmpc._checks import positive_int
+from jaxmpc.optimisers.torczon import _torczon_solver
+from jaxmpc.optimisers.search import (
+    SEARCH_NONFINITE,
+    SEARCH_OK,
+    Objective,
+    SearchResult,
+    multistart,
+    register_solver,
+)
 
-GradientResult = TorczonResult  # same fields: x, f, n_evals, status
+GradientResult = SearchResult  # x, f, n_evals, status
 
 
 class _State(NamedTuple):
@@ -33,6 +42,7 @@ def projected_gradient(
 
     ``n_evals`` counts value-and-gradient evaluations (``n_steps + 1``).
     """
+    positive_int(n_steps, "n_steps", minimum=0)
     width = hi - lo
     optimiser = optax.adam(learning_rate)
 
@@ -58,17 +68,17 @@ def projected_gradient(
     improved = last < state.best_f
     best_x = jnp.where(improved, lo + state.z * width, state.best_x)
     best_f = jnp.where(improved, last, state.best_f)
-    status = jnp.where(jnp.isfinite(best_f), TORCZON_OK, TORCZON_NONFINITE).astype(jnp.int32)
+    status = jnp.where(jnp.isfinite(best_f), SEARCH_OK, SEARCH_NONFINITE).astype(jnp.int32)
     return GradientResult(best_x, best_f, jnp.int32(n_steps + 1), status)
 
 
-def refine(fn: Objective, start: TorczonResult, args, lo, hi, n_steps: int,
-           learning_rate: float = 0.02) -> TorczonResult:
+def refine(fn: Objective, start: SearchResult, args, lo, hi, n_steps: int,
+           learning_rate: float = 0.02) -> SearchResult:
     """Polish a search result with projected gradient steps; keep the polished point only if
     its value is lower, so refinement never makes a solution worse."""
     polished = projected_gradient(fn, start.x, args, lo, hi, n_steps, learning_rate)
     better = polished.f < start.f
-    return TorczonResult(
+    return SearchResult(
         jnp.where(better, polished.x, start.x),
         jnp.where(better, polished.f, start.f),
         start.n_evals + polished.n_evals,
@@ -82,16 +92,21 @@ def multistart_gradient(fn: Objective, key, warm_start, args, lo, hi, n_starts: 
     """Projected gradient from the warm start, the ``fixed_starts: (k, n)`` (e.g. a cold
     start at the box centre; none by default) and ``n_starts - 1 - k`` uniform starts, all
     vmapped."""
-    fixed = (jnp.zeros((0, warm_start.shape[0]), warm_start.dtype) if fixed_starts is None
-             else jnp.asarray(fixed_starts, warm_start.dtype))
-    if fixed.shape[0] > n_starts - 1:
-        raise ValueError(f"n_starts={n_starts} leaves no room for the warm start and "
-                         f"{fixed.shape[0]} fixed start(s)")
-    random_starts = jax.random.uniform(key, (n_starts - 1 - fixed.shape[0],
-                                             warm_start.shape[0]), warm_start.dtype, lo, hi)
-    starts = jnp.concatenate([warm_start[None], fixed, random_starts], axis=0)
-    results = jax.vmap(
-        lambda x0: projected_gradient(fn, x0, args, lo, hi, n_steps, learning_rate))(starts)
-    winner = jnp.argmin(results.f)
-    return GradientResult(results.x[winner], results.f[winner], jnp.sum(results.n_evals),
-                          results.status[winner])
+    return multistart(
+        lambda x0: projected_gradient(fn, x0, args, lo, hi, n_steps, learning_rate),
+        key, warm_start, lo, hi, n_starts, fixed_starts)
+
+
+def _gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
+    return multistart_gradient(fn, key, warm_x, args, lo, hi, search.n_starts,
+                               search.gradient_steps, search.gradient_learning_rate,
+                               fixed_starts)
+
+
+def _torczon_gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
+    best = _torczon_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts)
+    return refine(fn, best, args, lo, hi, search.gradient_steps, search.gradient_learning_rate)
+
+
+register_solver("gradient", _gradient_solver, needs_gradient=True)
+register_solver("torczon+gradient", _torczon_gradient_solver, needs_gradient=True)

@@ -20,16 +20,24 @@ Write for one instance; ``vmap`` from outside (:func:`multistart_torczon`). The 
 
 from __future__ import annotations
 
-from typing import Any, Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-Objective = Callable[[jax.Array, Any], jax.Array]
+from jaxmpc._checks import positive_int
+from jaxmpc.optimisers.search import (
+    SEARCH_NONFINITE,
+    SEARCH_OK,
+    Objective,
+    SearchResult,
+    multistart,
+    register_solver,
+)
 
-# Status codes (failure is data inside jit).
-TORCZON_OK = 0
-TORCZON_NONFINITE = 1  # no finite value was ever found
+# Status codes (failure is data inside jit): the search module's.
+TORCZON_OK = SEARCH_OK
+TORCZON_NONFINITE = SEARCH_NONFINITE
 
 
 class TorczonState(NamedTuple):
@@ -136,19 +144,18 @@ def torczon_step(fn: Objective, state: TorczonState, args, lo, hi) -> TorczonSta
     )
 
 
-class TorczonResult(NamedTuple):
-    """``x: (n,)`` best point, ``f`` its value, ``n_evals``, ``status`` (0 = ok)."""
-
-    x: jax.Array
-    f: jax.Array
-    n_evals: jax.Array
-    status: jax.Array
+TorczonResult = SearchResult  # x, f, n_evals, status
 
 
 def torczon(
     fn: Objective, x0, args, lo, hi, n_iterations: int, initial_step=0.1
 ) -> TorczonResult:
-    """Fixed-budget driver: ``n_iterations`` (static) steps from ``x0`` in a ``fori_loop``."""
+    """Fixed-budget driver: ``n_iterations`` (static) steps from ``x0`` in a ``fori_loop``.
+
+    Raises:
+        ValueError: a negative ``n_iterations``.
+    """
+    positive_int(n_iterations, "n_iterations", minimum=0)
     state = torczon_init(fn, x0, args, lo, hi, initial_step)
     state = jax.lax.fori_loop(
         0, n_iterations, lambda _, s: torczon_step(fn, s, args, lo, hi), state
@@ -172,17 +179,16 @@ def multistart_torczon(
     The single-start search is ``vmap``-ed over the starts; the best result is kept.
     ``n_evals`` is the total over all starts.
     """
-    random_starts = jax.random.uniform(
-        key, (n_starts - 1, warm_start.shape[0]), warm_start.dtype, lo, hi
-    )
-    starts = jnp.concatenate([warm_start[None], random_starts], axis=0)
-    results = jax.vmap(
-        lambda x0: torczon(fn, x0, args, lo, hi, n_iterations, initial_step)
-    )(starts)
-    winner = jnp.argmin(results.f)
-    return TorczonResult(
-        results.x[winner],
-        results.f[winner],
-        jnp.sum(results.n_evals),
-        results.status[winner],
-    )
+    positive_int(n_iterations, "n_iterations", minimum=0)
+    return multistart(lambda x0: torczon(fn, x0, args, lo, hi, n_iterations, initial_step),
+                      key, warm_start, lo, hi, n_starts)
+
+
+def _torczon_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
+    return multistart(
+        lambda x0: torczon(fn, x0, args, lo, hi, search.n_iterations,
+                           search.initial_step * (hi - lo)),
+        key, warm_x, lo, hi, search.n_starts, fixed_starts)
+
+
+register_solver("torczon", _torczon_solver, needs_gradient=False)

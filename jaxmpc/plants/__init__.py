@@ -9,15 +9,24 @@ from jaxmpc.plants.cstr import (
     CSTR_Y_STEADY_OPT,
     bailey_cstr,
     cstr_output,
+    cstr_spec,
     cstr_vector_field,
 )
 from jaxmpc.plants.chemostat import (
     CHEMOSTAT_INITIAL_STATES,
     chemostat,
+    chemostat_spec,
     chemostat_vector_field,
 )
 
+#: Built-in plants by name (``[plant] name`` in a config): factories of a
+#: :class:`~jaxmpc.plant.PlantSpec`, whose keyword arguments are ``[plant.options]``.
+BUILTIN_PLANTS = {"cstr": cstr_spec, "chemostat": chemostat_spec}
+
 __all__ = [
+    "BUILTIN_PLANTS",
+    "chemostat_spec",
+    "cstr_spec",
     "CHEMOSTAT_INITIAL_STATES",
     "CSTR_INITIAL_STATES",
     "CSTR_TAU",

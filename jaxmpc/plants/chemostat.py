@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxmpc.plant import Plant, vector_field_plant
+from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 CHEMOSTAT_MU_MAX = 1.0
 CHEMOSTAT_KS = 0.5
@@ -72,3 +72,22 @@ def chemostat(feed_input: bool = False, integrator: str = "tsit5", rtol: float =
     return vector_field_plant(chemostat_vector_field, output, lo, hi, CHEMOSTAT_TAU, n_x=2,
                               n_y=n_y, integrator=integrator, rtol=rtol, atol=atol,
                               name="chemostat_mimo" if feed_input else "chemostat")
+
+
+#: Where the learning record starts, and the box of random initial states.
+CHEMOSTAT_EXCITATION_X0 = (2.0, 5.0)
+CHEMOSTAT_STATE_LO = (0.2, 0.2)
+CHEMOSTAT_STATE_HI = (5.0, 9.0)
+#: The example study's report window (after the start-up transient).
+CHEMOSTAT_WINDOWS = ((15.0, 40.0),)
+
+
+def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: float = 1e-7,
+                   atol: float = 1e-9) -> PlantSpec:
+    """The chemostat with its experiment defaults (``[plant] name = "chemostat"``; the
+    arguments are :func:`chemostat`'s). No reference value: its best constant input depends
+    on the cost, which ``examples/chemostat.py`` finds by a grid search."""
+    return PlantSpec(chemostat(feed_input, integrator, rtol, atol),
+                     initial_states=CHEMOSTAT_INITIAL_STATES,
+                     excitation_x0=CHEMOSTAT_EXCITATION_X0, state_lo=CHEMOSTAT_STATE_LO,
+                     state_hi=CHEMOSTAT_STATE_HI, windows=CHEMOSTAT_WINDOWS)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
-from jaxmpc.plant import Plant, vector_field_plant
+from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 CSTR_U_LO = 0.049
 CSTR_U_HI = 0.449
@@ -84,4 +84,29 @@ def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 
         post_step=_clamp_reactant if integrator == "rk4" else None,
         name="bailey_cstr",
         fixed_steps=fixed_steps,
+    )
+
+
+#: Start of the learning record.
+CSTR_EXCITATION_X0 = (0.1, 0.1, 0.15)
+#: The box random initial states are drawn from (the reference study's).
+CSTR_STATE_LO = (0.0, 0.0, 0.05)
+CSTR_STATE_HI = (0.5, 0.3, 0.4)
+#: The paper's report windows, and the long-run one.
+CSTR_WINDOWS = ((2.0, 10.0), (6.0, 10.0), (10.0, 20.0))
+
+
+def cstr_spec(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e-9,
+              max_steps: int = 4096, fixed_steps: int | None = None) -> PlantSpec:
+    """The CSTR with its experiment defaults: the nine reference initial states, the state
+    box, the excitation start and the steady and periodic optima (``[plant] name = "cstr"``;
+    the arguments are :func:`bailey_cstr`'s, ``[plant.options]`` in a config)."""
+    return PlantSpec(
+        bailey_cstr(integrator, rtol, atol, max_steps, fixed_steps),
+        initial_states=CSTR_INITIAL_STATES,
+        excitation_x0=CSTR_EXCITATION_X0,
+        state_lo=CSTR_STATE_LO,
+        state_hi=CSTR_STATE_HI,
+        references={"steady_opt": CSTR_Y_STEADY_OPT, "periodic_opt": CSTR_Y_PERIODIC_OPT},
+        windows=CSTR_WINDOWS,
     )

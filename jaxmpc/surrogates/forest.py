@@ -12,15 +12,17 @@ comparison give the same branch for every float32 input, points exactly on thres
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from flax import struct
 from sklearn.cluster import KMeans
 from sklearn.ensemble import RandomForestRegressor
 
-from jaxmpc._checks import finite_array, positive_int
+from jaxmpc._checks import check_spread_weight, finite_array, positive_int
+from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 
 
 class ClusteredForest:
@@ -52,7 +54,8 @@ class ClusteredForest:
         return out
 
 
-class ForestParams(NamedTuple):
+@struct.dataclass
+class ForestParams:
     """Array form of a (clustered) forest: ``K`` clusters of ``E`` trees, ``M`` nodes in all.
 
     Each cluster's trees share one node table, laid out level by level across all trees (the
@@ -68,7 +71,7 @@ class ForestParams(NamedTuple):
     roots: jax.Array  # (K, E) int32
     value: jax.Array  # (K, M) float: leaf values (0 on internal nodes)
     spread_weight: jax.Array  # () float: predict mean + spread_weight * std over trees
-    depth: int  # static: levels to walk
+    depth: int = struct.field(pytree_node=False)  # static: levels to walk
 
     @property
     def n_features(self) -> int:
@@ -79,13 +82,6 @@ class ForestParams(NamedTuple):
 FEATURE_BITS = 8
 MAX_FEATURES = 1 << FEATURE_BITS
 MAX_NODES = 1 << (31 - FEATURE_BITS)
-
-
-jax.tree_util.register_pytree_node(
-    ForestParams,
-    lambda p: (tuple(p[:5]), p.depth),
-    lambda depth, leaves: ForestParams(*leaves, depth),
-)
 
 
 def fit_forest(
@@ -189,8 +185,7 @@ def forest_to_jax(model: ClusteredForest, spread_weight: float = 0.0) -> ForestP
             profiles whose cost the forest underestimates (the "winner's curse" of a search over
             a noisy model): the more search, the larger that bias.
     """
-    if not (np.isfinite(spread_weight) and spread_weight >= 0):
-        raise ValueError(f"spread_weight must be finite and >= 0; got {spread_weight!r}")
+    check_spread_weight(spread_weight)
     trees = [[est.tree_ for est in forest.estimators_] for forest in model.forests]
     if len({len(forest) for forest in trees}) != 1:
         raise ValueError("all clusters must have the same number of trees")
@@ -230,6 +225,9 @@ def forest_predict(params: ForestParams, features):
 
     Walks all trees of the selected cluster in lock-step for ``params.depth`` levels.
     """
+    if jnp.shape(features) != (params.n_features,):
+        raise ValueError(f"forest_predict: features must have shape ({params.n_features},) "
+                         f"(one regressor); got {jnp.shape(features)}")
     if params.centers.shape[0] == 1:
         cluster = jnp.int32(0)
     else:
@@ -253,3 +251,61 @@ def forest_predict(params: ForestParams, features):
     per_tree = params.value.at[cluster, leaves].get(mode=in_bounds)
     mean = jnp.mean(per_tree)
     return mean + params.spread_weight * jnp.sqrt(jnp.mean((per_tree - mean) ** 2))
+
+
+@dataclasses.dataclass(frozen=True)
+class ForestSettings:
+    """Fit settings of the forest surrogate (``[surrogate.forest]``).
+
+    Attributes:
+        n_estimators, max_leaf_nodes: scikit-learn's ``RandomForestRegressor`` size.
+        n_clusters: 1 for one forest; ``K > 1`` is the paper's piecewise KMeans variant.
+        seed: seeds KMeans and the forests.
+        spread_weight: predict ``mean + spread_weight * std`` over the trees (see
+            :func:`forest_to_jax`).
+    """
+
+    n_estimators: int = 100
+    max_leaf_nodes: int = 1200
+    n_clusters: int = 1
+    seed: int = 0
+    spread_weight: float = 0.0
+
+    def __post_init__(self):
+        positive_int(self.n_estimators, "n_estimators")
+        positive_int(self.max_leaf_nodes, "max_leaf_nodes", minimum=2)
+        positive_int(self.n_clusters, "n_clusters")
+        positive_int(self.seed, "seed", minimum=0)
+        check_spread_weight(self.spread_weight)
+
+
+def _fit(features, labels, settings: ForestSettings, progress: bool = False) -> Fitted:
+    reference = fit_forest(features, labels, settings.n_estimators, settings.max_leaf_nodes,
+                           settings.n_clusters, settings.seed)
+    return Fitted(forest_to_jax(reference, settings.spread_weight), reference)
+
+
+_ARRAYS = ("centers", "nodes", "roots", "value", "spread_weight")
+
+
+def _to_arrays(params: ForestParams):
+    return {f: np.asarray(getattr(params, f)) for f in _ARRAYS}, {"depth": int(params.depth)}
+
+
+def _from_arrays(arrays, static) -> ForestParams:
+    check_arrays(arrays, _ARRAYS, "forest")
+    depth = static.get("depth") if isinstance(static, dict) else None
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+        raise ValueError(f"forest: depth must be an integer >= 0; got {depth!r}")
+    nodes = np.asarray(arrays["nodes"])
+    if nodes.ndim != 3 or nodes.shape[2] != 2 or nodes.dtype != np.int32:
+        raise ValueError(f"forest: nodes must be int32 of shape (K, M, 2); got {nodes.dtype} "
+                         f"{nodes.shape}")
+    return ForestParams(*(jnp.asarray(arrays[f]) for f in _ARRAYS), depth)
+
+
+FOREST = register_surrogate(SurrogateKind(
+    name="forest", settings=ForestSettings, params_type=ForestParams, fit=_fit,
+    predict=forest_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
+    mean_params=lambda p: p.replace(spread_weight=jnp.zeros_like(p.spread_weight)),
+    differentiable=False))

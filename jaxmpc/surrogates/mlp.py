@@ -26,9 +26,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from flax import struct
 from tqdm.auto import tqdm
 
-from jaxmpc._checks import finite_array, positive_int
+from jaxmpc._checks import check_spread_weight, finite_array, positive_int
+from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 
 ACTIVATIONS = {"swish": nn.swish, "tanh": jnp.tanh, "softplus": nn.softplus, "gelu": nn.gelu}
 
@@ -45,7 +47,8 @@ class _Network(nn.Module):
         return nn.Dense(1)(x)[..., 0]
 
 
-class MLPParams(NamedTuple):
+@struct.dataclass
+class MLPParams:
     """Weights (stacked over ``n_members``) and standardisation of a fitted MLP ensemble
     (a pytree; ``widths`` and ``activation`` are static)."""
 
@@ -55,8 +58,8 @@ class MLPParams(NamedTuple):
     y_mean: jax.Array  # ()
     y_std: jax.Array  # ()
     spread_weight: jax.Array  # ()
-    widths: tuple[int, ...]
-    activation: str
+    widths: tuple[int, ...] = struct.field(pytree_node=False)
+    activation: str = struct.field(pytree_node=False)
 
     @property
     def n_features(self) -> int:
@@ -67,16 +70,12 @@ class MLPParams(NamedTuple):
         return int(self.weights["Dense_0"]["kernel"].shape[0])
 
 
-jax.tree_util.register_pytree_node(
-    MLPParams,
-    lambda p: (tuple(p[:6]), (p.widths, p.activation)),
-    lambda aux, leaves: MLPParams(*leaves, *aux),
-)
-
-
 def mlp_predict(params: MLPParams, features):
     """Predicted cost for one regressor ``features: (n_features,)`` -> scalar (smooth):
     the ensemble mean plus ``spread_weight`` times the ensemble standard deviation."""
+    if jnp.shape(features) != (params.n_features,):
+        raise ValueError(f"mlp_predict: features must have shape ({params.n_features},) "
+                         f"(one regressor); got {jnp.shape(features)}")
     dtype = params.weights["Dense_0"]["kernel"].dtype
     z = ((features - params.x_mean) / params.x_std).astype(dtype)
     network = _Network(params.widths, params.activation)
@@ -122,8 +121,7 @@ class MLPTrainSettings:
 
     def __post_init__(self):
         positive_int(self.n_members, "n_members")
-        if not (np.isfinite(self.spread_weight) and self.spread_weight >= 0):
-            raise ValueError(f"spread_weight must be finite and >= 0; got {self.spread_weight!r}")
+        check_spread_weight(self.spread_weight)
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64; got {self.dtype!r}")
         if self.activation not in ACTIVATIONS:
@@ -253,3 +251,55 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                        jnp.asarray(y_std, stats_dtype), jnp.asarray(s.spread_weight, stats_dtype),
                        tuple(s.widths), s.activation)
     return MLPFit(params, history, best_epoch, time.perf_counter() - start)
+
+
+def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False) -> Fitted:
+    params = fit_mlp(features, labels, settings, progress=progress).params
+    check_mlp_params(params, np.shape(features)[1])
+    return Fitted(params, None)
+
+
+_STATS = ("x_mean", "x_std", "y_mean", "y_std", "spread_weight")
+
+
+def _to_arrays(params: MLPParams):
+    arrays = {f: np.asarray(getattr(params, f)) for f in _STATS}
+    for layer, leaves in params.weights.items():
+        for leaf, value in leaves.items():
+            arrays[f"weights/{layer}/{leaf}"] = np.asarray(value)
+    return arrays, {"widths": list(params.widths), "activation": params.activation}
+
+
+def _from_arrays(arrays, static) -> MLPParams:
+    check_arrays(arrays, _STATS, "mlp")
+    if not isinstance(static, dict):
+        raise ValueError(f"mlp: static settings must be a table; got {static!r}")
+    widths, activation = static.get("widths"), static.get("activation")
+    if not (isinstance(widths, list) and widths
+            and all(isinstance(w, int) and not isinstance(w, bool) and w > 0 for w in widths)):
+        raise ValueError(f"mlp: widths must be a non-empty list of positive integers; "
+                         f"got {widths!r}")
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"mlp: activation must be one of {sorted(ACTIVATIONS)}; "
+                         f"got {activation!r}")
+    weights: dict = {}
+    for name, value in arrays.items():
+        if name.startswith("weights/"):
+            parts = name.split("/")
+            if len(parts) != 3:
+                raise ValueError(f"mlp: bad weight array name {name!r}")
+            weights.setdefault(parts[1], {})[parts[2]] = jnp.asarray(value)
+    expected = {f"Dense_{i}" for i in range(len(widths) + 1)}
+    if set(weights) != expected or any(set(v) != {"kernel", "bias"} for v in weights.values()):
+        raise ValueError(f"mlp: weight arrays {sorted(weights)} do not match widths {widths}")
+    params = MLPParams(weights, *(jnp.asarray(arrays[f]) for f in _STATS), tuple(widths),
+                       activation)
+    check_mlp_params(params, params.n_features)
+    return params
+
+
+MLP = register_surrogate(SurrogateKind(
+    name="mlp", settings=MLPTrainSettings, params_type=MLPParams, fit=_fit,
+    predict=mlp_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
+    mean_params=lambda p: p.replace(spread_weight=jnp.zeros_like(p.spread_weight)),
+    differentiable=True))

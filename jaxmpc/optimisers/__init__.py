@@ -1,0 +1,9 @@
+"""Box-constrained searches: Torczon (derivative-free), projected gradient, refinement.
+
+Importing the package registers the built-in solvers of :class:`~jaxmpc.optimisers.search.Search`.
+"""
+
+from jaxmpc.optimisers import gradient, torczon  # noqa: F401  (register the built-in solvers)
+from jaxmpc.optimisers.search import SOLVERS, Search, SearchResult, multistart, register_solver
+
+__all__ = ["SOLVERS", "Search", "SearchResult", "multistart", "register_solver"]

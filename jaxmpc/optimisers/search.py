@@ -1,0 +1,128 @@
+"""Searches over a box: one result type, one multi-start helper, one settings value.
+
+A *local search* maps a start ``x0: (n,)`` to a :class:`SearchResult`; :func:`multistart`
+runs it from the warm start, optional fixed starts and uniform random starts (vmapped) and
+keeps the best. A :class:`Search` is the value a controller holds: the solver, by its
+registered name, and its budget. Solvers are registered in :data:`SOLVERS`
+(:func:`register_solver`), so configs name them and no caller branches on the name.
+
+Every solver sees only ``fn(x: (n,), args) -> scalar`` and the box ``lo, hi: (n,)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc._checks import positive_int
+
+Objective = Callable[[jax.Array, Any], jax.Array]
+
+# Status codes (failure is data inside jit).
+SEARCH_OK = 0
+SEARCH_NONFINITE = 1  # no finite value was ever found
+
+
+class SearchResult(NamedTuple):
+    """``x: (n,)`` best point, ``f`` its value, ``n_evals`` (objective evaluations, all starts
+    together), ``status`` (:data:`SEARCH_OK` or :data:`SEARCH_NONFINITE`)."""
+
+    x: jax.Array
+    f: jax.Array
+    n_evals: jax.Array
+    status: jax.Array
+
+
+def multistart(local: Callable[[jax.Array], SearchResult], key, warm_start, lo, hi,
+               n_starts: int, fixed_starts=None) -> SearchResult:
+    """Run ``local`` from ``warm_start: (n,)``, then the ``fixed_starts: (k, n)`` (none by
+    default), then ``n_starts - 1 - k`` uniform starts in the box drawn from ``key``, all
+    ``vmap``-ed; the best result wins and ``n_evals`` is the total.
+
+    Raises:
+        ValueError: ``n_starts < 1``, or no room for the fixed starts.
+    """
+    positive_int(n_starts, "n_starts")
+    fixed = (jnp.zeros((0, warm_start.shape[0]), warm_start.dtype) if fixed_starts is None
+             else jnp.asarray(fixed_starts, warm_start.dtype))
+    if fixed.shape[0] > n_starts - 1:
+        raise ValueError(f"n_starts={n_starts} leaves no room for the warm start and "
+                         f"{fixed.shape[0]} fixed start(s)")
+    random_starts = jax.random.uniform(key, (n_starts - 1 - fixed.shape[0],
+                                             warm_start.shape[0]), warm_start.dtype, lo, hi)
+    starts = jnp.concatenate([warm_start[None], fixed, random_starts], axis=0)
+    results = jax.vmap(local)(starts)
+    winner = jnp.argmin(results.f)
+    return SearchResult(results.x[winner], results.f[winner], jnp.sum(results.n_evals),
+                        results.status[winner])
+
+
+Solver = Callable[..., SearchResult]
+
+
+class SolverEntry(NamedTuple):
+    """A registered solver: ``run(search, fn, key, warm_x, args, lo, hi, fixed_starts)`` and
+    whether it needs a differentiable objective."""
+
+    run: Solver
+    needs_gradient: bool
+
+
+#: Solvers by name; add one with :func:`register_solver`.
+SOLVERS: dict[str, SolverEntry] = {}
+
+
+def register_solver(name: str, run: Solver, needs_gradient: bool) -> None:
+    """Make ``run(search, fn, key, warm_x, args, lo, hi, fixed_starts) -> SearchResult``
+    available as ``Search(solver=name)``."""
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"solver name must be a non-empty string; got {name!r}")
+    SOLVERS[name] = SolverEntry(run, bool(needs_gradient))
+
+
+@dataclasses.dataclass(frozen=True)
+class Search:
+    """A search and its budget (static: they fix loop lengths and the number of starts).
+
+    Attributes:
+        solver: a name in :data:`SOLVERS`: ``"torczon"`` (the paper's derivative-free
+            search, any surrogate), ``"gradient"`` (multi-start projected Adam; needs a
+            differentiable objective) or ``"torczon+gradient"`` (Torczon, then gradient
+            refinement of its best point, kept only if better).
+        n_starts: starts per decision (the first is the warm start).
+        n_iterations: Torczon iterations per start.
+        initial_step: Torczon's initial simplex edge as a fraction of the box width.
+        gradient_steps, gradient_learning_rate: the gradient phase, in box-normalised units.
+    """
+
+    solver: str = "torczon"
+    n_starts: int = 1
+    n_iterations: int = 30
+    initial_step: float = 0.25
+    gradient_steps: int = 30
+    gradient_learning_rate: float = 0.02
+
+    def __post_init__(self):
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {sorted(SOLVERS)}; got {self.solver!r}")
+        positive_int(self.n_starts, "n_starts")
+        positive_int(self.n_iterations, "n_iterations", minimum=0)
+        if not 0.0 < self.initial_step <= 1.0:
+            raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
+        positive_int(self.gradient_steps, "gradient_steps", minimum=0)
+        if not (self.gradient_learning_rate > 0 and np.isfinite(self.gradient_learning_rate)):
+            raise ValueError(f"gradient_learning_rate must be finite and > 0; "
+                             f"got {self.gradient_learning_rate!r}")
+
+    @property
+    def needs_gradient(self) -> bool:
+        return SOLVERS[self.solver].needs_gradient
+
+    def __call__(self, fn: Objective, key, warm_x, args, lo, hi,
+                 fixed_starts=None) -> SearchResult:
+        """Minimise ``fn(., args)`` over the box from ``warm_x: (n,)`` (pure, jit-able)."""
+        return SOLVERS[self.solver].run(self, fn, key, warm_x, args, lo, hi, fixed_starts)

@@ -1,0 +1,54 @@
+"""The receding-horizon step, one function for every driver.
+
+Decide on the latest observation, let the guard look at the decision, and shift the plan by
+one sample to warm-start the next decision. The batched closed loop
+(:func:`jaxmpc.closed_loop.closed_loop`), the step-by-step
+:class:`~jaxmpc.live.LiveController` and the perfect-model loop
+(:func:`jaxmpc.model_controller.model_closed_loop`) all call :func:`receding_horizon_step`;
+a controller only has to provide ``decide_on(params, observation, warm_p, key)``,
+``warm_start(p)`` and ``initial_guess()``.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+
+from jaxmpc.guard import Guard, GuardedInput, guard_decision
+
+
+class PlanState(NamedTuple):
+    """What a receding-horizon controller carries from one sample to the next."""
+
+    warm_p: jax.Array  # (n_knots, n_u) the previous plan shifted by one sample
+    last_good_u: jax.Array  # (n_u,) the last input the guard did not override
+
+
+def initial_plan(controller, last_u) -> PlanState:
+    """The plan before the first decision: the controller's initial guess, and ``last_u:
+    (n_u,)`` (e.g. the last warm-up input) as the input to fall back on."""
+    return PlanState(controller.initial_guess().astype(last_u.dtype), last_u)
+
+
+def receding_horizon_step(controller, params, guard: Guard, state: PlanState, observation,
+                          key):
+    """One decision, guarded, and the next plan state (pure, jit-able, vmap-able).
+
+    Args:
+        controller: a :class:`~jaxmpc.controller.Controller` (``observation = (y_past: (N,
+            n_y), u_past: (N, n_u))``) or a :class:`~jaxmpc.model_controller.ModelController`
+            (``observation = x: (n_x,)``).
+        params: the controller's parameters (the surrogate's; ``None`` for a model).
+        guard: :class:`~jaxmpc.guard.Guard`.
+        state: :class:`PlanState`.
+        key: randomness of the search.
+
+    Returns:
+        ``(next_state, decision, guarded)``: the :class:`PlanState` for the next sample, the
+        :class:`~jaxmpc.controller.Decision` and the :class:`~jaxmpc.guard.GuardedInput`
+        (``guarded.u`` is the input to apply).
+    """
+    decision = controller.decide_on(params, observation, state.warm_p, key)
+    guarded: GuardedInput = guard_decision(guard, decision, state.last_good_u)
+    return PlanState(controller.warm_start(decision.p), guarded.last_good_u), decision, guarded

@@ -1,0 +1,140 @@
+"""Plants and costs by reference: a built-in name or a user factory ``"module:function"``.
+
+``[plant]`` and ``[cost]`` in a config are :class:`PlantRef` and :class:`CostRef`: either the
+``name`` of a built-in (:data:`jaxmpc.plants.BUILTIN_PLANTS`,
+:data:`jaxmpc.costs.BUILTIN_COSTS`) or a ``factory``, ``"package.module:function"`` or
+``"path/to/file.py:function"`` (a relative path is taken from the config file's folder),
+called with the keyword arguments of ``options``. A plant factory returns a
+:class:`~jaxmpc.plant.Plant` or a :class:`~jaxmpc.plant.PlantSpec`; a cost factory returns a
+cost ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import importlib.util
+import inspect
+import sys
+from pathlib import Path
+from typing import Callable
+
+from jaxmpc.costs import BUILTIN_COSTS, Cost, check_cost, with_output_bounds
+from jaxmpc.plant import PlantSpec
+from jaxmpc.plants import BUILTIN_PLANTS
+
+
+def resolve_factory(reference: str, where: str, base_dir: str | Path | None = None) -> Callable:
+    """The callable named by ``reference`` (``"package.module:function"`` or
+    ``"path/to/file.py:function"``); ``ValueError`` naming ``where`` if it cannot be found."""
+    if not isinstance(reference, str) or reference.count(":") != 1:
+        raise ValueError(f"{where} must be 'package.module:function' or "
+                         f"'path/to/file.py:function'; got {reference!r}")
+    module_name, _, attribute = reference.partition(":")
+    if not module_name or not attribute.isidentifier():
+        raise ValueError(f"{where} must be 'package.module:function' or "
+                         f"'path/to/file.py:function'; got {reference!r}")
+    if module_name.endswith(".py"):
+        path = Path(module_name)
+        if not path.is_absolute():
+            path = Path(base_dir or ".") / path
+        if not path.is_file():
+            raise ValueError(f"{where}: file not found: {str(path)!r} (from {reference!r})")
+        unique = f"_jaxmpc_user_{abs(hash(str(path.resolve())))}"
+        spec = importlib.util.spec_from_file_location(unique, path)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[unique] = module  # dataclasses and pickling look the module up
+        try:
+            spec.loader.exec_module(module)
+        except Exception as err:
+            raise ValueError(f"{where}: importing {str(path)!r} failed: {err!r}") from err
+    else:
+        try:
+            module = importlib.import_module(module_name)
+        except Exception as err:
+            raise ValueError(f"{where}: cannot import module {module_name!r} "
+                             f"({err!r})") from err
+    function = getattr(module, attribute, None)
+    if not callable(function):
+        raise ValueError(f"{where}: {module_name!r} has no function {attribute!r}")
+    return function
+
+
+def _call(factory: Callable, options: dict, where: str):
+    try:
+        inspect.signature(factory).bind(**options)
+    except TypeError as err:
+        raise ValueError(f"{where}.options {options!r} do not fit the factory "
+                         f"{getattr(factory, '__name__', factory)!r}: {err}") from err
+    except ValueError:  # no signature (a builtin): let the call tell
+        pass
+    return factory(**options)
+
+
+def _pick(name: str, factory: str, builtins: dict, where: str, base_dir) -> Callable:
+    if bool(name) == bool(factory):
+        raise ValueError(f"[{where}] needs exactly one of name (a built-in: "
+                         f"{sorted(builtins)}) or factory ('module:function'); got "
+                         f"name={name!r}, factory={factory!r}")
+    if name:
+        if name not in builtins:
+            raise ValueError(f"{where}.name must be one of {sorted(builtins)}; got {name!r}")
+        return builtins[name]
+    return resolve_factory(factory, f"{where}.factory", base_dir)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantRef:
+    """``[plant]``: a built-in ``name`` or a user ``factory``, and its keyword ``options``."""
+
+    name: str = ""
+    factory: str = ""
+    options: dict = dataclasses.field(default_factory=dict)
+
+    def build(self, base_dir: str | Path | None = None) -> PlantSpec:
+        """Call the factory: a :class:`~jaxmpc.plant.PlantSpec` (a bare plant gets no
+        defaults); ``ValueError`` naming ``plant.*`` for a bad reference, bad options or a
+        factory that returns something else."""
+        factory = _pick(self.name, self.factory, BUILTIN_PLANTS, "plant", base_dir)
+        where = f"plant {self.name or self.factory!r}"
+        try:
+            made = _call(factory, self.options, "plant")
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from err
+        return PlantSpec.of(made, f"plant.factory {self.factory!r}" if self.factory
+                            else where)
+
+
+@dataclasses.dataclass(frozen=True)
+class CostRef:
+    """``[cost]``: a built-in ``name`` (default ``economic``: ``alpha``, ``output_index``;
+    ``tracking``: ``reference``, ``input_weight``, ``input_reference``) or a user
+    ``factory``, with keyword ``options``; ``output_lo`` / ``output_hi`` add the soft output
+    bounds of :func:`~jaxmpc.costs.with_output_bounds` with ``bound_weight`` (empty: none)."""
+
+    name: str = ""
+    factory: str = ""
+    options: dict = dataclasses.field(default_factory=dict)
+    output_lo: tuple[float, ...] = ()
+    output_hi: tuple[float, ...] = ()
+    bound_weight: float = 100.0
+
+    def build(self, horizon: int, n_y: int, n_u: int,
+              base_dir: str | Path | None = None) -> Cost:
+        """The cost, checked on ``((N, n_y), (N, n_u))`` inputs before any data exist;
+        ``ValueError`` naming ``cost.*`` otherwise."""
+        name = self.name or ("" if self.factory else "economic")
+        factory = _pick(name, self.factory, BUILTIN_COSTS, "cost", base_dir)
+        where = f"cost {name or self.factory!r}"
+        try:
+            cost = _call(factory, self.options, "cost")
+            if not callable(cost):
+                raise ValueError(f"the factory must return a cost function "
+                                 f"cost(y_future, u_future); got {cost!r}")
+            if self.output_lo or self.output_hi:
+                cost = with_output_bounds(cost, self.output_lo or None, self.output_hi or None,
+                                          self.bound_weight)
+            check_cost(cost, horizon, n_y, n_u)
+        except ValueError as err:
+            raise ValueError(f"{where}: {err}") from err
+        return cost

@@ -1,0 +1,90 @@
+"""The surrogate protocol and its registry.
+
+A surrogate kind is a value (:class:`SurrogateKind`): how to fit it from a learning set, how
+to predict one cost, and how to turn its parameters into named arrays and back (for
+:mod:`jaxmpc.persistence`). Kinds are registered by name in :data:`SURROGATES`
+(:func:`register_surrogate`); a config names one (``[surrogate] kind``) and its settings
+table (``[surrogate.<kind>]``) builds the kind's own settings dataclass. Nothing above this
+module branches on a kind's name: a user's own surrogate, once registered, is fitted,
+searched, saved and loaded like the built-in forest and MLP.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Callable, NamedTuple
+
+
+class Fitted(NamedTuple):
+    """What a kind's ``fit`` returns: JAX ``params`` for ``predict`` and the ``reference``
+    model it came from (e.g. the scikit-learn forest; ``None`` if there is none)."""
+
+    params: Any
+    reference: Any
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class SurrogateKind:
+    """A surrogate, as values.
+
+    Attributes:
+        name: the registry name (``[surrogate] kind`` in a config).
+        settings: the frozen dataclass of its fit settings (``[surrogate.<name>]``).
+        params_type: the type of its parameters (a pytree), to find the kind of a params
+            value when saving it.
+        fit: ``fit(features: (n, n_features), labels: (n,), settings, progress) -> Fitted``.
+        predict: ``predict(params, features: (n_features,)) -> scalar`` (pure, jit-able).
+        to_arrays: ``params -> (arrays: dict[str, np.ndarray], static: JSON-able dict)``.
+        from_arrays: ``(arrays, static) -> params``; raises ``ValueError`` on a bad file.
+        mean_params: ``params -> params`` predicting the plain mean (no spread penalty), for
+            fit diagnostics; identity where there is no spread.
+        differentiable: ``predict`` has useful gradients (gradient searches allowed).
+    """
+
+    name: str
+    settings: type
+    params_type: type
+    fit: Callable[..., Fitted]
+    predict: Callable[[Any, Any], Any]
+    to_arrays: Callable[[Any], tuple[dict, dict]]
+    from_arrays: Callable[[dict, dict], Any]
+    mean_params: Callable[[Any], Any] = lambda params: params
+    differentiable: bool = False
+
+
+#: Surrogate kinds by name; add one with :func:`register_surrogate`.
+SURROGATES: dict[str, SurrogateKind] = {}
+
+
+def register_surrogate(kind: SurrogateKind) -> SurrogateKind:
+    """Register ``kind`` under ``kind.name`` (replacing one of the same name)."""
+    if not isinstance(kind, SurrogateKind):
+        raise ValueError(f"register_surrogate needs a SurrogateKind; got {kind!r}")
+    if not dataclasses.is_dataclass(kind.settings):
+        raise ValueError(f"surrogate {kind.name!r}: settings must be a dataclass; "
+                         f"got {kind.settings!r}")
+    SURROGATES[kind.name] = kind
+    return kind
+
+
+def get_surrogate(name: str) -> SurrogateKind:
+    """The registered kind ``name``; ``ValueError`` naming the known kinds otherwise."""
+    if name not in SURROGATES:
+        raise ValueError(f"unknown surrogate kind {name!r}; registered: {sorted(SURROGATES)}")
+    return SURROGATES[name]
+
+
+def kind_of(params) -> SurrogateKind:
+    """The registered kind whose parameters ``params`` are (by the params' type)."""
+    for kind in SURROGATES.values():
+        if kind.params_type is type(params):
+            return kind
+    raise ValueError(f"no registered surrogate has parameters of type {type(params).__name__}")
+
+
+def check_arrays(arrays: dict, names, where: str) -> None:
+    """Raise ``ValueError`` unless every name is in ``arrays``."""
+    missing = [n for n in names if n not in arrays]
+    if missing:
+        raise ValueError(f"{where}: missing array(s) {missing}")
+
