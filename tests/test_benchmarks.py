@@ -3,6 +3,7 @@
 import json
 
 import pytest
+from helpers import flat_settings
 
 
 @pytest.mark.slow
@@ -35,7 +36,7 @@ def test_pinned_latency_process_makes_the_same_decision(tmp_path):
     rng = np.random.default_rng(0)
     features = rng.uniform(-1, 1, (300, 6))
     model = fit_forest(features, (features ** 2).sum(1), n_estimators=5, max_leaf_nodes=20)
-    settings = ControllerSettings(horizon=10, knots=(0, 5), n_moments=2, n_iterations=5)
+    settings = flat_settings(horizon=10, knots=(0, 5), n_moments=2, n_iterations=5)
     controller = make_controller(settings, forest_predict, [-1.0], [1.0], 1)
     params = forest_to_jax(model)
     save_controller(tmp_path / "c.npz", controller, params)

@@ -12,6 +12,7 @@ from jaxmpc.parameterisation import piecewise_linear_profile
 from jaxmpc.plant import simulate
 from jaxmpc.plants import bailey_cstr
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+from helpers import flat_settings
 
 HORIZON = 20
 
@@ -25,7 +26,7 @@ def small_problem():
     ls = build_learning_set(y, u, HORIZON, economic_cost(0.0))
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=5,
                                       max_leaf_nodes=200))
-    settings = ControllerSettings(horizon=HORIZON, knots=(0, 4), n_starts=2, n_iterations=8)
+    settings = flat_settings(horizon=HORIZON, knots=(0, 4), n_starts=2, n_iterations=8)
     controller = make_controller(settings, forest_predict, plant.u_lo, plant.u_hi, 1)
     return plant, controller, params
 
@@ -93,7 +94,7 @@ def test_jitted_decision_does_not_recompile(small_problem, key, rng):
 
 def test_surrogate_of_the_wrong_width_is_a_clear_error(small_problem):
     plant, controller, params = small_problem
-    wide = make_controller(ControllerSettings(horizon=HORIZON, knots=(0, 4), n_moments=4),
+    wide = make_controller(flat_settings(horizon=HORIZON, knots=(0, 4), n_moments=4),
                            forest_predict, plant.u_lo, plant.u_hi, 1)
     run = batched_closed_loop(plant, wide, 40)
     x0s = jnp.array([[0.05, 0.05, 0.1]])
@@ -103,10 +104,10 @@ def test_surrogate_of_the_wrong_width_is_a_clear_error(small_problem):
 
 def test_bad_controller_settings():
     with pytest.raises(ValueError, match="knots"):
-        ControllerSettings(horizon=10, knots=(0, 10))
+        flat_settings(horizon=10, knots=(0, 10))
     with pytest.raises(ValueError, match="n_starts"):
-        ControllerSettings(n_starts=0)
+        flat_settings(n_starts=0)
     with pytest.raises(ValueError, match="n_moments"):
-        ControllerSettings(n_moments=0)
+        flat_settings(n_moments=0)
     with pytest.raises(ValueError, match="input box"):
-        make_controller(ControllerSettings(), forest_predict, 0.4, 0.1, 1)
+        make_controller(flat_settings(), forest_predict, 0.4, 0.1, 1)

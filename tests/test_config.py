@@ -2,57 +2,141 @@ from pathlib import Path
 
 import pytest
 
-from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
+from jaxmpc.config import config_from_dict, load_config
+from jaxmpc.controller import ControllerSettings
+from jaxmpc.experiment import prepare
+from jaxmpc.features import MomentFeatures
+from jaxmpc.optimisers import Search
+from jaxmpc.parameterisation import InputProfile
+from jaxmpc.surrogates import ForestSettings, MLPTrainSettings
 
-CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.toml"))
+ROOT = Path(__file__).resolve().parent.parent
+CONFIGS = sorted((ROOT / "configs").glob("*.toml"))
+CSTR = {"plant": {"name": "cstr"}}
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: p.name)
-def test_shipped_configs_validate(path):
+def test_shipped_configs_validate_against_their_plant(path):
     config = load_config(path)
     assert config.name == path.stem
-    assert len(config.closed_loop.initial_states) == 9
+    setup = prepare(config)
+    assert config.closed_loop.scenario_states(setup.spec).shape[0] >= 6
 
 
-def test_paper_settings():
-    a, b = load_config(CONFIGS[0].parent / "paper_dof2.toml"), load_config(
-        CONFIGS[0].parent / "paper_dof4.toml")
-    assert (a.controller.knots, a.controller.n_starts, a.controller.n_iterations) == ((0, 10), 1, 30)
-    assert (b.controller.knots, b.controller.n_starts, b.controller.n_iterations) == (
-        (0, 5, 10, 20), 3, 50)
-    assert a.learning.alpha == 0.0 and a.surrogate.max_leaf_nodes == 1200
+def test_sections_are_the_library_values():
+    a = load_config(ROOT / "configs" / "paper_dof2.toml")
+    b = load_config(ROOT / "configs" / "paper_dof4.toml")
+    assert a.controller == ControllerSettings(
+        MomentFeatures(100, 3), InputProfile(100, (0, 10)), Search("torczon", 1, 30))
+    assert b.controller.profile.knots == (0, 5, 10, 20)
+    assert (b.controller.search.n_starts, b.controller.search.n_iterations) == (3, 50)
+    assert a.surrogate.settings == ForestSettings(100, 1200, spread_weight=1.0)
+    assert a.cost.options == {"alpha": 0.0}
+    # One features value for the learning set and the controller.
+    assert a.controller.features is a.features
+    mlp = load_config(ROOT / "configs" / "mlp_dof4.toml")
+    assert isinstance(mlp.surrogate.settings, MLPTrainSettings)
+
+
+def test_default_knots_are_a_ramp_over_the_horizon():
+    config = config_from_dict({**CSTR, "features": {"horizon": 40}})
+    assert config.controller.profile.knots == (0, 39)
+    assert InputProfile(1).knots == (0,)
 
 
 @pytest.mark.parametrize(
     "data, message",
     [
-        ({"learning": {"horizon": 100, "horizn": 3}}, r"unknown key\(s\) \['horizn'\] in \[learning\]"),
-        ({"plantt": {}}, r"unknown key\(s\) \['plantt'\]"),
-        ({"learning": {"n_moments": 0}}, "learning.n_moments"),
-        ({"learning": {"horizon": "100"}}, "learning.horizon must be an integer"),
-        ({"controller": {"knots": [0, 200]}}, "knots must lie inside the horizon"),
-        ({"controller": {"knots": [0, 10, 5]}}, "strictly increasing"),
-        ({"plant": {"integrator": "euler"}}, "plant.integrator"),
+        ({"features": {"horizon": 100, "horizn": 3}}, r"unknown key\(s\) \['horizn'\] in \[features\]"),
+        ({"plantt": {}}, r"unknown section\(s\) \['plantt'\]"),
+        ({"features": {"n_moments": 0}}, r"\[features\] n_moments"),
+        ({"features": {"horizon": "100"}}, "features.horizon must be an integer"),
+        ({"controller": {"profile": {"knots": [0, 200]}}}, "knots must lie inside the horizon"),
+        ({"controller": {"profile": {"knots": [0, 10, 5]}}}, "strictly increasing"),
+        ({"controller": {"profile": {"horizon": 50}}}, "controller.profile.horizon is set by"),
+        ({"controller": {"search": {"solver": "newton"}}}, r"\[controller.search\] solver"),
+        ({"controller": {"search": {"n_starts": 0}}}, r"\[controller.search\] n_starts"),
         ({"surrogate": {"kind": "svm"}}, "surrogate.kind"),
-        ({"closed_loop": {"t_final": -1.0}}, "closed_loop.t_final"),
-        ({"learning": {"test_fraction": 1.5}}, "learning.test_fraction"),
-        ({"learning": {"n_subwindows": 3}}, "n_subwindows"),
-        ({"controller": {"profile": "spline"}}, "profile"),
-        ({"excitation": {"bound_probability": 2.0}}, "excitation.bound_probability"),
-        ({"iterate": {"rounds": -1}}, "iterate.rounds"),
-        ({"iterate": {"state_lo": [0.0, 0.0], "state_hi": [1.0]}}, "iterate.state_lo"),
+        ({"surrogate": {"kind": "forest", "mlp": {"widths": [8]}}},
+         r"\[surrogate.mlp\] is the table of surrogate kind 'mlp'"),
+        ({"surrogate": {"kind": "forest", "forest": {"widths": [8]}}},
+         r"unknown key\(s\) \['widths'\] in \[surrogate.forest\]"),
+        ({"surrogate": {"n_estimators": 3}}, "unknown key 'n_estimators' in \\[surrogate\\]"),
+        ({"surrogate": {"kind": "forest"}, "controller": {"search": {"solver": "gradient"}}},
+         "needs a differentiable surrogate"),
+        ({"closed_loop": {"t_final": -1.0}}, r"\[closed_loop\] t_final"),
+        ({"learning": {"test_fraction": 1.5}}, r"\[learning\] test_fraction"),
+        ({"features": {"n_subwindows": 3}}, "n_subwindows"),
+        ({"controller": {"profile": {"kind": "spline"}}}, "profile must be one of"),
+        ({"excitation": {"bound_probability": 2.0}}, r"\[excitation\] bound_probability"),
+        ({"excitation": {"kind": "chirp"}}, r"\[excitation\] kind"),
+        ({"iterate": {"rounds": -1}}, r"\[iterate\] rounds"),
+        ({"guard": {"drift_threshold": -1.0}}, r"\[guard\] drift_threshold"),
     ],
 )
 def test_bad_configs_name_the_key(data, message):
     with pytest.raises(ValueError, match=message):
-        config_from_dict(data)
+        config_from_dict({**CSTR, **data})
 
 
-def test_defaults_and_missing_file(tmp_path):
-    assert config_from_dict({}) == ExperimentConfig()
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        ({"plant": {}}, r"\[plant\] needs exactly one of name"),
+        ({"plant": {"name": "reactor9"}}, "plant.name must be one of"),
+        ({"plant": {"factory": "no_colon_here"}}, "plant.factory must be"),
+        ({"plant": {"factory": "jaxmpc_missing_module:make"}}, "cannot import module"),
+        ({"plant": {"factory": "jaxmpc.plants:no_such_plant"}}, "has no function 'no_such_plant'"),
+        ({"plant": {"factory": "missing.py:make"}}, "file not found"),
+        ({"plant": {"factory": "jaxmpc.costs:economic_cost"}},
+         "must return a jaxmpc Plant or PlantSpec; got function"),
+        ({"plant": {"name": "cstr", "options": {"integrator": "euler"}}}, "integrator must be"),
+        ({"plant": {"name": "cstr", "options": {"colour": "red"}}}, "plant.options"),
+        ({"cost": {"name": "economic", "options": {"output_index": 3}}},
+         "output_index=3 but the plant has n_y=1"),
+        ({"cost": {"factory": "jaxmpc.plants:cstr_output"}}, "cost"),
+        ({"cost": {"name": "tracking", "options": {"reference": [0.1, 0.2]}}},
+         "reference has 2 value"),
+        ({"closed_loop": {"initial_states": [[0.1, 0.2]]}},
+         "closed_loop.initial_states must have shape"),
+        ({"closed_loop": {"initial_states": [[0.1, float("nan"), 0.1]]}},
+         "closed_loop.initial_states must be finite"),
+        ({"closed_loop": {"t_final": 1.0}}, "closed_loop.t_final = 1.0 is 50 samples"),
+        ({"closed_loop": {"state_grid": [2, 2]}}, "closed_loop.state_grid needs one count"),
+        ({"guard": {"fallback": [0.1, 0.2]}}, "guard.fallback must have 1 value"),
+        ({"excitation": {"n_samples": 150}}, "excitation.n_samples = 150 is too short"),
+        ({"excitation": {"x0": [0.1]}}, "excitation.x0 must have shape"),
+    ],
+)
+def test_bad_configs_fail_before_any_data(data, message):
+    with pytest.raises(ValueError, match=message):
+        prepare(config_from_dict({**CSTR, **data}))
+
+
+def test_bad_user_files(tmp_path):
+    (tmp_path / "broken.py").write_text("raise RuntimeError('boom')\n")
+    (tmp_path / "costs.py").write_text(
+        "import jax.numpy as jnp\n"
+        "def vector_cost():\n    return lambda y, u: y[:, 0]\n")
+    with pytest.raises(ValueError, match="importing .*broken.py.* failed"):
+        prepare(config_from_dict({"plant": {"factory": "broken.py:make"}}, tmp_path))
+    with pytest.raises(ValueError, match="cost must return a scalar"):
+        prepare(config_from_dict({**CSTR, "cost": {"factory": "costs.py:vector_cost"}},
+                                 tmp_path))
+
+
+def test_missing_and_invalid_files(tmp_path):
     with pytest.raises(ValueError, match="not found"):
         load_config(tmp_path / "nope.toml")
     bad = tmp_path / "bad.toml"
-    bad.write_text("[learning\n")
+    bad.write_text("[features\n")
     with pytest.raises(ValueError, match="not valid TOML"):
         load_config(bad)
+
+
+def test_with_value_follows_dotted_paths():
+    config = config_from_dict({**CSTR, "controller": {"profile": {"knots": [0, 10]}}})
+    changed = config.with_value("controller.search.n_starts", 4)
+    assert changed.controller.search.n_starts == 4
+    assert changed.controller.profile.knots == (0, 10)
+    assert config.with_value("cost.options.alpha", 0.3).cost.options == {"alpha": 0.3}

@@ -1,41 +1,167 @@
 import json
 from pathlib import Path
 
+import jax
+import numpy as np
 import pytest
 
 from jaxmpc.cli import main
 from jaxmpc.config import config_from_dict, load_config
-from jaxmpc.experiment import run_experiment
+from jaxmpc.experiment import prepare, run_experiment
+from jaxmpc.live import LiveController
+from jaxmpc.persistence import load_controller
+
+ROOT = Path(__file__).resolve().parent.parent
+REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_runs.json").read_text())
 
 TINY = {
     "name": "tiny",
-    "plant": {"integrator": "tsit5"},
+    "plant": {"name": "cstr", "options": {"integrator": "tsit5"}},
     "excitation": {"n_samples": 2500, "max_duration": 20},
-    "learning": {"horizon": 20},
-    "surrogate": {"n_estimators": 4, "max_leaf_nodes": 100},
-    "controller": {"knots": [0, 4], "n_iterations": 5},
+    "features": {"horizon": 20},
+    "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 100,
+                                               "spread_weight": 1.0}},
+    "controller": {"profile": {"knots": [0, 4]}, "search": {"n_iterations": 5}},
     "closed_loop": {"t_final": 1.2, "initial_states": [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]},
 }
+TINY_MLP = dict(
+    TINY, name="tiny_mlp",
+    surrogate={"kind": "mlp", "mlp": {"widths": [8], "max_epochs": 3, "n_members": 2,
+                                      "spread_weight": 0.5}},
+    controller={"profile": {"knots": [0, 4]},
+                "search": {"n_starts": 2, "n_iterations": 5, "solver": "torczon+gradient",
+                           "gradient_steps": 3}})
 
 
-def test_tiny_experiment_writes_metrics_and_figures(tmp_path):
-    metrics = run_experiment(config_from_dict(TINY), tmp_path, progress=False)
-    on_disk = json.loads((tmp_path / "metrics.json").read_text())
+def means(metrics):
+    return [{k: v for k, v in row.items() if k.startswith("mean_y")}
+            for row in metrics["per_state"]]
+
+
+def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path):
+    metrics = run_experiment(config_from_dict(TINY), tmp_path / "run", progress=False)
+    out = tmp_path / "run"
+    on_disk = json.loads((out / "metrics.json").read_text())
     assert on_disk["initial_states"] == [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
-    for key in ("y_steady_opt", "surrogate", "timing", "per_state"):
-        assert key in on_disk
+    assert set(on_disk["references"]) == {"steady_opt", "periodic_opt"}
     assert {"test_mae", "test_r2"} <= set(on_disk["surrogate"])
     assert {"fit_s", "compile_s", "closed_loop_s"} <= set(on_disk["timing"])
-    for name in ("learning_data.png", "fit.png", "closed_loop.png"):
-        assert (tmp_path / name).stat().st_size > 1000
+    for name in ("learning_data.png", "fit.png", "closed_loop.png", "diagnostics.png"):
+        assert (out / name).stat().st_size > 1000
+    assert (out / "controller.npz").is_file()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporaries
     # Same config, same numbers (timings aside), and the file says the same.
     again = run_experiment(config_from_dict(TINY), tmp_path / "again", progress=False,
                            plots=False)
-    on_disk_again = json.loads((tmp_path / "again" / "metrics.json").read_text())
-    for m in (metrics, again, on_disk, on_disk_again):
+    for m in (metrics, again, on_disk):
         m.pop("timing")
-    assert again == metrics
-    assert on_disk_again == on_disk
+    assert again == metrics == on_disk
+
+
+@pytest.mark.parametrize("config", [TINY, TINY_MLP], ids=["forest", "mlp"])
+def test_redesign_keeps_the_numbers_bit_for_bit(config, tmp_path):
+    # tests/data/reference_runs.json holds the per-state means of the code before the
+    # experiment layer was redesigned (commit 9e2440b), on the same tiny runs.
+    metrics = run_experiment(config_from_dict(config), tmp_path, progress=False, plots=False)
+    for got, want in zip(means(metrics), REFERENCE[config["name"]]):
+        assert got.keys() == want.keys()
+        for key in got:
+            assert got[key] == pytest.approx(want[key], rel=1e-12, abs=0)
+
+
+def test_the_saved_controller_makes_the_runs_decisions(tmp_path):
+    run_experiment(config_from_dict(TINY), tmp_path, progress=False, plots=False)
+    controller, params = load_controller(tmp_path / "controller.npz")
+    with np.load(tmp_path / "closed_loop.npz") as run:
+        y, u = run["y"][0], run["u"][0]
+    horizon = controller.settings.horizon
+    live = LiveController(controller, params, jax.random.PRNGKey(0))
+    # Replay the run's own search keys: scenario 0 of seed 1 (closed_loop_inputs' draw).
+    keys = jax.random.split(jax.random.split(jax.random.PRNGKey(1), 4)[2], y.shape[0] - horizon)
+    live.last_good_u = u[horizon - 1]
+    for k in range(horizon, y.shape[0]):
+        u_k = live(y[k - horizon + 1:k + 1], u[k - horizon:k], key=keys[k - horizon])
+        np.testing.assert_allclose(u_k, u[k], rtol=0, atol=1e-12)
+
+
+def test_a_user_plant_and_cost_from_a_file_run_through_the_cli(tmp_path):
+    config = load_config(ROOT / "examples" / "my_plant" / "config.toml")
+    data = config.to_dict()
+    data["excitation"] = {"n_samples": 1500, "max_duration": 30}
+    data["features"] = {"horizon": 10}
+    data["surrogate"] = {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 50}}
+    data["closed_loop"] = {"t_final": 1.5}
+    # Written next to the user's plant file: its factory paths are relative to the config.
+    tiny = ROOT / "examples" / "my_plant" / "tiny_test_config.toml"
+    import tomllib  # noqa: F401  (the file below is plain TOML)
+
+    lines = []
+    for section, table in data.items():
+        if section == "name":
+            continue
+        lines += _toml_table(section, table)
+    tiny.write_text(f'name = "my_plant_tiny"\n' + "\n".join(lines) + "\n")
+    try:
+        assert main(["run", str(tiny), "--out", str(tmp_path / "out")]) == 0
+    finally:
+        tiny.unlink()
+    metrics = json.loads((tmp_path / "out" / "metrics.json").read_text())
+    assert metrics["plant"] == "heated_tank"
+    assert metrics["references"] == {} and metrics["fraction_of"] == {}
+    assert metrics["n_scenarios"] == 3  # the spec's default initial states
+    assert (tmp_path / "out" / "closed_loop.png").is_file()
+    u = np.load(tmp_path / "out" / "closed_loop.npz")["u"]
+    assert np.all((u >= 0.2) & (u <= 1.0))
+
+
+def _toml_table(name, table):
+    scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    lines = [f"[{name}]"] + [f"{k} = {json.dumps(v)}" for k, v in scalars.items()]
+    for k, v in table.items():
+        if isinstance(v, dict):
+            lines += _toml_table(f"{name}.{k}", v)
+    return lines
+
+
+def test_cli_reports_a_bad_config_in_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[plant]\nname = "cstr"\n[features]\nhorizonn = 3\n')
+    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "horizonn" in err and len(err.strip().splitlines()) == 1
+    # Checked against the plant before any data: a state of the wrong length.
+    late = tmp_path / "late.toml"
+    late.write_text('[plant]\nname = "cstr"\n[closed_loop]\ninitial_states = [[0.1, 0.2]]\n')
+    assert main(["run", str(late), "--out", str(tmp_path / "out")]) == 2
+    assert "closed_loop.initial_states" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_checks_the_output_folder_first(tmp_path, capsys):
+    config = tmp_path / "ok.toml"
+    config.write_text('[plant]\nname = "cstr"\n')
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert main(["run", str(config), "--out", str(blocker)]) == 2
+    assert "is a file" in capsys.readouterr().err
+    full = tmp_path / "full"
+    full.mkdir()
+    (full / "metrics.json").write_text("{}")
+    assert main(["run", str(config), "--out", str(full)]) == 2
+    assert "--force" in capsys.readouterr().err
+
+
+def test_a_failed_run_leaves_no_complete_looking_output(tmp_path, monkeypatch):
+    import jaxmpc.experiment as experiment
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("figure failed")
+
+    monkeypatch.setattr(experiment, "_figures", broken)
+    with pytest.raises(RuntimeError, match="figure failed"):
+        run_experiment(config_from_dict(TINY), tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_window_metrics_for_the_paper_horizon(tmp_path):
@@ -44,60 +170,46 @@ def test_window_metrics_for_the_paper_horizon(tmp_path):
     metrics = run_experiment(config_from_dict(config), tmp_path, progress=False, plots=False)
     row = metrics["per_state"][0]
     assert {"mean_y_2_10", "mean_y_6_10"} <= set(row)
-    assert 0.0 < row["mean_y_6_10"] < 0.2
-
-
-def test_bad_initial_state_length_is_a_clear_error(tmp_path):
-    config = dict(TINY, closed_loop={"initial_states": [[0.1, 0.2]]})
-    with pytest.raises(ValueError, match="closed_loop.initial_states must have shape"):
-        run_experiment(config_from_dict(config), tmp_path, progress=False)
-
-
-def test_cli_reports_bad_config(tmp_path, capsys):
-    bad = tmp_path / "bad.toml"
-    bad.write_text("[learning]\nhorizonn = 3\n")
-    assert main(["run", str(bad), "--out", str(tmp_path / "out")]) == 2
-    assert "horizonn" in capsys.readouterr().err
+    # A tiny forest still runs the reactor near its steady optimum (0.0846), not collapsed.
+    assert 0.07 < row["mean_y_6_10"] < 0.1
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper_dof2", "paper_dof4"])
-def test_paper_configs_reach_the_steady_optimum(name, tmp_path):
-    config = load_config(Path(__file__).resolve().parent.parent / "configs" / f"{name}.toml")
+def test_paper_configs_give_the_numbers_of_before_the_redesign(name, tmp_path):
+    config = load_config(ROOT / "configs" / f"{name}.toml")
     metrics = run_experiment(config, tmp_path, progress=False, plots=False)
-    means = [row["mean_y_6_10"] for row in metrics["per_state"]]
-    assert sum(means) / len(means) >= 0.96 * 0.0846
-    assert min(means) >= 0.93 * 0.0846
+    got = means(metrics)
+    print(name, "mean y [6,10] per state:", [round(r["mean_y_6_10"], 4) for r in got])
+    for row, want in zip(got, REFERENCE[name]):
+        for key in want:
+            assert row[key] == pytest.approx(want[key], rel=1e-12, abs=0)
+    six_ten = [r["mean_y_6_10"] for r in got]
+    assert np.mean(six_ten) >= 0.975 * 0.0846 and min(six_ten) >= 0.94 * 0.0846
 
 
 @pytest.mark.slow
 def test_beyond_steady_config_beats_the_steady_optimum_from_data(tmp_path):
-    # Issue 7's target: mean y over [6, 10] >= 0.090 on average over the 9 states, no state
-    # below 0.95 of the steady optimum (about 10 minutes on 2 cores).
-    config = load_config(Path(__file__).resolve().parent.parent / "configs"
-                         / "beyond_steady.toml")
+    config = load_config(ROOT / "configs" / "beyond_steady.toml")
     metrics = run_experiment(config, tmp_path, progress=False, plots=False)
-    means = [row["mean_y_6_10"] for row in metrics["per_state"]]
-    assert sum(means) / len(means) >= 0.090
-    assert min(means) >= 0.95 * 0.0846
+    six_ten = [row["mean_y_6_10"] for row in metrics["per_state"]]
+    print("beyond_steady mean y [6,10]:", np.mean(six_ten), "worst", min(six_ten))
+    assert np.mean(six_ten) >= 0.090
+    assert min(six_ten) >= 0.95 * 0.0846
 
 
-def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
-    from jaxmpc.experiment import (closed_loop_windows, enable_x64, iterate_learning,
-                                   make_plant, prepare_learning_data, fit_surrogate,
+def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
+    from jaxmpc.experiment import (closed_loop_windows, fit_surrogate, iterate_learning,
+                                   make_experiment_controller, prepare_learning_data,
                                    run_closed_loop)
-    from jaxmpc.controller import make_controller
-    from jaxmpc.learning_set import build_learning_set
     from jaxmpc.costs import economic_cost
-    import dataclasses
-    import numpy as np
+    from jaxmpc.learning_set import build_learning_set
 
-    enable_x64()
     config = config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 3, "t_final": 1.0}))
-    plant = make_plant(config)
-    data = prepare_learning_data(plant, config, progress=False)
-    fitted = fit_surrogate(data.learning_set, config)
-    new_data, new_fit = iterate_learning(plant, config, data, fitted, progress=False)
+    setup = prepare(config)
+    data = prepare_learning_data(setup, progress=False)
+    fitted = fit_surrogate(data.learning_set, setup)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
     n_open_loop = data.learning_set.labels.size
     added = [r["windows_added"] for r in new_data.rounds]
     # 3 states x 50 samples (warm-up included), each giving 50 - 2 * 20 windows, per round.
@@ -107,15 +219,13 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits(tmp_path):
                                   data.learning_set.features)
     assert new_fit.params is not fitted.params
     # The added windows are exactly those of the recorded first-round closed loop.
-    collect = dataclasses.replace(config, closed_loop=config.iterate.collection(0))
-    controller = make_controller(config.controller_settings(), fitted.predict, plant.u_lo,
-                                 plant.u_hi, plant.n_y)
-    result, _, _ = run_closed_loop(plant, controller, fitted.params, collect)
+    controller = make_experiment_controller(setup, fitted)
+    result, _, _ = run_closed_loop(setup, controller, fitted.params,
+                                   scenario_config=config.iterate.collection(0))
     first = build_learning_set(result.y[0], result.u[0], 20, economic_cost(0.0))
-    np.testing.assert_allclose(closed_loop_windows(result, config).features[:10], first.features)
+    np.testing.assert_allclose(closed_loop_windows(result, setup).features[:10], first.features)
     np.testing.assert_allclose(new_data.learning_set.labels[n_open_loop:n_open_loop + 10],
                                first.labels)
-    # metrics.json's "data" entry says what each round did.
     info = new_data.info()
     assert [r["round"] for r in info["iterate_rounds"]] == [1]
     assert info["n_windows"] == n_open_loop + sum(added)

@@ -14,6 +14,7 @@ from jaxmpc.live import LiveController, load_recording
 from jaxmpc.plant import simulate
 from jaxmpc.plants import bailey_cstr
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+from helpers import flat_settings
 
 HORIZON = 20
 
@@ -37,7 +38,7 @@ def test_controller_from_csv_drives_the_plant_like_the_library_loop(tmp_path):
     ls = build_learning_set(y_rec, u_rec, HORIZON, economic_cost(0.0))
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=5,
                                       max_leaf_nodes=200))
-    controller = make_controller(ControllerSettings(horizon=HORIZON, knots=(0, 4),
+    controller = make_controller(flat_settings(horizon=HORIZON, knots=(0, 4),
                                                     n_iterations=8),
                                  forest_predict, 0.049, 0.449, n_y=1)
 

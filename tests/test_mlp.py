@@ -7,6 +7,7 @@ from jaxmpc.controller import ControllerSettings, make_controller
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
 from jaxmpc.surrogates.mlp import MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
+from helpers import flat_settings
 
 SETTINGS = MLPTrainSettings(widths=(32, 32), max_epochs=40, patience=10, batch_size=128,
                             n_members=3)
@@ -43,7 +44,7 @@ def test_gradient_through_features_and_mlp_matches_finite_differences(fitted, rn
     params = fit.params._replace(
         weights=jax.tree_util.tree_map(lambda a: a.astype(jnp.float64), fit.params.weights),
         spread_weight=jnp.asarray(spread_weight))
-    settings = ControllerSettings(horizon=50, knots=(0, 5, 10, 20), n_moments=3)
+    settings = flat_settings(horizon=50, knots=(0, 5, 10, 20), n_moments=3)
     ctrl = make_controller(settings, mlp_predict, 0.049, 0.449, n_y=1)
     past = jnp.asarray(rng.uniform(-1, 1, size=6))
     x = jnp.asarray(rng.uniform(0.1, 0.4, size=4))
@@ -68,7 +69,7 @@ def test_projected_gradient_finds_box_constrained_minimum():
 
 def test_refinement_is_never_worse_on_random_problems(fitted, rng):
     _, _, fit = fitted
-    settings = ControllerSettings(horizon=50, knots=(0, 10), n_moments=3)
+    settings = flat_settings(horizon=50, knots=(0, 10), n_moments=3)
     ctrl = make_controller(settings, mlp_predict, 0.049, 0.449, n_y=1)
     lo, hi = jnp.full(2, 0.049), jnp.full(2, 0.449)
 
@@ -122,7 +123,7 @@ def test_bad_inputs_are_clear_errors(fitted):
     with pytest.raises(ValueError, match="activation"):
         MLPTrainSettings(activation="relu6")
     with pytest.raises(ValueError, match="solver"):
-        ControllerSettings(solver="newton")
+        flat_settings(solver="newton")
     with pytest.raises(ValueError, match="n_members"):
         MLPTrainSettings(n_members=0)
 

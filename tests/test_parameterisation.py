@@ -5,6 +5,7 @@ import pytest
 from jaxmpc.controller import ControllerSettings, make_controller
 from jaxmpc.features import moment_features
 from jaxmpc.parameterisation import check_knots, interpolation_matrix, piecewise_linear_profile
+from helpers import flat_settings
 
 
 def test_profile_passes_through_knots_and_is_constant_after_the_last():
@@ -21,7 +22,7 @@ def test_shifted_matrix_is_the_profile_one_sample_later():
 
 
 def test_knot_features_are_linear_in_knot_values(rng):
-    settings = ControllerSettings(horizon=50, knots=(0, 5, 10, 20), n_moments=3, smoothing=2)
+    settings = flat_settings(horizon=50, knots=(0, 5, 10, 20), n_moments=3, smoothing=2)
     ctrl = make_controller(settings, lambda params, f: 0.0, [0.0, -1.0], [1.0, 1.0], n_y=1)
     p = rng.uniform(size=(4, 2))
     profile = piecewise_linear_profile(jnp.asarray(p), settings.knots, 50)
@@ -47,7 +48,7 @@ def test_constant_profile_holds_each_knot_value_until_the_next_knot():
 
 def test_knot_features_of_a_block_profile_with_subwindows(rng):
     knots = tuple(range(0, 50, 5))
-    settings = ControllerSettings(horizon=50, knots=knots, n_moments=2, n_subwindows=5,
+    settings = flat_settings(horizon=50, knots=knots, n_moments=2, n_subwindows=5,
                                   profile="constant")
     ctrl = make_controller(settings, lambda params, f: 0.0, [0.0], [1.0], n_y=1)
     assert ctrl.n_features == 2 * 5 * 3
@@ -59,4 +60,4 @@ def test_knot_features_of_a_block_profile_with_subwindows(rng):
 
 def test_bad_profile_kind():
     with pytest.raises(ValueError, match="profile"):
-        ControllerSettings(profile="cubic")
+        flat_settings(profile="cubic")

@@ -9,8 +9,9 @@ from jaxmpc.controller import ControllerSettings, make_controller
 from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp, mlp_predict
+from helpers import flat_settings
 
-SETTINGS = ControllerSettings(horizon=20, knots=(0, 4), n_starts=2, n_iterations=6,
+SETTINGS = flat_settings(horizon=20, knots=(0, 4), n_starts=2, n_iterations=6,
                               solver="torczon")
 
 

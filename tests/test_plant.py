@@ -22,6 +22,7 @@ from jaxmpc.plants.chemostat import (
     chemostat,
     chemostat_vector_field,
 )
+from helpers import flat_settings
 
 
 def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
@@ -142,7 +143,7 @@ def test_a_two_input_two_output_plant_runs_through_the_same_api():
     assert ls.features.shape[1] == 3 * (2 + 2 * 2)
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=3,
                                       max_leaf_nodes=50))
-    controller = make_controller(ControllerSettings(horizon=10, knots=(0, 3), n_iterations=5),
+    controller = make_controller(flat_settings(horizon=10, knots=(0, 3), n_iterations=5),
                                  forest_predict, plant.u_lo, plant.u_hi, n_y=2)
     run = batched_closed_loop(plant, controller, 40, cost=profit_cost)
     result = run(params, jnp.array([[0.2, 0.2], [0.8, 0.4]]), jnp.full((2, 10, 2), 0.3),

@@ -14,6 +14,7 @@ from jaxmpc.config import config_from_dict
 from jaxmpc.experiment import closed_loop_inputs, make_plant, run_sweep
 
 from test_experiment import TINY
+from helpers import flat_settings
 
 SHARDED_RUN = textwrap.dedent("""
     import sys, jax, jax.numpy as jnp, numpy as np
@@ -27,7 +28,7 @@ SHARDED_RUN = textwrap.dedent("""
     ls = build_learning_set(y, u, 20, economic_cost())
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=4,
                                       max_leaf_nodes=100, n_jobs=1), 1.0)
-    controller = make_controller(ControllerSettings(horizon=20, knots=(0, 4), n_iterations=6,
+    controller = make_controller(flat_settings(horizon=20, knots=(0, 4), n_iterations=6,
                                                     n_starts=2), forest_predict,
                                  plant.u_lo, plant.u_hi, 1)
     x0s = jnp.asarray(np.random.default_rng(0).uniform([0, 0, 0.05], [0.5, 0.3, 0.4], (7, 3)))

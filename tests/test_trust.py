@@ -13,6 +13,7 @@ from jaxmpc.experiment import run_experiment
 from jaxmpc.learning_set import build_learning_set
 from jaxmpc.plant import PLANT_SOLVE_FAILED, simulate, step_plant
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
+from helpers import flat_settings
 
 TINY = {
     "name": "tiny_guard",
@@ -64,7 +65,7 @@ def test_a_failing_scenario_is_reported_and_the_others_are_intact():
     ls = build_learning_set(y, u, horizon, economic_cost())
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=3,
                                       max_leaf_nodes=30))
-    controller = make_controller(ControllerSettings(horizon=horizon, knots=(0, 3),
+    controller = make_controller(flat_settings(horizon=horizon, knots=(0, 3),
                                                     n_iterations=3),
                                  forest_predict, 0.0, 0.4, 1)
     run = batched_closed_loop(plant, controller, 40, cost=economic_cost())

@@ -91,3 +91,11 @@ def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: fl
                      initial_states=CHEMOSTAT_INITIAL_STATES,
                      excitation_x0=CHEMOSTAT_EXCITATION_X0, state_lo=CHEMOSTAT_STATE_LO,
                      state_hi=CHEMOSTAT_STATE_HI, windows=CHEMOSTAT_WINDOWS)
+
+
+def productivity_cost():
+    """The one-input chemostat's economic cost, ``-mean(D X)`` over the horizon (lower is
+    better): ``[cost] factory = "jaxmpc.plants.chemostat:productivity_cost"``."""
+    def cost(y_future, u_future):
+        return -jnp.mean(u_future[:, 0] * y_future[:, 0])
+    return cost
