@@ -27,17 +27,16 @@ import numpy as np
 import torczon as pypi_torczon
 
 from jaxmpc.config import load_config
-from jaxmpc.controller import make_controller
-from jaxmpc.costs import economic_cost
 from jaxmpc.experiment import (
     closed_loop_inputs,
     enable_x64,
     fit_surrogate,
     generate_learning_data,
-    make_plant,
+    make_experiment_controller,
+    prepare,
     run_closed_loop,
+    windows_of,
 )
-from jaxmpc.learning_set import build_learning_set
 from jaxmpc.parameterisation import interpolation_matrix
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -67,8 +66,8 @@ def cstr_rk4(x, u, tau=0.02):
 
 def paper_stack_steps(forest, config, x0, warmup_u, n_control_steps, seed=0):
     """Run the paper's stack for ``n_control_steps`` after the warm-up; returns s per step."""
-    horizon, m = config.learning.horizon, config.learning.n_moments
-    knots = config.controller.knots
+    horizon, m = config.features.horizon, config.features.n_moments
+    knots = config.controller.profile.knots
     profile_matrix = interpolation_matrix(knots, horizon)
     lo, hi = np.full(len(knots), 0.049), np.full(len(knots), 0.449)
     np.random.seed(seed)
@@ -89,8 +88,9 @@ def paper_stack_steps(forest, config, x0, warmup_u, n_control_steps, seed=0):
             features = past + numpy_moments(profile_matrix @ q, m)
             return forest.predict(np.asarray(features)[None, :])[0]
 
-        result = pypi_torczon.solve(cost, None, p, lo, hi, config.controller.n_starts,
-                                    config.controller.n_iterations, 0.1)
+        search = config.controller.search
+        result = pypi_torczon.solve(cost, None, p, lo, hi, search.n_starts,
+                                    search.n_iterations, 0.1)
         p = np.asarray(result.x)
         u = float(p[0])
         us.append(u)
@@ -137,28 +137,26 @@ def main(argv=None) -> None:
         if name not in args.configs:
             continue
         config = load_config(ROOT / "configs" / f"{name}.toml")
-        plant = make_plant(config)
-        data_key = (config.excitation, config.learning)
+        setup = prepare(config)
+        plant = setup.plant
+        data_key = repr((config.excitation, config.features, config.cost))
         if data_key not in data_cache:  # every config learns from the same record
-            y, u = generate_learning_data(plant, config, progress=False)
-            lrn = config.learning
-            data_cache[data_key] = build_learning_set(y, u, lrn.horizon, economic_cost(lrn.alpha),
-                                                      lrn.n_moments)
-        fit_key = (data_key, config.surrogate)
+            y, u = generate_learning_data(setup, progress=False)
+            data_cache[data_key] = windows_of(setup, y, u)
+        fit_key = (data_key, repr(config.surrogate))
         if fit_key not in fit_cache:
-            fit_cache[fit_key] = fit_surrogate(data_cache[data_key], config)
+            fit_cache[fit_key] = fit_surrogate(data_cache[data_key], setup)
         fitted = fit_cache[fit_key]
-        controller = make_controller(config.controller_settings(), fitted.predict,
-                                     plant.u_lo, plant.u_hi, plant.n_y)
-        result, compile_s, run_s = run_closed_loop(plant, controller, fitted.params, config)
+        controller = make_experiment_controller(setup, fitted)
+        result, compile_s, run_s = run_closed_loop(setup, controller, fitted.params)
         n_states = result.y.shape[0]
-        horizon = config.learning.horizon
+        horizon = config.features.horizon
         n_control = result.y.shape[1] - horizon
-        scenarios = closed_loop_inputs(plant, config)
+        scenarios = closed_loop_inputs(setup)
         x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
         decision_s = time_decision(controller, fitted.params, result, keys, horizon)
 
-        if fitted.kind == "forest":  # the paper's stack on the same forest
+        if fitted.kind.name == "forest":  # the paper's stack on the same forest
             forest = fitted.reference.forests[0]
             forest.n_jobs = 1  # one-row predict: joblib threads only add overhead
             index = 0 if setting == "A" else 1
@@ -176,11 +174,11 @@ def main(argv=None) -> None:
         rows.append({
             "config": name,
             "setting": setting,
-            "surrogate": fitted.kind,
-            "solver": config.controller.solver,
-            "knots": list(config.controller.knots),
-            "n_starts": config.controller.n_starts,
-            "n_iterations": config.controller.n_iterations,
+            "surrogate": fitted.kind.name,
+            "solver": config.controller.search.solver,
+            "knots": list(config.controller.profile.knots),
+            "n_starts": config.controller.search.n_starts,
+            "n_iterations": config.controller.search.n_iterations,
             "states": n_states,
             "control_steps": n_control,
             "fit_s": fitted.fit_s,

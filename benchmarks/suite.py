@@ -42,18 +42,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from benchmarks.paper_stack import paper_stack_steps
-from jaxmpc.config import ExperimentConfig, load_config
+from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
 from jaxmpc.controller import make_controller
-from jaxmpc.costs import economic_cost
 from jaxmpc.experiment import (
     closed_loop_inputs,
     enable_x64,
     fit_surrogate,
-    make_plant,
+    prepare,
     prepare_learning_data,
+    windows_of,
 )
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
-from jaxmpc.learning_set import build_learning_set
 from jaxmpc.persistence import save_controller
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -76,10 +75,13 @@ def median_time(fn, repeats: int) -> float:
 
 
 def with_sections(config: ExperimentConfig, **sections) -> ExperimentConfig:
-    """``config`` with some fields of some sections replaced (validated)."""
-    changes = {name: dataclasses.replace(getattr(config, name), **values)
-               for name, values in sections.items()}
-    return dataclasses.replace(config, **changes)
+    """``config`` with some keys of some sections (nested tables merged) replaced,
+    validated."""
+    def merge(base, extra):
+        return {k: merge(base.get(k, {}), v) if isinstance(v, dict) and isinstance(
+            base.get(k, {}), dict) else v for k, v in {**base, **extra}.items()}
+
+    return config_from_dict(merge(config.to_dict(), sections), config.base_dir)
 
 
 class Bench:
@@ -90,27 +92,31 @@ class Bench:
         self.configs = {s: self._sized(load_config(ROOT / "configs" / f"{name}.toml"))
                         for s, name in SETTINGS.items()}
         base = self.configs["A"]
-        self.plant = make_plant(base)
-        self.data = prepare_learning_data(self.plant, base, progress=False)
-        self.forest = fit_surrogate(self.data.learning_set, base)
-        mlp_config = with_sections(base, surrogate=dict(
-            kind="mlp", spread_weight=1.0, **({"max_epochs": 3, "n_members": 2}
-                                              if quick else {"max_epochs": 100})))
-        self.mlp = fit_surrogate(self.data.learning_set, mlp_config)
+        self.setup = prepare(base)
+        self.plant = self.setup.plant
+        self.data = prepare_learning_data(self.setup, progress=False)
+        self.forest = fit_surrogate(self.data.learning_set, self.setup)
+        mlp_settings = dict(spread_weight=1.0, **({"max_epochs": 3, "n_members": 2}
+                                                  if quick else {"max_epochs": 100}))
+        mlp_config = config_from_dict({**base.to_dict(), "surrogate": {
+            "kind": "mlp", "mlp": mlp_settings}}, base.base_dir)
+        self.mlp = fit_surrogate(self.data.learning_set, prepare(mlp_config))
         self.n_steps = int(round(base.closed_loop.t_final / self.plant.tau))
 
     def _sized(self, config):
         if not self.quick:
             return config
+        states = prepare(config).spec.initial_states
         return with_sections(
             config, excitation=dict(n_samples=3000, max_duration=20),
-            learning=dict(horizon=20),
-            controller=dict(knots=tuple(k // 5 for k in config.controller.knots)),
-            surrogate=dict(n_estimators=5, max_leaf_nodes=100),
-            closed_loop=dict(t_final=1.0, initial_states=config.closed_loop.initial_states[:3]))
+            features=dict(horizon=20),
+            controller=dict(profile=dict(
+                knots=[k // 5 for k in config.controller.profile.knots])),
+            surrogate=dict(forest=dict(n_estimators=5, max_leaf_nodes=100)),
+            closed_loop=dict(t_final=1.0, initial_states=[list(x) for x in states[:3]]))
 
     def controller(self, config: ExperimentConfig, fitted):
-        return make_controller(config.controller_settings(), fitted.predict, self.plant.u_lo,
+        return make_controller(config.controller, fitted.predict, self.plant.u_lo,
                                self.plant.u_hi, self.plant.n_y)
 
     def surrogates(self):
@@ -154,7 +160,7 @@ def forest_walk_statistics(forest, rows: np.ndarray, depth: int, per_row_us: flo
 def bench_decision(b: Bench, paper: dict) -> list[dict]:
     """One decision for one state; the paper's stack per control step from ``paper``."""
     rows = []
-    horizon = b.configs["A"].learning.horizon
+    horizon = b.configs["A"].features.horizon
     y_past = jnp.asarray(b.data.y[200 - horizon + 1: 201])
     u_past = jnp.asarray(b.data.u[200 - horizon: 200])
     repeats = 5 if b.quick else 50
@@ -200,7 +206,7 @@ def paper_stack_per_step(b: Bench) -> dict:
     """The paper's stack: seconds per control step, timed on a few steps of two states."""
     out = {}
     for setting, config in b.configs.items():
-        scenarios = closed_loop_inputs(b.plant, config)
+        scenarios = closed_loop_inputs(prepare(config))
         n_steps = 2 if b.quick else (8 if setting == "A" else 2)
         sk = b.forest.reference.forests[0]
         sk.n_jobs = 1
@@ -215,8 +221,7 @@ def time_closed_loop(b: Bench, config: ExperimentConfig, fitted, x0s, warmup, ke
                      chunk: int | None = None) -> dict:
     """Compile, then run all scenarios (``chunk`` at a time if given: one compilation)."""
     controller = b.controller(config, fitted)
-    run = batched_closed_loop(b.plant, controller, n_steps,
-                              cost=economic_cost(config.learning.alpha))
+    run = batched_closed_loop(b.plant, controller, n_steps, cost=prepare(config).cost)
     chunk = min(chunk or x0s.shape[0], x0s.shape[0])
     start = time.perf_counter()
     compiled = run.compile(fitted.params, x0s[:chunk], warmup[:chunk], keys[:chunk])
@@ -239,7 +244,7 @@ def time_closed_loop(b: Bench, config: ExperimentConfig, fitted, x0s, warmup, ke
 def bench_closed_loop(b: Bench, paper: dict) -> list[dict]:
     rows = []
     for setting, config in b.configs.items():
-        scenarios = closed_loop_inputs(b.plant, config)
+        scenarios = closed_loop_inputs(prepare(config))
         for name, fitted in b.surrogates():
             row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
                                    scenarios.keys, b.n_steps)
@@ -253,11 +258,11 @@ def bench_closed_loop(b: Bench, paper: dict) -> list[dict]:
 def scenario_inputs(b: Bench, setting: str, n: int):
     """``n`` initial states drawn from the box spanned by the 9 reference states."""
     config = b.configs[setting]
-    states = np.asarray(config.closed_loop.initial_states)
+    states = config.closed_loop.scenario_states(b.setup.spec)
     draw = with_sections(config, closed_loop=dict(
-        initial_states=(), n_random_states=n, state_lo=tuple(states.min(0)),
-        state_hi=tuple(states.max(0))))
-    s = closed_loop_inputs(b.plant, draw)
+        initial_states=[], n_random_states=n, state_lo=states.min(0).tolist(),
+        state_hi=states.max(0).tolist()))
+    s = closed_loop_inputs(prepare(draw))
     return s.x0s, s.warmup, s.keys
 
 
@@ -284,13 +289,13 @@ def bench_horizon(b: Bench) -> list[dict]:
     horizons = [10, 20] if b.quick else [50, 100, 200]
     base = b.configs["A"]
     for horizon in horizons:
-        config = with_sections(base, learning=dict(horizon=horizon))
-        lrn = config.learning
-        learning_set = build_learning_set(b.data.y, b.data.u, horizon, economic_cost(lrn.alpha),
-                                          lrn.n_moments, lrn.smoothing, lrn.stride,
-                                      n_subwindows=lrn.n_subwindows)
-        fitted = fit_surrogate(learning_set, config)
-        scenarios = closed_loop_inputs(b.plant, config)
+        knots = [k for k in base.controller.profile.knots if k < horizon]
+        config = with_sections(base, features=dict(horizon=horizon),
+                               controller=dict(profile=dict(knots=knots)))
+        setup = prepare(config)
+        learning_set = windows_of(setup, b.data.y, b.data.u)
+        fitted = fit_surrogate(learning_set, setup)
+        scenarios = closed_loop_inputs(prepare(config))
         n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))
         row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
                                scenarios.keys, n_steps)

@@ -31,7 +31,7 @@ from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.experiment import (
     enable_x64,
     learn_surrogate,
-    make_plant,
+    prepare,
     prepare_learning_data,
     run_experiment,
 )
@@ -47,19 +47,20 @@ ROOT = Path(__file__).resolve().parents[1]
 #: leaves out (a wider search, iterative learning) are switched on.
 ABLATIONS = {
     "search": ("8 starts (warm + 7 uniform) instead of the warm start alone",
-               [("controller.n_starts", 8)]),
+               [("controller.search.n_starts", 8)]),
     "iterative learning": ("2 rounds added (18 closed loops each, refit)",
                            [("iterate.rounds", 2)]),
-    "terminal weight": ("alpha = 0", [("learning.alpha", 0.0)]),
+    "terminal weight": ("alpha = 0", [("cost.options.alpha", 0.0)]),
     "sub-window features": ("whole-window moments (m = 3, S = 1)",
-                            [("learning.n_subwindows", 1), ("learning.n_moments", 3)]),
+                            [("features.n_subwindows", 1), ("features.n_moments", 3)]),
     "excitation": ("the paper's (uniform segments of 1-100 samples)",
                    [("excitation.kind", "segments"), ("excitation.bound_probability", 0.0),
                     ("excitation.min_duration", 1), ("excitation.max_duration", 100)]),
     "parameterisation": ("the paper's knots {0, 10}, linear",
-                         [("controller.knots", [0, 10]), ("controller.profile", "linear")]),
+                         [("controller.profile.knots", [0, 10]),
+                          ("controller.profile.kind", "linear")]),
     "data length": ("half the data (25,000 samples)", [("excitation.n_samples", 25000)]),
-    "surrogate size": ("MLP (64, 64)", [("surrogate.widths", [64, 64])]),
+    "surrogate size": ("MLP (64, 64)", [("surrogate.mlp.widths", [64, 64])]),
 }
 
 
@@ -78,10 +79,10 @@ def run_data_driven(config: ExperimentConfig, out: Path, t_long: float | None = 
     """The experiment of ``config``; with ``t_long`` also the same controller (same data,
     same fit) over ``t_long`` time units. Returns ``{"short": metrics, "long": metrics}``."""
     enable_x64()
-    plant = make_plant(config)
-    data = prepare_learning_data(plant, config, progress=False)
-    data, fitted = learn_surrogate(plant, config, data, progress=False)
-    runs = {"short": run_experiment(config, out, False, True, data, fitted)}
+    setup = prepare(config)
+    data = prepare_learning_data(setup, progress=False)
+    data, fitted = learn_surrogate(setup, data, progress=False)
+    runs = {"short": run_experiment(setup, out, False, True, data, fitted)}
     if t_long is not None:
         long_config = config.with_value("closed_loop.t_final", t_long)
         runs["long"] = run_experiment(long_config, out / f"t{t_long:g}", False, True, data,

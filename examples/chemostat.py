@@ -37,6 +37,9 @@ from jaxmpc import (
     fit_forest,
     forest_predict,
     forest_to_jax,
+    InputProfile,
+    MomentFeatures,
+    Search,
     make_controller,
     random_piecewise_constant,
     simulate,
@@ -192,8 +195,10 @@ def run_case(name: str, out_dir: str | Path, study: Study | None = None, progres
         f"R2 {fit['r2']:.4f}")
 
     # 3. Close the loop from every initial state in one batched, jit-compiled run.
-    settings = ControllerSettings(horizon=study.horizon, knots=tuple(study.knots),
-                                  n_starts=study.n_starts, n_iterations=study.n_iterations)
+    settings = ControllerSettings(MomentFeatures(study.horizon),
+                                  InputProfile(study.horizon, tuple(study.knots)),
+                                  Search(n_starts=study.n_starts,
+                                         n_iterations=study.n_iterations))
     controller = make_controller(settings, forest_predict, plant.u_lo, plant.u_hi, plant.n_y)
     n_steps = int(round(study.t_final / plant.tau))
     warm_keys = jax.random.split(key_warm, x0s.shape[0])

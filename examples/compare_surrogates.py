@@ -21,9 +21,9 @@ import numpy as np
 
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
 from jaxmpc.experiment import (
-    enable_x64,
+    DATA_SECTIONS,
     fit_surrogate,
-    make_plant,
+    prepare,
     prepare_learning_data,
     run_experiment,
 )
@@ -34,10 +34,11 @@ ROOT = Path(__file__).resolve().parent.parent
 def _override(config: ExperimentConfig, overrides: dict | None) -> ExperimentConfig:
     if not overrides:
         return config
-    data = config.to_dict()
-    for section, values in overrides.items():
-        data[section] = {**data[section], **values} if isinstance(values, dict) else values
-    return config_from_dict(data)
+    def merge(base, extra):
+        return {k: merge(base.get(k, {}), v) if isinstance(v, dict) and isinstance(
+            base.get(k, {}), dict) else v for k, v in {**base, **extra}.items()}
+
+    return config_from_dict(merge(config.to_dict(), overrides), config.base_dir)
 
 
 def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | None = None,
@@ -46,8 +47,9 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
 
     Args:
         configs: configs differing only in surrogate / controller (the first one's plant,
-            excitation and learning sections are used for the shared data).
-        overrides: ``{section: {key: value}}`` applied to every config (tiny runs in tests).
+            cost, excitation, features and learning sections are used for the shared data).
+        overrides: ``{section: {key: value}}`` (nested tables merged) applied to every config
+            (tiny runs in tests).
 
     Returns:
         one metrics dict per config.
@@ -57,23 +59,22 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    enable_x64()
     configs = [_override(c, overrides) for c in configs]
-    shared = ("plant", "excitation", "learning")
     for c in configs[1:]:
-        for section in shared:
+        for section in DATA_SECTIONS:
             if getattr(c, section) != getattr(configs[0], section):
                 raise ValueError(f"configs must share [{section}] to compare on the same data; "
                                  f"{c.name!r} differs from {configs[0].name!r}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plant = make_plant(configs[0])
-    data = prepare_learning_data(plant, configs[0], progress=progress)
+    setups = [prepare(c) for c in configs]
+    data = prepare_learning_data(setups[0], progress=progress)
     results, fits = [], {}
-    for config in configs:
+    for setup in setups:
+        config = setup.config
         if config.surrogate not in fits:  # configs differing only in the search share a fit
-            fits[config.surrogate] = fit_surrogate(data.learning_set, config, progress=progress)
-        metrics = run_experiment(config, out / config.name, progress=progress, plots=False,
+            fits[config.surrogate] = fit_surrogate(data.learning_set, setup, progress=progress)
+        metrics = run_experiment(setup, out / config.name, progress=progress, plots=False,
                                  data=data, fitted=fits[config.surrogate])
         metrics["trajectory"] = np.load(out / config.name / "closed_loop.npz")["y"][:, :, 0]
         results.append(metrics)
@@ -86,8 +87,8 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     for m in results:
         cells = [f"{m['average'][k]:.4f} ({m['worst'][k]:.4f})" for k in window_keys]
         lines.append(
-            f"| {m['name']} ({m['config']['surrogate']['kind']}, "
-            f"{m['config']['controller']['solver']}) | " + " | ".join(cells)
+            f"| {m['name']} ({m['settings']['surrogate']['kind']}, "
+            f"{m['settings']['controller']['search']['solver']}) | " + " | ".join(cells)
             + f" | {m['surrogate']['test_mae']:.2e} | {m['surrogate']['test_r2']:.4f} | "
               f"{m['timing']['fit_s']:.1f} | {m['timing']['closed_loop_s_per_step'] * 1e3:.1f} ms"
               f" | {np.mean([r['mean_evals_per_step'] for r in m['per_state']]):.0f} |")

@@ -28,6 +28,8 @@ import numpy as np
 
 from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import window_means
+from jaxmpc.optimisers import Search
+from jaxmpc.parameterisation import InputProfile
 from jaxmpc.model_controller import (
     ModelControllerSettings,
     batched_model_closed_loop,
@@ -42,12 +44,14 @@ from jaxmpc.plants import (
 
 #: name -> (settings, terminal weight alpha)
 SETTINGS = {
-    "knots": (ModelControllerSettings(horizon=100, knots=(0, 10), n_starts=4,
-                                      gradient_steps=30, learning_rate=0.05), 0.0),
+    "knots": (ModelControllerSettings(InputProfile(100, (0, 10)),
+                                      Search("gradient", n_starts=4, gradient_steps=30,
+                                             gradient_learning_rate=0.05)), 0.0),
     # Warm start plus a cold restart from the box centre at every decision.
     # 100 steps at 0.1: 40 steps at 0.05 stop short of the bang-bang optimum of a decision.
-    "free": (ModelControllerSettings(horizon=100, knots=None, n_starts=2, cold_start=True,
-                                     gradient_steps=100, learning_rate=0.1), 0.3),
+    "free": (ModelControllerSettings(InputProfile(100, tuple(range(100))),
+                                     Search("gradient", n_starts=2, gradient_steps=100,
+                                            gradient_learning_rate=0.1), cold_start=True), 0.3),
 }
 
 
@@ -85,8 +89,9 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
         rows = window_means(np.asarray(ys), plant.tau, windows)
         averages = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}
         summaries[name] = {
-            "settings": {"knots": list(s.knots) if name != "free" else "all",
-                         "n_starts": s.n_starts, "gradient_steps": s.gradient_steps,
+            "settings": {"knots": list(s.profile.knots) if name != "free" else "all",
+                         "n_starts": s.search.n_starts,
+                         "gradient_steps": s.search.gradient_steps,
                          "alpha": alpha},
             "per_state": rows, "average": averages,
             "fraction_of_steady": {k: v / CSTR_Y_STEADY_OPT for k, v in averages.items()},

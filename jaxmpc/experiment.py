@@ -264,6 +264,10 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
             "closed_loop_s_per_step": timing["closed_loop_s"] / n_control_steps,
         },
         "config": config.to_dict(),
+        # The settings as resolved (defaults filled in), beside the config as written.
+        "settings": {"controller": dataclasses.asdict(config.controller),
+                     "surrogate": {"kind": fitted.kind.name,
+                                   **dataclasses.asdict(config.surrogate.settings)}},
     }
 
 

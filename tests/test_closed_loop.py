@@ -39,7 +39,7 @@ def test_objective_builds_the_learning_set_regressor(small_problem, rng):
     profile = piecewise_linear_profile(p, (0, 4), HORIZON)
     full = forest_predict(params, regressor(y_past, u_past, profile, 3, 1))
     s = controller.settings
-    past = regressor(y_past, u_past, profile, s.n_moments, s.smoothing)[:6]
+    past = regressor(y_past, u_past, profile, s.features.n_moments, s.features.smoothing)[:6]
     assert float(controller.objective(p.reshape(-1), (params, past, p.reshape(-1)))) == pytest.approx(
         float(full), rel=1e-12)
 

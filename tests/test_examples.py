@@ -13,10 +13,11 @@ from jaxmpc.config import load_config
 ROOT = Path(__file__).resolve().parent.parent
 
 TINY = {
-    "plant": {"integrator": "tsit5"},
+    "plant": {"options": {"integrator": "tsit5"}},
     "excitation": {"n_samples": 2500, "max_duration": 20},
-    "learning": {"horizon": 20},
-    "controller": {"knots": [0, 4], "n_iterations": 4, "n_starts": 2, "gradient_steps": 5},
+    "features": {"horizon": 20},
+    "controller": {"profile": {"knots": [0, 4]},
+                   "search": {"n_iterations": 4, "n_starts": 2, "gradient_steps": 5}},
     "closed_loop": {"t_final": 1.0, "initial_states": [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]},
 }
 
@@ -35,11 +36,12 @@ def test_compare_surrogates_runs_tiny(tmp_path):
     mlp = load_config(ROOT / "configs" / "mlp_dof2.toml")
     overrides = dict(TINY)
     results = compare.run(
-        [compare._override(forest, {"surrogate": {"n_estimators": 4, "max_leaf_nodes": 50}}),
-         compare._override(mlp, {"surrogate": {"max_epochs": 3, "n_members": 2,
-                                               "batch_size": 64}})],
+        [compare._override(forest, {"surrogate": {"forest": {"n_estimators": 4,
+                                                             "max_leaf_nodes": 50}}}),
+         compare._override(mlp, {"surrogate": {"mlp": {"max_epochs": 3, "n_members": 2,
+                                                       "batch_size": 64}}})],
         tmp_path, overrides=overrides, progress=False)
-    assert [m["config"]["surrogate"]["kind"] for m in results] == ["forest", "mlp"]
+    assert [m["settings"]["surrogate"]["kind"] for m in results] == ["forest", "mlp"]
     table = (tmp_path / "comparison.md").read_text()
     assert "paper_dof2" in table and "mlp_dof2" in table and "evals / step" in table
     assert (tmp_path / "comparison.png").stat().st_size > 1000
@@ -75,20 +77,21 @@ def tiny_study_configs():
     from jaxmpc.config import config_from_dict
 
     states = [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
+    plant = {"name": "cstr", "options": {"integrator": "tsit5"}}
     paper = config_from_dict({
-        "name": "paper_tiny", "plant": {"integrator": "tsit5"},
-        "excitation": {"n_samples": 2500, "max_duration": 20}, "learning": {"horizon": 20},
-        "surrogate": {"n_estimators": 4, "max_leaf_nodes": 50},
-        "controller": {"knots": [0, 4], "n_iterations": 4},
+        "name": "paper_tiny", "plant": plant,
+        "excitation": {"n_samples": 2500, "max_duration": 20}, "features": {"horizon": 20},
+        "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 50}},
+        "controller": {"profile": {"knots": [0, 4]}, "search": {"n_iterations": 4}},
         "closed_loop": {"t_final": 10.0, "initial_states": states}})
     best = config_from_dict({
-        "name": "best_tiny", "plant": {"integrator": "tsit5"},
+        "name": "best_tiny", "plant": plant, "cost": {"options": {"alpha": 0.3}},
         "excitation": {"n_samples": 2500, "max_duration": 20, "bound_probability": 0.5},
-        "learning": {"horizon": 20, "n_moments": 2, "n_subwindows": 4, "alpha": 0.3},
-        "surrogate": {"kind": "mlp", "widths": [8], "max_epochs": 3, "n_members": 1,
-                      "batch_size": 64},
-        "controller": {"knots": [0, 5, 10, 15], "profile": "constant", "n_starts": 2,
-                       "solver": "gradient", "gradient_steps": 3},
+        "features": {"horizon": 20, "n_moments": 2, "n_subwindows": 4},
+        "surrogate": {"kind": "mlp", "mlp": {"widths": [8], "max_epochs": 3, "n_members": 1,
+                                             "batch_size": 64}},
+        "controller": {"profile": {"knots": [0, 5, 10, 15], "kind": "constant"},
+                       "search": {"n_starts": 2, "solver": "gradient", "gradient_steps": 3}},
         "iterate": {"rounds": 1, "n_states": 2, "t_final": 1.0},
         "closed_loop": {"t_final": 10.0, "initial_states": states}})
     return best, paper
@@ -114,8 +117,11 @@ def test_beyond_steady_study_runs_tiny_with_reference_and_ablation(tmp_path):
 
     study = load_example("beyond_steady")
     best, paper = tiny_study_configs()
-    reference = {"knots": (ModelControllerSettings(horizon=20, knots=(0, 4), n_starts=2,
-                                                   gradient_steps=2), 0.0)}
+    from jaxmpc.optimisers import Search
+    from jaxmpc.parameterisation import InputProfile
+
+    reference = {"knots": (ModelControllerSettings(
+        InputProfile(20, (0, 4)), Search("gradient", n_starts=2, gradient_steps=2)), 0.0)}
     result = study.run_study(tmp_path, best, paper, t_long=20.0, reference_settings=reference,
                              log=lambda *a: None)
     assert [row["lever"] for row in result["ablation"]] == (["none (the best setting)"]

@@ -41,7 +41,7 @@ def test_gradient_through_features_and_mlp_matches_finite_differences(fitted, rn
                                                                       spread_weight):
     _, _, fit = fitted
     # In float64 so that central differences are accurate.
-    params = fit.params._replace(
+    params = fit.params.replace(
         weights=jax.tree_util.tree_map(lambda a: a.astype(jnp.float64), fit.params.weights),
         spread_weight=jnp.asarray(spread_weight))
     settings = flat_settings(horizon=50, knots=(0, 5, 10, 20), n_moments=3)
@@ -117,9 +117,9 @@ def test_bad_inputs_are_clear_errors(fitted):
     with pytest.raises(ValueError, match="expects 9 features"):
         check_mlp_params(fit.params, 12)
     with pytest.raises(ValueError, match="standardisation"):
-        check_mlp_params(fit.params._replace(x_std=fit.params.x_std[:5]), 9)
+        check_mlp_params(fit.params.replace(x_std=fit.params.x_std[:5]), 9)
     with pytest.raises(ValueError, match="positive scales"):
-        check_mlp_params(fit.params._replace(y_std=jnp.asarray(0.0)), 9)
+        check_mlp_params(fit.params.replace(y_std=jnp.asarray(0.0)), 9)
     with pytest.raises(ValueError, match="activation"):
         MLPTrainSettings(activation="relu6")
     with pytest.raises(ValueError, match="solver"):
@@ -133,11 +133,11 @@ def test_ensemble_prediction_is_mean_plus_weighted_spread(fitted):
     row = jnp.asarray(x[0])
     members = []
     for m in range(fit.params.n_members):
-        one = fit.params._replace(
+        one = fit.params.replace(
             weights=jax.tree_util.tree_map(lambda a: a[m : m + 1], fit.params.weights))
         members.append(float(mlp_predict(one, row)))
     members = np.asarray(members)
     assert float(mlp_predict(fit.params, row)) == pytest.approx(members.mean(), rel=1e-6)
-    weighted = fit.params._replace(spread_weight=jnp.asarray(2.0))
+    weighted = fit.params.replace(spread_weight=jnp.asarray(2.0))
     assert float(mlp_predict(weighted, row)) == pytest.approx(
         members.mean() + 2.0 * members.std(), rel=1e-5)

@@ -6,6 +6,8 @@ import numpy as np
 import pytest
 
 from jaxmpc.costs import economic_cost
+from jaxmpc.optimisers import Search
+from jaxmpc.parameterisation import InputProfile
 from jaxmpc.model_controller import (
     ModelControllerSettings,
     batched_model_closed_loop,
@@ -24,8 +26,9 @@ def reference():
     # The paper's single RK4 step as the model: gradients through it are cheap, and the
     # states below are cool ones where it is stable (the Kvaerno5 path is the same code).
     plant = bailey_cstr(integrator="rk4")
-    settings = ModelControllerSettings(horizon=HORIZON, knots=(0, 5), n_starts=3,
-                                       gradient_steps=15, learning_rate=0.1)
+    settings = ModelControllerSettings(
+        InputProfile(HORIZON, (0, 5)),
+        Search("gradient", n_starts=3, gradient_steps=15, gradient_learning_rate=0.1))
     return plant, make_model_controller(settings, plant, economic_cost(0.3))
 
 
@@ -76,11 +79,13 @@ def test_batched_reference_loop_equals_the_single_loop_and_drives_the_plant(refe
 
 def test_bad_reference_settings_name_the_argument():
     with pytest.raises(ValueError, match="knots"):
-        ModelControllerSettings(horizon=10, knots=(0, 10))
+        InputProfile(10, (0, 10))
     with pytest.raises(ValueError, match="learning_rate"):
-        ModelControllerSettings(learning_rate=0.0)
+        Search("gradient", gradient_learning_rate=0.0)
+    with pytest.raises(ValueError, match="uses gradients"):
+        ModelControllerSettings(search=Search("torczon"))
     with pytest.raises(ValueError, match="scalar"):
-        make_model_controller(ModelControllerSettings(horizon=5, knots=None), bailey_cstr(),
+        make_model_controller(ModelControllerSettings(InputProfile(5)), bailey_cstr(),
                               lambda y, u: y)
 
 
@@ -102,13 +107,14 @@ def test_fixed_starts_are_searched_and_a_cold_start_needs_room():
         multistart_gradient(fn, jax.random.PRNGKey(0), warm, None, lo, hi, 1, 0,
                             fixed_starts=jnp.array([[0.9]]))
     with pytest.raises(ValueError, match="cold_start"):
-        ModelControllerSettings(n_starts=1, cold_start=True)
+        ModelControllerSettings(search=Search("gradient", n_starts=1), cold_start=True)
 
 
 def test_cold_start_decision_is_at_least_as_good_as_the_box_centre(reference):
     plant, _ = reference
-    settings = ModelControllerSettings(horizon=HORIZON, knots=None, n_starts=2,
-                                       cold_start=True, gradient_steps=0)
+    settings = ModelControllerSettings(InputProfile(HORIZON, tuple(range(HORIZON))),
+                                       Search("gradient", n_starts=2, gradient_steps=0),
+                                       cold_start=True)
     controller = make_model_controller(settings, plant, economic_cost(0.3))
     x_state = jnp.array([0.1, 0.08, 0.2])
     worst_warm = jnp.full((HORIZON, 1), 0.049)  # lowest input everywhere: a poor plan

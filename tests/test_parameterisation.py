@@ -25,7 +25,7 @@ def test_knot_features_are_linear_in_knot_values(rng):
     settings = flat_settings(horizon=50, knots=(0, 5, 10, 20), n_moments=3, smoothing=2)
     ctrl = make_controller(settings, lambda params, f: 0.0, [0.0, -1.0], [1.0, 1.0], n_y=1)
     p = rng.uniform(size=(4, 2))
-    profile = piecewise_linear_profile(jnp.asarray(p), settings.knots, 50)
+    profile = piecewise_linear_profile(jnp.asarray(p), settings.profile.knots, 50)
     via_matrix = (ctrl.knot_features @ p).T.ravel()
     np.testing.assert_allclose(via_matrix, moment_features(profile, 3, 2), rtol=1e-12)
 

@@ -102,17 +102,18 @@ def test_rk4_warns_outside_its_stable_region():
 
 
 def test_user_plant_errors_are_caught_before_tracing():
-    wrong_shape = step_plant(lambda x, u: jnp.concatenate([x, u]), lambda x: x, 0.0, 1.0, 1.0,
-                             n_x=1, n_y=1)
-    with pytest.raises(ValueError, match=r"state of shape \(1,\); got \(2,\)"):
-        wrong_shape.check([0.5])
+    # Wrong shapes are caught when the plant is built (traced on abstract values).
+    with pytest.raises(ValueError, match=r"plant step must return an array of shape \(1,\)"):
+        step_plant(lambda x, u: jnp.concatenate([x, u]), lambda x: x, 0.0, 1.0, 1.0,
+                   n_x=1, n_y=1)
+    with pytest.raises(ValueError, match=r"plant vector_field must return an array of shape"):
+        vector_field_plant(lambda x, u: x[:1], lambda x: x, 0.0, 1.0, 0.1, n_x=2, n_y=2)
     blows_up = step_plant(lambda x, u: x / 0.0, lambda x: x, 0.0, 1.0, 1.0, n_x=1, n_y=1)
     with pytest.raises(ValueError, match="non-finite values"):
         blows_up.check([0.5])
-    bad_output = step_plant(lambda x, u: x, lambda x: jnp.concatenate([x, x]), 0.0, 1.0, 1.0,
-                            n_x=1, n_y=1)
-    with pytest.raises(ValueError, match=r"output must have shape \(1,\)"):
-        bad_output.check([0.5])
+    with pytest.raises(ValueError, match=r"plant output must return an array of shape \(1,\)"):
+        step_plant(lambda x, u: x, lambda x: jnp.concatenate([x, x]), 0.0, 1.0, 1.0,
+                   n_x=1, n_y=1)
     bailey_cstr().check([0.1, 0.1, 0.15])  # a good plant passes
 
 

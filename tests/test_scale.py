@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from jaxmpc.config import config_from_dict
-from jaxmpc.experiment import closed_loop_inputs, make_plant, run_sweep
+from jaxmpc.experiment import closed_loop_inputs, prepare, run_sweep
 
 from test_experiment import TINY
 from helpers import flat_settings
@@ -19,8 +19,9 @@ from helpers import flat_settings
 SHARDED_RUN = textwrap.dedent("""
     import sys, jax, jax.numpy as jnp, numpy as np
     jax.config.update("jax_enable_x64", True)
-    from jaxmpc import (ControllerSettings, batched_closed_loop, bailey_cstr, build_learning_set,
-                        economic_cost, fit_forest, forest_predict, forest_to_jax, make_controller,
+    from jaxmpc import (ControllerSettings, InputProfile, MomentFeatures, Search,
+                        batched_closed_loop, bailey_cstr, build_learning_set, economic_cost,
+                        fit_forest, forest_predict, forest_to_jax, make_controller,
                         random_piecewise_constant, simulate)
     plant = bailey_cstr(integrator="tsit5")
     u = random_piecewise_constant(jax.random.PRNGKey(0), 2000, plant.u_lo, plant.u_hi, 1, 20)
@@ -28,8 +29,9 @@ SHARDED_RUN = textwrap.dedent("""
     ls = build_learning_set(y, u, 20, economic_cost())
     params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=4,
                                       max_leaf_nodes=100, n_jobs=1), 1.0)
-    controller = make_controller(flat_settings(horizon=20, knots=(0, 4), n_iterations=6,
-                                                    n_starts=2), forest_predict,
+    settings = ControllerSettings(MomentFeatures(20), InputProfile(20, (0, 4)),
+                                  Search(n_starts=2, n_iterations=6))
+    controller = make_controller(settings, forest_predict,
                                  plant.u_lo, plant.u_hi, 1)
     x0s = jnp.asarray(np.random.default_rng(0).uniform([0, 0, 0.05], [0.5, 0.3, 0.4], (7, 3)))
     keys = jax.random.split(jax.random.PRNGKey(1), 7)
@@ -68,20 +70,26 @@ def test_scenario_grid_random_draws_and_seeds():
           "state_lo": [0.0, 0.1, 0.05], "state_hi": [0.4, 0.1, 0.35], "n_random_states": 4,
           "seeds": [3, 4]}
     config = config_from_dict(dict(TINY, closed_loop=cl))
-    states = config.closed_loop.scenario_states()
+    setup = prepare(config)
+    states = config.closed_loop.scenario_states(setup.spec)
     assert states.shape == (1 + 6 + 4, 3)
     np.testing.assert_allclose(states[1:7, 2], [0.05, 0.2, 0.35, 0.05, 0.2, 0.35])
     assert np.all((states[7:] >= [0, 0.1, 0.05]) & (states[7:] <= [0.4, 0.1, 0.35]))
     jax.config.update("jax_enable_x64", True)
-    scenarios = closed_loop_inputs(make_plant(config), config)
+    scenarios = closed_loop_inputs(setup)
     assert scenarios.x0s.shape == (22, 3) and list(np.unique(scenarios.seeds)) == [3, 4]
     # Two seeds: the same states, other warm-up inputs and search keys.
     np.testing.assert_array_equal(scenarios.x0s[:11], scenarios.x0s[11:])
     assert not np.array_equal(scenarios.warmup[:11], scenarios.warmup[11:])
-    with pytest.raises(ValueError, match="state_lo / state_hi"):
-        config_from_dict(dict(TINY, closed_loop={"n_random_states": 3}))
+    # No box in the config: the plant spec's (the CSTR's reference box).
+    drawn = config_from_dict(dict(TINY, closed_loop={"n_random_states": 3}))
+    box = drawn.closed_loop.scenario_states(setup.spec)
+    assert box.shape == (3, 3) and np.all((box >= [0, 0, 0.05]) & (box <= [0.5, 0.3, 0.4]))
+    with pytest.raises(ValueError, match="state_lo / state_hi must be a box"):
+        prepare(config_from_dict(dict(TINY, closed_loop={"n_random_states": 3,
+                                                         "state_lo": [0.0, 0.0]})))
     with pytest.raises(ValueError, match="one count per state"):
-        config_from_dict(dict(TINY, closed_loop={**cl, "state_grid": [2, 2]}))
+        prepare(config_from_dict(dict(TINY, closed_loop={**cl, "state_grid": [2, 2]})))
 
 
 def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
@@ -89,12 +97,13 @@ def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
         TINY,
         closed_loop=dict(TINY["closed_loop"], n_random_states=3, state_lo=[0.0, 0.0, 0.05],
                          state_hi=[0.4, 0.2, 0.35], chunk_size=2),
-        sweep={"parameter": "controller.knots", "values": [[0, 4], [0, 2, 6]]}))
+        sweep={"parameter": "controller.profile.knots", "values": [[0, 4], [0, 2, 6]]}))
     results = run_sweep(config, tmp_path, progress=False, plots=False)
-    assert [list(r["config"]["controller"]["knots"]) for r in results] == [[0, 4], [0, 2, 6]]
+    assert [list(r["config"]["controller"]["profile"]["knots"]) for r in results] == [
+        [0, 4], [0, 2, 6]]
     assert all(r["n_scenarios"] == 5 and len(r["per_state"]) == 5 for r in results)
     assert json.loads((tmp_path / "sweep.json").read_text())[1]["value"] == [0, 2, 6]
-    assert "controller.knots" in (tmp_path / "sweep.md").read_text()
+    assert "controller.profile.knots" in (tmp_path / "sweep.md").read_text()
     # Chunks of 2 (one compilation, the last chunk padded) give the all-at-once numbers.
     whole = config_from_dict(dict(config.sweep_configs()[0].to_dict(),
                                   closed_loop=dict(config.to_dict()["closed_loop"],
@@ -106,7 +115,7 @@ def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
         for k in a:  # equal up to the last bit of float64 rounding (batch-size codegen)
             assert a[k] == (pytest.approx(b[k], rel=1e-12) if isinstance(b[k], float) else b[k])
     with pytest.raises(ValueError, match="sweep needs both"):
-        config_from_dict(dict(TINY, sweep={"parameter": "learning.alpha"}))
-    with pytest.raises(ValueError, match="learning.horizon"):
-        config_from_dict(dict(TINY, sweep={"parameter": "learning.horizon",
+        config_from_dict(dict(TINY, sweep={"parameter": "cost.options.alpha"}))
+    with pytest.raises(ValueError, match="features.*horizon"):
+        config_from_dict(dict(TINY, sweep={"parameter": "features.horizon",
                                            "values": [0]})).sweep_configs()

@@ -17,11 +17,11 @@ from helpers import flat_settings
 
 TINY = {
     "name": "tiny_guard",
-    "plant": {"integrator": "tsit5"},
+    "plant": {"name": "cstr", "options": {"integrator": "tsit5"}},
     "excitation": {"n_samples": 2500, "max_duration": 20},
-    "learning": {"horizon": 20},
-    "surrogate": {"n_estimators": 4, "max_leaf_nodes": 100},
-    "controller": {"knots": [0, 4], "n_iterations": 5},
+    "features": {"horizon": 20},
+    "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 100}},
+    "controller": {"profile": {"knots": [0, 4]}, "search": {"n_iterations": 5}},
     "closed_loop": {"t_final": 2.0,
                     "initial_states": [[0.1, 0.1, 0.15], [3.0, 2.0, 0.2]]},
     "guard": {"drift_threshold": 0.2, "fallback": [0.15]},
@@ -69,14 +69,14 @@ def test_a_failing_scenario_is_reported_and_the_others_are_intact():
                                                     n_iterations=3),
                                  forest_predict, 0.0, 0.4, 1)
     run = batched_closed_loop(plant, controller, 40, cost=economic_cost())
-    x0s = jnp.array([[0.5], [4.9], [1.0]])
-    warm = jnp.full((3, horizon, 1), 0.3).at[1].set(0.9)  # drives scenario 1 past 5
+    x0s = jnp.array([[0.5], [6.0], [1.0]])  # scenario 1 passes 5 at its first step
+    warm = jnp.full((3, horizon, 1), 0.3)
     keys = jax.random.split(jax.random.PRNGKey(1), 3)
     result = run(params, x0s, warm, keys)
     assert int(result.plant_status[1]) == PLANT_SOLVE_FAILED
     report = failed_scenarios(result, np.asarray(x0s))
     assert [r["scenario"] for r in report] == [1]
-    assert "plant solve failed" in report[0]["reason"] and report[0]["initial_state"] == [4.9]
+    assert "plant solve failed" in report[0]["reason"] and report[0]["initial_state"] == [6.0]
     kept = jnp.array([0, 2])
     alone = run(params, x0s[kept], warm[kept], keys[kept])
     np.testing.assert_allclose(result.y[kept], alone.y, rtol=1e-12)
