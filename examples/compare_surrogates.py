@@ -107,7 +107,7 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     cols = 3
     rows = -(-n // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(13, 3 * rows), squeeze=False)
-    t = np.arange(results[0]["trajectory"].shape[1]) * plant.tau
+    t = np.arange(results[0]["trajectory"].shape[1]) * setups[0].plant.tau
     for i in range(rows * cols):
         ax = axes[i // cols][i % cols]
         if i >= n:
@@ -115,7 +115,7 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
             continue
         for m in results:
             ax.plot(t, m["trajectory"][i], lw=1.0, label=m["name"])
-        ax.axhline(results[0]["y_steady_opt"], color="k", ls="--", lw=0.8)
+        ax.axhline(results[0]["references"]["steady_opt"], color="k", ls="--", lw=0.8)
         ax.set_title(f"x0 = {tuple(results[0]['initial_states'][i])}", fontsize=9)
         if i == 0:
             ax.legend(fontsize=7)
