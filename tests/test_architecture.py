@@ -74,19 +74,6 @@ def test_learning_control_and_loop_modules_know_no_example_plant(module):
                                                     "jaxmpc.config", "jaxmpc.plots",
                                                     "jaxmpc.registry"))]
     # Identifiers and non-docstring constants: docstrings may mention the CSTR as an example.
-    tree = ast.parse(path.read_text())
-    docstrings = {id(node.value) for node in ast.walk(tree)
-                  if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)}
-    words = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Name):
-            words.append(node.id)
-        elif isinstance(node, ast.Attribute):
-            words.append(node.attr)
-        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
-            words.append(node.name)
-        elif isinstance(node, ast.Constant) and id(node) not in docstrings:
-            words.append(repr(node.value))
-    text = " ".join(words).lower()
+    text = code_words(path)
     for word in ("cstr", "chemostat", "bailey", "0.049", "0.449"):
         assert word not in text, (module, word)
