@@ -265,9 +265,11 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
         },
         "config": config.to_dict(),
         # The settings as resolved (defaults filled in), beside the config as written.
-        "settings": {"controller": dataclasses.asdict(config.controller),
-                     "surrogate": {"kind": fitted.kind.name,
-                                   **dataclasses.asdict(config.surrogate.settings)}},
+        # (through JSON, so that the returned dict equals what metrics.json says)
+        "settings": json.loads(json.dumps({
+            "controller": dataclasses.asdict(config.controller),
+            "surrogate": {"kind": fitted.kind.name,
+                          **dataclasses.asdict(config.surrogate.settings)}})),
     }
 
 
