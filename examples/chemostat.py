@@ -1,17 +1,17 @@
 """Bring your own plant: a chemostat, economic control from data, against the best constant input.
 
-Two cases, both through the public API only (no config file, no CSTR anywhere):
+Two cases, each a config run through the pipeline (``jaxmpc.experiment.run_experiment``):
 
-* ``siso``: input the dilution rate ``D``, output the biomass ``X``; the objective is the
-  biomass productivity ``D X`` (cost ``-mean(u * y)`` over the horizon).
-* ``mimo``: inputs ``(D, S_f)`` (dilution rate, feed concentration), outputs ``(X, S)``; the
-  objective is the profit ``D (X - price * S_f)`` with a soft limit ``X <= 6`` (the oxygen
-  transfer of the vessel), a penalty inside the learned cost.
+* ``siso`` (``configs/chemostat.toml``): input the dilution rate ``D``, output the biomass
+  ``X``; the objective is the biomass productivity ``D X`` (cost ``-mean(u * y)``).
+* ``mimo`` (``configs/chemostat_mimo.toml``): inputs ``(D, S_f)`` (dilution rate, feed
+  concentration), outputs ``(X, S)``; the objective is the profit ``D (X - 0.1 S_f)`` with a
+  soft limit ``X <= 6`` (the oxygen transfer of the vessel), a penalty inside the cost.
 
-For each case the script excites the plant, learns the cost with the paper's forest, closes
-the loop from six initial states in one batched run, and compares with the best *constant*
-input found by a grid search over the box on the true plant (same initial states, same
-window). It writes ``<case>.md`` / ``<case>.json`` and ``<case>.png``.
+What is this script's own: the yardstick. It finds the best *constant* input by a grid
+search over the input box on the true plant (same initial states, same window, scored by the
+same cost as the learning labels), and compares the closed loop with it. It writes the
+pipeline's run to ``<out>/<case>/`` and ``<case>.md`` / ``<case>.json`` / ``<case>.png``.
 
     python examples/chemostat.py [--case siso|mimo|both] [--out runs/chemostat]
 """
@@ -19,264 +19,161 @@ window). It writes ``<case>.md`` / ``<case>.json`` and ``<case>.png``.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import time
 from pathlib import Path
-from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc import (
-    ControllerSettings,
-    batched_closed_loop,
-    build_learning_set,
-    check_cost,
-    fit_forest,
-    forest_predict,
-    forest_to_jax,
-    InputProfile,
-    MomentFeatures,
-    Search,
-    make_controller,
-    random_piecewise_constant,
-    simulate,
-    with_output_bounds,
-)
-from jaxmpc.diagnostics import fit_metrics
-from jaxmpc.learning_set import train_test_split
-from jaxmpc.plant import Plant
-from jaxmpc.plants.chemostat import CHEMOSTAT_INITIAL_STATES, chemostat
+from jaxmpc import simulate
+from jaxmpc.config import ExperimentConfig, load_config
+from jaxmpc.experiment import Setup, enable_x64, prepare, run_experiment
 
-FEED_PRICE = 0.1  # value of a unit of feed substrate relative to a unit of biomass
-BIOMASS_LIMIT = 6.0  # soft upper limit on X in the MIMO case (oxygen transfer)
-LIMIT_WEIGHT = 1.0  # its penalty weight, in the learned cost and in the score alike
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+CASES = {"siso": CONFIGS / "chemostat.toml", "mimo": CONFIGS / "chemostat_mimo.toml"}
+#: Grid points per input channel of the constant-input search (MIMO: 41 x 41 inputs).
+GRID_POINTS = {"siso": 81, "mimo": 41}
 
 
-@dataclasses.dataclass(frozen=True)
-class Study:
-    """Sizes of one run (static); the defaults are the shipped study."""
-
-    n_samples: int = 30_000  # learning record (3000 time units)
-    max_duration: int = 60  # longest excitation segment (samples)
-    horizon: int = 50  # N (5 time units)
-    knots: tuple = (0, 49)  # a ramp over the whole horizon: the applied first knot matters
-    n_starts: int = 1
-    n_iterations: int = 30
-    n_estimators: int = 100
-    max_leaf_nodes: int = 1200
-    spread_weight: float = 0.0  # forest prediction = mean + spread_weight * std over trees
-    t_final: float = 40.0
-    t_score: float = 15.0  # score = mean rate over [t_score, t_final]
-    grid_points: int = 81  # per input channel
-    seed: int = 0
+def case_config(name: str, overrides: dict | None = None) -> ExperimentConfig:
+    """The shipped config of case ``name`` with ``overrides`` (``{"section.key": value}``)."""
+    if name not in CASES:
+        raise ValueError(f"case must be one of {sorted(CASES)}; got {name!r}")
+    config = load_config(CASES[name])
+    for parameter, value in (overrides or {}).items():
+        config = config.with_value(parameter, value)
+    return config
 
 
-#: The shipped study of each case: the MIMO search has four knot values, so a larger budget
-#: (the paper's setting B) and a coarser grid (41 x 41 constant inputs).
-STUDIES = {"siso": Study(), "mimo": Study(n_starts=3, n_iterations=50, grid_points=41)}
+def score_window(setup: Setup) -> tuple[int, int]:
+    """The sample range ``[start, end)`` scored: the config's last report window."""
+    start, end = setup.config.closed_loop.report_windows(setup.spec)[-1]
+    tau = setup.plant.tau
+    return int(round(start / tau)), int(round(end / tau))
 
 
-class Case(NamedTuple):
-    name: str
-    plant: Plant
-    cost: Callable  # horizon cost on (y_future (N, n_y), u_future (N, n_u)), for learning
-    rate: Callable  # economic rate per sample, (y (T, n_y), u (T, n_u)) -> (T,): what is scored
-    limit_weight: float  # weight of the soft limit X <= BIOMASS_LIMIT (0: no limit)
-    description: str
+def score(setup: Setup, y, u):
+    """Per scenario, for ``y: (B, T, n_y)``, ``u: (B, T, n_u)``: the economic value over the
+    scored window, ``-cost(y, u)`` on it (the cost that labelled the data, its soft output
+    bounds included), and the mean violation of the output bounds there."""
+    start, end = score_window(setup)
+    y, u = jnp.asarray(y)[:, start:end], jnp.asarray(u)[:, start:end]
+    value = -jax.vmap(setup.cost)(y, u)
+    ref = setup.config.cost
+    violation = jnp.zeros_like(y)
+    if ref.output_lo:
+        violation = jnp.maximum(violation, jnp.asarray(ref.output_lo) - y)
+    if ref.output_hi:
+        violation = jnp.maximum(violation, y - jnp.asarray(ref.output_hi))
+    return np.asarray(value), np.asarray(jnp.sum(violation, axis=-1).mean(axis=1))
 
 
-def productivity(y, u):
-    """Biomass productivity ``D X`` per sample."""
-    return u[..., 0] * y[..., 0]
-
-
-def profit(y, u):
-    """``D (X - price S_f)`` per sample (biomass sold, substrate bought)."""
-    return u[..., 0] * (y[..., 0] - FEED_PRICE * u[..., 1])
-
-
-def make_case(name: str) -> Case:
-    if name == "siso":
-        return Case(name, chemostat(), lambda yf, uf: -jnp.mean(productivity(yf, uf)),
-                    productivity, 0.0, "chemostat, u = D, y = X, maximise D X")
-    if name == "mimo":
-        cost = with_output_bounds(lambda yf, uf: -jnp.mean(profit(yf, uf)),
-                                  hi=(BIOMASS_LIMIT, np.inf), weight=LIMIT_WEIGHT)
-        return Case(name, chemostat(feed_input=True), cost, profit, LIMIT_WEIGHT,
-                    f"chemostat, u = (D, S_f), y = (X, S), maximise D (X - {FEED_PRICE} S_f), "
-                    f"soft X <= {BIOMASS_LIMIT}")
-    raise ValueError(f"case must be 'siso' or 'mimo'; got {name!r}")
-
-
-def score(case: Case, y, u, study: Study):
-    """Per scenario over ``[t_score, t_final)``, for ``y: (B, T, n_y)``, ``u: (B, T, n_u)``:
-    the economic rate minus the soft limit's penalty (what the cost asks for), and the mean
-    violation of the limit ``max(0, X - limit)``."""
-    start = int(round(study.t_score / case.plant.tau))
-    rate = np.asarray(case.rate(y[:, start:], u[:, start:]))
-    excess = np.maximum(np.asarray(y)[:, start:, 0] - BIOMASS_LIMIT, 0.0)
-    if case.limit_weight == 0:
-        excess = np.zeros_like(excess)
-    return (rate - case.limit_weight * excess**2).mean(axis=1), excess.mean(axis=1)
-
-
-def best_constant_input(case: Case, x0s, study: Study):
+def best_constant_input(setup: Setup, x0s, grid_points: int):
     """Grid search over constant inputs on the true plant: the input whose average score over
-    the initial states is best (MIMO: with the same soft limit as the cost)."""
-    plant = case.plant
-    axes = [np.linspace(lo, hi, study.grid_points) for lo, hi in zip(plant.u_lo, plant.u_hi)]
+    the initial states ``x0s: (B, n_x)`` is best. Returns ``(u, value, violation)``."""
+    plant = setup.plant
+    axes = [np.linspace(lo, hi, grid_points) for lo, hi in zip(plant.u_lo, plant.u_hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, plant.n_u)
-    n_steps = int(round(study.t_final / plant.tau))
+    n_steps = score_window(setup)[1]
+    x0s = jnp.asarray(x0s)
 
     @jax.jit
-    def outputs(u_chunk):  # (G, n_u) constant inputs -> y (G, B, T, n_y)
-        def one(u_const):
-            u = jnp.broadcast_to(u_const, (n_steps, plant.n_u))
-            return jax.vmap(lambda x0: simulate(plant, x0, u)[1])(x0s)
+    def mean_value(u_const):  # (n_u,) -> the mean value over the states
+        u = jnp.broadcast_to(u_const, (x0s.shape[0], n_steps, plant.n_u))
+        y = jax.vmap(lambda x0, u_: simulate(plant, x0, u_)[1])(x0s, u)
+        start, end = score_window(setup)
+        value = -jax.vmap(setup.cost)(y[:, start:end], u[:, start:end])
+        return value.mean()
 
-        return jax.vmap(one)(u_chunk)
-
-    values, violations = [], []
-    chunk = 64
-    padded = np.concatenate([grid, np.repeat(grid[-1:], (-len(grid)) % chunk, axis=0)])
-    for a in range(0, len(padded), chunk):
-        u_chunk = padded[a:a + chunk]
-        y = np.asarray(outputs(jnp.asarray(u_chunk)))
-        for u_const, y_const in zip(u_chunk, y):
-            rate, violation = score(case, y_const,
-                                    np.broadcast_to(u_const, y_const.shape[:2] + (plant.n_u,)),
-                                    study)
-            values.append(rate.mean())
-            violations.append(violation.mean())
-    values, violations = np.array(values[:len(grid)]), np.array(violations[:len(grid)])
-    best = int(np.argmax(values))
-    return grid[best], float(values[best]), float(violations[best])
+    scored = np.asarray(jax.lax.map(mean_value, jnp.asarray(grid)))
+    best = int(np.argmax(scored))
+    u = np.broadcast_to(grid[best], (x0s.shape[0], n_steps, plant.n_u))
+    y = np.asarray(jax.vmap(lambda x0, u_: simulate(plant, x0, u_)[1])(x0s, jnp.asarray(u)))
+    value, violation = score(setup, y, u)
+    return grid[best], float(value.mean()), float(violation.mean())
 
 
-def run_case(name: str, out_dir: str | Path, study: Study | None = None, progress: bool = True):
-    """The whole study for one case (``study`` defaults to ``STUDIES[name]``); returns the
-    summary dict (also written to JSON)."""
-    study = STUDIES[name] if study is None else study
-    jax.config.update("jax_enable_x64", True)
-    log = print if progress else (lambda *a, **k: None)
+def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
+             grid_points: int | None = None, progress: bool = True) -> dict:
+    """The pipeline's run of case ``name`` (its config with ``overrides``) and the comparison
+    with the best constant input; returns the summary dict (also written to JSON)."""
+    enable_x64()
+    setup = prepare(case_config(name, overrides))
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    case = make_case(name)
-    plant = case.plant
-    key_excite, key_warm, key_search = jax.random.split(jax.random.PRNGKey(study.seed), 3)
-    x0s = jnp.asarray(plant.check_state(CHEMOSTAT_INITIAL_STATES, "initial_states"))
-    plant.check(x0s[0])
-    check_cost(case.cost, study.horizon, plant.n_y, plant.n_u)
-
-    # 1. Excite the plant and record (y, u): the only thing the controller will know of it.
-    timings = {}
+    metrics = run_experiment(setup, out / name, progress=progress)
+    run = np.load(out / name / "closed_loop.npz")
+    value, violation = score(setup, run["y"], run["u"])
+    x0s = np.asarray(metrics["initial_states"])
     start = time.perf_counter()
-    u_rec = random_piecewise_constant(key_excite, study.n_samples, plant.u_lo, plant.u_hi, 1,
-                                      study.max_duration)
-    _, y_rec, status = jax.jit(lambda x, u: simulate(plant, x, u))(x0s[2], u_rec)
-    if int(status) != 0:
-        raise RuntimeError("plant solve failed during the excitation")
-    timings["simulate_s"] = time.perf_counter() - start
-
-    # 2. Learn the horizon cost from moment features (66/33 split for the fit diagnostics).
-    start = time.perf_counter()
-    data = build_learning_set(y_rec, u_rec, study.horizon, case.cost)
-    train, test = train_test_split(len(data.labels), 0.33, study.seed)
-    forest = fit_forest(data.features[train], data.labels[train],
-                        n_estimators=study.n_estimators, max_leaf_nodes=study.max_leaf_nodes,
-                        seed=study.seed)
-    params = forest_to_jax(forest, spread_weight=study.spread_weight)
-    fit = fit_metrics(data.labels[test], forest.predict(data.features[test]))
-    timings["learn_s"] = time.perf_counter() - start
-    log(f"[{name}] {len(data.labels)} windows, forest test MAE {fit['mae']:.3e}, "
-        f"R2 {fit['r2']:.4f}")
-
-    # 3. Close the loop from every initial state in one batched, jit-compiled run.
-    settings = ControllerSettings(MomentFeatures(study.horizon),
-                                  InputProfile(study.horizon, tuple(study.knots)),
-                                  Search(n_starts=study.n_starts,
-                                         n_iterations=study.n_iterations))
-    controller = make_controller(settings, forest_predict, plant.u_lo, plant.u_hi, plant.n_y)
-    n_steps = int(round(study.t_final / plant.tau))
-    warm_keys = jax.random.split(key_warm, x0s.shape[0])
-    warmup = jnp.stack([random_piecewise_constant(k, study.horizon, plant.u_lo, plant.u_hi, 1,
-                                                  study.max_duration) for k in warm_keys])
-    run = batched_closed_loop(plant, controller, n_steps, cost=case.cost)
-    start = time.perf_counter()
-    result = jax.block_until_ready(
-        run(params, x0s, warmup, jax.random.split(key_search, x0s.shape[0])))
-    timings["closed_loop_s"] = time.perf_counter() - start
-    y, u = np.asarray(result.y), np.asarray(result.u)
-    rate, violation = score(case, y, u, study)
-
-    # 4. The yardstick: the best constant input on the true plant.
-    start = time.perf_counter()
-    u_best, rate_best, violation_best = best_constant_input(case, x0s, study)
-    timings["grid_s"] = time.perf_counter() - start
+    u_best, value_best, violation_best = best_constant_input(
+        setup, x0s, grid_points or GRID_POINTS[name])
+    start_t, end_t = (i * setup.plant.tau for i in score_window(setup))
     summary = {
         "case": name,
-        "description": case.description,
-        "study": dataclasses.asdict(study),
-        "fit": fit,
-        "initial_states": np.asarray(x0s).tolist(),
-        "closed_loop_rate": rate.tolist(),
+        "config": metrics["config"],
+        "window": [start_t, end_t],
+        "initial_states": metrics["initial_states"],
+        "surrogate": metrics["surrogate"],
+        "closed_loop_value": value.tolist(),
         "closed_loop_violation": violation.tolist(),
-        "closed_loop_mean_rate": float(rate.mean()),
-        "best_constant_input": u_best.tolist(),
-        "best_constant_rate": rate_best,
+        "closed_loop_mean_value": float(value.mean()),
+        "closed_loop_worst_value": float(value.min()),
+        "best_constant_input": np.asarray(u_best).tolist(),
+        "best_constant_value": value_best,
         "best_constant_violation": violation_best,
-        "ratio_to_best_constant": float(rate.mean() / rate_best),
-        "final_input_mean": u[:, -50:].mean(axis=(0, 1)).tolist(),
-        "plant_status": np.asarray(result.plant_status).tolist(),
-        "timing_s": timings,
+        "ratio_to_best_constant": float(value.mean() / value_best),
+        "final_input_mean": run["u"][:, -50:].mean(axis=(0, 1)).tolist(),
+        "plant_status": run["plant_status"].tolist(),
+        "timing_s": {**metrics["timing"], "grid_s": time.perf_counter() - start},
     }
     (out / f"{name}.json").write_text(json.dumps(summary, indent=2))
     _write_table(summary, out / f"{name}.md")
-    _plot(case, result, u_best, study, out / f"{name}.png")
-    log(f"[{name}] closed loop {rate.mean():.4f} vs best constant input {u_best} "
-        f"{rate_best:.4f}: ratio {summary['ratio_to_best_constant']:.4f}; wrote {out}")
+    _plot(setup, run, u_best, summary, out / f"{name}.png")
+    if progress:
+        print(f"[{name}] closed loop {value.mean():.4f} vs best constant input {u_best} "
+              f"{value_best:.4f}: ratio {summary['ratio_to_best_constant']:.4f}; wrote {out}")
     return summary
 
 
 def _write_table(summary: dict, path: Path) -> None:
-    rows = [f"{summary['description']}; mean rate over [{summary['study']['t_score']:g}, "
-            f"{summary['study']['t_final']:g}]", "",
-            "| initial state | closed loop (data-driven) | mean limit violation |",
+    start, end = summary["window"]
+    rows = [f"{summary['config']['name']}: mean economic value (-cost) over [{start:g}, "
+            f"{end:g}]", "",
+            "| initial state | closed loop (data-driven) | mean bound violation |",
             "|---|---|---|"]
-    for x0, r, v in zip(summary["initial_states"], summary["closed_loop_rate"],
+    for x0, v, w in zip(summary["initial_states"], summary["closed_loop_value"],
                         summary["closed_loop_violation"]):
-        rows.append(f"| ({', '.join(f'{c:g}' for c in x0)}) | {r:.4f} | {v:.4f} |")
+        rows.append(f"| ({', '.join(f'{c:g}' for c in x0)}) | {v:.4f} | {w:.4f} |")
     best = ", ".join(f"{c:.3f}" for c in summary["best_constant_input"])
-    rows += [f"| **average** | **{summary['closed_loop_mean_rate']:.4f}** | "
+    rows += [f"| **average** | **{summary['closed_loop_mean_value']:.4f}** | "
              f"{np.mean(summary['closed_loop_violation']):.4f} |",
              f"| best constant input ({best}), grid search on the true plant | "
-             f"{summary['best_constant_rate']:.4f} | {summary['best_constant_violation']:.4f} |",
+             f"{summary['best_constant_value']:.4f} | {summary['best_constant_violation']:.4f} |",
              f"| ratio closed loop / best constant | {summary['ratio_to_best_constant']:.4f} | |"]
     path.write_text("\n".join(rows) + "\n")
 
 
-def _plot(case: Case, result, u_best, study: Study, path: Path) -> None:
+def _plot(setup: Setup, run, u_best, summary: dict, path: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    plant = case.plant
-    y, u = np.asarray(result.y), np.asarray(result.u)
+    plant = setup.plant
+    y, u = run["y"], run["u"]
     t = np.arange(y.shape[1]) * plant.tau
     n_rows = plant.n_y + plant.n_u
     fig, axes = plt.subplots(n_rows, 1, figsize=(8, 2.2 * n_rows), sharex=True)
-    y_names = ["X (biomass)", "S (substrate)"]
-    u_names = ["D (dilution rate)", "S_f (feed)"]
+    y_names, u_names = ["X (biomass)", "S (substrate)"], ["D (dilution rate)", "S_f (feed)"]
     for i in range(plant.n_y):
         axes[i].plot(t, y[:, :, i].T, lw=1)
         axes[i].set_ylabel(y_names[i])
-    if case.name == "mimo":
-        axes[0].axhline(BIOMASS_LIMIT, color="k", ls=":", lw=1, label="soft limit")
-        axes[0].legend(loc="upper right")
+        hi = setup.config.cost.output_hi
+        if hi and np.isfinite(hi[i]):
+            axes[i].axhline(hi[i], color="k", ls=":", lw=1, label="soft limit")
+            axes[i].legend(loc="upper right")
     for j in range(plant.n_u):
         ax = axes[plant.n_y + j]
         ax.step(t, u[:, :, j].T, where="post", lw=1)
@@ -284,10 +181,11 @@ def _plot(case: Case, result, u_best, study: Study, path: Path) -> None:
         ax.set_ylabel(u_names[j])
         ax.legend(loc="upper right")
     for ax in axes:
-        ax.axvline(study.t_score, color="grey", lw=0.5)
-        ax.axvline(study.horizon * plant.tau, color="grey", ls=":", lw=0.5)
+        ax.axvline(summary["window"][0], color="grey", lw=0.5)
+        ax.axvline(setup.config.features.horizon * plant.tau, color="grey", ls=":", lw=0.5)
     axes[-1].set_xlabel("time")
-    axes[0].set_title(case.description, fontsize=9)
+    axes[0].set_title(f"{summary['config']['name']}: closed loop vs the best constant input "
+                      f"(ratio {summary['ratio_to_best_constant']:.4f})", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -298,7 +196,7 @@ def main(argv=None):
     parser.add_argument("--case", choices=["siso", "mimo", "both"], default="both")
     parser.add_argument("--out", default="runs/chemostat")
     args = parser.parse_args(argv)
-    for name in (["siso", "mimo"] if args.case == "both" else [args.case]):
+    for name in (list(CASES) if args.case == "both" else [args.case]):
         run_case(name, args.out)
 
 

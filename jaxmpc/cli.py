@@ -1,9 +1,12 @@
-"""Command line: ``jaxmpc run [CONFIG] [--out DIR] [--force] [--no-plots]``.
+"""Command line: ``jaxmpc run [CONFIG] [--out DIR] [--force] [--no-plots]`` and
+``jaxmpc study CONFIG [--out DIR] [--fresh] [--no-plots]``.
 
 The whole config is validated against its plant before any data are generated: a bad config
 is one line on stderr naming ``section.key``, with exit status 2. Results are written to a
 temporary folder and moved into place when complete; an existing ``--out`` folder is
-replaced whole only with ``--force``.
+replaced whole only with ``--force``. A study (the config's ``[study]``: every variant over
+data seeds x initial states, :mod:`jaxmpc.study`) resumes into its ``--out`` folder: a run
+already complete there with the same config is reused, unless ``--fresh``.
 """
 
 from __future__ import annotations
@@ -26,11 +29,31 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--force", action="store_true",
                      help="replace an --out folder that already holds files")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    study = sub.add_parser("study", help="a config's [study]: variants x data seeds x states")
+    study.add_argument("config", help="TOML config with a [study] section")
+    study.add_argument("--out", default=None,
+                       help="output folder (default: runs/<config name>_study)")
+    study.add_argument("--fresh", action="store_true",
+                       help="rerun every run instead of reusing complete ones in --out")
+    study.add_argument("--no-plots", action="store_true", help="skip study.png")
     args = parser.parse_args(argv)
 
     from jaxmpc.config import load_config
     from jaxmpc.experiment import check_output_dir, prepare, run_experiment, run_sweep
 
+    if args.command == "study":
+        from jaxmpc.study import run_study, study_setups
+
+        try:
+            config = load_config(args.config)
+            out = check_output_dir(Path(args.out) if args.out
+                                   else Path("runs") / f"{config.name}_study")
+            study_setups(config)
+        except ValueError as err:
+            print(f"jaxmpc: bad config: {err}", file=sys.stderr)
+            return 2
+        run_study(config, out, resume=not args.fresh, plots=not args.no_plots)
+        return 0
     try:
         config = load_config(args.config)
         out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,

@@ -19,6 +19,7 @@ declared, defaulted and checked in exactly one place:
 ``[closed_loop]``      :class:`ClosedLoopConfig` (scenarios: the experiment layer's own)
 ``[iterate]``          :class:`IterateConfig`
 ``[sweep]``            :class:`SweepConfig`
+``[study]``            :class:`StudyConfig` (a setting as a distribution, ``jaxmpc.study``)
 =====================  ======================================================
 
 The horizon is ``[features] horizon``, shared by the learning set, the profile and the
@@ -82,6 +83,8 @@ class ClosedLoopConfig:
     draws the warm-up input and the search keys. ``chunk_size > 0`` runs the scenarios that
     many at a time (memory); 0 runs all at once. ``windows`` are the ``[start, end]`` time
     windows the report averages over (empty: the spec's, else the second half of the run).
+    ``state_seed`` seeds the random states alone (``None``: ``seed``), so that a study can
+    keep its states while the seeds of the run change.
     """
 
     t_final: float = 10.0
@@ -94,11 +97,14 @@ class ClosedLoopConfig:
     seeds: tuple[int, ...] = ()
     chunk_size: int = 0
     windows: tuple[tuple[float, ...], ...] = ()
+    state_seed: int | None = None
 
     def __post_init__(self):
         if not self.t_final > 0:
             raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
         positive_int(self.n_random_states, "n_random_states", minimum=0)
+        if self.state_seed is not None:
+            positive_int(self.state_seed, "state_seed", minimum=0)
         positive_int(self.chunk_size, "chunk_size", minimum=0)
         for i, n in enumerate(self.state_grid):
             positive_int(n, f"state_grid[{i}]")
@@ -129,7 +135,8 @@ class ClosedLoopConfig:
                 axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, self.state_grid)]
                 parts.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, n_x))
             if self.n_random_states:
-                rng = np.random.default_rng(self.seed)
+                rng = np.random.default_rng(
+                    self.seed if self.state_seed is None else self.state_seed)
                 parts.append(rng.uniform(lo, hi, size=(self.n_random_states, n_x)))
         if not parts:
             raise ValueError("closed_loop: no initial states (initial_states is empty, the "
@@ -197,12 +204,64 @@ class SweepConfig:
                 raise ValueError(f"parameter must be 'section.key'; got {self.parameter!r}")
 
 
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    """A study (:func:`jaxmpc.study.run_study`): the config judged as a distribution over
+    ``data_seeds`` (each seed sets the excitation's, the data split's, the surrogate's and the
+    iterative rounds' seeds) x initial states (the plant spec's when ``spec_states``, plus
+    ``n_random_states`` drawn from the spec's box with ``state_seed``), ``t_final`` time units
+    each, reported over ``windows`` (the last one is the headline). ``variants`` maps a name
+    to dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``: the config as it is),
+    each run on the same seeds and states. A scenario *collapses* when its headline mean is
+    below ``collapse_fraction`` x the spec's reference value ``reference``. Empty
+    ``data_seeds``: no study."""
+
+    data_seeds: tuple[int, ...] = ()
+    n_random_states: int = 20
+    state_seed: int = 2026
+    spec_states: bool = True
+    t_final: float = 30.0
+    windows: tuple[tuple[float, ...], ...] = ((2.0, 10.0), (6.0, 10.0), (10.0, 30.0))
+    reference: str = ""
+    collapse_fraction: float = 0.5
+    variants: dict = dataclasses.field(default_factory=lambda: {"as configured": {}})
+
+    def __post_init__(self):
+        for seed in self.data_seeds:
+            positive_int(seed, "data_seeds[i]", minimum=0)
+        if len(set(self.data_seeds)) != len(self.data_seeds):
+            raise ValueError(f"data_seeds must be distinct; got {list(self.data_seeds)!r}")
+        positive_int(self.n_random_states, "n_random_states", minimum=0)
+        positive_int(self.state_seed, "state_seed", minimum=0)
+        if not self.t_final > 0:
+            raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
+        if not self.windows:
+            raise ValueError("windows must name at least one [start, end] window")
+        for window in self.windows:
+            if len(window) != 2 or not 0 <= window[0] < window[1] <= self.t_final:
+                raise ValueError(f"windows must be [start, end] pairs with 0 <= start < end "
+                                 f"<= t_final = {self.t_final:g}; got {list(window)!r}")
+        if not 0 <= self.collapse_fraction < 1:
+            raise ValueError(f"collapse_fraction must be in [0, 1); got "
+                             f"{self.collapse_fraction!r}")
+        if not self.variants:
+            raise ValueError("variants must name at least one variant ({} for the config)")
+        for name, overrides in self.variants.items():
+            if not isinstance(overrides, dict):
+                raise ValueError(f"variants.{name} must be a table of dotted overrides; got "
+                                 f"{overrides!r}")
+            for parameter in overrides:
+                if "." not in parameter or parameter.split(".")[0] in ("study", "name"):
+                    raise ValueError(f"variants.{name}: {parameter!r} must be a dotted "
+                                     f"'section.key' path outside [study]")
+
+
 #: The sections and the types they are built into (``controller`` and ``surrogate`` have
 #: their own builders: they need ``[features]`` or the surrogate registry).
 SECTIONS = {
     "plant": PlantRef, "cost": CostRef, "excitation": Excitation, "features": MomentFeatures,
     "learning": LearningSettings, "guard": GuardSettings, "closed_loop": ClosedLoopConfig,
-    "iterate": IterateConfig, "sweep": SweepConfig,
+    "iterate": IterateConfig, "sweep": SweepConfig, "study": StudyConfig,
 }
 
 
@@ -225,6 +284,7 @@ class ExperimentConfig:
     closed_loop: ClosedLoopConfig
     iterate: IterateConfig
     sweep: SweepConfig
+    study: StudyConfig
     source: dict
     base_dir: str = "."
 

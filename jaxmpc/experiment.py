@@ -229,8 +229,11 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
         row["guarded_steps"] = int(np.count_nonzero(result.guarded[i]))
         row["max_drift"] = float(np.max(result.drift[i]))
         gap = result.predicted_cost[i] - result.realised_cost[i]
-        row["mean_abs_cost_gap"] = (float(np.nanmean(np.abs(gap))) if np.any(np.isfinite(gap))
-                                    else None)
+        finite = np.any(np.isfinite(gap))
+        row["mean_abs_cost_gap"] = float(np.nanmean(np.abs(gap))) if finite else None
+        # Signed, realised minus predicted: > 0 when the controller realises worse than it
+        # predicts (the winner's curse of a searched learned cost).
+        row["mean_cost_gap"] = float(np.nanmean(-gap)) if finite else None
         row["failed"] = i in failed
     keys = [k for k in per_state[0] if k.startswith("mean_y_")]
     kept = [row for row in per_state if not row["failed"]] or per_state
@@ -285,6 +288,8 @@ class LearningData(NamedTuple):
 
     def info(self) -> dict:
         return {"n_samples": int(self.y.shape[0]), "n_segments": n_segments_used(self.u),
+                "plant_samples": int(self.y.shape[0])
+                + sum(r["plant_samples"] for r in self.rounds),
                 "n_windows": int(self.learning_set.features.shape[0]),
                 "iterate_rounds": list(self.rounds)}
 
@@ -344,7 +349,9 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
         mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
         fitted = fit_surrogate(learning_set, setup, progress=progress)
         rounds.append({"round": r + 1, "collection_mean_y": mean_y,
-                       "windows_added": int(added.labels.size), "closed_loop_s": run_s,
+                       "windows_added": int(added.labels.size),
+                       # Every sample of the collection runs is a sample of the plant.
+                       "plant_samples": int(result.y.shape[0] * result.y.shape[1]), "closed_loop_s": run_s,
                        "refit_s": fitted.fit_s, "test_mae": fitted.metrics["mae"]})
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
             f"+{added.labels.size} windows, refit test MAE {fitted.metrics['mae']:.3e}")

@@ -13,7 +13,7 @@ GENERIC = ["plant.py", "excitation.py", "costs.py", "features.py", "learning_set
            "guard.py", "receding_horizon.py", "surrogates/base.py", "model_controller.py"]
 #: The experiment layer: it may import the plant registry, but names no plant and holds no
 #: plant constant (plants come from the config, by name or factory).
-EXPERIMENT_LAYER = ["config.py", "experiment.py", "cli.py", "plots.py"]
+EXPERIMENT_LAYER = ["config.py", "experiment.py", "cli.py", "plots.py", "study.py"]
 
 
 def imported_modules(path):

@@ -50,27 +50,54 @@ def test_compare_surrogates_runs_tiny(tmp_path):
 
 def test_chemostat_example_runs_tiny_for_both_cases(tmp_path):
     chemostat = load_example("chemostat")
-    tiny = chemostat.Study(n_samples=3000, horizon=20, knots=(0, 19), n_iterations=5,
-                           n_estimators=5, max_leaf_nodes=50, t_final=6.0, t_score=3.0,
-                           grid_points=5)
+    tiny = {"excitation.n_samples": 3000, "features.horizon": 20,
+            "controller.search.n_iterations": 5, "surrogate.forest.n_estimators": 5,
+            "surrogate.forest.max_leaf_nodes": 50, "closed_loop.t_final": 6.0,
+            "closed_loop.windows": [[3.0, 6.0]]}
     for case in ("siso", "mimo"):
-        summary = chemostat.run_case(case, tmp_path, tiny, progress=False)
-        assert len(summary["closed_loop_rate"]) == 6 and summary["plant_status"] == [0] * 6
-        assert np.isfinite(summary["ratio_to_best_constant"])
+        summary = chemostat.run_case(case, tmp_path, tiny, grid_points=5, progress=False)
+        assert len(summary["closed_loop_value"]) == 6 and summary["plant_status"] == [0] * 6
+        assert summary["window"] == [3.0, 6.0]
+        assert summary["ratio_to_best_constant"] > 0.3
+        run = np.load(tmp_path / case / "closed_loop.npz")
+        y, u = run["y"][:, 30:60], run["u"][:, 30:60]  # [3, 6] at tau = 0.1
+        if case == "siso":  # the score is the productivity D X, recomputed here in NumPy
+            np.testing.assert_allclose(summary["closed_loop_value"],
+                                       (u[..., 0] * y[..., 0]).mean(axis=1), rtol=1e-12)
         assert len(summary["best_constant_input"]) == (1 if case == "siso" else 2)
         assert (tmp_path / f"{case}.png").stat().st_size > 1000
+        assert (tmp_path / case / "metrics.json").exists()
         assert "best constant input" in (tmp_path / f"{case}.md").read_text()
 
 
 def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
     # Long runs scored late: the best constant input is the best steady state, D* = 0.7818.
     chemostat = load_example("chemostat")
-    study = chemostat.Study(t_final=150.0, t_score=100.0, grid_points=171)
-    case = chemostat.make_case("siso")
-    x0s = np.array([[2.0, 5.0]])
-    u_best, rate, _ = chemostat.best_constant_input(case, x0s, study)
+    from jaxmpc.experiment import enable_x64, prepare
+
+    enable_x64()
+    setup = prepare(chemostat.case_config("siso", {"closed_loop.t_final": 150.0,
+                                                   "closed_loop.windows": [[100.0, 150.0]]}))
+    u_best, value, _ = chemostat.best_constant_input(setup, np.array([[2.0, 5.0]]), 171)
     assert abs(u_best[0] - 0.7818) <= 0.0026  # grid spacing 0.005
-    assert rate == pytest.approx(3.2087, abs=2e-3)
+    assert value == pytest.approx(3.2087, abs=2e-3)
+
+
+def test_chemostat_mimo_grid_search_respects_the_soft_biomass_limit():
+    # With the penalty in the score, the best constant input keeps X near or under 6.
+    chemostat = load_example("chemostat")
+    from jaxmpc.experiment import enable_x64, prepare
+
+    enable_x64()
+    setup = prepare(chemostat.case_config("mimo", {"closed_loop.t_final": 60.0,
+                                                   "closed_loop.windows": [[30.0, 60.0]]}))
+    u_best, value, violation = chemostat.best_constant_input(setup, np.array([[2.0, 5.0]]), 21)
+    assert violation < 0.1 and value > 0
+    free = prepare(chemostat.case_config("mimo", {"closed_loop.t_final": 60.0,
+                                                  "closed_loop.windows": [[30.0, 60.0]],
+                                                  "cost.bound_weight": 0.0}))
+    _, _, violation_free = chemostat.best_constant_input(free, np.array([[2.0, 5.0]]), 21)
+    assert violation_free > violation + 0.3  # without the penalty the best input exceeds X = 6
 
 
 def tiny_study_configs():

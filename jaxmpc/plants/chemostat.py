@@ -13,6 +13,8 @@ is built with :func:`jaxmpc.plant.vector_field_plant` like any user plant.
 
 from __future__ import annotations
 
+import math
+
 import jax.numpy as jnp
 
 from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
@@ -98,4 +100,16 @@ def productivity_cost():
     better): ``[cost] factory = "jaxmpc.plants.chemostat:productivity_cost"``."""
     def cost(y_future, u_future):
         return -jnp.mean(u_future[:, 0] * y_future[:, 0])
+    return cost
+
+
+def profit_cost(feed_price: float = 0.1):
+    """The two-input chemostat's economic cost, ``-mean(D (X - feed_price S_f))`` over the
+    horizon (biomass sold, substrate bought; lower is better): ``[cost] factory =
+    "jaxmpc.plants.chemostat:profit_cost"`` with ``[plant.options] feed_input = true``."""
+    if not math.isfinite(feed_price):
+        raise ValueError(f"feed_price must be finite; got {feed_price!r}")
+
+    def cost(y_future, u_future):
+        return -jnp.mean(u_future[:, 0] * (y_future[:, 0] - feed_price * u_future[:, 1]))
     return cost

@@ -60,6 +60,10 @@ class MLPParams:
     spread_weight: jax.Array  # ()
     widths: tuple[int, ...] = struct.field(pytree_node=False)
     activation: str = struct.field(pytree_node=False)
+    # Support penalty (absent: ``support_centres is None``, the prediction is unchanged).
+    support_centres: jax.Array | None = None  # (K, n_features), standardised units
+    support_radius: jax.Array | None = None  # ()
+    support_weight: jax.Array | None = None  # ()
 
     @property
     def n_features(self) -> int:
@@ -84,7 +88,37 @@ def mlp_predict(params: MLPParams, features):
     mean = jnp.mean(members)
     # sqrt(var + tiny) keeps the gradient finite when all members agree exactly.
     spread = jnp.sqrt(jnp.mean((members - mean) ** 2) + 1e-30)
-    return mean + params.spread_weight * spread
+    prediction = mean + params.spread_weight * spread
+    if params.support_centres is not None:
+        prediction = prediction + support_penalty(params, z.astype(features.dtype))
+    return prediction
+
+
+def support_penalty(params: MLPParams, z):
+    """``support_weight * y_std * max(0, d - r)^2`` for a standardised regressor ``z:
+    (n_features,)``, ``d`` its RMS distance to the nearest support centre."""
+    squared = jnp.mean((params.support_centres.astype(z.dtype) - z) ** 2, axis=1)
+    distance = jnp.sqrt(jnp.min(squared) + 1e-30)
+    excess = jnp.maximum(distance - params.support_radius, 0.0)
+    return params.support_weight * params.y_std * excess**2
+
+
+def fit_support(z, n_centres: int, quantile: float, seed: int, max_rows: int = 20_000):
+    """k-means centres ``(K, F)`` of standardised rows ``z: (R, F)`` (on at most
+    ``max_rows`` of them) and the radius holding ``quantile`` of all rows."""
+    from sklearn.cluster import MiniBatchKMeans
+
+    rng = np.random.default_rng(seed)
+    rows = z if z.shape[0] <= max_rows else z[rng.choice(z.shape[0], max_rows, replace=False)]
+    k = min(n_centres, rows.shape[0])
+    centres = MiniBatchKMeans(k, random_state=seed, n_init=3, batch_size=4096).fit(
+        rows).cluster_centers_
+    distance = np.empty(z.shape[0])
+    for a in range(0, z.shape[0], 4096):  # nearest centre of every row, in blocks
+        block = z[a:a + 4096]
+        squared = ((block[:, None, :] - centres[None]) ** 2).mean(-1)
+        distance[a:a + 4096] = np.sqrt(squared.min(1))
+    return centres, float(np.quantile(distance, quantile))
 
 
 def check_mlp_params(params: MLPParams, n_features: int) -> None:
@@ -118,10 +152,21 @@ class MLPTrainSettings:
     spread_weight: float = 0.0
     dtype: str = "float32"
     seed: int = 0
+    bootstrap: bool = False
+    support_weight: float = 0.0
+    support_centres: int = 256
+    support_quantile: float = 0.99
 
     def __post_init__(self):
         positive_int(self.n_members, "n_members")
         check_spread_weight(self.spread_weight)
+        if not (np.isfinite(self.support_weight) and self.support_weight >= 0):
+            raise ValueError(f"support_weight must be finite and >= 0; got "
+                             f"{self.support_weight!r}")
+        positive_int(self.support_centres, "support_centres")
+        if not 0.0 < self.support_quantile <= 1.0:
+            raise ValueError(f"support_quantile must be in (0, 1]; got "
+                             f"{self.support_quantile!r}")
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64; got {self.dtype!r}")
         if self.activation not in ACTIVATIONS:
@@ -200,9 +245,15 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     def loss_fn(w, x, y):
         return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
 
-    def member_epoch(w, opt_state, key):
-        perm = jax.random.permutation(key, x_train.shape[0])[: steps_per_epoch * s.batch_size]
-        batches = perm.reshape(steps_per_epoch, s.batch_size)
+    # Each member's training rows: all of them, or (bootstrap) its own resample of them.
+    n_train = x_train.shape[0]
+    member_rows = (rng.integers(0, n_train, size=(s.n_members, n_train)) if s.bootstrap
+                   else np.broadcast_to(np.arange(n_train), (s.n_members, n_train)))
+    member_rows = jnp.asarray(member_rows, jnp.int32)
+
+    def member_epoch(w, opt_state, key, rows):
+        perm = jax.random.permutation(key, n_train)[: steps_per_epoch * s.batch_size]
+        batches = rows[perm].reshape(steps_per_epoch, s.batch_size)
 
         def step(carry, idx):
             w, opt_state = carry
@@ -217,7 +268,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     def epoch(w, opt_state, best_w, best_val, key):
         # All members in one vmap; each keeps its own best-validation weights.
         w, opt_state, train_loss, val_loss = jax.vmap(member_epoch)(
-            w, opt_state, jax.random.split(key, s.n_members))
+            w, opt_state, jax.random.split(key, s.n_members), member_rows)
         better = val_loss < best_val
         best_w = jax.tree_util.tree_map(
             lambda new, old: jnp.where(better.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
@@ -250,6 +301,12 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                        jnp.asarray(x_std, stats_dtype), jnp.asarray(y_mean, stats_dtype),
                        jnp.asarray(y_std, stats_dtype), jnp.asarray(s.spread_weight, stats_dtype),
                        tuple(s.widths), s.activation)
+    if s.support_weight > 0:
+        centres, radius = fit_support(np.asarray((features[train_idx] - x_mean) / x_std),
+                                      s.support_centres, s.support_quantile, s.seed)
+        params = params.replace(support_centres=jnp.asarray(centres, stats_dtype),
+                                support_radius=jnp.asarray(radius, stats_dtype),
+                                support_weight=jnp.asarray(s.support_weight, stats_dtype))
     return MLPFit(params, history, best_epoch, time.perf_counter() - start)
 
 
@@ -260,10 +317,13 @@ def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False) -
 
 
 _STATS = ("x_mean", "x_std", "y_mean", "y_std", "spread_weight")
+_SUPPORT = ("support_centres", "support_radius", "support_weight")
 
 
 def _to_arrays(params: MLPParams):
     arrays = {f: np.asarray(getattr(params, f)) for f in _STATS}
+    if params.support_centres is not None:
+        arrays.update({f: np.asarray(getattr(params, f)) for f in _SUPPORT})
     for layer, leaves in params.weights.items():
         for leaf, value in leaves.items():
             arrays[f"weights/{layer}/{leaf}"] = np.asarray(value)
@@ -294,12 +354,27 @@ def _from_arrays(arrays, static) -> MLPParams:
         raise ValueError(f"mlp: weight arrays {sorted(weights)} do not match widths {widths}")
     params = MLPParams(weights, *(jnp.asarray(arrays[f]) for f in _STATS), tuple(widths),
                        activation)
+    present = [f for f in _SUPPORT if f in arrays]
+    if present:
+        check_arrays(arrays, _SUPPORT, "mlp support")
+        centres = np.asarray(arrays["support_centres"])
+        if centres.ndim != 2 or centres.shape[1] != params.n_features:
+            raise ValueError(f"mlp: support_centres must be (K, {params.n_features}); got "
+                             f"{centres.shape}")
+        params = params.replace(**{f: jnp.asarray(arrays[f]) for f in _SUPPORT})
     check_mlp_params(params, params.n_features)
+    return params
+
+
+def _mean_params(params: MLPParams) -> MLPParams:
+    """The plain ensemble mean: no spread and no support penalty."""
+    params = params.replace(spread_weight=jnp.zeros_like(params.spread_weight))
+    if params.support_centres is not None:
+        params = params.replace(support_weight=jnp.zeros_like(params.support_weight))
     return params
 
 
 MLP = register_surrogate(SurrogateKind(
     name="mlp", settings=MLPTrainSettings, params_type=MLPParams, fit=_fit,
     predict=mlp_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
-    mean_params=lambda p: p.replace(spread_weight=jnp.zeros_like(p.spread_weight)),
-    differentiable=True))
+    mean_params=_mean_params, differentiable=True))

@@ -1,0 +1,274 @@
+"""A setting judged as a distribution: data seeds x initial states, never one draw.
+
+One run of the pipeline is one draw: one excitation record, one surrogate initialisation,
+one data split, a handful of initial states. A lever that helps on that draw can hurt on the
+next (the winner's curse of tuning on one seed). :func:`run_study` runs every variant of a
+config (``[study] variants``) on the same ``data_seeds`` x initial states, each run a full
+:func:`jaxmpc.experiment.run_experiment`, and reports per seed (mean over the states, the
+worst state, the collapsed scenarios, the signed cost gap, the plant samples used for
+learning) and over the seeds (mean, worst seed, spread)::
+
+    config = load_config("configs/beyond_steady.toml")
+    summary = run_study(config, "runs/beyond_steady_study")
+
+Each run lands in ``<out>/<variant>/seed_<s>/``; a run whose ``metrics.json`` exists with the
+same config is reused (``metrics.json`` is written last and atomically, so it marks a
+complete run), so an interrupted study resumes where it stopped. ``study.json`` (and
+``study.md``, ``study.png``) are written last, atomically.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import re
+from pathlib import Path
+
+import numpy as np
+
+from jaxmpc.config import ExperimentConfig, StudyConfig, config_from_dict
+from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
+
+__all__ = ["seeded_config", "study_setups", "run_study", "summarise_study",
+           "study_table", "plot_study", "STUDY_FORMAT"]
+
+STUDY_FORMAT = 1
+
+
+def _set(data: dict, parameter: str, value) -> None:
+    *path, key = parameter.split(".")
+    table = data
+    for part in path:
+        table = table.setdefault(part, {})
+        if not isinstance(table, dict):
+            raise ValueError(f"{parameter!r}: {part!r} is not a table")
+    table[key] = list(value) if isinstance(value, tuple) else value
+
+
+def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> ExperimentConfig:
+    """``config`` as one run of its study: the data seed in the excitation, the data split,
+    the surrogate (when its settings have a ``seed``) and the iterative rounds (offset from
+    the config's), and the study's scenarios and windows in ``[closed_loop]``. ``spec``: the
+    plant spec (for its reference initial states); built from the config if ``None``."""
+    study = config.study
+    data = config.to_dict()
+    data.pop("study", None)
+    data.pop("sweep", None)
+    kind = config.surrogate.kind
+    _set(data, "excitation.seed", data_seed)
+    _set(data, "learning.split_seed", data_seed)
+    if "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}:
+        _set(data, f"surrogate.{kind}.seed", data_seed)
+    _set(data, "iterate.seed", config.iterate.seed + 1000 * data_seed)
+    if spec is None:
+        spec = prepare(config).spec
+    listed = [list(map(float, x)) for x in spec.initial_states] if study.spec_states else []
+    closed = data.setdefault("closed_loop", {})
+    closed.update({"t_final": study.t_final, "initial_states": listed,
+                   "n_random_states": study.n_random_states, "state_seed": study.state_seed,
+                   "windows": [list(w) for w in study.windows]})
+    for key in ("state_grid", "seeds"):
+        closed.pop(key, None)
+    data["name"] = f"{config.name}_seed{data_seed}"
+    return config_from_dict(data, config.base_dir)
+
+
+def _slug(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name).strip("_") or "variant"
+
+
+def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
+    """Every run of the study, ``{(variant, data_seed): Setup}``, each validated (plant,
+    cost, scenarios) before any data are generated."""
+    study = config.study
+    if not study.data_seeds:
+        raise ValueError("study.data_seeds is empty: the config has no [study]")
+    setups = {}
+    for name, overrides in study.variants.items():
+        variant = config
+        for parameter, value in overrides.items():
+            try:
+                variant = variant.with_value(parameter, value)
+            except ValueError as err:
+                raise ValueError(f"study.variants.{name}: {err}") from err
+        spec = prepare(variant).spec
+        for seed in study.data_seeds:
+            setups[name, seed] = prepare(seeded_config(variant, seed, spec))
+    reference = study.reference
+    spec_refs = next(iter(setups.values())).spec.references
+    if reference and reference not in spec_refs:
+        raise ValueError(f"study.reference = {reference!r} is not a reference value of the "
+                         f"plant spec ({sorted(spec_refs)})")
+    return setups
+
+
+def _reuse(path: Path, setup: Setup) -> dict | None:
+    """The metrics of a complete earlier run of the same config at ``path``, if any."""
+    try:
+        metrics = json.loads((path / "metrics.json").read_text())
+    except (OSError, ValueError):
+        return None
+    same = metrics.get("config") == json.loads(json.dumps(setup.config.to_dict()))
+    return metrics if same else None
+
+
+def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
+              resume: bool = True, plots: bool = True) -> dict:
+    """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
+    write ``study.json`` / ``study.md`` / ``study.png`` to ``out_dir``. Returns the summary
+    (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config."""
+    setups = study_setups(config)  # everything checked before the first run
+    out = check_output_dir(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for (name, seed), setup in setups.items():
+        path = out / _slug(name) / f"seed_{seed}"
+        metrics = _reuse(path, setup) if resume else None
+        if metrics is None:
+            if progress:
+                print(f"study: {name}, data seed {seed} ...")
+            metrics = run_experiment(setup, path, progress=progress, plots=False)
+        runs[name, seed] = metrics
+    summary = summarise_study(config, runs)
+    _write_atomic(out / "study.json", json.dumps(summary, indent=2))
+    _write_atomic(out / "study.md", study_table(summary))
+    if plots:
+        plot_study(summary, out / "study.png")
+    return summary
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    temporary.write_text(text)
+    os.replace(temporary, path)
+
+
+def _spread(values) -> dict:
+    values = np.asarray(values, float)
+    return {"mean": float(values.mean()), "worst": float(values.min()),
+            "best": float(values.max()), "spread": float(values.max() - values.min()),
+            "std": float(values.std(ddof=1)) if values.size > 1 else 0.0}
+
+
+def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
+    """Per variant: per data seed and over the seeds, from the runs' metrics
+    ``{(variant, seed): metrics}``. The headline is the last window."""
+    study = config.study
+    first = next(iter(runs.values()))
+    windows = [f"mean_y_{a:g}_{b:g}" for a, b in study.windows]
+    headline = windows[-1]
+    references = first["references"]
+    reference = study.reference or next(iter(references), "")
+    threshold = (study.collapse_fraction * references[reference]) if reference else None
+    variants = {}
+    for name in study.variants:
+        seeds = []
+        for seed in study.data_seeds:
+            m = runs[name, seed]
+            rows = m["per_state"]
+            values = {w: [row[w] for row in rows] for w in windows}
+            gaps = [row["mean_cost_gap"] for row in rows if row.get("mean_cost_gap") is not None]
+            worst = int(np.argmin(values[headline]))
+            seeds.append({
+                "data_seed": seed,
+                "mean": {w: float(np.mean(v)) for w, v in values.items()},
+                "worst": {w: float(np.min(v)) for w, v in values.items()},
+                "worst_state": rows[worst]["initial_state"],
+                "n_collapsed": (int(np.sum(np.asarray(values[headline]) < threshold))
+                                if threshold is not None else None),
+                "n_failed": int(sum(row["failed"] for row in rows)),
+                "mean_cost_gap": float(np.mean(gaps)) if gaps else None,
+                "plant_samples": m["data"]["plant_samples"],
+                "guarded_steps": m["guarded_steps"],
+                "per_state": values[headline],
+                "closed_loop_s": m["timing"]["closed_loop_s"],
+                "fit_s": m["timing"]["fit_s"],
+            })
+        over = {w: _spread([s["mean"][w] for s in seeds]) for w in windows}
+        variants[name] = {
+            "overrides": study.variants[name],
+            "seeds": seeds,
+            "over_seeds": over,
+            "worst_scenario": float(min(s["worst"][headline] for s in seeds)),
+            "n_collapsed": (sum(s["n_collapsed"] for s in seeds)
+                            if threshold is not None else None),
+            "max_plant_samples": max(s["plant_samples"] for s in seeds),
+        }
+    return {
+        "format": STUDY_FORMAT,
+        "name": config.name,
+        "plant": first["plant"],
+        "study": json.loads(json.dumps(dataclasses.asdict(study))),
+        "n_states": len(first["per_state"]),
+        "initial_states": first["initial_states"],
+        "windows": [list(w) for w in study.windows],
+        "headline": headline,
+        "references": references,
+        "reference": reference,
+        "collapse_threshold": threshold,
+        "config": config.to_dict(),
+        "variants": variants,
+    }
+
+
+def study_table(summary: dict) -> str:
+    """A Markdown table: one row per variant and data seed, then the distribution over the
+    seeds, headline window first."""
+    headline, windows = summary["headline"], [f"mean_y_{a:g}_{b:g}" for a, b in
+                                              summary["windows"]]
+    others = [w for w in windows if w != headline]
+    label = lambda w: "[" + ", ".join(w.split("_")[2:]) + "]"  # noqa: E731
+    ref = summary["references"].get(summary["reference"])
+    lines = [f"{summary['name']}: {summary['n_states']} initial states per seed; headline "
+             f"{label(headline)}" + (f"; {summary['reference']} = {ref:g}" if ref else ""), "",
+             f"| variant | data seed | mean y {label(headline)} | worst state | collapsed | "
+             + " | ".join(f"mean y {label(w)}" for w in others)
+             + " | cost gap (realised - predicted) | plant samples |",
+             "|---" * (7 + len(others)) + "|"]
+    for name, v in summary["variants"].items():
+        for s in v["seeds"]:
+            gap = "" if s["mean_cost_gap"] is None else f"{s['mean_cost_gap']:+.4f}"
+            lines.append(f"| {name} | {s['data_seed']} | {s['mean'][headline]:.4f} | "
+                         f"{s['worst'][headline]:.4f} | {s['n_collapsed']} | "
+                         + " | ".join(f"{s['mean'][w]:.4f}" for w in others)
+                         + f" | {gap} | {s['plant_samples']:,} |")
+        o = v["over_seeds"][headline]
+        lines.append(f"| **{name}** | **over seeds** | **{o['mean']:.4f}** (worst seed "
+                     f"{o['worst']:.4f}, spread {o['spread']:.4f}) | {v['worst_scenario']:.4f}"
+                     f" | {v['n_collapsed']} | "
+                     + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
+                     + " | | |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_study(summary: dict, path: str | Path) -> None:
+    """A strip plot per variant of every scenario's headline mean, coloured by data seed,
+    with each seed's mean and the spec's reference values."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["variants"])
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.8 * len(names) + 2), 4))
+    rng = np.random.default_rng(0)  # jitter only
+    for i, name in enumerate(names):
+        seeds = summary["variants"][name]["seeds"]
+        for j, s in enumerate(seeds):
+            x = i + (j - (len(seeds) - 1) / 2) * 0.12
+            values = np.asarray(s["per_state"])
+            ax.scatter(x + rng.uniform(-0.03, 0.03, values.size), values, s=8, alpha=0.6,
+                       color=f"C{j}", label=f"seed {s['data_seed']}" if i == 0 else None)
+            ax.plot([x - 0.05, x + 0.05], [values.mean()] * 2, color="k", lw=1.5)
+    for k, (ref, value) in enumerate(summary["references"].items()):
+        ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
+    ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
+    a, b = summary["headline"].split("_")[2:]
+    ax.set_ylabel(f"mean y over [{a}, {b}] per scenario")
+    ax.set_title(f"{summary['name']}: {len(summary['study']['data_seeds'])} data seeds x "
+                 f"{summary['n_states']} initial states", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

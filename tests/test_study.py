@@ -1,0 +1,97 @@
+"""The study layer: a setting over data seeds x initial states, with resume and early checks."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxmpc.cli import main
+from jaxmpc.config import config_from_dict
+from jaxmpc.study import run_study, seeded_config, study_setups
+
+TINY_STUDY = {
+    "name": "tiny_study",
+    "plant": {"name": "cstr", "options": {"integrator": "tsit5"}},
+    "excitation": {"n_samples": 2500, "max_duration": 20},
+    "features": {"horizon": 20},
+    "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 100}},
+    "controller": {"profile": {"knots": [0, 4]}, "search": {"n_iterations": 5}},
+    "study": {"data_seeds": [3, 4], "n_random_states": 2, "state_seed": 5, "spec_states": False,
+              "t_final": 1.6, "windows": [[0.4, 1.6], [1.0, 1.6]],
+              "variants": {"shipped": {}, "one tree": {"surrogate.forest.n_estimators": 1}}},
+}
+
+
+def test_seeded_config_sets_every_data_seed_and_the_study_scenarios():
+    config = config_from_dict(TINY_STUDY)
+    run = seeded_config(config, 3)
+    assert run.excitation.seed == 3 and run.learning.split_seed == 3
+    assert run.surrogate.settings.seed == 3
+    assert run.iterate.seed == config.iterate.seed + 3000
+    assert run.closed_loop.t_final == 1.6 and run.closed_loop.n_random_states == 2
+    assert run.closed_loop.state_seed == 5
+    assert run.closed_loop.windows == ((0.4, 1.6), (1.0, 1.6))
+    assert run.study.data_seeds == ()  # a run is not a study
+    # The states come from the state seed alone: other run seeds, the same states.
+    from jaxmpc.experiment import prepare
+
+    spec = prepare(run).spec
+    other = run.with_value("closed_loop.seed", 99)
+    np.testing.assert_array_equal(run.closed_loop.scenario_states(spec),
+                                  other.closed_loop.scenario_states(spec))
+    with_spec = seeded_config(config.with_value("study.spec_states", True), 3)
+    assert len(with_spec.closed_loop.scenario_states(spec)) == 9 + 2
+
+
+def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys):
+    config = config_from_dict(TINY_STUDY)
+    summary = run_study(config, tmp_path / "study", progress=False)
+    on_disk = json.loads((tmp_path / "study" / "study.json").read_text())
+    assert on_disk == summary
+    assert summary["headline"] == "mean_y_1_1.6" and summary["n_states"] == 2
+    for name in ("shipped", "one tree"):
+        variant = summary["variants"][name]
+        assert [s["data_seed"] for s in variant["seeds"]] == [3, 4]
+        for s in variant["seeds"]:
+            metrics = json.loads((tmp_path / "study" / name.replace(" ", "_")
+                                  / f"seed_{s['data_seed']}" / "metrics.json").read_text())
+            headline = [row["mean_y_1_1.6"] for row in metrics["per_state"]]
+            assert s["mean"]["mean_y_1_1.6"] == pytest.approx(np.mean(headline), rel=1e-12)
+            assert s["worst"]["mean_y_1_1.6"] == min(headline)
+            assert s["plant_samples"] == 2500
+            assert s["n_collapsed"] == sum(h < 0.5 * 0.0846 for h in headline)
+            assert metrics["config"]["excitation"]["seed"] == s["data_seed"]
+        means = [s["mean"]["mean_y_1_1.6"] for s in variant["seeds"]]
+        over = variant["over_seeds"]["mean_y_1_1.6"]
+        assert over["mean"] == pytest.approx(np.mean(means), rel=1e-12)
+        assert over["worst"] == min(means) and over["spread"] == pytest.approx(np.ptp(means))
+    # Different data seeds give different data, so different closed loops.
+    seeds = summary["variants"]["shipped"]["seeds"]
+    assert seeds[0]["per_state"] != seeds[1]["per_state"]
+    assert "over seeds" in (tmp_path / "study" / "study.md").read_text()
+    assert (tmp_path / "study" / "study.png").stat().st_size > 1000
+    # A rerun reuses every complete run: same summary, no pipeline run.
+    again = run_study(config, tmp_path / "study", progress=True, plots=False)
+    assert "study: " not in capsys.readouterr().out
+    assert again["variants"] == summary["variants"]
+
+
+def test_bad_study_configs_fail_before_any_run(tmp_path):
+    bad_variant = dict(TINY_STUDY, study=dict(TINY_STUDY["study"],
+                                              variants={"x": {"surrogate.forest.bogus": 1}}))
+    with pytest.raises(ValueError, match="study.variants.x.*bogus"):
+        study_setups(config_from_dict(bad_variant))
+    with pytest.raises(ValueError, match="windows"):
+        config_from_dict(dict(TINY_STUDY, study=dict(TINY_STUDY["study"],
+                                                     windows=[[0.0, 5.0]])))
+    with pytest.raises(ValueError, match="data_seeds must be distinct"):
+        config_from_dict(dict(TINY_STUDY, study=dict(TINY_STUDY["study"], data_seeds=[1, 1])))
+    with pytest.raises(ValueError, match="reference"):
+        study_setups(config_from_dict(dict(TINY_STUDY, study=dict(TINY_STUDY["study"],
+                                                                  reference="nope"))))
+    with pytest.raises(ValueError, match="no \\[study\\]"):
+        study_setups(config_from_dict({k: v for k, v in TINY_STUDY.items() if k != "study"}))
+    path = tmp_path / "bad.toml"
+    path.write_text('[study]\ndata_seeds = [0]\n[study.variants.x]\n"controller.nope" = 1\n')
+    assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()
