@@ -1,0 +1,41 @@
+"""Run the shipped configs and commit their metrics: the artifacts of the README's results
+table (``docs/results/configs/<name>.json``, each the run's ``metrics.json``) and the
+figures of the paper's settings (``docs/figures/<name>_closed_loop.png``, ``_diagnostics``).
+
+    python -m benchmarks.configs [--configs paper_dof2 ...] [--runs runs/configs]
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+from pathlib import Path
+
+from benchmarks.report import RESULT_CONFIGS
+from jaxmpc.config import load_config
+from jaxmpc.experiment import enable_x64, run_experiment
+
+ROOT = Path(__file__).resolve().parent.parent
+FIGURES = ("paper_dof2", "paper_dof4")
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--configs", nargs="+", default=list(RESULT_CONFIGS))
+    parser.add_argument("--runs", default="runs/configs")
+    args = parser.parse_args(argv)
+    enable_x64()
+    results = ROOT / "docs" / "results" / "configs"
+    results.mkdir(parents=True, exist_ok=True)
+    for name in args.configs:
+        out = Path(args.runs) / name
+        run_experiment(load_config(ROOT / "configs" / f"{name}.toml"), out)
+        shutil.copyfile(out / "metrics.json", results / f"{name}.json")
+        if name in FIGURES:
+            for figure in ("closed_loop", "diagnostics"):
+                shutil.copyfile(out / f"{figure}.png",
+                                ROOT / "docs" / "figures" / f"{name}_{figure}.png")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,281 @@
+"""Render the README's tables from the committed JSON artifacts.
+
+Every table of results in the README sits between two markers::
+
+    <!-- report:NAME -->
+    ...
+    <!-- /report:NAME -->
+
+and is the output of ``SECTIONS[NAME]``, which reads only committed JSON (under
+``benchmarks/`` or ``docs/results/``). ``python -m benchmarks.report`` rewrites the README's
+sections; ``--check`` exits with status 1 (and says which section) when the README differs
+from what the artifacts render, which a default-suite test also checks.
+
+    python -m benchmarks.report [--check] [--readme README.md]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+MARKER = re.compile(r"(<!-- report:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /report:(?P=name) -->)",
+                    re.S)
+
+
+def _load(relative: str) -> dict:
+    return json.loads((ROOT / relative).read_text())
+
+
+def _source(*paths: str, command: str) -> str:
+    files = ", ".join(f"`{p}`" for p in paths)
+    return f"\n(From {files}; `{command}`.)\n"
+
+
+def _label(key: str) -> str:
+    """``mean_y_10_30`` -> ``[10, 30]``."""
+    return "[" + ", ".join(key.split("_")[2:]) + "]"
+
+
+# ---------------------------------------------------------------------------------------------
+# Results of the shipped configs (docs/results/configs/<name>.json: their metrics.json).
+
+RESULT_CONFIGS = ("paper_dof2", "paper_dof4", "mlp_dof2", "mlp_wide", "mlp_dof4")
+
+
+def _describe(metrics: dict) -> str:
+    settings = metrics["settings"]
+    search, profile = settings["controller"]["search"], settings["controller"]["profile"]
+    knots = "{" + ",".join(str(k) for k in profile["knots"]) + "}"
+    grad = " + grad" if "gradient" in search["solver"] else ""
+    return (f"{settings['surrogate']['kind']}, {knots}, {search['n_starts']} x "
+            f"{search['n_iterations']}{grad}")
+
+
+def results_table() -> str:
+    runs = {name: _load(f"docs/results/configs/{name}.json") for name in RESULT_CONFIGS}
+    first = runs[RESULT_CONFIGS[0]]
+    keys = list(first["average"])[:2]  # [2,10] and [6,10]
+    steady = first["references"]["steady_opt"]
+    lines = ["| initial state | " + " | ".join(RESULT_CONFIGS) + " |",
+             "|---" * (len(RESULT_CONFIGS) + 1) + "|",
+             "| surrogate, knots, starts x iterations | "
+             + " | ".join(_describe(m) for m in runs.values()) + " |"]
+    for i, state in enumerate(first["initial_states"]):
+        cells = [" / ".join(f"{m['per_state'][i][k]:.4f}" for k in keys) for m in runs.values()]
+        lines.append(f"| ({', '.join(f'{c:g}' for c in state)}) | " + " | ".join(cells) + " |")
+    lines.append(f"| **average** (fraction of {steady:g}) | " + " | ".join(
+        f"{m['average'][keys[0]]:.4f} / **{m['average'][keys[1]]:.4f}** "
+        f"({m['average'][keys[1]] / steady:.3f})" for m in runs.values()) + " |")
+    lines.append("| worst state | " + " | ".join(
+        f"{m['worst'][keys[0]]:.4f} / {m['worst'][keys[1]]:.4f} "
+        f"({m['worst'][keys[1]] / steady:.3f})" for m in runs.values()) + " |")
+    lines.append("| test MAE / R² of the fit | " + " | ".join(
+        f"{m['surrogate']['test_mae']:.2e} / {m['surrogate']['test_r2']:.4f}"
+        for m in runs.values()) + " |")
+    lines.append("| mean abs. cost gap (predicted vs realised) | " + " | ".join(
+        f"{m['mean_abs_cost_gap']:.4f}" for m in runs.values()) + " |")
+    return "\n".join(lines) + _source("docs/results/configs/*.json",
+                                      command="python -m benchmarks.configs")
+
+
+# ---------------------------------------------------------------------------------------------
+# The beyond-steady study (docs/results/beyond_steady_study.json).
+
+def study_distribution() -> str:
+    study = _load("docs/results/beyond_steady_study.json")
+    headline = study["headline"]
+    others = [f"mean_y_{a:g}_{b:g}" for a, b in study["windows"]][:-1]
+    steady = study["references"]["steady_opt"]
+    lines = [f"| variant | mean y {_label(headline)} over seeds (of {steady:g}) | worst seed | "
+             f"best seed | spread | worst scenario | collapsed | "
+             + " | ".join(f"mean y {_label(w)}" for w in others)
+             + " | cost gap | plant samples / seed |",
+             "|---" * (8 + len(others)) + "|"]
+    for name, v in study["variants"].items():
+        o = v["over_seeds"][headline]
+        gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
+        gap = f"{sum(gaps) / len(gaps):+.4f}" if gaps else ""
+        lines.append(
+            f"| {name} | **{o['mean']:.4f}** ({o['mean'] / steady:.3f}) | {o['worst']:.4f} | "
+            f"{o['best']:.4f} | {o['spread']:.4f} | {v['worst_scenario']:.4f} "
+            f"({v['worst_scenario'] / steady:.2f}) | {v['n_collapsed']} | "
+            + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
+            + f" | {gap} | {v['max_plant_samples']:,} |")
+    n_seeds = len(study["study"]["data_seeds"])
+    return ("\n".join(lines)
+            + f"\n\n{n_seeds} data seeds x {study['n_states']} initial states per variant "
+              f"({len(study['study']['data_seeds']) * study['n_states']} closed loops of "
+              f"{study['study']['t_final']:g} time units each); collapsed: long-run mean below "
+              f"{study['collapse_threshold']:.4f}; cost gap: realised minus predicted horizon "
+              f"cost, averaged over the scenarios' steps."
+            + _source("docs/results/beyond_steady_study.json",
+                      command="jaxmpc study configs/beyond_steady.toml"))
+
+
+def study_per_seed() -> str:
+    study = _load("docs/results/beyond_steady_study.json")
+    headline = study["headline"]
+    others = [f"mean_y_{a:g}_{b:g}" for a, b in study["windows"]][:-1]
+    seeds = study["study"]["data_seeds"]
+    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {_label(headline)}"
+                                         for s in seeds) + " |",
+             "|---" * (len(seeds) + 1) + "|"]
+    for name, v in study["variants"].items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
+            + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
+            for s in v["seeds"]) + " |")
+    del others
+    return "\n".join(lines) + _source("docs/results/beyond_steady_study.json",
+                                      command="jaxmpc study configs/beyond_steady.toml")
+
+
+# ---------------------------------------------------------------------------------------------
+# The chemostat (examples/chemostat.py: docs/results/chemostat_<case>.json).
+
+def chemostat_table() -> str:
+    lines = ["| case | mean value over the window, closed loop (data) | worst state | best "
+             "constant input (grid search, true plant) | its value | ratio | mean bound "
+             "violation (loop / constant) |",
+             "|---|---|---|---|---|---|---|"]
+    for case in ("siso", "mimo"):
+        s = _load(f"docs/results/chemostat_{case}.json")
+        violation = sum(s["closed_loop_violation"]) / len(s["closed_loop_violation"])
+        u = ", ".join(f"{c:.3f}" for c in s["best_constant_input"])
+        lines.append(
+            f"| {s['config']['name']} [{s['window'][0]:g}, {s['window'][1]:g}] | "
+            f"{s['closed_loop_mean_value']:.4f} | {s['closed_loop_worst_value']:.4f} | ({u}) | "
+            f"{s['best_constant_value']:.4f} | **{s['ratio_to_best_constant']:.4f}** | "
+            f"{violation:.4f} / {s['best_constant_violation']:.4f} |")
+    return "\n".join(lines) + _source("docs/results/chemostat_siso.json",
+                                      "docs/results/chemostat_mimo.json",
+                                      command="python examples/chemostat.py")
+
+
+# ---------------------------------------------------------------------------------------------
+# Speed (benchmarks/results.json from `python -m benchmarks`; benchmarks/baseline.json).
+
+def speed_closed_loop_scaling() -> str:
+    bench = _load("benchmarks/results.json")
+    lines = ["| surrogate | states | run (s) | state-steps / s | XLA memory per chunk (MB) |",
+             "|---|---|---|---|---|"]
+    for r in bench["states"]:
+        lines.append(f"| {r['surrogate']} | {r['states']:,} | {r['run_s']:.1f} | "
+                     f"{r['state_steps_per_s']:,.0f} | {r['xla_memory_mb']:.1f} |")
+    return "\n".join(lines) + (f"\n\n({bench['date']}, {bench['machine']}; "
+                               "`benchmarks/results.json`, `python -m benchmarks`.)\n")
+
+
+def speed_horizon() -> str:
+    bench = _load("benchmarks/results.json")
+    lines = ["| N | forest depth | run (s) | ms / controlled step |", "|---|---|---|---|"]
+    for r in bench["horizon"]:
+        lines.append(f"| {r['horizon']} | {r['forest_depth']} | {r['run_s']:.2f} | "
+                     f"{r['ms_per_controlled_step']:.1f} |")
+    return "\n".join(lines) + (f"\n\n({bench['date']}; `benchmarks/results.json`, "
+                               "`python -m benchmarks --only horizon`.)\n")
+
+
+def speed_evaluation() -> str:
+    bench = _load("benchmarks/results.json")
+    lines = ["| model | one evaluation, one row (us) | batched, per row (us) |",
+             "|---|---|---|"]
+    for r in bench["evaluation"]:
+        lines.append(f"| {r['model']} | {r['one_row_us']:,.1f} | {r['batched_per_row_us']:.2f} |")
+    lines += ["", "| one decision, one state (ms) | forest, XLA's threads | forest, pinned to "
+              "1 core | MLP, XLA's threads | MLP, 1 core |", "|---|---|---|---|---|"]
+    for r in bench["decision"]:
+        lines.append(f"| setting {r['setting']} | {r['forest_ms']:.2f} | "
+                     f"{r['forest_1core_ms']:.2f} | {r['mlp_ms']:.2f} | "
+                     f"{r['mlp_1core_ms']:.2f} |")
+    return "\n".join(lines) + (f"\n\n({bench['date']}, {bench['machine']}; medians; "
+                               "`benchmarks/results.json`, `python -m benchmarks --only "
+                               "evaluation decision`.)\n")
+
+
+def _median_range(values, scale=1.0, fmt="{:.3g}") -> str:
+    values = sorted(v * scale for v in values)
+    mid = values[len(values) // 2] if len(values) % 2 else 0.5 * (
+        values[len(values) // 2 - 1] + values[len(values) // 2])
+    return f"{fmt.format(mid)} ({fmt.format(values[0])}–{fmt.format(values[-1])})"
+
+
+def speed_baseline() -> str:
+    base = _load("benchmarks/baseline.json")
+    lines = ["| setting | surrogate (both stacks) | stack | s / decision, wall: median "
+             "(range) | s / decision, CPU | evals / decision | us / evaluation (wall) | "
+             "9 x 400 decisions (s, from the median) | speed-up (medians) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for row in base["rows"]:
+        for stack in ("baseline", "jaxmpc"):
+            r = row[stack]
+            speed = f"**{row['speedup_wall']:,.0f}x**" if stack == "jaxmpc" else ""
+            lines.append(
+                f"| {row['setting']} | {row['surrogate']} | {r['label']} | "
+                f"{_median_range(r['wall_s_per_decision'])} | "
+                f"{_median_range(r['cpu_s_per_decision'])} | {r['evals_per_decision']:.0f} | "
+                f"{_median_range(r['wall_s_per_decision'], 1e6 / r['evals_per_decision'])} | "
+                f"{r['study_s_median']:,.1f} | {speed} |")
+    return ("\n".join(lines)
+            + f"\n\n{base['date']}, {base['machine']}; {base['rounds']} alternated rounds; "
+              f"load average {base['load_start'][0]:.2f} at the start, "
+              f"{base['load_end'][0]:.2f} at the end."
+            + _source("benchmarks/baseline.json", command="python -m benchmarks.baseline"))
+
+
+SECTIONS = {
+    "results": results_table,
+    "study-distribution": study_distribution,
+    "study-per-seed": study_per_seed,
+    "chemostat": chemostat_table,
+    "speed-evaluation": speed_evaluation,
+    "speed-baseline": speed_baseline,
+    "speed-scaling": speed_closed_loop_scaling,
+    "speed-horizon": speed_horizon,
+}
+
+
+def render(text: str) -> str:
+    """``text`` with every marked section replaced by what its artifacts render; a marker
+    with no renderer is a ``ValueError``."""
+    def replace(match):
+        name = match["name"]
+        if name not in SECTIONS:
+            raise ValueError(f"README section {name!r} has no renderer in benchmarks.report "
+                             f"(known: {sorted(SECTIONS)})")
+        return match[1] + SECTIONS[name]().rstrip("\n") + "\n" + match[4]
+    return MARKER.sub(replace, text)
+
+
+def differing_sections(text: str) -> list[str]:
+    """The names of the marked sections whose text differs from the rendered one."""
+    rendered = {m["name"]: m["body"] for m in MARKER.finditer(render(text))}
+    return [m["name"] for m in MARKER.finditer(text) if rendered[m["name"]] != m["body"]]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--readme", default=str(ROOT / "README.md"))
+    parser.add_argument("--check", action="store_true",
+                        help="exit 1 if the README differs from the rendered tables")
+    args = parser.parse_args(argv)
+    path = Path(args.readme)
+    text = path.read_text()
+    if args.check:
+        stale = differing_sections(text)
+        if stale:
+            print(f"README sections differ from their artifacts: {stale}; run "
+                  f"python -m benchmarks.report", file=sys.stderr)
+            return 1
+        return 0
+    path.write_text(render(text))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
