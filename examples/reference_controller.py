@@ -56,8 +56,10 @@ SETTINGS = {
 
 
 def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
-        initial_states=CSTR_INITIAL_STATES, progress: bool = True) -> dict:
-    """Run each named setting's reference closed loop; returns ``{name: summary}``."""
+        initial_states=CSTR_INITIAL_STATES, progress: bool = True, windows=None) -> dict:
+    """Run each named setting's reference closed loop from ``initial_states: (B, 3)``;
+    returns ``{name: summary}`` with the mean y per state over ``windows`` (default: [2,10],
+    [6,10], and [10,20] for runs of 20 time units or more)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -73,9 +75,10 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
     model = bailey_cstr("rk4", fixed_steps=8)
     x0s = jnp.asarray(initial_states, float)
     n_steps = int(round(t_final / plant.tau))
-    windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
-    if t_final >= 20:
-        windows.append((10.0, 20.0))
+    if windows is None:
+        windows = [(2.0, min(10.0, t_final)), (6.0, min(10.0, t_final))]
+        if t_final >= 20:
+            windows.append((10.0, 20.0))
     summaries = {}
     fig, axes = plt.subplots(len(names), 1, figsize=(9, 3 * len(names)), squeeze=False)
     for ax, name in zip(axes[:, 0], names):
@@ -93,6 +96,8 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
                          "n_starts": s.search.n_starts,
                          "gradient_steps": s.search.gradient_steps,
                          "alpha": alpha},
+            "initial_states": np.asarray(x0s).tolist(),
+            "windows": [list(map(float, w)) for w in windows],
             "per_state": rows, "average": averages,
             "fraction_of_steady": {k: v / CSTR_Y_STEADY_OPT for k, v in averages.items()},
             "fraction_of_periodic": {k: v / CSTR_Y_PERIODIC_OPT for k, v in averages.items()},

@@ -242,9 +242,10 @@ def study_table(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_study(summary: dict, path: str | Path) -> None:
+def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None) -> None:
     """A strip plot per variant of every scenario's headline mean, coloured by data seed,
-    with each seed's mean and the spec's reference values."""
+    with each seed's mean, the spec's reference values and ``extra_lines`` (``{label:
+    value}``, e.g. a perfect-model yardstick)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -261,7 +262,8 @@ def plot_study(summary: dict, path: str | Path) -> None:
             ax.scatter(x + rng.uniform(-0.03, 0.03, values.size), values, s=8, alpha=0.6,
                        color=f"C{j}", label=f"seed {s['data_seed']}" if i == 0 else None)
             ax.plot([x - 0.05, x + 0.05], [values.mean()] * 2, color="k", lw=1.5)
-    for k, (ref, value) in enumerate(summary["references"].items()):
+    lines = {**summary["references"], **(extra_lines or {})}
+    for k, (ref, value) in enumerate(lines.items()):
         ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
     ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
     a, b = summary["headline"].split("_")[2:]

@@ -100,57 +100,38 @@ def test_chemostat_mimo_grid_search_respects_the_soft_biomass_limit():
     assert violation_free > violation + 0.3  # without the penalty the best input exceeds X = 6
 
 
-def tiny_study_configs():
+def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstick(tmp_path):
     from jaxmpc.config import config_from_dict
-
-    states = [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
-    plant = {"name": "cstr", "options": {"integrator": "tsit5"}}
-    paper = config_from_dict({
-        "name": "paper_tiny", "plant": plant,
-        "excitation": {"n_samples": 2500, "max_duration": 20}, "features": {"horizon": 20},
-        "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 50}},
-        "controller": {"profile": {"knots": [0, 4]}, "search": {"n_iterations": 4}},
-        "closed_loop": {"t_final": 10.0, "initial_states": states}})
-    best = config_from_dict({
-        "name": "best_tiny", "plant": plant, "cost": {"options": {"alpha": 0.3}},
-        "excitation": {"n_samples": 2500, "max_duration": 20, "bound_probability": 0.5},
-        "features": {"horizon": 20, "n_moments": 2, "n_subwindows": 4},
-        "surrogate": {"kind": "mlp", "mlp": {"widths": [8], "max_epochs": 3, "n_members": 1,
-                                             "batch_size": 64}},
-        "controller": {"profile": {"knots": [0, 5, 10, 15], "kind": "constant"},
-                       "search": {"n_starts": 2, "solver": "gradient", "gradient_steps": 3}},
-        "iterate": {"rounds": 1, "n_states": 2, "t_final": 1.0},
-        "closed_loop": {"t_final": 10.0, "initial_states": states}})
-    return best, paper
-
-
-@pytest.mark.slow
-def test_beyond_steady_study_runs_tiny_without_reference_and_ablation(tmp_path):
-    study = load_example("beyond_steady")
-    best, paper = tiny_study_configs()
-    best = best.with_value("iterate.rounds", 0)  # iterative learning has its own test
-    result = study.run_study(tmp_path, best, paper, t_long=20.0, reference=False,
-                             ablation=False, log=lambda *a: None)
-    table = (tmp_path / "study.md").read_text()
-    assert "paper (data)" in table and "best (data)" in table and "mean_y_10_20" in table
-    assert len(result["best"]["short"]["per_state"]) == 2
-    assert set(result["best"]["long"]["per_state"][0]) >= {"mean_y_10_20"}
-    assert (tmp_path / "study.png").stat().st_size > 1000
-
-
-@pytest.mark.slow
-def test_beyond_steady_study_runs_tiny_with_reference_and_ablation(tmp_path):
     from jaxmpc.model_controller import ModelControllerSettings
-
-    study = load_example("beyond_steady")
-    best, paper = tiny_study_configs()
     from jaxmpc.optimisers import Search
     from jaxmpc.parameterisation import InputProfile
 
-    reference = {"knots": (ModelControllerSettings(
-        InputProfile(20, (0, 4)), Search("gradient", n_starts=2, gradient_steps=2)), 0.0)}
-    result = study.run_study(tmp_path, best, paper, t_long=20.0, reference_settings=reference,
-                             log=lambda *a: None)
-    assert [row["lever"] for row in result["ablation"]] == (["none (the best setting)"]
-                                                            + list(study.ABLATIONS))
-    assert "perfect model, knots" in (tmp_path / "study.md").read_text()
+    example = load_example("beyond_steady")
+    config = config_from_dict({
+        "name": "best_tiny", "plant": {"name": "cstr", "options": {"integrator": "tsit5"}},
+        "cost": {"options": {"alpha": 0.3}},
+        "excitation": {"n_samples": 2500, "max_duration": 20, "bound_probability": 0.5},
+        "features": {"horizon": 20, "n_moments": 2, "n_subwindows": 4},
+        "surrogate": {"kind": "mlp", "mlp": {"widths": [8], "max_epochs": 3, "n_members": 2,
+                                             "batch_size": 64}},
+        "controller": {"profile": {"knots": [0, 5, 10, 15], "kind": "constant"},
+                       "search": {"n_starts": 1, "solver": "gradient", "gradient_steps": 3}},
+        "study": {"data_seeds": [0, 1], "n_random_states": 1, "spec_states": False,
+                  "t_final": 1.6, "windows": [[0.4, 1.6], [0.8, 1.6]],
+                  "variants": {"as is": {}, "support": {"surrogate.mlp.support_weight": 4.0}}}})
+    reference = {"free": (ModelControllerSettings(
+        InputProfile(20, tuple(range(20))), Search("gradient", n_starts=2, gradient_steps=2),
+        cold_start=True), 0.3)}
+    summary = example.run(config, tmp_path, reference_settings=reference, progress=False)
+    on_disk = json.loads((tmp_path / "beyond_steady_study.json").read_text())
+    assert on_disk == summary
+    ref = summary["perfect_model"]["average"]["mean_y_0.8_1.6"]
+    assert 0 < ref < 0.3
+    for variant in summary["variants"].values():
+        for seed in variant["seeds"]:
+            assert seed["fraction_of_perfect_model"] == pytest.approx(
+                seed["mean"]["mean_y_0.8_1.6"] / ref, rel=1e-12)
+    assert (tmp_path / "study.png").stat().st_size > 1000
+    # A rerun reuses the study's runs and the reference run on the same states.
+    again = example.run(config, tmp_path, reference_settings=reference, progress=False)
+    assert again == summary
