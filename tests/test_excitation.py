@@ -1,3 +1,6 @@
+import json
+from pathlib import Path
+
 import jax
 import numpy as np
 import pytest
@@ -26,6 +29,13 @@ def test_bound_probability_puts_that_share_of_segments_at_the_bounds():
     plain = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100))
     zero = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100, 0.0))
     np.testing.assert_array_equal(plain, zero)  # q = 0 is the paper's signal, bit for bit
+    # ... and that signal is the stored one (tests/data/excitation_q0.json), not only the same
+    # code path as the default.
+    stored = json.loads((Path(__file__).parent / "data" / "excitation_q0.json").read_text())
+    again = np.asarray(random_piecewise_constant(
+        jax.random.PRNGKey(stored["key"]), stored["n_samples"], [stored["lo"]], [stored["hi"]],
+        stored["min_duration"], stored["max_duration"], stored["bound_probability"]))
+    np.testing.assert_array_equal(again[:, 0], stored["u"])
     rich = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100, 0.6))
     values, _ = segments(rich)
     at_lo, at_hi = np.mean(values == 0.049), np.mean(values == 0.449)

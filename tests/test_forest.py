@@ -27,6 +27,14 @@ def test_jax_forest_equals_sklearn_on_every_test_row(rng, n_clusters):
     if n_clusters == 1:
         direct = model.forests[0].predict(x[2000:])
         np.testing.assert_allclose(predict_rows(params, x[2000:]), direct, rtol=1e-12)
+    else:
+        # The routing against scikit-learn's own KMeans.predict and each cluster's own
+        # forest, not against the library's cluster_of.
+        routed = model.kmeans.predict(x[2000:])
+        assert len(set(routed)) == n_clusters
+        direct = np.array([model.forests[c].predict(row[None])[0]
+                           for c, row in zip(routed, x[2000:])])
+        np.testing.assert_allclose(predict_rows(params, x[2000:]), direct, rtol=1e-12)
 
 
 def test_points_exactly_on_and_next_to_thresholds(rng):

@@ -35,24 +35,56 @@ def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
     return np.stack(xs)
 
 
-@pytest.mark.parametrize("integrator, x0", [
-    ("kvaerno5", (0.5, 0.0, 0.3)),
-    # Two more states in the slow run (python -m pytest -m slow): the default run keeps the
-    # hardest one for each integrator.
-    pytest.param("kvaerno5", (0.08, 0.08, 0.4), marks=pytest.mark.slow),
-    pytest.param("kvaerno5", (0.05, 0.05, 0.10), marks=pytest.mark.slow),
-    ("tsit5", (0.5, 0.0, 0.3))])
-def test_adaptive_plants_match_radau_reference_at_every_sample(x0, integrator):
-    # Tsit5 (explicit) holds the same accuracy here: the CSTR is only mildly stiff at
-    # tau = 0.02, and batched it is some 40x cheaper than Kvaerno5's Newton iterations.
-    plant = bailey_cstr(integrator)
-    u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(3), 60, plant.u_lo, plant.u_hi,
+def numpy_cstr(x, u):
+    """The CSTR's vector field in plain NumPy (as written in shared/reference/cstr.md), for
+    scipy: independent of the library's JAX code, and fast."""
+    r1 = 1e4 * x[0] ** 2 * np.exp(-1.0 / x[2])
+    r2 = 400.0 * x[0] * np.exp(-0.55 / x[2])
+    return np.array([1.0 - r1 - r2 - x[0], r1 - x[1], u - x[2]])
+
+
+def radau_segments(x0, u, tau):
+    """scipy Radau (rtol 1e-11) over each constant segment of ``u: (T, 1)``, sampled every
+    ``tau``: states ``(T + 1, 3)``."""
+    u = np.asarray(u)[:, 0]
+    starts = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
+    xs = [np.asarray(x0, float)]
+    for a, b in zip(starts, np.r_[starts[1:], len(u)]):
+        t_eval = tau * np.arange(1, b - a + 1)
+        sol = solve_ivp(lambda t, x, v=u[a]: numpy_cstr(x, v), (0.0, t_eval[-1]), xs[-1],
+                        method="Radau", rtol=1e-11, atol=1e-13, t_eval=t_eval)
+        xs.extend(sol.y.T)
+    return np.stack(xs)
+
+
+@pytest.fixture(scope="module")
+def radau_reference():
+    u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(3), 300, [0.049], [0.449],
                                              1, 20))
-    xs, ys, status = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.asarray(x0), u)
-    ref = reference_solve(x0, u, plant.tau)
-    assert int(status) == PLANT_OK
-    np.testing.assert_allclose(np.asarray(xs), ref, rtol=1e-4, atol=1e-7)
-    np.testing.assert_allclose(np.asarray(ys)[:, 0], ref[:-1, 1], rtol=1e-4, atol=1e-7)
+    return u, np.stack([radau_segments(x0, u, 0.02) for x0 in CSTR_INITIAL_STATES])
+
+
+def simulate_states(plant, u):
+    run = jax.jit(jax.vmap(lambda x0: simulate(plant, x0, jnp.asarray(u))[0]))
+    return np.asarray(run(jnp.asarray(CSTR_INITIAL_STATES)))
+
+
+@pytest.mark.parametrize("integrator", ["kvaerno5", "tsit5"])
+def test_plant_matches_radau_on_all_nine_reference_states(integrator, radau_reference):
+    # 300 samples from each of the 9 reference states at rtol 1e-5 (measured: 1e-7 to 3e-7
+    # for Kvaerno5, up to 3e-6 for Tsit5).
+    u, reference = radau_reference
+    np.testing.assert_allclose(simulate_states(bailey_cstr(integrator), u), reference,
+                               rtol=1e-5, atol=1e-9)
+
+
+def test_the_papers_rk4_step_fails_that_tolerance_from_every_reference_state(radau_reference):
+    # So the test above can tell an accurate plant from the paper's discretisation (whose
+    # error is ~1e-3 from the mild states and unbounded from the hot ones).
+    u, reference = radau_reference
+    rk4 = simulate_states(bailey_cstr("rk4"), u)
+    error = np.abs(rk4 - reference) / (np.abs(reference) + 1e-9)
+    assert np.all(error.reshape(9, -1).max(axis=1) > 1e-4)
 
 
 def test_rk4_option_is_the_papers_discretisation_and_unstable_when_hot():

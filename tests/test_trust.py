@@ -48,7 +48,13 @@ def test_far_initial_state_is_flagged_and_guarded_and_the_run_completes(tmp_path
     guarded = data["guarded"][1]
     np.testing.assert_allclose(data["u"][1][guarded], 0.15)  # the configured fallback
     assert np.all(np.isfinite(data["y"])) and metrics["failed_scenarios"] == []
-    assert metrics["mean_abs_cost_gap"] is not None and metrics["mean_abs_cost_gap"] >= 0
+    # The reported gap is the one in the recorded costs, recomputed here.
+    gaps = [np.nanmean(np.abs(p - r)) for p, r in zip(data["predicted_cost"],
+                                                      data["realised_cost"])]
+    assert metrics["mean_abs_cost_gap"] == pytest.approx(np.mean(gaps), rel=1e-12)
+    signed = [np.nanmean(r - p) for p, r in zip(data["predicted_cost"], data["realised_cost"])]
+    assert [row["mean_cost_gap"] for row in metrics["per_state"]] == pytest.approx(signed,
+                                                                                   rel=1e-12)
     assert (tmp_path / "diagnostics.png").stat().st_size > 1000
 
 
