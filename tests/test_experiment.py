@@ -174,30 +174,6 @@ def test_window_metrics_for_the_paper_horizon(tmp_path):
     assert 0.07 < row["mean_y_6_10"] < 0.1
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("name", ["paper_dof2", "paper_dof4"])
-def test_paper_configs_give_the_numbers_of_before_the_redesign(name, tmp_path):
-    config = load_config(ROOT / "configs" / f"{name}.toml")
-    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
-    got = means(metrics)
-    print(name, "mean y [6,10] per state:", [round(r["mean_y_6_10"], 4) for r in got])
-    for row, want in zip(got, REFERENCE[name]):
-        for key in want:
-            assert row[key] == pytest.approx(want[key], rel=1e-12, abs=0)
-    six_ten = [r["mean_y_6_10"] for r in got]
-    assert np.mean(six_ten) >= 0.975 * 0.0846 and min(six_ten) >= 0.94 * 0.0846
-
-
-@pytest.mark.slow
-def test_beyond_steady_config_beats_the_steady_optimum_from_data(tmp_path):
-    config = load_config(ROOT / "configs" / "beyond_steady.toml")
-    metrics = run_experiment(config, tmp_path, progress=False, plots=False)
-    six_ten = [row["mean_y_6_10"] for row in metrics["per_state"]]
-    print("beyond_steady mean y [6,10]:", np.mean(six_ten), "worst", min(six_ten))
-    assert np.mean(six_ten) >= 0.090
-    assert min(six_ten) >= 0.95 * 0.0846
-
-
 def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     from jaxmpc.experiment import (closed_loop_windows, fit_surrogate, iterate_learning,
                                    make_experiment_controller, prepare_learning_data,

@@ -1,0 +1,100 @@
+"""The README's headline numbers, checked end to end (slow: ``python -m pytest -m slow``; CI
+runs them after the default suite). Thresholds sit just under what was measured; each test
+records its figures, printed in the run's "headline figures" summary."""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxmpc.config import load_config
+from jaxmpc.experiment import enable_x64, learn_surrogate, prepare, prepare_learning_data, run_experiment
+
+ROOT = Path(__file__).resolve().parent.parent
+REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_runs.json").read_text())
+STEADY = 0.0846  # the CSTR's steady optimum (shared/reference/cstr.md)
+
+pytestmark = pytest.mark.slow
+
+
+def run_config(name, tmp_path, **changes):
+    config = load_config(ROOT / "configs" / f"{name}.toml")
+    for parameter, value in changes.items():
+        config = config.with_value(parameter, value)
+    return run_experiment(config, tmp_path / name, progress=False, plots=False)
+
+
+def window(metrics, key):
+    values = [row[key] for row in metrics["per_state"]]
+    return float(np.mean(values)), float(np.min(values))
+
+
+@pytest.mark.parametrize("name", ["paper_dof2", "paper_dof4"])
+def test_paper_configs_reach_the_steady_optimum_bit_for_bit_as_before(name, tmp_path,
+                                                                      headline):
+    metrics = run_config(name, tmp_path)
+    mean, worst = window(metrics, "mean_y_6_10")
+    headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
+             f"({worst / STEADY:.3f})")
+    for row, want in zip(metrics["per_state"], REFERENCE[name]):  # pre-redesign, 9e2440b
+        for key in want:
+            assert row[key] == pytest.approx(want[key], rel=1e-12, abs=0)
+    assert mean >= 0.975 * STEADY and worst >= 0.94 * STEADY
+
+
+def test_mlp_dof4_beats_the_forest_with_the_same_budget(tmp_path, headline):
+    metrics = run_config("mlp_dof4", tmp_path)
+    mean, worst = window(metrics, "mean_y_6_10")
+    forest = float(np.mean([row["mean_y_6_10"] for row in REFERENCE["paper_dof4"]]))
+    headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
+             f"({worst / STEADY:.3f}); paper_dof4 {forest:.4f}")
+    assert mean >= 0.98 * STEADY and worst >= 0.95 * STEADY
+    assert mean >= forest
+
+
+def test_mlp_wide_fixes_the_single_start(tmp_path, headline):
+    metrics = run_config("mlp_wide", tmp_path)
+    mean, worst = window(metrics, "mean_y_6_10")
+    headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
+             f"({worst / STEADY:.3f})")
+    assert mean >= 0.98 * STEADY and worst >= 0.95 * STEADY
+
+
+def test_beyond_steady_beats_the_steady_optimum_at_10_and_20_time_units(tmp_path, headline):
+    enable_x64()
+    config = load_config(ROOT / "configs" / "beyond_steady.toml")
+    setup = prepare(config)
+    data, fitted = learn_surrogate(setup, prepare_learning_data(setup, progress=False), False)
+    short = run_experiment(setup, tmp_path / "short", False, False, data, fitted)
+    long = run_experiment(config.with_value("closed_loop.t_final", 20.0), tmp_path / "long",
+                          False, False, data, fitted)
+    mean, worst = window(short, "mean_y_6_10")
+    long_mean, long_worst = window(long, "mean_y_10_20")
+    headline(f"mean y [6,10] {mean:.4f} (worst {worst:.4f}); 20 time units, [10,20] "
+             f"{long_mean:.4f} (worst {long_worst:.4f})")
+    assert mean >= 0.093 and worst >= 0.95 * STEADY
+    assert long_mean >= 0.093
+
+
+def test_perfect_model_free_reference_nearly_reaches_the_periodic_optimum(tmp_path, headline):
+    sys.path.insert(0, str(ROOT / "examples"))
+    import reference_controller
+
+    summary = reference_controller.run(["free"], tmp_path, 10.0, progress=False)["free"]
+    mean = summary["average"]["mean_y_6_10"]
+    headline(f"mean y [6,10] {mean:.4f} ({mean / 0.0970:.3f} of the periodic optimum), "
+             f"{summary['run_s_including_compile']:.0f} s")
+    assert mean >= 0.095
+
+
+def test_chemostat_siso_matches_the_best_constant_input(tmp_path, headline):
+    sys.path.insert(0, str(ROOT / "examples"))
+    import chemostat
+
+    summary = chemostat.run_case("siso", tmp_path, progress=False)
+    headline(f"closed loop {summary['closed_loop_mean_value']:.4f} vs best constant input "
+             f"{summary['best_constant_value']:.4f}: ratio "
+             f"{summary['ratio_to_best_constant']:.4f}")
+    assert summary["ratio_to_best_constant"] >= 0.99
