@@ -77,7 +77,7 @@ def prepare(config: ExperimentConfig) -> Setup:
                          f"for horizon N = {horizon}: need at least 2N + 1 = {2 * horizon + 1}")
     closed_loop_checks(config.closed_loop, spec, horizon, "closed_loop")
     try:
-        config.guard.check(plant.n_u)
+        config.guard.check(plant.n_u, plant.u_lo, plant.u_hi)
     except ValueError as err:
         raise ValueError(f"guard.{err}") from err
     if config.iterate.rounds:

@@ -68,11 +68,17 @@ class GuardSettings:
         if not all(np.isfinite(v) for v in self.fallback):
             raise ValueError(f"fallback must be finite; got {self.fallback!r}")
 
-    def check(self, n_u: int) -> None:
-        """Raise ``ValueError`` unless the fallback is empty or has ``n_u`` entries."""
+    def check(self, n_u: int, u_lo=None, u_hi=None) -> None:
+        """Raise ``ValueError`` unless the fallback is empty, or has ``n_u`` entries inside
+        the input box ``[u_lo, u_hi]`` when one is given (it is applied to the plant)."""
         if self.fallback and len(self.fallback) != n_u:
             raise ValueError(f"fallback must have {n_u} value(s) (one per input) or none; "
                              f"got {list(self.fallback)!r}")
+        if self.fallback and u_lo is not None:
+            value = np.asarray(self.fallback, float)
+            if np.any(value < np.asarray(u_lo)) or np.any(value > np.asarray(u_hi)):
+                raise ValueError(f"fallback {list(self.fallback)!r} lies outside the input box "
+                                 f"[{np.asarray(u_lo).tolist()}, {np.asarray(u_hi).tolist()}]")
 
     def build(self, training_features, n_u: int) -> Guard:
         """The :class:`Guard` over the range of ``training_features: (n_rows, n_features)``."""

@@ -1,0 +1,187 @@
+"""Every bad input of the round-2 probe (issue "numbers that defend themselves") is a clear
+``ValueError`` naming the argument, at the Python edge, before anything is traced or run;
+at the CLI it is one line with exit status 2 before any data are generated."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmpc import (
+    batched_closed_loop,
+    check_cost,
+    closed_loop,
+    economic_cost,
+    forest_predict,
+    interpolation_matrix,
+    make_controller,
+    moment_features,
+    multistart_torczon,
+    piecewise_linear_profile,
+    step_plant,
+    torczon,
+    vector_field_plant,
+)
+from jaxmpc.cli import main
+from jaxmpc.persistence import load_controller, save_controller
+from jaxmpc.plants import bailey_cstr
+from jaxmpc.surrogates import fit_forest, forest_to_jax
+from helpers import flat_settings
+
+N = 10
+
+
+@pytest.fixture(scope="module")
+def problem():
+    plant = bailey_cstr("tsit5")
+    rng = np.random.default_rng(0)
+    features = rng.uniform(0, 0.4, (400, 9))
+    params = forest_to_jax(fit_forest(features, features.sum(1), n_estimators=3,
+                                      max_leaf_nodes=30))
+    controller = make_controller(flat_settings(horizon=N, knots=(0, 4), n_iterations=3),
+                                 forest_predict, plant.u_lo, plant.u_hi, 1)
+    return plant, controller, params
+
+
+def quadratic(x, args):
+    return jnp.sum((x - args) ** 2)
+
+
+def loop_call(problem, x0s=None, warmup=None, keys=None):
+    plant, controller, params = problem
+    x0s = jnp.full((2, 3), 0.1) if x0s is None else x0s
+    warmup = jnp.full((2, N, 1), 0.2) if warmup is None else warmup
+    keys = jax.random.split(jax.random.PRNGKey(0), 2) if keys is None else keys
+    return batched_closed_loop(plant, controller, 2 * N)(params, x0s, warmup, keys)
+
+
+LIBRARY_CASES = {
+    "warm-up of the wrong length": (
+        lambda p: loop_call(p, warmup=jnp.full((2, 7, 1), 0.2)), "warmup"),
+    "warm-up outside the input box": (
+        lambda p: loop_call(p, warmup=jnp.full((2, N, 1), 0.9)), "warmup"),
+    "initial states of the wrong length": (
+        lambda p: loop_call(p, x0s=jnp.full((2, 2), 0.1)), "x0"),
+    "initial state with NaN": (
+        lambda p: loop_call(p, x0s=jnp.array([[0.1, np.nan, 0.1], [0.1, 0.1, 0.1]])), "x0"),
+    "one key where B keys are needed": (
+        lambda p: loop_call(p, keys=jax.random.PRNGKey(0)), "keys"),
+    "closed_loop with a surrogate of the wrong width": (
+        lambda p: closed_loop(p[0], p[1], forest_to_jax(fit_forest(
+            np.random.default_rng(0).uniform(size=(200, 4)), np.ones(200), n_estimators=2,
+            max_leaf_nodes=10)), jnp.full(3, 0.1), jnp.full((N, 1), 0.2),
+            jax.random.PRNGKey(0), 2 * N), "features"),
+    "forest_predict with a row of the wrong width": (
+        lambda p: forest_predict(p[2], jnp.zeros(5)), "features"),
+    "economic_cost output_index past n_y": (
+        lambda p: check_cost(economic_cost(output_index=3), N, 1, 1), "output_index"),
+    "step_plant whose step returns the wrong shape": (
+        lambda p: step_plant(lambda x, u: jnp.zeros(5), lambda x: x[:1], 0.0, 1.0, 0.1, 2, 1),
+        "step"),
+    "vector_field_plant whose field returns the wrong shape": (
+        lambda p: vector_field_plant(lambda x, u: jnp.zeros(3), lambda x: x[:1], 0.0, 1.0,
+                                     0.1, 2, 1), "vector_field"),
+    "reversed knots": (lambda p: interpolation_matrix((0, 6, 3), N), "knots"),
+    "knots past the horizon": (lambda p: interpolation_matrix((0, 12), N), "knots"),
+    "empty knots": (lambda p: interpolation_matrix((), N), "knots"),
+    "profile with reversed knots": (
+        lambda p: piecewise_linear_profile(jnp.zeros(2), (4, 0), N), "knots"),
+    "moment_features with m = 0": (lambda p: moment_features(jnp.zeros((N, 1)), 0),
+                                   "n_moments"),
+    "multistart_torczon with n_starts = 0": (
+        lambda p: multistart_torczon(quadratic, jax.random.PRNGKey(0), jnp.zeros(2),
+                                     jnp.zeros(2), -jnp.ones(2), jnp.ones(2), 0, 5), "n_starts"),
+    "torczon with n_iterations = -1": (
+        lambda p: torczon(quadratic, jnp.zeros(2), jnp.zeros(2), -jnp.ones(2), jnp.ones(2), -1),
+        "n_iterations"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(LIBRARY_CASES))
+def test_library_bad_input_is_a_value_error_naming_it(case, problem):
+    call, name = LIBRARY_CASES[case]
+    with pytest.raises(ValueError, match=name):
+        call(problem)
+
+
+@pytest.mark.parametrize("change", ["drop kind", "kind not a string", "settings not a table",
+                                    "header a list", "unknown kind", "bad format version"])
+def test_load_controller_gives_a_value_error_for_every_malformed_header(change, problem,
+                                                                        tmp_path):
+    _, controller, params = problem
+    save_controller(tmp_path / "c.npz", controller, params)
+    arrays = dict(np.load(tmp_path / "c.npz"))
+    header = json.loads(bytes(arrays["__header__"]).decode())
+    if change == "drop kind":
+        del header["surrogate"]
+    elif change == "kind not a string":
+        header["surrogate"] = 3
+    elif change == "settings not a table":
+        header["settings"] = "nope"
+    elif change == "header a list":
+        header = [header]
+    elif change == "unknown kind":
+        header["surrogate"] = "gaussian_process"
+    elif change == "bad format version":
+        header["format_version"] = 99
+    arrays["__header__"] = np.frombuffer(json.dumps(header).encode(), np.uint8)
+    np.savez(tmp_path / "bad.npz", **arrays)
+    with pytest.raises(ValueError):
+        load_controller(tmp_path / "bad.npz")
+
+
+CLI_TINY = """name = "tiny"
+[plant]
+name = "cstr"
+[excitation]
+n_samples = 2500
+[features]
+horizon = 20
+[surrogate.forest]
+n_estimators = 2
+"""
+CLI_CASES = {
+    "closed_loop.initial_states of the wrong length":
+        ("[closed_loop]\ninitial_states = [[0.1, 0.1]]\n", "closed_loop.initial_states"),
+    "closed_loop.t_final shorter than the horizon":
+        ("[closed_loop]\nt_final = 0.3\n", "t_final"),
+    "guard.fallback outside the box": ("[guard]\nfallback = [5.0]\n", "fallback"),
+}
+
+
+@pytest.mark.parametrize("case", ["closed_loop.initial_states of the wrong length",
+                                  "closed_loop.t_final shorter than the horizon",
+                                  "guard.fallback outside the box"])
+def test_cli_bad_closed_loop_and_guard_sections_fail_before_any_data(case, tmp_path, capsys,
+                                                                     monkeypatch):
+    extra, name = CLI_CASES[case]
+    path = tmp_path / "c.toml"
+    path.write_text(CLI_TINY + extra)
+    import jaxmpc.experiment as experiment
+
+    monkeypatch.setattr(experiment, "generate_learning_data",
+                        lambda *a, **k: pytest.fail("data generated before the check"))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert name in err and err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_cli_short_excitation_and_bad_out_folders_fail_first(tmp_path, capsys):
+    path = tmp_path / "c.toml"
+    path.write_text(CLI_TINY.replace("n_samples = 2500", "n_samples = 30"))
+    assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
+    assert "n_samples" in capsys.readouterr().err
+    path.write_text(CLI_TINY)
+    (tmp_path / "file").write_text("x")
+    assert main(["run", str(path), "--out", str(tmp_path / "file")]) == 2
+    assert "is a file" in capsys.readouterr().err
+    (tmp_path / "full").mkdir()
+    (tmp_path / "full" / "old.txt").write_text("x")
+    assert main(["run", str(path), "--out", str(tmp_path / "full")]) == 2
+    assert "--force" in capsys.readouterr().err
+    # A folder that cannot be created (its parent is a file): refused before the run.
+    assert main(["run", str(path), "--out", str(tmp_path / "file" / "sub" / "out")]) == 2
+    assert "cannot create" in capsys.readouterr().err
