@@ -38,7 +38,7 @@ def _source(*paths: str, command: str) -> str:
 
 def _label(key: str) -> str:
     """``mean_y_10_30`` -> ``[10, 30]``."""
-    return "[" + ", ".join(key.split("_")[2:]) + "]"
+    return "[" + ", ".join(key.split("_")[-2:]) + "]"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -91,6 +91,7 @@ def study_distribution() -> str:
     headline = study["headline"]
     others = [f"mean_y_{a:g}_{b:g}" for a, b in study["windows"]][:-1]
     steady = study["references"]["steady_opt"]
+    perfect = study.get("perfect_model")
     lines = [f"| variant | mean y {_label(headline)} over seeds (of {steady:g}) | worst seed | "
              f"best seed | spread | worst scenario | collapsed | "
              + " | ".join(f"mean y {_label(w)}" for w in others)
@@ -107,6 +108,12 @@ def study_distribution() -> str:
             + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
             + f" | {gap} | {v['max_plant_samples']:,} |")
     n_seeds = len(study["study"]["data_seeds"])
+    if perfect:
+        p = perfect["average"]
+        lines.append(f"| {perfect['name']} (no data; the yardstick) | **{p[headline]:.4f}** "
+                     f"({p[headline] / steady:.3f}) | | | | "
+                     f"{min(r[headline] for r in perfect['per_state']):.4f} | | "
+                     + " | ".join(f"{p[w]:.4f}" for w in others) + " | | |")
     return ("\n".join(lines)
             + f"\n\n{n_seeds} data seeds x {study['n_states']} initial states per variant "
               f"({len(study['study']['data_seeds']) * study['n_states']} closed loops of "
@@ -120,7 +127,6 @@ def study_distribution() -> str:
 def study_per_seed() -> str:
     study = _load("docs/results/beyond_steady_study.json")
     headline = study["headline"]
-    others = [f"mean_y_{a:g}_{b:g}" for a, b in study["windows"]][:-1]
     seeds = study["study"]["data_seeds"]
     lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {_label(headline)}"
                                          for s in seeds) + " |",
@@ -129,8 +135,9 @@ def study_per_seed() -> str:
         lines.append(f"| {name} | " + " | ".join(
             f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
             + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
+            + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
+               if "fraction_of_perfect_model" in s else "")
             for s in v["seeds"]) + " |")
-    del others
     return "\n".join(lines) + _source("docs/results/beyond_steady_study.json",
                                       command="jaxmpc study configs/beyond_steady.toml")
 
@@ -228,7 +235,27 @@ def speed_baseline() -> str:
             + _source("benchmarks/baseline.json", command="python -m benchmarks.baseline"))
 
 
+def default_knots() -> str:
+    """The default knots (the ramp) against the paper's {0, 10} on both example plants,
+    each over 3 data seeds (the configs' own [study])."""
+    lines = ["| plant (score, window) | knots | mean over seeds | worst seed | best seed | "
+             "worst scenario |", "|---|---|---|---|---|---|"]
+    for path in ("docs/results/default_knots_cstr.json", "docs/results/default_knots_chemostat.json"):
+        study = _load(path)
+        what = "mean y" if study["study"]["metric"] == "mean_y" else "productivity D X"
+        for name, v in study["variants"].items():
+            o = v["over_seeds"][study["headline"]]
+            lines.append(f"| {study['plant']} ({what}, {_label(study['headline'])}) | {name} | "
+                         f"**{o['mean']:.4f}** | {o['worst']:.4f} | {o['best']:.4f} | "
+                         f"{v['worst_scenario']:.4f} |")
+    return "\n".join(lines) + _source("docs/results/default_knots_cstr.json",
+                                      "docs/results/default_knots_chemostat.json",
+                                      command="jaxmpc study configs/paper_dof2.toml; jaxmpc "
+                                              "study configs/chemostat.toml")
+
+
 SECTIONS = {
+    "default-knots": default_knots,
     "results": results_table,
     "study-distribution": study_distribution,
     "study-per-seed": study_per_seed,

@@ -213,7 +213,9 @@ class StudyConfig:
     each, reported over ``windows`` (the last one is the headline). ``variants`` maps a name
     to dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``: the config as it is),
     each run on the same seeds and states. A scenario *collapses* when its headline mean is
-    below ``collapse_fraction`` x the spec's reference value ``reference``. Empty
+    below ``collapse_fraction`` x the spec's reference value ``reference``. ``metric``:
+    ``"mean_y"`` (the mean of output 0 over a window) or ``"value"`` (``-cost`` of the
+    window's record, for plants whose objective is not an output's mean). Empty
     ``data_seeds``: no study."""
 
     data_seeds: tuple[int, ...] = ()
@@ -224,6 +226,7 @@ class StudyConfig:
     windows: tuple[tuple[float, ...], ...] = ((2.0, 10.0), (6.0, 10.0), (10.0, 30.0))
     reference: str = ""
     collapse_fraction: float = 0.5
+    metric: str = "mean_y"
     variants: dict = dataclasses.field(default_factory=lambda: {"as configured": {}})
 
     def __post_init__(self):
@@ -244,6 +247,8 @@ class StudyConfig:
         if not 0 <= self.collapse_fraction < 1:
             raise ValueError(f"collapse_fraction must be in [0, 1); got "
                              f"{self.collapse_fraction!r}")
+        if self.metric not in ("mean_y", "value"):
+            raise ValueError(f"metric must be 'mean_y' or 'value'; got {self.metric!r}")
         if not self.variants:
             raise ValueError("variants must name at least one variant ({} for the config)")
         for name, overrides in self.variants.items():

@@ -209,6 +209,22 @@ def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard |
     return result, compile_s, time.perf_counter() - start
 
 
+def window_values(result: ClosedLoopResult, setup: Setup, windows) -> list[dict]:
+    """Per scenario, the economic value ``-cost(y, u)`` of each window's whole record
+    (``{"value_<a>_<b>": float}``): the plant-independent score of a window, for any cost
+    (for a mean-type cost, the mean rate over the window; a terminal term of the cost then
+    weighs the window's last sample)."""
+    tau, out = setup.plant.tau, [dict() for _ in range(result.y.shape[0])]
+    times = np.arange(result.y.shape[1]) * tau
+    score = jax.jit(jax.vmap(lambda y, u: -setup.cost(y, u)))
+    for a, b in windows:
+        mask = (times >= a - 1e-9) & (times < b - 1e-9)
+        values = np.asarray(score(jnp.asarray(result.y[:, mask]), jnp.asarray(result.u[:, mask])))
+        for row, value in zip(out, values):
+            row[f"value_{a:g}_{b:g}"] = float(value)
+    return out
+
+
 def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, timing: dict,
               data_info: dict, scenarios: Scenarios) -> dict:
     """The metrics of a run: per scenario and averaged over scenarios (failed ones left out),
@@ -216,6 +232,8 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
     config, spec = setup.config, setup.spec
     windows = config.closed_loop.report_windows(spec)
     per_state = window_means(result.y, setup.plant.tau, windows)
+    for row, values in zip(per_state, window_values(result, setup, windows)):
+        row.update(values)
     horizon = config.features.horizon
     n_control_steps = result.y.shape[1] - horizon
     failures = failed_scenarios(result, scenarios.initial_states)
@@ -239,6 +257,8 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
     kept = [row for row in per_state if not row["failed"]] or per_state
     averages = {k: float(np.mean([row[k] for row in kept])) for k in keys}
     worst = {k: float(np.min([row[k] for row in kept])) for k in keys}
+    value_keys = [k for k in per_state[0] if k.startswith("value_")]
+    average_value = {k: float(np.mean([row[k] for row in kept])) for k in value_keys}
     gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
     return {
         "name": config.name,
@@ -252,6 +272,7 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
         "mean_abs_cost_gap": float(np.mean(gaps)) if gaps else None,
         "average": averages,
         "worst": worst,
+        "average_value": average_value,
         "references": dict(spec.references),
         "fraction_of": {name: {k: v / value for k, v in averages.items()}
                         for name, value in spec.references.items()},

@@ -156,7 +156,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
     ``{(variant, seed): metrics}``. The headline is the last window."""
     study = config.study
     first = next(iter(runs.values()))
-    windows = [f"mean_y_{a:g}_{b:g}" for a, b in study.windows]
+    windows = [f"{study.metric}_{a:g}_{b:g}" for a, b in study.windows]
     headline = windows[-1]
     references = first["references"]
     reference = study.reference or next(iter(references), "")
@@ -215,15 +215,17 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
 def study_table(summary: dict) -> str:
     """A Markdown table: one row per variant and data seed, then the distribution over the
     seeds, headline window first."""
-    headline, windows = summary["headline"], [f"mean_y_{a:g}_{b:g}" for a, b in
+    metric = summary["study"]["metric"]
+    headline, windows = summary["headline"], [f"{metric}_{a:g}_{b:g}" for a, b in
                                               summary["windows"]]
     others = [w for w in windows if w != headline]
-    label = lambda w: "[" + ", ".join(w.split("_")[2:]) + "]"  # noqa: E731
+    name = "mean y" if metric == "mean_y" else "value"
+    label = lambda w: "[" + ", ".join(w.split("_")[-2:]) + "]"  # noqa: E731
     ref = summary["references"].get(summary["reference"])
     lines = [f"{summary['name']}: {summary['n_states']} initial states per seed; headline "
              f"{label(headline)}" + (f"; {summary['reference']} = {ref:g}" if ref else ""), "",
-             f"| variant | data seed | mean y {label(headline)} | worst state | collapsed | "
-             + " | ".join(f"mean y {label(w)}" for w in others)
+             f"| variant | data seed | {name} {label(headline)} | worst state | collapsed | "
+             + " | ".join(f"{name} {label(w)}" for w in others)
              + " | cost gap (realised - predicted) | plant samples |",
              "|---" * (7 + len(others)) + "|"]
     for name, v in summary["variants"].items():
@@ -266,8 +268,9 @@ def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None)
     for k, (ref, value) in enumerate(lines.items()):
         ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
     ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
-    a, b = summary["headline"].split("_")[2:]
-    ax.set_ylabel(f"mean y over [{a}, {b}] per scenario")
+    a, b = summary["headline"].split("_")[-2:]
+    metric = "mean y" if summary["study"]["metric"] == "mean_y" else "value (-cost)"
+    ax.set_ylabel(f"{metric} over [{a}, {b}] per scenario")
     ax.set_title(f"{summary['name']}: {len(summary['study']['data_seeds'])} data seeds x "
                  f"{summary['n_states']} initial states", fontsize=9)
     ax.legend(fontsize=7, ncol=2)

@@ -47,3 +47,20 @@ def test_pinned_latency_process_makes_the_same_decision(tmp_path):
                              controller.initial_guess(), jax.random.PRNGKey(0))
     assert pinned["c"]["ms"] > 0
     np.testing.assert_array_equal(pinned["c"]["u"], np.asarray(here.u))
+
+
+@pytest.mark.slow
+def test_fair_baseline_quick_counts_both_stacks_evaluations(tmp_path):
+    from benchmarks.baseline import main
+
+    results = main(["--quick", "--rounds", "2", "--states", "1", "--steps", "2", "1",
+                    "--sizes", "3", "--out", str(tmp_path)])
+    on_disk = json.loads((tmp_path / "baseline_quick.json").read_text())
+    assert on_disk["rows"] == results["rows"] and len(results["rows"]) == 3
+    for row in results["rows"]:
+        for stack in ("baseline", "jaxmpc"):
+            assert len(row[stack]["wall_s_per_decision"]) == 2  # one per alternated round
+            assert row[stack]["evals_per_decision"] > 0
+        # jaxmpc's Torczon makes a fixed budget per decision: 123 for setting A (1 x 30).
+        if row["setting"] == "A" and row["trees"]:
+            assert row["jaxmpc"]["evals_per_decision"] == 123
