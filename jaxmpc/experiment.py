@@ -82,6 +82,8 @@ def prepare(config: ExperimentConfig) -> Setup:
         raise ValueError(f"guard.{err}") from err
     if config.iterate.rounds:
         closed_loop_checks(config.iterate.collection(0), spec, horizon, "iterate")
+        if config.iterate.keep_if_not_worse:
+            closed_loop_checks(config.iterate.check_scenarios(), spec, horizon, "iterate")
     return Setup(config, spec, cost, config.surrogate.surrogate)
 
 
@@ -347,35 +349,63 @@ def make_experiment_controller(setup: Setup, fitted: FittedSurrogate) -> Control
                            setup.plant.u_hi, setup.plant.n_y)
 
 
+def held_out_quality(setup: Setup, controller: Controller, params) -> tuple[float, int]:
+    """The mean of output 0 over the last report window of the held-out check runs
+    (``iterate.check_scenarios()``: their own random states and seed) with ``params``, and
+    the plant samples those runs used."""
+    check = setup.config.iterate.check_scenarios()
+    result, _, _ = run_closed_loop(setup, controller, params, scenario_config=check)
+    rows = window_means(result.y, setup.plant.tau, check.report_windows(setup.spec)[-1:])
+    key = next(iter(rows[0]))
+    return float(np.mean([row[key] for row in rows])), int(result.y.shape[0] * result.y.shape[1])
+
+
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                      progress: bool = True):
     """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
-    random states, its windows added to the learning set, refit (same seeds). Returns
-    ``(data, fitted)``: the augmented learning set (``data.rounds`` says what each round ran
-    and added) and the last fit."""
+    random states, its windows added to the learning set, refit (same seeds). With
+    ``iterate.keep_if_not_worse``, a round is kept only when the refitted surrogate does not
+    lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
+    otherwise its windows and its fit are dropped. Returns ``(data, fitted)``: the learning
+    set (``data.rounds`` says what each round ran, added and decided) and the kept fit."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, []
     # Refits change the parameters only, not the surrogate's predict function: one controller.
     controller = make_experiment_controller(setup, fitted)
+    gated = config.iterate.keep_if_not_worse
+    if gated:
+        quality, check_samples = held_out_quality(setup, controller, fitted.params)
     for r in range(config.iterate.rounds):
         collection = config.iterate.collection(r)
         result, _, run_s = run_closed_loop(setup, controller, fitted.params,
                                            scenario_config=collection)
         added = closed_loop_windows(result, setup)
-        learning_set = LearningSet(*(np.concatenate([a, b])
-                                     for a, b in zip(learning_set, added)))
+        candidate = LearningSet(*(np.concatenate([a, b]) for a, b in zip(learning_set, added)))
         collected = window_means(result.y, setup.plant.tau,
                                  collection.report_windows(setup.spec))
         mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
-        fitted = fit_surrogate(learning_set, setup, progress=progress)
-        rounds.append({"round": r + 1, "collection_mean_y": mean_y,
-                       "windows_added": int(added.labels.size),
-                       # Every sample of the collection runs is a sample of the plant.
-                       "plant_samples": int(result.y.shape[0] * result.y.shape[1]), "closed_loop_s": run_s,
-                       "refit_s": fitted.fit_s, "test_mae": fitted.metrics["mae"]})
+        refit = fit_surrogate(candidate, setup, progress=progress)
+        # Every sample of the collection (and check) runs is a sample of the plant.
+        record = {"round": r + 1, "collection_mean_y": mean_y,
+                  "windows_added": int(added.labels.size),
+                  "plant_samples": int(result.y.shape[0] * result.y.shape[1]),
+                  "closed_loop_s": run_s, "refit_s": refit.fit_s,
+                  "test_mae": refit.metrics["mae"], "kept": True}
+        if gated:
+            new_quality, samples = held_out_quality(setup, controller, refit.params)
+            record.update({"held_out_before": quality, "held_out_after": new_quality,
+                           "kept": new_quality >= quality})
+            record["plant_samples"] += samples + (check_samples if r == 0 else 0)
+            if record["kept"]:
+                quality = new_quality
+        if record["kept"]:
+            learning_set, fitted = candidate, refit
+        rounds.append(record)
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
-            f"+{added.labels.size} windows, refit test MAE {fitted.metrics['mae']:.3e}")
+            f"+{added.labels.size} windows, refit test MAE {refit.metrics['mae']:.3e}"
+            + (f", held-out {record['held_out_before']:.4f} -> {record['held_out_after']:.4f}"
+               f" ({'kept' if record['kept'] else 'dropped'})" if gated else ""))
     return data._replace(learning_set=learning_set, rounds=tuple(rounds)), fitted
 
 

@@ -205,3 +205,35 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     info = new_data.info()
     assert [r["round"] for r in info["iterate_rounds"]] == [1]
     assert info["n_windows"] == n_open_loop + sum(added)
+
+
+def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_runs():
+    from jaxmpc.experiment import (fit_surrogate, held_out_quality, iterate_learning,
+                                   make_experiment_controller, prepare_learning_data)
+
+    config = config_from_dict(dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0,
+                                                  "keep_if_not_worse": True,
+                                                  "check_states": 2}))
+    setup = prepare(config)
+    data = prepare_learning_data(setup, progress=False)
+    fitted = fit_surrogate(data.learning_set, setup)
+    controller = make_experiment_controller(setup, fitted)
+    start, check_samples = held_out_quality(setup, controller, fitted.params)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    rounds = new_data.rounds
+    assert rounds[0]["held_out_before"] == start
+    quality = start
+    for r in rounds:
+        assert r["held_out_before"] == quality
+        assert r["kept"] == (r["held_out_after"] >= r["held_out_before"])
+        quality = r["held_out_after"] if r["kept"] else quality
+    kept = sum(r["windows_added"] for r in rounds if r["kept"])
+    assert new_data.learning_set.labels.size == data.learning_set.labels.size + kept
+    if not any(r["kept"] for r in rounds):
+        assert new_fit is fitted
+    # The held-out quality of the returned fit is the last kept one.
+    assert held_out_quality(setup, controller, new_fit.params)[0] == quality
+    # Collection and check runs are plant samples: 3 x 50 per round, 2 x 50 per check
+    # (the first check, before round 1, is counted in round 1).
+    assert [r["plant_samples"] for r in rounds] == [150 + 100 + 100, 150 + 100]
+    assert new_data.info()["plant_samples"] == 2500 + 350 + 250
