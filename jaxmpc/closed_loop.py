@@ -257,7 +257,7 @@ class BatchedClosedLoop:
         self.controller.check_params(params)
         (x0s, warmup_u, keys), n = self._place(x0s, warmup_u, keys)
         result = self._jitted(params, x0s, warmup_u, keys, self._guard(guard))
-        return jax.tree_util.tree_map(lambda a: a[:n], result)
+        return _unpad(result, n)
 
     def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
         """Compile ahead of time for these shapes; returns a :class:`CompiledClosedLoop`,
@@ -281,7 +281,18 @@ class CompiledClosedLoop:
     def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
         (x0s, warmup_u, keys), n = self.loop._place(x0s, warmup_u, keys)
         result = self._compiled(params, x0s, warmup_u, keys, self.loop._guard(guard))
-        return jax.tree_util.tree_map(lambda a: a[:n], result)
+        return _unpad(result, n)
+
+
+def _unpad(result: ClosedLoopResult, n: int) -> ClosedLoopResult:
+    """The first ``n`` scenarios of a (padded) result. Over several processes
+    (``jax.distributed``) every process gets the whole result, gathered from all hosts
+    (NumPy arrays), since a process can read only its own devices' shards."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        result = multihost_utils.process_allgather(result, tiled=True)
+    return jax.tree_util.tree_map(lambda a: a[:n], result)
 
 
 def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
