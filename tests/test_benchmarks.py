@@ -64,3 +64,15 @@ def test_fair_baseline_quick_counts_both_stacks_evaluations(tmp_path):
         # jaxmpc's Torczon makes a fixed budget per decision: 123 for setting A (1 x 30).
         if row["setting"] == "A" and row["trees"]:
             assert row["jaxmpc"]["evals_per_decision"] == 123
+
+
+@pytest.mark.slow
+def test_device_check_runs_on_the_cpu_alone(tmp_path):
+    from benchmarks.device_check import main
+
+    results = main(["--out", str(tmp_path), "--sizes", "3", "--chunk", "2", "--samples",
+                    "2500", "--quick"])
+    for path in ("forest", "mlp"):
+        assert results["paths"][path]["agreement"]["same_decisions"]  # CPU against CPU
+        assert [r["states"] for r in results["paths"][path]["scaling"]] == [3]
+    assert json.loads((tmp_path / "device_check.json").read_text()) == results
