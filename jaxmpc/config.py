@@ -326,15 +326,7 @@ class ExperimentConfig:
         """This config with ``parameter`` (a dotted path, ``"section.key"`` or deeper) set
         to ``value``, validated."""
         data = self.to_dict()
-        *path, key = parameter.split(".")
-        if not path:
-            raise ValueError(f"parameter must be 'section.key'; got {parameter!r}")
-        table = data
-        for part in path:
-            table = table.setdefault(part, {})
-            if not isinstance(table, dict):
-                raise ValueError(f"{parameter!r}: {part!r} is not a table")
-        table[key] = list(value) if isinstance(value, tuple) else value
+        set_dotted(data, parameter, value)
         return config_from_dict(data, self.base_dir)
 
     def sweep_configs(self) -> list["ExperimentConfig"]:
@@ -349,6 +341,20 @@ class ExperimentConfig:
             data["name"] = f"{self.name}_{key}={label}"
             configs.append(config_from_dict(data, self.base_dir))
         return configs
+
+
+def set_dotted(data: dict, parameter: str, value) -> None:
+    """Set ``parameter`` (``"section.key"`` or deeper) in the TOML-shaped ``data``, creating
+    tables on the way; ``ValueError`` for a path through a value that is not a table."""
+    *path, key = parameter.split(".")
+    if not path:
+        raise ValueError(f"parameter must be 'section.key'; got {parameter!r}")
+    table = data
+    for part in path:
+        table = table.setdefault(part, {})
+        if not isinstance(table, dict):
+            raise ValueError(f"{parameter!r}: {part!r} is not a table")
+    table[key] = list(value) if isinstance(value, tuple) else value
 
 
 def _strip_optional(annotation):

@@ -27,23 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmpc.config import ExperimentConfig, StudyConfig, config_from_dict
+from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
 from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
 
 __all__ = ["seeded_config", "study_setups", "run_study", "summarise_study",
            "study_table", "plot_study", "STUDY_FORMAT"]
 
 STUDY_FORMAT = 1
-
-
-def _set(data: dict, parameter: str, value) -> None:
-    *path, key = parameter.split(".")
-    table = data
-    for part in path:
-        table = table.setdefault(part, {})
-        if not isinstance(table, dict):
-            raise ValueError(f"{parameter!r}: {part!r} is not a table")
-    table[key] = list(value) if isinstance(value, tuple) else value
 
 
 def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> ExperimentConfig:
@@ -56,11 +46,11 @@ def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> Experi
     data.pop("study", None)
     data.pop("sweep", None)
     kind = config.surrogate.kind
-    _set(data, "excitation.seed", data_seed)
-    _set(data, "learning.split_seed", data_seed)
+    set_dotted(data, "excitation.seed", data_seed)
+    set_dotted(data, "learning.split_seed", data_seed)
     if "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}:
-        _set(data, f"surrogate.{kind}.seed", data_seed)
-    _set(data, "iterate.seed", config.iterate.seed + 1000 * data_seed)
+        set_dotted(data, f"surrogate.{kind}.seed", data_seed)
+    set_dotted(data, "iterate.seed", config.iterate.seed + 1000 * data_seed)
     if spec is None:
         spec = prepare(config).spec
     listed = [list(map(float, x)) for x in spec.initial_states] if study.spec_states else []
