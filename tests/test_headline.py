@@ -98,3 +98,21 @@ def test_chemostat_siso_matches_the_best_constant_input(tmp_path, headline):
              f"{summary['best_constant_value']:.4f}: ratio "
              f"{summary['ratio_to_best_constant']:.4f}")
     assert summary["ratio_to_best_constant"] >= 0.99
+
+
+def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path, headline):
+    # The study of configs/beyond_steady.toml, data seed 0 only, the config as shipped: 29
+    # states (9 reference + 20 random) x 30 time units. The target per seed: long-run
+    # mean over [10, 30] >= 0.093, no scenario below 0.95 x 0.0846, none collapsed.
+    from jaxmpc.study import run_study
+
+    config = load_config(ROOT / "configs" / "beyond_steady.toml")
+    config = config.with_value("study.data_seeds", [0]).with_value("study.variants",
+                                                                   {"shipped": {}})
+    summary = run_study(config, tmp_path, progress=False, plots=False)
+    seed = summary["variants"]["shipped"]["seeds"][0]
+    mean, worst = seed["mean"]["mean_y_10_30"], seed["worst"]["mean_y_10_30"]
+    headline(f"seed 0, 29 states: mean y [10,30] {mean:.4f}, worst {worst:.4f}, "
+             f"collapsed {seed['n_collapsed']}, plant samples {seed['plant_samples']:,}")
+    assert mean >= 0.093 and worst >= 0.95 * STEADY and seed["n_collapsed"] == 0
+    assert seed["plant_samples"] <= 100_000
