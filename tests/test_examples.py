@@ -100,6 +100,7 @@ def test_chemostat_mimo_grid_search_respects_the_soft_biomass_limit():
     assert violation_free > violation + 0.3  # without the penalty the best input exceeds X = 6
 
 
+@pytest.mark.slow
 def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstick(tmp_path):
     from jaxmpc.config import config_from_dict
     from jaxmpc.model_controller import ModelControllerSettings
