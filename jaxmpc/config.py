@@ -163,10 +163,11 @@ class IterateConfig:
     surrogate then sees the profiles its own optimiser picks, where an open-loop excitation
     rarely goes. ``rounds = 0``: off.
 
-    ``keep_if_not_worse``: keep a round only when it does not lower the mean output over the
-    last report window of ``check_states`` held-out closed loops on the plant (their own
-    random states, seeded by ``check_seed``; the plant is the experiment here, there is no
-    model in the controller). Their samples count in the data's ``plant_samples``."""
+    ``keep_if_not_worse``: keep a round only when it does not lower the long-run mean output
+    (over the last two thirds of ``check_t_final``, so that a transient cannot pass for a
+    gain) of ``check_states`` held-out closed loops on the plant (their own random states,
+    seeded by ``check_seed``; the plant is the experiment here, there is no model in the
+    controller). Their samples count in the data's ``plant_samples``."""
 
     rounds: int = 0
     n_states: int = 9
@@ -177,19 +178,23 @@ class IterateConfig:
     keep_if_not_worse: bool = False
     check_states: int = 9
     check_seed: int = 500
+    check_t_final: float = 30.0
 
     def __post_init__(self):
         positive_int(self.rounds, "rounds", minimum=0)
         positive_int(self.n_states, "n_states")
         positive_int(self.check_states, "check_states")
+        if not self.check_t_final > 0:
+            raise ValueError(f"check_t_final must be > 0; got {self.check_t_final!r}")
         if not self.t_final > 0:
             raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
 
     def check_scenarios(self) -> ClosedLoopConfig:
         """The held-out check runs of ``keep_if_not_worse`` (the same every round)."""
-        return ClosedLoopConfig(t_final=self.t_final, seed=self.check_seed,
+        t = self.check_t_final
+        return ClosedLoopConfig(t_final=t, seed=self.check_seed,
                                 n_random_states=self.check_states, state_lo=self.state_lo,
-                                state_hi=self.state_hi)
+                                state_hi=self.state_hi, windows=((t / 3, t),))
 
     def collection(self, round_index: int) -> ClosedLoopConfig:
         """The closed-loop scenarios of round ``round_index``."""

@@ -350,9 +350,9 @@ def make_experiment_controller(setup: Setup, fitted: FittedSurrogate) -> Control
 
 
 def held_out_quality(setup: Setup, controller: Controller, params) -> tuple[float, int]:
-    """The mean of output 0 over the last report window of the held-out check runs
-    (``iterate.check_scenarios()``: their own random states and seed) with ``params``, and
-    the plant samples those runs used."""
+    """The mean of output 0 over the long-run window of the held-out check runs
+    (``iterate.check_scenarios()``: their own random states and seed, ``check_t_final``
+    long, window its last two thirds) with ``params``, and the plant samples they used."""
     check = setup.config.iterate.check_scenarios()
     result, _, _ = run_closed_loop(setup, controller, params, scenario_config=check)
     rows = window_means(result.y, setup.plant.tau, check.report_windows(setup.spec)[-1:])

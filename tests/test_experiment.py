@@ -213,7 +213,8 @@ def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_
 
     config = config_from_dict(dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0,
                                                   "keep_if_not_worse": True,
-                                                  "check_states": 2}))
+                                                  "check_states": 2,
+                                                  "check_t_final": 1.5}))
     setup = prepare(config)
     data = prepare_learning_data(setup, progress=False)
     fitted = fit_surrogate(data.learning_set, setup)
@@ -233,7 +234,7 @@ def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_
         assert new_fit is fitted
     # The held-out quality of the returned fit is the last kept one.
     assert held_out_quality(setup, controller, new_fit.params)[0] == quality
-    # Collection and check runs are plant samples: 3 x 50 per round, 2 x 50 per check
+    # Collection and check runs are plant samples: 3 x 50 per round, 2 x 75 per check
     # (the first check, before round 1, is counted in round 1).
-    assert [r["plant_samples"] for r in rounds] == [150 + 100 + 100, 150 + 100]
-    assert new_data.info()["plant_samples"] == 2500 + 350 + 250
+    assert [r["plant_samples"] for r in rounds] == [150 + 150 + 150, 150 + 150]
+    assert new_data.info()["plant_samples"] == 2500 + 450 + 300
