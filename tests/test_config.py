@@ -140,3 +140,19 @@ def test_with_value_follows_dotted_paths():
     assert changed.controller.search.n_starts == 4
     assert changed.controller.profile.knots == (0, 10)
     assert config.with_value("cost.options.alpha", 0.3).cost.options == {"alpha": 0.3}
+
+
+def test_the_robust_beyond_steady_config_is_the_studied_variant():
+    # configs/beyond_steady_robust.toml is exactly the study variant whose numbers the README
+    # reports: beyond_steady.toml with the variant's overrides (name and [study] aside).
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    base = load_config(root / "configs" / "beyond_steady.toml")
+    robust = load_config(root / "configs" / "beyond_steady_robust.toml")
+    variant = base
+    for key, value in base.study.variants["iterate 2 rounds, kept if not worse"].items():
+        variant = variant.with_value(key, value)
+    fields = [f for f in ("plant", "cost", "excitation", "features", "learning", "surrogate",
+                          "controller", "guard", "closed_loop", "iterate")]
+    assert all(getattr(variant, f) == getattr(robust, f) for f in fields)
