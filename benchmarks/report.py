@@ -96,7 +96,7 @@ def study_distribution() -> str:
              f"best seed | spread | worst scenario | collapsed | "
              + " | ".join(f"mean y {_label(w)}" for w in others)
              + " | cost gap | plant samples / seed |",
-             "|---" * (8 + len(others)) + "|"]
+             "|---" * (9 + len(others)) + "|"]
     for name, v in study["variants"].items():
         o = v["over_seeds"][headline]
         gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
@@ -205,18 +205,23 @@ def speed_evaluation() -> str:
                                "evaluation decision`.)\n")
 
 
-def _median_range(values, scale=1.0, fmt="{:.3g}") -> str:
+def _num(value: float) -> str:
+    """Three significant digits, thousands separated: 0.317, 1.41, 862, 7,201."""
+    return f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+def _median_range(values, scale=1.0) -> str:
     values = sorted(v * scale for v in values)
     mid = values[len(values) // 2] if len(values) % 2 else 0.5 * (
         values[len(values) // 2 - 1] + values[len(values) // 2])
-    return f"{fmt.format(mid)} ({fmt.format(values[0])}–{fmt.format(values[-1])})"
+    return f"{_num(mid)} ({_num(values[0])}–{_num(values[-1])})"
 
 
 def speed_baseline() -> str:
     base = _load("benchmarks/baseline.json")
-    lines = ["| setting | surrogate (both stacks) | stack | s / decision, wall: median "
-             "(range) | s / decision, CPU | evals / decision | us / evaluation (wall) | "
-             "9 x 400 decisions (s, from the median) | speed-up (medians) |",
+    lines = ["| setting | surrogate (both stacks) | stack | ms / decision, wall: median "
+             "(range) | ms / decision, process CPU | evals / decision | us / evaluation "
+             "(wall) | 9 x 400 decisions (s, from the median) | speed-up (medians) |",
              "|---|---|---|---|---|---|---|---|---|"]
     for row in base["rows"]:
         for stack in ("baseline", "jaxmpc"):
@@ -224,8 +229,9 @@ def speed_baseline() -> str:
             speed = f"**{row['speedup_wall']:,.0f}x**" if stack == "jaxmpc" else ""
             lines.append(
                 f"| {row['setting']} | {row['surrogate']} | {r['label']} | "
-                f"{_median_range(r['wall_s_per_decision'])} | "
-                f"{_median_range(r['cpu_s_per_decision'])} | {r['evals_per_decision']:.0f} | "
+                f"{_median_range(r['wall_s_per_decision'], 1e3)} | "
+                f"{_median_range(r['cpu_s_per_decision'], 1e3)} | "
+                f"{r['evals_per_decision']:.0f} | "
                 f"{_median_range(r['wall_s_per_decision'], 1e6 / r['evals_per_decision'])} | "
                 f"{r['study_s_median']:,.1f} | {speed} |")
     return ("\n".join(lines)

@@ -22,8 +22,9 @@ def test_a_number_edited_by_hand_is_caught(name):
     text = README.read_text()
     match = next(m for m in MARKER.finditer(text) if m["name"] == name)
     body = match["body"]
-    digit = re.search(r"\d\.\d{3}", body)  # the first number with three decimals
-    position = match.start("body") + digit.start() + 3
+    rows = body.index("|---")  # the first digit of the table's first data row
+    digit = re.compile(r"\d").search(body, body.index("\n", rows))
+    position = match.start("body") + digit.start()
     edited = text[:position] + str((int(text[position]) + 1) % 10) + text[position + 1:]
     assert differing_sections(edited) == [name]
 
