@@ -8,8 +8,9 @@ Every table of results in the README sits between two markers::
 
 and is the output of ``SECTIONS[NAME]``, which reads only committed JSON (under
 ``benchmarks/`` or ``docs/results/``). ``python -m benchmarks.report`` rewrites the README's
-sections; ``--check`` exits with status 1 (and says which section) when the README differs
-from what the artifacts render, which a default-suite test also checks.
+sections (and the side-by-side table at the top of ``benchmarks/results.md``); ``--check``
+exits with status 1 (and says which section) when a document differs from what the
+artifacts render, which a default-suite test also checks.
 
     python -m benchmarks.report [--check] [--readme README.md]
 """
@@ -291,23 +292,32 @@ def differing_sections(text: str) -> list[str]:
     return [m["name"] for m in MARKER.finditer(text) if rendered[m["name"]] != m["body"]]
 
 
+#: The files whose marked sections are rendered: the README, and the side-by-side table at
+#: the top of benchmarks/results.md (the rest of that file is the suite's own output).
+DOCUMENTS = (ROOT / "README.md", ROOT / "benchmarks" / "results.md")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--readme", default=str(ROOT / "README.md"))
+    parser.add_argument("--readme", default=None,
+                        help="render this file only (default: README.md and "
+                             "benchmarks/results.md)")
     parser.add_argument("--check", action="store_true",
-                        help="exit 1 if the README differs from the rendered tables")
+                        help="exit 1 if a document differs from the rendered tables")
     args = parser.parse_args(argv)
-    path = Path(args.readme)
-    text = path.read_text()
-    if args.check:
-        stale = differing_sections(text)
-        if stale:
-            print(f"README sections differ from their artifacts: {stale}; run "
-                  f"python -m benchmarks.report", file=sys.stderr)
-            return 1
-        return 0
-    path.write_text(render(text))
-    return 0
+    paths = [Path(args.readme)] if args.readme else list(DOCUMENTS)
+    status = 0
+    for path in paths:
+        text = path.read_text()
+        if args.check:
+            stale = differing_sections(text)
+            if stale:
+                print(f"{path.name}: sections differ from their artifacts: {stale}; run "
+                      f"python -m benchmarks.report", file=sys.stderr)
+                status = 1
+        else:
+            path.write_text(render(text))
+    return status
 
 
 if __name__ == "__main__":

@@ -29,6 +29,13 @@ def test_a_number_edited_by_hand_is_caught(name):
     assert differing_sections(edited) == [name]
 
 
+def test_the_side_by_side_table_of_benchmarks_results_md_is_rendered_too():
+    results = README.parent / "benchmarks" / "results.md"
+    text = results.read_text()
+    assert "<!-- report:speed-baseline -->" in text
+    assert differing_sections(text) == []
+
+
 def test_an_unknown_section_is_an_error():
     with pytest.raises(ValueError, match="no renderer"):
         render("<!-- report:nope -->\n<!-- /report:nope -->")
