@@ -75,24 +75,18 @@ def numpy_mlp(params):
     return evaluate
 
 
-def _override(config: ExperimentConfig, values: dict) -> ExperimentConfig:
-    for parameter, value in values.items():
-        config = config.with_value(parameter, value)
-    return config
-
-
 def row_jobs(quick: bool, sizes) -> list[tuple[str, str, int | None, ExperimentConfig]]:
     """``(setting, surrogate, trees, config)`` per table row."""
     extra = QUICK if quick else {}
     jobs = []
     for trees in sizes:
         for setting, name in SETTINGS.items():
-            config = _override(load_config(ROOT / "configs" / f"{name}.toml"),
-                               {**extra, "surrogate.forest.spread_weight": 0.0,
-                                "surrogate.forest.n_estimators": trees})
+            config = load_config(ROOT / "configs" / f"{name}.toml").with_values(
+                {**extra, "surrogate.forest.spread_weight": 0.0,
+                 "surrogate.forest.n_estimators": trees})
             jobs.append((setting, f"forest, {trees} trees", trees, config))
-    mlp = _override(load_config(ROOT / "configs" / "mlp_dof2.toml"),
-                    {**extra, **({"surrogate.mlp.max_epochs": 3} if quick else {})})
+    mlp = load_config(ROOT / "configs" / "mlp_dof2.toml").with_values(
+        {**extra, **({"surrogate.mlp.max_epochs": 3} if quick else {})})
     jobs.append(("A", "MLP (mlp_dof2)", None, mlp))
     return jobs
 

@@ -20,10 +20,9 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc.closed_loop import run_in_chunks
+from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.config import load_config
 from jaxmpc.experiment import (
     closed_loop_inputs,
@@ -33,7 +32,6 @@ from jaxmpc.experiment import (
     prepare,
     prepare_learning_data,
 )
-from jaxmpc.closed_loop import batched_closed_loop
 
 ROOT = Path(__file__).resolve().parent.parent
 PATHS = {"forest": "paper_dof2", "mlp": "mlp_dof2"}
@@ -43,11 +41,10 @@ def fitted_setup(name: str, n_samples: int, states: int, quick: bool):
     config = load_config(ROOT / "configs" / f"{name}.toml")
     changes = {"excitation.n_samples": n_samples, "closed_loop.n_random_states": states,
                "closed_loop.initial_states": [], "closed_loop.chunk_size": 0}
-    if quick:
-        changes.update({"surrogate.mlp.max_epochs": 3} if "mlp" in name
+    if quick:  # a tiny fit of the config's own surrogate kind
+        changes.update({"surrogate.mlp.max_epochs": 3} if config.surrogate.kind == "mlp"
                        else {"surrogate.forest.n_estimators": 5})
-    for key, value in changes.items():
-        config = config.with_value(key, value)
+    config = config.with_values(changes)
     setup = prepare(config)
     data = prepare_learning_data(setup, progress=False)
     fitted = fit_surrogate(data.learning_set, setup, progress=False)

@@ -330,8 +330,14 @@ class ExperimentConfig:
     def with_value(self, parameter: str, value) -> "ExperimentConfig":
         """This config with ``parameter`` (a dotted path, ``"section.key"`` or deeper) set
         to ``value``, validated."""
+        return self.with_values({parameter: value})
+
+    def with_values(self, changes: dict) -> "ExperimentConfig":
+        """This config with every ``{dotted parameter: value}`` of ``changes`` set, in order,
+        validated once."""
         data = self.to_dict()
-        set_dotted(data, parameter, value)
+        for parameter, value in changes.items():
+            set_dotted(data, parameter, value)
         return config_from_dict(data, self.base_dir)
 
     def sweep_configs(self) -> list["ExperimentConfig"]:

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
+from jaxmpc.diagnostics import window_key, window_label
 from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
 
 __all__ = ["seeded_config", "study_setups", "run_study", "summarise_study",
@@ -76,12 +77,10 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
         raise ValueError("study.data_seeds is empty: the config has no [study]")
     setups = {}
     for name, overrides in study.variants.items():
-        variant = config
-        for parameter, value in overrides.items():
-            try:
-                variant = variant.with_value(parameter, value)
-            except ValueError as err:
-                raise ValueError(f"study.variants.{name}: {err}") from err
+        try:
+            variant = config.with_values(overrides)
+        except ValueError as err:
+            raise ValueError(f"study.variants.{name}: {err}") from err
         spec = prepare(variant).spec
         for seed in study.data_seeds:
             setups[name, seed] = prepare(seeded_config(variant, seed, spec))
@@ -146,7 +145,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
     ``{(variant, seed): metrics}``. The headline is the last window."""
     study = config.study
     first = next(iter(runs.values()))
-    windows = [f"{study.metric}_{a:g}_{b:g}" for a, b in study.windows]
+    windows = [window_key(study.metric, w) for w in study.windows]
     headline = windows[-1]
     references = first["references"]
     reference = study.reference or next(iter(references), "")
@@ -206,11 +205,10 @@ def study_table(summary: dict) -> str:
     """A Markdown table: one row per variant and data seed, then the distribution over the
     seeds, headline window first."""
     metric = summary["study"]["metric"]
-    headline, windows = summary["headline"], [f"{metric}_{a:g}_{b:g}" for a, b in
-                                              summary["windows"]]
-    others = [w for w in windows if w != headline]
+    headline = summary["headline"]
+    others = [window_key(metric, w) for w in summary["windows"]][:-1]
     name = "mean y" if metric == "mean_y" else "value"
-    label = lambda w: "[" + ", ".join(w.split("_")[-2:]) + "]"  # noqa: E731
+    label = window_label
     ref = summary["references"].get(summary["reference"])
     lines = [f"{summary['name']}: {summary['n_states']} initial states per seed; headline "
              f"{label(headline)}" + (f"; {summary['reference']} = {ref:g}" if ref else ""), "",
@@ -258,9 +256,8 @@ def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None)
     for k, (ref, value) in enumerate(lines.items()):
         ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
     ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
-    a, b = summary["headline"].split("_")[-2:]
     metric = "mean y" if summary["study"]["metric"] == "mean_y" else "value (-cost)"
-    ax.set_ylabel(f"{metric} over [{a}, {b}] per scenario")
+    ax.set_ylabel(f"{metric} over {window_label(summary['headline'])} per scenario")
     ax.set_title(f"{summary['name']}: {len(summary['study']['data_seeds'])} data seeds x "
                  f"{summary['n_states']} initial states", fontsize=9)
     ax.legend(fontsize=7, ncol=2)

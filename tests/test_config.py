@@ -156,3 +156,15 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     fields = [f for f in ("plant", "cost", "excitation", "features", "learning", "surrogate",
                           "controller", "guard", "closed_loop", "iterate")]
     assert all(getattr(variant, f) == getattr(robust, f) for f in fields)
+
+
+def test_with_values_is_the_chained_with_value():
+    config = load_config(Path(__file__).resolve().parent.parent / "configs" / "paper_dof2.toml")
+    changes = {"excitation.n_samples": 3000, "surrogate.forest.n_estimators": 7,
+               "controller.profile.knots": (0, 20)}
+    chained = config
+    for key, value in changes.items():
+        chained = chained.with_value(key, value)
+    assert config.with_values(changes).to_dict() == chained.to_dict()
+    with pytest.raises(ValueError, match="bogus"):
+        config.with_values({"excitation.n_samples": 3000, "excitation.bogus": 1})
