@@ -23,6 +23,8 @@ import re
 import sys
 from pathlib import Path
 
+from jaxmpc.diagnostics import window_key, window_label
+
 ROOT = Path(__file__).resolve().parent.parent
 MARKER = re.compile(r"(<!-- report:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /report:(?P=name) -->)",
                     re.S)
@@ -35,11 +37,6 @@ def _load(relative: str) -> dict:
 def _source(*paths: str, command: str) -> str:
     files = ", ".join(f"`{p}`" for p in paths)
     return f"\n(From {files}; `{command}`.)\n"
-
-
-def _label(key: str) -> str:
-    """``mean_y_10_30`` -> ``[10, 30]``."""
-    return "[" + ", ".join(key.split("_")[-2:]) + "]"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -90,12 +87,12 @@ def results_table() -> str:
 def study_distribution() -> str:
     study = _load("docs/results/beyond_steady_study.json")
     headline = study["headline"]
-    others = [f"mean_y_{a:g}_{b:g}" for a, b in study["windows"]][:-1]
+    others = [window_key("mean_y", w) for w in study["windows"]][:-1]
     steady = study["references"]["steady_opt"]
     perfect = study.get("perfect_model")
-    lines = [f"| variant | mean y {_label(headline)} over seeds (of {steady:g}) | worst seed | "
+    lines = [f"| variant | mean y {window_label(headline)} over seeds (of {steady:g}) | worst seed | "
              f"best seed | spread | worst scenario | collapsed | "
-             + " | ".join(f"mean y {_label(w)}" for w in others)
+             + " | ".join(f"mean y {window_label(w)}" for w in others)
              + " | cost gap | plant samples / seed |",
              "|---" * (9 + len(others)) + "|"]
     for name, v in study["variants"].items():
@@ -129,7 +126,7 @@ def study_per_seed() -> str:
     study = _load("docs/results/beyond_steady_study.json")
     headline = study["headline"]
     seeds = study["study"]["data_seeds"]
-    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {_label(headline)}"
+    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
                                          for s in seeds) + " |",
              "|---" * (len(seeds) + 1) + "|"]
     for name, v in study["variants"].items():
@@ -252,7 +249,7 @@ def default_knots() -> str:
         what = "mean y" if study["study"]["metric"] == "mean_y" else "productivity D X"
         for name, v in study["variants"].items():
             o = v["over_seeds"][study["headline"]]
-            lines.append(f"| {study['plant']} ({what}, {_label(study['headline'])}) | {name} | "
+            lines.append(f"| {study['plant']} ({what}, {window_label(study['headline'])}) | {name} | "
                          f"**{o['mean']:.4f}** | {o['worst']:.4f} | {o['best']:.4f} | "
                          f"{v['worst_scenario']:.4f} |")
     return "\n".join(lines) + _source("docs/results/default_knots_cstr.json",

@@ -23,6 +23,17 @@ def fit_metrics(true, predicted) -> dict:
     }
 
 
+def window_key(metric: str, window) -> str:
+    """The metrics key of ``metric`` over ``window = (a, b)``: ``"<metric>_<a>_<b>"``."""
+    a, b = window
+    return f"{metric}_{a:g}_{b:g}"
+
+
+def window_label(key: str) -> str:
+    """``"mean_y_10_30"`` -> ``"[10, 30]"``: the window of a :func:`window_key`."""
+    return "[" + ", ".join(key.split("_")[-2:]) + "]"
+
+
 def window_means(y, tau: float, windows) -> list[dict]:
     """Mean of output 0 over time windows, per scenario.
 
@@ -40,5 +51,5 @@ def window_means(y, tau: float, windows) -> list[dict]:
         # A small slack keeps k tau == a inside despite rounding of k * tau.
         mask = (times >= a - 1e-9) & (times < b - 1e-9)
         for i in range(y.shape[0]):
-            out[i][f"mean_y_{a:g}_{b:g}"] = float(y[i, mask].mean())
+            out[i][window_key("mean_y", (a, b))] = float(y[i, mask].mean())
     return out

@@ -31,7 +31,7 @@ from jaxmpc.closed_loop import (
 from jaxmpc.config import ClosedLoopConfig, ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
-from jaxmpc.diagnostics import fit_metrics, window_means
+from jaxmpc.diagnostics import fit_metrics, window_key, window_means
 from jaxmpc.excitation import n_segments_used, random_piecewise_constant
 from jaxmpc.guard import Guard
 from jaxmpc.learning_set import LearningSet, build_learning_set
@@ -223,7 +223,7 @@ def window_values(result: ClosedLoopResult, setup: Setup, windows) -> list[dict]
         mask = (times >= a - 1e-9) & (times < b - 1e-9)
         values = np.asarray(score(jnp.asarray(result.y[:, mask]), jnp.asarray(result.u[:, mask])))
         for row, value in zip(out, values):
-            row[f"value_{a:g}_{b:g}"] = float(value)
+            row[window_key("value", (a, b))] = float(value)
     return out
 
 
