@@ -29,6 +29,7 @@ import numpy as np
 
 from jaxmpc import simulate
 from jaxmpc.config import ExperimentConfig, load_config
+from jaxmpc.diagnostics import window_key
 from jaxmpc.experiment import Setup, enable_x64, prepare, run_experiment
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -41,10 +42,7 @@ def case_config(name: str, overrides: dict | None = None) -> ExperimentConfig:
     """The shipped config of case ``name`` with ``overrides`` (``{"section.key": value}``)."""
     if name not in CASES:
         raise ValueError(f"case must be one of {sorted(CASES)}; got {name!r}")
-    config = load_config(CASES[name])
-    for parameter, value in (overrides or {}).items():
-        config = config.with_value(parameter, value)
-    return config
+    return load_config(CASES[name]).with_values(overrides or {})
 
 
 def score_window(setup: Setup) -> tuple[int, int]:
@@ -54,25 +52,25 @@ def score_window(setup: Setup) -> tuple[int, int]:
     return int(round(start / tau)), int(round(end / tau))
 
 
-def score(setup: Setup, y, u):
-    """Per scenario, for ``y: (B, T, n_y)``, ``u: (B, T, n_u)``: the economic value over the
-    scored window, ``-cost(y, u)`` on it (the cost that labelled the data, its soft output
-    bounds included), and the mean violation of the output bounds there."""
+def bound_violation(setup: Setup, y):
+    """Per scenario, for ``y: (B, T, n_y)``: the mean violation of the cost's soft output
+    bounds over the scored window."""
     start, end = score_window(setup)
-    y, u = jnp.asarray(y)[:, start:end], jnp.asarray(u)[:, start:end]
-    value = -jax.vmap(setup.cost)(y, u)
+    y = jnp.asarray(y)[:, start:end]
     ref = setup.config.cost
     violation = jnp.zeros_like(y)
     if ref.output_lo:
         violation = jnp.maximum(violation, jnp.asarray(ref.output_lo) - y)
     if ref.output_hi:
         violation = jnp.maximum(violation, y - jnp.asarray(ref.output_hi))
-    return np.asarray(value), np.asarray(jnp.sum(violation, axis=-1).mean(axis=1))
+    return np.asarray(jnp.sum(violation, axis=-1).mean(axis=1))
 
 
 def best_constant_input(setup: Setup, x0s, grid_points: int):
-    """Grid search over constant inputs on the true plant: the input whose average score over
-    the initial states ``x0s: (B, n_x)`` is best. Returns ``(u, value, violation)``."""
+    """Grid search over constant inputs on the true plant: the input whose average economic
+    value, ``-cost`` over the scored window (the cost that labelled the data, its soft output
+    bounds included), over the initial states ``x0s: (B, n_x)`` is best. Returns ``(u,
+    value, violation)``."""
     plant = setup.plant
     axes = [np.linspace(lo, hi, grid_points) for lo, hi in zip(plant.u_lo, plant.u_hi)]
     grid = np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, plant.n_u)
@@ -89,10 +87,9 @@ def best_constant_input(setup: Setup, x0s, grid_points: int):
 
     scored = np.asarray(jax.lax.map(mean_value, jnp.asarray(grid)))
     best = int(np.argmax(scored))
-    u = np.broadcast_to(grid[best], (x0s.shape[0], n_steps, plant.n_u))
-    y = np.asarray(jax.vmap(lambda x0, u_: simulate(plant, x0, u_)[1])(x0s, jnp.asarray(u)))
-    value, violation = score(setup, y, u)
-    return grid[best], float(value.mean()), float(violation.mean())
+    u = jnp.broadcast_to(grid[best], (x0s.shape[0], n_steps, plant.n_u))
+    y = jax.vmap(lambda x0, u_: simulate(plant, x0, u_)[1])(x0s, u)
+    return grid[best], float(scored[best]), float(bound_violation(setup, y).mean())
 
 
 def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
@@ -104,7 +101,10 @@ def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
     out = Path(out_dir)
     metrics = run_experiment(setup, out / name, progress=progress)
     run = np.load(out / name / "closed_loop.npz")
-    value, violation = score(setup, run["y"], run["u"])
+    # The pipeline scores every report window by -cost (metrics' value_<a>_<b>).
+    scored = window_key("value", setup.config.closed_loop.report_windows(setup.spec)[-1])
+    value = np.array([row[scored] for row in metrics["per_state"]])
+    violation = bound_violation(setup, run["y"])
     x0s = np.asarray(metrics["initial_states"])
     start = time.perf_counter()
     u_best, value_best, violation_best = best_constant_input(

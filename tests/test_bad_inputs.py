@@ -151,9 +151,7 @@ CLI_CASES = {
 }
 
 
-@pytest.mark.parametrize("case", ["closed_loop.initial_states of the wrong length",
-                                  "closed_loop.t_final shorter than the horizon",
-                                  "guard.fallback outside the box"])
+@pytest.mark.parametrize("case", sorted(CLI_CASES))
 def test_cli_bad_closed_loop_and_guard_sections_fail_before_any_data(case, tmp_path, capsys,
                                                                      monkeypatch):
     extra, name = CLI_CASES[case]
