@@ -26,7 +26,6 @@ size (a smoke test of the script, not a measurement).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform

@@ -29,7 +29,7 @@ def test_pinned_latency_process_makes_the_same_decision(tmp_path):
     import numpy as np
 
     from benchmarks.suite import one_core_latency
-    from jaxmpc.controller import ControllerSettings, make_controller
+    from jaxmpc.controller import make_controller
     from jaxmpc.persistence import save_controller
     from jaxmpc.surrogates.forest import fit_forest, forest_predict, forest_to_jax
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from jaxmpc.closed_loop import batched_closed_loop, closed_loop
-from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.controller import make_controller
 from jaxmpc.costs import economic_cost
 from jaxmpc.excitation import random_piecewise_constant
 from jaxmpc.learning_set import build_learning_set, regressor

@@ -93,14 +93,12 @@ def test_a_user_plant_and_cost_from_a_file_run_through_the_cli(tmp_path):
     data["closed_loop"] = {"t_final": 1.5}
     # Written next to the user's plant file: its factory paths are relative to the config.
     tiny = ROOT / "examples" / "my_plant" / "tiny_test_config.toml"
-    import tomllib  # noqa: F401  (the file below is plain TOML)
-
     lines = []
     for section, table in data.items():
         if section == "name":
             continue
         lines += _toml_table(section, table)
-    tiny.write_text(f'name = "my_plant_tiny"\n' + "\n".join(lines) + "\n")
+    tiny.write_text('name = "my_plant_tiny"\n' + "\n".join(lines) + "\n")
     try:
         assert main(["run", str(tiny), "--out", str(tmp_path / "out")]) == 0
     finally:

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.controller import make_controller
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
 from jaxmpc.surrogates.mlp import MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict

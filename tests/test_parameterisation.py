@@ -2,7 +2,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.controller import make_controller
 from jaxmpc.features import moment_features
 from jaxmpc.parameterisation import check_knots, interpolation_matrix, piecewise_linear_profile
 from helpers import flat_settings

@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.controller import make_controller
 from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp, mlp_predict

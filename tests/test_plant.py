@@ -153,7 +153,7 @@ def test_a_two_input_two_output_plant_runs_through_the_same_api():
     import jax
 
     from jaxmpc.closed_loop import batched_closed_loop
-    from jaxmpc.controller import ControllerSettings, make_controller
+    from jaxmpc.controller import make_controller
     from jaxmpc.costs import check_cost
     from jaxmpc.learning_set import build_learning_set
     from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax

@@ -14,7 +14,6 @@ from jaxmpc.config import config_from_dict
 from jaxmpc.experiment import closed_loop_inputs, prepare, run_sweep
 
 from test_experiment import TINY
-from helpers import flat_settings
 
 SHARDED_RUN = textwrap.dedent("""
     import sys, jax, jax.numpy as jnp, numpy as np

@@ -7,7 +7,7 @@ import pytest
 
 from jaxmpc.closed_loop import Guard, batched_closed_loop, drift_score, failed_scenarios
 from jaxmpc.config import config_from_dict
-from jaxmpc.controller import ControllerSettings, make_controller
+from jaxmpc.controller import make_controller
 from jaxmpc.costs import economic_cost
 from jaxmpc.experiment import run_experiment
 from jaxmpc.learning_set import build_learning_set
