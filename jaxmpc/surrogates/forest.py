@@ -239,15 +239,23 @@ def forest_predict(params: ForestParams, features):
 
     feature_mask = MAX_FEATURES - 1
 
-    def descend(_, node):
-        record = params.nodes.at[cluster, node].get(mode=in_bounds)  # (E, 2)
+    def descend(_, state):
+        node, record = state
         threshold = jax.lax.bitcast_convert_type(record[:, 0], jnp.float32)
         feature, left = record[:, 1] & feature_mask, record[:, 1] >> FEATURE_BITS
         # scikit-learn goes left where x <= threshold; the right child sits next to the left.
         goes_right = x32.at[feature].get(mode=in_bounds) > threshold
-        return left + goes_right.astype(jnp.int32)
+        child = left + goes_right.astype(jnp.int32)
+        return child, params.nodes.at[cluster, child].get(mode=in_bounds)  # (E,), (E, 2)
 
-    leaves = jax.lax.fori_loop(0, params.depth, descend, params.roots[cluster])
+    # The record of the node each tree stands on is carried, so a level is one gather of the
+    # children's records (walking to the leaves of trees that are already there: a leaf
+    # points to itself). Stopping early once every tree is at its leaf (a row's deepest path
+    # is ~16 of the paper's 27 levels) was tried: under vmap the stop waits for the deepest
+    # row of the batch, and the closed loop ran 1.5x slower.
+    roots = params.roots[cluster]
+    leaves, _ = jax.lax.fori_loop(0, params.depth, descend,
+                                  (roots, params.nodes.at[cluster, roots].get(mode=in_bounds)))
     per_tree = params.value.at[cluster, leaves].get(mode=in_bounds)
     mean = jnp.mean(per_tree)
     return mean + params.spread_weight * jnp.sqrt(jnp.mean((per_tree - mean) ** 2))
