@@ -84,8 +84,15 @@ def results_table() -> str:
 # ---------------------------------------------------------------------------------------------
 # The beyond-steady study (docs/results/beyond_steady_study.json).
 
-def study_distribution() -> str:
-    study = _load("docs/results/beyond_steady_study.json")
+BEYOND_STEADY_STUDY = ("docs/results/beyond_steady_study.json",
+                       "jaxmpc study configs/beyond_steady.toml")
+ROBUST_STUDY = ("docs/results/beyond_steady_robust_study.json",
+                "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml")
+
+
+def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
+    path, command = artifact
+    study = _load(path)
     headline = study["headline"]
     others = [window_key("mean_y", w) for w in study["windows"]][:-1]
     steady = study["references"]["steady_opt"]
@@ -118,12 +125,12 @@ def study_distribution() -> str:
               f"{study['study']['t_final']:g} time units each); collapsed: long-run mean below "
               f"{study['collapse_threshold']:.4f}; cost gap: realised minus predicted horizon "
               f"cost, averaged over the scenarios' steps."
-            + _source("docs/results/beyond_steady_study.json",
-                      command="jaxmpc study configs/beyond_steady.toml"))
+            + _source(path, command=command))
 
 
-def study_per_seed() -> str:
-    study = _load("docs/results/beyond_steady_study.json")
+def study_per_seed(artifact=BEYOND_STEADY_STUDY) -> str:
+    path, command = artifact
+    study = _load(path)
     headline = study["headline"]
     seeds = study["study"]["data_seeds"]
     lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
@@ -136,8 +143,7 @@ def study_per_seed() -> str:
             + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
                if "fraction_of_perfect_model" in s else "")
             for s in v["seeds"]) + " |")
-    return "\n".join(lines) + _source("docs/results/beyond_steady_study.json",
-                                      command="jaxmpc study configs/beyond_steady.toml")
+    return "\n".join(lines) + _source(path, command=command)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -330,6 +336,8 @@ SECTIONS = {
     "results": results_table,
     "study-distribution": study_distribution,
     "study-per-seed": study_per_seed,
+    "robust-distribution": lambda: study_distribution(ROBUST_STUDY),
+    "robust-per-seed": lambda: study_per_seed(ROBUST_STUDY),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,
