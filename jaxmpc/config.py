@@ -175,7 +175,12 @@ class IterateConfig:
     (over the last two thirds of ``check_t_final``, so that a transient cannot pass for a
     gain) of ``check_states`` held-out closed loops on the plant (their own random states,
     seeded by ``check_seed``; the plant is the experiment here, there is no model in the
-    controller). Their samples count in the data's ``plant_samples``."""
+    controller). Their samples count in the data's ``plant_samples``.
+
+    ``candidates``: fit this many surrogates on the open-loop learning set (initialisation
+    seeds ``seed + 1000 j`` of the surrogate's own ``seed``) and start from the one whose
+    held-out closed loops are best; needs ``keep_if_not_worse`` (the same check runs, whose
+    samples count too) and a surrogate with a ``seed``. 1: the one fit of the config."""
 
     rounds: int = 0
     n_states: int = 9
@@ -187,9 +192,14 @@ class IterateConfig:
     check_states: int = 9
     check_seed: int = 500
     check_t_final: float = 30.0
+    candidates: int = 1
 
     def __post_init__(self):
         positive_int(self.rounds, "rounds", minimum=0)
+        positive_int(self.candidates, "candidates")
+        if self.candidates > 1 and not self.keep_if_not_worse:
+            raise ValueError(f"candidates = {self.candidates} picks by the held-out check runs: "
+                             f"set keep_if_not_worse = true")
         positive_int(self.n_states, "n_states")
         positive_int(self.check_states, "check_states")
         if not self.check_t_final > 0:

@@ -82,8 +82,12 @@ def prepare(config: ExperimentConfig) -> Setup:
         raise ValueError(f"guard.{err}") from err
     if config.iterate.rounds:
         closed_loop_checks(config.iterate.collection(0), spec, horizon, "iterate")
-        if config.iterate.keep_if_not_worse:
-            closed_loop_checks(config.iterate.check_scenarios(), spec, horizon, "iterate")
+    if (config.iterate.rounds or config.iterate.candidates > 1) and config.iterate.keep_if_not_worse:
+        closed_loop_checks(config.iterate.check_scenarios(), spec, horizon, "iterate")
+    settings = config.surrogate.settings
+    if config.iterate.candidates > 1 and "seed" not in {f.name for f in dataclasses.fields(settings)}:
+        raise ValueError(f"iterate.candidates = {config.iterate.candidates} varies the "
+                         f"surrogate's seed, but {type(settings).__name__} has none")
     return Setup(config, spec, cost, config.surrogate.surrogate)
 
 
@@ -364,21 +368,54 @@ def held_out_quality(setup: Setup, controller: Controller, params) -> tuple[floa
     return float(np.mean([row[key] for row in rows])), int(result.y.shape[0] * result.y.shape[1])
 
 
+def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
+    """``iterate.candidates`` fits on ``data``'s learning set, their surrogate seeds
+    ``seed + 1000 j``, each judged by the held-out check runs on the plant
+    (:func:`held_out_quality`); returns ``(data, fitted, quality)``: ``data.rounds`` gains a
+    round-0 record (every candidate's seed and quality, the check runs' plant samples), and
+    the best fit with its quality (the first on a tie)."""
+    config = setup.config
+    log = print if progress else (lambda *a, **k: None)
+    kind = config.surrogate.kind
+    base_seed = config.surrogate.settings.seed
+    best, judged, samples = None, [], 0
+    controller = None
+    for j in range(config.iterate.candidates):
+        seed = base_seed + 1000 * j
+        candidate = setup._replace(config=config.with_value(f"surrogate.{kind}.seed", seed))
+        fitted = fit_surrogate(data.learning_set, candidate, progress=progress)
+        # Every candidate has the same predict function: one controller.
+        controller = controller or make_experiment_controller(setup, fitted)
+        quality, used = held_out_quality(setup, controller, fitted.params)
+        samples += used
+        judged.append({"seed": seed, "held_out": quality, "test_mae": fitted.metrics["mae"]})
+        if best is None or quality > best[1]:
+            best = (fitted, quality, j)
+        log(f"candidate {j + 1} (seed {seed}): held-out {quality:.4f}")
+    fitted, quality, chosen = best
+    record = {"round": 0, "candidates": judged, "chosen": chosen, "plant_samples": samples,
+              "kept": True}
+    return data._replace(rounds=data.rounds + (record,)), fitted, quality
+
+
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
-                     progress: bool = True):
+                     progress: bool = True, quality: float | None = None):
     """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
     random states, its windows added to the learning set, refit (same seeds). With
     ``iterate.keep_if_not_worse``, a round is kept only when the refitted surrogate does not
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
-    otherwise its windows and its fit are dropped. Returns ``(data, fitted)``: the learning
-    set (``data.rounds`` says what each round ran, added and decided) and the kept fit."""
+    otherwise its windows and its fit are dropped. ``quality``: the held-out quality of
+    ``fitted`` when already measured (by :func:`select_candidate`, whose record counts those
+    samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what each
+    round ran, added and decided) and the kept fit."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
-    learning_set, rounds = data.learning_set, []
+    learning_set, rounds = data.learning_set, list(data.rounds)
     # Refits change the parameters only, not the surrogate's predict function: one controller.
     controller = make_experiment_controller(setup, fitted)
     gated = config.iterate.keep_if_not_worse
-    if gated:
+    check_samples = 0
+    if gated and quality is None:
         quality, check_samples = held_out_quality(setup, controller, fitted.params)
     for r in range(config.iterate.rounds):
         collection = config.iterate.collection(r)
@@ -416,9 +453,13 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
 def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
     """Fit the surrogate on ``data`` and, if ``[iterate]`` asks, refine it by iterative
     learning; returns ``(data, fitted)``."""
-    fitted = fit_surrogate(data.learning_set, setup, progress=progress)
+    quality = None
+    if setup.config.iterate.candidates > 1:
+        data, fitted, quality = select_candidate(setup, data, progress)
+    else:
+        fitted = fit_surrogate(data.learning_set, setup, progress=progress)
     if setup.config.iterate.rounds:
-        data, fitted = iterate_learning(setup, data, fitted, progress)
+        data, fitted = iterate_learning(setup, data, fitted, progress, quality)
     return data, fitted
 
 

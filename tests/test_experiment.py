@@ -205,6 +205,42 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     assert info["n_windows"] == n_open_loop + sum(added)
 
 
+def test_candidates_start_from_the_fit_whose_held_out_runs_are_best():
+    from jaxmpc.experiment import (fit_surrogate, held_out_quality, learn_surrogate,
+                                   make_experiment_controller, prepare_learning_data)
+
+    iterate = {"rounds": 1, "n_states": 2, "t_final": 1.0, "keep_if_not_worse": True,
+               "check_states": 2, "check_t_final": 1.5, "candidates": 3}
+    config = config_from_dict(dict(TINY, iterate=iterate))
+    setup = prepare(config)
+    data = prepare_learning_data(setup, progress=False)
+    new_data, new_fit = learn_surrogate(setup, data, progress=False)
+    selection, round_1 = new_data.rounds
+    # Each candidate is the config's fit with the surrogate seed seed + 1000 j, judged by the
+    # same held-out runs on the plant; the best starts the rounds.
+    qualities = []
+    for j, judged in enumerate(selection["candidates"]):
+        assert judged["seed"] == 1000 * j
+        seeded = setup._replace(config=config.with_value("surrogate.forest.seed", 1000 * j))
+        fitted = fit_surrogate(data.learning_set, seeded)
+        controller = make_experiment_controller(setup, fitted)
+        qualities.append(held_out_quality(setup, controller, fitted.params)[0])
+    assert [c["held_out"] for c in selection["candidates"]] == qualities
+    assert selection["chosen"] == int(np.argmax(qualities))
+    assert round_1["held_out_before"] == max(qualities)
+    # The check runs of all candidates are plant samples (3 x 2 states x 75), counted once.
+    assert selection["plant_samples"] == 3 * 150
+    assert round_1["plant_samples"] == 100 + 150
+    assert new_data.info()["plant_samples"] == 2500 + 450 + 250
+
+
+def test_candidates_need_the_held_out_check_and_a_seeded_surrogate():
+    with pytest.raises(ValueError, match="keep_if_not_worse"):
+        config_from_dict(dict(TINY, iterate={"candidates": 2}))
+    with pytest.raises(ValueError, match="candidates"):
+        config_from_dict(dict(TINY, iterate={"candidates": 0}))
+
+
 def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_runs():
     from jaxmpc.experiment import (fit_surrogate, held_out_quality, iterate_learning,
                                    make_experiment_controller, prepare_learning_data)
