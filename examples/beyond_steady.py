@@ -11,6 +11,10 @@ are rendered from (``docs/results/beyond_steady_study.json``).
 
     python examples/beyond_steady.py [--config configs/beyond_steady.toml]
         [--out runs/beyond_steady_study] [--no-reference] [--artifact PATH]
+        [--variants NAME ...]
+
+``--variants`` runs only the named variants; the JSON then holds them and every other
+variant already complete in ``--out`` (in the config's order).
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ from pathlib import Path
 from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.experiment import enable_x64
 from jaxmpc.persistence import write_text_atomic
-from jaxmpc.study import plot_study, run_study, study_setups, study_table
+from jaxmpc.study import complete_variants, plot_study, run_study, study_setups, study_table
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import reference_controller  # noqa: E402  (the yardstick, a sibling example)
@@ -77,11 +81,21 @@ def main(argv=None):
     parser.add_argument("--config", default=str(ROOT / "configs" / "beyond_steady.toml"))
     parser.add_argument("--out", default="runs/beyond_steady_study")
     parser.add_argument("--no-reference", action="store_true")
+    parser.add_argument("--variants", nargs="+", default=None, metavar="NAME",
+                        help="run only these variants (and report those complete in --out)")
     parser.add_argument("--artifact", type=Path, default=None,
                         help="also copy the JSON here (docs/results/beyond_steady_study.json)")
     args = parser.parse_args(argv)
     config = load_config(args.config)
     study_setups(config)  # every run checked before the first
+    if args.variants:
+        unknown = sorted(set(args.variants) - set(config.study.variants))
+        if unknown:
+            parser.error(f"--variants: no such variant(s) in [study]: {unknown}")
+        done = set(complete_variants(config, args.out))
+        config = config.with_value("study.variants", {
+            name: overrides for name, overrides in config.study.variants.items()
+            if name in args.variants or name in done})
     run(config, args.out, reference=not args.no_reference)
     if args.artifact is not None:
         shutil.copyfile(Path(args.out) / "beyond_steady_study.json", args.artifact)

@@ -102,6 +102,16 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
     return metrics if same else None
 
 
+def complete_variants(config: ExperimentConfig, out_dir: str | Path) -> list[str]:
+    """The variants of ``config.study`` whose every data seed has a complete run of the same
+    config in ``out_dir`` (what :func:`run_study` would reuse)."""
+    setups = study_setups(config)
+    out = Path(out_dir)
+    return [name for name in config.study.variants
+            if all(_reuse(out / _slug(name) / f"seed_{seed}", setups[name, seed]) is not None
+                   for seed in config.study.data_seeds)]
+
+
 def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
               resume: bool = True, plots: bool = True) -> dict:
     """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
