@@ -7,7 +7,7 @@ import pytest
 
 from jaxmpc.cli import main
 from jaxmpc.config import config_from_dict
-from jaxmpc.study import run_study, seeded_config, study_setups
+from jaxmpc.study import complete_variants, run_study, seeded_config, study_setups
 
 TINY_STUDY = {
     "name": "tiny_study",
@@ -74,6 +74,12 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
     again = run_study(config, tmp_path / "study", progress=True, plots=False)
     assert "study: " not in capsys.readouterr().out
     assert again["variants"] == summary["variants"]
+    # What a rerun would reuse, per variant: every seed complete, with the same config.
+    assert complete_variants(config, tmp_path / "study") == ["shipped", "one tree"]
+    (tmp_path / "study" / "one_tree" / "seed_4" / "metrics.json").unlink()
+    assert complete_variants(config, tmp_path / "study") == ["shipped"]
+    other = config.with_value("excitation.n_samples", 2400)
+    assert complete_variants(other, tmp_path / "study") == []
 
 
 def test_bad_study_configs_fail_before_any_run(tmp_path):
