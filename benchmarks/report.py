@@ -331,6 +331,29 @@ def speed_latency() -> str:
         f"load average {load['start'][0]:.2f} at the start, {load['end'][0]:.2f} at the end.\n"
         f"(From `benchmarks/latency.json`; `python -m benchmarks.latency`.)\n")
 
+def speed_walk() -> str:
+    bench = _load("benchmarks/walk.json")
+    lines = ["| forest walk | one decision (ms), median [range] | batched, per row (us) | "
+             "ns per node visit | levels walked per row | closed loop, "
+             f"{bench['closed_loop_states']} states x 500 samples (s) | same leaves |",
+             "|---|---|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        d, b, c = r["decision_ms"], r["batch_per_row_us"], r["closed_loop_s"]
+        lines.append(f"| {r['walk']} | {d['median']:.3f} [{d['min']:.3f}, {d['max']:.3f}] | "
+                     f"{b['median']:.2f} | {r['ns_per_node_visit']:.2f} | "
+                     f"{r['levels_walked_per_row']} | {c['median']:.2f} [{c['min']:.2f}, "
+                     f"{c['max']:.2f}] | {'yes' if r['same_as_node_indexed'] else 'no'} |")
+    load = bench["load_average"]
+    return "\n".join(lines) + (
+        f"\n\nSetting {bench['setting']}; {bench['decisions']} decisions and a batch of "
+        f"{bench['batch_rows']} decision rows per walk and round, the walks alternated in "
+        f"{bench['rounds']} rounds, the process pinned to core {bench['pinned_core']}; a row's "
+        f"own path is {bench['mean_path_levels']:.1f} levels on average. {bench['date']}, "
+        f"{bench['machine']}; load average {load['start'][0]:.2f} at the start, "
+        f"{load['end'][0]:.2f} at the end.\n"
+        f"(From `benchmarks/walk.json`; `python -m benchmarks.walk`.)\n")
+
+
 SECTIONS = {
     "default-knots": default_knots,
     "results": results_table,
@@ -346,6 +369,7 @@ SECTIONS = {
     "speed-profile": speed_profile,
     "speed-scale": speed_scale,
     "speed-latency": speed_latency,
+    "speed-walk": speed_walk,
 }
 
 

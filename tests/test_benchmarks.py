@@ -1,9 +1,15 @@
 """The benchmark suite runs end to end at tiny sizes and writes its tables (slow: ~3 min)."""
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import flat_settings
+
+ROOT = Path(__file__).resolve().parent.parent
 
 
 @pytest.mark.slow
@@ -104,3 +110,42 @@ def test_profile_quick_breaks_the_closed_loop_down(tmp_path):
         assert sum(row["parts_s"].values()) == pytest.approx(row["total_s"])
         # Torczon + gradient on 2 knots: 3 + 30 x 4 simplex evaluations, then 31 gradients.
         assert row["evals_per_decision"] == 154 and row["states"] == 3
+
+
+def test_restriction_bounds_at_their_extremes(rng):
+    # With no feature fixed a restricted tree is the whole tree; with every feature fixed it
+    # is one path, one leaf. In between the bounds sit between the two.
+    from benchmarks.walk import restriction_bounds
+    from jaxmpc.surrogates import fit_forest, forest_to_jax
+
+    x = rng.uniform(size=(400, 3))
+    model = fit_forest(x, x[:, 0] + np.sin(4 * x[:, 1]) * x[:, 2], n_estimators=1,
+                       max_leaf_nodes=40)
+    params = forest_to_jax(model)
+    tree = model.forests[0].estimators_[0].tree_
+    free = restriction_bounds(params, 0)
+    assert free["share_of_splits_on_fixed"] == 0.0
+    assert free["most_free_levels"] == tree.max_depth == params.depth
+    assert free["most_leaves_kept_per_tree"] == tree.n_leaves == 40
+    assert free["most_nodes_kept_per_tree"] == tree.node_count
+    fixed = restriction_bounds(params, 3)
+    assert fixed["share_of_splits_on_fixed"] == 1.0
+    assert fixed["most_free_levels"] == 0 and fixed["most_leaves_kept_per_tree"] == 1
+    assert fixed["widest_level_kept"] == 1
+    assert fixed["most_nodes_kept_per_tree"] == tree.max_depth + 1
+    some = restriction_bounds(params, 1)
+    assert 0 < some["most_free_levels"] <= free["most_free_levels"]
+    assert 1 <= some["most_leaves_kept_per_tree"] <= 40
+
+
+@pytest.mark.slow
+def test_walk_benchmark_quick_compares_both_walks_on_the_same_leaves(tmp_path):
+    # A subprocess: the benchmark pins its process to one core before JAX starts.
+    out = tmp_path / "walk.json"
+    done = subprocess.run([sys.executable, "-m", "benchmarks.walk", "--quick", "--rounds", "1",
+                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    bench = json.loads(out.read_text())
+    assert [r["walk"] for r in bench["rows"]] == ["node-indexed", "record-carried"]
+    assert all(r["same_as_node_indexed"] for r in bench["rows"])
+    assert all(r["decision_ms"]["n"] == bench["decisions"] for r in bench["rows"])
