@@ -116,3 +116,27 @@ def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path,
              f"collapsed {seed['n_collapsed']}, plant samples {seed['plant_samples']:,}")
     assert mean >= 0.093 and worst >= 0.95 * STEADY and seed["n_collapsed"] == 0
     assert seed["plant_samples"] <= 100_000
+
+
+def test_the_robust_setting_on_a_fresh_data_seed_beats_the_steady_optimum(tmp_path, headline):
+    # configs/beyond_steady_robust.toml on the first data seed of its own [study] (seeds it
+    # was not selected on): 29 states x 30 time units, guarded iterative learning included.
+    # What holds on every fresh seed studied (README, "On fresh data seeds"): the long-run
+    # mean over [10, 30] beats the steady optimum, no scenario collapses, at most 100,000
+    # plant samples. The per-seed target (>= 0.093) is not met on every fresh seed,
+    # and not asserted here.
+    from jaxmpc.study import run_study
+
+    config = load_config(ROOT / "configs" / "beyond_steady_robust.toml")
+    seed = config.study.data_seeds[0]
+    variant = next(iter(config.study.variants))
+    config = config.with_value("study.data_seeds", [seed]).with_value(
+        "study.variants", {variant: config.study.variants[variant]})
+    summary = run_study(config, tmp_path, progress=False, plots=False)
+    run = summary["variants"][variant]["seeds"][0]
+    mean, worst = run["mean"]["mean_y_10_30"], run["worst"]["mean_y_10_30"]
+    headline(f"robust, fresh data seed {seed}, 29 states: mean y [10,30] {mean:.4f} "
+             f"({mean / STEADY:.3f}), worst {worst:.4f}, collapsed {run['n_collapsed']}, "
+             f"plant samples {run['plant_samples']:,}")
+    assert mean >= STEADY and run["n_collapsed"] == 0
+    assert run["plant_samples"] <= 100_000
