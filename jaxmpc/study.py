@@ -144,6 +144,10 @@ def _spread(values) -> dict:
             "std": float(values.std(ddof=1)) if values.size > 1 else 0.0}
 
 
+_ROUND_KEYS = ("round", "kept", "held_out_before", "held_out_after", "plant_samples",
+               "candidates", "chosen")
+
+
 def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
     """Per variant: per data seed and over the seeds, from the runs' metrics
     ``{(variant, seed): metrics}``. The headline is the last window."""
@@ -176,6 +180,9 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
                 "guarded_steps": m["guarded_steps"],
                 "trust_shrunk_steps": m.get("trust_shrunk_steps", 0),
                 "per_state": values[headline],
+                # What iterative learning ran and kept (round 0: the candidate fits).
+                "rounds": [{k: r[k] for k in _ROUND_KEYS if k in r}
+                           for r in m["data"].get("iterate_rounds", [])],
                 "closed_loop_s": m["timing"]["closed_loop_s"],
                 "fit_s": m["timing"]["fit_s"],
             })

@@ -59,6 +59,7 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
             assert s["mean"]["mean_y_1_1.6"] == pytest.approx(np.mean(headline), rel=1e-12)
             assert s["worst"]["mean_y_1_1.6"] == min(headline)
             assert s["plant_samples"] == 2500
+            assert s["rounds"] == []  # no iterative learning in this study
             assert s["n_collapsed"] == sum(h < 0.5 * 0.0846 for h in headline)
             assert metrics["config"]["excitation"]["seed"] == s["data_seed"]
         means = [s["mean"]["mean_y_1_1.6"] for s in variant["seeds"]]
