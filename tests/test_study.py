@@ -75,6 +75,18 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
     again = run_study(config, tmp_path / "study", progress=True, plots=False)
     assert "study: " not in capsys.readouterr().out
     assert again["variants"] == summary["variants"]
+    # A seed's iterative rounds are summarised with it (what ran, what the gate kept).
+    from jaxmpc.study import summarise_study
+
+    runs = {(name, seed): json.loads((tmp_path / "study" / name.replace(" ", "_")
+                                      / f"seed_{seed}" / "metrics.json").read_text())
+            for name in ("shipped", "one tree") for seed in (3, 4)}
+    runs["shipped", 4]["data"]["iterate_rounds"] = [
+        {"round": 1, "kept": False, "held_out_before": 0.09, "held_out_after": 0.05,
+         "plant_samples": 300, "windows_added": 30}]
+    rounds = summarise_study(config, runs)["variants"]["shipped"]["seeds"][1]["rounds"]
+    assert rounds == [{"round": 1, "kept": False, "held_out_before": 0.09,
+                       "held_out_after": 0.05, "plant_samples": 300}]
     # What a rerun would reuse, per variant: every seed complete, with the same config.
     assert complete_variants(config, tmp_path / "study") == ["shipped", "one tree"]
     (tmp_path / "study" / "one_tree" / "seed_4" / "metrics.json").unlink()
