@@ -90,7 +90,8 @@ def restriction_bounds(params, n_fixed: int) -> dict:
             leaves[n], kept[n] = leaves[a] + leaves[b], 1 + kept[a] + kept[b]
             width[n, 1:] = width[a, :-1] + width[b, :-1]
     roots = np.asarray(params.roots[0])
-    return {"fixed_features": n_fixed, "share_of_splits_on_fixed": float(fixed.sum() / (~leaf).sum()),
+    return {"fixed_features": n_fixed,
+            "share_of_splits_on_fixed": float(fixed.sum() / (~leaf).sum()),
             "most_free_levels": int(free_levels[roots].max()),
             "most_leaves_kept_per_tree": int(leaves[roots].max()),
             "most_nodes_kept_per_tree": int(kept[roots].max()),
@@ -146,9 +147,10 @@ def main(argv=None) -> dict:
     windows = [(jnp.asarray(data.y[s + 1:s + 1 + horizon]), jnp.asarray(data.u[s:s + horizon]))
                for s in starts]
     features = config.features
-    rows = jnp.stack([base.regressor_of(
-        jnp.asarray(rng.uniform(np.tile(base.u_lo, base.n_knots), np.tile(base.u_hi, base.n_knots))),
-        jnp.concatenate([features(y), features(u)])) for y, u in windows])
+    knots_lo, knots_hi = np.tile(base.u_lo, base.n_knots), np.tile(base.u_hi, base.n_knots)
+    rows = jnp.stack([base.regressor_of(jnp.asarray(rng.uniform(knots_lo, knots_hi)),
+                                        jnp.concatenate([features(y), features(u)]))
+                      for y, u in windows])
     states = 10 if args.quick else args.states
     scenarios = ClosedLoopConfig(t_final=config.closed_loop.t_final, seed=1,
                                  n_random_states=states, state_seed=11, chunk_size=100)

@@ -82,12 +82,14 @@ def prepare(config: ExperimentConfig) -> Setup:
         raise ValueError(f"guard.{err}") from err
     if config.iterate.rounds:
         closed_loop_checks(config.iterate.collection(0), spec, horizon, "iterate")
-    if (config.iterate.rounds or config.iterate.candidates > 1) and config.iterate.keep_if_not_worse:
+    checked = config.iterate.rounds or config.iterate.candidates > 1
+    if checked and config.iterate.keep_if_not_worse:
         closed_loop_checks(config.iterate.check_scenarios(), spec, horizon, "iterate")
-    settings = config.surrogate.settings
-    if config.iterate.candidates > 1 and "seed" not in {f.name for f in dataclasses.fields(settings)}:
+    seeded = "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}
+    if config.iterate.candidates > 1 and not seeded:
         raise ValueError(f"iterate.candidates = {config.iterate.candidates} varies the "
-                         f"surrogate's seed, but {type(settings).__name__} has none")
+                         f"surrogate's seed, but "
+                         f"{type(config.surrogate.settings).__name__} has none")
     return Setup(config, spec, cost, config.surrogate.surrogate)
 
 
