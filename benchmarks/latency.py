@@ -71,31 +71,19 @@ def run_table(args) -> dict:
     import jax
     import numpy as np
 
-    from benchmarks.suite import machine_description
-    from jaxmpc.config import load_config
+    from benchmarks.suite import fitted_setting_a, machine_description
     from jaxmpc.controller import make_controller
-    from jaxmpc.experiment import enable_x64, fit_surrogate, prepare, prepare_learning_data
+    from jaxmpc.experiment import enable_x64
     from jaxmpc.live import LiveController
     from jaxmpc.persistence import save_controller, write_text_atomic
 
     enable_x64()
     load_start = os.getloadavg()
-    config = load_config(ROOT / "configs" / "paper_dof2.toml")
-    if args.quick:
-        config = config.with_values({"excitation.n_samples": 3000,
-                                     "surrogate.forest.n_estimators": 5})
-    setup = prepare(config)
-    data = prepare_learning_data(setup, progress=False)
-    fitted = fit_surrogate(data.learning_set, setup)
-    plant = setup.plant
+    per_round = args.decisions // args.rounds
+    setup, _, fitted, windows = fitted_setting_a(args.quick, n_windows=per_round)
+    config, plant = setup.config, setup.plant
     controller = make_controller(config.controller, fitted.predict, plant.u_lo, plant.u_hi,
                                  plant.n_y)
-    horizon = config.features.horizon
-    per_round = args.decisions // args.rounds
-    rng = np.random.default_rng(0)
-    starts = rng.integers(0, data.y.shape[0] - horizon - 1, size=per_round)
-    windows = [(np.asarray(data.y[s + 1:s + 1 + horizon]), np.asarray(data.u[s:s + horizon]))
-               for s in starts]
     core = sorted(os.sched_getaffinity(0))[-1]
     times = {"in-process": [], "isolated": [], "pinned by hand": []}
     with tempfile.TemporaryDirectory() as tmp:

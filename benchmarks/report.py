@@ -39,6 +39,15 @@ def _source(*paths: str, command: str) -> str:
     return f"\n(From {files}; `{command}`.)\n"
 
 
+def _measured(bench: dict, path: str, command: str) -> str:
+    """A speed table's last lines: when, on what machine, under what load (the 1-minute
+    load average; older artifacts store it alone), from which artifact and command."""
+    start, end = (v[0] if isinstance(v, list) else v
+                  for v in (bench["load_average"]["start"], bench["load_average"]["end"]))
+    return (f"{bench['date']}, {bench['machine']}; load average {start:.2f} at the start, "
+            f"{end:.2f} at the end." + _source(path, command=command))
+
+
 # ---------------------------------------------------------------------------------------------
 # Results of the shipped configs (docs/results/configs/<name>.json: their metrics.json).
 
@@ -283,13 +292,10 @@ def speed_profile() -> str:
         lines.append(f"| {r['path']} ({r['config']}) | {names.get(r['variant_name'], r['variant_name'])}"
                      f" | {r['total_s']:.2f} | {parts} |")
     first = bench["rows"][0]
-    load = bench["load_average"]
     return "\n".join(lines) + (
         f"\n\n{first['states']} states x {first['samples']} samples ({first['decisions_per_state']}"
-        f" decisions each), one JAX device; seconds (share of the total). {bench['date']}, "
-        f"{bench['machine']}; load average {load['start']:.2f} at the start, "
-        f"{load['end']:.2f} at the end.\n(From `benchmarks/profile.json`; "
-        f"`python -m benchmarks.profile`.)\n")
+        f" decisions each), one JAX device; seconds (share of the total). "
+        + _measured(bench, "benchmarks/profile.json", "python -m benchmarks.profile"))
 
 
 def speed_scale() -> str:
@@ -307,13 +313,10 @@ def speed_scale() -> str:
                   if before else ""),
                  f"{r['max_abs_change_mean_y_late']:.1e}" if before else ""]
         lines.append("| " + " | ".join(cells) + " |")
-    load = bench["load_average"]
     return "\n".join(lines) + (
         f"\n\n500 samples per state, chunks of {bench['rows'][0]['chunk']} scenarios, the same "
-        f"fitted controller, states, warm-ups and keys in both columns. {bench['date']}, "
-        f"{bench['machine']}; load average {load['start'][0]:.2f} at the start, "
-        f"{load['end'][0]:.2f} at the end.\n(From `benchmarks/scale.json`; "
-        f"`python -m benchmarks.scale`.)\n")
+        f"fitted controller, states, warm-ups and keys in both columns. "
+        + _measured(bench, "benchmarks/scale.json", "python -m benchmarks.scale"))
 
 
 def speed_latency() -> str:
@@ -323,13 +326,11 @@ def speed_latency() -> str:
     for r in bench["rows"]:
         lines.append(f"| {r['mode']} | {r['pinned']} | {r['p50_ms']:.3f} | {r['p95_ms']:.3f} | "
                      f"{r['p99_ms']:.3f} | {r['n']:,} |")
-    load = bench["load_average"]
     return "\n".join(lines) + (
         f"\n\nSetting {bench['setting']}, {bench['evals_per_decision']} evaluations per "
         f"decision; one `LiveController` call per decision on windows of the learning record; "
-        f"the modes alternate in {bench['rounds']} rounds. {bench['date']}, {bench['machine']}; "
-        f"load average {load['start'][0]:.2f} at the start, {load['end'][0]:.2f} at the end.\n"
-        f"(From `benchmarks/latency.json`; `python -m benchmarks.latency`.)\n")
+        f"the modes alternate in {bench['rounds']} rounds. "
+        + _measured(bench, "benchmarks/latency.json", "python -m benchmarks.latency"))
 
 def speed_walk() -> str:
     bench = _load("benchmarks/walk.json")
@@ -343,15 +344,12 @@ def speed_walk() -> str:
                      f"{b['median']:.2f} | {r['ns_per_node_visit']:.2f} | "
                      f"{r['levels_walked_per_row']} | {c['median']:.2f} [{c['min']:.2f}, "
                      f"{c['max']:.2f}] | {'yes' if r['same_as_node_indexed'] else 'no'} |")
-    load = bench["load_average"]
     return "\n".join(lines) + (
         f"\n\nSetting {bench['setting']}; {bench['decisions']} decisions and a batch of "
         f"{bench['batch_rows']} decision rows per walk and round, the walks alternated in "
         f"{bench['rounds']} rounds, the process pinned to core {bench['pinned_core']}; a row's "
-        f"own path is {bench['mean_path_levels']:.1f} levels on average. {bench['date']}, "
-        f"{bench['machine']}; load average {load['start'][0]:.2f} at the start, "
-        f"{load['end'][0]:.2f} at the end.\n"
-        f"(From `benchmarks/walk.json`; `python -m benchmarks.walk`.)\n")
+        f"own path is {bench['mean_path_levels']:.1f} levels on average. "
+        + _measured(bench, "benchmarks/walk.json", "python -m benchmarks.walk"))
 
 
 SECTIONS = {

@@ -121,31 +121,23 @@ def main(argv=None) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from benchmarks.suite import machine_description, median_time
-    from jaxmpc.config import ClosedLoopConfig, load_config
-    from jaxmpc.experiment import (enable_x64, fit_surrogate, make_experiment_controller,
-                                   prepare, prepare_learning_data, run_closed_loop)
+    from benchmarks.suite import (fitted_setting_a, forest_walk_statistics,
+                                  machine_description, median_time)
+    from jaxmpc.config import ClosedLoopConfig
+    from jaxmpc.experiment import enable_x64, make_experiment_controller, run_closed_loop
     from jaxmpc.persistence import write_text_atomic
     from jaxmpc.surrogates.forest import forest_predict
 
     enable_x64()
     load_start = os.getloadavg()
-    config = load_config(ROOT / "configs" / "paper_dof2.toml").with_value(
-        "plant.options.integrator", "auto")
-    if args.quick:
-        config = config.with_values({"excitation.n_samples": 3000,
-                                     "surrogate.forest.n_estimators": 5})
-    setup = prepare(config)
-    data = prepare_learning_data(setup, progress=False)
-    fitted = fit_surrogate(data.learning_set, setup)
-    params = fitted.params
-    base = make_experiment_controller(setup, fitted)
-    horizon = config.features.horizon
+    # One generator draws the windows and then the rows' knot values.
     rng = np.random.default_rng(0)
-    n_windows = 30 if args.quick else 300
-    starts = rng.integers(0, data.y.shape[0] - horizon - 1, size=n_windows)
-    windows = [(jnp.asarray(data.y[s + 1:s + 1 + horizon]), jnp.asarray(data.u[s:s + horizon]))
-               for s in starts]
+    setup, _, fitted, windows = fitted_setting_a(
+        args.quick, {"plant.options.integrator": "auto"}, n_windows=30 if args.quick else 300,
+        rng=rng)
+    config, params = setup.config, fitted.params
+    base = make_experiment_controller(setup, fitted)
+    windows = [(jnp.asarray(y), jnp.asarray(u)) for y, u in windows]
     features = config.features
     knots_lo, knots_hi = np.tile(base.u_lo, base.n_knots), np.tile(base.u_hi, base.n_knots)
     rows = jnp.stack([base.regressor_of(jnp.asarray(rng.uniform(knots_lo, knots_hi)),
@@ -163,22 +155,22 @@ def main(argv=None) -> dict:
             controller = dataclasses.replace(base, predict=predict)
             decide = jax.jit(controller.decide)
             guess, key = controller.initial_guess(), jax.random.PRNGKey(0)
-            decisions = [decide(params, y, u, guess, key) for y, u in windows[:5]]  # compile
+            for y, u in windows[:5]:  # compile and warm up
+                jax.block_until_ready(decide(params, y, u, guess, key))
+            decisions = []
             for y, u in windows:
                 start = time.perf_counter()
                 decision = jax.block_until_ready(decide(params, y, u, guess, key))
                 times[name]["decision_s"].append(time.perf_counter() - start)
-            decisions = np.asarray([decide(params, y, u, guess, key).u for y, u in windows])
+                decisions.append(np.asarray(decision.u))
             batched = jax.jit(jax.vmap(lambda f, p=predict: p(params, f)))
             times[name]["batch_s"].append(median_time(lambda: batched(rows), 5))
             result, _, run_s = run_closed_loop(setup, controller, params,
                                                scenario_config=scenarios)
             times[name]["closed_loop_s"].append(run_s)
-            outputs.setdefault(name, (decisions, np.asarray(batched(rows)), np.asarray(result.y),
-                                      int(decision.n_evals)))
+            outputs.setdefault(name, (np.asarray(decisions), np.asarray(batched(rows)),
+                                      np.asarray(result.y), int(decision.n_evals)))
     n_trees, depth = int(params.roots.shape[1]), int(params.depth)
-    from benchmarks.suite import forest_walk_statistics
-
     walk = forest_walk_statistics(fitted.reference.forests[0], np.asarray(rows), depth, 0.0)
     reference = outputs["node-indexed"]
     results = []

@@ -92,6 +92,11 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
     return setups
 
 
+def _run_path(out: Path, variant: str, seed: int) -> Path:
+    """Where the run of ``variant`` on ``seed`` lands in a study's folder."""
+    return out / _slug(variant) / f"seed_{seed}"
+
+
 def _reuse(path: Path, setup: Setup) -> dict | None:
     """The metrics of a complete earlier run of the same config at ``path``, if any."""
     try:
@@ -108,7 +113,7 @@ def complete_variants(config: ExperimentConfig, out_dir: str | Path) -> list[str
     setups = study_setups(config)
     out = Path(out_dir)
     return [name for name in config.study.variants
-            if all(_reuse(out / _slug(name) / f"seed_{seed}", setups[name, seed]) is not None
+            if all(_reuse(_run_path(out, name, seed), setups[name, seed]) is not None
                    for seed in config.study.data_seeds)]
 
 
@@ -122,7 +127,7 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     out.mkdir(parents=True, exist_ok=True)
     runs = {}
     for (name, seed), setup in setups.items():
-        path = out / _slug(name) / f"seed_{seed}"
+        path = _run_path(out, name, seed)
         metrics = _reuse(path, setup) if resume else None
         if metrics is None:
             if progress:

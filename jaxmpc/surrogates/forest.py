@@ -252,7 +252,8 @@ def forest_predict(params: ForestParams, features):
     # children's records (walking to the leaves of trees that are already there: a leaf
     # points to itself). Stopping early once every tree is at its leaf (a row's deepest path
     # is ~16 of the paper's 27 levels) was tried: under vmap the stop waits for the deepest
-    # row of the batch, and the closed loop ran 1.5x slower.
+    # row of the batch, and the closed loop ran slower (a scratch run at 100 states: 32 s
+    # against 21 s).
     roots = params.roots[cluster]
     leaves, _ = jax.lax.fori_loop(0, params.depth, descend,
                                   (roots, params.nodes.at[cluster, roots].get(mode=in_bounds)))
