@@ -12,7 +12,11 @@ one :class:`~jaxmpc.live.LiveController` call per decision on windows of the lea
   decisions run in a worker process that pins itself to one core before its JAX starts
   (the round trip through the pipe is included);
 * ``pinned by hand``: a subprocess pinned to one core before JAX starts (``taskset`` /
-  ``os.sched_setaffinity``), running the in-process controller.
+  ``os.sched_setaffinity``), running the in-process controller;
+* ``isolated`` and ``pinned by hand``, ``--pace-ms`` apart (default 10 ms): one call per
+  sample period, as a plant's loop makes them. The period is longer than the worker's 2 ms
+  busy-poll (``LiveController(spin_s=...)``), so the isolated call also pays the sleeping
+  worker's wake-up; both pay what an idle pause costs a core (caches, clock).
 
 The modes alternate in rounds (``--rounds``) so that the machine's load falls on all of them;
 p50 / p95 / p99 over all decisions of a mode, with the load average at the start and the end.
@@ -45,22 +49,26 @@ def _percentiles(times_s) -> dict:
             "p99_ms": float(np.percentile(ms, 99)), "n": int(ms.size)}
 
 
-def time_calls(live, windows, warmup: int = 20) -> list[float]:
-    """Wall time of ``live(y_past, u_past)`` on each window, after ``warmup`` calls."""
+def time_calls(live, windows, warmup: int = 20, gap_s: float = 0.0) -> list[float]:
+    """Wall time of ``live(y_past, u_past)`` on each window, after ``warmup`` calls; with
+    ``gap_s``, the caller sleeps that long (untimed) before each call."""
     for y_past, u_past in windows[:warmup]:
         live(y_past, u_past)
     times = []
     for y_past, u_past in windows:
+        if gap_s:
+            time.sleep(gap_s)
         start = time.perf_counter()
         live(y_past, u_past)
         times.append(time.perf_counter() - start)
     return times
 
 
-def pinned_round(path: str, inputs: str, core: int) -> list[float]:
-    """A subprocess pinned to ``core`` times the in-process controller on the windows."""
+def pinned_round(path: str, inputs: str, core: int, gap_ms: float = 0.0) -> list[float]:
+    """A subprocess pinned to ``core`` times the in-process controller on the windows
+    (``gap_ms`` apart)."""
     command = [sys.executable, "-m", "benchmarks.latency", "--worker-windows", "--cores",
-               str(core), "--inputs", inputs, f"A={path}"]
+               str(core), "--inputs", inputs, "--gap-ms", str(gap_ms), f"A={path}"]
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, check=False)
     if done.returncode != 0:
         raise RuntimeError(f"pinned latency run failed:\n{done.stderr[-2000:]}")
@@ -85,7 +93,10 @@ def run_table(args) -> dict:
     controller = make_controller(config.controller, fitted.predict, plant.u_lo, plant.u_hi,
                                  plant.n_y)
     core = sorted(os.sched_getaffinity(0))[-1]
-    times = {"in-process": [], "isolated": [], "pinned by hand": []}
+    paced, pinned_paced = (f"{mode}, {args.pace_ms:g} ms apart"
+                           for mode in ("isolated", "pinned by hand"))
+    times = {"in-process": [], "isolated": [], "pinned by hand": [], paced: [],
+             pinned_paced: []}
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "controller.npz")
         save_controller(path, controller, fitted.params)
@@ -99,10 +110,14 @@ def run_table(args) -> dict:
                 times["in-process"] += time_calls(here, windows)
                 times["isolated"] += time_calls(away, windows)
                 times["pinned by hand"] += pinned_round(path, inputs, core)
+                times[paced] += time_calls(away, windows, gap_s=args.pace_ms / 1e3)
+                times[pinned_paced] += pinned_round(path, inputs, core, args.pace_ms)
         finally:
             away.close()
-    pinning = {"in-process": "nothing", "isolated": "the library's worker, to one core",
-               "pinned by hand": "the whole process, by hand"}
+    worker = "the library's worker, to one core"
+    by_hand = "the whole process, by hand"
+    pinning = {"in-process": "nothing", "isolated": worker, "pinned by hand": by_hand,
+               paced: worker, pinned_paced: by_hand}
     rows = [{"mode": mode, "pinned": pinning[mode], **_percentiles(values)}
             for mode, values in times.items()]
     out = {
@@ -113,7 +128,7 @@ def run_table(args) -> dict:
                     f"knots {{0, 10}}, 1 x 30 Torczon)"),
         "evals_per_decision": here.last["n_evals"],
         "rounds": args.rounds, "decisions_per_mode": per_round * args.rounds,
-        "worker_core": core,
+        "worker_core": core, "worker_spin_s": away.spin_s, "pace_ms": args.pace_ms,
         "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
         "rows": rows,
     }
@@ -148,7 +163,7 @@ def run_worker(args) -> dict:
         if args.worker_windows:  # one call per stored window, as the table's other modes
             live = LiveController(controller, params, jax.random.PRNGKey(0))
             windows = list(zip(arrays["y"], arrays["u"]))
-            out[name] = {"times_s": time_calls(live, windows)}
+            out[name] = {"times_s": time_calls(live, windows, gap_s=args.gap_ms / 1e3)}
             continue
         from benchmarks.suite import median_time
 
@@ -166,11 +181,15 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--decisions", type=int, default=1000, help="per mode")
     parser.add_argument("--rounds", type=int, default=2)
+    parser.add_argument("--pace-ms", type=float, default=10.0,
+                        help="the paced mode's time between calls")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "latency.json")
     parser.add_argument("--quick", action="store_true", help="a small forest: a smoke test")
     parser.add_argument("--worker", action="store_true", help="the pinned helper")
     parser.add_argument("--worker-windows", action="store_true",
                         help="the pinned helper, one call per window of --inputs")
+    parser.add_argument("--gap-ms", type=float, default=0.0,
+                        help="the helper's time between calls")
     parser.add_argument("--cores", default="0", help="the helper's cores, e.g. 0 or 0,1")
     parser.add_argument("--inputs", help="the helper's .npz: y_past, u_past (or y, u windows)")
     parser.add_argument("--repeats", type=int, default=50)

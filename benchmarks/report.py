@@ -300,22 +300,28 @@ def speed_profile() -> str:
 
 def speed_scale() -> str:
     bench = _load("benchmarks/scale.json")
-    lines = ["| path | states | before: Kvaerno5, 1 device (s) | after: `auto`, one device per "
-             "core (s) | speed-up | compile, after (s) | mean y [6, 10], before / after | "
-             "largest change of a state's mean y |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| path | states | before: Kvaerno5, 1 device, old walk (s) | after, old walk (s) "
+             "| after: `auto`, one device per core, new walk (s) | speed-up | of it, the walk "
+             "| compile, after (s) | mean y [6, 10], before / after | "
+             "largest change of a state's mean y |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in bench["rows"]:
         after, before = r["cases"]["after"], r["cases"].get("before")
+        old_walk = r["cases"].get("old walk")
         cells = [f"{r['path']} ({r['config']})", f"{r['states']:,}",
                  f"{before['run_s']:.1f}" if before else "(not run)",
+                 (f"{old_walk['run_s']:.1f}" + ("" if r["walk_same_y"] else " (other y!)"))
+                 if old_walk else "",
                  f"{after['run_s']:.1f} ({after['devices']} devices, {after['integrator']})",
-                 f"{r['speedup']:.2f}x" if before else "", f"{after['compile_s']:.1f}",
+                 f"{r['speedup']:.2f}x" if before else "",
+                 f"{r['walk_speedup']:.2f}x" if old_walk else "", f"{after['compile_s']:.1f}",
                  (f"{r['mean_y_late']['before']:.4f} / {r['mean_y_late']['after']:.4f}"
                   if before else ""),
                  f"{r['max_abs_change_mean_y_late']:.1e}" if before else ""]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + (
         f"\n\n500 samples per state, chunks of {bench['rows'][0]['chunk']} scenarios, the same "
-        f"fitted controller, states, warm-ups and keys in both columns. "
+        f"fitted controller, states, warm-ups and keys in every column; the walk matters on "
+        f"the forest path only (its old-walk case has the after plant and devices). "
         + _measured(bench, "benchmarks/scale.json", "python -m benchmarks.scale"))
 
 

@@ -8,10 +8,16 @@ CPU device count is fixed when a process's backend starts) on the same controlle
 10,000) random initial states x 500 samples, in chunks of 100 scenarios:
 
 * ``before``: the plant as the configs shipped it until 2026-12-15 (Kvaerno5) on one JAX
-  device, which XLA runs a small closed-loop step on with one thread;
+  device, which XLA runs a small closed-loop step on with one thread, and on the forest
+  path the forest walk as it was until 2026-12-15 (the node-indexed walk,
+  :func:`benchmarks.walk.node_indexed_predict`);
+* ``old walk`` (forest path only): as ``after`` but with the node-indexed walk, so that the
+  walk's share of the speed-up is measured in the same run;
 * ``after``: the plant's ``integrator = "auto"`` (the accuracy check picks Tsit5 on the
-  CSTR) and one JAX CPU device per core (:func:`jaxmpc.closed_loop.use_cpu_cores`, what
-  ``jaxmpc run --cpu-devices 0`` does), the scenarios sharded over them.
+  CSTR), one JAX CPU device per core (:func:`jaxmpc.closed_loop.use_cpu_cores`, what
+  ``jaxmpc run --cpu-devices 0`` does), the scenarios sharded over them, and the library's
+  forest walk (:func:`jaxmpc.surrogates.forest.forest_predict`, which carries each tree's
+  node record; the same leaves).
 
 The controller, the states, the warm-ups and the search keys are the same in both; the
 decisions differ through the plant solve (within the integrator check's ``1e-5``) and, on
@@ -36,9 +42,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PATHS = {"mlp": "mlp_dof2", "forest": "paper_dof2"}
 CASES = {
-    "before": {"plant.options.integrator": "kvaerno5", "devices": 1},
-    "after": {"plant.options.integrator": "auto", "devices": None},
+    "before": {"plant.options.integrator": "kvaerno5", "devices": 1, "walk": "node-indexed"},
+    "old walk": {"plant.options.integrator": "auto", "devices": None, "walk": "node-indexed"},
+    "after": {"plant.options.integrator": "auto", "devices": None, "walk": "record-carried"},
 }
+#: The cases each path runs at its first size (the walk matters on the forest path only).
+PATH_CASES = {"mlp": ("before", "after"), "forest": ("before", "old walk", "after")}
 
 
 def child(args) -> dict:
@@ -57,6 +66,12 @@ def child(args) -> dict:
         json.loads(args.overrides))
     setup = prepare(config)
     controller, params = load_controller(args.controller)
+    if args.walk == "node-indexed":
+        import dataclasses
+
+        from benchmarks.walk import node_indexed_predict
+
+        controller = dataclasses.replace(controller, predict=node_indexed_predict)
     # The plant's reference states and random ones from its box, ``--states`` in all.
     t_final = config.closed_loop.t_final
     reference = setup.spec.initial_states[:args.states]
@@ -68,7 +83,8 @@ def child(args) -> dict:
                                                scenario_config=scenarios)
     rows = window_means(result.y, setup.plant.tau, ((0.6 * t_final, t_final),))
     key = next(iter(rows[0]))
-    return {"devices": devices, "integrator": setup.plant.integrator, "compile_s": compile_s,
+    return {"devices": devices, "integrator": setup.plant.integrator, "walk": args.walk,
+            "compile_s": compile_s,
             "run_s": run_s, "states": int(result.y.shape[0]),
             "mean_y_late": [row[key] for row in rows],
             "evals_per_decision": float(
@@ -76,10 +92,10 @@ def child(args) -> dict:
 
 
 def run_case(config: str, controller: str, overrides: dict, devices, states: int,
-             chunk: int) -> dict:
+             chunk: int, walk: str = "record-carried") -> dict:
     command = [sys.executable, "-m", "benchmarks.scale", "--child", "--config", config,
                "--controller", controller, "--overrides", json.dumps(overrides),
-               "--states", str(states), "--chunk", str(chunk)]
+               "--states", str(states), "--chunk", str(chunk), "--walk", walk]
     if devices is not None:
         command += ["--devices", str(devices)]
     done = subprocess.run(command, capture_output=True, text=True, cwd=ROOT, check=False)
@@ -100,6 +116,7 @@ def main(argv=None) -> dict:
     parser.add_argument("--states", type=int, default=1000, help=argparse.SUPPRESS)
     parser.add_argument("--chunk", type=int, default=100, help=argparse.SUPPRESS)
     parser.add_argument("--devices", type=int, default=None, help=argparse.SUPPRESS)
+    parser.add_argument("--walk", default="record-carried", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         print(json.dumps(child(args)), flush=True)
@@ -139,13 +156,15 @@ def main(argv=None) -> dict:
             overrides = loop
             for states in sizes[path]:
                 # 10,000 states only after: before, the suite measured 1,673 s (2026-12-13).
-                cases = CASES if states == sizes[path][0] else {"after": CASES["after"]}
+                cases = PATH_CASES[path] if states == sizes[path][0] else ("after",)
                 measured = {}
-                for case, settings in cases.items():
+                for case in cases:
+                    settings = CASES[case]
                     case_overrides = {**overrides, "plant.options.integrator":
                                       settings["plant.options.integrator"]}
+                    walk = settings["walk"] if path == "forest" else "none"  # no forest
                     measured[case] = run_case(name, saved, case_overrides, settings["devices"],
-                                              states, chunk)
+                                              states, chunk, walk)
                     print(f"{path} {states} {case}: {measured[case]['run_s']:.1f} s "
                           f"({measured[case]['devices']} device(s), "
                           f"{measured[case]['integrator']})", flush=True)
@@ -155,6 +174,11 @@ def main(argv=None) -> dict:
                     before = np.asarray(measured["before"]["mean_y_late"])
                     after = np.asarray(measured["after"]["mean_y_late"])
                     row["speedup"] = measured["before"]["run_s"] / measured["after"]["run_s"]
+                    if "old walk" in measured:  # the walk's own share, same plant and devices
+                        row["walk_speedup"] = (measured["old walk"]["run_s"]
+                                               / measured["after"]["run_s"])
+                        row["walk_same_y"] = bool(np.array_equal(
+                            measured["old walk"]["mean_y_late"], measured["after"]["mean_y_late"]))
                     row["max_abs_change_mean_y_late"] = float(np.max(np.abs(after - before)))
                     row["mean_y_late"] = {"before": float(before.mean()),
                                           "after": float(after.mean())}

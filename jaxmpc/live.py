@@ -15,6 +15,7 @@ computation (``python -m benchmarks`` measures both; see the README, "Speed and 
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Sequence
 
@@ -97,6 +98,12 @@ class LiveController:
             call costs one round trip through a pipe. Start-up takes a few seconds (the worker
             imports JAX and compiles the decision); :meth:`close` (or ``with``) stops it.
         core: the core of the isolated worker.
+        spin_s: with ``isolate``, how long (seconds) each side of the pipe busy-polls for the
+            other's message before it sleeps in a blocking read. A process that sleeps pays
+            a wake-up on every message (on a virtual machine, a halted vCPU's wake-up: about
+            0.1 ms a round trip here); polling skips it while calls come within ``spin_s``
+            of each other, at the price of the worker's core being busy for ``spin_s`` after
+            each decision. ``0`` never polls.
 
     Call with ``y_past: (N, n_y)`` = the last ``N`` measurements including the current one,
     ``u_past: (N, n_u)`` = the last ``N`` applied inputs. Returns ``u: (n_u,)`` (NumPy). The
@@ -108,8 +115,12 @@ class LiveController:
     """
 
     def __init__(self, controller: Controller, params, key, guard: Guard | None = None,
-                 cost=None, isolate: bool = False, core: int | None = None):
+                 cost=None, isolate: bool = False, core: int | None = None,
+                 spin_s: float = 0.002):
         controller.check_params(params)
+        if not (isinstance(spin_s, (int, float)) and not isinstance(spin_s, bool)
+                and np.isfinite(spin_s) and spin_s >= 0):
+            raise ValueError(f"spin_s must be a finite number of seconds >= 0; got {spin_s!r}")
         if cost is not None:
             check_cost(cost, controller.settings.horizon, controller.n_y, controller.n_u)
         self.controller = controller
@@ -124,7 +135,8 @@ class LiveController:
         self._key = _raw_key(key)
         self._decide = jax.jit(self._step)
         self._score = None if cost is None else jax.jit(cost)
-        self._worker = _DecisionWorker(self, core) if isolate else None
+        self.spin_s = float(spin_s)
+        self._worker = _DecisionWorker(self, core, self.spin_s) if isolate else None
 
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, own_key, key,
               use_key, realised):
@@ -160,11 +172,17 @@ class LiveController:
         realised = (jnp.nan if self._score is None
                     else float(self._score(jnp.asarray(y_past), jnp.asarray(u_past))))
         if self._worker is not None:
-            u, self.last = self._worker.decide(y_past, u_past, key, realised)
-            return u
-        return self._decide_here(y_past, u_past, key, realised)
+            report = self._worker.decide(y_past, u_past, key, realised)
+        else:
+            report = self._report_here(y_past, u_past, key, realised)
+        n_u = self.controller.n_u
+        self.last = {"predicted_cost": float(report[n_u]), "n_evals": int(report[n_u + 1]),
+                     "drift": float(report[n_u + 2]), "guarded": bool(report[n_u + 3]),
+                     "trust_radius": float(report[n_u + 4])}
+        return report[:n_u]
 
-    def _decide_here(self, y_past, u_past, key, realised):
+    def _report_here(self, y_past, u_past, key, realised) -> np.ndarray:
+        """One decision in this process: its packed report ``(n_u + 5,)`` (see ``_step``)."""
         if self.trust is None:  # the first call: state in the measurements' dtype
             self.trust = initial_trust(self.controller.settings.horizon, y_past.dtype)
             self.last_good_u = jnp.asarray(u_past[-1])
@@ -175,12 +193,7 @@ class LiveController:
             self.params, self.guard, y_past, u_past, self.warm_p, self.last_good_u, self.trust,
             self._key, _raw_key(key) if use_key else self._override, use_key,
             np.asarray(realised, y_past.dtype))
-        report = np.asarray(report)
-        n_u = self.controller.n_u
-        self.last = {"predicted_cost": float(report[n_u]), "n_evals": int(report[n_u + 1]),
-                     "drift": float(report[n_u + 2]), "guarded": bool(report[n_u + 3]),
-                     "trust_radius": float(report[n_u + 4])}
-        return report[:n_u]
+        return np.asarray(report)
 
     def close(self) -> None:
         """Stop the isolated worker (nothing to do in-process)."""
@@ -207,7 +220,7 @@ class _DecisionWorker:
     A plain ``python -c`` subprocess over a socket pair (not ``multiprocessing``'s spawn,
     which would re-import the caller's main script)."""
 
-    def __init__(self, live: LiveController, core: int | None):
+    def __init__(self, live: LiveController, core: int | None, spin_s: float):
         import os
         import socket
         import subprocess
@@ -236,24 +249,31 @@ class _DecisionWorker:
         theirs.close()
         self._socket = ours
         self._conn = Connection(os.dup(ours.fileno()))
+        self._spin_s = spin_s
+        self._no_key = np.zeros_like(np.asarray(live._key, np.uint32))
         self._conn.send((path, jax.tree_util.tree_map(np.asarray, live.guard),
-                         np.asarray(live._key), core, bool(jax.config.jax_enable_x64)))
+                         np.asarray(live._key), core, bool(jax.config.jax_enable_x64), spin_s))
         status = self._conn.recv()
         if status != "ready":
             self.close()
             raise RuntimeError(f"the isolated decision worker failed to start: {status}")
 
-    def decide(self, y_past, u_past, key, realised):
-        self._conn.send((y_past, u_past, None if key is None else np.asarray(_raw_key(key)),
-                         realised))
-        reply = self._conn.recv()
-        if isinstance(reply, str):
-            raise RuntimeError(f"the isolated decision worker failed: {reply}")
-        return reply
+    def decide(self, y_past, u_past, key, realised) -> np.ndarray:
+        """The worker's packed report for one decision (``LiveController._step``)."""
+        key = self._no_key if key is None else np.asarray(_raw_key(key), np.uint32)
+        if key.shape != self._no_key.shape:
+            raise ValueError(f"key must be a key of the controller's kind, raw shape "
+                             f"{self._no_key.shape}; got {key.shape}")
+        self._conn.send_bytes(_pack_request(y_past, u_past, key, key is not self._no_key,
+                                            realised))
+        reply = _receive(self._conn, self._spin_s, raw=True)
+        if reply[:1] == _FAILED:
+            raise RuntimeError(f"the isolated decision worker failed: {reply[1:].decode()}")
+        return np.frombuffer(reply[1:], dtype=np.dtype(reply[:1].decode()))
 
     def close(self) -> None:
         try:
-            self._conn.send(None)
+            self._conn.send_bytes(b"")
         except (BrokenPipeError, OSError):
             pass
         try:
@@ -265,6 +285,39 @@ class _DecisionWorker:
         self._folder.cleanup()
 
 
+def _receive(conn, spin_s: float, raw: bool = False):
+    """``conn.recv()`` (``recv_bytes`` if ``raw``), after busy-polling the pipe for up to
+    ``spin_s`` seconds, so that a message arriving within ``spin_s`` does not pay the
+    sleeping process's wake-up."""
+    if spin_s > 0 and not conn.poll(0):
+        deadline = time.perf_counter() + spin_s
+        while not conn.poll(0) and time.perf_counter() < deadline:
+            pass
+    return conn.recv_bytes() if raw else conn.recv()
+
+
+# A decision's messages are raw bytes, not pickles (pickling both ways costs about 20 us):
+# the request is [use_key: 1 byte][realised: float64][key: uint32 ...][y_past, u_past: float64],
+# the reply [dtype char][report] or [_FAILED][traceback].
+_FAILED = b"!"
+
+
+def _pack_request(y_past, u_past, key, use_key: bool, realised: float) -> bytes:
+    return b"".join([bytes([use_key]), np.float64(realised).tobytes(), key.tobytes(),
+                     np.ascontiguousarray(y_past, np.float64).tobytes(),
+                     np.ascontiguousarray(u_past, np.float64).tobytes()])
+
+
+def _unpack_request(message: bytes, key_size: int, y_shape, u_shape):
+    """``(y_past, u_past, key or None, realised)`` from :func:`_pack_request`'s bytes."""
+    realised = float(np.frombuffer(message, np.float64, 1, offset=1)[0])
+    key = np.frombuffer(message, np.uint32, key_size, offset=9)
+    values = np.frombuffer(message, np.float64, offset=9 + 4 * key_size)
+    n_y = int(np.prod(y_shape))
+    y_past, u_past = values[:n_y].reshape(y_shape), values[n_y:].reshape(u_shape)
+    return y_past, u_past, (key if message[0] else None), realised
+
+
 def _serve(fd: int) -> None:
     """The worker's loop: pin, start JAX, load the controller, answer decisions."""
     import os
@@ -272,7 +325,7 @@ def _serve(fd: int) -> None:
     from multiprocessing.connection import Connection
 
     conn = Connection(fd)
-    path, guard, key, core, x64 = conn.recv()
+    path, guard, key, core, x64, spin_s = conn.recv()
     os.sched_setaffinity(0, {core})  # before the first JAX computation sizes XLA's pool
     try:
         jax.config.update("jax_enable_x64", x64)
@@ -281,21 +334,25 @@ def _serve(fd: int) -> None:
         controller, params = load_controller(path)
         guard = jax.tree_util.tree_map(jnp.asarray, guard)
         live = LiveController(controller, params, jnp.asarray(key), guard)
+        key_size = int(np.asarray(live._key).size)
+        horizon = controller.settings.horizon
+        shapes = ((horizon, controller.n_y), (horizon, controller.n_u))
         conn.send("ready")
     except Exception:
         conn.send(traceback.format_exc())
         return
     while True:
         try:
-            request = conn.recv()
+            request = _receive(conn, spin_s, raw=True)
         except EOFError:
             return
-        if request is None:
+        if not request:  # the caller's close()
             return
-        y_past, u_past, key, realised = request
         try:
-            u = live._decide_here(y_past, u_past, None if key is None else jnp.asarray(key),
-                                  realised)
-            conn.send((u, live.last))
+            y_past, u_past, key, realised = _unpack_request(request, key_size, shapes[0],
+                                                            shapes[1])
+            report = live._report_here(y_past, u_past,
+                                       None if key is None else jnp.asarray(key), realised)
+            conn.send_bytes(report.dtype.char.encode() + report.tobytes())
         except Exception:
-            conn.send(traceback.format_exc())
+            conn.send_bytes(_FAILED + traceback.format_exc().encode())

@@ -89,10 +89,27 @@ def test_latency_table_quick_times_every_mode_on_the_same_windows(tmp_path):
     from benchmarks.latency import main
 
     out = main(["--quick", "--decisions", "40", "--out", str(tmp_path / "latency.json")])
-    assert [r["mode"] for r in out["rows"]] == ["in-process", "isolated", "pinned by hand"]
+    assert [r["mode"] for r in out["rows"]] == [
+        "in-process", "isolated", "pinned by hand", "isolated, 10 ms apart",
+        "pinned by hand, 10 ms apart"]
     assert all(r["n"] == 40 and 0 < r["p50_ms"] <= r["p95_ms"] <= r["p99_ms"]
                for r in out["rows"])
     assert json.loads((tmp_path / "latency.json").read_text()) == out
+
+
+@pytest.mark.slow
+def test_scale_quick_runs_every_case_and_the_old_walk_gives_the_same_closed_loops(tmp_path):
+    from benchmarks.scale import main
+
+    out = main(["--quick", "--out", str(tmp_path / "scale.json")])
+    cases = {r["path"]: {name: case["walk"] for name, case in r["cases"].items()}
+             for r in out["rows"]}
+    assert cases == {"mlp": {"before": "none", "after": "none"},
+                     "forest": {"before": "node-indexed", "old walk": "node-indexed",
+                                "after": "record-carried"}}
+    forest = next(r for r in out["rows"] if r["path"] == "forest")
+    assert forest["walk_same_y"] and forest["walk_speedup"] > 0
+    assert json.loads((tmp_path / "scale.json").read_text()) == out
 
 
 @pytest.mark.slow

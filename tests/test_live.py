@@ -88,7 +88,20 @@ def test_isolated_controller_decides_exactly_as_in_process():
             y_past, u_past = np.asarray(y[k:k + HORIZON]), np.asarray(u[k:k + HORIZON])
             np.testing.assert_array_equal(away(y_past, u_past), here(y_past, u_past))
             assert away.last == here.last
+        override = jax.random.PRNGKey(11)  # a call's own key, sent as raw bytes
+        np.testing.assert_array_equal(away(y_past, u_past, key=override),
+                                      here(y_past, u_past, key=override))
+        assert away.last == here.last
         with pytest.raises(ValueError, match="u_past must have shape"):
             away(y_past, u_past[:3])
+    # Without busy-polling (every message waits in a blocking read) the decisions are the same.
+    here = LiveController(controller, params, key)
+    with LiveController(controller, params, key, isolate=True, spin_s=0) as away:
+        for k in range(3):
+            y_past, u_past = np.asarray(y[k:k + HORIZON]), np.asarray(u[k:k + HORIZON])
+            np.testing.assert_array_equal(away(y_past, u_past), here(y_past, u_past))
     with pytest.raises(ValueError, match="core must be one of"):
         LiveController(controller, params, key, isolate=True, core=10_000)
+    for bad in (-1.0, float("nan"), "2ms", True):
+        with pytest.raises(ValueError, match="spin_s must be"):
+            LiveController(controller, params, key, isolate=True, spin_s=bad)
