@@ -180,7 +180,12 @@ class IterateConfig:
     ``candidates``: fit this many surrogates on the open-loop learning set (initialisation
     seeds ``seed + 1000 j`` of the surrogate's own ``seed``) and start from the one whose
     held-out closed loops are best; needs ``keep_if_not_worse`` (the same check runs, whose
-    samples count too) and a surrogate with a ``seed``. 1: the one fit of the config."""
+    samples count too) and a surrogate with a ``seed``. 1: the one fit of the config.
+
+    ``pool_dropped_windows``: a dropped round drops its fit but not its windows: they stay in
+    the pool that every later round's refit learns from (they are the plant's own record of
+    the profiles the controller picked, often where the surrogate was wrong). Needs
+    ``keep_if_not_worse``. Off: a dropped round's windows go with its fit."""
 
     rounds: int = 0
     n_states: int = 9
@@ -193,6 +198,7 @@ class IterateConfig:
     check_seed: int = 500
     check_t_final: float = 30.0
     candidates: int = 1
+    pool_dropped_windows: bool = False
 
     def __post_init__(self):
         positive_int(self.rounds, "rounds", minimum=0)
@@ -200,6 +206,12 @@ class IterateConfig:
         if self.candidates > 1 and not self.keep_if_not_worse:
             raise ValueError(f"candidates = {self.candidates} picks by the held-out check runs: "
                              f"set keep_if_not_worse = true")
+        if not isinstance(self.pool_dropped_windows, bool):
+            raise ValueError(f"pool_dropped_windows must be true or false; got "
+                             f"{self.pool_dropped_windows!r}")
+        if self.pool_dropped_windows and not self.keep_if_not_worse:
+            raise ValueError("pool_dropped_windows = true keeps the windows of rounds that the "
+                             "held-out check drops: set keep_if_not_worse = true")
         positive_int(self.n_states, "n_states")
         positive_int(self.check_states, "check_states")
         if not self.check_t_final > 0:

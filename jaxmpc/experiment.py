@@ -406,13 +406,17 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     random states, its windows added to the learning set, refit (same seeds). With
     ``iterate.keep_if_not_worse``, a round is kept only when the refitted surrogate does not
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
-    otherwise its windows and its fit are dropped. ``quality``: the held-out quality of
+    otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
+    (then they stay in the pool later refits learn from). ``quality``: the held-out quality of
     ``fitted`` when already measured (by :func:`select_candidate`, whose record counts those
     samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what each
     round ran, added and decided) and the kept fit."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, list(data.rounds)
+    # What the refits learn from: the kept fit's windows, plus, with pool_dropped_windows,
+    # those of dropped rounds (the returned learning set stays the kept fit's own).
+    pool = learning_set
     # Refits change the parameters only, not the surrogate's predict function: one controller.
     controller = make_experiment_controller(setup, fitted)
     gated = config.iterate.keep_if_not_worse
@@ -424,7 +428,7 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
         result, _, run_s = run_closed_loop(setup, controller, fitted.params,
                                            scenario_config=collection)
         added = closed_loop_windows(result, setup)
-        candidate = LearningSet(*(np.concatenate([a, b]) for a, b in zip(learning_set, added)))
+        candidate = LearningSet(*(np.concatenate([a, b]) for a, b in zip(pool, added)))
         collected = window_means(result.y, setup.plant.tau,
                                  collection.report_windows(setup.spec))
         mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
@@ -444,6 +448,9 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                 quality = new_quality
         if record["kept"]:
             learning_set, fitted = candidate, refit
+        if record["kept"] or config.iterate.pool_dropped_windows:
+            pool = candidate
+        record["windows_pooled"] = int(pool.labels.size)
         rounds.append(record)
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
             f"+{added.labels.size} windows, refit test MAE {refit.metrics['mae']:.3e}"

@@ -8,9 +8,11 @@ driven step by step gets the same inputs as :func:`jaxmpc.closed_loop.closed_loo
 
 Latency: one decision is a small computation, and on a multi-core CPU XLA splits it over its
 thread pool, whose hand-offs then cost more than the work (and vary with the other cores'
-load). A real-time controller process is best pinned to one core before JAX starts, e.g.
-``taskset -c 2 python my_loop.py`` or ``os.sched_setaffinity(0, {2})`` before the first JAX
-computation (``python -m benchmarks`` measures both; see the README, "Speed and scale").
+load). ``LiveController(..., isolate=True)`` runs the decisions in a worker process that
+pins itself to one core before its JAX starts, with no pinning of the caller's process; or
+pin the whole process to one core before JAX starts, e.g. ``taskset -c 2 python my_loop.py``
+or ``os.sched_setaffinity(0, {2})`` before the first JAX computation
+(``python -m benchmarks.latency`` measures all three; see the README, "Speed and scale").
 """
 
 from __future__ import annotations

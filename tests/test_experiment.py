@@ -272,3 +272,44 @@ def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_
     # (the first check, before round 1, is counted in round 1).
     assert [r["plant_samples"] for r in rounds] == [150 + 150 + 150, 150 + 150]
     assert new_data.info()["plant_samples"] == 2500 + 450 + 300
+
+
+@pytest.mark.parametrize("pool", [True, False])
+def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monkeypatch):
+    import jaxmpc.experiment as experiment
+    from jaxmpc.experiment import fit_surrogate, iterate_learning, prepare_learning_data
+
+    iterate = {"rounds": 2, "n_states": 3, "t_final": 1.0, "keep_if_not_worse": True,
+               "check_states": 2, "check_t_final": 1.5, "pool_dropped_windows": pool}
+    setup = prepare(config_from_dict(dict(TINY, iterate=iterate)))
+    data = prepare_learning_data(setup, progress=False)
+    fitted = fit_surrogate(data.learning_set, setup)
+    # The held-out check, scripted: the start, round 1 (worse: dropped), round 2 (kept).
+    qualities = iter([0.5, 0.4, 0.6])
+    monkeypatch.setattr(experiment, "held_out_quality", lambda *a: (next(qualities), 150))
+    fitted_on = []
+    real_fit = experiment.fit_surrogate
+
+    def recording_fit(learning_set, *args, **kwargs):
+        fitted_on.append(learning_set.labels.size)
+        return real_fit(learning_set, *args, **kwargs)
+
+    monkeypatch.setattr(experiment, "fit_surrogate", recording_fit)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    first, second = new_data.rounds
+    assert (first["kept"], second["kept"]) == (False, True)
+    n_open_loop, added = data.learning_set.labels.size, first["windows_added"]
+    carried = added if pool else 0  # the dropped round's windows
+    assert fitted_on == [n_open_loop + added, n_open_loop + carried + second["windows_added"]]
+    assert [r["windows_pooled"] for r in new_data.rounds] == [n_open_loop + carried,
+                                                             fitted_on[1]]
+    # The returned learning set is the one the kept fit learned from.
+    assert new_data.learning_set.labels.size == fitted_on[1]
+
+
+def test_pooling_dropped_windows_needs_the_held_out_check():
+    with pytest.raises(ValueError, match="pool_dropped_windows = true .* keep_if_not_worse"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "pool_dropped_windows": True}))
+    with pytest.raises(ValueError, match="pool_dropped_windows must be true or false"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "keep_if_not_worse": True,
+                                             "pool_dropped_windows": "yes"}))
