@@ -105,7 +105,9 @@ class LiveController:
             a wake-up on every message (on a virtual machine, a halted vCPU's wake-up: about
             0.1 ms a round trip here); polling skips it while calls come within ``spin_s``
             of each other, at the price of the worker's core being busy for ``spin_s`` after
-            each decision. ``0`` never polls.
+            each decision. ``0`` never polls, nor does a process that may use one core only
+            (its poll would take the core from the other side). :attr:`spin_s` is the value
+            in use.
 
     Call with ``y_past: (N, n_y)`` = the last ``N`` measurements including the current one,
     ``u_past: (N, n_u)`` = the last ``N`` applied inputs. Returns ``u: (n_u,)`` (NumPy). The
@@ -139,6 +141,8 @@ class LiveController:
         self._score = None if cost is None else jax.jit(cost)
         self.spin_s = float(spin_s)
         self._worker = _DecisionWorker(self, core, self.spin_s) if isolate else None
+        if self._worker is not None:
+            self.spin_s = self._worker.spin_s
 
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, own_key, key,
               use_key, realised):
@@ -251,10 +255,13 @@ class _DecisionWorker:
         theirs.close()
         self._socket = ours
         self._conn = Connection(os.dup(ours.fileno()))
-        self._spin_s = spin_s
+        # Polling on a core the other side needs would take the core from it: with one core
+        # to share, both sides sleep in blocking reads.
+        self.spin_s = spin_s if len(allowed) > 1 else 0.0
         self._no_key = np.zeros_like(np.asarray(live._key, np.uint32))
         self._conn.send((path, jax.tree_util.tree_map(np.asarray, live.guard),
-                         np.asarray(live._key), core, bool(jax.config.jax_enable_x64), spin_s))
+                         np.asarray(live._key), core, bool(jax.config.jax_enable_x64),
+                         self.spin_s))
         status = self._conn.recv()
         if status != "ready":
             self.close()
@@ -268,7 +275,7 @@ class _DecisionWorker:
                              f"{self._no_key.shape}; got {key.shape}")
         self._conn.send_bytes(_pack_request(y_past, u_past, key, key is not self._no_key,
                                             realised))
-        reply = _receive(self._conn, self._spin_s, raw=True)
+        reply = _receive(self._conn, self.spin_s, raw=True)
         if reply[:1] == _FAILED:
             raise RuntimeError(f"the isolated decision worker failed: {reply[1:].decode()}")
         return np.frombuffer(reply[1:], dtype=np.dtype(reply[:1].decode()))

@@ -77,7 +77,7 @@ def test_recordings_with_bad_columns_or_cells_are_clear_errors(tmp_path):
     assert y.shape == (2, 1) and u.shape == (2, 1)
 
 
-def test_isolated_controller_decides_exactly_as_in_process():
+def test_isolated_controller_decides_exactly_as_in_process(monkeypatch):
     p = forest_problem(horizon=HORIZON, n_samples=2000, max_leaf_nodes=100, n_starts=2,
                        n_iterations=8)
     controller, params, y, u = p.controller, p.params, p.y, p.u
@@ -100,6 +100,18 @@ def test_isolated_controller_decides_exactly_as_in_process():
         for k in range(3):
             y_past, u_past = np.asarray(y[k:k + HORIZON]), np.asarray(u[k:k + HORIZON])
             np.testing.assert_array_equal(away(y_past, u_past), here(y_past, u_past))
+    # A caller that may use one core only shares it with the worker: neither side polls.
+    import os
+
+    only = max(os.sched_getaffinity(0))
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {only})
+    here = LiveController(controller, params, key)
+    with LiveController(controller, params, key, isolate=True) as away:
+        assert away.spin_s == 0.0
+        y_past, u_past = np.asarray(y[:HORIZON]), np.asarray(u[:HORIZON])
+        np.testing.assert_array_equal(away(y_past, u_past, key=key),
+                                      here(y_past, u_past, key=key))
+    monkeypatch.undo()
     with pytest.raises(ValueError, match="core must be one of"):
         LiveController(controller, params, key, isolate=True, core=10_000)
     for bad in (-1.0, float("nan"), "2ms", True):
