@@ -92,7 +92,7 @@ def child(args) -> dict:
 
 
 def run_case(config: str, controller: str, overrides: dict, devices, states: int,
-             chunk: int, walk: str = "record-carried") -> dict:
+             chunk: int, walk: str) -> dict:
     command = [sys.executable, "-m", "benchmarks.scale", "--child", "--config", config,
                "--controller", controller, "--overrides", json.dumps(overrides),
                "--states", str(states), "--chunk", str(chunk), "--walk", walk]

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_signal
+from jaxmpc._checks import as_signal, non_negative_number
 from jaxmpc.consistency import initial_trust
 from jaxmpc.controller import Controller
 from jaxmpc.costs import check_cost
@@ -122,9 +122,7 @@ class LiveController:
                  cost=None, isolate: bool = False, core: int | None = None,
                  spin_s: float = 0.002):
         controller.check_params(params)
-        if not (isinstance(spin_s, (int, float)) and not isinstance(spin_s, bool)
-                and np.isfinite(spin_s) and spin_s >= 0):
-            raise ValueError(f"spin_s must be a finite number of seconds >= 0; got {spin_s!r}")
+        spin_s = non_negative_number(spin_s, "spin_s")
         if cost is not None:
             check_cost(cost, controller.settings.horizon, controller.n_y, controller.n_u)
         self.controller = controller
@@ -139,10 +137,8 @@ class LiveController:
         self._key = _raw_key(key)
         self._decide = jax.jit(self._step)
         self._score = None if cost is None else jax.jit(cost)
-        self.spin_s = float(spin_s)
-        self._worker = _DecisionWorker(self, core, self.spin_s) if isolate else None
-        if self._worker is not None:
-            self.spin_s = self._worker.spin_s
+        self._worker = _DecisionWorker(self, core, spin_s) if isolate else None
+        self.spin_s = spin_s if self._worker is None else self._worker.spin_s
 
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, own_key, key,
               use_key, realised):
@@ -269,13 +265,13 @@ class _DecisionWorker:
 
     def decide(self, y_past, u_past, key, realised) -> np.ndarray:
         """The worker's packed report for one decision (``LiveController._step``)."""
-        key = self._no_key if key is None else np.asarray(_raw_key(key), np.uint32)
+        use_key = key is not None
+        key = np.asarray(_raw_key(key), np.uint32) if use_key else self._no_key
         if key.shape != self._no_key.shape:
             raise ValueError(f"key must be a key of the controller's kind, raw shape "
                              f"{self._no_key.shape}; got {key.shape}")
-        self._conn.send_bytes(_pack_request(y_past, u_past, key, key is not self._no_key,
-                                            realised))
-        reply = _receive(self._conn, self.spin_s, raw=True)
+        self._conn.send_bytes(_pack_request(y_past, u_past, key, use_key, realised))
+        reply = _receive(self._conn, self.spin_s)
         if reply[:1] == _FAILED:
             raise RuntimeError(f"the isolated decision worker failed: {reply[1:].decode()}")
         return np.frombuffer(reply[1:], dtype=np.dtype(reply[:1].decode()))
@@ -294,15 +290,14 @@ class _DecisionWorker:
         self._folder.cleanup()
 
 
-def _receive(conn, spin_s: float, raw: bool = False):
-    """``conn.recv()`` (``recv_bytes`` if ``raw``), after busy-polling the pipe for up to
-    ``spin_s`` seconds, so that a message arriving within ``spin_s`` does not pay the
-    sleeping process's wake-up."""
+def _receive(conn, spin_s: float) -> bytes:
+    """``conn.recv_bytes()``, after busy-polling the pipe for up to ``spin_s`` seconds, so
+    that a message arriving within ``spin_s`` does not pay the sleeping process's wake-up."""
     if spin_s > 0 and not conn.poll(0):
         deadline = time.perf_counter() + spin_s
         while not conn.poll(0) and time.perf_counter() < deadline:
             pass
-    return conn.recv_bytes() if raw else conn.recv()
+    return conn.recv_bytes()
 
 
 # A decision's messages are raw bytes, not pickles (pickling both ways costs about 20 us):
@@ -352,14 +347,13 @@ def _serve(fd: int) -> None:
         return
     while True:
         try:
-            request = _receive(conn, spin_s, raw=True)
+            request = _receive(conn, spin_s)
         except EOFError:
             return
         if not request:  # the caller's close()
             return
         try:
-            y_past, u_past, key, realised = _unpack_request(request, key_size, shapes[0],
-                                                            shapes[1])
+            y_past, u_past, key, realised = _unpack_request(request, key_size, *shapes)
             report = live._report_here(y_past, u_past,
                                        None if key is None else jnp.asarray(key), realised)
             conn.send_bytes(report.dtype.char.encode() + report.tobytes())
