@@ -11,10 +11,14 @@ are rendered from (``docs/results/beyond_steady_study.json``).
 
     python examples/beyond_steady.py [--config configs/beyond_steady.toml]
         [--out runs/beyond_steady_study] [--no-reference] [--artifact PATH]
-        [--variants NAME ...]
+        [--variants NAME ...] [--keep-from PATH]
 
 ``--variants`` runs only the named variants; the JSON then holds them and every other
-variant already complete in ``--out`` (in the config's order).
+variant already complete in ``--out`` (in the config's order). ``--keep-from`` takes the
+variants of an earlier JSON (usually the committed artifact) that the config would run
+exactly (:func:`jaxmpc.study.earlier_variants`: same config, same overrides) instead of
+running them, and reports them too; so does its perfect-model yardstick when its states and
+windows are the study's.
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ from pathlib import Path
 from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.experiment import enable_x64
 from jaxmpc.persistence import write_text_atomic
-from jaxmpc.study import complete_variants, plot_study, run_study, study_setups, study_table
+from jaxmpc.study import (complete_variants, earlier_variants, plot_study, run_study,
+                          study_setups, study_table)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import reference_controller  # noqa: E402  (the yardstick, a sibling example)
@@ -53,15 +58,34 @@ def reference_run(config: ExperimentConfig, states, out: Path, settings=None) ->
 
 
 def run(config: ExperimentConfig, out_dir, reference: bool = True, reference_settings=None,
-        progress: bool = True) -> dict:
-    """The study and its yardstick; returns what ``beyond_steady_study.json`` holds."""
+        progress: bool = True, earlier: dict | None = None) -> dict:
+    """The study and its yardstick; returns what ``beyond_steady_study.json`` holds.
+    ``earlier``: an earlier such summary whose variants (and yardstick) are reported instead
+    of run where the config would run them exactly (:func:`jaxmpc.study.earlier_variants`)."""
     enable_x64()
     out = Path(out_dir)
-    summary = run_study(config, out, progress=progress, plots=False)
+    kept = earlier_variants(config, earlier) if earlier else {}
+    to_run = {name: overrides for name, overrides in config.study.variants.items()
+              if name not in kept}
+    if not to_run:
+        raise ValueError("every variant of the study is in the earlier summary: nothing to run")
+    summary = run_study(config.with_value("study.variants", to_run), out, progress=progress,
+                        plots=False)
+    summary["variants"] = {name: kept.get(name) or summary["variants"][name]
+                           for name in config.study.variants}
+    summary["study"]["variants"] = json.loads(json.dumps(config.study.variants))
+    summary["config"] = config.to_dict()
     extra = {}
     if reference:
-        ref = reference_run(config, summary["initial_states"], out / "reference",
-                            reference_settings)
+        windows = [list(map(float, w)) for w in config.study.windows]
+        earlier_ref = (earlier or {}).get("perfect_model")
+        if (kept and earlier_ref and earlier["initial_states"] == summary["initial_states"]
+                and earlier["windows"] == windows):
+            ref = {"average": earlier_ref["average"], "per_state": earlier_ref["per_state"],
+                   "run_s_including_compile": earlier_ref["run_s"]}
+        else:
+            ref = reference_run(config, summary["initial_states"], out / "reference",
+                                reference_settings)
         headline = summary["headline"]
         summary["perfect_model"] = {"name": "perfect model, all inputs free, alpha 0.3",
                                 "average": ref["average"], "per_state": ref["per_state"],
@@ -83,20 +107,30 @@ def main(argv=None):
     parser.add_argument("--no-reference", action="store_true")
     parser.add_argument("--variants", nargs="+", default=None, metavar="NAME",
                         help="run only these variants (and report those complete in --out)")
+    parser.add_argument("--keep-from", type=Path, default=None, metavar="PATH",
+                        help="report the variants of this earlier JSON that the config would "
+                             "run exactly, instead of running them")
     parser.add_argument("--artifact", type=Path, default=None,
                         help="also copy the JSON here (docs/results/beyond_steady_study.json)")
     args = parser.parse_args(argv)
     config = load_config(args.config)
     study_setups(config)  # every run checked before the first
+    earlier = None
+    if args.keep_from is not None:
+        try:
+            earlier = json.loads(args.keep_from.read_text())
+        except (OSError, ValueError) as err:
+            parser.error(f"--keep-from {args.keep_from}: {err}")
     if args.variants:
         unknown = sorted(set(args.variants) - set(config.study.variants))
         if unknown:
             parser.error(f"--variants: no such variant(s) in [study]: {unknown}")
         done = set(complete_variants(config, args.out))
+        done |= set(earlier_variants(config, earlier)) if earlier else set()
         config = config.with_value("study.variants", {
             name: overrides for name, overrides in config.study.variants.items()
             if name in args.variants or name in done})
-    run(config, args.out, reference=not args.no_reference)
+    run(config, args.out, reference=not args.no_reference, earlier=earlier)
     if args.artifact is not None:
         shutil.copyfile(Path(args.out) / "beyond_steady_study.json", args.artifact)
         shutil.copyfile(Path(args.out) / "study.png", args.artifact.with_suffix(".png"))

@@ -185,7 +185,12 @@ class IterateConfig:
     ``pool_dropped_windows``: a dropped round drops its fit but not its windows: they stay in
     the pool that every later round's refit learns from (they are the plant's own record of
     the profiles the controller picked, often where the surrogate was wrong). Needs
-    ``keep_if_not_worse``. Off: a dropped round's windows go with its fit."""
+    ``keep_if_not_worse``. Off: a dropped round's windows go with its fit.
+
+    ``warm_start``: each refit continues from the kept fit's parameters (the surrogate kind's
+    ``refit``; for the MLP its ``refit_learning_rate`` and ``refit_epochs``) instead of a
+    fresh initialisation, so that what a round changes comes from its windows rather than
+    from a new draw of the initialisation. Off: every refit starts afresh."""
 
     rounds: int = 0
     n_states: int = 9
@@ -199,6 +204,7 @@ class IterateConfig:
     check_t_final: float = 30.0
     candidates: int = 1
     pool_dropped_windows: bool = False
+    warm_start: bool = False
 
     def __post_init__(self):
         positive_int(self.rounds, "rounds", minimum=0)
@@ -209,6 +215,8 @@ class IterateConfig:
         if not isinstance(self.pool_dropped_windows, bool):
             raise ValueError(f"pool_dropped_windows must be true or false; got "
                              f"{self.pool_dropped_windows!r}")
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"warm_start must be true or false; got {self.warm_start!r}")
         if self.pool_dropped_windows and not self.keep_if_not_worse:
             raise ValueError("pool_dropped_windows = true keeps the windows of rounds that the "
                              "held-out check drops: set keep_if_not_worse = true")

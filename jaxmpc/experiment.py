@@ -85,6 +85,10 @@ def prepare(config: ExperimentConfig) -> Setup:
     checked = config.iterate.rounds or config.iterate.candidates > 1
     if checked and config.iterate.keep_if_not_worse:
         closed_loop_checks(config.iterate.check_scenarios(), spec, horizon, "iterate")
+    if (config.iterate.rounds and config.iterate.warm_start
+            and config.surrogate.surrogate.refit is None):
+        raise ValueError(f"iterate.warm_start = true continues each refit from the kept fit, "
+                         f"but surrogate kind {config.surrogate.kind!r} has no refit")
     seeded = "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}
     if config.iterate.candidates > 1 and not seeded:
         raise ValueError(f"iterate.candidates = {config.iterate.candidates} varies the "
@@ -145,14 +149,17 @@ class FittedSurrogate(NamedTuple):
         return self.kind.predict
 
 
-def fit_surrogate(learning_set: LearningSet, setup: Setup,
-                  progress: bool = False) -> FittedSurrogate:
-    """Fit on the train split, evaluate the plain mean on the test split (66/33 default)."""
+def fit_surrogate(learning_set: LearningSet, setup: Setup, progress: bool = False,
+                  init=None) -> FittedSurrogate:
+    """Fit on the train split, evaluate the plain mean on the test split (66/33 default).
+    ``init``: fitted parameters to continue from (the kind's ``refit``) instead of a fresh
+    fit."""
     config, kind = setup.config, setup.surrogate
     train, test = config.learning.split(len(learning_set.labels))
     start = time.perf_counter()
-    fitted = kind.fit(learning_set.features[train], learning_set.labels[train],
-                      config.surrogate.settings, progress)
+    rows = (learning_set.features[train], learning_set.labels[train],
+            config.surrogate.settings, progress)
+    fitted = kind.fit(*rows) if init is None else kind.refit(init, *rows)
     fit_s = time.perf_counter() - start
     mean_params = kind.mean_params(fitted.params)
     predict_rows = jax.jit(jax.vmap(lambda f: kind.predict(mean_params, f)))
@@ -403,7 +410,8 @@ def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                      progress: bool = True, quality: float | None = None):
     """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
-    random states, its windows added to the learning set, refit (same seeds). With
+    random states, its windows added to the learning set, refit (same seeds; with
+    ``iterate.warm_start``, continued from the kept fit's parameters). With
     ``iterate.keep_if_not_worse``, a round is kept only when the refitted surrogate does not
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
     otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
@@ -432,7 +440,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
         collected = window_means(result.y, setup.plant.tau,
                                  collection.report_windows(setup.spec))
         mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
-        refit = fit_surrogate(candidate, setup, progress=progress)
+        refit = fit_surrogate(candidate, setup, progress=progress,
+                              init=fitted.params if config.iterate.warm_start else None)
         # Every sample of the collection (and check) runs is a sample of the plant.
         record = {"round": r + 1, "collection_mean_y": mean_y,
                   "windows_added": int(added.labels.size),

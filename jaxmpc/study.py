@@ -107,6 +107,30 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
     return metrics if same else None
 
 
+def _shared(table: dict) -> dict:
+    """A config table as JSON gives it back, without its study's variants (what every
+    variant of the study shares)."""
+    shared = json.loads(json.dumps(table))
+    shared.get("study", {}).pop("variants", None)
+    return shared
+
+
+def earlier_variants(config: ExperimentConfig, earlier: dict) -> dict[str, dict]:
+    """The variants of an earlier study summary ``earlier`` (what :func:`summarise_study`
+    returned, e.g. a committed artifact) that ``config.study`` would run exactly: the same
+    summary format, the same config in every section (the study's seeds, states and windows
+    included) but the list of variants, and the same overrides. ``{name: variant summary}``;
+    empty when the configs differ. This lets a study grow by a variant when the run folders
+    of the others are gone, without rerunning them."""
+    if earlier.get("format") != STUDY_FORMAT:
+        return {}
+    if _shared(earlier.get("config", {})) != _shared(config.to_dict()):
+        return {}
+    wanted = json.loads(json.dumps(config.study.variants))
+    return {name: variant for name, variant in earlier.get("variants", {}).items()
+            if name in wanted and variant.get("overrides") == wanted[name]}
+
+
 def complete_variants(config: ExperimentConfig, out_dir: str | Path) -> list[str]:
     """The variants of ``config.study`` whose every data seed has a complete run of the same
     config in ``out_dir`` (what :func:`run_study` would reuse)."""

@@ -313,3 +313,44 @@ def test_pooling_dropped_windows_needs_the_held_out_check():
     with pytest.raises(ValueError, match="pool_dropped_windows must be true or false"):
         config_from_dict(dict(TINY, iterate={"rounds": 1, "keep_if_not_worse": True,
                                              "pool_dropped_windows": "yes"}))
+
+
+def test_warm_started_rounds_continue_from_the_kept_fit(monkeypatch):
+    import jaxmpc.experiment as experiment
+    from jaxmpc.experiment import fit_surrogate, iterate_learning, prepare_learning_data
+
+    iterate = {"rounds": 3, "n_states": 2, "t_final": 1.0, "keep_if_not_worse": True,
+               "check_states": 2, "check_t_final": 1.5, "warm_start": True}
+    setup = prepare(config_from_dict(dict(TINY_MLP, iterate=iterate)))
+    data = prepare_learning_data(setup, progress=False)
+    fitted = fit_surrogate(data.learning_set, setup)
+    # The held-out check, scripted: the start, round 1 (kept), round 2 (dropped), round 3.
+    qualities = iter([0.5, 0.6, 0.4, 0.7])
+    monkeypatch.setattr(experiment, "held_out_quality", lambda *a: (next(qualities), 150))
+    inits, refits = [], []
+    real_fit = experiment.fit_surrogate
+
+    def recording_fit(learning_set, setup, progress=False, init=None):
+        inits.append(init)
+        refits.append(real_fit(learning_set, setup, progress, init=init))
+        return refits[-1]
+
+    monkeypatch.setattr(experiment, "fit_surrogate", recording_fit)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    assert [r["kept"] for r in new_data.rounds] == [True, False, True]
+    # Round 1 continues from the first fit; rounds 2 and 3 from round 1's (round 2 dropped).
+    assert inits[0] is fitted.params
+    assert inits[1] is refits[0].params and inits[2] is refits[0].params
+    assert new_fit is refits[2]
+    # A continued fit keeps the standardisation its weights were trained in.
+    np.testing.assert_array_equal(new_fit.params.x_mean, fitted.params.x_mean)
+    assert float(new_fit.params.y_std) == float(fitted.params.y_std)
+
+
+def test_warm_start_needs_a_surrogate_that_can_be_refitted():
+    iterate = {"rounds": 1, "warm_start": True}
+    with pytest.raises(ValueError, match="iterate.warm_start .* 'forest' has no refit"):
+        prepare(config_from_dict(dict(TINY, iterate=iterate)))
+    prepare(config_from_dict(dict(TINY_MLP, iterate=iterate)))
+    with pytest.raises(ValueError, match="warm_start must be true or false"):
+        config_from_dict(dict(TINY_MLP, iterate={"rounds": 1, "warm_start": 1}))

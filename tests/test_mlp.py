@@ -1,3 +1,5 @@
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -6,7 +8,8 @@ import pytest
 from jaxmpc.controller import make_controller
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
-from jaxmpc.surrogates.mlp import MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
+from jaxmpc.surrogates.mlp import (MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict,
+                                   refit_mlp)
 from helpers import flat_settings
 
 SETTINGS = MLPTrainSettings(widths=(32, 32), max_epochs=40, patience=10, batch_size=128,
@@ -141,3 +144,44 @@ def test_ensemble_prediction_is_mean_plus_weighted_spread(fitted):
     weighted = fit.params.replace(spread_weight=jnp.asarray(2.0))
     assert float(mlp_predict(weighted, row)) == pytest.approx(
         members.mean() + 2.0 * members.std(), rel=1e-5)
+
+
+def test_a_refit_continues_from_the_fitted_weights(fitted):
+    x, y, fit = fitted
+    continued = refit_mlp(fit.params, x[:2500], y[:2500], SETTINGS, progress=False)
+    # The continued fit keeps the standardisation its weights were trained in, and runs on
+    # the refit's budget with its learning rate.
+    for field in ("x_mean", "x_std", "y_mean", "y_std"):
+        np.testing.assert_array_equal(getattr(continued.params, field), getattr(fit.params, field))
+    assert len(continued.history) <= SETTINGS.refit_epochs
+    budget = dataclasses.replace(SETTINGS, learning_rate=SETTINGS.refit_learning_rate,
+                                 max_epochs=SETTINGS.refit_epochs)
+    same = fit_mlp(x[:2500], y[:2500], budget, progress=False, init=fit.params)
+    for a, b in zip(jax.tree_util.tree_leaves(continued.params),
+                    jax.tree_util.tree_leaves(same.params)):
+        np.testing.assert_array_equal(a, b)
+    # It starts where the fit is (its first validation loss is the fit's level, far below a
+    # fresh start's) and it stays as good on rows it never saw.
+    fresh = fit_mlp(x[:2500], y[:2500], SETTINGS, progress=False)
+    assert continued.history[0] < 0.5 * fresh.history[0]
+    pred = np.asarray(jax.vmap(lambda f: mlp_predict(continued.params, f))(jnp.asarray(x[2500:])))
+    r2 = 1 - np.sum((pred - y[2500:]) ** 2) / np.sum((y[2500:] - y[2500:].mean()) ** 2)
+    assert r2 > 0.95
+
+
+def test_a_refit_needs_parameters_its_settings_can_continue(fitted):
+    x, y, fit = fitted
+    with pytest.raises(ValueError, match="widths"):
+        refit_mlp(fit.params, x[:1000], y[:1000],
+                  MLPTrainSettings(widths=(16, 16), n_members=3), progress=False)
+    with pytest.raises(ValueError, match="3 members; the settings have n_members = 2"):
+        refit_mlp(fit.params, x[:1000], y[:1000],
+                  MLPTrainSettings(widths=(32, 32), n_members=2), progress=False)
+    with pytest.raises(ValueError, match="expects 9 features"):
+        refit_mlp(fit.params, x[:1000, :8], y[:1000], SETTINGS, progress=False)
+    with pytest.raises(ValueError, match="init must be MLPParams"):
+        fit_mlp(x[:1000], y[:1000], SETTINGS, progress=False, init={"weights": 1})
+    with pytest.raises(ValueError, match="refit_epochs"):
+        MLPTrainSettings(refit_epochs=0)
+    with pytest.raises(ValueError, match="refit_learning_rate must be finite and > 0"):
+        MLPTrainSettings(refit_learning_rate=float("nan"))

@@ -7,7 +7,8 @@ import pytest
 
 from jaxmpc.cli import main
 from jaxmpc.config import config_from_dict
-from jaxmpc.study import complete_variants, run_study, seeded_config, study_setups
+from jaxmpc.study import (complete_variants, earlier_variants, run_study, seeded_config,
+                          study_setups)
 
 TINY_STUDY = {
     "name": "tiny_study",
@@ -93,6 +94,17 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
     assert complete_variants(config, tmp_path / "study") == ["shipped"]
     other = config.with_value("excitation.n_samples", 2400)
     assert complete_variants(other, tmp_path / "study") == []
+    # An earlier summary's variants are reused only where the config would run them exactly:
+    # a grown study keeps them, a changed override or any other setting does not.
+    assert list(earlier_variants(config, summary)) == ["shipped", "one tree"]
+    variants = TINY_STUDY["study"]["variants"]
+    grown = config.with_value("study.variants", {**variants, "two": {"features.horizon": 10}})
+    assert list(earlier_variants(grown, summary)) == ["shipped", "one tree"]
+    changed = config.with_value("study.variants", {**variants, "one tree": {
+        "surrogate.forest.n_estimators": 2}})
+    assert list(earlier_variants(changed, summary)) == ["shipped"]
+    assert earlier_variants(other, summary) == {}
+    assert earlier_variants(config, dict(summary, format=0)) == {}
 
 
 def test_bad_study_configs_fail_before_any_run(tmp_path):

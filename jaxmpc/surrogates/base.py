@@ -39,6 +39,9 @@ class SurrogateKind:
         mean_params: ``params -> params`` predicting the plain mean (no spread penalty), for
             fit diagnostics; identity where there is no spread.
         differentiable: ``predict`` has useful gradients (gradient searches allowed).
+        refit: ``refit(params, features, labels, settings, progress) -> Fitted``: continue
+            from fitted ``params`` on new rows (``[iterate] warm_start``); ``None``: the kind
+            can only be fitted afresh.
     """
 
     name: str
@@ -50,6 +53,7 @@ class SurrogateKind:
     from_arrays: Callable[[dict, dict], Any]
     mean_params: Callable[[Any], Any] = lambda params: params
     differentiable: bool = False
+    refit: Callable[..., Fitted] | None = None
 
 
 #: Surrogate kinds by name; add one with :func:`register_surrogate`.

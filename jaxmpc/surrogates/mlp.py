@@ -138,7 +138,11 @@ def check_mlp_params(params: MLPParams, n_features: int) -> None:
 @dataclasses.dataclass(frozen=True)
 class MLPTrainSettings:
     """Training settings (static). ``validation_fraction`` of the training rows is held out
-    for early stopping with ``patience`` epochs."""
+    for early stopping with ``patience`` epochs.
+
+    ``refit_learning_rate`` and ``refit_epochs``: the peak learning rate and the epoch budget
+    of a *warm-started* refit (:func:`refit_mlp`, ``[iterate] warm_start``), which continues
+    from fitted weights instead of a fresh initialisation, so it needs fewer, smaller steps."""
 
     widths: tuple[int, ...] = (64, 64)
     activation: str = "swish"
@@ -156,9 +160,15 @@ class MLPTrainSettings:
     support_weight: float = 0.0
     support_centres: int = 256
     support_quantile: float = 0.99
+    refit_learning_rate: float = 1e-3
+    refit_epochs: int = 50
 
     def __post_init__(self):
         positive_int(self.n_members, "n_members")
+        positive_int(self.refit_epochs, "refit_epochs")
+        if not (np.isfinite(self.refit_learning_rate) and self.refit_learning_rate > 0):
+            raise ValueError(f"refit_learning_rate must be finite and > 0; got "
+                             f"{self.refit_learning_rate!r}")
         check_spread_weight(self.spread_weight)
         if not (np.isfinite(self.support_weight) and self.support_weight >= 0):
             raise ValueError(f"support_weight must be finite and >= 0; got "
@@ -194,15 +204,22 @@ class MLPFit(NamedTuple):
 
 
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
-            progress: bool = True) -> MLPFit:
+            progress: bool = True, init: MLPParams | None = None) -> MLPFit:
     """Fit the MLP ensemble with AdamW, a warm-up + cosine learning-rate schedule, minibatches
     and early stopping on a validation split (each member keeps its best-validation weights;
     training stops when the members' mean validation loss has not improved for ``patience``
     epochs). Training runs in ``settings.dtype`` (float32 by default: 2-3x faster on CPU).
 
+    Args:
+        features: ``(n, n_features)``; labels: ``(n,)``.
+        init: start from these fitted parameters (their weights *and* their standardisation,
+            which the weights are tied to) instead of a fresh initialisation; ``settings``
+            must have their widths, activation and number of members. ``None``: a fresh fit.
+
     Raises:
-        ValueError: non-finite features or labels, mismatched rows, too few rows, or a
-            non-finite training loss (divergence is reported, never returned as NaN weights).
+        ValueError: non-finite features or labels, mismatched rows, too few rows, an ``init``
+            that does not match ``settings`` or the features, or a non-finite training loss
+            (divergence is reported, never returned as NaN weights).
     """
     features = finite_array(features, "features", ndim=2)
     labels = finite_array(labels, "labels", ndim=1)
@@ -218,11 +235,17 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                          f" got {features.shape[0]} rows")
     val_idx, train_idx = order[:n_val], order[n_val:]
 
-    x_mean = features[train_idx].mean(0)
-    x_std = features[train_idx].std(0)
-    x_std = np.where(x_std > 0, x_std, 1.0)  # a constant feature carries no information
-    y_mean, y_std = labels[train_idx].mean(), labels[train_idx].std()
-    y_std = y_std if y_std > 0 else 1.0
+    if init is None:
+        x_mean = features[train_idx].mean(0)
+        x_std = features[train_idx].std(0)
+        x_std = np.where(x_std > 0, x_std, 1.0)  # a constant feature carries no information
+        y_mean, y_std = labels[train_idx].mean(), labels[train_idx].std()
+        y_std = y_std if y_std > 0 else 1.0
+    else:
+        check_init(init, s, features.shape[1])
+        # The weights were trained on these standardised units: keep them.
+        x_mean, x_std = np.asarray(init.x_mean), np.asarray(init.x_std)
+        y_mean, y_std = float(init.y_mean), float(init.y_std)
     if not np.all(np.isfinite([*x_mean, *x_std, y_mean, y_std])):
         raise ValueError("feature or label standardisation is not finite (values too large "
                          "to standardise); rescale the cost or the data")
@@ -233,7 +256,8 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
 
     network = _Network(tuple(s.widths), s.activation)
     member_keys = jax.random.split(jax.random.PRNGKey(s.seed), s.n_members)
-    weights = jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
+    weights = (jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
+               if init is None else init.weights)
     weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
     steps_per_epoch = x_train.shape[0] // s.batch_size
     schedule = optax.warmup_cosine_decay_schedule(
@@ -310,8 +334,42 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     return MLPFit(params, history, best_epoch, time.perf_counter() - start)
 
 
+def check_init(init, settings: MLPTrainSettings, n_features: int) -> None:
+    """Raise ``ValueError`` unless ``init`` is MLP parameters that ``settings`` can continue
+    training: the same widths, activation and members, for ``n_features`` features."""
+    if not isinstance(init, MLPParams):
+        raise ValueError(f"init must be MLPParams; got {type(init).__name__}")
+    check_mlp_params(init, n_features)
+    if tuple(init.widths) != tuple(settings.widths) or init.activation != settings.activation:
+        raise ValueError(f"init has widths {list(init.widths)} and activation "
+                         f"{init.activation!r}; the settings have {list(settings.widths)} and "
+                         f"{settings.activation!r}")
+    if init.n_members != settings.n_members:
+        raise ValueError(f"init has {init.n_members} members; the settings have "
+                         f"n_members = {settings.n_members}")
+
+
+def refit_mlp(params: MLPParams, features, labels,
+              settings: MLPTrainSettings = MLPTrainSettings(), progress: bool = True) -> MLPFit:
+    """Continue training ``params`` on ``features: (n, n_features)``, ``labels: (n,)`` (for
+    iterative learning: the old rows plus new closed-loop ones): :func:`fit_mlp` from
+    ``params``, with ``settings.refit_learning_rate`` and ``settings.refit_epochs``. A fresh
+    initialisation moves the fit more than a few thousand new rows do; continuing from the
+    fitted weights lets the new rows, not the initialisation, decide what changes."""
+    continued = dataclasses.replace(settings, learning_rate=settings.refit_learning_rate,
+                                    max_epochs=settings.refit_epochs)
+    return fit_mlp(features, labels, continued, progress=progress, init=params)
+
+
 def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False) -> Fitted:
     params = fit_mlp(features, labels, settings, progress=progress).params
+    check_mlp_params(params, np.shape(features)[1])
+    return Fitted(params, None)
+
+
+def _refit(params, features, labels, settings: MLPTrainSettings,
+           progress: bool = False) -> Fitted:
+    params = refit_mlp(params, features, labels, settings, progress=progress).params
     check_mlp_params(params, np.shape(features)[1])
     return Fitted(params, None)
 
@@ -377,4 +435,4 @@ def _mean_params(params: MLPParams) -> MLPParams:
 MLP = register_surrogate(SurrogateKind(
     name="mlp", settings=MLPTrainSettings, params_type=MLPParams, fit=_fit,
     predict=mlp_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
-    mean_params=_mean_params, differentiable=True))
+    mean_params=_mean_params, differentiable=True, refit=_refit))
