@@ -97,6 +97,11 @@ BEYOND_STEADY_STUDY = ("docs/results/beyond_steady_study.json",
                        "jaxmpc study configs/beyond_steady.toml")
 ROBUST_STUDY = ("docs/results/beyond_steady_robust_study.json",
                 "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml")
+WARM_START_STUDY = ("docs/results/beyond_steady_warm_start_study.json",
+                    "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
+                    "--variants \"robust, fresh seeds\" \"robust + warm-started refits\" "
+                    "\"robust + warm-started refits + pooled windows\" "
+                    "--artifact docs/results/beyond_steady_warm_start_study.json")
 
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -365,6 +370,8 @@ SECTIONS = {
     "study-per-seed": study_per_seed,
     "robust-distribution": lambda: study_distribution(ROBUST_STUDY),
     "robust-per-seed": lambda: study_per_seed(ROBUST_STUDY),
+    "warm-start-distribution": lambda: study_distribution(WARM_START_STUDY),
+    "warm-start-per-seed": lambda: study_per_seed(WARM_START_STUDY),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,

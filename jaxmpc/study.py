@@ -107,6 +107,25 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
     return metrics if same else None
 
 
+#: The packages a study's numbers depend on, whose versions its summary records.
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn")
+
+
+def package_versions() -> dict[str, str | None]:
+    """The installed version of each of :data:`PACKAGES` (``None``: not installed). The
+    project pins lower bounds only, so two installs can differ, and so can the numbers of
+    a long closed loop: the summary says which install measured them."""
+    from importlib import metadata
+
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
 def _shared(table: dict) -> dict:
     """A config table as JSON gives it back, without its study's variants (what every
     variant of the study shares)."""
@@ -238,6 +257,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
         "reference": reference,
         "collapse_threshold": threshold,
         "config": config.to_dict(),
+        "packages": package_versions(),
         "variants": variants,
     }
 

@@ -50,6 +50,9 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
     on_disk = json.loads((tmp_path / "study" / "study.json").read_text())
     assert on_disk == summary
     assert summary["headline"] == "mean_y_1_1.6" and summary["n_states"] == 2
+    import jax
+
+    assert summary["packages"]["jax"] == jax.__version__  # which install measured it
     for name in ("shipped", "one tree"):
         variant = summary["variants"][name]
         assert [s["data_seed"] for s in variant["seeds"]] == [3, 4]
