@@ -57,6 +57,15 @@ def non_negative_number(value, name: str) -> float:
     return float(value)
 
 
+def positive_number(value, name: str) -> float:
+    """``value`` as a float; ``ValueError`` unless it is a finite number ``> 0`` (bools
+    rejected)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+            or not (np.isfinite(value) and value > 0):
+        raise ValueError(f"{name} must be finite and > 0; got {value!r}")
+    return float(value)
+
+
 def check_spread_weight(spread_weight) -> float:
     """``spread_weight`` (the weight of the ensemble spread added to a surrogate's mean) as a
     float; ``ValueError`` unless it is a finite number ``>= 0``."""

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_box, positive_int
+from jaxmpc._checks import as_box, non_negative_number, positive_int
 from jaxmpc.consistency import trust_box
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
@@ -66,8 +66,7 @@ class ControllerSettings:
         if self.profile.horizon != self.features.horizon:
             raise ValueError(f"profile.horizon ({self.profile.horizon}) must equal the "
                              f"features' horizon ({self.features.horizon})")
-        if not (self.move_penalty >= 0.0 and np.isfinite(self.move_penalty)):
-            raise ValueError(f"move_penalty must be finite and >= 0; got {self.move_penalty!r}")
+        non_negative_number(self.move_penalty, "move_penalty")
 
     @property
     def horizon(self) -> int:

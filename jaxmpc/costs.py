@@ -12,6 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._checks import non_negative_number
+
 Cost = Callable[[jax.Array, jax.Array], jax.Array]
 
 
@@ -53,8 +55,7 @@ def tracking_cost(reference, input_weight: float = 0.0, input_reference=None) ->
     r = np.atleast_1d(np.asarray(reference, dtype=float))
     if r.ndim != 1 or not np.all(np.isfinite(r)):
         raise ValueError(f"reference must be a finite vector (n_y,); got {reference!r}")
-    if not (input_weight >= 0 and np.isfinite(input_weight)):
-        raise ValueError(f"input_weight must be finite and >= 0; got {input_weight!r}")
+    non_negative_number(input_weight, "input_weight")
     u_r = None if input_reference is None else np.atleast_1d(np.asarray(input_reference, float))
 
     def cost(y_future, u_future):
@@ -83,8 +84,7 @@ def with_output_bounds(cost: Cost, lo=None, hi=None, weight: float = 100.0) -> C
                              f"got {bound!r}")
     if lo_ is not None and hi_ is not None and np.any(lo_ > hi_):
         raise ValueError(f"output bounds need lo <= hi; got lo={lo!r}, hi={hi!r}")
-    if not (weight >= 0 and np.isfinite(weight)):
-        raise ValueError(f"weight must be finite and >= 0; got {weight!r}")
+    non_negative_number(weight, "weight")
 
     def penalised(y_future, u_future):
         violation = jnp.zeros_like(y_future)

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from jaxmpc.controller import make_controller
+from jaxmpc.optimisers import Search
 from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
 from jaxmpc.optimisers.torczon import multistart_torczon
 from jaxmpc.surrogates.mlp import (MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict,
@@ -185,3 +186,17 @@ def test_a_refit_needs_parameters_its_settings_can_continue(fitted):
         MLPTrainSettings(refit_epochs=0)
     with pytest.raises(ValueError, match="refit_learning_rate must be finite and > 0"):
         MLPTrainSettings(refit_learning_rate=float("nan"))
+
+
+@pytest.mark.parametrize("build, message", [
+    (lambda: Search("gradient", gradient_learning_rate=float("nan")),
+     "gradient_learning_rate must be finite and > 0"),
+    (lambda: Search("gradient", gradient_learning_rate=True),
+     "gradient_learning_rate must be finite and > 0"),
+    (lambda: MLPTrainSettings(support_weight=-1.0), "support_weight must be finite and >= 0"),
+    (lambda: MLPTrainSettings(refit_learning_rate=0.0), "refit_learning_rate must be finite"),
+    (lambda: flat_settings(move_penalty=float("inf")), "move_penalty must be finite and >= 0"),
+])
+def test_number_settings_name_themselves_when_bad(build, message):
+    with pytest.raises(ValueError, match=message):
+        build()

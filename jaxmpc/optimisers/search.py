@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import positive_int
+from jaxmpc._checks import positive_int, positive_number
 
 Objective = Callable[[jax.Array, Any], jax.Array]
 
@@ -114,9 +114,7 @@ class Search:
         if not 0.0 < self.initial_step <= 1.0:
             raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
         positive_int(self.gradient_steps, "gradient_steps", minimum=0)
-        if not (self.gradient_learning_rate > 0 and np.isfinite(self.gradient_learning_rate)):
-            raise ValueError(f"gradient_learning_rate must be finite and > 0; "
-                             f"got {self.gradient_learning_rate!r}")
+        positive_number(self.gradient_learning_rate, "gradient_learning_rate")
 
     @property
     def needs_gradient(self) -> bool:

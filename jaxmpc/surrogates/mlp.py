@@ -29,7 +29,8 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from jaxmpc._checks import check_spread_weight, finite_array, positive_int
+from jaxmpc._checks import (check_spread_weight, finite_array, non_negative_number, positive_int,
+                            positive_number)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 
 ACTIVATIONS = {"swish": nn.swish, "tanh": jnp.tanh, "softplus": nn.softplus, "gelu": nn.gelu}
@@ -166,13 +167,9 @@ class MLPTrainSettings:
     def __post_init__(self):
         positive_int(self.n_members, "n_members")
         positive_int(self.refit_epochs, "refit_epochs")
-        if not (np.isfinite(self.refit_learning_rate) and self.refit_learning_rate > 0):
-            raise ValueError(f"refit_learning_rate must be finite and > 0; got "
-                             f"{self.refit_learning_rate!r}")
+        positive_number(self.refit_learning_rate, "refit_learning_rate")
         check_spread_weight(self.spread_weight)
-        if not (np.isfinite(self.support_weight) and self.support_weight >= 0):
-            raise ValueError(f"support_weight must be finite and >= 0; got "
-                             f"{self.support_weight!r}")
+        non_negative_number(self.support_weight, "support_weight")
         positive_int(self.support_centres, "support_centres")
         if not 0.0 < self.support_quantile <= 1.0:
             raise ValueError(f"support_quantile must be in (0, 1]; got "
