@@ -1,3 +1,4 @@
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -156,6 +157,15 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     fields = [f for f in ("plant", "cost", "excitation", "features", "learning", "surrogate",
                           "controller", "guard", "closed_loop", "iterate")]
     assert all(getattr(variant, f) == getattr(robust, f) for f in fields)
+    # configs/beyond_steady_warm_start.toml is the robust config's variant "robust +
+    # warm-started refits", and its study runs on the same seeds, states and windows.
+    warm = load_config(root / "configs" / "beyond_steady_warm_start.toml")
+    variant = robust
+    for key, value in robust.study.variants["robust + warm-started refits"].items():
+        variant = variant.with_value(key, value)
+    assert all(getattr(variant, f) == getattr(warm, f) for f in fields)
+    assert warm.study.variants == {"warm-started refits": {}}
+    assert warm.study == dataclasses.replace(robust.study, variants=warm.study.variants)
 
 
 def test_with_values_is_the_chained_with_value():
