@@ -101,6 +101,7 @@ WARM_START_STUDY = ("docs/results/beyond_steady_warm_start_study.json",
                     "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
                     "--variants \"robust, fresh seeds\" \"robust + warm-started refits\" "
                     "\"robust + warm-started refits + pooled windows\" "
+                    "--reference-from docs/results/beyond_steady_robust_study.json "
                     "--artifact docs/results/beyond_steady_warm_start_study.json")
 
 

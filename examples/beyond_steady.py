@@ -11,13 +11,14 @@ are rendered from (``docs/results/beyond_steady_study.json``).
 
     python examples/beyond_steady.py [--config configs/beyond_steady.toml]
         [--out runs/beyond_steady_study] [--no-reference] [--artifact PATH]
-        [--variants NAME ...] [--keep-from PATH]
+        [--variants NAME ...] [--keep-from PATH] [--reference-from PATH]
 
 ``--variants`` runs only the named variants; the JSON then holds them and every other
 variant already complete in ``--out`` (in the config's order). ``--keep-from`` takes the
 variants of an earlier JSON (usually the committed artifact) that the config would run
 exactly (:func:`jaxmpc.study.earlier_variants`: same config, same overrides) instead of
-running them, and reports them too; so does its perfect-model yardstick when its states and
+running them, and reports them too. ``--reference-from`` takes the perfect-model yardstick
+of an earlier JSON instead of running it (about 30 minutes on 2 cores), when its states and
 windows are the study's.
 """
 
@@ -58,10 +59,13 @@ def reference_run(config: ExperimentConfig, states, out: Path, settings=None) ->
 
 
 def run(config: ExperimentConfig, out_dir, reference: bool = True, reference_settings=None,
-        progress: bool = True, earlier: dict | None = None) -> dict:
+        progress: bool = True, earlier: dict | None = None,
+        earlier_reference: dict | None = None) -> dict:
     """The study and its yardstick; returns what ``beyond_steady_study.json`` holds.
-    ``earlier``: an earlier such summary whose variants (and yardstick) are reported instead
-    of run where the config would run them exactly (:func:`jaxmpc.study.earlier_variants`)."""
+    ``earlier``: an earlier such summary whose variants are reported instead of run where the
+    config would run them exactly (:func:`jaxmpc.study.earlier_variants`).
+    ``earlier_reference``: an earlier such summary whose yardstick is reported instead of run
+    when it was run on the study's states and windows."""
     enable_x64()
     out = Path(out_dir)
     kept = earlier_variants(config, earlier) if earlier else {}
@@ -78,9 +82,9 @@ def run(config: ExperimentConfig, out_dir, reference: bool = True, reference_set
     extra = {}
     if reference:
         windows = [list(map(float, w)) for w in config.study.windows]
-        earlier_ref = (earlier or {}).get("perfect_model")
-        if (kept and earlier_ref and earlier["initial_states"] == summary["initial_states"]
-                and earlier["windows"] == windows):
+        earlier_ref = (earlier_reference or {}).get("perfect_model")
+        if (earlier_ref and earlier_reference["initial_states"] == summary["initial_states"]
+                and earlier_reference["windows"] == windows):
             ref = {"average": earlier_ref["average"], "per_state": earlier_ref["per_state"],
                    "run_s_including_compile": earlier_ref["run_s"]}
         else:
@@ -100,6 +104,16 @@ def run(config: ExperimentConfig, out_dir, reference: bool = True, reference_set
     return summary
 
 
+def read_summary(parser, path: Path | None, flag: str) -> dict | None:
+    """The earlier summary at ``path`` (``None``: none); a parser error if it is unreadable."""
+    if path is None:
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        parser.error(f"{flag} {path}: {err}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default=str(ROOT / "configs" / "beyond_steady.toml"))
@@ -110,17 +124,16 @@ def main(argv=None):
     parser.add_argument("--keep-from", type=Path, default=None, metavar="PATH",
                         help="report the variants of this earlier JSON that the config would "
                              "run exactly, instead of running them")
+    parser.add_argument("--reference-from", type=Path, default=None, metavar="PATH",
+                        help="report the perfect-model yardstick of this earlier JSON, when "
+                             "run on the same states and windows, instead of running it")
     parser.add_argument("--artifact", type=Path, default=None,
                         help="also copy the JSON here (docs/results/beyond_steady_study.json)")
     args = parser.parse_args(argv)
     config = load_config(args.config)
     study_setups(config)  # every run checked before the first
-    earlier = None
-    if args.keep_from is not None:
-        try:
-            earlier = json.loads(args.keep_from.read_text())
-        except (OSError, ValueError) as err:
-            parser.error(f"--keep-from {args.keep_from}: {err}")
+    earlier, earlier_reference = (read_summary(parser, path, flag) for path, flag in (
+        (args.keep_from, "--keep-from"), (args.reference_from, "--reference-from")))
     if args.variants:
         unknown = sorted(set(args.variants) - set(config.study.variants))
         if unknown:
@@ -130,7 +143,8 @@ def main(argv=None):
         config = config.with_value("study.variants", {
             name: overrides for name, overrides in config.study.variants.items()
             if name in args.variants or name in done})
-    run(config, args.out, reference=not args.no_reference, earlier=earlier)
+    run(config, args.out, reference=not args.no_reference, earlier=earlier,
+        earlier_reference=earlier_reference)
     if args.artifact is not None:
         shutil.copyfile(Path(args.out) / "beyond_steady_study.json", args.artifact)
         shutil.copyfile(Path(args.out) / "study.png", args.artifact.with_suffix(".png"))

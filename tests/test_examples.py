@@ -136,12 +136,12 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
     # A rerun reuses the study's runs and the reference run on the same states.
     again = example.run(config, tmp_path, reference_settings=reference, progress=False)
     assert again == summary
-    # Grown by a variant in a new folder, given the earlier summary: its variants and its
-    # yardstick are reported as they were, and only the new variant runs.
+    # Grown by a variant in a new folder, given the earlier summary for its variants and its
+    # yardstick: both are reported as they were, and only the new variant runs.
     grown = config.with_value("study.variants", {**config.study.variants,
                                                  "wider": {"surrogate.mlp.widths": [10]}})
     more = example.run(grown, tmp_path / "grown", reference_settings=reference,
-                       progress=False, earlier=summary)
+                       progress=False, earlier=summary, earlier_reference=summary)
     assert list(more["variants"]) == ["as is", "support", "wider"]
     assert all(more["variants"][name] == summary["variants"][name]
                for name in ("as is", "support"))
