@@ -30,6 +30,7 @@ def load_example(name):
     return module
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_compare_surrogates_runs_tiny(tmp_path):
     compare = load_example("compare_surrogates")
     forest = load_config(ROOT / "configs" / "paper_dof2.toml")
@@ -48,6 +49,7 @@ def test_compare_surrogates_runs_tiny(tmp_path):
     assert len(json.loads((tmp_path / "comparison.json").read_text())) == 2
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_chemostat_example_runs_tiny_for_both_cases(tmp_path):
     chemostat = load_example("chemostat")
     tiny = {"excitation.n_samples": 3000, "features.horizon": 20,

@@ -69,6 +69,7 @@ def test_redesign_keeps_the_numbers_bit_for_bit(config, tmp_path):
             assert got[key] == pytest.approx(want[key], rel=1e-12, abs=0)
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_the_saved_controller_makes_the_runs_decisions(tmp_path):
     run_experiment(config_from_dict(TINY), tmp_path, progress=False, plots=False)
     controller, params = load_controller(tmp_path / "controller.npz")
@@ -162,6 +163,7 @@ def test_a_failed_run_leaves_no_complete_looking_output(tmp_path, monkeypatch):
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_window_metrics_for_the_paper_horizon(tmp_path):
     config = dict(TINY, closed_loop=dict(TINY["closed_loop"], t_final=10.0,
                                          initial_states=[[0.1, 0.1, 0.15]]))
@@ -172,6 +174,7 @@ def test_window_metrics_for_the_paper_horizon(tmp_path):
     assert 0.07 < row["mean_y_6_10"] < 0.1
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     from jaxmpc.experiment import (closed_loop_windows, fit_surrogate, iterate_learning,
                                    make_experiment_controller, prepare_learning_data,
@@ -205,6 +208,7 @@ def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     assert info["n_windows"] == n_open_loop + sum(added)
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_candidates_start_from_the_fit_whose_held_out_runs_are_best():
     from jaxmpc.experiment import (fit_surrogate, held_out_quality, learn_surrogate,
                                    make_experiment_controller, prepare_learning_data)
@@ -241,6 +245,7 @@ def test_candidates_need_the_held_out_check_and_a_seeded_surrogate():
         config_from_dict(dict(TINY, iterate={"candidates": 0}))
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_runs():
     from jaxmpc.experiment import (fit_surrogate, held_out_quality, iterate_learning,
                                    make_experiment_controller, prepare_learning_data)
@@ -274,6 +279,7 @@ def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_
     assert new_data.info()["plant_samples"] == 2500 + 450 + 300
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 @pytest.mark.parametrize("pool", [True, False])
 def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monkeypatch):
     import jaxmpc.experiment as experiment
@@ -315,6 +321,7 @@ def test_pooling_dropped_windows_needs_the_held_out_check():
                                              "pool_dropped_windows": "yes"}))
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_warm_started_rounds_continue_from_the_kept_fit(monkeypatch):
     import jaxmpc.experiment as experiment
     from jaxmpc.experiment import fit_surrogate, iterate_learning, prepare_learning_data

@@ -52,6 +52,7 @@ def run_with_devices(tmp_path, n_devices):
     return np.load(out)
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_sharded_over_four_devices_equals_one_device(tmp_path):
     one, four = run_with_devices(tmp_path, 1), run_with_devices(tmp_path, 4)
     assert int(one["devices"]) == 1 and int(four["devices"]) == 4
@@ -91,6 +92,7 @@ def test_scenario_grid_random_draws_and_seeds():
         prepare(config_from_dict(dict(TINY, closed_loop={**cl, "state_grid": [2, 2]})))
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
     config = config_from_dict(dict(
         TINY,

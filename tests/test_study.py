@@ -44,6 +44,7 @@ def test_seeded_config_sets_every_data_seed_and_the_study_scenarios():
     assert len(with_spec.closed_loop.scenario_states(spec)) == 9 + 2
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys):
     config = config_from_dict(TINY_STUDY)
     summary = run_study(config, tmp_path / "study", progress=False)
