@@ -6,6 +6,7 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -23,6 +24,7 @@ def test_readme_first_lines_are_the_two_commands():
 NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_library_examples_run_in_order_and_print_what_they_say(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # the snippets write files
     blocks = python_blocks()
