@@ -48,22 +48,24 @@ def as_signal(value, name: str) -> np.ndarray:
     return arr
 
 
-def non_negative_number(value, name: str) -> float:
-    """``value`` as a float; ``ValueError`` unless it is a finite number ``>= 0`` (bools
-    rejected)."""
+def _finite_number(value, name: str, positive: bool) -> float:
+    """``value`` as a float; ``ValueError`` unless it is a finite number ``> 0``
+    (``positive``) or ``>= 0`` (bools rejected)."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
-            or not (np.isfinite(value) and value >= 0):
-        raise ValueError(f"{name} must be finite and >= 0; got {value!r}")
+            or not (np.isfinite(value) and (value > 0 if positive else value >= 0)):
+        raise ValueError(f"{name} must be finite and {'>' if positive else '>='} 0; "
+                         f"got {value!r}")
     return float(value)
+
+
+def non_negative_number(value, name: str) -> float:
+    """``value`` as a float; ``ValueError`` unless it is a finite number ``>= 0``."""
+    return _finite_number(value, name, positive=False)
 
 
 def positive_number(value, name: str) -> float:
-    """``value`` as a float; ``ValueError`` unless it is a finite number ``> 0`` (bools
-    rejected)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
-            or not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be finite and > 0; got {value!r}")
-    return float(value)
+    """``value`` as a float; ``ValueError`` unless it is a finite number ``> 0``."""
+    return _finite_number(value, name, positive=True)
 
 
 def check_spread_weight(spread_weight) -> float:

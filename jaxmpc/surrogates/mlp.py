@@ -358,17 +358,18 @@ def refit_mlp(params: MLPParams, features, labels,
     return fit_mlp(features, labels, continued, progress=progress, init=params)
 
 
+def _checked(fit: MLPFit, features) -> Fitted:
+    check_mlp_params(fit.params, np.shape(features)[1])
+    return Fitted(fit.params, None)
+
+
 def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False) -> Fitted:
-    params = fit_mlp(features, labels, settings, progress=progress).params
-    check_mlp_params(params, np.shape(features)[1])
-    return Fitted(params, None)
+    return _checked(fit_mlp(features, labels, settings, progress=progress), features)
 
 
 def _refit(params, features, labels, settings: MLPTrainSettings,
            progress: bool = False) -> Fitted:
-    params = refit_mlp(params, features, labels, settings, progress=progress).params
-    check_mlp_params(params, np.shape(features)[1])
-    return Fitted(params, None)
+    return _checked(refit_mlp(params, features, labels, settings, progress=progress), features)
 
 
 _STATS = ("x_mean", "x_std", "y_mean", "y_std", "spread_weight")
