@@ -196,7 +196,7 @@ def main(argv=None) -> dict:
         "closed_loop_states": states, "mean_path_levels": walk["mean_path_levels"],
         # The past features come first in the regressor; the profile's follow.
         "restriction": restriction_bounds(
-            params, base.n_features - base.knot_features.shape[0] * base.n_u),
+            params, base.n_features - base.knot_features.shape[1] * base.n_u),
         "load_average": {"start": list(load_start), "end": list(os.getloadavg())},
         "rows": results,
     }

@@ -95,8 +95,10 @@ class Controller:
     u_lo: np.ndarray
     u_hi: np.ndarray
     n_y: int
-    knot_features: np.ndarray  # (S m, n_knots): knot values of one channel -> profile features
-    shift: np.ndarray  # (n_knots, n_knots): knot values of the profile delayed by one sample
+    # (n_phases, S m, n_knots): knot values of one channel -> profile features, per phase
+    knot_features: np.ndarray
+    # (n_phases, n_knots, n_knots): knot values of the profile delayed by one sample, per phase
+    shift: np.ndarray
 
     @property
     def n_u(self) -> int:
@@ -105,6 +107,11 @@ class Controller:
     @property
     def n_knots(self) -> int:
         return self.settings.profile.n_knots
+
+    @property
+    def n_phases(self) -> int:
+        """Phases of the decision (:attr:`~jaxmpc.parameterisation.InputProfile.n_phases`)."""
+        return self.settings.profile.n_phases
 
     @property
     def n_features(self) -> int:
@@ -126,23 +133,25 @@ class Controller:
         """Box centre at every knot, ``(n_knots, n_u)``."""
         return jnp.asarray(self.settings.profile.initial_guess(self.u_lo, self.u_hi))
 
-    def regressor_of(self, x, past_features):
-        """The regressor ``[past_features, phi(U(p))]`` of the flat decision ``x``."""
+    def regressor_of(self, x, past_features, phase=0):
+        """The regressor ``[past_features, phi(U(p))]`` of the flat decision ``x`` at
+        ``phase`` (``()`` int; 0 unless the profile is aligned)."""
         p = x.reshape(self.n_knots, self.n_u)
-        future_features = (jnp.asarray(self.knot_features, p.dtype) @ p).T.reshape(-1)
+        knot_features = jnp.asarray(self.knot_features, p.dtype)[phase]
+        future_features = (knot_features @ p).T.reshape(-1)
         return jnp.concatenate([past_features, future_features])
 
     def objective(self, x, args):
         """Predicted cost of the flat decision ``x: (n_knots * n_u,)`` plus the move penalty;
-        ``args = (params, past_features, warm_x)``."""
-        params, past_features, warm_x = args
-        predicted = self.predict(params, self.regressor_of(x, past_features))
+        ``args = (params, past_features, warm_x, phase)``."""
+        params, past_features, warm_x, phase = args
+        predicted = self.predict(params, self.regressor_of(x, past_features, phase))
         if self.settings.move_penalty == 0.0:
             return predicted
         width = jnp.asarray(np.tile(self.u_hi - self.u_lo, self.n_knots), x.dtype)
         return predicted + self.settings.move_penalty * jnp.mean(((x - warm_x) / width) ** 2)
 
-    def decide(self, params, y_past, u_past, warm_p, key, radius=1.0) -> Decision:
+    def decide(self, params, y_past, u_past, warm_p, key, radius=1.0, phase=0) -> Decision:
         """Solve one decision (pure, jit-able, vmap-able).
 
         Args:
@@ -150,6 +159,7 @@ class Controller:
             y_past: ``(N, n_y)``; u_past: ``(N, n_u)``; warm_p: ``(n_knots, n_u)``; key.
             radius: ``()`` trust radius in box widths around ``warm_p``
                 (:func:`jaxmpc.consistency.trust_box`; 1: the whole input box).
+            phase: ``()`` int in ``[0, n_phases)``, the aligned blocks' phase (0 otherwise).
 
         Raises:
             ValueError: (at trace time) an argument of the wrong shape.
@@ -166,21 +176,22 @@ class Controller:
                   for b in self.settings.profile.box(self.u_lo, self.u_hi))
         warm_x = warm_p.reshape(-1).astype(y_past.dtype)
         lo, hi = trust_box(lo, hi, warm_x, radius)
-        args = (params, past_features, warm_x)
+        args = (params, past_features, warm_x, phase)
         result = self.settings.search(self.objective, key, warm_x, args, lo, hi)
         p = result.x.reshape(self.n_knots, self.n_u)
         return Decision(p[0], p, result.f, result.n_evals, result.status,
-                        self.regressor_of(result.x, past_features))
+                        self.regressor_of(result.x, past_features, phase))
 
-    def decide_on(self, params, observation, warm_p, key, radius=1.0) -> Decision:
+    def decide_on(self, params, observation, warm_p, key, radius=1.0, phase=0) -> Decision:
         """:meth:`decide` on ``observation = (y_past, u_past)`` (the receding-horizon step's
         common form, see :func:`jaxmpc.receding_horizon.receding_horizon_step`)."""
         y_past, u_past = observation
-        return self.decide(params, y_past, u_past, warm_p, key, radius)
+        return self.decide(params, y_past, u_past, warm_p, key, radius, phase)
 
-    def warm_start(self, p):
-        """The previous solution shifted by one sample, ``(n_knots, n_u)``."""
-        return jnp.asarray(self.shift, p.dtype) @ p
+    def warm_start(self, p, phase=0):
+        """The plan ``p: (n_knots, n_u)`` decided at ``phase``, one sample later: knot values
+        ``(n_knots, n_u)`` at the next phase."""
+        return jnp.asarray(self.shift, p.dtype)[phase] @ p
 
 
 def make_controller(
@@ -200,6 +211,6 @@ def make_controller(
     positive_int(n_y, "n_y")
     with jax.ensure_compile_time_eval():
         weights = np.asarray(settings.features.matrix())
-    knot_features = weights @ settings.profile.matrix()
+    knot_features = weights @ settings.profile.matrices()
     return Controller(settings, predict, lo, hi, int(n_y), knot_features,
-                      settings.profile.shift())
+                      settings.profile.shifts())

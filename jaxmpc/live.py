@@ -130,6 +130,7 @@ class LiveController:
         self.guard = guard if guard is not None else Guard.disabled(controller.n_features,
                                                                     controller.n_u)
         self.warm_p = controller.initial_guess()
+        self.phase = jnp.int32(0)  # the aligned blocks' phase (InputProfile.aligned)
         self.trust = None  # the consistency guard's state, from the first call's dtype
         self.cost = cost
         self.last_good_u = None
@@ -140,8 +141,8 @@ class LiveController:
         self._worker = _DecisionWorker(self, core, spin_s) if isolate else None
         self.spin_s = spin_s if self._worker is None else self._worker.spin_s
 
-    def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, own_key, key,
-              use_key, realised):
+    def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, phase, own_key,
+              key, use_key, realised):
         """One call's device work in one executable: the key, the decision, the guard, and
         everything the caller reads packed into one vector (one transfer back)."""
         # The controller's own key stream advances only on the calls that use it.
@@ -149,14 +150,14 @@ class LiveController:
         key = jnp.where(use_key, key, split)
         own_key = jnp.where(use_key, own_key, advanced)
         plan, decision, guarded = receding_horizon_step(
-            self.controller, params, guard, PlanState(warm_p, last_good_u, trust),
+            self.controller, params, guard, PlanState(warm_p, last_good_u, trust, phase),
             (y_past, u_past), key, realised)
         dtype = y_past.dtype
         report = jnp.concatenate([guarded.u.astype(dtype), jnp.stack([
             decision.predicted_cost.astype(dtype), decision.n_evals.astype(dtype),
             guarded.drift.astype(dtype), guarded.distrusted.astype(dtype),
             plan.trust.radius.astype(dtype)])])
-        return plan.warm_p, guarded.last_good_u, plan.trust, own_key, report
+        return plan.warm_p, guarded.last_good_u, plan.trust, plan.phase, own_key, report
 
     def _checked(self, y_past, u_past):
         c = self.controller
@@ -191,8 +192,10 @@ class LiveController:
             self.warm_p = jnp.asarray(self.warm_p, y_past.dtype)
             self._override = jnp.zeros_like(self._key)
         use_key = key is not None
-        self.warm_p, self.last_good_u, self.trust, self._key, report = self._decide(
+        (self.warm_p, self.last_good_u, self.trust, self.phase, self._key,
+         report) = self._decide(
             self.params, self.guard, y_past, u_past, self.warm_p, self.last_good_u, self.trust,
+            self.phase,
             self._key, _raw_key(key) if use_key else self._override, use_key,
             np.asarray(realised, y_past.dtype))
         return np.asarray(report)

@@ -74,57 +74,68 @@ class ModelController:
     settings: ModelControllerSettings
     plant: Plant
     cost: Cost
-    profile: np.ndarray  # (N, n_knots) interpolation matrix
-    shift: np.ndarray  # (n_knots, n_knots) warm start: the plan one sample later
+    profile: np.ndarray  # (n_phases, N, n_knots) interpolation matrix per phase
+    shift: np.ndarray  # (n_phases, n_knots, n_knots) warm start: the plan one sample later
 
     @property
     def n_knots(self) -> int:
         return self.settings.profile.n_knots
+
+    @property
+    def n_phases(self) -> int:
+        """Phases of the decision (:attr:`~jaxmpc.parameterisation.InputProfile.n_phases`)."""
+        return self.settings.profile.n_phases
 
     def initial_guess(self):
         """Box centre at every knot, ``(n_knots, n_u)``."""
         return jnp.asarray(self.settings.profile.initial_guess(self.plant.u_lo,
                                                                self.plant.u_hi))
 
-    def horizon_cost(self, x_flat, x_state):
-        """``cost(y[k+1..k+N], U(p))`` predicted by the model from state ``x_state``;
-        ``+inf`` where the solve fails. ``x_flat: (n_knots * n_u,)``."""
+    def horizon_cost(self, x_flat, x_state, phase=0):
+        """``cost(y[k+1..k+N], U(p))`` predicted by the model from state ``x_state``, with the
+        profile at ``phase``; ``+inf`` where the solve fails. ``x_flat: (n_knots * n_u,)``."""
         p = x_flat.reshape(self.n_knots, self.plant.n_u)
-        u = jnp.asarray(self.profile, p.dtype) @ p
+        u = jnp.asarray(self.profile, p.dtype)[phase] @ p
         xs, _, status = simulate(self.plant, x_state, u)
         y_future = jax.vmap(self.plant.output)(xs[1:])
         value = self.cost(y_future, u)
         return jnp.where(status == PLANT_OK, value, jnp.inf)
 
-    def decide(self, x_state, warm_p, key, radius=1.0) -> Decision:
+    def _phased_cost(self, x_flat, args):
+        """:meth:`horizon_cost` as a search objective, ``args = (x_state, phase)``."""
+        return self.horizon_cost(x_flat, *args)
+
+    def decide(self, x_state, warm_p, key, radius=1.0, phase=0) -> Decision:
         """One decision from the state ``x_state: (n_x,)`` (pure, jit-able, vmap-able), in
         the trust box of ``radius`` around ``warm_p`` (:func:`jaxmpc.consistency.trust_box`;
-        1: the whole input box)."""
+        1: the whole input box), at ``phase`` (the aligned blocks'; 0 otherwise)."""
         s, n_u = self.settings, self.plant.n_u
         lo, hi = (jnp.asarray(b, x_state.dtype)
                   for b in s.profile.box(self.plant.u_lo, self.plant.u_hi))
         warm_x = warm_p.reshape(-1).astype(x_state.dtype)
         lo, hi = trust_box(lo, hi, warm_x, radius)
         cold = 0.5 * (lo + hi)[None] if s.cold_start else None
-        result = s.search(self.horizon_cost, key, warm_x, x_state, lo, hi, fixed_starts=cold)
+        result = s.search(self._phased_cost, key, warm_x, (x_state, phase), lo, hi,
+                          fixed_starts=cold)
         p = result.x.reshape(self.n_knots, n_u)
         return Decision(p[0], p, result.f, result.n_evals, result.status, x_state)
 
-    def decide_on(self, params, observation, warm_p, key, radius=1.0) -> Decision:
+    def decide_on(self, params, observation, warm_p, key, radius=1.0, phase=0) -> Decision:
         """:meth:`decide` on the observed state (``params`` is unused: the model is known)."""
         del params
-        return self.decide(observation, warm_p, key, radius)
+        return self.decide(observation, warm_p, key, radius, phase)
 
-    def warm_start(self, p):
-        return jnp.asarray(self.shift, p.dtype) @ p
+    def warm_start(self, p, phase=0):
+        """The plan ``p`` decided at ``phase``, one sample later (at the next phase)."""
+        return jnp.asarray(self.shift, p.dtype)[phase] @ p
 
 
 def make_model_controller(settings: ModelControllerSettings, plant: Plant,
                           cost: Cost) -> ModelController:
     """A reference controller for ``plant`` (its model) and ``cost``; checks the cost."""
     check_cost(cost, settings.horizon, plant.n_y, plant.n_u)
-    return ModelController(settings, plant, cost, settings.profile.matrix(),
-                           settings.profile.shift())
+    return ModelController(settings, plant, cost, settings.profile.matrices(),
+                           settings.profile.shifts())
 
 
 def model_closed_loop(plant: Plant, controller: ModelController, x0, key, n_steps: int):

@@ -6,6 +6,15 @@ either interpolates linearly between knots (``kind="linear"``, the paper's) or h
 knot value until the next knot (``kind="constant"``: free values over a coarse grid, the
 form that can express a short pulse at the top of the box); both are constant after the last
 knot and linear in ``p``: ``u = A @ p`` with ``A = interpolation_matrix(knots, N, kind=...)``.
+
+Blocks of equal width ``b`` can be *anchored in time* (``aligned=True``, move blocking with a
+time-varying first block, Cagienard et al., "Move blocking strategies in receding horizon
+control", J. Process Control 2007): at phase ``phi = k mod b`` the first block holds
+``b - phi`` samples and the others ``b``, so the block edges stay at the same instants while
+the horizon slides. The plan one sample later is then exactly a plan of the same form (the
+same blocks at phase ``phi + 1``, or the blocks moved by one at the phase's wrap), where the
+fixed grid's shifted plan is its own unshifted plan: a held block of ``b`` samples delayed by
+one is the same block.
 """
 
 from __future__ import annotations
@@ -48,15 +57,17 @@ def check_profile_kind(kind: str) -> str:
 
 
 def interpolation_matrix(knots, horizon: int, offset: int = 0,
-                         kind: str = "linear") -> np.ndarray:
+                         kind: str = "linear", phase: int = 0) -> np.ndarray:
     """``A: (N, n_knots)`` with ``profile[i] = A[i] @ p`` evaluated at sample ``i + offset``.
 
-    ``offset = 1`` gives the shifted profile used to warm-start the next decision.
+    ``offset = 1`` gives the shifted profile used to warm-start the next decision. ``phase``
+    moves the knots ``phase`` samples earlier (knot ``j`` at ``max(0, knots[j] - phase)``):
+    the blocks of an aligned profile (:class:`InputProfile`) at that phase.
     """
     check_profile_kind(kind)
     positive_int(horizon, "horizon (N)")
     knots = np.asarray(check_knots(knots, horizon), dtype=float)
-    samples = np.arange(horizon, dtype=float) + offset
+    samples = np.arange(horizon, dtype=float) + offset + phase
     matrix = np.zeros((horizon, knots.size))
     if kind == "constant":
         segment = np.searchsorted(knots, samples, side="right") - 1  # last knot <= sample
@@ -93,14 +104,19 @@ class InputProfile:
             which the applied first value barely moves, so the applied input would be noise.
         kind: ``"linear"`` (the paper's interpolation) or ``"constant"`` (each knot value held
             until the next knot).
+        aligned: anchor the blocks in time (see the module docstring): needs
+            ``kind="constant"`` and knots ``0, b, 2b, ...`` of one width ``b >= 2``. The
+            decision then depends on the phase ``k mod b`` (:attr:`n_phases` of them), which
+            the receding-horizon loop carries (:class:`~jaxmpc.receding_horizon.PlanState`).
 
     Raises:
-        ValueError: bad knots (named) or an unknown kind.
+        ValueError: bad knots (named), an unknown kind, or ``aligned`` without equal blocks.
     """
 
     horizon: int = 100
     knots: tuple[int, ...] | None = None
     kind: str = "linear"
+    aligned: bool = False
 
     def __post_init__(self):
         positive_int(self.horizon, "horizon (N)")
@@ -109,18 +125,49 @@ class InputProfile:
             knots = (0,) if self.knots is None else knots
         object.__setattr__(self, "knots", check_knots(knots, self.horizon))
         check_profile_kind(self.kind)
+        if not isinstance(self.aligned, bool):
+            raise ValueError(f"aligned must be true or false; got {self.aligned!r}")
+        if self.aligned:
+            widths = set(np.diff(self.knots).tolist())
+            if self.kind != "constant" or len(widths) != 1 or widths == {1}:
+                raise ValueError(
+                    f"aligned needs kind='constant' and knots 0, b, 2b, ... of one width "
+                    f"b >= 2; got kind={self.kind!r}, knots={self.knots!r}")
 
     @property
     def n_knots(self) -> int:
         return len(self.knots)
 
-    def matrix(self, offset: int = 0) -> np.ndarray:
-        """``A: (N, n_knots)``, the profile ``A @ p`` at samples ``i + offset``."""
-        return interpolation_matrix(self.knots, self.horizon, offset, self.kind)
+    @property
+    def n_phases(self) -> int:
+        """How many phases the decision has: the block width if aligned, else 1."""
+        return self.knots[1] - self.knots[0] if self.aligned else 1
 
-    def shift(self) -> np.ndarray:
-        """``(n_knots, n_knots)``: knot values of the plan one sample later (warm start)."""
-        return self.matrix(offset=1)[list(self.knots)]
+    def matrix(self, offset: int = 0, phase: int = 0) -> np.ndarray:
+        """``A: (N, n_knots)``, the profile ``A @ p`` at samples ``i + offset``, at ``phase``
+        (``0 <= phase < n_phases``)."""
+        return interpolation_matrix(self.knots, self.horizon, offset, self.kind,
+                                    self._checked_phase(phase))
+
+    def matrices(self) -> np.ndarray:
+        """``(n_phases, N, n_knots)``: :meth:`matrix` at every phase."""
+        return np.stack([self.matrix(phase=phase) for phase in range(self.n_phases)])
+
+    def shift(self, phase: int = 0) -> np.ndarray:
+        """``(n_knots, n_knots)``: knot values, at the next phase, of the plan at ``phase``
+        one sample later (the warm start)."""
+        later = self.matrix(offset=1, phase=self._checked_phase(phase))
+        starts = np.maximum(np.asarray(self.knots) - (phase + 1) % self.n_phases, 0)
+        return later[starts]
+
+    def shifts(self) -> np.ndarray:
+        """``(n_phases, n_knots, n_knots)``: :meth:`shift` at every phase."""
+        return np.stack([self.shift(phase) for phase in range(self.n_phases)])
+
+    def _checked_phase(self, phase) -> int:
+        if not isinstance(phase, (int, np.integer)) or not 0 <= phase < self.n_phases:
+            raise ValueError(f"phase must be an integer in [0, {self.n_phases}); got {phase!r}")
+        return int(phase)
 
     def box(self, u_lo, u_hi) -> tuple[np.ndarray, np.ndarray]:
         """The input box tiled over the knots: flat ``(n_knots * n_u,)`` bounds."""

@@ -5,9 +5,11 @@ one sample to warm-start the next decision. The batched closed loop
 (:func:`jaxmpc.closed_loop.closed_loop`), the step-by-step
 :class:`~jaxmpc.live.LiveController` and the perfect-model loop
 (:func:`jaxmpc.model_controller.model_closed_loop`) all call :func:`receding_horizon_step`;
-a controller only has to provide ``decide_on(params, observation, warm_p, key, radius)``
-(``radius``: the consistency guard's trust radius, :func:`jaxmpc.consistency.trust_box`),
-``warm_start(p)``, ``initial_guess()`` and ``settings.horizon``.
+a controller only has to provide ``decide_on(params, observation, warm_p, key, radius,
+phase)`` (``radius``: the consistency guard's trust radius,
+:func:`jaxmpc.consistency.trust_box`; ``phase``: the aligned blocks' phase,
+:class:`~jaxmpc.parameterisation.InputProfile`), ``warm_start(p, phase)``, ``n_phases``,
+``initial_guess()`` and ``settings.horizon``.
 """
 
 from __future__ import annotations
@@ -27,13 +29,14 @@ class PlanState(NamedTuple):
     warm_p: jax.Array  # (n_knots, n_u) the previous plan shifted by one sample
     last_good_u: jax.Array  # (n_u,) the last input the guard did not override
     trust: TrustState  # the consistency guard's memory and trust radius
+    phase: jax.Array = 0  # () int: the aligned blocks' phase, k mod n_phases (0 otherwise)
 
 
 def initial_plan(controller, last_u) -> PlanState:
     """The plan before the first decision: the controller's initial guess, and ``last_u:
     (n_u,)`` (e.g. the last warm-up input) as the input to fall back on."""
     return PlanState(controller.initial_guess().astype(last_u.dtype), last_u,
-                     initial_trust(controller.settings.horizon, last_u.dtype))
+                     initial_trust(controller.settings.horizon, last_u.dtype), jnp.int32(0))
 
 
 def receding_horizon_step(controller, params, guard: Guard, state: PlanState, observation,
@@ -58,8 +61,11 @@ def receding_horizon_step(controller, params, guard: Guard, state: PlanState, ob
     """
     realised = jnp.nan if realised is None else realised
     trust = update_trust(guard.consistency, state.trust, realised)
-    decision = controller.decide_on(params, observation, state.warm_p, key, trust.radius)
+    phase = jnp.asarray(state.phase, jnp.int32)
+    decision = controller.decide_on(params, observation, state.warm_p, key, trust.radius,
+                                    phase)
     guarded: GuardedInput = guard_decision(guard, decision, state.last_good_u)
     trust = remember(trust, jnp.where(guarded.distrusted, jnp.nan, decision.predicted_cost))
-    next_state = PlanState(controller.warm_start(decision.p), guarded.last_good_u, trust)
+    next_state = PlanState(controller.warm_start(decision.p, phase), guarded.last_good_u,
+                           trust, (phase + 1) % controller.n_phases)
     return next_state, decision, guarded

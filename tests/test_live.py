@@ -117,3 +117,39 @@ def test_isolated_controller_decides_exactly_as_in_process(monkeypatch):
     for bad in (-1.0, float("nan"), "2ms", True):
         with pytest.raises(ValueError, match="spin_s must be"):
             LiveController(controller, params, key, isolate=True, spin_s=bad)
+
+
+def test_aligned_blocks_carry_their_phase_through_the_library_loop_and_the_live_one():
+    # An aligned block profile makes the decision depend on k mod 5: the batched loop carries
+    # the phase in its plan state, the live controller in its own; both must decide alike.
+    # A smooth made-up surrogate (a quadratic in the regressor) so that the gradient search
+    # moves and the profile's phase shows in every decision.
+    import dataclasses
+
+    plant = bailey_cstr(integrator="tsit5")
+    settings = flat_settings(horizon=HORIZON, knots=(0, 5, 10, 15), profile="constant",
+                             solver="gradient", gradient_steps=10)
+    aligned = dataclasses.replace(settings, profile=dataclasses.replace(settings.profile,
+                                                                        aligned=True))
+    width = settings.features.width(1, 1)
+    params = {"w": jnp.asarray(np.random.default_rng(0).normal(size=width))}
+
+    def predict(params, f):
+        return jnp.sum(params["w"] * f) + 10.0 * jnp.sum(f ** 2)
+
+    n_steps, x0, key = HORIZON + 23, jnp.array([0.3, 0.05, 0.05]), jax.random.PRNGKey(7)
+    warmup = random_piecewise_constant(jax.random.PRNGKey(3), HORIZON, plant.u_lo, plant.u_hi,
+                                       1, 20)
+    runs = {}
+    for name, s in (("fixed", settings), ("aligned", aligned)):
+        controller = make_controller(s, predict, plant.u_lo, plant.u_hi, n_y=1)
+        runs[name] = batched_closed_loop(plant, controller, n_steps)(
+            params, x0[None], warmup[None], key[None])
+    controller = make_controller(aligned, predict, plant.u_lo, plant.u_hi, n_y=1)
+    live = LiveController(controller, params, key)
+    us, ys, _ = drive_step_by_step(plant, live, x0, warmup, key, n_steps)
+    np.testing.assert_allclose(us, runs["aligned"].u[0], rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(ys, runs["aligned"].y[0], rtol=1e-9, atol=1e-12)
+    assert int(live.phase) == (n_steps - HORIZON) % 5
+    # The phase changes the decisions: the same surrogate on the fixed grid decides otherwise.
+    assert not np.allclose(runs["aligned"].u[0, HORIZON:], runs["fixed"].u[0, HORIZON:])

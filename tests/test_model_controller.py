@@ -37,7 +37,7 @@ def test_horizon_cost_is_the_simulated_cost_and_its_gradient_matches_finite_diff
     plant, controller = reference
     x_state = jnp.array([0.1, 0.08, 0.2])
     p = jnp.array([0.12, 0.3])
-    u = jnp.asarray(controller.profile) @ p[:, None]
+    u = jnp.asarray(controller.profile[0]) @ p[:, None]
     xs, ys, _ = simulate(plant, x_state, u)
     expected = -(np.mean(np.asarray(xs[1:, 1])) + 0.3 * float(xs[-1, 1]))
     assert float(controller.horizon_cost(p, x_state)) == pytest.approx(expected, rel=1e-12)
@@ -123,3 +123,20 @@ def test_cold_start_decision_is_at_least_as_good_as_the_box_centre(reference):
     assert float(decision.predicted_cost) == pytest.approx(
         min(float(controller.horizon_cost(centre, x_state)),
             float(controller.horizon_cost(worst_warm.reshape(-1), x_state))))
+
+
+def test_an_aligned_profiles_cost_is_the_simulated_cost_at_its_phase(reference):
+    plant, _ = reference
+    profile = InputProfile(HORIZON, (0, 5, 10), "constant", aligned=True)
+    controller = make_model_controller(ModelControllerSettings(profile, Search("gradient")),
+                                       plant, economic_cost(0.3))
+    x_state, p = jnp.array([0.1, 0.08, 0.2]), jnp.array([0.12, 0.3, 0.2])
+    for phase in range(5):
+        u = jnp.asarray(profile.matrix(phase=phase)) @ p[:, None]
+        xs, _, _ = simulate(plant, x_state, u)
+        expected = -(np.mean(np.asarray(xs[1:, 1])) + 0.3 * float(xs[-1, 1]))
+        assert float(controller.horizon_cost(p, x_state, phase)) == pytest.approx(expected,
+                                                                                 rel=1e-12)
+    run = jax.jit(lambda x0, key: model_closed_loop(plant, controller, x0, key, 12))
+    _, _, us, _, status = run(x_state, jax.random.PRNGKey(0))
+    assert int(status) == 0 and np.all((us >= plant.u_lo) & (us <= plant.u_hi))
