@@ -166,6 +166,17 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     assert all(getattr(variant, f) == getattr(warm, f) for f in fields)
     assert warm.study.variants == {"warm-started refits": {}}
     assert warm.study == dataclasses.replace(robust.study, variants=warm.study.variants)
+    # configs/beyond_steady_confirm.toml runs the warm-started config as shipped and the
+    # robust one (warm_start off) on data seeds 10-14, every other study setting the same.
+    confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
+    assert all(getattr(confirm, f) == getattr(warm, f) for f in fields)
+    assert confirm.study.variants == {"robust": {"iterate.warm_start": False},
+                                      "robust + warm-started refits": {}}
+    assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
+               == getattr(robust, f) for f in fields)
+    assert confirm.study.data_seeds == (10, 11, 12, 13, 14)
+    assert confirm.study == dataclasses.replace(warm.study, data_seeds=(10, 11, 12, 13, 14),
+                                                variants=confirm.study.variants)
 
 
 def test_with_values_is_the_chained_with_value():

@@ -84,3 +84,18 @@ def test_truncated_foreign_and_mismatched_files_are_clear_errors(saved, tmp_path
         load_controller(rewrite("shape.npz", header, centers=np.zeros((2, 9))))
     with pytest.raises(ValueError, match="not found"):
         load_controller(tmp_path / "missing.npz")
+
+
+def test_an_aligned_profile_is_saved_and_loaded(tmp_path):
+    import dataclasses
+
+    settings = flat_settings(horizon=20, knots=(0, 5, 10, 15), profile="constant")
+    settings = dataclasses.replace(settings, profile=dataclasses.replace(settings.profile,
+                                                                         aligned=True))
+    x, y = data()
+    params = forest_to_jax(fit_forest(x, y, n_estimators=2, max_leaf_nodes=10), 0.5)
+    path = tmp_path / "controller.npz"
+    save_controller(path, make_controller(settings, forest_predict, 0.049, 0.449, 1), params)
+    loaded, _ = load_controller(path)
+    assert loaded.settings == settings and loaded.n_phases == 5
+    np.testing.assert_array_equal(loaded.shift, settings.profile.shifts())
