@@ -170,8 +170,13 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     # robust one (warm_start off) on data seeds 10-14, every other study setting the same.
     confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
     assert all(getattr(confirm, f) == getattr(warm, f) for f in fields)
-    assert confirm.study.variants == {"robust": {"iterate.warm_start": False},
-                                      "robust + warm-started refits": {}}
+    assert confirm.study.variants == {
+        "robust": {"iterate.warm_start": False}, "robust + warm-started refits": {},
+        "robust + warm-started refits + aligned blocks": {"controller.profile.aligned": True}}
+    aligned = "robust + warm-started refits + aligned blocks"
+    assert all(getattr(confirm.with_values(confirm.study.variants[aligned]), f)
+               == getattr(robust.with_values(robust.study.variants[aligned]), f)
+               for f in fields)
     assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
                == getattr(robust, f) for f in fields)
     assert confirm.study.data_seeds == (10, 11, 12, 13, 14)
