@@ -103,6 +103,18 @@ WARM_START_STUDY = ("docs/results/beyond_steady_warm_start_study.json",
                     "\"robust + warm-started refits + pooled windows\" "
                     "--reference-from docs/results/beyond_steady_robust_study.json "
                     "--artifact docs/results/beyond_steady_warm_start_study.json")
+ALIGNED_STUDY = ("docs/results/beyond_steady_aligned_study.json",
+                 "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
+                 "--out runs/aligned_side_by_side "
+                 "--variants \"robust + warm-started refits + aligned blocks\" "
+                 "--keep-from docs/results/beyond_steady_warm_start_study.json "
+                 "--reference-from docs/results/beyond_steady_warm_start_study.json "
+                 "--artifact docs/results/beyond_steady_aligned_study.json")
+CONFIRM_STUDY = ("docs/results/beyond_steady_confirm_study.json",
+                 "python examples/beyond_steady.py --config configs/beyond_steady_confirm.toml "
+                 "--out runs/beyond_steady_confirm "
+                 "--reference-from docs/results/beyond_steady_warm_start_study.json "
+                 "--artifact docs/results/beyond_steady_confirm_study.json")
 
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -113,34 +125,48 @@ def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
     steady = study["references"]["steady_opt"]
     perfect = study.get("perfect_model")
     lines = [f"| variant | mean y {window_label(headline)} over seeds (of {steady:g}) | worst seed | "
-             f"best seed | spread | worst scenario | collapsed | "
+             f"best seed | spread | range over states | worst scenario | collapsed | "
              + " | ".join(f"mean y {window_label(w)}" for w in others)
              + " | cost gap | plant samples / seed |",
-             "|---" * (9 + len(others)) + "|"]
+             "|---" * (10 + len(others)) + "|"]
     for name, v in study["variants"].items():
         o = v["over_seeds"][headline]
         gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
         gap = f"{sum(gaps) / len(gaps):+.4f}" if gaps else ""
         lines.append(
             f"| {name} | **{o['mean']:.4f}** ({o['mean'] / steady:.3f}) | {o['worst']:.4f} | "
-            f"{o['best']:.4f} | {o['spread']:.4f} | {v['worst_scenario']:.4f} "
-            f"({v['worst_scenario'] / steady:.2f}) | {v['n_collapsed']} | "
+            f"{o['best']:.4f} | {o['spread']:.4f} | {_state_range(v, study):.4f} | "
+            f"{v['worst_scenario']:.4f} ({v['worst_scenario'] / steady:.2f}) | "
+            f"{v['n_collapsed']} | "
             + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
             + f" | {gap} | {v['max_plant_samples']:,} |")
     n_seeds = len(study["study"]["data_seeds"])
     if perfect:
         p = perfect["average"]
         lines.append(f"| {perfect['name']} (no data; the yardstick) | **{p[headline]:.4f}** "
-                     f"({p[headline] / steady:.3f}) | | | | "
+                     f"({p[headline] / steady:.3f}) | | | | | "
                      f"{min(r[headline] for r in perfect['per_state']):.4f} | | "
                      + " | ".join(f"{p[w]:.4f}" for w in others) + " | | |")
     return ("\n".join(lines)
             + f"\n\n{n_seeds} data seeds x {study['n_states']} initial states per variant "
               f"({len(study['study']['data_seeds']) * study['n_states']} closed loops of "
               f"{study['study']['t_final']:g} time units each); collapsed: long-run mean below "
-              f"{study['collapse_threshold']:.4f}; cost gap: realised minus predicted horizon "
-              f"cost, averaged over the scenarios' steps."
+              f"{study['collapse_threshold']:.4f}; range over states: the highest minus the "
+              f"lowest state's long-run mean within a seed (collapsed scenarios left out), "
+              f"averaged over the seeds; cost gap: realised minus predicted horizon cost, "
+              f"averaged over the scenarios' steps."
             + _source(path, command=command))
+
+
+def _state_range(variant: dict, study: dict) -> float:
+    """How far apart a seed's initial states end: the range of the per-state headline values
+    within each seed (collapsed scenarios left out: the count says those), averaged over the
+    seeds."""
+    ranges = []
+    for seed in variant["seeds"]:
+        kept = [v for v in seed["per_state"] if v >= study["collapse_threshold"]]
+        ranges.append(max(kept) - min(kept) if kept else 0.0)
+    return sum(ranges) / len(ranges)
 
 
 def study_per_seed(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -373,6 +399,8 @@ SECTIONS = {
     "robust-per-seed": lambda: study_per_seed(ROBUST_STUDY),
     "warm-start-distribution": lambda: study_distribution(WARM_START_STUDY),
     "warm-start-per-seed": lambda: study_per_seed(WARM_START_STUDY),
+    "aligned-distribution": lambda: study_distribution(ALIGNED_STUDY),
+    "aligned-per-seed": lambda: study_per_seed(ALIGNED_STUDY),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,
