@@ -162,7 +162,8 @@ class Controller:
             phase: ``()`` int in ``[0, n_phases)``, the aligned blocks' phase (0 otherwise).
 
         Raises:
-            ValueError: (at trace time) an argument of the wrong shape.
+            ValueError: (at trace time) an argument of the wrong shape, or a phase outside
+                ``[0, n_phases)``.
         """
         n = self.settings.horizon
         for name, value, shape in (("y_past", y_past, (n, self.n_y)),
@@ -170,6 +171,8 @@ class Controller:
                                    ("warm_p", warm_p, (self.n_knots, self.n_u))):
             if jnp.shape(value) != shape:
                 raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
+        if isinstance(phase, (int, np.integer)):  # a traced phase is the loop's own
+            self.settings.profile.check_phase(phase)
         features = self.settings.features
         past_features = jnp.concatenate([features(y_past), features(u_past)])
         lo, hi = (jnp.asarray(b, y_past.dtype)

@@ -109,6 +109,8 @@ class ModelController:
         """One decision from the state ``x_state: (n_x,)`` (pure, jit-able, vmap-able), in
         the trust box of ``radius`` around ``warm_p`` (:func:`jaxmpc.consistency.trust_box`;
         1: the whole input box), at ``phase`` (the aligned blocks'; 0 otherwise)."""
+        if isinstance(phase, (int, np.integer)):  # a traced phase is the loop's own
+            self.settings.profile.check_phase(phase)
         s, n_u = self.settings, self.plant.n_u
         lo, hi = (jnp.asarray(b, x_state.dtype)
                   for b in s.profile.box(self.plant.u_lo, self.plant.u_hi))

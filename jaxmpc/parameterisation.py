@@ -147,7 +147,7 @@ class InputProfile:
         """``A: (N, n_knots)``, the profile ``A @ p`` at samples ``i + offset``, at ``phase``
         (``0 <= phase < n_phases``)."""
         return interpolation_matrix(self.knots, self.horizon, offset, self.kind,
-                                    self._checked_phase(phase))
+                                    self.check_phase(phase))
 
     def matrices(self) -> np.ndarray:
         """``(n_phases, N, n_knots)``: :meth:`matrix` at every phase."""
@@ -156,7 +156,7 @@ class InputProfile:
     def shift(self, phase: int = 0) -> np.ndarray:
         """``(n_knots, n_knots)``: knot values, at the next phase, of the plan at ``phase``
         one sample later (the warm start)."""
-        later = self.matrix(offset=1, phase=self._checked_phase(phase))
+        later = self.matrix(offset=1, phase=self.check_phase(phase))
         starts = np.maximum(np.asarray(self.knots) - (phase + 1) % self.n_phases, 0)
         return later[starts]
 
@@ -164,8 +164,10 @@ class InputProfile:
         """``(n_phases, n_knots, n_knots)``: :meth:`shift` at every phase."""
         return np.stack([self.shift(phase) for phase in range(self.n_phases)])
 
-    def _checked_phase(self, phase) -> int:
-        if not isinstance(phase, (int, np.integer)) or not 0 <= phase < self.n_phases:
+    def check_phase(self, phase) -> int:
+        """``phase`` as an int; ``ValueError`` unless it is an integer in ``[0, n_phases)``."""
+        if (isinstance(phase, bool) or not isinstance(phase, (int, np.integer))
+                or not 0 <= phase < self.n_phases):
             raise ValueError(f"phase must be an integer in [0, {self.n_phases}); got {phase!r}")
         return int(phase)
 

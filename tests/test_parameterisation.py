@@ -1,5 +1,6 @@
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -136,3 +137,6 @@ def test_the_controller_features_follow_the_aligned_phase(rng):
                                    moment_features(profile, 2, 1, 5), rtol=1e-12, atol=1e-14)
         np.testing.assert_array_equal(ctrl.warm_start(p, phase),
                                       settings.profile.shift(phase) @ p)
+    with pytest.raises(ValueError, match="phase must be an integer in \\[0, 5\\)"):
+        ctrl.decide(None, jnp.zeros((50, 1)), jnp.zeros((50, 1)), p, jax.random.PRNGKey(0),
+                    phase=5)
