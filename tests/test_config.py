@@ -166,6 +166,14 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     assert all(getattr(variant, f) == getattr(warm, f) for f in fields)
     assert warm.study.variants == {"warm-started refits": {}}
     assert warm.study == dataclasses.replace(robust.study, variants=warm.study.variants)
+    # configs/beyond_steady_aligned.toml is the robust config's variant "robust + warm-started
+    # refits + aligned blocks", on the same seeds, states and windows.
+    aligned_config = load_config(root / "configs" / "beyond_steady_aligned.toml")
+    variant = robust.with_values(
+        robust.study.variants["robust + warm-started refits + aligned blocks"])
+    assert all(getattr(variant, f) == getattr(aligned_config, f) for f in fields)
+    assert aligned_config.study == dataclasses.replace(
+        robust.study, variants={"aligned blocks": {}})
     # configs/beyond_steady_confirm.toml runs the warm-started config as shipped and the
     # robust one (warm_start off) on data seeds 10-14, every other study setting the same.
     confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
