@@ -401,6 +401,8 @@ SECTIONS = {
     "warm-start-per-seed": lambda: study_per_seed(WARM_START_STUDY),
     "aligned-distribution": lambda: study_distribution(ALIGNED_STUDY),
     "aligned-per-seed": lambda: study_per_seed(ALIGNED_STUDY),
+    "confirm-distribution": lambda: study_distribution(CONFIRM_STUDY),
+    "confirm-per-seed": lambda: study_per_seed(CONFIRM_STUDY),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,
