@@ -156,7 +156,7 @@ class InputProfile:
     def shift(self, phase: int = 0) -> np.ndarray:
         """``(n_knots, n_knots)``: knot values, at the next phase, of the plan at ``phase``
         one sample later (the warm start)."""
-        later = self.matrix(offset=1, phase=self.check_phase(phase))
+        later = self.matrix(offset=1, phase=phase)  # checks the phase
         starts = np.maximum(np.asarray(self.knots) - (phase + 1) % self.n_phases, 0)
         return later[starts]
 
