@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 HERE = Path(__file__).resolve().parent
 
@@ -19,6 +20,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow  # end to end (a second process): in the slow suite, to keep the default one under 10 min
 def test_two_process_sharded_closed_loop_equals_the_single_process_run(tmp_path):
     port, out = str(free_port()), tmp_path / "distributed.npz"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(HERE), str(HERE.parent),

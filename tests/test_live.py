@@ -77,6 +77,7 @@ def test_recordings_with_bad_columns_or_cells_are_clear_errors(tmp_path):
     assert y.shape == (2, 1) and u.shape == (2, 1)
 
 
+@pytest.mark.slow  # end to end (a second process): in the slow suite, to keep the default one under 10 min
 def test_isolated_controller_decides_exactly_as_in_process(monkeypatch):
     p = forest_problem(horizon=HORIZON, n_samples=2000, max_leaf_nodes=100, n_starts=2,
                        n_iterations=8)
