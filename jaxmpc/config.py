@@ -190,7 +190,14 @@ class IterateConfig:
     ``warm_start``: each refit continues from the kept fit's parameters (the surrogate kind's
     ``refit``; for the MLP its ``refit_learning_rate`` and ``refit_epochs``) instead of a
     fresh initialisation, so that what a round changes comes from its windows rather than
-    from a new draw of the initialisation. Off: every refit starts afresh."""
+    from a new draw of the initialisation. Off: every refit starts afresh.
+
+    ``learn_from_checks``: the check runs of the kept fit (closed loops on the plant, already
+    paid for) are windows of the next round's refit too, so that a round's plant samples
+    serve both to judge a fit and to learn from. With ``n_states = 0`` a round runs no
+    collection loops and learns from the check runs alone. The check runs stay held out from
+    the evaluation (other initial states); they are no longer held out from the learning set.
+    Needs ``keep_if_not_worse``."""
 
     rounds: int = 0
     n_states: int = 9
@@ -205,6 +212,7 @@ class IterateConfig:
     candidates: int = 1
     pool_dropped_windows: bool = False
     warm_start: bool = False
+    learn_from_checks: bool = False
 
     def __post_init__(self):
         positive_int(self.rounds, "rounds", minimum=0)
@@ -220,7 +228,14 @@ class IterateConfig:
         if self.pool_dropped_windows and not self.keep_if_not_worse:
             raise ValueError("pool_dropped_windows = true keeps the windows of rounds that the "
                              "held-out check drops: set keep_if_not_worse = true")
-        positive_int(self.n_states, "n_states")
+        if not isinstance(self.learn_from_checks, bool):
+            raise ValueError(f"learn_from_checks must be true or false; got "
+                             f"{self.learn_from_checks!r}")
+        if self.learn_from_checks and not self.keep_if_not_worse:
+            raise ValueError("learn_from_checks = true learns from the held-out check runs: set "
+                             "keep_if_not_worse = true")
+        # Without collection loops a round learns from the check runs alone.
+        positive_int(self.n_states, "n_states", minimum=0 if self.learn_from_checks else 1)
         positive_int(self.check_states, "check_states")
         if not self.check_t_final > 0:
             raise ValueError(f"check_t_final must be > 0; got {self.check_t_final!r}")

@@ -80,7 +80,7 @@ def prepare(config: ExperimentConfig) -> Setup:
         config.guard.check(plant.n_u, plant.u_lo, plant.u_hi)
     except ValueError as err:
         raise ValueError(f"guard.{err}") from err
-    if config.iterate.rounds:
+    if config.iterate.rounds and config.iterate.n_states:
         closed_loop_checks(config.iterate.collection(0), spec, horizon, "iterate")
     checked = config.iterate.rounds or config.iterate.candidates > 1
     if checked and config.iterate.keep_if_not_worse:
@@ -366,23 +366,45 @@ def make_experiment_controller(setup: Setup, fitted: FittedSurrogate) -> Control
                            setup.plant.u_hi, setup.plant.n_y)
 
 
-def held_out_quality(setup: Setup, controller: Controller, params) -> tuple[float, int]:
-    """The mean of output 0 over the long-run window of the held-out check runs
-    (``iterate.check_scenarios()``: their own random states and seed, ``check_t_final``
-    long, window its last two thirds) with ``params``, and the plant samples they used."""
+class HeldOutCheck(NamedTuple):
+    """What the held-out check runs of one fit gave: ``quality`` (the mean of output 0 over
+    their long-run window), the ``plant_samples`` they used, and, when asked for, the
+    ``windows`` of their records (a :class:`LearningSet`; ``None`` otherwise)."""
+
+    quality: float
+    plant_samples: int
+    windows: LearningSet | None = None
+
+
+def held_out_quality(setup: Setup, controller: Controller, params,
+                     keep_windows: bool = False) -> HeldOutCheck:
+    """The held-out check runs (``iterate.check_scenarios()``: their own random states and
+    seed, ``check_t_final`` long, window its last two thirds) on the plant with ``params``:
+    their quality and plant samples, and with ``keep_windows`` their learning-set windows
+    (``iterate.learn_from_checks``)."""
     check = setup.config.iterate.check_scenarios()
     result, _, _ = run_closed_loop(setup, controller, params, scenario_config=check)
     rows = window_means(result.y, setup.plant.tau, check.report_windows(setup.spec)[-1:])
     key = next(iter(rows[0]))
-    return float(np.mean([row[key] for row in rows])), int(result.y.shape[0] * result.y.shape[1])
+    return HeldOutCheck(float(np.mean([row[key] for row in rows])),
+                        int(result.y.shape[0] * result.y.shape[1]),
+                        closed_loop_windows(result, setup) if keep_windows else None)
+
+
+def _concatenated(*sets: LearningSet | None) -> LearningSet | None:
+    """The rows of the given learning sets (``None``s skipped) in one; ``None`` if none."""
+    sets = [s for s in sets if s is not None]
+    if not sets:
+        return None
+    return LearningSet(*(np.concatenate(parts) for parts in zip(*sets)))
 
 
 def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
     """``iterate.candidates`` fits on ``data``'s learning set, their surrogate seeds
     ``seed + 1000 j``, each judged by the held-out check runs on the plant
-    (:func:`held_out_quality`); returns ``(data, fitted, quality)``: ``data.rounds`` gains a
+    (:func:`held_out_quality`); returns ``(data, fitted, check)``: ``data.rounds`` gains a
     round-0 record (every candidate's seed and quality, the check runs' plant samples), and
-    the best fit with its quality (the first on a tie)."""
+    the best fit with its :class:`HeldOutCheck` (the first on a tie)."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
     kind = config.surrogate.kind
@@ -395,31 +417,35 @@ def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
         fitted = fit_surrogate(data.learning_set, candidate, progress=progress)
         # Every candidate has the same predict function: one controller.
         controller = controller or make_experiment_controller(setup, fitted)
-        quality, used = held_out_quality(setup, controller, fitted.params)
-        samples += used
-        judged.append({"seed": seed, "held_out": quality, "test_mae": fitted.metrics["mae"]})
-        if best is None or quality > best[1]:
-            best = (fitted, quality, j)
-        log(f"candidate {j + 1} (seed {seed}): held-out {quality:.4f}")
-    fitted, quality, chosen = best
+        check = held_out_quality(setup, controller, fitted.params,
+                                 keep_windows=config.iterate.learn_from_checks)
+        samples += check.plant_samples
+        judged.append({"seed": seed, "held_out": check.quality,
+                       "test_mae": fitted.metrics["mae"]})
+        if best is None or check.quality > best[1].quality:
+            best = (fitted, check, j)
+        log(f"candidate {j + 1} (seed {seed}): held-out {check.quality:.4f}")
+    fitted, check, chosen = best
     record = {"round": 0, "candidates": judged, "chosen": chosen, "plant_samples": samples,
               "kept": True}
-    return data._replace(rounds=data.rounds + (record,)), fitted, quality
+    return data._replace(rounds=data.rounds + (record,)), fitted, check
 
 
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
-                     progress: bool = True, quality: float | None = None):
+                     progress: bool = True, check: HeldOutCheck | None = None):
     """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
     random states, its windows added to the learning set, refit (same seeds; with
     ``iterate.warm_start``, continued from the kept fit's parameters). With
     ``iterate.keep_if_not_worse``, a round is kept only when the refitted surrogate does not
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
     otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
-    (then they stay in the pool later refits learn from). ``quality``: the held-out quality of
-    ``fitted`` when already measured (by :func:`select_candidate`, whose record counts those
-    samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what each
-    round ran, added and decided) and the kept fit."""
+    (then they stay in the pool later refits learn from). With ``iterate.learn_from_checks``
+    the kept fit's check runs are windows of the next round too. ``check``: the held-out
+    check of ``fitted`` when already run (by :func:`select_candidate`, whose record counts
+    those samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what
+    each round ran, added and decided) and the kept fit."""
     config = setup.config
+    iterate = config.iterate
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, list(data.rounds)
     # What the refits learn from: the kept fit's windows, plus, with pool_dropped_windows,
@@ -427,38 +453,51 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     pool = learning_set
     # Refits change the parameters only, not the surrogate's predict function: one controller.
     controller = make_experiment_controller(setup, fitted)
-    gated = config.iterate.keep_if_not_worse
+    gated = iterate.keep_if_not_worse
     check_samples = 0
-    if gated and quality is None:
-        quality, check_samples = held_out_quality(setup, controller, fitted.params)
-    for r in range(config.iterate.rounds):
-        collection = config.iterate.collection(r)
-        result, _, run_s = run_closed_loop(setup, controller, fitted.params,
-                                           scenario_config=collection)
-        added = closed_loop_windows(result, setup)
-        candidate = LearningSet(*(np.concatenate([a, b]) for a, b in zip(pool, added)))
-        collected = window_means(result.y, setup.plant.tau,
-                                 collection.report_windows(setup.spec))
-        mean_y = {k: float(np.mean([row[k] for row in collected])) for k in collected[0]}
+    if gated and check is None:
+        check = held_out_quality(setup, controller, fitted.params,
+                                 keep_windows=iterate.learn_from_checks)
+        check_samples = check.plant_samples
+    quality = check.quality if gated else None
+    # learn_from_checks: the windows of check runs not yet in the pool (those of the kept
+    # fit, or with pool_dropped_windows of the last fit judged). The check runs stay held out
+    # from the evaluation's initial states; they are not held out from the learning set.
+    unlearned = check.windows if gated else None
+    for r in range(iterate.rounds):
+        collection = iterate.collection(r)
+        collected, mean_y, samples, run_s = None, None, 0, 0.0
+        if iterate.n_states:
+            result, _, run_s = run_closed_loop(setup, controller, fitted.params,
+                                               scenario_config=collection)
+            collected = closed_loop_windows(result, setup)
+            samples = int(result.y.shape[0] * result.y.shape[1])
+            rows = window_means(result.y, setup.plant.tau, collection.report_windows(setup.spec))
+            mean_y = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
+        added = _concatenated(collected, unlearned)
+        candidate = _concatenated(pool, added)
         refit = fit_surrogate(candidate, setup, progress=progress,
-                              init=fitted.params if config.iterate.warm_start else None)
+                              init=fitted.params if iterate.warm_start else None)
         # Every sample of the collection (and check) runs is a sample of the plant.
         record = {"round": r + 1, "collection_mean_y": mean_y,
                   "windows_added": int(added.labels.size),
-                  "plant_samples": int(result.y.shape[0] * result.y.shape[1]),
-                  "closed_loop_s": run_s, "refit_s": refit.fit_s,
+                  "check_windows_added": int(unlearned.labels.size if unlearned else 0),
+                  "plant_samples": samples, "closed_loop_s": run_s, "refit_s": refit.fit_s,
                   "test_mae": refit.metrics["mae"], "kept": True}
         if gated:
-            new_quality, samples = held_out_quality(setup, controller, refit.params)
-            record.update({"held_out_before": quality, "held_out_after": new_quality,
-                           "kept": new_quality >= quality})
-            record["plant_samples"] += samples + (check_samples if r == 0 else 0)
-            if record["kept"]:
-                quality = new_quality
+            new_check = held_out_quality(setup, controller, refit.params,
+                                         keep_windows=iterate.learn_from_checks)
+            record.update({"held_out_before": quality, "held_out_after": new_check.quality,
+                           "kept": new_check.quality >= quality})
+            record["plant_samples"] += new_check.plant_samples + (check_samples if r == 0 else 0)
         if record["kept"]:
             learning_set, fitted = candidate, refit
-        if record["kept"] or config.iterate.pool_dropped_windows:
+        if record["kept"] or iterate.pool_dropped_windows:
             pool = candidate
+            if gated:
+                unlearned = new_check.windows
+        if gated and record["kept"]:
+            quality = new_check.quality
         record["windows_pooled"] = int(pool.labels.size)
         rounds.append(record)
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
@@ -471,13 +510,13 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
 def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
     """Fit the surrogate on ``data`` and, if ``[iterate]`` asks, refine it by iterative
     learning; returns ``(data, fitted)``."""
-    quality = None
+    check = None
     if setup.config.iterate.candidates > 1:
-        data, fitted, quality = select_candidate(setup, data, progress)
+        data, fitted, check = select_candidate(setup, data, progress)
     else:
         fitted = fit_surrogate(data.learning_set, setup, progress=progress)
     if setup.config.iterate.rounds:
-        data, fitted = iterate_learning(setup, data, fitted, progress, quality)
+        data, fitted = iterate_learning(setup, data, fitted, progress, check)
     return data, fitted
 
 

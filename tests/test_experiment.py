@@ -258,7 +258,7 @@ def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_held_out_
     data = prepare_learning_data(setup, progress=False)
     fitted = fit_surrogate(data.learning_set, setup)
     controller = make_experiment_controller(setup, fitted)
-    start, check_samples = held_out_quality(setup, controller, fitted.params)
+    start = held_out_quality(setup, controller, fitted.params).quality
     new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
     rounds = new_data.rounds
     assert rounds[0]["held_out_before"] == start
@@ -292,7 +292,7 @@ def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monke
     fitted = fit_surrogate(data.learning_set, setup)
     # The held-out check, scripted: the start, round 1 (worse: dropped), round 2 (kept).
     qualities = iter([0.5, 0.4, 0.6])
-    monkeypatch.setattr(experiment, "held_out_quality", lambda *a: (next(qualities), 150))
+    monkeypatch.setattr(experiment, "held_out_quality", lambda *a, **k: experiment.HeldOutCheck(next(qualities), 150))
     fitted_on = []
     real_fit = experiment.fit_surrogate
 
@@ -311,6 +311,71 @@ def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monke
                                                              fitted_on[1]]
     # The returned learning set is the one the kept fit learned from.
     assert new_data.learning_set.labels.size == fitted_on[1]
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_rounds_learn_from_the_kept_fits_check_runs(monkeypatch):
+    import jaxmpc.experiment as experiment
+    from jaxmpc.experiment import (fit_surrogate, iterate_learning, make_experiment_controller,
+                                   prepare_learning_data)
+
+    # No collection loops: each round learns from the check runs of the kept fit alone.
+    iterate = {"rounds": 2, "n_states": 0, "keep_if_not_worse": True, "check_states": 2,
+               "check_t_final": 1.5, "learn_from_checks": True}
+    setup = prepare(config_from_dict(dict(TINY, iterate=iterate)))
+    data = prepare_learning_data(setup, progress=False)
+    fitted = fit_surrogate(data.learning_set, setup)
+    first_check = experiment.held_out_quality(setup, make_experiment_controller(setup, fitted),
+                                              fitted.params, keep_windows=True)
+    # The real check runs, their verdicts scripted: the start, round 1 (kept), round 2
+    # (dropped).
+    qualities, real_check = iter([0.5, 0.6, 0.4]), experiment.held_out_quality
+    checked = []
+
+    def scripted_check(*args, **kwargs):
+        checked.append(real_check(*args, **kwargs))
+        return checked[-1]._replace(quality=next(qualities))
+
+    fitted_on = []
+    real_fit = experiment.fit_surrogate
+
+    def recording_fit(learning_set, *args, **kwargs):
+        fitted_on.append(learning_set)
+        return real_fit(learning_set, *args, **kwargs)
+
+    monkeypatch.setattr(experiment, "held_out_quality", scripted_check)
+    monkeypatch.setattr(experiment, "fit_surrogate", recording_fit)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    first, second = new_data.rounds
+    assert (first["kept"], second["kept"]) == (True, False)
+    n_open_loop = data.learning_set.labels.size
+    # Round 1 learns from the first fit's check runs (the same windows as run here), round 2
+    # from round 1's; the dropped round 2 leaves the learning set of round 1.
+    from_checks = [c.windows.labels.size for c in checked]
+    assert from_checks[0] == first_check.windows.labels.size > 0
+    assert [first["windows_added"], second["windows_added"]] == from_checks[:2]
+    assert [first["check_windows_added"], second["check_windows_added"]] == from_checks[:2]
+    np.testing.assert_array_equal(fitted_on[0].features[n_open_loop:],
+                                  first_check.windows.features)
+    assert fitted_on[1].labels.size == n_open_loop + sum(from_checks[:2])
+    assert new_data.learning_set is fitted_on[0]
+    # Only check runs used the plant: 2 states x 75 samples each time, the first check
+    # counted in round 1.
+    assert [r["plant_samples"] for r in new_data.rounds] == [150 + 150, 150]
+    assert first["collection_mean_y"] is None
+
+
+def test_learning_from_checks_needs_the_held_out_check():
+    with pytest.raises(ValueError, match="learn_from_checks = true .* keep_if_not_worse"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "learn_from_checks": True}))
+    with pytest.raises(ValueError, match="learn_from_checks must be true or false"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "keep_if_not_worse": True,
+                                             "learn_from_checks": 1}))
+    # No collection loops only where the check runs are learned from.
+    with pytest.raises(ValueError, match="n_states must be an integer >= 1; got 0"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 0}))
+    config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 0, "keep_if_not_worse": True,
+                                         "learn_from_checks": True}))
 
 
 def test_pooling_dropped_windows_needs_the_held_out_check():
@@ -333,7 +398,7 @@ def test_warm_started_rounds_continue_from_the_kept_fit(monkeypatch):
     fitted = fit_surrogate(data.learning_set, setup)
     # The held-out check, scripted: the start, round 1 (kept), round 2 (dropped), round 3.
     qualities = iter([0.5, 0.6, 0.4, 0.7])
-    monkeypatch.setattr(experiment, "held_out_quality", lambda *a: (next(qualities), 150))
+    monkeypatch.setattr(experiment, "held_out_quality", lambda *a, **k: experiment.HeldOutCheck(next(qualities), 150))
     inits, refits = [], []
     real_fit = experiment.fit_surrogate
 
