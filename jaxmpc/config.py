@@ -192,9 +192,11 @@ class IterateConfig:
     fresh initialisation, so that what a round changes comes from its windows rather than
     from a new draw of the initialisation. Off: every refit starts afresh.
 
-    ``learn_from_checks``: the check runs of the kept fit (closed loops on the plant, already
-    paid for) are windows of the next round's refit too, so that a round's plant samples
-    serve both to judge a fit and to learn from. With ``n_states = 0`` a round runs no
+    ``learn_from_checks``: the check runs of every fit (closed loops on the plant, already
+    paid for) are windows of the later rounds' refits too, so that a round's plant samples
+    serve both to judge a fit and to learn from; a dropped fit's check runs stay with the
+    windows still to learn from (its fit goes), or a round after a dropped one would refit on
+    the same windows. With ``n_states = 0`` a round runs no
     collection loops and learns from the check runs alone. The check runs stay held out from
     the evaluation (other initial states); they are no longer held out from the learning set.
     Needs ``keep_if_not_worse``."""

@@ -440,7 +440,7 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
     otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
     (then they stay in the pool later refits learn from). With ``iterate.learn_from_checks``
-    the kept fit's check runs are windows of the next round too. ``check``: the held-out
+    every fit's check runs are windows of the later rounds too (a dropped fit's as well). ``check``: the held-out
     check of ``fitted`` when already run (by :func:`select_candidate`, whose record counts
     those samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what
     each round ran, added and decided) and the kept fit."""
@@ -461,8 +461,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
         check_samples = check.plant_samples
     quality = check.quality if gated else None
     # learn_from_checks: the windows of check runs not yet in the pool (those of the kept
-    # fit, or with pool_dropped_windows of the last fit judged). The check runs stay held out
-    # from the evaluation's initial states; they are not held out from the learning set.
+    # fit and of the fits dropped since). The check runs stay held out from the evaluation's
+    # initial states; they are not held out from the learning set.
     unlearned = check.windows if gated else None
     for r in range(iterate.rounds):
         collection = iterate.collection(r)
@@ -496,6 +496,10 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
             pool = candidate
             if gated:
                 unlearned = new_check.windows
+        elif iterate.learn_from_checks:
+            # A dropped fit's check runs are new plant data all the same: learned from later
+            # (without them the next round would refit on the very same windows).
+            unlearned = _concatenated(unlearned, new_check.windows)
         if gated and record["kept"]:
             quality = new_check.quality
         record["windows_pooled"] = int(pool.labels.size)

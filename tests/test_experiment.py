@@ -314,13 +314,13 @@ def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monke
 
 
 @pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
-def test_rounds_learn_from_the_kept_fits_check_runs(monkeypatch):
+def test_rounds_learn_from_every_fits_check_runs(monkeypatch):
     import jaxmpc.experiment as experiment
     from jaxmpc.experiment import (fit_surrogate, iterate_learning, make_experiment_controller,
                                    prepare_learning_data)
 
-    # No collection loops: each round learns from the check runs of the kept fit alone.
-    iterate = {"rounds": 2, "n_states": 0, "keep_if_not_worse": True, "check_states": 2,
+    # No collection loops: each round learns from the check runs alone.
+    iterate = {"rounds": 3, "n_states": 0, "keep_if_not_worse": True, "check_states": 2,
                "check_t_final": 1.5, "learn_from_checks": True}
     setup = prepare(config_from_dict(dict(TINY, iterate=iterate)))
     data = prepare_learning_data(setup, progress=False)
@@ -328,8 +328,8 @@ def test_rounds_learn_from_the_kept_fits_check_runs(monkeypatch):
     first_check = experiment.held_out_quality(setup, make_experiment_controller(setup, fitted),
                                               fitted.params, keep_windows=True)
     # The real check runs, their verdicts scripted: the start, round 1 (kept), round 2
-    # (dropped).
-    qualities, real_check = iter([0.5, 0.6, 0.4]), experiment.held_out_quality
+    # (dropped), round 3 (kept).
+    qualities, real_check = iter([0.5, 0.6, 0.4, 0.7]), experiment.held_out_quality
     checked = []
 
     def scripted_check(*args, **kwargs):
@@ -346,23 +346,25 @@ def test_rounds_learn_from_the_kept_fits_check_runs(monkeypatch):
     monkeypatch.setattr(experiment, "held_out_quality", scripted_check)
     monkeypatch.setattr(experiment, "fit_surrogate", recording_fit)
     new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
-    first, second = new_data.rounds
-    assert (first["kept"], second["kept"]) == (True, False)
+    assert [r["kept"] for r in new_data.rounds] == [True, False, True]
     n_open_loop = data.learning_set.labels.size
     # Round 1 learns from the first fit's check runs (the same windows as run here), round 2
-    # from round 1's; the dropped round 2 leaves the learning set of round 1.
-    from_checks = [c.windows.labels.size for c in checked]
-    assert from_checks[0] == first_check.windows.labels.size > 0
-    assert [first["windows_added"], second["windows_added"]] == from_checks[:2]
-    assert [first["check_windows_added"], second["check_windows_added"]] == from_checks[:2]
+    # from round 1's, round 3 from round 1's and the dropped round 2's: a dropped fit goes,
+    # its check runs stay.
+    c0, c1, c2, _ = (c.windows.labels.size for c in checked)
+    assert c0 == first_check.windows.labels.size > 0
     np.testing.assert_array_equal(fitted_on[0].features[n_open_loop:],
                                   first_check.windows.features)
-    assert fitted_on[1].labels.size == n_open_loop + sum(from_checks[:2])
-    assert new_data.learning_set is fitted_on[0]
+    assert [r["check_windows_added"] for r in new_data.rounds] == [c0, c1, c1 + c2]
+    assert [r["windows_added"] for r in new_data.rounds] == [c0, c1, c1 + c2]
+    assert [f.labels.size for f in fitted_on] == [n_open_loop + c0, n_open_loop + c0 + c1,
+                                                  n_open_loop + c0 + c1 + c2]
+    np.testing.assert_array_equal(fitted_on[2].features[-c2:], checked[2].windows.features)
+    assert new_data.learning_set is fitted_on[2] and new_fit.params is not fitted.params
     # Only check runs used the plant: 2 states x 75 samples each time, the first check
     # counted in round 1.
-    assert [r["plant_samples"] for r in new_data.rounds] == [150 + 150, 150]
-    assert first["collection_mean_y"] is None
+    assert [r["plant_samples"] for r in new_data.rounds] == [150 + 150, 150, 150]
+    assert new_data.rounds[0]["collection_mean_y"] is None
 
 
 def test_learning_from_checks_needs_the_held_out_check():
