@@ -178,13 +178,19 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     # robust one (warm_start off) on data seeds 10-14, every other study setting the same.
     confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
     assert all(getattr(confirm, f) == getattr(warm, f) for f in fields)
-    assert confirm.study.variants == {
-        "robust": {"iterate.warm_start": False}, "robust + warm-started refits": {},
-        "robust + warm-started refits + aligned blocks": {"controller.profile.aligned": True}}
-    aligned = "robust + warm-started refits + aligned blocks"
-    assert all(getattr(confirm.with_values(confirm.study.variants[aligned]), f)
-               == getattr(robust.with_values(robust.study.variants[aligned]), f)
-               for f in fields)
+    rounds = "aligned + 7 rounds from the check runs"
+    assert list(confirm.study.variants) == [
+        "robust", "robust + warm-started refits",
+        "robust + warm-started refits + aligned blocks", rounds]
+    assert confirm.study.variants["robust"] == {"iterate.warm_start": False}
+    assert confirm.study.variants["robust + warm-started refits"] == {}
+    # The variants run on both sets of seeds are the same settings in both studies.
+    for name in ("robust + warm-started refits + aligned blocks", rounds):
+        assert all(getattr(confirm.with_values(confirm.study.variants[name]), f)
+                   == getattr(robust.with_values(robust.study.variants[name]), f)
+                   for f in fields)
+    checked = robust.with_values(robust.study.variants[rounds]).iterate
+    assert (checked.learn_from_checks, checked.n_states, checked.rounds) == (True, 0, 7)
     assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
                == getattr(robust, f) for f in fields)
     assert confirm.study.data_seeds == (10, 11, 12, 13, 14)
