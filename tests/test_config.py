@@ -191,6 +191,14 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
                    for f in fields)
     checked = robust.with_values(robust.study.variants[rounds]).iterate
     assert (checked.learn_from_checks, checked.n_states, checked.rounds) == (True, 0, 7)
+    # configs/beyond_steady_learn_from_checks.toml is that variant, its study the ten seeds
+    # of both.
+    from_checks = load_config(root / "configs" / "beyond_steady_learn_from_checks.toml")
+    variant = robust.with_values(robust.study.variants[rounds])
+    assert all(getattr(variant, f) == getattr(from_checks, f) for f in fields)
+    assert from_checks.study == dataclasses.replace(
+        robust.study, data_seeds=robust.study.data_seeds + confirm.study.data_seeds,
+        variants={"learn from checks": {}})
     assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
                == getattr(robust, f) for f in fields)
     assert confirm.study.data_seeds == (10, 11, 12, 13, 14)
