@@ -12,6 +12,7 @@ are rendered from (``docs/results/beyond_steady_study.json``).
     python examples/beyond_steady.py [--config configs/beyond_steady.toml]
         [--out runs/beyond_steady_study] [--no-reference] [--artifact PATH]
         [--variants NAME ...] [--keep-from PATH] [--reference-from PATH]
+        [--data-seeds SEED ...]
 
 ``--variants`` runs only the named variants; the JSON then holds them and every other
 variant already complete in ``--out`` (in the config's order). ``--keep-from`` takes the
@@ -129,8 +130,15 @@ def main(argv=None):
                              "run on the same states and windows, instead of running it")
     parser.add_argument("--artifact", type=Path, default=None,
                         help="also copy the JSON here (docs/results/beyond_steady_study.json)")
+    parser.add_argument("--data-seeds", type=int, nargs="+", default=None, metavar="SEED",
+                        help="run on these data seeds instead of the config's [study] ones")
     args = parser.parse_args(argv)
     config = load_config(args.config)
+    if args.data_seeds:
+        try:
+            config = config.with_value("study.data_seeds", args.data_seeds)
+        except ValueError as err:
+            parser.error(f"--data-seeds: {err}")
     study_setups(config)  # every run checked before the first
     earlier, earlier_reference = (read_summary(parser, path, flag) for path, flag in (
         (args.keep_from, "--keep-from"), (args.reference_from, "--reference-from")))

@@ -2,6 +2,7 @@
 
 import importlib.util
 import json
+import re
 import sys
 
 import numpy as np
@@ -149,3 +150,16 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
                for name in ("as is", "support"))
     assert more["perfect_model"] == summary["perfect_model"]
     assert sorted(p.name for p in (tmp_path / "grown").iterdir() if p.is_dir()) == ["wider"]
+
+
+@pytest.mark.parametrize("seeds, message", [(["3", "3"], "data_seeds must be distinct"),
+                                            (["-1"], r"data_seeds\[i\] must be an integer")])
+def test_beyond_steady_data_seeds_are_checked_before_any_run(tmp_path, capsys, seeds, message):
+    example = load_example("beyond_steady")
+    config = Path(__file__).resolve().parent.parent / "configs" / "beyond_steady_robust.toml"
+    with pytest.raises(SystemExit) as exit_info:
+        example.main(["--config", str(config), "--out", str(tmp_path / "out"),
+                      "--data-seeds", *seeds])
+    assert exit_info.value.code == 2
+    assert re.search(f"--data-seeds: .*{message}", capsys.readouterr().err)
+    assert not (tmp_path / "out").exists()
