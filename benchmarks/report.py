@@ -113,8 +113,27 @@ ALIGNED_STUDY = ("docs/results/beyond_steady_aligned_study.json",
 CONFIRM_STUDY = ("docs/results/beyond_steady_confirm_study.json",
                  "python examples/beyond_steady.py --config configs/beyond_steady_confirm.toml "
                  "--out runs/beyond_steady_confirm "
+                 "--variants \"aligned + 7 rounds from the check runs\" "
+                 "--keep-from docs/results/beyond_steady_confirm_study.json "
                  "--reference-from docs/results/beyond_steady_warm_start_study.json "
                  "--artifact docs/results/beyond_steady_confirm_study.json")
+FROM_CHECKS_STUDY = ("docs/results/beyond_steady_learn_from_checks_study.json",
+                     "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
+                     "--out runs/rounds_side_by_side "
+                     "--variants \"aligned + 7 rounds from the check runs\" "
+                     "--keep-from docs/results/beyond_steady_aligned_study.json "
+                     "--reference-from docs/results/beyond_steady_warm_start_study.json "
+                     "--artifact docs/results/beyond_steady_learn_from_checks_study.json")
+FRESH_STUDY = ("docs/results/beyond_steady_learn_from_checks_15_19_study.json",
+               "python examples/beyond_steady.py "
+               "--config configs/beyond_steady_learn_from_checks.toml "
+               "--out runs/from_checks_15_19 --data-seeds 15 16 17 18 19 "
+               "--reference-from docs/results/beyond_steady_warm_start_study.json "
+               "--artifact docs/results/beyond_steady_learn_from_checks_15_19_study.json")
+# The same settings under another name in one of the studies.
+SAME_SETTING = {"robust, fresh seeds": "robust",
+                "learn from checks": "aligned + 7 rounds from the check runs"}
+TARGET = 0.093  # the issue's per-seed target for the long-run mean
 
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -156,6 +175,42 @@ def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
               f"averaged over the seeds; cost gap: realised minus predicted horizon cost, "
               f"averaged over the scenarios' steps."
             + _source(path, command=command))
+
+
+def studies_pooled(*artifacts) -> str:
+    """The settings run in every one of the given studies (on disjoint data seeds, the same
+    states and windows), over all their seeds together: how many seeds reach the per-seed
+    target, the mean, worst and best seed, the worst scenario, the collapsed ones."""
+    studies = [_load(path) for path, _ in artifacts]
+    headline = studies[0]["headline"]
+    steady = studies[0]["references"]["steady_opt"]
+    if any(s["initial_states"] != studies[0]["initial_states"] or s["headline"] != headline
+           for s in studies):
+        raise ValueError("studies_pooled: the studies differ in states or headline")
+    named = [{SAME_SETTING.get(name, name): v for name, v in s["variants"].items()}
+             for s in studies]
+    seeds = [seed for s in studies for seed in s["study"]["data_seeds"]]
+    lines = [f"| variant | seeds at or above {TARGET} | mean y {window_label(headline)} over "
+             f"seeds (of {steady:g}) | worst seed | best seed | worst scenario | scenarios "
+             f"below 0.95 x steady | collapsed | plant samples / seed |",
+             "|---" * 9 + "|"]
+    for name in (n for n in named[0] if all(n in v for v in named)):
+        runs = [seed for v in named for seed in v[name]["seeds"]]
+        means = [run["mean"][headline] for run in runs]
+        scenarios = [x for run in runs for x in run["per_state"]]
+        worst = min(scenarios)
+        lines.append(
+            f"| {name} | {sum(m >= TARGET for m in means)} of {len(means)} | "
+            f"**{sum(means) / len(means):.4f}** | {min(means):.4f} | {max(means):.4f} | "
+            f"{worst:.4f} ({worst / steady:.2f}) | "
+            f"{sum(x < 0.95 * steady for x in scenarios)} | "
+            f"{sum(v[name]['n_collapsed'] for v in named)} | "
+            f"{max(v[name]['max_plant_samples'] for v in named):,} |")
+    return ("\n".join(lines)
+            + f"\n\nData seeds {', '.join(map(str, seeds))} x {studies[0]['n_states']} initial "
+              f"states; seeds at or above {TARGET}: a seed's mean over its states."
+            + _source(*(path for path, _ in artifacts),
+                      command="; ".join(command for _, command in artifacts)))
 
 
 def _state_range(variant: dict, study: dict) -> float:
@@ -403,6 +458,9 @@ SECTIONS = {
     "aligned-per-seed": lambda: study_per_seed(ALIGNED_STUDY),
     "confirm-distribution": lambda: study_distribution(CONFIRM_STUDY),
     "confirm-per-seed": lambda: study_per_seed(CONFIRM_STUDY),
+    "from-checks-distribution": lambda: study_distribution(FROM_CHECKS_STUDY),
+    "from-checks-per-seed": lambda: study_per_seed(FROM_CHECKS_STUDY),
+    "ten-seeds": lambda: studies_pooled(FROM_CHECKS_STUDY, CONFIRM_STUDY),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,

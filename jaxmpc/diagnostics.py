@@ -53,3 +53,34 @@ def window_means(y, tau: float, windows) -> list[dict]:
         for i in range(y.shape[0]):
             out[i][window_key("mean_y", (a, b))] = float(y[i, mask].mean())
     return out
+
+
+def regimes(y, u, predicted_cost, realised_cost, tau: float, window) -> list[dict]:
+    """Which regime each closed loop ends in over ``window = (a, b)``: the mean of output 0,
+    the mean predicted and realised horizon cost (steps whose realised cost is known), and
+    the dominant period of input 0 (the strongest non-zero frequency of its spectrum; 0 for a
+    constant input), in time units and in samples.
+
+    Args:
+        y, u: ``(B, T, n_y)`` and ``(B, T, n_u)`` closed-loop outputs and inputs.
+        predicted_cost, realised_cost: ``(B, T)`` per step (``nan`` where not known).
+
+    Returns:
+        one dict per scenario with keys ``mean_y``, ``predicted_cost``, ``realised_cost``,
+        ``input_period`` and ``input_period_samples``.
+    """
+    times = np.arange(np.asarray(y).shape[1]) * tau
+    mask = (times >= window[0] - 1e-9) & (times < window[1] - 1e-9)
+    out = []
+    for yi, ui, pi, ri in zip(np.asarray(y)[:, mask, 0], np.asarray(u)[:, mask, 0],
+                              np.asarray(predicted_cost)[:, mask],
+                              np.asarray(realised_cost)[:, mask]):
+        known = np.isfinite(ri) & np.isfinite(pi)
+        spectrum = np.abs(np.fft.rfft(ui - ui.mean()))
+        strongest = int(np.argmax(spectrum[1:])) + 1 if spectrum[1:].max() > 1e-12 else 0
+        samples = ui.size / strongest if strongest else 0.0
+        out.append({"mean_y": float(yi.mean()),
+                    "predicted_cost": float(pi[known].mean()) if known.any() else None,
+                    "realised_cost": float(ri[known].mean()) if known.any() else None,
+                    "input_period": float(samples * tau), "input_period_samples": float(samples)})
+    return out

@@ -179,18 +179,22 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
     assert all(getattr(confirm, f) == getattr(warm, f) for f in fields)
     rounds = "aligned + 7 rounds from the check runs"
+    restart = rounds + " + a random restart"
     assert list(confirm.study.variants) == [
         "robust", "robust + warm-started refits",
-        "robust + warm-started refits + aligned blocks", rounds]
+        "robust + warm-started refits + aligned blocks", rounds, restart]
     assert confirm.study.variants["robust"] == {"iterate.warm_start": False}
     assert confirm.study.variants["robust + warm-started refits"] == {}
     # The variants run on both sets of seeds are the same settings in both studies.
-    for name in ("robust + warm-started refits + aligned blocks", rounds):
+    for name in ("robust + warm-started refits + aligned blocks", rounds, restart):
         assert all(getattr(confirm.with_values(confirm.study.variants[name]), f)
                    == getattr(robust.with_values(robust.study.variants[name]), f)
                    for f in fields)
     checked = robust.with_values(robust.study.variants[rounds]).iterate
     assert (checked.learn_from_checks, checked.n_states, checked.rounds) == (True, 0, 7)
+    with_restart = robust.with_values(robust.study.variants[restart])
+    assert with_restart.controller.search.n_starts == 2
+    assert with_restart.iterate == checked
     # configs/beyond_steady_learn_from_checks.toml is that variant, its study the ten seeds
     # of both.
     from_checks = load_config(root / "configs" / "beyond_steady_learn_from_checks.toml")

@@ -56,6 +56,16 @@ def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path):
     for m in (metrics, again, on_disk):
         m.pop("timing")
     assert again == metrics == on_disk
+    # examples/regimes.py reads the run back: a row per initial state, the run's own means.
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("regimes", ROOT / "examples" / "regimes.py")
+    regimes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(regimes)
+    key = next(k for k in on_disk["per_state"][0] if k.startswith("mean_y_"))
+    read = regimes.read_regimes(out, [float(t) for t in key.split("_")[-2:]])
+    assert [row["initial_state"] for row in read["per_state"]] == on_disk["initial_states"]
+    assert [row["mean_y"] for row in read["per_state"]] == pytest.approx(
+        [row[key] for row in on_disk["per_state"]], rel=1e-12)
 
 
 @pytest.mark.parametrize("config", [TINY, TINY_MLP], ids=["forest", "mlp"])

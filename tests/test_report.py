@@ -39,3 +39,32 @@ def test_the_side_by_side_table_of_benchmarks_results_md_is_rendered_too():
 def test_an_unknown_section_is_an_error():
     with pytest.raises(ValueError, match="no renderer"):
         render("<!-- report:nope -->\n<!-- /report:nope -->")
+
+
+def test_studies_pooled_counts_over_every_seed_of_both_studies(monkeypatch):
+    import benchmarks.report as report
+
+    def study(seeds, name, means, per_state):
+        runs = [{"mean": {"h": m}, "per_state": p} for m, p in zip(means, per_state)]
+        return {"headline": "h", "initial_states": [[0.0], [1.0]], "n_states": 2,
+                "references": {"steady_opt": 0.08}, "study": {"data_seeds": seeds},
+                "variants": {name: {"seeds": runs, "n_collapsed": sum(
+                    x < 0.04 for p in per_state for x in p), "max_plant_samples": 900},
+                    "only here": {"seeds": [], "n_collapsed": 0, "max_plant_samples": 1}}}
+
+    studies = {"a": study([1, 2], "robust, fresh seeds", [0.094, 0.090],
+                          [[0.095, 0.093], [0.089, 0.091]]),
+               "b": study([3], "robust", [0.080], [[0.13, 0.03]])}
+    other = dict(studies["b"], variants={"robust": studies["b"]["variants"]["robust"]})
+    monkeypatch.setattr(report, "_load", lambda path: studies.get(path, other))
+    table = report.studies_pooled(("a", "cmd a"), ("c", "cmd c"))
+    row = next(line for line in table.splitlines() if line.startswith("| robust |"))
+    # 1 of 3 seeds >= 0.093; the mean (0.094 + 0.090 + 0.080) / 3; the worst scenario 0.03,
+    # the only one below 0.95 x 0.08, and collapsed.
+    assert row == ("| robust | 1 of 3 | **0.0880** | 0.0800 | 0.0940 | 0.0300 (0.38) | 1 | 1 "
+                   "| 900 |")
+    assert "only here" not in table and "Data seeds 1, 2, 3 x 2" in table
+    assert "`cmd a; cmd c`" in table
+    studies["c"] = dict(other, initial_states=[[2.0], [1.0]])
+    with pytest.raises(ValueError, match="differ in states"):
+        report.studies_pooled(("a", "cmd a"), ("c", "cmd c"))

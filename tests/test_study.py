@@ -130,3 +130,23 @@ def test_bad_study_configs_fail_before_any_run(tmp_path):
     path.write_text('[study]\ndata_seeds = [0]\n[study.variants.x]\n"controller.nope" = 1\n')
     assert main(["study", str(path), "--out", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_regimes_reads_each_loops_mean_costs_and_input_period():
+    from jaxmpc.diagnostics import regimes
+
+    tau, n = 0.02, 1000
+    times = np.arange(n) * tau
+    pulse = (np.arange(n) % 100 < 15).astype(float) * 0.45       # period 100 samples
+    chatter = np.where(np.arange(n) % 5 < 2, 0.26, 0.05)          # period 5 samples
+    u = np.stack([pulse, chatter, np.full(n, 0.1)])[:, :, None]
+    y = np.stack([np.full(n, 0.097), np.full(n, 0.076), np.where(times < 10, 0.0, 0.085)])
+    predicted = np.stack([np.full(n, -0.143), np.full(n, -0.119), np.full(n, -0.1)])
+    realised = predicted + 0.02
+    realised[:, -100:] = np.nan  # the last horizon's realised cost is not known yet
+    rows = regimes(y[:, :, None], u, predicted, realised, tau, (10.0, 20.0))
+    assert [r["input_period_samples"] for r in rows] == [100.0, 5.0, 0.0]
+    assert rows[0]["input_period"] == pytest.approx(2.0)
+    assert [r["mean_y"] for r in rows] == pytest.approx([0.097, 0.076, 0.085])
+    assert [r["predicted_cost"] for r in rows] == pytest.approx([-0.143, -0.119, -0.1])
+    assert [r["realised_cost"] for r in rows] == pytest.approx([-0.123, -0.099, -0.08])
