@@ -114,6 +114,7 @@ CONFIRM_STUDY = ("docs/results/beyond_steady_confirm_study.json",
                  "python examples/beyond_steady.py --config configs/beyond_steady_confirm.toml "
                  "--out runs/beyond_steady_confirm "
                  "--variants \"aligned + 7 rounds from the check runs\" "
+                 "\"aligned + 7 rounds from the check runs + a random restart\" "
                  "--keep-from docs/results/beyond_steady_confirm_study.json "
                  "--reference-from docs/results/beyond_steady_warm_start_study.json "
                  "--artifact docs/results/beyond_steady_confirm_study.json")
@@ -121,6 +122,7 @@ FROM_CHECKS_STUDY = ("docs/results/beyond_steady_learn_from_checks_study.json",
                      "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
                      "--out runs/rounds_side_by_side "
                      "--variants \"aligned + 7 rounds from the check runs\" "
+                     "\"aligned + 7 rounds from the check runs + a random restart\" "
                      "--keep-from docs/results/beyond_steady_aligned_study.json "
                      "--reference-from docs/results/beyond_steady_warm_start_study.json "
                      "--artifact docs/results/beyond_steady_learn_from_checks_study.json")
