@@ -196,10 +196,10 @@ class IterateConfig:
     paid for) are windows of the later rounds' refits too, so that a round's plant samples
     serve both to judge a fit and to learn from; a dropped fit's check runs stay with the
     windows still to learn from (its fit goes), or a round after a dropped one would refit on
-    the same windows. With ``n_states = 0`` a round runs no
-    collection loops and learns from the check runs alone. The check runs stay held out from
-    the evaluation (other initial states); they are no longer held out from the learning set.
-    Needs ``keep_if_not_worse``."""
+    the same windows. With ``n_states = 0`` a round runs no collection loops and learns from
+    the check runs alone. The check runs stay held out from the evaluation (other initial
+    states); they are no longer held out from the learning set. Needs
+    ``keep_if_not_worse``."""
 
     rounds: int = 0
     n_states: int = 9

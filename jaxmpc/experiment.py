@@ -440,8 +440,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     lower the quality of held-out closed-loop runs on the plant (:func:`held_out_quality`);
     otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
     (then they stay in the pool later refits learn from). With ``iterate.learn_from_checks``
-    every fit's check runs are windows of the later rounds too (a dropped fit's as well). ``check``: the held-out
-    check of ``fitted`` when already run (by :func:`select_candidate`, whose record counts
+    every fit's check runs are windows of the later rounds too (a dropped fit's as well).
+    ``check``: the held-out check of ``fitted`` when already run (by :func:`select_candidate`, whose record counts
     those samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what
     each round ran, added and decided) and the kept fit."""
     config = setup.config
@@ -465,9 +465,9 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     # initial states; they are not held out from the learning set.
     unlearned = check.windows if gated else None
     for r in range(iterate.rounds):
-        collection = iterate.collection(r)
         collected, mean_y, samples, run_s = None, None, 0, 0.0
         if iterate.n_states:
+            collection = iterate.collection(r)
             result, _, run_s = run_closed_loop(setup, controller, fitted.params,
                                                scenario_config=collection)
             collected = closed_loop_windows(result, setup)
@@ -492,6 +492,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
             record["plant_samples"] += new_check.plant_samples + (check_samples if r == 0 else 0)
         if record["kept"]:
             learning_set, fitted = candidate, refit
+            if gated:
+                quality = new_check.quality
         if record["kept"] or iterate.pool_dropped_windows:
             pool = candidate
             if gated:
@@ -500,8 +502,6 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
             # A dropped fit's check runs are new plant data all the same: learned from later
             # (without them the next round would refit on the very same windows).
             unlearned = _concatenated(unlearned, new_check.windows)
-        if gated and record["kept"]:
-            quality = new_check.quality
         record["windows_pooled"] = int(pool.labels.size)
         rounds.append(record)
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
