@@ -25,6 +25,7 @@ from jaxmpc import (
     vector_field_plant,
 )
 from jaxmpc.cli import main
+from jaxmpc.optimisers import Search, multistart
 from jaxmpc.persistence import load_controller, save_controller
 from jaxmpc.plants import bailey_cstr
 from jaxmpc.surrogates import fit_forest, forest_to_jax
@@ -93,6 +94,11 @@ LIBRARY_CASES = {
     "multistart_torczon with n_starts = 0": (
         lambda p: multistart_torczon(quadratic, jax.random.PRNGKey(0), jnp.zeros(2),
                                      jnp.zeros(2), -jnp.ones(2), jnp.ones(2), 0, 5), "n_starts"),
+    "a search with a negative switch margin": (lambda p: Search(switch_margin=-0.01),
+                                               "switch_margin"),
+    "multistart with a NaN switch margin": (
+        lambda p: multistart(lambda x: None, jax.random.PRNGKey(0), jnp.zeros(2), -jnp.ones(2),
+                             jnp.ones(2), 2, switch_margin=float("nan")), "switch_margin"),
     "torczon with n_iterations = -1": (
         lambda p: torczon(quadratic, jnp.zeros(2), jnp.zeros(2), -jnp.ones(2), jnp.ones(2), -1),
         "n_iterations"),

@@ -202,7 +202,16 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
     assert all(getattr(variant, f) == getattr(from_checks, f) for f in fields)
     assert from_checks.study == dataclasses.replace(
         robust.study, data_seeds=robust.study.data_seeds + confirm.study.data_seeds,
-        variants={"learn from checks": {}})
+        variants=from_checks.study.variants)
+    # Its second variant is the random restart of both studies with a switch margin.
+    margin = from_checks.study.variants["learn from checks + a restart with a switch margin"]
+    assert list(from_checks.study.variants) == ["learn from checks",
+                                                "learn from checks + a restart with a switch margin"]
+    with_margin = from_checks.with_values(margin)
+    assert with_margin.controller.search == dataclasses.replace(
+        with_restart.controller.search, switch_margin=0.01)
+    assert all(getattr(with_margin, f) == getattr(with_restart, f) for f in fields
+               if f != "controller")
     assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
                == getattr(robust, f) for f in fields)
     assert confirm.study.data_seeds == (10, 11, 12, 13, 14)

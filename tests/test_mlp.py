@@ -109,6 +109,30 @@ def test_multistart_gradient_vmapped_equals_looped(key):
     np.testing.assert_allclose(multi.x, looped[best].x, rtol=1e-12)
 
 
+@pytest.mark.parametrize("solver", ["gradient", "torczon", "torczon+gradient"])
+def test_switch_margin_keeps_the_warm_plan_unless_another_start_is_clearly_lower(solver):
+    # Two basins with known minima: x = 0.2 (value 0) and x = 0.8 (value -0.05). The warm
+    # start lies in the first, the fixed start in the second.
+    def fn(x, args):
+        return jnp.minimum(jnp.sum((x - 0.2) ** 2), jnp.sum((x - 0.8) ** 2) - args)
+
+    lo, hi = jnp.zeros(1), jnp.ones(1)
+    warm, other = jnp.array([0.25]), jnp.array([[0.75]])
+    key = jax.random.PRNGKey(0)
+    plain = Search(solver=solver, n_starts=2, n_iterations=40, gradient_steps=200,
+                   gradient_learning_rate=0.05)
+    looped = [plain.__class__(**{**dataclasses.asdict(plain), "n_starts": 1})(
+        fn, key, start, 0.05, lo, hi) for start in (warm, other[0])]
+    np.testing.assert_allclose([float(r.x[0]) for r in looped], [0.2, 0.8], atol=1e-3)
+    for margin, winner in ((0.0, 1), (0.04, 1), (0.06, 0)):
+        search = dataclasses.replace(plain, switch_margin=margin)
+        result = search(fn, key, warm, 0.05, lo, hi, fixed_starts=other)
+        np.testing.assert_allclose(result.x, looped[winner].x, rtol=1e-12)
+        assert float(result.f) == float(looped[winner].f)  # the value, not the handicapped one
+        if solver != "torczon+gradient":  # that one refines the winner only
+            assert int(result.n_evals) == sum(int(r.n_evals) for r in looped)
+
+
 def test_bad_inputs_are_clear_errors(fitted):
     x, y, fit = fitted
     with pytest.raises(ValueError, match="labels contains NaN"):

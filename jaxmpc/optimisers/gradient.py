@@ -88,19 +88,19 @@ def refine(fn: Objective, start: SearchResult, args, lo, hi, n_steps: int,
 
 def multistart_gradient(fn: Objective, key, warm_start, args, lo, hi, n_starts: int,
                         n_steps: int, learning_rate: float = 0.02,
-                        fixed_starts=None) -> GradientResult:
+                        fixed_starts=None, switch_margin: float = 0.0) -> GradientResult:
     """Projected gradient from the warm start, the ``fixed_starts: (k, n)`` (e.g. a cold
     start at the box centre; none by default) and ``n_starts - 1 - k`` uniform starts, all
-    vmapped."""
+    vmapped; ``switch_margin``: see :func:`~jaxmpc.optimisers.search.multistart`."""
     return multistart(
         lambda x0: projected_gradient(fn, x0, args, lo, hi, n_steps, learning_rate),
-        key, warm_start, lo, hi, n_starts, fixed_starts)
+        key, warm_start, lo, hi, n_starts, fixed_starts, switch_margin)
 
 
 def _gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
     return multistart_gradient(fn, key, warm_x, args, lo, hi, search.n_starts,
                                search.gradient_steps, search.gradient_learning_rate,
-                               fixed_starts)
+                               fixed_starts, search.switch_margin)
 
 
 def _torczon_gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import positive_int, positive_number
+from jaxmpc._checks import non_negative_number, positive_int, positive_number
 
 Objective = Callable[[jax.Array, Any], jax.Array]
 
@@ -38,15 +38,20 @@ class SearchResult(NamedTuple):
 
 
 def multistart(local: Callable[[jax.Array], SearchResult], key, warm_start, lo, hi,
-               n_starts: int, fixed_starts=None) -> SearchResult:
+               n_starts: int, fixed_starts=None, switch_margin: float = 0.0) -> SearchResult:
     """Run ``local`` from ``warm_start: (n,)``, then the ``fixed_starts: (k, n)`` (none by
     default), then ``n_starts - 1 - k`` uniform starts in the box drawn from ``key``, all
     ``vmap``-ed; the best result wins and ``n_evals`` is the total.
 
+    ``switch_margin`` (``>= 0``, in the objective's units) is a hysteresis: another start
+    wins over the warm start's result only when its value is lower by more than the margin
+    (ties and near-ties keep the warm start's plan; among the other starts the lowest wins).
+
     Raises:
-        ValueError: ``n_starts < 1``, or no room for the fixed starts.
+        ValueError: ``n_starts < 1``, no room for the fixed starts, or a negative margin.
     """
     positive_int(n_starts, "n_starts")
+    non_negative_number(switch_margin, "switch_margin")
     fixed = (jnp.zeros((0, warm_start.shape[0]), warm_start.dtype) if fixed_starts is None
              else jnp.asarray(fixed_starts, warm_start.dtype))
     if fixed.shape[0] > n_starts - 1:
@@ -56,7 +61,11 @@ def multistart(local: Callable[[jax.Array], SearchResult], key, warm_start, lo, 
                                              warm_start.shape[0]), warm_start.dtype, lo, hi)
     starts = jnp.concatenate([warm_start[None], fixed, random_starts], axis=0)
     results = jax.vmap(local)(starts)
-    winner = jnp.argmin(results.f)
+    # The warm start is row 0; every other start is handicapped by the margin, so the
+    # applied plan changes regime only for a clear predicted gain, not for a near-tie that
+    # the surrogate's error decides.
+    handicap = jnp.full(results.f.shape, switch_margin, results.f.dtype).at[0].set(0.0)
+    winner = jnp.argmin(results.f + handicap)
     return SearchResult(results.x[winner], results.f[winner], jnp.sum(results.n_evals),
                         results.status[winner])
 
@@ -94,6 +103,8 @@ class Search:
             differentiable objective) or ``"torczon+gradient"`` (Torczon, then gradient
             refinement of its best point, kept only if better).
         n_starts: starts per decision (the first is the warm start).
+        switch_margin: how much lower (in the objective's units) another start's value must
+            be to replace the warm start's plan (:func:`multistart`; 0: the lowest wins).
         n_iterations: Torczon iterations per start.
         initial_step: Torczon's initial simplex edge as a fraction of the box width.
         gradient_steps, gradient_learning_rate: the gradient phase, in box-normalised units.
@@ -105,6 +116,7 @@ class Search:
     initial_step: float = 0.25
     gradient_steps: int = 30
     gradient_learning_rate: float = 0.02
+    switch_margin: float = 0.0
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -115,6 +127,7 @@ class Search:
             raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
         positive_int(self.gradient_steps, "gradient_steps", minimum=0)
         positive_number(self.gradient_learning_rate, "gradient_learning_rate")
+        non_negative_number(self.switch_margin, "switch_margin")
 
     @property
     def needs_gradient(self) -> bool:

@@ -188,7 +188,7 @@ def _torczon_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
     return multistart(
         lambda x0: torczon(fn, x0, args, lo, hi, search.n_iterations,
                            search.initial_step * (hi - lo)),
-        key, warm_x, lo, hi, search.n_starts, fixed_starts)
+        key, warm_x, lo, hi, search.n_starts, fixed_starts, search.switch_margin)
 
 
 register_solver("torczon", _torczon_solver, needs_gradient=False)
