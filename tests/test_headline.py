@@ -131,8 +131,9 @@ def test_learning_from_the_check_runs_meets_the_per_seed_target_on_a_fresh_seed(
     from jaxmpc.study import run_study
 
     config = load_config(ROOT / "configs" / "beyond_steady_learn_from_checks.toml")
-    variant = next(iter(config.study.variants))
-    config = config.with_value("study.data_seeds", [7])
+    variant = next(iter(config.study.variants))  # the config itself; not its other variants
+    config = config.with_value("study.data_seeds", [7]).with_value(
+        "study.variants", {variant: config.study.variants[variant]})
     summary = run_study(config, tmp_path, progress=False, plots=False)
     run = summary["variants"][variant]["seeds"][0]
     mean, worst = run["mean"]["mean_y_10_30"], run["worst"]["mean_y_10_30"]
