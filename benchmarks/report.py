@@ -136,6 +136,15 @@ FRESH_STUDY = ("docs/results/beyond_steady_learn_from_checks_15_19_study.json",
 SAME_SETTING = {"robust, fresh seeds": "robust",
                 "learn from checks": "aligned + 7 rounds from the check runs"}
 TARGET = 0.093  # the issue's per-seed target for the long-run mean
+FLOOR = 0.95  # the issue's floor for every scenario, as a fraction of the steady optimum
+MAX_SAMPLES = 100_000  # the issue's budget of plant samples per seed
+MARGIN_STUDY = ("docs/results/beyond_steady_switch_margin_study.json",
+                "python examples/beyond_steady.py "
+                "--config configs/beyond_steady_learn_from_checks.toml --out runs/margin "
+                "--variants \"learn from checks + a restart with a switch margin\" "
+                "--data-seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 "
+                "--reference-from docs/results/beyond_steady_warm_start_study.json "
+                "--artifact docs/results/beyond_steady_switch_margin_study.json")
 
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -211,6 +220,60 @@ def studies_pooled(*artifacts) -> str:
     return ("\n".join(lines)
             + f"\n\nData seeds {', '.join(map(str, seeds))} x {studies[0]['n_states']} initial "
               f"states; seeds at or above {TARGET}: a seed's mean over its states."
+            + _source(*(path for path, _ in artifacts),
+                      command="; ".join(command for _, command in artifacts)))
+
+
+def targets_by_seed_set(settings: dict, seed_sets) -> str:
+    """Each setting on each set of data seeds against every target of the issue: each seed's
+    mean at or above :data:`TARGET`, no scenario below :data:`FLOOR` x the steady optimum,
+    none collapsed, at most :data:`MAX_SAMPLES` plant samples per seed.
+
+    ``settings``: ``{label: [(artifact, variant name), ...]}``, the studies that hold the
+    setting's seeds (the same states and headline in all); ``seed_sets``: tuples of data
+    seeds, one row each per setting (none where the setting ran on none of them). A set
+    that a setting's studies hold in part, or a seed held twice, is a ``ValueError``."""
+    studies = {path: _load(path) for runs in settings.values() for (path, _), _ in runs}
+    first = next(iter(studies.values()))
+    headline, steady = first["headline"], first["references"]["steady_opt"]
+    if any(s["initial_states"] != first["initial_states"] or s["headline"] != headline
+           for s in studies.values()):
+        raise ValueError("targets_by_seed_set: the studies differ in states or headline")
+    lines = [f"| setting | data seeds | mean y {window_label(headline)} per seed | seeds at or "
+             f"above {TARGET} | worst scenario (of {steady:g}) | scenarios below {FLOOR} x "
+             f"steady | collapsed | plant samples / seed | every target |",
+             "|---" * 9 + "|"]
+    for label, runs in settings.items():
+        by_seed = {}
+        for (path, _), variant in runs:
+            for run in studies[path]["variants"][variant]["seeds"]:
+                if run["data_seed"] in by_seed:
+                    raise ValueError(f"{label}: data seed {run['data_seed']} held twice")
+                by_seed[run["data_seed"]] = run
+        for seeds in seed_sets:
+            missing = [seed for seed in seeds if seed not in by_seed]
+            if len(missing) == len(seeds):
+                continue  # a set the setting was not run on
+            if missing:
+                raise ValueError(f"{label}: no run of data seed(s) {missing}")
+            chosen = [by_seed[seed] for seed in seeds]
+            means = [run["mean"][headline] for run in chosen]
+            scenarios = [x for run in chosen for x in run["per_state"]]
+            below = sum(x < FLOOR * steady for x in scenarios)
+            collapsed = sum(run["n_collapsed"] for run in chosen)
+            samples = max(run["plant_samples"] for run in chosen)
+            met = (all(m >= TARGET for m in means) and not below and not collapsed
+                   and samples <= MAX_SAMPLES)
+            lines.append(
+                f"| {label} | {seeds[0]}–{seeds[-1]} | {', '.join(f'{m:.4f}' for m in means)} "
+                f"| {sum(m >= TARGET for m in means)} of {len(means)} | "
+                f"{min(scenarios):.4f} ({min(scenarios) / steady:.2f}) | {below} | {collapsed} "
+                f"| {samples:,} | {'**yes**' if met else 'no'} |")
+    artifacts = list(dict.fromkeys(a for runs in settings.values() for a, _ in runs))
+    return ("\n".join(lines)
+            + f"\n\n{first['n_states']} initial states per seed; every target: every seed at "
+              f"or above {TARGET}, no scenario below {FLOOR} x the steady optimum, none "
+              f"collapsed, at most {MAX_SAMPLES:,} plant samples per seed."
             + _source(*(path for path, _ in artifacts),
                       command="; ".join(command for _, command in artifacts)))
 
@@ -466,6 +529,17 @@ SECTIONS = {
     "fresh-15-19-distribution": lambda: study_distribution(FRESH_STUDY),
     "fresh-15-19-per-seed": lambda: study_per_seed(FRESH_STUDY),
     "fifteen-seeds": lambda: studies_pooled(FROM_CHECKS_STUDY, CONFIRM_STUDY, FRESH_STUDY),
+    "margin-distribution": lambda: study_distribution(MARGIN_STUDY),
+    "targets-by-seed-set": lambda: targets_by_seed_set(
+        {"learn from checks": [(FROM_CHECKS_STUDY, "aligned + 7 rounds from the check runs"),
+                               (CONFIRM_STUDY, "aligned + 7 rounds from the check runs"),
+                               (FRESH_STUDY, "learn from checks")],
+         "+ a random restart": [
+             (FROM_CHECKS_STUDY, "aligned + 7 rounds from the check runs + a random restart"),
+             (CONFIRM_STUDY, "aligned + 7 rounds from the check runs + a random restart")],
+         "+ a restart with a switch margin of 0.01": [
+             (MARGIN_STUDY, "learn from checks + a restart with a switch margin")]},
+        [(5, 6, 7, 8, 9), (10, 11, 12, 13, 14), (15, 16, 17, 18, 19)]),
     "chemostat": chemostat_table,
     "speed-evaluation": speed_evaluation,
     "speed-baseline": speed_baseline,

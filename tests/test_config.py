@@ -219,6 +219,25 @@ def test_the_robust_beyond_steady_config_is_the_studied_variant():
                                                 variants=confirm.study.variants)
 
 
+def test_the_switch_margin_config_is_the_studied_variant():
+    # configs/beyond_steady_switch_margin.toml is exactly the variant "learn from checks + a
+    # restart with a switch margin" of beyond_steady_learn_from_checks.toml's study, its study
+    # the fifteen seeds that variant was run on.
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    from_checks = load_config(root / "configs" / "beyond_steady_learn_from_checks.toml")
+    margin = load_config(root / "configs" / "beyond_steady_switch_margin.toml")
+    variant = from_checks.with_values(
+        from_checks.study.variants["learn from checks + a restart with a switch margin"])
+    fields = ("plant", "cost", "excitation", "features", "learning", "surrogate", "controller",
+              "guard", "closed_loop", "iterate")
+    assert all(getattr(variant, f) == getattr(margin, f) for f in fields)
+    assert (margin.controller.search.n_starts, margin.controller.search.switch_margin) == (2, 0.01)
+    assert margin.study == dataclasses.replace(
+        from_checks.study, data_seeds=tuple(range(5, 20)), variants={"switch margin": {}})
+
+
 def test_with_values_is_the_chained_with_value():
     config = load_config(Path(__file__).resolve().parent.parent / "configs" / "paper_dof2.toml")
     changes = {"excitation.n_samples": 3000, "surrogate.forest.n_estimators": 7,

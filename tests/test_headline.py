@@ -118,26 +118,23 @@ def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path,
     assert seed["plant_samples"] <= 100_000
 
 
-def test_learning_from_the_check_runs_meets_the_per_seed_target_on_a_fresh_seed(
-        tmp_path, headline):
-    # configs/beyond_steady_learn_from_checks.toml on data seed 7 of its [study] (fresh seeds,
-    # never used to choose among beyond_steady.toml's variants; seed 7 was the aligned
-    # setting's slow test before, chosen before this setting ran): 29 states x 30 time units,
-    # the 7 guarded rounds that learn from the check runs included. The per-seed
-    # target: long-run mean over [10, 30] >= 0.093, no scenario below 0.95 x 0.0846, none
-    # collapsed, at most 100,000 plant samples. Over the fifteen fresh seeds studied (README,
-    # "Learning from the check runs") the mean target misses on one seed (12, 0.0926) and the
-    # floor on one (9: two of 29 states at 0.90 x steady); seed 7 meets both.
+def test_the_switch_margin_setting_meets_the_per_seed_target_on_a_fresh_seed(tmp_path, headline):
+    # configs/beyond_steady_switch_margin.toml on data seed 7 of its [study] (fresh seeds,
+    # never used to choose among beyond_steady.toml's variants; seed 7 was the slow test of
+    # the settings before it, chosen before they ran): 29 states x 30 time units, the 7
+    # guarded rounds that learn from the check runs included. The per-seed target:
+    # long-run mean over [10, 30] >= 0.093, no scenario below 0.95 x 0.0846, none collapsed,
+    # at most 100,000 plant samples (README, "A switch margin for the random restart": met on
+    # every one of the fifteen seeds 5-19).
     from jaxmpc.study import run_study
 
-    config = load_config(ROOT / "configs" / "beyond_steady_learn_from_checks.toml")
-    variant = next(iter(config.study.variants))  # the config itself; not its other variants
-    config = config.with_value("study.data_seeds", [7]).with_value(
-        "study.variants", {variant: config.study.variants[variant]})
+    config = load_config(ROOT / "configs" / "beyond_steady_switch_margin.toml")
+    variant = next(iter(config.study.variants))  # the config itself
+    config = config.with_value("study.data_seeds", [7])
     summary = run_study(config, tmp_path, progress=False, plots=False)
     run = summary["variants"][variant]["seeds"][0]
     mean, worst = run["mean"]["mean_y_10_30"], run["worst"]["mean_y_10_30"]
-    headline(f"learning from the check runs, fresh data seed 7, 29 states: mean y [10,30] "
+    headline(f"switch margin, fresh data seed 7, 29 states: mean y [10,30] "
              f"{mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} ({worst / STEADY:.3f}), "
              f"collapsed {run['n_collapsed']}, plant samples {run['plant_samples']:,}, rounds "
              f"kept {sum(r['kept'] for r in run['rounds'])} of {len(run['rounds'])}")

@@ -68,3 +68,38 @@ def test_studies_pooled_counts_over_every_seed_of_both_studies(monkeypatch):
     studies["c"] = dict(other, initial_states=[[2.0], [1.0]])
     with pytest.raises(ValueError, match="differ in states"):
         report.studies_pooled(("a", "cmd a"), ("c", "cmd c"))
+
+
+def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monkeypatch):
+    import benchmarks.report as report
+
+    def run(seed, mean, per_state, samples=98_000):
+        return {"data_seed": seed, "mean": {"h": mean}, "per_state": per_state,
+                "n_collapsed": sum(x < 0.04 for x in per_state), "plant_samples": samples}
+
+    def study(runs):
+        return {"headline": "h", "initial_states": [[0.0], [1.0]], "n_states": 2,
+                "references": {"steady_opt": 0.08}, "variants": {"v": {"seeds": runs}}}
+
+    studies = {"a": study([run(1, 0.094, [0.095, 0.093]), run(2, 0.095, [0.096, 0.094])]),
+               "b": study([run(3, 0.094, [0.094, 0.075]), run(4, 0.093, [0.093, 0.093])]),
+               "c": study([run(1, 0.0931, [0.09, 0.09], samples=101_000),
+                           run(2, 0.092, [0.09, 0.09])])}
+    monkeypatch.setattr(report, "_load", studies.__getitem__)
+    table = report.targets_by_seed_set(
+        {"s": [(("a", "cmd a"), "v"), (("b", "cmd b"), "v")], "t": [(("c", "cmd c"), "v")]},
+        [(1, 2), (3, 4)])
+    rows = [line for line in table.splitlines() if line.startswith("| s |")
+            or line.startswith("| t |")]
+    assert rows == [
+        "| s | 1–2 | 0.0940, 0.0950 | 2 of 2 | 0.0930 (1.16) | 0 | 0 | 98,000 | **yes** |",
+        # 0.075 < 0.95 x 0.08 = 0.076: the floor fails though every mean is at the target.
+        "| s | 3–4 | 0.0940, 0.0930 | 2 of 2 | 0.0750 (0.94) | 1 | 0 | 98,000 | no |",
+        # Seeds 3-4 were not run with t: no row. Over the budget and a mean under the target.
+        "| t | 1–2 | 0.0931, 0.0920 | 1 of 2 | 0.0900 (1.12) | 0 | 0 | 101,000 | no |"]
+    assert "`cmd a; cmd b; cmd c`" in table
+    with pytest.raises(ValueError, match=r"no run of data seed\(s\) \[5\]"):
+        report.targets_by_seed_set({"s": [(("a", "cmd a"), "v")]}, [(1, 5)])
+    with pytest.raises(ValueError, match="data seed 1 held twice"):
+        report.targets_by_seed_set({"s": [(("a", "cmd a"), "v"), (("c", "cmd c"), "v")]},
+                                   [(1, 2)])
