@@ -188,22 +188,28 @@ def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
             + _source(path, command=command))
 
 
+def _comparable(studies: list, caller: str) -> tuple[str, float]:
+    """The headline and steady optimum of studies run on the same states with the same
+    headline (what pooling their seeds needs); a ``ValueError`` naming ``caller`` if not."""
+    first = studies[0]
+    if any(s["initial_states"] != first["initial_states"] or s["headline"] != first["headline"]
+           for s in studies):
+        raise ValueError(f"{caller}: the studies differ in states or headline")
+    return first["headline"], first["references"]["steady_opt"]
+
+
 def studies_pooled(*artifacts) -> str:
     """The settings run in every one of the given studies (on disjoint data seeds, the same
     states and windows), over all their seeds together: how many seeds reach the per-seed
     target, the mean, worst and best seed, the worst scenario, the collapsed ones."""
     studies = [_load(path) for path, _ in artifacts]
-    headline = studies[0]["headline"]
-    steady = studies[0]["references"]["steady_opt"]
-    if any(s["initial_states"] != studies[0]["initial_states"] or s["headline"] != headline
-           for s in studies):
-        raise ValueError("studies_pooled: the studies differ in states or headline")
+    headline, steady = _comparable(studies, "studies_pooled")
     named = [{SAME_SETTING.get(name, name): v for name, v in s["variants"].items()}
              for s in studies]
     seeds = [seed for s in studies for seed in s["study"]["data_seeds"]]
     lines = [f"| variant | seeds at or above {TARGET} | mean y {window_label(headline)} over "
              f"seeds (of {steady:g}) | worst seed | best seed | worst scenario | scenarios "
-             f"below 0.95 x steady | collapsed | plant samples / seed |",
+             f"below {FLOOR} x steady | collapsed | plant samples / seed |",
              "|---" * 9 + "|"]
     for name in (n for n in named[0] if all(n in v for v in named)):
         runs = [seed for v in named for seed in v[name]["seeds"]]
@@ -214,7 +220,7 @@ def studies_pooled(*artifacts) -> str:
             f"| {name} | {sum(m >= TARGET for m in means)} of {len(means)} | "
             f"**{sum(means) / len(means):.4f}** | {min(means):.4f} | {max(means):.4f} | "
             f"{worst:.4f} ({worst / steady:.2f}) | "
-            f"{sum(x < 0.95 * steady for x in scenarios)} | "
+            f"{sum(x < FLOOR * steady for x in scenarios)} | "
             f"{sum(v[name]['n_collapsed'] for v in named)} | "
             f"{max(v[name]['max_plant_samples'] for v in named):,} |")
     return ("\n".join(lines)
@@ -235,10 +241,7 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
     that a setting's studies hold in part, or a seed held twice, is a ``ValueError``."""
     studies = {path: _load(path) for runs in settings.values() for (path, _), _ in runs}
     first = next(iter(studies.values()))
-    headline, steady = first["headline"], first["references"]["steady_opt"]
-    if any(s["initial_states"] != first["initial_states"] or s["headline"] != headline
-           for s in studies.values()):
-        raise ValueError("targets_by_seed_set: the studies differ in states or headline")
+    headline, steady = _comparable(list(studies.values()), "targets_by_seed_set")
     lines = [f"| setting | data seeds | mean y {window_label(headline)} per seed | seeds at or "
              f"above {TARGET} | worst scenario (of {steady:g}) | scenarios below {FLOOR} x "
              f"steady | collapsed | plant samples / seed | every target |",

@@ -441,8 +441,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     otherwise its fit is dropped, and its windows too unless ``iterate.pool_dropped_windows``
     (then they stay in the pool later refits learn from). With ``iterate.learn_from_checks``
     every fit's check runs are windows of the later rounds too (a dropped fit's as well).
-    ``check``: the held-out check of ``fitted`` when already run (by :func:`select_candidate`, whose record counts
-    those samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what
+    ``check``: the held-out check of ``fitted`` when already run (by
+    :func:`select_candidate`, whose record counts those samples). Returns ``(data, fitted)``: the learning set (``data.rounds`` says what
     each round ran, added and decided) and the kept fit."""
     config = setup.config
     iterate = config.iterate

@@ -121,8 +121,8 @@ def test_switch_margin_keeps_the_warm_plan_unless_another_start_is_clearly_lower
     key = jax.random.PRNGKey(0)
     plain = Search(solver=solver, n_starts=2, n_iterations=40, gradient_steps=200,
                    gradient_learning_rate=0.05)
-    looped = [plain.__class__(**{**dataclasses.asdict(plain), "n_starts": 1})(
-        fn, key, start, 0.05, lo, hi) for start in (warm, other[0])]
+    looped = [dataclasses.replace(plain, n_starts=1)(fn, key, start, 0.05, lo, hi)
+              for start in (warm, other[0])]
     np.testing.assert_allclose([float(r.x[0]) for r in looped], [0.2, 0.8], atol=1e-3)
     for margin, winner in ((0.0, 1), (0.04, 1), (0.06, 0)):
         search = dataclasses.replace(plain, switch_margin=margin)
