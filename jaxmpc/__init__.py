@@ -53,7 +53,7 @@ from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, 
 from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
 from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
 
-__version__ = "0.1.0"
+from jaxmpc._version import __version__
 
 __all__ = [
     "SOLVERS",

@@ -548,10 +548,68 @@ def config_from_dict(data: dict, base_dir: str | Path = ".") -> ExperimentConfig
                             source=source, base_dir=str(base_dir), **built)
 
 
-def load_config(path: str | Path) -> ExperimentConfig:
-    """Read and validate a TOML config file (relative factory paths in it start at its
-    folder)."""
-    path = Path(path)
+#: The folder of the built-in settings: package data in an installed wheel, the checkout's
+#: ``configs/`` in an editable install (the same files).
+_PACKAGED = Path(__file__).resolve().parent / "configs"
+BUILTIN_DIR = _PACKAGED if _PACKAGED.is_dir() else Path(__file__).resolve().parent.parent / "configs"
+
+
+def builtin_settings() -> dict[str, Path]:
+    """``{name: path}`` of the built-in settings (``jaxmpc run NAME``, ``jaxmpc list``)."""
+    return {path.stem: path for path in sorted(BUILTIN_DIR.glob("*.toml"))}
+
+
+def describe(path: str | Path) -> str:
+    """A config file's one-line description: its first comment line."""
+    for line in Path(path).read_text().splitlines():
+        if line.startswith("#"):
+            return line.lstrip("# ").strip()
+        if line.strip():
+            break
+    return ""
+
+
+def config_path(name_or_path: str | Path) -> Path:
+    """The file of ``name_or_path``: an existing path, else a built-in setting's name
+    (``"paper_dof2"``); ``ValueError`` naming both when it is neither."""
+    path = Path(name_or_path)
+    if path.is_file():
+        return path
+    builtin = builtin_settings()
+    if str(name_or_path) in builtin:
+        return builtin[str(name_or_path)]
+    raise ValueError(f"config file not found: {str(name_or_path)!r}, and no built-in setting of "
+                     f"that name (built-in: {', '.join(builtin)}; `jaxmpc list`)")
+
+
+#: A table an override replaces whole instead of merging into: a study's variants are a set
+#: of named runs, so that an override file names exactly the runs its study made.
+REPLACED_TABLES = (("study", "variants"),)
+
+
+def merge(base: dict, override: dict, path: tuple = ()) -> dict:
+    """``override`` laid over ``base``: tables merge key by key (except
+    :data:`REPLACED_TABLES`), any other value replaces the base's."""
+    merged = copy.deepcopy(base)
+    for key, value in override.items():
+        here = path + (key,)
+        if (isinstance(value, dict) and isinstance(merged.get(key), dict)
+                and here not in REPLACED_TABLES):
+            merged[key] = merge(merged[key], value, here)
+        else:
+            merged[key] = copy.deepcopy(value)
+    return merged
+
+
+def read_config_table(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
+    """The TOML table of ``path`` with its ``base`` chain resolved: ``base = "other.toml"``
+    (relative to the file's folder, or a built-in setting's name) is read first and this
+    file's keys are laid over it (:func:`merge`). ``ValueError`` naming the file for an
+    unreadable file, invalid TOML, an unknown base or a cycle."""
+    path = Path(path).resolve()
+    if path in _seen:
+        chain = " -> ".join(str(p) for p in _seen + (path,))
+        raise ValueError(f"config {str(path)!r}: its base chain is a cycle ({chain})")
     if not path.is_file():
         raise ValueError(f"config file not found: {str(path)!r}")
     with path.open("rb") as handle:
@@ -559,4 +617,29 @@ def load_config(path: str | Path) -> ExperimentConfig:
             data = tomllib.load(handle)
         except tomllib.TOMLDecodeError as err:
             raise ValueError(f"config {str(path)!r} is not valid TOML: {err}") from err
-    return config_from_dict(data, path.resolve().parent)
+    base = data.pop("base", None)
+    if base is None:
+        return data
+    if not isinstance(base, str) or not base:
+        raise ValueError(f"config {str(path)!r}: base must be a file name or a built-in "
+                         f"setting's name; got {base!r}")
+    base_path = path.parent / base
+    if not base_path.is_file():
+        if base not in builtin_settings():
+            raise ValueError(f"config {str(path)!r}: base {base!r} is neither a file beside it "
+                             f"nor a built-in setting ({', '.join(builtin_settings())})")
+        base_path = builtin_settings()[base]
+    return merge(read_config_table(base_path, _seen + (path,)), data)
+
+
+def load_config(path: str | Path) -> ExperimentConfig:
+    """Read and validate a TOML config file, or a built-in setting by name
+    (:func:`builtin_settings`), with its ``base`` chain (:func:`read_config_table`).
+    Relative factory paths start at the file's folder. ``ValueError`` naming the file and
+    ``section.key`` for a bad config."""
+    path = config_path(path)
+    data = read_config_table(path)
+    try:
+        return config_from_dict(data, path.resolve().parent)
+    except ValueError as err:
+        raise ValueError(f"{path.name}: {err}") from err

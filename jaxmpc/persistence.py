@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxmpc._version import __version__
 from jaxmpc.controller import Controller, ControllerSettings, make_controller
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
@@ -32,8 +33,6 @@ FORMAT_VERSION = 3  # 3: settings as features / profile / search; surrogate kind
 def save_controller(path: str | Path, controller: Controller, params) -> None:
     """Write ``controller`` and its surrogate ``params`` to ``path`` (``.npz``), atomically
     (a temporary file in the same folder, renamed into place once complete)."""
-    from jaxmpc import __version__
-
     controller.check_params(params)
     kind = kind_of(params)
     arrays, static = kind.to_arrays(params)

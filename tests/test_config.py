@@ -35,7 +35,7 @@ def test_sections_are_the_library_values():
     assert a.cost.options == {"alpha": 0.0}
     # One features value for the learning set and the controller.
     assert a.controller.features is a.features
-    mlp = load_config(ROOT / "configs" / "mlp_dof4.toml")
+    mlp = load_config(ROOT / "studies" / "surrogates" / "mlp_dof4.toml")
     assert isinstance(mlp.surrogate.settings, MLPTrainSettings)
 
 
@@ -143,99 +143,97 @@ def test_with_value_follows_dotted_paths():
     assert config.with_value("cost.options.alpha", 0.3).cost.options == {"alpha": 0.3}
 
 
-def test_the_robust_beyond_steady_config_is_the_studied_variant():
-    # configs/beyond_steady_robust.toml is exactly the study variant whose numbers the README
-    # reports: beyond_steady.toml with the variant's overrides (name and [study] aside).
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    base = load_config(root / "configs" / "beyond_steady.toml")
-    robust = load_config(root / "configs" / "beyond_steady_robust.toml")
-    variant = base
-    for key, value in base.study.variants["iterate 3 rounds of 12, 6 checks of 25"].items():
-        variant = variant.with_value(key, value)
-    fields = [f for f in ("plant", "cost", "excitation", "features", "learning", "surrogate",
-                          "controller", "guard", "closed_loop", "iterate")]
-    assert all(getattr(variant, f) == getattr(robust, f) for f in fields)
-    # configs/beyond_steady_warm_start.toml is the robust config's variant "robust +
-    # warm-started refits", and its study runs on the same seeds, states and windows.
-    warm = load_config(root / "configs" / "beyond_steady_warm_start.toml")
-    variant = robust
-    for key, value in robust.study.variants["robust + warm-started refits"].items():
-        variant = variant.with_value(key, value)
-    assert all(getattr(variant, f) == getattr(warm, f) for f in fields)
-    assert warm.study.variants == {"warm-started refits": {}}
-    assert warm.study == dataclasses.replace(robust.study, variants=warm.study.variants)
-    # configs/beyond_steady_aligned.toml is the robust config's variant "robust + warm-started
-    # refits + aligned blocks", on the same seeds, states and windows.
-    aligned_config = load_config(root / "configs" / "beyond_steady_aligned.toml")
-    variant = robust.with_values(
-        robust.study.variants["robust + warm-started refits + aligned blocks"])
-    assert all(getattr(variant, f) == getattr(aligned_config, f) for f in fields)
-    assert aligned_config.study == dataclasses.replace(
-        robust.study, variants={"aligned blocks": {}})
-    # configs/beyond_steady_confirm.toml runs the warm-started config as shipped and the
-    # robust one (warm_start off) on data seeds 10-14, every other study setting the same.
-    confirm = load_config(root / "configs" / "beyond_steady_confirm.toml")
-    assert all(getattr(confirm, f) == getattr(warm, f) for f in fields)
-    rounds = "aligned + 7 rounds from the check runs"
-    restart = rounds + " + a random restart"
-    assert list(confirm.study.variants) == [
-        "robust", "robust + warm-started refits",
-        "robust + warm-started refits + aligned blocks", rounds, restart]
-    assert confirm.study.variants["robust"] == {"iterate.warm_start": False}
-    assert confirm.study.variants["robust + warm-started refits"] == {}
-    # The variants run on both sets of seeds are the same settings in both studies.
-    for name in ("robust + warm-started refits + aligned blocks", rounds, restart):
-        assert all(getattr(confirm.with_values(confirm.study.variants[name]), f)
-                   == getattr(robust.with_values(robust.study.variants[name]), f)
-                   for f in fields)
-    checked = robust.with_values(robust.study.variants[rounds]).iterate
-    assert (checked.learn_from_checks, checked.n_states, checked.rounds) == (True, 0, 7)
-    with_restart = robust.with_values(robust.study.variants[restart])
-    assert with_restart.controller.search.n_starts == 2
-    assert with_restart.iterate == checked
-    # configs/beyond_steady_learn_from_checks.toml is that variant, its study the ten seeds
-    # of both.
-    from_checks = load_config(root / "configs" / "beyond_steady_learn_from_checks.toml")
-    variant = robust.with_values(robust.study.variants[rounds])
-    assert all(getattr(variant, f) == getattr(from_checks, f) for f in fields)
-    assert from_checks.study == dataclasses.replace(
-        robust.study, data_seeds=robust.study.data_seeds + confirm.study.data_seeds,
-        variants=from_checks.study.variants)
-    # Its second variant is the random restart of both studies with a switch margin.
-    margin = from_checks.study.variants["learn from checks + a restart with a switch margin"]
-    assert list(from_checks.study.variants) == ["learn from checks",
-                                                "learn from checks + a restart with a switch margin"]
-    with_margin = from_checks.with_values(margin)
-    assert with_margin.controller.search == dataclasses.replace(
-        with_restart.controller.search, switch_margin=0.01)
-    assert all(getattr(with_margin, f) == getattr(with_restart, f) for f in fields
-               if f != "controller")
-    assert all(getattr(confirm.with_values(confirm.study.variants["robust"]), f)
-               == getattr(robust, f) for f in fields)
-    assert confirm.study.data_seeds == (10, 11, 12, 13, 14)
-    assert confirm.study == dataclasses.replace(warm.study, data_seeds=(10, 11, 12, 13, 14),
-                                                variants=confirm.study.variants)
+SETTING_SECTIONS = ("plant", "cost", "excitation", "features", "learning", "surrogate",
+                    "controller", "guard", "closed_loop", "iterate")
+#: Every study artifact and the override file that resolves to the config it recorded:
+#: ``studies/<folder>/<stem>.toml`` for ``docs/results/<stem>_study.json``.
+STUDY_FILES = sorted((ROOT / "studies").glob("*/*.toml"))
+STUDY_ARTIFACTS = sorted((ROOT / "docs" / "results").glob("*_study.json"))
 
 
-def test_the_switch_margin_config_is_the_studied_variant():
-    # configs/beyond_steady_switch_margin.toml is exactly the variant "learn from checks + a
-    # restart with a switch margin" of beyond_steady_learn_from_checks.toml's study, its study
-    # the fifteen seeds that variant was run on.
-    from pathlib import Path
+def same_settings(a, b) -> bool:
+    return a.name == b.name and a.same(b, SETTING_SECTIONS + ("study",))
 
-    root = Path(__file__).resolve().parent.parent
-    from_checks = load_config(root / "configs" / "beyond_steady_learn_from_checks.toml")
-    margin = load_config(root / "configs" / "beyond_steady_switch_margin.toml")
+
+@pytest.mark.parametrize("artifact", STUDY_ARTIFACTS, ids=lambda p: p.stem)
+def test_each_study_artifact_records_its_resolved_override_file(artifact):
+    import json
+
+    stem = artifact.stem.removesuffix("_study")
+    override = ROOT / "studies" / "beyond_steady" / f"{stem}.toml"
+    assert override.is_file(), f"no override file for {artifact.name}"
+    recorded = config_from_dict(json.loads(artifact.read_text())["config"])
+    assert same_settings(load_config(override), recorded)
+
+
+@pytest.mark.parametrize("path", STUDY_FILES, ids=lambda p: p.stem)
+def test_study_override_files_are_short_and_resolve(path):
+    text = path.read_text()
+    assert text.count("\nbase = ") + text.startswith("base = ") == 1, "one base per file"
+    load_config(path)
+
+
+def test_the_beyond_steady_setting_is_the_switch_margin_variant():
+    # configs/beyond_steady.toml is exactly the variant "learn from checks + a restart with a
+    # switch margin" of the learn-from-checks config, its study the fifteen seeds that variant
+    # was run on (docs/results/beyond_steady_switch_margin_study.json).
+    from_checks = load_config(ROOT / "studies" / "beyond_steady"
+                              / "beyond_steady_switch_margin.toml")
+    setting = load_config("beyond_steady")
     variant = from_checks.with_values(
         from_checks.study.variants["learn from checks + a restart with a switch margin"])
-    fields = ("plant", "cost", "excitation", "features", "learning", "surrogate", "controller",
-              "guard", "closed_loop", "iterate")
-    assert all(getattr(variant, f) == getattr(margin, f) for f in fields)
-    assert (margin.controller.search.n_starts, margin.controller.search.switch_margin) == (2, 0.01)
-    assert margin.study == dataclasses.replace(
+    assert setting.same(variant, SETTING_SECTIONS)
+    assert (setting.controller.search.n_starts, setting.controller.search.switch_margin) == (
+        2, 0.01)
+    assert setting.study == dataclasses.replace(
         from_checks.study, data_seeds=tuple(range(5, 20)), variants={"switch margin": {}})
+
+
+def test_surrogate_study_files_are_the_results_table_configs():
+    import json
+
+    for path in sorted((ROOT / "studies" / "surrogates").glob("*.toml")):
+        recorded = json.loads((ROOT / "docs" / "results" / "configs"
+                               / f"{path.stem}.json").read_text())["config"]
+        assert same_settings(load_config(path), config_from_dict(recorded))
+
+
+def test_built_in_names_resolve_and_configs_is_a_short_menu():
+    from jaxmpc.config import builtin_settings, describe
+
+    builtin = builtin_settings()
+    assert len(builtin) <= 8 and {"paper_dof2", "mlp_dof2", "beyond_steady"} <= set(builtin)
+    assert all(describe(path) for path in builtin.values())
+    assert load_config("paper_dof2").to_dict() == load_config(
+        ROOT / "configs" / "paper_dof2.toml").to_dict()
+    with pytest.raises(ValueError, match="no built-in setting of that name.*paper_dof2"):
+        load_config("paper_dof3")
+
+
+def test_base_overrides_merge_and_bad_bases_name_the_file(tmp_path):
+    (tmp_path / "a.toml").write_text('base = "paper_dof2"\nname = "a"\n'
+                                     '[controller.search]\nn_starts = 4\n')
+    (tmp_path / "b.toml").write_text('base = "a.toml"\nname = "b"\n[excitation]\n'
+                                     'n_samples = 3000\n')
+    b, paper = load_config(tmp_path / "b.toml"), load_config("paper_dof2")
+    assert b.name == "b" and b.controller.search.n_starts == 4
+    assert b.excitation.n_samples == 3000 and b.features == paper.features
+    (tmp_path / "unknown.toml").write_text('base = "nowhere.toml"\n')
+    with pytest.raises(ValueError, match="unknown.toml.*base 'nowhere.toml'"):
+        load_config(tmp_path / "unknown.toml")
+    (tmp_path / "c1.toml").write_text('base = "c2.toml"\n')
+    (tmp_path / "c2.toml").write_text('base = "c1.toml"\n')
+    with pytest.raises(ValueError, match="c1.toml.*cycle"):
+        load_config(tmp_path / "c1.toml")
+    (tmp_path / "typo.toml").write_text('base = "a.toml"\n[excitation]\nn_sample = 3\n')
+    with pytest.raises(ValueError, match=r"typo.toml: unknown key\(s\) \['n_sample'\]"):
+        load_config(tmp_path / "typo.toml")
+    (tmp_path / "bad.toml").write_text("base = 3\n")
+    with pytest.raises(ValueError, match="bad.toml.*base must be"):
+        load_config(tmp_path / "bad.toml")
+    # A study's variants are replaced whole, not merged: the file names its own runs.
+    (tmp_path / "s.toml").write_text('base = "beyond_steady"\n[study.variants.only]\n')
+    assert list(load_config(tmp_path / "s.toml").study.variants) == ["only"]
 
 
 def test_with_values_is_the_chained_with_value():
