@@ -135,7 +135,10 @@ def main(argv=None) -> None:
     settings = ("dof2", "dof4") if args.setting == "both" else (args.setting,)
     names = {"dof2": ("paper_dof2", "mlp_dof2", "mlp_wide"), "dof4": ("paper_dof4", "mlp_dof4")}
     for setting in settings:
-        configs = [load_config(ROOT / "configs" / f"{name}.toml") for name in names[setting]]
+        # The MLP variants beyond mlp_dof2 are override files of the surrogate comparison.
+        configs = [load_config(ROOT / "studies" / "surrogates" / f"{name}.toml"
+                               if name in ("mlp_wide", "mlp_dof4") else name)
+                   for name in names[setting]]
         run(configs, Path(args.out) / setting)
 
 

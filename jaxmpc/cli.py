@@ -1,94 +1,218 @@
-"""Command line: ``jaxmpc run [CONFIG] [--out DIR] [--force] [--no-plots]`` and
-``jaxmpc study CONFIG [--out DIR] [--fresh] [--no-plots]``.
+"""The ``jaxmpc`` command: run a setting, judge it in a study, list the built-in settings,
+start a new plant.
 
-The whole config is validated against its plant before any data are generated: a bad config
-is one line on stderr naming ``section.key``, with exit status 2. Results are written to a
+A config is a TOML file or a built-in setting's name (``jaxmpc list``). The whole config is
+validated against its plant before any data are generated. Every failure is one line on
+stderr and exit status 2 (``--debug`` shows the traceback). Results are written to a
 temporary folder and moved into place when complete; an existing ``--out`` folder is
-replaced whole only with ``--force``. A study (the config's ``[study]``: every variant over
-data seeds x initial states, :mod:`jaxmpc.study`) resumes into its ``--out`` folder: a run
+replaced whole only with ``--force``. A study resumes into its ``--out`` folder: a run
 already complete there with the same config is reused, unless ``--fresh``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
+import tomllib
 from pathlib import Path
 
-DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "paper_dof2.toml"
+from jaxmpc._version import __version__
+
+EXAMPLES = {
+    "run": "example: jaxmpc run paper_dof2 --out runs/paper_dof2\n"
+           "         jaxmpc run my_plant/config.toml --set closed_loop.t_final=5",
+    "list": "example: jaxmpc list",
+    "new": "example: jaxmpc new my_plant && jaxmpc run my_plant/config.toml",
+}
+EXAMPLES["study"] = ("example: jaxmpc study beyond_steady --data-seeds 5 6 --out runs/bs\n"
+                     "         jaxmpc study studies/beyond_steady/beyond_steady_aligned.toml "
+                     "--keep-from docs/results/beyond_steady_aligned_study.json")
+TEMPLATES = Path(__file__).resolve().parent / "templates"
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="jaxmpc", description=__doc__,
+def _value(text: str):
+    """A ``--set`` value: a TOML value (``3``, ``0.5``, ``true``, ``[0, 10]``, ``"a"``), else
+    the text as a string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _changes(pairs) -> dict:
+    changes = {}
+    for pair in pairs or ():
+        key, sep, value = pair.partition("=")
+        if not sep or "." not in key:
+            raise ValueError(f"--set {pair!r}: expected section.key=value")
+        changes[key.strip()] = _value(value.strip())
+    return changes
+
+
+def _parser() -> argparse.ArgumentParser:
+    # --debug before or after the command (SUPPRESS: a command's default must not undo the
+    # top level's).
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of a failure instead of one line")
+    configured = argparse.ArgumentParser(add_help=False, parents=[common])
+    configured.add_argument("config", help="a TOML config file or a built-in setting's name "
+                                           "(jaxmpc list)")
+    configured.add_argument("--set", action="append", metavar="KEY=VALUE",
+                            help="override one key of the config (repeatable), e.g. "
+                                 "excitation.n_samples=5000")
+    configured.add_argument("--cpu-devices", type=int, default=None, metavar="N",
+                            help="JAX CPU devices the closed loop shards its scenarios over "
+                                 "(0: one per core; default: the config's [closed_loop] "
+                                 "cpu_devices)")
+    configured.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser = argparse.ArgumentParser(prog="jaxmpc", description=__doc__, parents=[common],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    devices = argparse.ArgumentParser(add_help=False)
-    devices.add_argument("--cpu-devices", type=int, default=None, metavar="N",
-                         help="JAX CPU devices the closed loop shards its scenarios over "
-                              "(0: one per core; default: the config's [closed_loop] "
-                              "cpu_devices; see jaxmpc.closed_loop.use_cpu_cores)")
-    run = sub.add_parser("run", parents=[devices],
-                         help="data generation, fitting and batched closed loop")
-    run.add_argument("config", nargs="?", default=str(DEFAULT_CONFIG),
-                     help="TOML config (default: configs/paper_dof2.toml)")
-    run.add_argument("--out", default=None, help="output folder (default: runs/<config name>)")
+
+    def command(name, help, parents):
+        return sub.add_parser(name, help=help, description=help, epilog=EXAMPLES[name],
+                              parents=parents,
+                              formatter_class=argparse.RawDescriptionHelpFormatter)
+
+    run = command("run", "excite, learn, fit and run the batched closed loop of a config",
+                  [configured])
+    run.add_argument("--out", default=None, help="output folder (default: runs/<name>)")
     run.add_argument("--force", action="store_true",
                      help="replace an --out folder that already holds files")
-    run.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    study = sub.add_parser("study", parents=[devices],
-                           help="a config's [study]: variants x data seeds x states")
-    study.add_argument("config", help="TOML config with a [study] section")
+    study = command("study", "a config's [study]: variants x data seeds x initial states",
+                    [configured])
     study.add_argument("--out", default=None,
-                       help="output folder (default: runs/<config name>_study)")
+                       help="output folder (default: runs/<name>_study)")
     study.add_argument("--fresh", action="store_true",
                        help="rerun every run instead of reusing complete ones in --out")
-    study.add_argument("--no-plots", action="store_true", help="skip study.png")
-    args = parser.parse_args(argv)
-    if args.cpu_devices is not None and args.cpu_devices < 0:
-        parser.error(f"--cpu-devices must be >= 0; got {args.cpu_devices}")
+    study.add_argument("--variants", nargs="+", metavar="NAME",
+                       help="run only these variants (and report those complete in --out or "
+                            "in --keep-from)")
+    study.add_argument("--data-seeds", type=int, nargs="+", metavar="SEED",
+                       help="run on these data seeds instead of [study] data_seeds")
+    study.add_argument("--keep-from", type=Path, metavar="PATH",
+                       help="report the variants of this earlier study JSON that the config "
+                            "would run exactly, instead of running them")
+    study.add_argument("--reference-from", type=Path, metavar="PATH",
+                       help="report the perfect-model yardstick of this earlier study JSON, "
+                            "when it was run on the same states and windows")
+    study.add_argument("--artifact", type=Path, metavar="PATH",
+                       help="also write the study JSON here (and its figure beside it)")
+    command("list", "the built-in settings, one line each", [common])
+    new = command("new", "write NAME/plant.py and NAME/config.toml: a plant of your own to "
+                         "edit, runnable as written", [common])
+    new.add_argument("name", help="the folder to create (and the config's name)")
+    return parser
 
+
+def _load(args):
+    """The config of ``args``, with ``--set`` applied, and the CPU devices set up (before the
+    process's first JAX computation)."""
     from jaxmpc.closed_loop import use_cpu_cores
     from jaxmpc.config import load_config
+
+    if args.cpu_devices is not None and args.cpu_devices < 0:
+        raise ValueError(f"--cpu-devices must be >= 0; got {args.cpu_devices}")
+    config = load_config(args.config)
+    changes = _changes(args.set)
+    if changes:
+        config = config.with_values(changes)
+    n = args.cpu_devices if args.cpu_devices is not None else config.closed_loop.cpu_devices
+    use_cpu_cores(n or None)
+    return config
+
+
+def _summary(path: Path | None, flag: str) -> dict | None:
+    if path is None:
+        return None
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as err:
+        raise ValueError(f"{flag} {str(path)!r}: {err}") from err
+
+
+def _run(args) -> int:
     from jaxmpc.experiment import check_output_dir, prepare, run_experiment, run_sweep
 
-    if args.command == "study":
-        from jaxmpc.study import run_study, study_setups
-
-        try:
-            config = load_config(args.config)
-            use_cpu_cores(_devices(args, config))  # before the first JAX computation
-            out = check_output_dir(Path(args.out) if args.out
-                                   else Path("runs") / f"{config.name}_study")
-            study_setups(config)
-        except ValueError as err:
-            print(f"jaxmpc: bad config: {err}", file=sys.stderr)
-            return 2
-        run_study(config, out, resume=not args.fresh, plots=not args.no_plots)
-        return 0
-    try:
-        config = load_config(args.config)
-        use_cpu_cores(_devices(args, config))  # before the first JAX computation
-        out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,
-                               force=args.force)
-        if config.sweep.parameter:
-            for cfg in config.sweep_configs():
-                prepare(cfg)
-        else:
-            setup = prepare(config)
-    except ValueError as err:
-        print(f"jaxmpc: bad config: {err}", file=sys.stderr)
-        return 2
+    config = _load(args)
+    out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,
+                           force=args.force)
     if config.sweep.parameter:
+        for cfg in config.sweep_configs():
+            prepare(cfg)
         run_sweep(config, out, plots=not args.no_plots)
     else:
-        run_experiment(setup, out, plots=not args.no_plots)
+        run_experiment(prepare(config), out, plots=not args.no_plots)
     return 0
 
 
-def _devices(args, config) -> int | None:
-    """The CPU device count: ``--cpu-devices``, else the config's; 0 -> one per core."""
-    n = args.cpu_devices if args.cpu_devices is not None else config.closed_loop.cpu_devices
-    return n or None
+def _study(args, reference_run=None) -> int:
+    from jaxmpc.study import study
+
+    config = _load(args)
+    out = Path(args.out) if args.out else Path("runs") / f"{config.name}_study"
+    study(config, out, variants=args.variants, data_seeds=args.data_seeds,
+          keep_from=_summary(args.keep_from, "--keep-from"),
+          reference_from=_summary(args.reference_from, "--reference-from"),
+          reference_run=reference_run, artifact=args.artifact, resume=not args.fresh,
+          plots=not args.no_plots)
+    return 0
+
+
+def _list(args) -> int:
+    from jaxmpc.config import builtin_settings, describe
+
+    settings = builtin_settings()
+    width = max(map(len, settings))
+    for name, path in settings.items():
+        print(f"{name:<{width}}  {describe(path)}")
+    return 0
+
+
+def _new(args) -> int:
+    folder = Path(args.name)
+    name = folder.name
+    if not name or not name.replace("_", "").replace("-", "").isalnum():
+        raise ValueError(f"new: NAME must be letters, digits, '_' or '-'; got {args.name!r}")
+    if folder.exists():
+        raise ValueError(f"new: {str(folder)!r} already exists; choose another NAME")
+    from jaxmpc.persistence import write_text_atomic
+
+    folder.mkdir(parents=True)
+    write_text_atomic(folder / "plant.py", (TEMPLATES / "plant.py").read_text())
+    write_text_atomic(folder / "config.toml",
+                      (TEMPLATES / "config.toml").read_text().replace("{name}", name))
+    print(f"wrote {folder / 'plant.py'} and {folder / 'config.toml'}; run: "
+          f"jaxmpc run {folder / 'config.toml'}")
+    return 0
+
+
+COMMANDS = {"run": _run, "study": _study, "list": _list, "new": _new}
+
+
+def main(argv: list[str] | None = None, reference_run=None) -> int:
+    """The command line (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit
+    status. ``reference_run``: a perfect-model yardstick for ``study`` (see
+    :func:`jaxmpc.study.study`), for scripts that bring one."""
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "study":
+            return _study(args, reference_run)
+        return COMMANDS[args.command](args)
+    except KeyboardInterrupt:
+        print("jaxmpc: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # noqa: BLE001  (a tool: every failure is one line)
+        if getattr(args, "debug", False):
+            raise
+        kind = "" if isinstance(err, ValueError) else f"{type(err).__name__}: "
+        message = " ".join(str(err).split()) or type(err).__name__
+        print(f"jaxmpc: error: {kind}{message} (--debug shows the traceback)",
+              file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

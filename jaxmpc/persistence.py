@@ -45,17 +45,8 @@ def save_controller(path: str | Path, controller: Controller, params) -> None:
         "shapes": {k: list(v.shape) for k, v in arrays.items()},
         "dtypes": {k: str(v.dtype) for k, v in arrays.items()},
     }
-    path = Path(path)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
-                                         suffix=".tmp")
-    try:
-        with os.fdopen(handle, "wb") as out:
-            np.savez(out, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8),
-                     **arrays)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    write_atomic(path, lambda out: np.savez(
+        out, __header__=np.frombuffer(json.dumps(header).encode(), np.uint8), **arrays))
 
 
 def _settings_from(header: dict, where: str) -> ControllerSettings:
@@ -129,11 +120,29 @@ def load_controller(path: str | Path) -> tuple[Controller, object]:
     return controller, params
 
 
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file and a rename, so that a failed run
-    never leaves a file that looks complete."""
+def write_atomic(path: str | Path, write) -> None:
+    """Write ``path`` through ``write(handle)`` on a fresh temporary file beside it (binary)
+    and a rename, so that a failed or killed write never leaves a file that looks complete,
+    and what was there before stays until the new one is whole. The temporary is removed
+    when ``write`` fails."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(text)
-    os.replace(temporary, path)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.",
+                                         suffix=".tmp")
+    try:
+        with os.fdopen(handle, "wb") as out:
+            write(out)
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+def write_bytes_atomic(path: str | Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`write_atomic`)."""
+    write_atomic(path, lambda out: out.write(data))
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (:func:`write_atomic`)."""
+    write_bytes_atomic(path, text.encode())

@@ -29,9 +29,9 @@ import numpy as np
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
 from jaxmpc.diagnostics import window_key, window_label
 from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
-from jaxmpc.persistence import write_text_atomic
+from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
 
-__all__ = ["seeded_config", "study_setups", "run_study", "summarise_study",
+__all__ = ["seeded_config", "study_setups", "run_study", "study", "summarise_study",
            "study_table", "plot_study", "STUDY_FORMAT"]
 
 STUDY_FORMAT = 1
@@ -325,3 +325,85 @@ def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def _with_yardstick(summary: dict, yardstick: dict) -> dict:
+    """``summary`` with ``yardstick`` (``{"name", "average", "per_state", "run_s"}`` on the
+    study's states and windows) as its ``perfect_model``, and each seed's fraction of it."""
+    headline = summary["headline"]
+    summary = {**summary, "perfect_model": yardstick}
+    for variant in summary["variants"].values():
+        for seed in variant["seeds"]:
+            seed["fraction_of_perfect_model"] = (seed["mean"][headline]
+                                                 / yardstick["average"][headline])
+    return summary
+
+
+def _same_scenarios(earlier: dict, summary: dict) -> bool:
+    return (earlier.get("initial_states") == summary["initial_states"]
+            and earlier.get("windows") == summary["windows"])
+
+
+def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_seeds=None,
+          keep_from: dict | None = None, reference_from: dict | None = None,
+          reference_run=None, artifact: str | Path | None = None, resume: bool = True,
+          plots: bool = True, progress: bool = True) -> dict:
+    """The study of ``config`` as ``jaxmpc study`` runs it; returns its summary, also
+    written to ``out_dir/study.json`` (``study.md``, ``study.png``) and, with ``artifact``,
+    copied there (and its figure beside it, ``.png``).
+
+    * ``data_seeds``: run on these seeds instead of ``[study] data_seeds``.
+    * ``variants``: run only these (names of ``[study] variants``); the summary also reports
+      every other variant already complete in ``out_dir`` or in ``keep_from``.
+    * ``keep_from``: an earlier summary (e.g. a committed artifact) whose variants that the
+      config would run exactly (:func:`earlier_variants`) are reported instead of run.
+    * ``reference_from``: an earlier summary whose ``perfect_model`` yardstick is reported
+      when it was run on the same states and windows; ``reference_run(config, states)``
+      computes one otherwise (``None``: no yardstick). Both add each seed's
+      ``fraction_of_perfect_model``.
+
+    Everything is checked before the first run (``ValueError`` naming the option)."""
+    if data_seeds:
+        try:
+            config = config.with_value("study.data_seeds", list(data_seeds))
+        except ValueError as err:
+            raise ValueError(f"--data-seeds: {err}") from err
+    study_setups(config)  # every run checked before the first
+    out = check_output_dir(out_dir)
+    kept = earlier_variants(config, keep_from) if keep_from else {}
+    if variants:
+        unknown = sorted(set(variants) - set(config.study.variants))
+        if unknown:
+            raise ValueError(f"--variants: no such variant(s) in [study]: {unknown}")
+        done = set(complete_variants(config, out)) | set(kept)
+        config = config.with_value("study.variants", {
+            name: overrides for name, overrides in config.study.variants.items()
+            if name in variants or name in done})
+    to_run = {name: overrides for name, overrides in config.study.variants.items()
+              if name not in kept}
+    if to_run:
+        summary = run_study(config.with_value("study.variants", to_run), out,
+                            progress=progress, resume=resume, plots=False)
+    else:  # everything reported from keep_from: the summary's frame from it
+        summary = {k: v for k, v in keep_from.items() if k not in ("perfect_model",)}
+    summary["variants"] = {name: kept.get(name) or summary["variants"][name]
+                           for name in config.study.variants}
+    summary["study"]["variants"] = json.loads(json.dumps(config.study.variants))
+    summary["config"] = config.to_dict()
+    earlier = (reference_from or {}).get("perfect_model")
+    if earlier and _same_scenarios(reference_from, summary):
+        summary = _with_yardstick(summary, earlier)
+    elif reference_run is not None:
+        summary = _with_yardstick(summary, reference_run(config, summary["initial_states"]))
+    write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
+    write_text_atomic(out / "study.md", study_table(summary))
+    if plots:
+        extra = ({"perfect model": summary["perfect_model"]["average"][summary["headline"]]}
+                 if "perfect_model" in summary else None)
+        plot_study(summary, out / "study.png", extra_lines=extra)
+    if artifact is not None:
+        artifact = Path(artifact)
+        write_text_atomic(artifact, json.dumps(summary, indent=2))
+        if plots:
+            write_bytes_atomic(artifact.with_suffix(".png"), (out / "study.png").read_bytes())
+    return summary

@@ -126,8 +126,13 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
     reference = {"free": (ModelControllerSettings(
         InputProfile(20, tuple(range(20))), Search("gradient", n_starts=2, gradient_steps=2),
         cold_start=True), 0.3)}
-    summary = example.run(config, tmp_path, reference_settings=reference, progress=False)
-    on_disk = json.loads((tmp_path / "beyond_steady_study.json").read_text())
+    from jaxmpc.study import study
+
+    def yardstick(config, states):
+        return example.reference_run(config, states, tmp_path / "reference", reference)
+
+    summary = study(config, tmp_path, reference_run=yardstick, progress=False)
+    on_disk = json.loads((tmp_path / "study.json").read_text())
     assert on_disk == summary
     ref = summary["perfect_model"]["average"]["mean_y_0.8_1.6"]
     assert 0 < ref < 0.3
@@ -136,15 +141,15 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
             assert seed["fraction_of_perfect_model"] == pytest.approx(
                 seed["mean"]["mean_y_0.8_1.6"] / ref, rel=1e-12)
     assert (tmp_path / "study.png").stat().st_size > 1000
-    # A rerun reuses the study's runs and the reference run on the same states.
-    again = example.run(config, tmp_path, reference_settings=reference, progress=False)
+    # A rerun reuses the study's runs, and the yardstick of the earlier summary.
+    again = study(config, tmp_path, reference_from=summary, progress=False)
     assert again == summary
     # Grown by a variant in a new folder, given the earlier summary for its variants and its
     # yardstick: both are reported as they were, and only the new variant runs.
     grown = config.with_value("study.variants", {**config.study.variants,
                                                  "wider": {"surrogate.mlp.widths": [10]}})
-    more = example.run(grown, tmp_path / "grown", reference_settings=reference,
-                       progress=False, earlier=summary, earlier_reference=summary)
+    more = study(grown, tmp_path / "grown", keep_from=summary, reference_from=summary,
+                 progress=False)
     assert list(more["variants"]) == ["as is", "support", "wider"]
     assert all(more["variants"][name] == summary["variants"][name]
                for name in ("as is", "support"))
@@ -152,14 +157,3 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
     assert sorted(p.name for p in (tmp_path / "grown").iterdir() if p.is_dir()) == ["wider"]
 
 
-@pytest.mark.parametrize("seeds, message", [(["3", "3"], "data_seeds must be distinct"),
-                                            (["-1"], r"data_seeds\[i\] must be an integer")])
-def test_beyond_steady_data_seeds_are_checked_before_any_run(tmp_path, capsys, seeds, message):
-    example = load_example("beyond_steady")
-    config = Path(__file__).resolve().parent.parent / "configs" / "beyond_steady_robust.toml"
-    with pytest.raises(SystemExit) as exit_info:
-        example.main(["--config", str(config), "--out", str(tmp_path / "out"),
-                      "--data-seeds", *seeds])
-    assert exit_info.value.code == 2
-    assert re.search(f"--data-seeds: .*{message}", capsys.readouterr().err)
-    assert not (tmp_path / "out").exists()

@@ -20,7 +20,9 @@ pytestmark = pytest.mark.slow
 
 
 def run_config(name, tmp_path, **changes):
-    config = load_config(ROOT / "configs" / f"{name}.toml")
+    # A built-in setting, or one of the surrogate comparison's override files.
+    surrogate_study = ROOT / "studies" / "surrogates" / f"{name}.toml"
+    config = load_config(surrogate_study if surrogate_study.is_file() else name)
     for parameter, value in changes.items():
         config = config.with_value(parameter, value)
     return run_experiment(config, tmp_path / name, progress=False, plots=False)
@@ -119,7 +121,7 @@ def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path,
 
 
 def test_the_switch_margin_setting_meets_the_per_seed_target_on_a_fresh_seed(tmp_path, headline):
-    # configs/beyond_steady_switch_margin.toml on data seed 7 of its [study] (fresh seeds,
+    # configs/beyond_steady.toml (the switch-margin setting) on data seed 7 of its [study] (fresh seeds,
     # never used to choose among beyond_steady.toml's variants; seed 7 was the slow test of
     # the settings before it, chosen before they ran): 29 states x 30 time units, the 7
     # guarded rounds that learn from the check runs included. The per-seed target:
@@ -128,7 +130,7 @@ def test_the_switch_margin_setting_meets_the_per_seed_target_on_a_fresh_seed(tmp
     # every one of the fifteen seeds 5-19).
     from jaxmpc.study import run_study
 
-    config = load_config(ROOT / "configs" / "beyond_steady_switch_margin.toml")
+    config = load_config(ROOT / "configs" / "beyond_steady.toml")
     variant = next(iter(config.study.variants))  # the config itself
     config = config.with_value("study.data_seeds", [7])
     summary = run_study(config, tmp_path, progress=False, plots=False)
