@@ -513,7 +513,69 @@ def speed_walk() -> str:
         + _measured(bench, "benchmarks/walk.json", "python -m benchmarks.walk"))
 
 
+# ---------------------------------------------------------------------------------------------
+# The front page: one row per headline, each from its artifact, linking to its docs page.
+
+def headline_table() -> str:
+    paper = {n: _load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
+    wide = _load("docs/results/configs/mlp_wide.json")
+    late = list(paper["paper_dof2"]["average"])[1]
+    steady = paper["paper_dof2"]["references"]["steady_opt"]
+    margin = _load(MARGIN_STUDY[0])
+    variant = next(iter(margin["variants"].values()))
+    headline = margin["headline"]
+    over = variant["over_seeds"][headline]
+    of_perfect = [s["fraction_of_perfect_model"] for s in variant["seeds"]]
+    speed = [r["speedup_wall"] for r in _load("benchmarks/baseline.json")["rows"]
+             if r["surrogate"].startswith("forest")]
+    latency = {r["mode"]: r for r in _load("benchmarks/latency.json")["rows"]}["isolated"]
+    scale_bench = _load("benchmarks/scale.json")
+    scale = max(scale_bench["rows"], key=lambda r: r["states"])
+    fraction = " / ".join(f"{paper[n]['fraction_of']['steady_opt'][late]:.3f}" for n in paper)
+    rows = [
+        ("Paper parity: the paper's forest + Torczon, its settings A / B",
+         f"mean y {window_label(late)} at {fraction} of the steady optimum {steady:.4f}",
+         "docs/results.md"),
+        ("The smooth path: an MLP ensemble, many vmapped starts + gradient",
+         f"{wide['fraction_of']['steady_opt'][late]:.3f} of the steady optimum with the "
+         f"paper's two knots", "docs/results.md"),
+        (f"Beyond the steady optimum (`configs/beyond_steady.toml`), "
+         f"{len(variant['seeds'])} data seeds x {margin['n_states']} initial states",
+         f"long-run mean y {window_label(headline)} {over['mean']:.4f} over the seeds (worst "
+         f"seed {over['worst']:.4f}, spread {over['spread']:.4f}); worst scenario "
+         f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / steady:.2f} x "
+         f"steady); {variant['n_collapsed']} collapsed; "
+         f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
+         f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
+        ("Speed-up over the paper's stack, same forest and decisions",
+         f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),
+        ("One decision, isolated worker (`LiveController`)",
+         f"{latency['p50_ms']:.2f} ms median, {latency['p99_ms']:.2f} ms p99",
+         "docs/benchmarks.md"),
+        ("Many scenarios in one batched, sharded run",
+         f"{scale['states']:,} closed loops ({scale['path']}) in "
+         f"{scale['cases']['after']['run_s']:,.0f} s ({scale_bench['machine'].split(',')[1].strip()})",
+         "docs/benchmarks.md"),
+    ]
+    lines = ["| result | measured | page |", "|---|---|---|"]
+    lines += [f"| {what} | {value} | [{Path(page).stem}]({page}) |" for what, value, page in rows]
+    return "\n".join(lines) + "\n\n(From the JSON artifacts each page names; `python -m benchmarks.report`.)\n"
+
+
+def suite_durations() -> str:
+    suites = _load("docs/results/test_suites.json")
+
+    def minutes(values):
+        return f"{round(min(values) / 60)}-{round(max(values) / 60)} minutes"
+
+    return (f"The default suite takes about {minutes(suites['default_s'])} on two cores, the "
+            f"slow suite (`-m slow`: the headline checks) about {minutes(suites['slow_s'])} "
+            f"(`docs/results/test_suites.json`).\n")
+
+
 SECTIONS = {
+    "headline": headline_table,
+    "suite-durations": suite_durations,
     "default-knots": default_knots,
     "results": results_table,
     "study-distribution": study_distribution,
@@ -561,7 +623,7 @@ def render(text: str) -> str:
     def replace(match):
         name = match["name"]
         if name not in SECTIONS:
-            raise ValueError(f"README section {name!r} has no renderer in benchmarks.report "
+            raise ValueError(f"section {name!r} has no renderer in benchmarks.report "
                              f"(known: {sorted(SECTIONS)})")
         return match[1] + SECTIONS[name]().rstrip("\n") + "\n" + match[4]
     return MARKER.sub(replace, text)
@@ -573,15 +635,17 @@ def differing_sections(text: str) -> list[str]:
     return [m["name"] for m in MARKER.finditer(text) if rendered[m["name"]] != m["body"]]
 
 
-#: The files whose marked sections are rendered: the README, and the side-by-side table at
-#: the top of benchmarks/results.md (the rest of that file is the suite's own output).
-DOCUMENTS = (ROOT / "README.md", ROOT / "benchmarks" / "results.md")
+#: The files whose marked sections are rendered: the README, every page of the docs, and the
+#: side-by-side table at the top of benchmarks/results.md (the rest of that file is the
+#: suite's own output).
+DOCUMENTS = (ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md")),
+             ROOT / "benchmarks" / "results.md")
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--readme", default=None,
-                        help="render this file only (default: README.md and "
+                        help="render this file only (default: README.md, docs/**/*.md and "
                              "benchmarks/results.md)")
     parser.add_argument("--check", action="store_true",
                         help="exit 1 if a document differs from the rendered tables")

@@ -1,29 +1,36 @@
-"""The README's results tables are what the committed JSON artifacts render."""
+"""The tables of the README and the docs are what the committed JSON artifacts render."""
 
 import re
 from pathlib import Path
 
 import pytest
 
-from benchmarks.report import MARKER, SECTIONS, differing_sections, render
+from benchmarks.report import DOCUMENTS, MARKER, SECTIONS, differing_sections, render
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
 
-def test_every_table_section_is_in_the_readme_and_rendered_from_its_artifacts():
-    text = README.read_text()
-    assert sorted(m["name"] for m in MARKER.finditer(text)) == sorted(SECTIONS)
-    assert differing_sections(text) == [], "run python -m benchmarks.report"
-    assert render(text) == text
+def _document_of(name: str) -> Path:
+    return next(path for path in DOCUMENTS
+                if any(m["name"] == name for m in MARKER.finditer(path.read_text())))
+
+
+def test_every_table_section_is_in_a_document_and_rendered_from_its_artifacts():
+    names = [m["name"] for path in DOCUMENTS for m in MARKER.finditer(path.read_text())]
+    assert set(names) == set(SECTIONS)
+    for path in DOCUMENTS:
+        text = path.read_text()
+        assert differing_sections(text) == [], f"{path.name}: run python -m benchmarks.report"
+        assert render(text) == text
 
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
 def test_a_number_edited_by_hand_is_caught(name):
-    text = README.read_text()
+    text = _document_of(name).read_text()
     match = next(m for m in MARKER.finditer(text) if m["name"] == name)
     body = match["body"]
-    rows = body.index("|---")  # the first digit of the table's first data row
-    digit = re.compile(r"\d").search(body, body.index("\n", rows))
+    rows = body.find("|---")  # the first digit of the table's first data row (or of a line)
+    digit = re.compile(r"\d").search(body, body.index("\n", rows) if rows >= 0 else 0)
     position = match.start("body") + digit.start()
     edited = text[:position] + str((int(text[position]) + 1) % 10) + text[position + 1:]
     assert differing_sections(edited) == [name]
