@@ -23,6 +23,7 @@ import re
 import sys
 from pathlib import Path
 
+from benchmarks import reference_docs
 from jaxmpc.diagnostics import window_key, window_label
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -516,7 +517,8 @@ def speed_walk() -> str:
 # ---------------------------------------------------------------------------------------------
 # The front page: one row per headline, each from its artifact, linking to its docs page.
 
-def headline_table() -> str:
+def headline_table(pages: str = "docs/") -> str:
+    """The front page's table; ``pages``: the path from the document to the docs' pages."""
     paper = {n: _load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
     wide = _load("docs/results/configs/mlp_wide.json")
     late = list(paper["paper_dof2"]["average"])[1]
@@ -558,7 +560,8 @@ def headline_table() -> str:
          "docs/benchmarks.md"),
     ]
     lines = ["| result | measured | page |", "|---|---|---|"]
-    lines += [f"| {what} | {value} | [{Path(page).stem}]({page}) |" for what, value, page in rows]
+    lines += [f"| {what} | {value} | [{Path(page).stem}]({pages}{page.removeprefix('docs/')}) |"
+              for what, value, page in rows]
     return "\n".join(lines) + "\n\n(From the JSON artifacts each page names; `python -m benchmarks.report`.)\n"
 
 
@@ -575,6 +578,9 @@ def suite_durations() -> str:
 
 SECTIONS = {
     "headline": headline_table,
+    "headline-docs": lambda: headline_table(pages=""),
+    "config-reference": reference_docs.config_reference,
+    "cli-reference": reference_docs.cli_reference,
     "suite-durations": suite_durations,
     "default-knots": default_knots,
     "results": results_table,

@@ -74,23 +74,36 @@ class SurrogateChoice:
 
 @dataclasses.dataclass(frozen=True)
 class ClosedLoopConfig:
-    """Closed-loop scenarios: ``t_final`` time units from each initial state.
+    """Closed-loop scenarios (``[closed_loop]``): ``t_final`` time units from each initial
+    state, once per seed.
 
-    The initial states are ``initial_states`` (empty: the plant spec's), plus a grid of
-    ``state_grid[i]`` points per state coordinate over the box ``[state_lo, state_hi]``
-    (empty: the spec's box), plus ``n_random_states`` uniform draws from that box (seeded by
-    ``seed``). Every state runs once per seed of ``seeds`` (default: ``seed`` alone); the seed
-    draws the warm-up input and the search keys. ``chunk_size > 0`` runs the scenarios that
-    many at a time (memory); 0 runs all at once. ``windows`` are the ``[start, end]`` time
-    windows the report averages over (empty: the spec's, else the second half of the run).
-    ``state_seed`` seeds the random states alone (``None``: ``seed``), so that a study can
-    keep its states while the seeds of the run change. ``cpu_devices`` is the number of JAX
-    CPU devices the scenarios are sharded over (0: one per core;
-    :func:`jaxmpc.closed_loop.use_cpu_cores`), which ``jaxmpc run`` and ``jaxmpc study`` set
-    before the process's first JAX computation (a library caller does it the same way). It
-    pays where the plant step is explicit (about 1.7x for the forest, 2x for the MLP on 2
-    cores, with Tsit5); with Kvaerno5 the split is slower, and MLP decisions move at float32
-    rounding with the shapes, so the default is one device.
+    The initial states are ``initial_states`` (empty: the plant spec's), plus a grid over the
+    box ``[state_lo, state_hi]``, plus ``n_random_states`` uniform draws from that box.
+
+    Attributes:
+        t_final: length of each closed loop, in time units. Constraint: finite, longer than
+            the horizon's warm-up.
+        seed: draws the warm-up input and the search keys (and the random states unless
+            ``state_seed``). Constraint: >= 0.
+        initial_states: listed initial states ``(S, n_x)``; empty: the plant spec's (when no
+            grid or random states are asked for).
+        state_grid: points per state coordinate of a grid over the box. Constraint: one
+            count >= 1 per coordinate.
+        n_random_states: uniform draws from the box. Constraint: >= 0.
+        state_lo: the box's lower corner (empty: the plant spec's). Constraint: finite,
+            <= state_hi.
+        state_hi: the box's upper corner (empty: the plant spec's). Constraint: finite.
+        seeds: run every state once per seed (empty: ``seed`` alone).
+        chunk_size: run the scenarios this many at a time (memory); 0: all at once.
+            Constraint: >= 0.
+        windows: the ``[start, end]`` time windows the report averages over (empty: the
+            spec's, else the second half of the run). Constraint: start < end.
+        state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
+            its states while the run's seeds change. Constraint: >= 0.
+        cpu_devices: JAX CPU devices the scenarios are sharded over (0: one per core;
+            :func:`jaxmpc.closed_loop.use_cpu_cores`), set by ``jaxmpc run`` and ``jaxmpc
+            study`` before the process's first JAX computation (a library caller does it the
+            same way). Constraint: >= 0.
     """
 
     t_final: float = 10.0
@@ -164,42 +177,43 @@ class ClosedLoopConfig:
 
 @dataclasses.dataclass(frozen=True)
 class IterateConfig:
-    """Iterative learning: ``rounds`` times, run the closed loop with the current surrogate from
-    ``n_states`` random initial states in ``[state_lo, state_hi]`` (empty: the plant spec's
-    box) for ``t_final`` (round ``r`` draws states and search keys from ``seed + r``), add the
-    windows of the recorded closed-loop ``(y, u)`` to the learning set and refit. The
-    surrogate then sees the profiles its own optimiser picks, where an open-loop excitation
-    rarely goes. ``rounds = 0``: off.
+    """Iterative learning (``[iterate]``): ``rounds`` times, run the closed loop with the
+    current surrogate, add the windows of the recorded closed-loop ``(y, u)`` to the learning
+    set and refit, so that the surrogate sees the profiles its own optimiser picks, where an
+    open-loop excitation rarely goes. Round ``r`` draws its states and search keys from
+    ``seed + r``. The check runs of ``keep_if_not_worse`` are closed loops on the plant
+    (their own random states and seed); their samples count in the data's
+    ``plant_samples``.
 
-    ``keep_if_not_worse``: keep a round only when it does not lower the long-run mean output
-    (over the last two thirds of ``check_t_final``, so that a transient cannot pass for a
-    gain) of ``check_states`` held-out closed loops on the plant (their own random states,
-    seeded by ``check_seed``; the plant is the experiment here, there is no model in the
-    controller). Their samples count in the data's ``plant_samples``.
-
-    ``candidates``: fit this many surrogates on the open-loop learning set (initialisation
-    seeds ``seed + 1000 j`` of the surrogate's own ``seed``) and start from the one whose
-    held-out closed loops are best; needs ``keep_if_not_worse`` (the same check runs, whose
-    samples count too) and a surrogate with a ``seed``. 1: the one fit of the config.
-
-    ``pool_dropped_windows``: a dropped round drops its fit but not its windows: they stay in
-    the pool that every later round's refit learns from (they are the plant's own record of
-    the profiles the controller picked, often where the surrogate was wrong). Needs
-    ``keep_if_not_worse``. Off: a dropped round's windows go with its fit.
-
-    ``warm_start``: each refit continues from the kept fit's parameters (the surrogate kind's
-    ``refit``; for the MLP its ``refit_learning_rate`` and ``refit_epochs``) instead of a
-    fresh initialisation, so that what a round changes comes from its windows rather than
-    from a new draw of the initialisation. Off: every refit starts afresh.
-
-    ``learn_from_checks``: the check runs of every fit (closed loops on the plant, already
-    paid for) are windows of the later rounds' refits too, so that a round's plant samples
-    serve both to judge a fit and to learn from; a dropped fit's check runs stay with the
-    windows still to learn from (its fit goes), or a round after a dropped one would refit on
-    the same windows. With ``n_states = 0`` a round runs no collection loops and learns from
-    the check runs alone. The check runs stay held out from the evaluation (other initial
-    states); they are no longer held out from the learning set. Needs
-    ``keep_if_not_worse``."""
+    Attributes:
+        rounds: rounds of collect-and-refit (0: off). Constraint: >= 0.
+        n_states: random initial states of each round's collection loops (0 with
+            ``learn_from_checks``: no collection, learn from the check runs alone).
+            Constraint: >= 1, or >= 0 with ``learn_from_checks``.
+        state_lo: the box of the rounds' and check runs' states (empty: the plant spec's).
+        state_hi: its upper corner (empty: the plant spec's).
+        t_final: length of each collection loop, in time units. Constraint: finite, > 0.
+        seed: the first round's seed. Constraint: >= 0.
+        keep_if_not_worse: keep a round only when it does not lower the long-run mean output
+            (over the last two thirds of ``check_t_final``, so that a transient cannot pass
+            for a gain) of ``check_states`` check runs on the plant.
+        check_states: check runs per judged fit. Constraint: >= 1.
+        check_seed: seeds the check runs' states and keys. Constraint: >= 0.
+        check_t_final: length of each check run, in time units. Constraint: finite, > 0.
+        candidates: fit this many surrogates on the open-loop set (seeds ``seed + 1000 j``
+            of the surrogate's own) and start from the one whose check runs are best (1: the
+            config's one fit). Constraint: >= 1; > 1 needs ``keep_if_not_worse`` and a
+            surrogate with a ``seed``.
+        pool_dropped_windows: a dropped round drops its fit but not its windows: they stay in
+            the pool that later refits learn from. Constraint: needs ``keep_if_not_worse``.
+        warm_start: each refit continues from the kept fit's parameters (the kind's
+            ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
+            fresh initialisation.
+        learn_from_checks: every fit's check runs (already paid for) are windows of the
+            later rounds' refits too; a dropped fit's check runs stay with the windows still
+            to learn from. The check runs stay apart from the evaluation's states, but are no
+            longer held out from the learning set. Constraint: needs ``keep_if_not_worse``.
+    """
 
     rounds: int = 0
     n_states: int = 9
@@ -260,11 +274,16 @@ class IterateConfig:
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A sweep: run the experiment once per value of ``parameter`` (a dotted config path,
-    e.g. ``"cost.options.alpha"`` or ``"controller.profile.knots"``). Empty ``parameter``: no
-    sweep. Runs that share data (same plant, cost, excitation, features and learning
-    sections) reuse it, and the same fitted surrogate where the surrogate section is the same
-    too."""
+    """A sweep (``[sweep]``): run the experiment once per value of ``parameter``. Runs that
+    share data (same plant, cost, excitation, features and learning sections) reuse it, and
+    the same fitted surrogate where the surrogate section is the same too.
+
+    Attributes:
+        parameter: a dotted config path, e.g. ``"cost.options.alpha"`` or
+            ``"controller.profile.knots"``; empty: no sweep. Constraint: ``section.key``,
+            given with ``values``.
+        values: the values, one run each.
+    """
 
     parameter: str = ""
     values: tuple[typing.Any, ...] = ()
@@ -281,17 +300,28 @@ class SweepConfig:
 
 @dataclasses.dataclass(frozen=True)
 class StudyConfig:
-    """A study (:func:`jaxmpc.study.run_study`): the config judged as a distribution over
-    ``data_seeds`` (each seed sets the excitation's, the data split's, the surrogate's and the
-    iterative rounds' seeds) x initial states (the plant spec's when ``spec_states``, plus
-    ``n_random_states`` drawn from the spec's box with ``state_seed``), ``t_final`` time units
-    each, reported over ``windows`` (the last one is the headline). ``variants`` maps a name
-    to dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``: the config as it is),
-    each run on the same seeds and states. A scenario *collapses* when its headline mean is
-    below ``collapse_fraction`` x the spec's reference value ``reference``. ``metric``:
-    ``"mean_y"`` (the mean of output 0 over a window) or ``"value"`` (``-cost`` of the
-    window's record, for plants whose objective is not an output's mean). Empty
-    ``data_seeds``: no study."""
+    """A study (``[study]``, :func:`jaxmpc.study.run_study`): the config judged as a
+    distribution over data seeds x initial states, every variant on the same seeds and
+    states. Each data seed sets the excitation's, the data split's, the surrogate's and the
+    iterative rounds' seeds.
+
+    Attributes:
+        data_seeds: the data seeds (empty: no study). Constraint: distinct, >= 0.
+        n_random_states: states drawn from the plant spec's box. Constraint: >= 0.
+        state_seed: seeds those states. Constraint: >= 0.
+        spec_states: include the plant spec's initial states.
+        t_final: length of each closed loop, in time units. Constraint: finite, > 0.
+        windows: the ``[start, end]`` windows reported; the last one is the headline.
+            Constraint: 0 <= start < end <= t_final.
+        reference: the spec's reference value a collapse is judged against (empty: its
+            first).
+        collapse_fraction: a scenario *collapses* when its headline is below this fraction
+            of the reference. Constraint: in [0, 1).
+        metric: ``"mean_y"`` (the mean of output 0 over a window) or ``"value"`` (``-cost``
+            of the window's record, for plants whose objective is not an output's mean).
+        variants: name -> dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``:
+            the config as it is). Constraint: at least one; keys outside ``[study]``.
+    """
 
     data_seeds: tuple[int, ...] = ()
     n_random_states: int = 20

@@ -143,17 +143,21 @@ SIGNALS = {
 
 @dataclasses.dataclass(frozen=True)
 class Excitation:
-    """The open-loop learning experiment.
+    """The open-loop learning experiment (``[excitation]``).
 
     Attributes:
         kind: ``"segments"`` (the paper's: random piecewise-constant values over the whole
             box, segments of ``min_duration..max_duration`` samples) or ``"pulses"`` (gaps of
             ``min_duration..max_duration`` samples alternating with pulses of
-            ``pulse_min_width..pulse_max_width``), a name in :data:`SIGNALS`.
-        n_samples: length of the record.
+            ``pulse_min_width..pulse_max_width``). Constraint: a name in :data:`SIGNALS`.
+        n_samples: length of the record, in samples. Constraint: >= 2N + 1.
+        min_duration: shortest segment (or gap), in samples. Constraint: >= 1.
+        max_duration: longest segment (or gap), in samples. Constraint: >= min_duration.
         bound_probability: share of levels at a bound of the box (0 keeps the paper's
-            signal bit for bit).
-        seed: the signal's random key.
+            signal bit for bit). Constraint: in [0, 1].
+        pulse_min_width: shortest pulse of ``kind = "pulses"``, in samples. Constraint: >= 1.
+        pulse_max_width: longest pulse, in samples. Constraint: >= pulse_min_width.
+        seed: the signal's random key. Constraint: >= 0.
         x0: the plant's state when the record starts; empty: the plant spec's
             ``excitation_x0``.
     """

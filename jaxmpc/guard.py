@@ -60,10 +60,24 @@ class Guard(NamedTuple):
 
 @dataclasses.dataclass(frozen=True)
 class GuardSettings(ConsistencySettings):
-    """The guard of an experiment: ``drift_threshold`` in units of each feature's training
-    range (``inf``: only non-finite or failed decisions are overridden), ``fallback``
-    (``(n_u,)``; empty: the last trusted input), and the consistency guard's
-    ``consistency_*`` settings (:class:`~jaxmpc.consistency.ConsistencySettings`)."""
+    """The guard of an experiment (``[guard]``): a fallback input where the controller is
+    outside its data, and the consistency guard's ``consistency_*`` settings
+    (:class:`~jaxmpc.consistency.ConsistencySettings`).
+
+    Attributes:
+        consistency_threshold: shrink the search while the averaged gap between realised and
+            predicted horizon cost exceeds this (cost units; ``inf``: off).
+        consistency_shrink: radius factor per sample over the threshold. Constraint: in
+            (0, 1).
+        consistency_min_radius: smallest trust radius, in box widths. Constraint: in (0, 1].
+        consistency_smoothing: weight of the newest gap in the average. Constraint: in
+            (0, 1].
+        drift_threshold: how far outside the training data (in units of each feature's
+            training range) a decision may be before the fallback is applied (``inf``: only
+            non-finite or failed decisions are overridden). Constraint: > 0.
+        fallback: the input applied instead, ``(n_u,)`` inside the box; empty: the last
+            trusted input.
+    """
 
     drift_threshold: float = float("inf")
     fallback: tuple[float, ...] = ()

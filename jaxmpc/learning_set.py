@@ -47,9 +47,14 @@ def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int, n_subwin
 
 @dataclasses.dataclass(frozen=True)
 class LearningSettings:
-    """How the learning set is cut and split (``[learning]``): a window every ``stride``
-    samples; ``test_fraction`` of the windows held out for the fit diagnostics, drawn with
-    ``split_seed``."""
+    """How the learning set is cut and split (``[learning]``).
+
+    Attributes:
+        stride: a window every ``stride`` samples. Constraint: >= 1.
+        test_fraction: share of the windows held out for the fit diagnostics (test MAE, R2).
+            Constraint: in (0, 1).
+        split_seed: seeds the draw of the test windows. Constraint: >= 0.
+    """
 
     stride: int = 1
     test_fraction: float = 0.33

@@ -85,7 +85,16 @@ def _pick(name: str, factory: str, builtins: dict, where: str, base_dir) -> Call
 
 @dataclasses.dataclass(frozen=True)
 class PlantRef:
-    """``[plant]``: a built-in ``name`` or a user ``factory``, and its keyword ``options``."""
+    """``[plant]``: the plant, a built-in ``name`` or a user ``factory``, and its options.
+
+    Attributes:
+        name: a registered plant (``cstr``, ``chemostat``; :data:`PLANTS`). Constraint:
+            exactly one of ``name`` and ``factory``.
+        factory: ``"file.py:function"`` (relative to the config's folder) or
+            ``"module:function"`` returning a :class:`~jaxmpc.plant.PlantSpec`. A factory
+            string runs that code, as an import does: load configs you trust.
+        options: keyword arguments of the factory (``integrator``, plant parameters).
+    """
 
     name: str = ""
     factory: str = ""
@@ -107,10 +116,24 @@ class PlantRef:
 
 @dataclasses.dataclass(frozen=True)
 class CostRef:
-    """``[cost]``: a built-in ``name`` (default ``economic``: ``alpha``, ``output_index``;
-    ``tracking``: ``reference``, ``input_weight``, ``input_reference``) or a user
-    ``factory``, with keyword ``options``; ``output_lo`` / ``output_hi`` add the soft output
-    bounds of :func:`~jaxmpc.costs.with_output_bounds` with ``bound_weight`` (empty: none)."""
+    """``[cost]``: the economic cost, a built-in ``name`` or a user ``factory``, and its
+    options; ``output_lo`` / ``output_hi`` add the soft output bounds of
+    :func:`~jaxmpc.costs.with_output_bounds`.
+
+    Attributes:
+        name: a registered cost: ``economic`` (the default; options ``alpha``,
+            ``output_index``) or ``tracking`` (``reference``, ``input_weight``,
+            ``input_reference``). Constraint: at most one of ``name`` and ``factory``.
+        factory: ``"file.py:function"`` or ``"module:function"`` returning a cost
+            ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar`` (lower is better).
+            It runs that code, as an import does.
+        options: keyword arguments of the cost's factory.
+        output_lo: soft lower bound per output (empty: none). Constraint: one value per
+            output, with ``output_hi``.
+        output_hi: soft upper bound per output (empty: none).
+        bound_weight: weight of the squared bound violation added to the cost. Constraint:
+            >= 0.
+    """
 
     name: str = ""
     factory: str = ""

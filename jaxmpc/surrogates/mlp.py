@@ -138,12 +138,36 @@ def check_mlp_params(params: MLPParams, n_features: int) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class MLPTrainSettings:
-    """Training settings (static). ``validation_fraction`` of the training rows is held out
-    for early stopping with ``patience`` epochs.
+    """Training settings of the MLP ensemble (``[surrogate.mlp]``, static).
 
-    ``refit_learning_rate`` and ``refit_epochs``: the peak learning rate and the epoch budget
-    of a *warm-started* refit (:func:`refit_mlp`, ``[iterate] warm_start``), which continues
-    from fitted weights instead of a fresh initialisation, so it needs fewer, smaller steps."""
+    Attributes:
+        widths: hidden layer widths. Constraint: each >= 1.
+        activation: hidden activation (``swish``, ``relu``, ``tanh``, ``gelu``).
+        learning_rate: Adam's peak learning rate (cosine schedule). Constraint: > 0.
+        batch_size: rows per step. Constraint: >= 1.
+        max_epochs: epoch budget of a fresh fit. Constraint: >= 1.
+        patience: epochs without a better validation loss before early stopping.
+            Constraint: >= 1.
+        validation_fraction: share of the training rows held out for early stopping.
+            Constraint: in (0, 1).
+        weight_decay: AdamW's decoupled weight decay. Constraint: >= 0.
+        n_members: networks in the deep ensemble. Constraint: >= 1.
+        spread_weight: predict ``mean + spread_weight * std`` over the members (pessimism
+            where they disagree). Constraint: >= 0.
+        dtype: parameter dtype, ``float32`` or ``float64``.
+        seed: seeds the initialisation, the batches and the bootstrap. Constraint: >= 0.
+        bootstrap: train each member on a bootstrap resample of the rows.
+        support_weight: weight of the distance-to-data penalty added to the prediction
+            (0: off). Constraint: >= 0.
+        support_centres: KMeans centres that summarise the training features for that
+            penalty. Constraint: >= 1.
+        support_quantile: the quantile of training distances under which no penalty applies.
+            Constraint: in (0, 1].
+        refit_learning_rate: peak learning rate of a warm-started refit (:func:`refit_mlp`,
+            ``[iterate] warm_start``), which continues from fitted weights and so needs
+            smaller steps. Constraint: > 0.
+        refit_epochs: epoch budget of a warm-started refit. Constraint: >= 1.
+    """
 
     widths: tuple[int, ...] = (64, 64)
     activation: str = "swish"

@@ -1,0 +1,169 @@
+"""The docs' reference pages, generated: every config section and field from the library's
+own dataclasses, and the command line from its parser.
+
+A field's documentation is its entry in the ``Attributes:`` section of its dataclass's
+docstring (Google style, which mkdocstrings renders too); a sentence starting with
+``Constraint:`` goes to the constraint column. :func:`undocumented` lists the fields with no
+entry, which a test keeps empty. ``python -m benchmarks.report`` renders both pages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import math
+import re
+import types
+import typing
+
+from jaxmpc.config import SECTIONS
+from jaxmpc.controller import ControllerSettings
+from jaxmpc.surrogates import SURROGATES
+
+#: Fields the config fixes elsewhere (the horizon is ``[features] horizon``): not keys.
+INJECTED = {"features", "horizon"}
+
+
+def _sections() -> list[tuple[str, type]]:
+    """``(table, dataclass)`` in the order a config reads."""
+    order = []
+    for key, cls in SECTIONS.items():
+        order.append((key, cls))
+        if key == "learning":
+            order.append(("controller", ControllerSettings))
+            hints = typing.get_type_hints(ControllerSettings)
+            for name in ("profile", "search"):
+                order.append((f"controller.{name}", _strip(hints[name])))
+            order += [(f"surrogate.{kind}", entry.settings)
+                      for kind, entry in SURROGATES.items()]
+    return order
+
+
+def _strip(annotation):
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        members = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if len(members) == 1:
+            return members[0]
+    return annotation
+
+
+def attribute_docs(cls) -> dict[str, str]:
+    """``{field: text}`` from the ``Attributes:`` sections of ``cls`` and its bases."""
+    docs = {}
+    for klass in reversed(cls.__mro__):
+        doc = inspect.cleandoc(klass.__doc__ or "")
+        match = re.search(r"^Attributes:\n((?:[ ]{4}.*\n?|\n)+)", doc, flags=re.M)
+        if not match:
+            continue
+        entries = re.split(r"^[ ]{4}(?=[A-Za-z_][\w, ]*:)", match[1], flags=re.M)
+        for entry in entries:
+            names, sep, text = entry.partition(":")
+            if not sep:
+                continue
+            for name in names.split(","):
+                docs[name.strip()] = " ".join(text.split())
+    return docs
+
+
+def _fields(cls):
+    return [f for f in dataclasses.fields(cls) if f.init and f.name not in INJECTED
+            and not dataclasses.is_dataclass(_strip(typing.get_type_hints(cls)[f.name]))]
+
+
+def undocumented() -> list[str]:
+    """``section.key`` of every config field without documentation."""
+    missing = []
+    for table, cls in _sections():
+        docs = attribute_docs(cls)
+        missing += [f"{table}.{f.name}" for f in _fields(cls) if f.name not in docs]
+    return missing
+
+
+def _type(annotation) -> str:
+    annotation = _strip(annotation)
+    if typing.get_origin(annotation) is tuple:
+        (item,) = [a for a in typing.get_args(annotation) if a is not Ellipsis]
+        return f"list of {_type(item)}"
+    return {dict: "table", float: "number", int: "integer", str: "string",
+            bool: "boolean", typing.Any: "any"}.get(annotation, str(annotation))
+
+
+def _default(field) -> str:
+    if field.default is not dataclasses.MISSING:
+        value = field.default
+    elif field.default_factory is not dataclasses.MISSING:
+        value = field.default_factory()
+    else:
+        return "(required)"
+    if isinstance(value, float) and math.isinf(value):
+        return "inf"
+    if value is None:
+        return "(none)"
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, tuple):
+        return str(list(value)).replace("(", "[").replace(")", "]")
+    if isinstance(value, dict):
+        return "{" + ", ".join(f'"{k}" = {v}' for k, v in value.items()) + "}"
+    return repr(value)
+
+
+def _cell(text: str) -> str:
+    """Docstring text as a Markdown table cell: Sphinx roles and literals as code."""
+    text = re.sub(r":\w+:`~?([^`]+)`", lambda m: f"`{m[1].rsplit('.', 1)[-1]}`"
+                  if m[0].split("`")[1].startswith("~") else f"`{m[1]}`", text)
+    return text.replace("|", "\\|").replace("``", "`")
+
+
+def config_reference() -> str:
+    """Markdown: one table per config section."""
+    lines = ["Top-level keys: `name` (the run's name, a string; default `\"experiment\"`) "
+             "and `base` (a file beside this one, or a built-in setting's name, whose keys "
+             "this file overrides: tables merge key by key, `[study.variants]` is replaced "
+             "whole)."]
+    for table, cls in _sections():
+        docs, hints = attribute_docs(cls), typing.get_type_hints(cls)
+        summary = inspect.cleandoc(cls.__doc__ or "").split("\n\n")[0]
+        if table == f"surrogate.{next(iter(SURROGATES))}":
+            lines += ["", "### `[surrogate]`", "",
+                      "`kind`: the registered surrogate kind (string, default `\"forest\"`; "
+                      f"registered: {', '.join(f'`{k}`' for k in SURROGATES)}); its settings "
+                      "are the table `[surrogate.<kind>]`."]
+        lines += ["", f"### `[{table}]`", "",
+                  f"{_cell(' '.join(summary.split()))} "
+                  f"(`{cls.__module__}.{cls.__qualname__}`)", "",
+                  "| key | type | default | constraint | meaning |", "|---|---|---|---|---|"]
+        for field in _fields(cls):
+            text = docs.get(field.name, "")
+            meaning, _, constraint = text.partition("Constraint:")
+            lines.append(f"| `{field.name}` | {_type(hints[field.name])} | "
+                         f"`{_default(field)}` | {_cell(constraint.strip()) or '-'} | "
+                         f"{_cell(meaning.strip())} |")
+    return "\n".join(lines) + "\n"
+
+
+def cli_reference() -> str:
+    """Markdown: ``jaxmpc --help`` and each command's help."""
+    import argparse
+    import os
+
+    from jaxmpc.cli import _parser
+
+    width = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal: the page must not vary
+    try:
+        parser = _parser()
+        commands = next(a for a in parser._actions
+                        if isinstance(a, argparse._SubParsersAction)).choices
+        blocks = ["```text", parser.format_help().rstrip(), "```"]
+        for name, command in commands.items():
+            blocks += ["", f"### `jaxmpc {name}`", "", "```text",
+                       command.format_help().rstrip(), "```"]
+    finally:
+        if width is None:
+            os.environ.pop("COLUMNS")
+        else:
+            os.environ["COLUMNS"] = width
+    return "\n".join(blocks) + "\n"

@@ -1,0 +1,50 @@
+site_name: jaxmpc
+site_description: Data-driven economic NMPC by cost-function identification, in JAX
+docs_dir: docs
+strict: true
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - content.code.copy
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.highlight
+  - pymdownx.superfences
+plugins:
+  - search
+  - mkdocstrings:
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            docstring_options:
+              warn_missing_types: false
+              warn_unknown_params: false
+            show_source: false
+            show_root_heading: true
+            heading_level: 3
+            members_order: source
+            filters: ["!^_"]
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - Tutorials:
+      - Your own plant: tutorials/own-plant.md
+      - A recording and a LiveController: tutorials/live.md
+      - Beyond the steady optimum: tutorials/beyond-steady.md
+      - Many scenarios across devices and hosts: tutorials/scale.md
+  - Reference:
+      - Configs: reference/config.md
+      - Configs and outputs: configs-and-outputs.md
+      - Command line: reference/cli.md
+      - API: reference/api.md
+      - Layout: layout.md
+  - Results: results.md
+  - Studies:
+      - Beyond the steady optimum: studies/beyond-steady.md
+  - Benchmarks: benchmarks.md

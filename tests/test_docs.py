@@ -1,0 +1,56 @@
+"""The docs: every config field documented, the reference pages generated, the site built
+in strict mode (CI runs ``mkdocs build --strict``; here when MkDocs is installed)."""
+
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks import reference_docs
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_every_config_field_is_documented():
+    assert reference_docs.undocumented() == []
+    text = reference_docs.config_reference()
+    for table in ("plant", "excitation", "surrogate.mlp", "controller.search", "study"):
+        assert f"### `[{table}]`" in text
+    assert "| `switch_margin` | number | `0.0` |" in text
+
+
+def test_an_undocumented_field_fails(monkeypatch):
+    @dataclasses.dataclass(frozen=True)
+    class Extra:
+        """A section.
+
+        Attributes:
+            documented: it is. Constraint: > 0.
+        """
+
+        documented: int = 1
+        forgotten: int = 2
+
+    monkeypatch.setitem(reference_docs.SECTIONS, "extra", Extra)
+    assert reference_docs.undocumented() == ["extra.forgotten"]
+    assert "| `documented` | integer | `1` | > 0. | it is. |" in reference_docs.config_reference()
+
+
+def test_every_page_is_in_the_navigation():
+    nav = (ROOT / "mkdocs.yml").read_text()
+    pages = [p.relative_to(ROOT / "docs").as_posix() for p in (ROOT / "docs").rglob("*.md")]
+    assert pages and all(page in nav for page in pages), pages
+
+
+@pytest.mark.skipif(shutil.which("mkdocs") is None, reason="MkDocs not installed (.[docs])")
+def test_the_site_builds_in_strict_mode(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-q", "-d",
+                           str(tmp_path / "site")], cwd=ROOT, capture_output=True, text=True,
+                          env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
+                          timeout=300)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    assert (tmp_path / "site" / "reference" / "config" / "index.html").is_file()
