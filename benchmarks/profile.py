@@ -104,20 +104,15 @@ def profile_path(name: str, config, variant: dict, repeats: int) -> dict:
     run = batched_closed_loop(plant, controller, n_steps, cost=setup.cost)
     args = (fitted.params, scenarios.x0s, scenarios.warmup, scenarios.keys, guard)
     compiled = run.compile(*args)
-    flops = None
-    try:
-        analysis = compiled._compiled.cost_analysis()
-        analysis = analysis[0] if isinstance(analysis, (list, tuple)) else analysis
-        flops = float(analysis.get("flops", float("nan")))
-    except Exception:  # not every backend reports it
-        pass
+    analysis = compiled.cost_analysis()  # of one wave
+    flops = None if analysis is None else float(analysis.get("flops", float("nan")))
     total_s = median_time(lambda: compiled(*args), repeats)
     result = jax.block_until_ready(compiled(*args))
     # Host transfers: placing the inputs and fetching the result as NumPy arrays.
     start = time.perf_counter()
     for _ in range(repeats):
-        placed, _ = run._place(scenarios.x0s, scenarios.warmup, scenarios.keys)
-        jax.block_until_ready(placed)
+        placed = run.place(scenarios.x0s, scenarios.warmup, scenarios.keys)
+        jax.block_until_ready([arrays for _, arrays in placed.waves])
         jax.tree_util.tree_map(np.asarray, result)
     host_s = (time.perf_counter() - start) / repeats
 

@@ -208,6 +208,33 @@ def _memory_bytes(compiled) -> int | None:
         return None
 
 
+def cores() -> int:
+    """The CPU cores this process may use."""
+    import os
+
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
+        os.cpu_count() or 1)
+
+
+def default_device_batch(n_scenarios: int, devices=None) -> int:
+    """Scenarios per device per call when none is asked for: on CPU devices
+    ``ceil(B / cores)``, the same whatever the number of CPU devices the cores are split
+    into, so that a scenario's decisions do not depend on it; on accelerators
+    ``ceil(B / n_devices)``."""
+    devices = list(jax.devices() if devices is None else devices)
+    split = cores() if devices[0].platform == "cpu" else len(devices)
+    return max(1, -(-int(n_scenarios) // max(1, split)))
+
+
+class Placed(NamedTuple):
+    """A batch laid out for :class:`BatchedClosedLoop`: ``waves`` of ``device_batch``
+    scenarios each (the last padded by repeating the last scenario), ``(device, (x0s,
+    warmup_u, keys))`` per wave, and ``n`` the real scenarios."""
+
+    waves: list
+    n: int
+
+
 class BatchedClosedLoop:
     """Closed loops from many initial states as one jit-compiled, ``vmap``-ed computation.
 
@@ -216,18 +243,27 @@ class BatchedClosedLoop:
     shared by all scenarios) and the surrogate are traced, so changing their numbers does not
     recompile; shapes (``B``, horizon, knots, ...) are static.
 
-    With several JAX devices (GPUs, TPU cores, or CPU devices under
-    ``XLA_FLAGS=--xla_force_host_platform_device_count=K``) the scenario axis is sharded over
-    all of them: ``B`` is padded to a multiple of the device count (repeating the last
-    scenario) and the padding is dropped from the result. Scenarios are independent, so the
-    sharded run gives the same numbers as one device. :func:`run_in_chunks` runs a large batch
-    in chunks of a fixed size (one compilation) when it does not fit in memory at once.
+    The batch runs in *waves* of ``device_batch`` scenarios (default
+    :func:`default_device_batch` of ``B``), dealt round-robin to the JAX devices (GPUs, TPU
+    cores, or CPU devices: :func:`use_cpu_cores`), each wave its own single-device
+    computation of one compiled shape, dispatched asynchronously so that the devices run side
+    by side. A scenario's numbers depend on the wave shape only, never on the device count
+    or on how a caller chunks the batch (:func:`run_in_chunks`): the same ``device_batch``
+    gives bit-for-bit the same decisions on one device or several. (One program partitioned
+    over the devices would not: XLA's partitioned program rounds differently in the last
+    bits, which a searched closed loop amplifies.) Over several processes
+    (``jax.distributed``) the batch is instead one program sharded over the global mesh.
     """
 
     def __init__(self, plant: Plant, controller: Controller, n_steps: int,
-                 cost: Callable | None = None, devices=None):
+                 cost: Callable | None = None, devices=None, device_batch: int | None = None):
         self.plant, self.controller, self.n_steps, self.cost = plant, controller, n_steps, cost
         self.devices = list(jax.devices() if devices is None else devices)
+        if device_batch is not None and (isinstance(device_batch, bool)
+                                         or not isinstance(device_batch, int)
+                                         or device_batch < 1):
+            raise ValueError(f"device_batch must be an integer >= 1; got {device_batch!r}")
+        self.device_batch = device_batch
         self._mesh = jax.sharding.Mesh(np.array(self.devices), ("scenario",))
 
         def run(params, x0s, warmup_u, keys, guard):
@@ -242,67 +278,115 @@ class BatchedClosedLoop:
     def n_devices(self) -> int:
         return len(self.devices)
 
-    def _guard(self, guard):
+    def guard_or_disabled(self, guard: Guard | None) -> Guard:
+        """``guard``, or the guard that overrides nothing."""
         return guard if guard is not None else Guard.disabled(self.controller.n_features,
                                                               self.controller.n_u)
 
-    def _place(self, x0s, warmup_u, keys):
-        """Pad the scenario axis to a multiple of the device count and shard it."""
+    def wave_size(self, n_scenarios: int) -> int:
+        return self.device_batch or default_device_batch(n_scenarios, self.devices)
+
+    def place(self, x0s, warmup_u, keys) -> Placed:
+        """Check the inputs and lay them out in waves on the devices (:class:`Placed`)."""
         if np.ndim(x0s) != 2:
             raise ValueError(f"x0s must have shape (B, n_x={self.plant.n_x}); got "
                              f"{np.shape(x0s)}")
         check_loop_inputs(self.plant, self.controller, x0s, warmup_u, keys)
         n = x0s.shape[0]
-        pad = (-n) % self.n_devices
-        arrays = [jnp.asarray(a) for a in (x0s, warmup_u, keys)]
-        if pad:
-            arrays = [jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) for a in arrays]
-        if self.n_devices > 1:
+        if jax.process_count() > 1:  # one program over the global mesh
+            pad = (-n) % self.n_devices
+            arrays = [jnp.asarray(a) for a in (x0s, warmup_u, keys)]
+            if pad:
+                arrays = [jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) for a in arrays]
             sharding = jax.sharding.NamedSharding(self._mesh,
                                                   jax.sharding.PartitionSpec("scenario"))
-            arrays = [jax.device_put(a, sharding) for a in arrays]
-        return arrays, n
+            return Placed([(sharding, tuple(jax.device_put(a, sharding) for a in arrays))], n)
+        size = self.wave_size(n)
+        idx = np.minimum(np.arange(-(-n // size) * size), n - 1)  # pad the last wave
+        arrays = [np.asarray(a)[idx] for a in (x0s, warmup_u, keys)]
+        waves = []
+        for j, start in enumerate(range(0, idx.size, size)):
+            device = self.devices[j % self.n_devices]
+            waves.append((device, tuple(jax.device_put(a[start:start + size], device)
+                                        for a in arrays)))
+        return Placed(waves, n)
+
+    def _dispatch(self, function, params, placed: Placed, guard) -> ClosedLoopResult:
+        guard = self.guard_or_disabled(guard)
+        # Every wave is dispatched before any is read: the devices run side by side.
+        results = [function(device, *jax.device_put((params, guard), device), *arrays)
+                   for device, arrays in placed.waves]
+        return _gathered(results, placed.n)
 
     def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
         self.controller.check_params(params)
-        (x0s, warmup_u, keys), n = self._place(x0s, warmup_u, keys)
-        result = self._jitted(params, x0s, warmup_u, keys, self._guard(guard))
-        return _unpad(result, n)
+        placed = self.place(x0s, warmup_u, keys)
+        return self._dispatch(lambda device, p, g, *a: self._jitted(p, *a, g), params,
+                              placed, guard)
 
     def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
-        """Compile ahead of time for these shapes; returns a :class:`CompiledClosedLoop`,
-        called with the same arguments as the run itself (padding and sharding included),
-        which does not recompile."""
+        """Compile ahead of time for the wave shape of this batch, once per device used;
+        returns a :class:`CompiledClosedLoop`, called with the same arguments as the run
+        itself (a batch with the same wave size), which does not recompile."""
         self.controller.check_params(params)
-        placed, _ = self._place(x0s, warmup_u, keys)
-        compiled = self._jitted.lower(params, *placed, self._guard(guard)).compile()
-        return CompiledClosedLoop(self, compiled)
+        placed = self.place(x0s, warmup_u, keys)
+        guard = self.guard_or_disabled(guard)
+        first = {}
+        for device, arrays in placed.waves:
+            first.setdefault(device, arrays)
+
+        def build(device):
+            p, g = jax.device_put((params, guard), device)
+            return self._jitted.lower(p, *first[device], g).compile()
+
+        # One executable per device (an executable is bound to its device); XLA compiles
+        # without the GIL, so the devices' compilations run side by side.
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(max_workers=len(first)) as pool:
+            executables = dict(zip(first, pool.map(build, first)))
+        return CompiledClosedLoop(self, executables, self.wave_size(x0s.shape[0]))
 
 
 class CompiledClosedLoop:
-    """A :class:`BatchedClosedLoop` compiled for one batch shape; ``memory_bytes`` is XLA's
-    own account of its arguments, outputs and temporaries (``None`` where the backend does
-    not report it)."""
+    """A :class:`BatchedClosedLoop` compiled for one wave shape (``executables``: one per
+    device); ``memory_bytes`` is XLA's own account of one wave's arguments, outputs and
+    temporaries (``None`` where the backend does not report it)."""
 
-    def __init__(self, loop: BatchedClosedLoop, compiled):
-        self.loop, self._compiled = loop, compiled
-        self.memory_bytes = _memory_bytes(compiled)
+    def __init__(self, loop: BatchedClosedLoop, executables: dict, device_batch: int):
+        self.loop, self.executables, self.device_batch = loop, executables, device_batch
+        self.memory_bytes = _memory_bytes(next(iter(executables.values())))
+
+    def cost_analysis(self):
+        """XLA's cost analysis of one wave (``None`` where the backend gives none)."""
+        try:
+            analysis = next(iter(self.executables.values())).cost_analysis()
+        except Exception:  # not every backend reports it
+            return None
+        return analysis[0] if isinstance(analysis, (list, tuple)) else analysis
 
     def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
-        (x0s, warmup_u, keys), n = self.loop._place(x0s, warmup_u, keys)
-        result = self._compiled(params, x0s, warmup_u, keys, self.loop._guard(guard))
-        return _unpad(result, n)
+        placed = self.loop.place(x0s, warmup_u, keys)
+        size = len(placed.waves[0][1][0])
+        if size != self.device_batch:
+            raise ValueError(f"compiled for waves of {self.device_batch} scenarios; this batch "
+                             f"of {x0s.shape[0]} runs in waves of {size}")
+        return self.loop._dispatch(lambda device, p, g, *a: self.executables[device](p, *a, g),
+                                   params, placed, guard)
 
 
-def _unpad(result: ClosedLoopResult, n: int) -> ClosedLoopResult:
-    """The first ``n`` scenarios of a (padded) result. Over several processes
+def _gathered(results: list, n: int) -> ClosedLoopResult:
+    """The waves' results in order, the first ``n`` scenarios. Over several processes
     (``jax.distributed``) every process gets the whole result, gathered from all hosts
     (NumPy arrays), since a process can read only its own devices' shards."""
     if jax.process_count() > 1:
         from jax.experimental import multihost_utils
 
-        result = multihost_utils.process_allgather(result, tiled=True)
-    return jax.tree_util.tree_map(lambda a: a[:n], result)
+        results = [multihost_utils.process_allgather(r, tiled=True) for r in results]
+    if len(results) == 1:
+        return jax.tree_util.tree_map(lambda a: a[:n], results[0])
+    return jax.tree_util.tree_map(lambda *a: np.concatenate([np.asarray(v) for v in a])[:n],
+                                  *results)
 
 
 def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
@@ -328,11 +412,13 @@ def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
 
 
 def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int,
-                        cost: Callable | None = None, devices=None) -> BatchedClosedLoop:
+                        cost: Callable | None = None, devices=None,
+                        device_batch: int | None = None) -> BatchedClosedLoop:
     """A jit-compiled ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,),
-    guard=None)`` over all scenarios at once, sharded over ``devices`` (default: all JAX
-    devices); see :class:`BatchedClosedLoop`. ``cost`` records the realised horizon cost."""
-    return BatchedClosedLoop(plant, controller, n_steps, cost, devices)
+    guard=None)`` over all scenarios, in waves of ``device_batch`` scenarios dealt to
+    ``devices`` (default: all JAX devices); see :class:`BatchedClosedLoop`. ``cost`` records
+    the realised horizon cost."""
+    return BatchedClosedLoop(plant, controller, n_steps, cost, devices, device_batch)
 
 
 def use_cpu_cores(n_devices: int | None = None) -> int:
@@ -340,22 +426,18 @@ def use_cpu_cores(n_devices: int | None = None) -> int:
     use), so that :class:`BatchedClosedLoop` shards its scenarios over every core.
 
     XLA runs one small closed-loop step (a few hundred rows of MLP evaluations) on one thread;
-    with one device per core the shards run side by side (about 2x on 2 cores with an
-    explicit plant step; slower with Kvaerno5, whose loops then synchronise the devices).
-    Forest decisions are those of one device (tests/test_scale.py); MLP decisions move at
-    float32 rounding (the matmuls see other shapes), which a closed loop can amplify. Must
-    be called before the first JAX computation of the process (``jaxmpc run`` does);
+    with one device per core the waves of a batch run side by side. The decisions are those
+    of one device, bit for bit (:class:`BatchedClosedLoop`: the wave shape does not depend on
+    the device count). Must be called before the first JAX computation of the process
+    (``jaxmpc run`` does);
     afterwards it changes nothing and returns the device count already in use. Returns the
     number of CPU devices.
 
     Raises:
         ValueError: ``n_devices < 1``.
     """
-    import os
-
     if n_devices is None:
-        n_devices = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (
-            os.cpu_count() or 1)
+        n_devices = cores()
     if isinstance(n_devices, bool) or not isinstance(n_devices, int) or n_devices < 1:
         raise ValueError(f"n_devices must be an integer >= 1; got {n_devices!r}")
     try:

@@ -100,10 +100,14 @@ class ClosedLoopConfig:
             spec's, else the second half of the run). Constraint: start < end.
         state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
             its states while the run's seeds change. Constraint: >= 0.
-        cpu_devices: JAX CPU devices the scenarios are sharded over (0: one per core;
+        cpu_devices: JAX CPU devices the scenarios are dealt to (0: one per core;
             :func:`jaxmpc.closed_loop.use_cpu_cores`), set by ``jaxmpc run`` and ``jaxmpc
             study`` before the process's first JAX computation (a library caller does it the
-            same way). Constraint: >= 0.
+            same way). The decisions do not depend on it. Constraint: >= 0.
+        device_batch: scenarios per wave, the shape each device computes at a time (0: the
+            scenarios split in one wave per CPU core,
+            :func:`jaxmpc.closed_loop.default_device_batch`). The decisions depend on it,
+            not on ``cpu_devices`` or ``chunk_size``. Constraint: >= 0.
     """
 
     t_final: float = 10.0
@@ -117,12 +121,14 @@ class ClosedLoopConfig:
     chunk_size: int = 0
     windows: tuple[tuple[float, ...], ...] = ()
     state_seed: int | None = None
-    cpu_devices: int = 1
+    cpu_devices: int = 0
+    device_batch: int = 0
 
     def __post_init__(self):
         if not self.t_final > 0:
             raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
         positive_int(self.cpu_devices, "cpu_devices", minimum=0)
+        positive_int(self.device_batch, "device_batch", minimum=0)
         positive_int(self.n_random_states, "n_random_states", minimum=0)
         if self.state_seed is not None:
             positive_int(self.state_seed, "state_seed", minimum=0)

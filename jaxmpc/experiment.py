@@ -25,6 +25,7 @@ from tqdm.auto import tqdm
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
     batched_closed_loop,
+    default_device_batch,
     failed_scenarios,
     run_in_chunks,
 )
@@ -205,17 +206,23 @@ def closed_loop_inputs(setup: Setup, scenarios: ClosedLoopConfig | None = None) 
 def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard | None = None,
                     progress: bool = False, scenarios: Scenarios | None = None,
                     scenario_config: ClosedLoopConfig | None = None):
-    """Compile and run the batched closed loop over all scenarios (in chunks of
-    ``chunk_size`` if set, sharded over all JAX devices); returns
-    ``(result, compile_s, run_s)`` with NumPy arrays."""
+    """Compile and run the batched closed loop over all scenarios, in waves of
+    ``device_batch`` scenarios (default: :func:`~jaxmpc.closed_loop.default_device_batch` of
+    all of them) dealt to the JAX devices, ``chunk_size`` (rounded up to whole waves) at a
+    time if set; returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
+    numbers depend on the wave size only: not on the device count, nor on the chunks."""
     scenario_config = scenario_config or setup.config.closed_loop
     n_steps = int(round(scenario_config.t_final / setup.plant.tau))
     if scenarios is None:
         scenarios = closed_loop_inputs(setup, scenario_config)
     x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
     check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
-    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost)
-    chunk = min(scenario_config.chunk_size or x0s.shape[0], x0s.shape[0])
+    n = x0s.shape[0]
+    wave = scenario_config.device_batch or default_device_batch(n)
+    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
+                              device_batch=wave)
+    waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
+    chunk = min(waves_per_chunk * wave, -(-n // wave) * wave)
     start = time.perf_counter()
     compiled = run.compile(params, x0s[:chunk], warmup[:chunk], keys[:chunk], guard)
     compile_s = time.perf_counter() - start

@@ -26,12 +26,18 @@ SHARDED_RUN = textwrap.dedent("""
     u = random_piecewise_constant(jax.random.PRNGKey(0), 2000, plant.u_lo, plant.u_hi, 1, 20)
     _, y, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.array([0.1, 0.1, 0.15]), u)
     ls = build_learning_set(y, u, 20, economic_cost())
-    params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=4,
-                                      max_leaf_nodes=100, n_jobs=1), 1.0)
-    settings = ControllerSettings(MomentFeatures(20), InputProfile(20, (0, 4)),
-                                  Search(n_starts=2, n_iterations=6))
-    controller = make_controller(settings, forest_predict,
-                                 plant.u_lo, plant.u_hi, 1)
+    if sys.argv[2] == "forest":
+        params = forest_to_jax(fit_forest(ls.features, ls.labels, n_estimators=4,
+                                          max_leaf_nodes=100, n_jobs=1), 1.0)
+        predict, search = forest_predict, Search(n_starts=2, n_iterations=6)
+    else:  # the MLP path: float32 matmuls, Torczon then gradient steps
+        from jaxmpc import MLPTrainSettings, fit_mlp, mlp_predict
+        params = fit_mlp(ls.features, ls.labels, MLPTrainSettings(widths=(16, 16),
+                         max_epochs=3, n_members=2), progress=False).params
+        predict, search = mlp_predict, Search("torczon+gradient", n_starts=4, n_iterations=6,
+                                              gradient_steps=5)
+    settings = ControllerSettings(MomentFeatures(20), InputProfile(20, (0, 4)), search)
+    controller = make_controller(settings, predict, plant.u_lo, plant.u_hi, 1)
     x0s = jnp.asarray(np.random.default_rng(0).uniform([0, 0, 0.05], [0.5, 0.3, 0.4], (7, 3)))
     keys = jax.random.split(jax.random.PRNGKey(1), 7)
     warm = jnp.full((7, 20, 1), 0.2)
@@ -43,26 +49,56 @@ SHARDED_RUN = textwrap.dedent("""
 """)
 
 
-def run_with_devices(tmp_path, n_devices):
+def run_with_devices(tmp_path, n_devices, surrogate="forest"):
     script = tmp_path / "sharded.py"
     script.write_text(SHARDED_RUN)
-    out = tmp_path / f"run_{n_devices}.npz"
+    out = tmp_path / f"run_{surrogate}_{n_devices}.npz"
     env = dict(os.environ, XLA_FLAGS=f"--xla_force_host_platform_device_count={n_devices}")
-    subprocess.run([sys.executable, str(script), str(out)], check=True, env=env, timeout=600)
+    subprocess.run([sys.executable, str(script), str(out), surrogate], check=True, env=env,
+                   timeout=600)
     return np.load(out)
 
 
+@pytest.mark.parametrize("surrogate", [pytest.param("forest", marks=pytest.mark.slow), "mlp"])
+def test_one_and_two_devices_give_the_same_closed_loops_bit_for_bit(tmp_path, surrogate):
+    # The same waves (default_device_batch: one per core, whatever the device count) run on
+    # one device in turn or on two side by side: every number is the same, to the last bit,
+    # on the forest path and on the MLP path (float32 matmuls, gradient steps) alike.
+    one, two = run_with_devices(tmp_path, 1, surrogate), run_with_devices(tmp_path, 2, surrogate)
+    assert int(one["devices"]) == 1 and int(two["devices"]) == 2
+    assert two["y"].shape == one["y"].shape == (7, 50, 1)
+    for name in ("u", "y", "cost"):
+        np.testing.assert_array_equal(two[name], one[name])
+
+
 @pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
-def test_sharded_over_four_devices_equals_one_device(tmp_path):
+def test_four_devices_give_the_same_closed_loops_as_one(tmp_path):
     one, four = run_with_devices(tmp_path, 1), run_with_devices(tmp_path, 4)
     assert int(one["devices"]) == 1 and int(four["devices"]) == 4
-    # 7 scenarios over 4 devices: padded to 8, the padding dropped.
-    assert four["y"].shape == one["y"].shape == (7, 50, 1)
-    # Every decision is the same; the plant's float64 arithmetic may round differently in the
-    # last bit (XLA vectorises a batch of 2 per device differently from a batch of 7).
-    np.testing.assert_array_equal(four["u"], one["u"])
-    np.testing.assert_allclose(four["y"], one["y"], rtol=1e-13, atol=1e-16)
-    np.testing.assert_allclose(four["cost"], one["cost"], rtol=1e-12)
+    for name in ("u", "y", "cost"):
+        np.testing.assert_array_equal(four[name], one[name])
+
+
+def test_a_batch_in_chunks_or_in_one_call_gives_the_same_closed_loops():
+    # run_in_chunks splits a batch; with the wave size fixed the chunks change nothing.
+    import jax.numpy as jnp
+
+    from helpers import forest_problem
+    from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
+
+    p = forest_problem(horizon=20, n_starts=2, n_iterations=8)
+    plant, controller, params = p.plant, p.controller, p.params
+    x0s = jnp.asarray(np.random.default_rng(3).uniform([0, 0, 0.05], [0.5, 0.3, 0.4], (6, 3)))
+    keys = jax.random.split(jax.random.PRNGKey(5), 6)
+    warm = jnp.full((6, 20, 1), 0.2)
+    run = batched_closed_loop(plant, controller, 30, device_batch=2)
+    whole = run(params, x0s, warm, keys)
+    chunked = run_in_chunks(run, params, x0s, warm, keys, chunk_size=4)
+    for name in ("u", "y", "predicted_cost"):
+        np.testing.assert_array_equal(np.asarray(getattr(whole, name)), getattr(chunked, name))
+    with pytest.raises(ValueError, match="device_batch must be an integer >= 1"):
+        batched_closed_loop(plant, controller, 30, device_batch=0)
+    assert jnp.asarray(whole.u).shape[0] == 6
 
 
 def test_scenario_grid_random_draws_and_seeds():
