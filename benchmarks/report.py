@@ -94,45 +94,31 @@ def results_table() -> str:
 # ---------------------------------------------------------------------------------------------
 # The beyond-steady study (docs/results/beyond_steady_study.json).
 
+#: Each study artifact and the command that reproduces it: the study's override file
+#: (studies/beyond_steady/, exactly the config the artifact recorded; a test checks it), with
+#: the earlier artifacts it reused (--keep-from: variants; --reference-from: the
+#: perfect-model yardstick, which examples/beyond_steady.py otherwise computes).
 BEYOND_STEADY_STUDY = ("docs/results/beyond_steady_study.json",
-                       "jaxmpc study configs/beyond_steady.toml")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady.toml --out runs/beyond_steady "
+    "--artifact docs/results/beyond_steady_study.json")
 ROBUST_STUDY = ("docs/results/beyond_steady_robust_study.json",
-                "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_robust.toml --out runs/beyond_steady_robust "
+    "--artifact docs/results/beyond_steady_robust_study.json")
 WARM_START_STUDY = ("docs/results/beyond_steady_warm_start_study.json",
-                    "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
-                    "--variants \"robust, fresh seeds\" \"robust + warm-started refits\" "
-                    "\"robust + warm-started refits + pooled windows\" "
-                    "--reference-from docs/results/beyond_steady_robust_study.json "
-                    "--artifact docs/results/beyond_steady_warm_start_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_warm_start.toml --out runs/beyond_steady_warm_start "
+    "--reference-from docs/results/beyond_steady_robust_study.json --artifact docs/results/beyond_steady_warm_start_study.json")
 ALIGNED_STUDY = ("docs/results/beyond_steady_aligned_study.json",
-                 "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
-                 "--out runs/aligned_side_by_side "
-                 "--variants \"robust + warm-started refits + aligned blocks\" "
-                 "--keep-from docs/results/beyond_steady_warm_start_study.json "
-                 "--reference-from docs/results/beyond_steady_warm_start_study.json "
-                 "--artifact docs/results/beyond_steady_aligned_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_aligned.toml --out runs/beyond_steady_aligned "
+    "--keep-from docs/results/beyond_steady_warm_start_study.json --reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_aligned_study.json")
 CONFIRM_STUDY = ("docs/results/beyond_steady_confirm_study.json",
-                 "python examples/beyond_steady.py --config configs/beyond_steady_confirm.toml "
-                 "--out runs/beyond_steady_confirm "
-                 "--variants \"aligned + 7 rounds from the check runs\" "
-                 "\"aligned + 7 rounds from the check runs + a random restart\" "
-                 "--keep-from docs/results/beyond_steady_confirm_study.json "
-                 "--reference-from docs/results/beyond_steady_warm_start_study.json "
-                 "--artifact docs/results/beyond_steady_confirm_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_confirm.toml --out runs/beyond_steady_confirm "
+    "--reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_confirm_study.json")
 FROM_CHECKS_STUDY = ("docs/results/beyond_steady_learn_from_checks_study.json",
-                     "python examples/beyond_steady.py --config configs/beyond_steady_robust.toml "
-                     "--out runs/rounds_side_by_side "
-                     "--variants \"aligned + 7 rounds from the check runs\" "
-                     "\"aligned + 7 rounds from the check runs + a random restart\" "
-                     "--keep-from docs/results/beyond_steady_aligned_study.json "
-                     "--reference-from docs/results/beyond_steady_warm_start_study.json "
-                     "--artifact docs/results/beyond_steady_learn_from_checks_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_learn_from_checks.toml --out runs/beyond_steady_learn_from_checks "
+    "--keep-from docs/results/beyond_steady_aligned_study.json --reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_learn_from_checks_study.json")
 FRESH_STUDY = ("docs/results/beyond_steady_learn_from_checks_15_19_study.json",
-               "python examples/beyond_steady.py "
-               "--config configs/beyond_steady_learn_from_checks.toml "
-               "--out runs/from_checks_15_19 --data-seeds 15 16 17 18 19 "
-               "--reference-from docs/results/beyond_steady_warm_start_study.json "
-               "--artifact docs/results/beyond_steady_learn_from_checks_15_19_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_learn_from_checks_15_19.toml --out runs/beyond_steady_learn_from_checks_15_19 "
+    "--reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_learn_from_checks_15_19_study.json")
 # The same settings under another name in one of the studies.
 SAME_SETTING = {"robust, fresh seeds": "robust",
                 "learn from checks": "aligned + 7 rounds from the check runs"}
@@ -140,12 +126,8 @@ TARGET = 0.093  # the issue's per-seed target for the long-run mean
 FLOOR = 0.95  # the issue's floor for every scenario, as a fraction of the steady optimum
 MAX_SAMPLES = 100_000  # the issue's budget of plant samples per seed
 MARGIN_STUDY = ("docs/results/beyond_steady_switch_margin_study.json",
-                "python examples/beyond_steady.py "
-                "--config configs/beyond_steady_learn_from_checks.toml --out runs/margin "
-                "--variants \"learn from checks + a restart with a switch margin\" "
-                "--data-seeds 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 "
-                "--reference-from docs/results/beyond_steady_warm_start_study.json "
-                "--artifact docs/results/beyond_steady_switch_margin_study.json")
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_switch_margin.toml --out runs/beyond_steady_switch_margin "
+    "--reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_switch_margin_study.json")
 
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
@@ -494,6 +476,64 @@ def speed_latency() -> str:
         f"the modes alternate in {bench['rounds']} rounds. "
         + _measured(bench, "benchmarks/latency.json", "python -m benchmarks.latency"))
 
+def _dotted(table: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def study_lineage() -> str:
+    """The steps of the beyond-steady investigation: each override file, its base, the keys it
+    changes (its study aside), and its artifact's seeds and variants."""
+    import tomllib
+
+    folder = ROOT / "studies" / "beyond_steady"
+    lines = ["| step (override file) | base | what it changes | its study: data seeds, variants |",
+             "|---|---|---|---|"]
+    for stem in LINEAGE:
+        table = tomllib.loads((folder / f"{stem}.toml").read_text())
+        changes = {k: v for k, v in _dotted(table).items()
+                   if not k.startswith("study.") and k not in ("base", "name")}
+        study = _load(f"docs/results/{stem}_study.json")["study"]
+        seeds = study["data_seeds"]
+        said = "; ".join(f"`{k} = {json.dumps(v)}`" for k, v in changes.items()) or "(its study)"
+        lines.append(f"| `{stem}.toml` | `{table['base']}` | {said} | {seeds[0]}-{seeds[-1]}; "
+                     + ", ".join(study["variants"]) + " |")
+    return "\n".join(lines) + _source("studies/beyond_steady/*.toml", command="cat")
+
+
+#: The investigation's steps, in the order they were taken.
+LINEAGE = ("beyond_steady", "beyond_steady_robust", "beyond_steady_warm_start",
+           "beyond_steady_aligned", "beyond_steady_confirm", "beyond_steady_learn_from_checks",
+           "beyond_steady_learn_from_checks_15_19", "beyond_steady_switch_margin")
+
+
+def speed_defaults() -> str:
+    bench = _load("benchmarks/defaults.json")
+    lines = ["| defaults | closed loop (s), each round | compile (s) | whole `jaxmpc run` (s) | "
+             "average mean y [6, 10] | rounds reproduce |", "|---|---|---|---|---|---|"]
+    labels = {"old": "old: one JAX device, one program over the batch",
+              "new": "new: one device per core, waves of one shape"}
+    for side in ("old", "new"):
+        r = bench[side]
+        lines.append(f"| {labels[side]} | {', '.join(f'{v:.1f}' for v in r['closed_loop_s'])} | "
+                     f"{', '.join(f'{v:.1f}' for v in r['compile_s'])} | "
+                     f"{', '.join(f'{v:.0f}' for v in r['process_s'])} | "
+                     f"{r['average_mean_y_6_10']:.5f} | {'yes' if r['rounds_reproduce'] else 'no'} |")
+    return "\n".join(lines) + (
+        f"\n\n`mlp_dof2` as shipped with {bench['states']:,} random initial states, each run "
+        f"a fresh process, old and new alternated in {bench['rounds']} rounds: the closed loop "
+        f"is {bench['speedup_closed_loop_median']:.2f}x faster (medians). The old and new "
+        f"runs differ in {bench['states_changed']:,} of the states (the wave shape is not the "
+        f"old one-batch shape), by at most {bench['largest_change_of_a_state_mean_y_6_10']:.3f}"
+        f" in a state's mean y. "
+        + _measured(bench, "benchmarks/defaults.json", bench["command"]))
+
+
 def speed_walk() -> str:
     bench = _load("benchmarks/walk.json")
     lines = ["| forest walk | one decision (ms), median [range] | batched, per row (us) | "
@@ -620,6 +660,8 @@ SECTIONS = {
     "speed-scale": speed_scale,
     "speed-latency": speed_latency,
     "speed-walk": speed_walk,
+    "speed-defaults": speed_defaults,
+    "study-lineage": study_lineage,
 }
 
 
