@@ -32,6 +32,7 @@ from jaxmpc.experiment import (
     prepare,
     prepare_learning_data,
 )
+from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 PATHS = {"forest": "paper_dof2", "mlp": "mlp_dof2"}
@@ -112,7 +113,7 @@ def main(argv=None) -> dict:
         results["paths"][path]["scaling"] = rows
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "device_check.json").write_text(json.dumps(results, indent=2))
+    write_text_atomic(out / "device_check.json", json.dumps(results, indent=2))
     return results
 
 

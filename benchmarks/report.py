@@ -25,6 +25,7 @@ from pathlib import Path
 
 from benchmarks import reference_docs
 from jaxmpc.diagnostics import window_key, window_label
+from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 MARKER = re.compile(r"(<!-- report:(?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- /report:(?P=name) -->)",
@@ -709,7 +710,7 @@ def main(argv=None) -> int:
                       f"python -m benchmarks.report", file=sys.stderr)
                 status = 1
         else:
-            path.write_text(render(text))
+            write_text_atomic(path, render(text))
     return status
 
 

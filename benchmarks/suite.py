@@ -52,7 +52,7 @@ from jaxmpc.experiment import (
     windows_of,
 )
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
-from jaxmpc.persistence import save_controller
+from jaxmpc.persistence import save_controller, write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 SETTINGS = {"A": "paper_dof2", "B": "paper_dof4"}
@@ -434,7 +434,7 @@ def main(argv=None) -> dict:
         results["peak_rss_mb"][section] = peak_rss_mb()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "results.json").write_text(json.dumps(results, indent=2))
-    (out / "results.md").write_text(to_markdown(results))
+    write_text_atomic(out / "results.json", json.dumps(results, indent=2))
+    write_text_atomic(out / "results.md", to_markdown(results))
     print(to_markdown(results))
     return results

@@ -31,6 +31,7 @@ from jaxmpc import simulate
 from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.diagnostics import window_key
 from jaxmpc.experiment import Setup, enable_x64, prepare, run_experiment
+from jaxmpc.persistence import save_figure, write_text_atomic
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 CASES = {"siso": CONFIGS / "chemostat.toml", "mimo": CONFIGS / "chemostat_mimo.toml"}
@@ -128,7 +129,7 @@ def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
         "plant_status": run["plant_status"].tolist(),
         "timing_s": {**metrics["timing"], "grid_s": time.perf_counter() - start},
     }
-    (out / f"{name}.json").write_text(json.dumps(summary, indent=2))
+    write_text_atomic(out / f"{name}.json", json.dumps(summary, indent=2))
     _write_table(summary, out / f"{name}.md")
     _plot(setup, run, u_best, summary, out / f"{name}.png")
     if progress:
@@ -152,7 +153,7 @@ def _write_table(summary: dict, path: Path) -> None:
              f"| best constant input ({best}), grid search on the true plant | "
              f"{summary['best_constant_value']:.4f} | {summary['best_constant_violation']:.4f} |",
              f"| ratio closed loop / best constant | {summary['ratio_to_best_constant']:.4f} | |"]
-    path.write_text("\n".join(rows) + "\n")
+    write_text_atomic(path, "\n".join(rows) + "\n")
 
 
 def _plot(setup: Setup, run, u_best, summary: dict, path: Path) -> None:
@@ -187,7 +188,7 @@ def _plot(setup: Setup, run, u_best, summary: dict, path: Path) -> None:
     axes[0].set_title(f"{summary['config']['name']}: closed loop vs the best constant input "
                       f"(ratio {summary['ratio_to_best_constant']:.4f})", fontsize=9)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxmpc.persistence import save_figure, write_text_atomic
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
 from jaxmpc.experiment import (
     DATA_SECTIONS,
@@ -99,8 +100,8 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     for i, x0 in enumerate(results[0]["initial_states"]):
         lines.append(f"| {tuple(x0)} | "
                      + " | ".join(f"{m['per_state'][i][key]:.4f}" for m in results) + " |")
-    (out / "comparison.md").write_text("\n".join(lines) + "\n")
-    (out / "comparison.json").write_text(json.dumps(
+    write_text_atomic(out / "comparison.md", "\n".join(lines) + "\n")
+    write_text_atomic(out / "comparison.json", json.dumps(
         [{k: v for k, v in m.items() if k != "trajectory"} for m in results], indent=2))
 
     n = results[0]["trajectory"].shape[0]
@@ -120,7 +121,7 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
         if i == 0:
             ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(out / "comparison.png", dpi=100)
+    save_figure(fig, out / "comparison.png", dpi=100)
     plt.close(fig)
     if progress:
         print("\n".join(lines))

@@ -26,6 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc.persistence import save_figure, write_text_atomic
 from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import window_means
 from jaxmpc.optimisers import Search
@@ -116,9 +117,9 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
         ax.legend(loc="upper right", fontsize=8)
     axes[-1, 0].set_xlabel("time")
     fig.tight_layout()
-    fig.savefig(out / "reference.png", dpi=110)
+    save_figure(fig, out / "reference.png", dpi=110)
     plt.close(fig)
-    (out / "reference.json").write_text(json.dumps(summaries, indent=2))
+    write_text_atomic(out / "reference.json", json.dumps(summaries, indent=2))
     keys = list(next(iter(summaries.values()))["average"])
     lines = ["| setting | " + " | ".join(f"{k}: y (of steady / of periodic)" for k in keys)
              + " |", "|---" * (len(keys) + 1) + "|"]
@@ -126,7 +127,7 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
         lines.append(f"| {name} | " + " | ".join(
             f"{sm['average'][k]:.4f} ({sm['fraction_of_steady'][k]:.3f} / "
             f"{sm['fraction_of_periodic'][k]:.3f})" for k in keys) + " |")
-    (out / "reference.md").write_text("\n".join(lines) + "\n")
+    write_text_atomic(out / "reference.md", "\n".join(lines) + "\n")
     return summaries
 
 

@@ -72,3 +72,24 @@ def check_spread_weight(spread_weight) -> float:
     """``spread_weight`` (the weight of the ensemble spread added to a surrogate's mean) as a
     float; ``ValueError`` unless it is a finite number ``>= 0``."""
     return non_negative_number(spread_weight, "spread_weight")
+
+
+def finite_positive(value, name: str) -> float:
+    """A finite number ``> 0`` (a duration: ``t_final``); ``ValueError`` naming ``name``."""
+    return _finite_number(value, name, positive=True)
+
+
+def finite_box(values, name: str) -> None:
+    """``ValueError`` naming ``name`` unless every value of a box corner is finite."""
+    if not np.all(np.isfinite(np.asarray(values, dtype=float))):
+        raise ValueError(f"{name} must be finite; got {list(values)!r}")
+
+
+def path_name(name: str, what: str = "name") -> str:
+    """A name that is also a folder name: no path separator, not empty, not starting with a
+    dot (no ``..``, no hidden folders), so that outputs named by it stay inside ``--out``."""
+    if not isinstance(name, str) or not name or name.startswith(".") or "/" in name \
+            or "\\" in name or "\0" in name:
+        raise ValueError(f"{what} must be a plain folder name (no '/', no leading '.'); "
+                         f"got {name!r}")
+    return name

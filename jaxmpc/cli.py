@@ -25,7 +25,7 @@ EXAMPLES = {
     "list": "example: jaxmpc list",
     "new": "example: jaxmpc new my_plant && jaxmpc run my_plant/config.toml",
 }
-EXAMPLES["study"] = ("example: jaxmpc study beyond_steady --data-seeds 5 6 --out runs/bs\n"
+EXAMPLES["study"] = ("example: jaxmpc study beyond_steady --data-seeds 5 6 7 8 --workers 2\n"
                      "         jaxmpc study studies/beyond_steady/beyond_steady_aligned.toml "
                      "--keep-from docs/results/beyond_steady_aligned_study.json")
 TEMPLATES = Path(__file__).resolve().parent / "templates"
@@ -101,6 +101,11 @@ def _parser() -> argparse.ArgumentParser:
                             "when it was run on the same states and windows")
     study.add_argument("--artifact", type=Path, metavar="PATH",
                        help="also write the study JSON here (and its figure beside it)")
+    where = study.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="N",
+                       help="run the (variant, seed) runs on N local worker processes (Dask)")
+    where.add_argument("--scheduler", metavar="ADDRESS",
+                       help="run them on a running Dask cluster, e.g. tcp://host:8786")
     command("list", "the built-in settings, one line each", [common])
     new = command("new", "write NAME/plant.py and NAME/config.toml: a plant of your own to "
                          "edit, runnable as written", [common])
@@ -143,9 +148,9 @@ def _run(args) -> int:
     if config.sweep.parameter:
         for cfg in config.sweep_configs():
             prepare(cfg)
-        run_sweep(config, out, plots=not args.no_plots)
+        run_sweep(config, out, plots=not args.no_plots, force=args.force)
     else:
-        run_experiment(prepare(config), out, plots=not args.no_plots)
+        run_experiment(prepare(config), out, plots=not args.no_plots, force=args.force)
     return 0
 
 
@@ -158,7 +163,7 @@ def _study(args, reference_run=None) -> int:
           keep_from=_summary(args.keep_from, "--keep-from"),
           reference_from=_summary(args.reference_from, "--reference-from"),
           reference_run=reference_run, artifact=args.artifact, resume=not args.fresh,
-          plots=not args.no_plots)
+          plots=not args.no_plots, workers=args.workers, scheduler=args.scheduler)
     return 0
 
 

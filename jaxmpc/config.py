@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmpc._checks import positive_int
+from jaxmpc._checks import finite_box, finite_positive, path_name, positive_int
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.excitation import Excitation
 from jaxmpc.features import MomentFeatures
@@ -125,8 +125,12 @@ class ClosedLoopConfig:
     device_batch: int = 0
 
     def __post_init__(self):
-        if not self.t_final > 0:
-            raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.seed, "seed", minimum=0)
+        for i, seed in enumerate(self.seeds):
+            positive_int(seed, f"seeds[{i}]", minimum=0)
+        finite_box(self.state_lo, "state_lo")
+        finite_box(self.state_hi, "state_hi")
         positive_int(self.cpu_devices, "cpu_devices", minimum=0)
         positive_int(self.device_batch, "device_batch", minimum=0)
         positive_int(self.n_random_states, "n_random_states", minimum=0)
@@ -259,10 +263,12 @@ class IterateConfig:
         # Without collection loops a round learns from the check runs alone.
         positive_int(self.n_states, "n_states", minimum=0 if self.learn_from_checks else 1)
         positive_int(self.check_states, "check_states")
-        if not self.check_t_final > 0:
-            raise ValueError(f"check_t_final must be > 0; got {self.check_t_final!r}")
-        if not self.t_final > 0:
-            raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
+        finite_positive(self.check_t_final, "check_t_final")
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.seed, "seed", minimum=0)
+        positive_int(self.check_seed, "check_seed", minimum=0)
+        finite_box(self.state_lo, "state_lo")
+        finite_box(self.state_hi, "state_hi")
 
     def check_scenarios(self) -> ClosedLoopConfig:
         """The held-out check runs of ``keep_if_not_worse`` (the same every round)."""
@@ -347,8 +353,10 @@ class StudyConfig:
             raise ValueError(f"data_seeds must be distinct; got {list(self.data_seeds)!r}")
         positive_int(self.n_random_states, "n_random_states", minimum=0)
         positive_int(self.state_seed, "state_seed", minimum=0)
-        if not self.t_final > 0:
-            raise ValueError(f"t_final must be > 0; got {self.t_final!r}")
+        if not self.spec_states and not self.n_random_states:
+            raise ValueError("spec_states = false and n_random_states = 0 leave no initial "
+                             "states: set n_random_states > 0 or spec_states = true")
+        finite_positive(self.t_final, "t_final")
         if not self.windows:
             raise ValueError("windows must name at least one [start, end] window")
         for window in self.windows:
@@ -570,9 +578,7 @@ def config_from_dict(data: dict, base_dir: str | Path = ".") -> ExperimentConfig
     unknown = sorted(set(data) - known)
     if unknown:
         raise ValueError(f"unknown section(s) {unknown}; known: {sorted(known)}")
-    name = data.get("name", "experiment")
-    if not isinstance(name, str) or not name:
-        raise ValueError(f"name must be a non-empty string; got {name!r}")
+    name = path_name(data.get("name", "experiment"))
     built = {key: _build(cls, data.get(key, {}), key) for key, cls in SECTIONS.items()}
     features = built["features"]
     inject = {InputProfile: {"horizon": features.horizon},

@@ -141,6 +141,10 @@ SIGNALS = {
 }
 
 
+#: The longest record an experiment generates: its windows' features are held in memory.
+MAX_SAMPLES = 10**8
+
+
 @dataclasses.dataclass(frozen=True)
 class Excitation:
     """The open-loop learning experiment (``[excitation]``).
@@ -176,6 +180,9 @@ class Excitation:
         if self.kind not in SIGNALS:
             raise ValueError(f"kind must be one of {sorted(SIGNALS)}; got {self.kind!r}")
         positive_int(self.n_samples, "n_samples")
+        if self.n_samples > MAX_SAMPLES:
+            raise ValueError(f"n_samples = {self.n_samples} is more than {MAX_SAMPLES:,} samples "
+                             f"(the record and its windows would not fit in memory)")
         positive_int(self.min_duration, "min_duration")
         positive_int(self.max_duration, "max_duration")
         if self.max_duration < self.min_duration:

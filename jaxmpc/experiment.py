@@ -11,8 +11,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable, NamedTuple
@@ -22,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from jaxmpc._version import code_version
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
     batched_closed_loop,
@@ -36,7 +35,7 @@ from jaxmpc.diagnostics import fit_metrics, window_key, window_means
 from jaxmpc.excitation import n_segments_used, random_piecewise_constant
 from jaxmpc.guard import Guard
 from jaxmpc.learning_set import LearningSet, build_learning_set
-from jaxmpc.persistence import save_controller
+from jaxmpc.persistence import atomic_folder, save_controller
 from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, check_rk4_stability, simulate
 from jaxmpc.surrogates import SurrogateKind
 
@@ -218,7 +217,9 @@ def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard |
     x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
     check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
     n = x0s.shape[0]
-    wave = scenario_config.device_batch or default_device_batch(n)
+    # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
+    wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
+            or default_device_batch(n))
     run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
                               device_batch=wave)
     waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
@@ -288,6 +289,7 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
         "name": config.name,
         "plant": setup.plant.name,
         "integrator": setup.plant.integrator,
+        "tau": setup.plant.tau,
         "initial_states": scenarios.initial_states,
         "n_scenarios": len(per_state),
         "windows": [list(w) for w in windows],
@@ -314,6 +316,7 @@ def summarise(result: ClosedLoopResult, setup: Setup, fitted: FittedSurrogate, t
             "closed_loop_s_per_step": timing["closed_loop_s"] / n_control_steps,
         },
         "config": config.to_dict(),
+        "code": code_version(),  # which code measured it (a study reuses a run only if same)
         # The settings as resolved (defaults filled in), beside the config as written.
         # (through JSON, so that the returned dict equals what metrics.json says)
         "settings": json.loads(json.dumps({
@@ -531,7 +534,7 @@ def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
     return data, fitted
 
 
-def check_output_dir(out_dir: str | Path, force: bool = True) -> Path:
+def check_output_dir(out_dir: str | Path, force: bool = False) -> Path:
     """``out_dir`` as a path whose parent is writable (created if missing); ``ValueError``
     if it is a file, not writable, or (with ``force=False``) already holds a run."""
     out = Path(out_dir)
@@ -548,32 +551,6 @@ def check_output_dir(out_dir: str | Path, force: bool = True) -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"--out {str(out)!r}: {str(parent)!r} is not writable")
     return out
-
-
-class _AtomicDir:
-    """Write into a temporary sibling folder; on success it replaces ``final`` whole, on
-    failure it is removed, so a failed run never leaves a complete-looking result."""
-
-    def __init__(self, final: Path):
-        self.final = final
-
-    def __enter__(self) -> Path:
-        self.temporary = Path(tempfile.mkdtemp(prefix=f".{self.final.name}.",
-                                               dir=self.final.resolve().parent))
-        return self.temporary
-
-    def __exit__(self, kind, value, traceback):
-        if kind is not None:
-            shutil.rmtree(self.temporary, ignore_errors=True)
-            return False
-        if self.final.exists():
-            old = self.final.with_name(f".{self.final.name}.old.{os.getpid()}")
-            os.replace(self.final, old)
-            os.replace(self.temporary, self.final)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            os.replace(self.temporary, self.final)
-        return False
 
 
 def _figures(out: Path, setup: Setup, data: LearningData, fitted: FittedSurrogate,
@@ -603,15 +580,16 @@ def _figures(out: Path, setup: Setup, data: LearningData, fitted: FittedSurrogat
 
 def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
                    progress: bool = True, plots: bool = True, data: LearningData | None = None,
-                   fitted: FittedSurrogate | None = None) -> dict:
+                   fitted: FittedSurrogate | None = None, force: bool = False) -> dict:
     """Run the whole pipeline for ``config`` and write ``metrics.json``, ``closed_loop.npz``,
     ``controller.npz`` (the trained controller, for :func:`jaxmpc.load_controller`) and the
     figures to ``out_dir``, atomically. ``data`` reuses a learning record made for the same
     plant, cost, excitation, features and learning settings, ``fitted`` a surrogate fitted on
-    it with the same surrogate settings. Returns the metrics dict."""
+    it with the same surrogate settings. ``force``: replace an ``out_dir`` that already holds
+    files (otherwise a ``ValueError``, before any work). Returns the metrics dict."""
     setup = config if isinstance(config, Setup) else prepare(config)
     config = setup.config
-    out = check_output_dir(out_dir)
+    out = check_output_dir(out_dir, force=force)
     log = print if progress else (lambda *a, **k: None)
     if data is None:
         data = prepare_learning_data(setup, progress=progress)
@@ -633,7 +611,7 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
     timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
               "fit_s": fitted.fit_s, "compile_s": compile_s, "closed_loop_s": run_s}
     metrics = summarise(result, setup, fitted, timing, data.info(), scenarios)
-    with _AtomicDir(out) as folder:
+    with atomic_folder(out) as folder:
         np.savez_compressed(folder / "closed_loop.npz", **result._asdict())
         save_controller(folder / "controller.npz", controller, fitted.params)
         if plots:
@@ -656,40 +634,44 @@ DATA_SECTIONS = ("plant", "cost", "excitation", "features", "learning")
 
 
 def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-              plots: bool = True) -> list[dict]:
+              plots: bool = True, force: bool = False) -> list[dict]:
     """Run ``config`` once per value of its ``[sweep]`` (each a batched closed loop in
     ``out_dir/<name>_<key>=<value>/``), reusing the learning data and the fitted surrogate
-    where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``."""
-    out = check_output_dir(out_dir)
+    where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``.
+    The whole sweep is one atomic folder: it replaces ``out_dir`` (with ``force``) only when
+    every run is complete, so no earlier sub-run survives in it."""
+    out = check_output_dir(out_dir, force=force)
     configs = config.sweep_configs()
     setups = [prepare(cfg) for cfg in configs]  # every value checked before any run
-    out.mkdir(parents=True, exist_ok=True)
     results, data, fitted, previous = [], None, None, None
-    for setup in setups:
-        cfg = setup.config
-        # Iterative learning makes the data depend on the whole config: nothing is reused.
-        same_data = (previous is not None and cfg.iterate.rounds == 0
-                     and cfg.same(previous, DATA_SECTIONS))
-        same_fit = same_data and previous.surrogate == cfg.surrogate
-        data = data if same_data else None
-        fitted = fitted if same_fit else None
-        if data is None:
-            data = prepare_learning_data(setup, progress=progress)
-        if fitted is None:
-            data, fitted = learn_surrogate(setup, data, progress)
-        results.append(run_experiment(setup, out / cfg.name, progress, plots, data, fitted))
-        previous = cfg
-    sw = config.sweep
-    summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],
-                "fraction_of": m["fraction_of"], "closed_loop_s": m["timing"]["closed_loop_s"]}
-               for v, m in zip(sw.values, results)]
-    (out / "sweep.json").write_text(json.dumps(summary, indent=2))
-    keys = list(results[0]["average"])
-    rows = [f"| {sw.parameter} | " + " | ".join(f"{k} (avg / worst)" for k in keys)
-            + " | closed loop (s) |", "|---" * (len(keys) + 2) + "|"]
-    for v, m in zip(sw.values, results):
-        rows.append(f"| {v} | " + " | ".join(f"{m['average'][k]:.4f} / {m['worst'][k]:.4f}"
-                                             for k in keys)
-                    + f" | {m['timing']['closed_loop_s']:.2f} |")
-    (out / "sweep.md").write_text("\n".join(rows) + "\n")
+    with atomic_folder(out) as folder:
+        for setup in setups:
+            cfg = setup.config
+            # Iterative learning makes the data depend on the whole config: nothing reused.
+            same_data = (previous is not None and cfg.iterate.rounds == 0
+                         and cfg.same(previous, DATA_SECTIONS))
+            same_fit = same_data and previous.surrogate == cfg.surrogate
+            data = data if same_data else None
+            fitted = fitted if same_fit else None
+            if data is None:
+                data = prepare_learning_data(setup, progress=progress)
+            if fitted is None:
+                data, fitted = learn_surrogate(setup, data, progress)
+            results.append(run_experiment(setup, folder / cfg.name, progress, plots, data,
+                                          fitted))
+            previous = cfg
+        sw = config.sweep
+        summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],
+                    "fraction_of": m["fraction_of"],
+                    "closed_loop_s": m["timing"]["closed_loop_s"]}
+                   for v, m in zip(sw.values, results)]
+        (folder / "sweep.json").write_text(json.dumps(summary, indent=2))
+        keys = list(results[0]["average"])
+        rows = [f"| {sw.parameter} | " + " | ".join(f"{k} (avg / worst)" for k in keys)
+                + " | closed loop (s) |", "|---" * (len(keys) + 2) + "|"]
+        for v, m in zip(sw.values, results):
+            rows.append(f"| {v} | " + " | ".join(f"{m['average'][k]:.4f} / {m['worst'][k]:.4f}"
+                                                 for k in keys)
+                        + f" | {m['timing']['closed_loop_s']:.2f} |")
+        (folder / "sweep.md").write_text("\n".join(rows) + "\n")
     return results

@@ -51,12 +51,22 @@ def load_recording(path: str | Path, y_columns: Sequence[str], u_columns: Sequen
             missing = [n for n in names if n not in data.files]
             if missing:
                 raise ValueError(f"{path.name}: missing column(s) {missing}; has {data.files}")
-            columns = {n: np.asarray(data[n], dtype=float) for n in names}
+            columns = {}
+            for n in names:
+                raw = data[n]
+                if raw.dtype.kind not in "biuf":
+                    raise ValueError(f"{path.name}: column {n!r} is not numeric (dtype "
+                                     f"{raw.dtype})")
+                columns[n] = np.asarray(raw, dtype=float)
     else:
         lines = path.read_text().strip().splitlines()
         if len(lines) < 2:
             raise ValueError(f"{path.name}: needs a header row and at least one data row")
         header = [h.strip() for h in lines[0].split(",")]
+        doubled = sorted({h for h in header if header.count(h) > 1})
+        if doubled:
+            raise ValueError(f"{path.name}: column name(s) {doubled} appear more than once in "
+                             f"the header {header}")
         missing = [n for n in names if n not in header]
         if missing:
             raise ValueError(f"{path.name}: missing column(s) {missing}; header is {header}")

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from jaxmpc.persistence import save_figure
 
 
 def plot_learning_data(y, u, tau: float, path: Path, max_samples: int = 10_000) -> None:
@@ -24,7 +25,7 @@ def plot_learning_data(y, u, tau: float, path: Path, max_samples: int = 10_000) 
     axes[1].set_xlabel("time")
     axes[0].set_title(f"Learning data (first {n} of {y.shape[0]} samples)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -48,7 +49,7 @@ def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> Non
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -76,7 +77,7 @@ def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Pat
             ax.legend(fontsize=7, loc="upper right")
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)
 
 
@@ -105,5 +106,5 @@ def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path) -
         if i == 0:
             ax2.set_ylabel("drift score")
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_figure(fig, path, dpi=90)
     plt.close(fig)

@@ -26,10 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
 from jaxmpc.diagnostics import window_key, window_label
 from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
-from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
+from jaxmpc.persistence import save_figure, write_bytes_atomic, write_text_atomic
 
 __all__ = ["seeded_config", "study_setups", "run_study", "study", "summarise_study",
            "study_table", "plot_study", "STUDY_FORMAT"]
@@ -98,12 +99,14 @@ def _run_path(out: Path, variant: str, seed: int) -> Path:
 
 
 def _reuse(path: Path, setup: Setup) -> dict | None:
-    """The metrics of a complete earlier run of the same config at ``path``, if any."""
+    """The metrics of a complete earlier run at ``path`` of the same config by the same code
+    (:func:`jaxmpc._version.code_version`), if any."""
     try:
         metrics = json.loads((path / "metrics.json").read_text())
     except (OSError, ValueError):
         return None
-    same = metrics.get("config") == json.loads(json.dumps(setup.config.to_dict()))
+    same = (metrics.get("config") == json.loads(json.dumps(setup.config.to_dict()))
+            and metrics.get("code") == code_version())
     return metrics if same else None
 
 
@@ -160,29 +163,79 @@ def complete_variants(config: ExperimentConfig, out_dir: str | Path) -> list[str
                    for seed in config.study.data_seeds)]
 
 
+def run_task(table: dict, base_dir: str, path: str) -> dict:
+    """One ``(variant, data seed)`` run of a study, as a task (a worker process of a cluster,
+    or this one): the run's config table, its folder; returns its metrics. In a fresh worker
+    process the CPU is first split into the config's devices (a scenario's numbers do not
+    depend on it)."""
+    from jaxmpc.closed_loop import use_cpu_cores
+
+    config = config_from_dict(table, base_dir)
+    use_cpu_cores(config.closed_loop.cpu_devices or None)  # no-op once JAX has started
+    return run_experiment(config, path, progress=False, plots=False, force=True)
+
+
 def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-              resume: bool = True, plots: bool = True) -> dict:
+              resume: bool = True, plots: bool = True, client=None) -> dict:
     """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
     write ``study.json`` / ``study.md`` / ``study.png`` to ``out_dir``. Returns the summary
-    (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config."""
+    (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config and
+    code. ``client``: a ``distributed.Client`` whose workers run the runs as tasks (a
+    killed worker's task is run again elsewhere); ``None``: one after another here. The
+    numbers are the same either way."""
     setups = study_setups(config)  # everything checked before the first run
-    out = check_output_dir(out_dir)
+    out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
     out.mkdir(parents=True, exist_ok=True)
-    runs = {}
+    runs, todo = {}, {}
     for (name, seed), setup in setups.items():
         path = _run_path(out, name, seed)
         metrics = _reuse(path, setup) if resume else None
         if metrics is None:
+            todo[name, seed] = (setup, path)
+        else:
+            runs[name, seed] = metrics
+    if client is None:
+        for (name, seed), (setup, path) in todo.items():
             if progress:
                 print(f"study: {name}, data seed {seed} ...")
-            metrics = run_experiment(setup, path, progress=progress, plots=False)
-        runs[name, seed] = metrics
+            runs[name, seed] = run_experiment(setup, path, progress=progress, plots=False,
+                                              force=True)
+    elif todo:
+        futures = {key: client.submit(run_task, setup.config.to_dict(), setup.config.base_dir,
+                                      str(path.resolve()), key=f"{_slug(key[0])}-seed-{key[1]}",
+                                      pure=False)
+                   for key, (setup, path) in todo.items()}
+        if progress:
+            print(f"study: {len(futures)} runs on {len(client.scheduler_info()['workers'])} "
+                  f"worker(s) ({len(runs)} reused)")
+        for key, future in futures.items():
+            runs[key] = future.result()
+    runs = {key: runs[key] for key in setups}  # the study's order
     summary = summarise_study(config, runs)
     write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
     write_text_atomic(out / "study.md", study_table(summary))
     if plots:
         plot_study(summary, out / "study.png")
     return summary
+
+
+def study_client(workers: int | None = None, scheduler: str | None = None):
+    """A ``distributed.Client`` for a study: on a running cluster (``scheduler``: its
+    address, ``tcp://host:8786``) or on ``workers`` local worker processes (one thread
+    each; each run is a whole pipeline). Needs ``pip install "jaxmpc[cluster]"``."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as err:
+        raise ValueError("--workers / --scheduler need Dask's distributed scheduler: "
+                         "pip install 'jaxmpc[cluster]'") from err
+    if scheduler:
+        return Client(scheduler)
+    if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
+            or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster)
 
 
 def _spread(values) -> dict:
@@ -323,7 +376,7 @@ def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None)
                  f"{summary['n_states']} initial states", fontsize=9)
     ax.legend(fontsize=7, ncol=2)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)  # atomic: a killed run never leaves half a figure
     plt.close(fig)
 
 
@@ -347,7 +400,8 @@ def _same_scenarios(earlier: dict, summary: dict) -> bool:
 def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_seeds=None,
           keep_from: dict | None = None, reference_from: dict | None = None,
           reference_run=None, artifact: str | Path | None = None, resume: bool = True,
-          plots: bool = True, progress: bool = True) -> dict:
+          plots: bool = True, progress: bool = True, workers: int | None = None,
+          scheduler: str | None = None) -> dict:
     """The study of ``config`` as ``jaxmpc study`` runs it; returns its summary, also
     written to ``out_dir/study.json`` (``study.md``, ``study.png``) and, with ``artifact``,
     copied there (and its figure beside it, ``.png``).
@@ -357,19 +411,24 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
       every other variant already complete in ``out_dir`` or in ``keep_from``.
     * ``keep_from``: an earlier summary (e.g. a committed artifact) whose variants that the
       config would run exactly (:func:`earlier_variants`) are reported instead of run.
+    * ``workers`` / ``scheduler``: run the runs as tasks on that many local worker processes
+      or on a running Dask cluster (:func:`study_client`), started after every check.
     * ``reference_from``: an earlier summary whose ``perfect_model`` yardstick is reported
       when it was run on the same states and windows; ``reference_run(config, states)``
       computes one otherwise (``None``: no yardstick). Both add each seed's
       ``fraction_of_perfect_model``.
 
     Everything is checked before the first run (``ValueError`` naming the option)."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
     if data_seeds:
         try:
             config = config.with_value("study.data_seeds", list(data_seeds))
         except ValueError as err:
             raise ValueError(f"--data-seeds: {err}") from err
     study_setups(config)  # every run checked before the first
-    out = check_output_dir(out_dir)
+    out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
@@ -382,8 +441,14 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
     to_run = {name: overrides for name, overrides in config.study.variants.items()
               if name not in kept}
     if to_run:
-        summary = run_study(config.with_value("study.variants", to_run), out,
-                            progress=progress, resume=resume, plots=False)
+        distributed = workers is not None or scheduler is not None
+        client = study_client(workers, scheduler) if distributed else None
+        try:
+            summary = run_study(config.with_value("study.variants", to_run), out,
+                                progress=progress, resume=resume, plots=False, client=client)
+        finally:
+            if client is not None:
+                client.close()
     else:  # everything reported from keep_from: the summary's frame from it
         summary = {k: v for k, v in keep_from.items() if k not in ("perfect_model",)}
     summary["variants"] = {name: kept.get(name) or summary["variants"][name]

@@ -3,6 +3,7 @@
 at the CLI it is one line with exit status 2 before any data are generated."""
 
 import json
+import re
 
 import jax
 import jax.numpy as jnp
@@ -189,3 +190,64 @@ def test_cli_short_excitation_and_bad_out_folders_fail_first(tmp_path, capsys):
     # A folder that cannot be created (its parent is a file): refused before the run.
     assert main(["run", str(path), "--out", str(tmp_path / "file" / "sub" / "out")]) == 2
     assert "cannot create" in capsys.readouterr().err
+
+
+#: Inputs that once gave a traceback, a message naming no field, or were accepted silently:
+#: each is now a ValueError naming the field, before any data are generated.
+UNSAFE_INPUTS = {
+    "closed_loop.t_final = inf": ("[closed_loop]\nt_final = inf\n", r"t_final must be finite"),
+    "iterate.t_final = inf": ("[iterate]\nt_final = inf\n", r"\[iterate\] t_final must be finite"),
+    "study.t_final = inf": ("[study]\nt_final = inf\n", r"\[study\] t_final must be finite"),
+    "iterate.check_t_final = inf": ("[iterate]\ncheck_t_final = inf\n",
+                                    r"\[iterate\] check_t_final must be finite"),
+    "closed_loop.state_hi with inf": (
+        "[closed_loop]\nn_random_states = 3\nstate_lo = [0.0, 0.0, 0.0]\n"
+        "state_hi = [inf, 1.0, 1.0]\n", r"\[closed_loop\] state_hi must be finite"),
+    "closed_loop.seed = -1": ("[closed_loop]\nseed = -1\n", r"\[closed_loop\] seed must be"),
+    "closed_loop.seeds with -1": ("[closed_loop]\nseeds = [1, -1]\n",
+                                  r"\[closed_loop\] seeds\[1\] must be"),
+    "iterate.check_seed = -1": ("[iterate]\ncheck_seed = -1\n", r"\[iterate\] check_seed must be"),
+    "iterate.seed = -1": ("[iterate]\nseed = -1\n", r"\[iterate\] seed must be"),
+    "study with no states": ("[study]\nspec_states = false\nn_random_states = 0\n",
+                             r"\[study\] spec_states = false and n_random_states = 0"),
+    "name = /abs": ('name = "/abs"\n', r"name must be a plain folder name"),
+    "name = ../x": ('name = "../x"\n', r"name must be a plain folder name"),
+    "excitation.n_samples = 10**12": ("[excitation]\nn_samples = 1000000000000\n",
+                                      r"\[excitation\] n_samples = 1000000000000 is more than"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(UNSAFE_INPUTS))
+def test_unsafe_inputs_are_errors_naming_the_field_before_any_data(case, tmp_path, capsys,
+                                                                   monkeypatch):
+    extra, message = UNSAFE_INPUTS[case]
+    text = CLI_TINY
+    if extra.startswith("name"):
+        text = text.replace('name = "tiny"\n', "")
+    elif extra.startswith("[excitation]"):
+        text = text.replace("[excitation]\nn_samples = 2500\n", "")
+    path = tmp_path / "c.toml"
+    path.write_text(extra + text if extra.startswith("name") else text + extra)
+    import jaxmpc.experiment as experiment
+
+    monkeypatch.setattr(experiment, "generate_learning_data",
+                        lambda *a, **k: pytest.fail("data generated before the check"))
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err), err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert not (tmp_path / "runs").exists() and not list(tmp_path.glob(".*"))
+
+
+def test_recordings_with_a_doubled_or_a_text_column_are_errors(tmp_path):
+    from jaxmpc.live import load_recording
+
+    csv = tmp_path / "r.csv"
+    csv.write_text("y,u,y\n1,2,3\n")
+    with pytest.raises(ValueError, match=r"r.csv: column name\(s\) \['y'\] appear more than once"):
+        load_recording(csv, ["y"], ["u"])
+    npz = tmp_path / "r.npz"
+    np.savez(npz, y=np.array(["a", "b"]), u=np.array([1.0, 2.0]))
+    with pytest.raises(ValueError, match=r"r.npz: column 'y' is not numeric"):
+        load_recording(npz, ["y"], ["u"])
