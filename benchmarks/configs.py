@@ -29,7 +29,9 @@ def main(argv=None) -> None:
     results.mkdir(parents=True, exist_ok=True)
     for name in args.configs:
         out = Path(args.runs) / name
-        run_experiment(load_config(ROOT / "configs" / f"{name}.toml"), out)
+        # A built-in setting, or one of the surrogate comparison's override files.
+        variant = ROOT / "studies" / "surrogates" / f"{name}.toml"
+        run_experiment(load_config(variant if variant.is_file() else name), out, force=True)
         shutil.copyfile(out / "metrics.json", results / f"{name}.json")
         if name in FIGURES:
             for figure in ("closed_loop", "diagnostics"):

@@ -495,10 +495,12 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                   "plant_samples": samples, "closed_loop_s": run_s, "refit_s": refit.fit_s,
                   "test_mae": refit.metrics["mae"], "kept": True}
         if gated:
+            start = time.perf_counter()
             new_check = held_out_quality(setup, controller, refit.params,
                                          keep_windows=iterate.learn_from_checks)
             record.update({"held_out_before": quality, "held_out_after": new_check.quality,
-                           "kept": new_check.quality >= quality})
+                           "kept": new_check.quality >= quality,
+                           "check_s": time.perf_counter() - start})
             record["plant_samples"] += new_check.plant_samples + (check_samples if r == 0 else 0)
         if record["kept"]:
             learning_set, fitted = candidate, refit

@@ -96,14 +96,15 @@ def test_the_saved_controller_makes_the_runs_decisions(tmp_path):
 
 
 def test_a_user_plant_and_cost_from_a_file_run_through_the_cli(tmp_path):
-    config = load_config(ROOT / "examples" / "my_plant" / "config.toml")
+    assert main(["new", str(tmp_path / "my_plant")]) == 0  # the user-plant template
+    config = load_config(tmp_path / "my_plant" / "config.toml")
     data = config.to_dict()
     data["excitation"] = {"n_samples": 1500, "max_duration": 30}
     data["features"] = {"horizon": 10}
     data["surrogate"] = {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 50}}
     data["closed_loop"] = {"t_final": 1.5}
     # Written next to the user's plant file: its factory paths are relative to the config.
-    tiny = ROOT / "examples" / "my_plant" / "tiny_test_config.toml"
+    tiny = tmp_path / "my_plant" / "tiny_test_config.toml"
     lines = []
     for section, table in data.items():
         if section == "name":

@@ -34,13 +34,14 @@ def window(metrics, key):
 
 
 @pytest.mark.parametrize("name", ["paper_dof2", "paper_dof4"])
-def test_paper_configs_reach_the_steady_optimum_bit_for_bit_as_before(name, tmp_path,
+def test_paper_configs_reach_the_steady_optimum_bit_for_bit_as_stored(name, tmp_path,
                                                                       headline):
     metrics = run_config(name, tmp_path)
     mean, worst = window(metrics, "mean_y_6_10")
     headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
              f"({worst / STEADY:.3f})")
-    for row, want in zip(metrics["per_state"], REFERENCE[name]):  # pre-redesign, 9e2440b
+    # The stored runs of the shipped settings (tests/data/reference_runs.json's note).
+    for row, want in zip(metrics["per_state"], REFERENCE[name]):
         for key in want:
             assert row[key] == pytest.approx(want[key], rel=1e-12, abs=0)
     assert mean >= 0.975 * STEADY and worst >= 0.94 * STEADY
@@ -64,9 +65,13 @@ def test_mlp_wide_fixes_the_single_start(tmp_path, headline):
     assert mean >= 0.98 * STEADY and worst >= 0.95 * STEADY
 
 
+FIRST_STEP = ROOT / "studies" / "beyond_steady" / "beyond_steady.toml"  # the study's first setting
+
+
 def test_beyond_steady_beats_the_steady_optimum_at_10_and_20_time_units(tmp_path, headline):
+    # The first setting of the beyond-steady investigation (no iterative rounds).
     enable_x64()
-    config = load_config(ROOT / "configs" / "beyond_steady.toml")
+    config = load_config(FIRST_STEP)
     setup = prepare(config)
     data, fitted = learn_surrogate(setup, prepare_learning_data(setup, progress=False), False)
     short = run_experiment(setup, tmp_path / "short", False, False, data, fitted)
@@ -103,12 +108,12 @@ def test_chemostat_siso_matches_the_best_constant_input(tmp_path, headline):
 
 
 def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path, headline):
-    # The study of configs/beyond_steady.toml, data seed 0 only, the config as shipped: 29
+    # The study of the investigation's first setting, data seed 0 only, as it was: 29
     # states (9 reference + 20 random) x 30 time units. The target per seed: long-run
     # mean over [10, 30] >= 0.093, no scenario below 0.95 x 0.0846, none collapsed.
     from jaxmpc.study import run_study
 
-    config = load_config(ROOT / "configs" / "beyond_steady.toml")
+    config = load_config(FIRST_STEP)
     config = config.with_value("study.data_seeds", [0]).with_value("study.variants",
                                                                    {"shipped": {}})
     summary = run_study(config, tmp_path, progress=False, plots=False)

@@ -22,6 +22,7 @@ def run(args, cwd, env=None, timeout=600):
     return done.stdout
 
 
+@pytest.mark.slow  # builds and installs a wheel: in the slow suite (CI runs it)
 def test_a_wheel_installed_outside_the_checkout_runs_a_built_in_setting(tmp_path):
     pytest.importorskip("build")
     wheels = tmp_path / "wheels"

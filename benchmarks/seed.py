@@ -1,0 +1,134 @@
+"""One data seed of the beyond-steady setting, profiled by phase, before and after: the
+excitation, the first fit, each round's refit and check runs, the final closed loop; each
+side a fresh process on its own checkout, alternated, with the study figures of the seed
+(its 29 states' long-run mean y over [10, 30]).
+
+    python -m benchmarks.seed --before-src /tmp/old [--after-src .] [--seed 7] [--rounds 1]
+        [--set KEY=VALUE ...] [--out benchmarks/seed.json]
+
+``--set`` changes a key of the after side only (the lever being measured).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxmpc.persistence import write_text_atomic
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: Runs in the side's own checkout: one seed of the beyond-steady study, its metrics to argv[2].
+ONE_SEED = """
+import json, sys, time
+start = time.perf_counter()
+from jaxmpc.closed_loop import use_cpu_cores
+from jaxmpc.config import load_config
+from jaxmpc.study import seeded_config
+config = load_config(sys.argv[3])
+changes = json.loads(sys.argv[5])
+if changes:
+    config = config.with_values(changes)
+use_cpu_cores(config.closed_loop.cpu_devices or None)
+from jaxmpc import experiment as ex
+setup = ex.prepare(seeded_config(config, int(sys.argv[4])))
+clock = {"setup_s": time.perf_counter() - start}
+t = time.perf_counter(); data = ex.prepare_learning_data(setup, progress=False)
+clock["excitation_s"] = time.perf_counter() - t
+t = time.perf_counter(); fitted = ex.fit_surrogate(data.learning_set, setup)
+clock["first_fit_s"] = time.perf_counter() - t
+t = time.perf_counter(); data, fitted = ex.iterate_learning(setup, data, fitted, progress=False)
+clock["rounds_s"] = time.perf_counter() - t
+clock["refits_s"] = sum(r["refit_s"] for r in data.rounds)
+clock["check_runs_s"] = clock["rounds_s"] - clock["refits_s"]
+t = time.perf_counter()
+metrics = ex.run_experiment(setup, sys.argv[1], progress=False, plots=False, data=data,
+                            fitted=fitted)
+clock["final_closed_loop_s"] = time.perf_counter() - t
+clock["whole_process_s"] = time.perf_counter() - start
+metrics["clock"] = clock
+open(sys.argv[2], "w").write(json.dumps(metrics))
+"""
+
+
+def phases(metrics: dict) -> dict:
+    """Seconds per phase of one seed's run (the checks: the rounds less their refits)."""
+    return metrics["clock"]
+
+
+def run_side(source: Path, config: str, seed: int, changes: dict, work: Path, tag: str):
+    script = work / "one_seed.py"
+    script.write_text(ONE_SEED)
+    out_json = work / f"{tag}.json"
+    env = {**os.environ, "PYTHONPATH": str(source)}
+    done = subprocess.run([sys.executable, str(script), str(work / tag), str(out_json),
+                           config, str(seed), json.dumps(changes)], env=env,
+                          capture_output=True, text=True)
+    if done.returncode:
+        raise RuntimeError(f"{tag}: {done.stderr[-3000:]}")
+    return json.loads(out_json.read_text())
+
+
+def figures(metrics: dict) -> dict:
+    key = list(metrics["average"])[-1]
+    values = [row[key] for row in metrics["per_state"]]
+    return {"window": key, "mean": float(np.mean(values)), "worst": float(np.min(values)),
+            "per_state": values, "plant_samples": metrics["data"]["plant_samples"],
+            "rounds_kept": [r["kept"] for r in metrics["data"]["iterate_rounds"]]}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before-src", type=Path, required=True)
+    parser.add_argument("--after-src", type=Path, default=ROOT)
+    parser.add_argument("--config", default="beyond_steady")
+    parser.add_argument("--seed", type=int, default=7)
+    parser.add_argument("--rounds", type=int, default=1)
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "seed.json")
+    args = parser.parse_args(argv)
+    from jaxmpc.cli import _changes
+
+    changes = _changes(args.set)
+    sides = {"before": (args.before_src.resolve(), {}),
+             "after": (args.after_src.resolve(), changes)}
+    runs = {side: [] for side in sides}
+    load_start = os.getloadavg()
+    with tempfile.TemporaryDirectory() as work:
+        for r in range(args.rounds):
+            for side, (source, side_changes) in sides.items():
+                metrics = run_side(source, args.config, args.seed, side_changes, Path(work),
+                                   f"{side}_{r}")
+                runs[side].append(metrics)
+                print(side, r, phases(metrics), figures(metrics)["mean"], flush=True)
+    result = {side: {"phases": [phases(m) for m in rows], "figures": figures(rows[0])}
+              for side, rows in runs.items()}
+    before, after = (np.asarray(result[s]["figures"]["per_state"]) for s in ("before", "after"))
+    bench = {"date": time.strftime("%Y-%m-%d"),
+             "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
+             "command": "python -m benchmarks.seed --before-src <checkout of 704adef> "
+                        + " ".join(f"--set {c}" for c in args.set)
+                        + f" --seed {args.seed} --rounds {args.rounds}",
+             "config": args.config, "seed": args.seed, "after_changes": changes,
+             "load_average": {"start": load_start, "end": os.getloadavg()},
+             **result,
+             "speedup_median": float(
+                 np.median([p["whole_process_s"] for p in result["before"]["phases"]])
+                 / np.median([p["whole_process_s"] for p in result["after"]["phases"]])),
+             "largest_change_of_a_state": float(np.max(np.abs(after - before))),
+             "change_of_the_seed_mean": float(after.mean() - before.mean())}
+    write_text_atomic(args.out, json.dumps(bench, indent=2))
+    return bench
+
+
+if __name__ == "__main__":
+    main()
