@@ -535,6 +535,49 @@ def speed_defaults() -> str:
         + _measured(bench, "benchmarks/defaults.json", bench["command"]))
 
 
+def speed_seed() -> str:
+    bench = _load("benchmarks/seed.json")
+    names = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s", "final_closed_loop_s",
+             "whole_process_s"]
+    lines = ["| side | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
+                                    for n in names) + " | seed's mean y [10, 30] |",
+             "|---" * (len(names) + 2) + "|"]
+    labels = {"before": "before: Kvaerno5, one device, one program",
+              "after": "after: " + ", ".join(f"{k} = {v}" for k, v in
+                                             bench["after_changes"].items())
+                       + "; one device per core, waves"}
+    for side in ("before", "after"):
+        p = bench[side]["phases"][0]
+        lines.append(f"| {labels[side]} | " + " | ".join(f"{p[n]:.0f}" for n in names)
+                     + f" | {bench[side]['figures']['mean']:.4f} |")
+    return "\n".join(lines) + (
+        f"\n\nOne data seed ({bench['seed']}) of `{bench['config']}`: 29 states x 30 time "
+        f"units, 7 guarded rounds; each side a fresh process, alternated. "
+        f"{bench['speedup_median']:.2f}x faster; the largest change of a state's long-run "
+        f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
+        f"{bench['change_of_the_seed_mean']:+.4f}. "
+        + _measured(bench, "benchmarks/seed.json", bench["command"]))
+
+
+def speed_study_workers() -> str:
+    bench = _load("benchmarks/study_workers.json")
+    lines = ["| workers | wall (s) | per seed: mean y [10, 30] | worst scenario | collapsed |",
+             "|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        seeds = ", ".join(f"{s}: {v:.4f}" for s, v in r["per_seed_mean"].items())
+        lines.append(f"| {r['workers']} | {r['wall_s']:.0f} | {seeds} | "
+                     f"{r['worst_scenario']:.4f} | {r['n_collapsed']} |")
+    changes = ", ".join(f"{s}: {v['largest_change_of_a_state']:.4f}"
+                        for s, v in bench["against_artifact"].items())
+    same = "the same numbers" if bench["same_numbers_every_worker_count"] else "different numbers!"
+    return "\n".join(lines) + (
+        f"\n\n`{bench['config']}` on data seeds {', '.join(map(str, bench['seeds']))}, "
+        f"29 states each, as local Dask worker processes: {same} with every worker count. "
+        f"Against `{bench['artifact']}` (the earlier code and defaults), the largest change of "
+        f"a state's long-run mean y per seed: {changes}. "
+        + _measured(bench, "benchmarks/study_workers.json", bench["command"]))
+
+
 def speed_walk() -> str:
     bench = _load("benchmarks/walk.json")
     lines = ["| forest walk | one decision (ms), median [range] | batched, per row (us) | "
@@ -663,6 +706,8 @@ SECTIONS = {
     "speed-walk": speed_walk,
     "speed-defaults": speed_defaults,
     "study-lineage": study_lineage,
+    "speed-seed": speed_seed,
+    "speed-study-workers": speed_study_workers,
 }
 
 

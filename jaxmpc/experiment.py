@@ -202,6 +202,37 @@ def closed_loop_inputs(setup: Setup, scenarios: ClosedLoopConfig | None = None) 
                      jnp.concatenate(search), np.concatenate(seeds))
 
 
+#: Compiled closed loops of this process, newest last: the check runs of every round of
+#: iterative learning are the same computation on other parameter values (a refit changes the
+#: numbers, not the shapes), so one compilation serves them all. The key holds the objects
+#: themselves (compared by identity) and the shapes of every argument.
+_COMPILED: list = []
+_COMPILED_KEEP = 8
+
+
+def _shapes(tree) -> tuple:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return (treedef, tuple((np.shape(a), str(np.asarray(a).dtype) if not hasattr(a, "dtype")
+                            else str(a.dtype)) for a in leaves))
+
+
+def _compiled_loop(setup: Setup, controller: Controller, params, n_steps: int, wave: int,
+                   inputs, guard):
+    """The compiled batched closed loop for these objects and shapes, compiled once."""
+    objects = (setup.plant, controller, setup.cost)
+    shapes = (n_steps, wave, _shapes(params), _shapes(inputs), _shapes(guard),
+              tuple(jax.devices()))
+    for cached_objects, cached_shapes, compiled in _COMPILED:
+        if all(a is b for a, b in zip(cached_objects, objects)) and cached_shapes == shapes:
+            return compiled
+    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
+                              device_batch=wave)
+    compiled = run.compile(params, *inputs, guard)
+    _COMPILED.append((objects, shapes, compiled))
+    del _COMPILED[:-_COMPILED_KEEP]
+    return compiled
+
+
 def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard | None = None,
                     progress: bool = False, scenarios: Scenarios | None = None,
                     scenario_config: ClosedLoopConfig | None = None):
@@ -220,12 +251,11 @@ def run_closed_loop(setup: Setup, controller: Controller, params, guard: Guard |
     # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
     wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
             or default_device_batch(n))
-    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
-                              device_batch=wave)
     waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
     chunk = min(waves_per_chunk * wave, -(-n // wave) * wave)
     start = time.perf_counter()
-    compiled = run.compile(params, x0s[:chunk], warmup[:chunk], keys[:chunk], guard)
+    compiled = _compiled_loop(setup, controller, params, n_steps, wave,
+                              (x0s[:chunk], warmup[:chunk], keys[:chunk]), guard)
     compile_s = time.perf_counter() - start
     start = time.perf_counter()
     result = run_in_chunks(compiled, params, x0s, warmup, keys, guard, chunk, progress)

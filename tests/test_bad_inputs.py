@@ -3,6 +3,7 @@
 at the CLI it is one line with exit status 2 before any data are generated."""
 
 import json
+from pathlib import Path
 import re
 
 import jax
@@ -251,3 +252,38 @@ def test_recordings_with_a_doubled_or_a_text_column_are_errors(tmp_path):
     np.savez(npz, y=np.array(["a", "b"]), u=np.array([1.0, 2.0]))
     with pytest.raises(ValueError, match=r"r.npz: column 'y' is not numeric"):
         load_recording(npz, ["y"], ["u"])
+
+
+def test_run_experiment_does_not_replace_a_folder_unless_forced(tmp_path, monkeypatch):
+    from jaxmpc.config import config_from_dict
+    from jaxmpc.experiment import run_experiment
+
+    import jaxmpc.experiment as experiment
+
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "mine.txt").write_text("keep me")
+    monkeypatch.setattr(experiment, "prepare_learning_data",
+                        lambda *a, **k: pytest.fail("work started before the check"))
+    config = config_from_dict({"name": "t", "plant": {"name": "cstr"},
+                               "excitation": {"n_samples": 2500}, "features": {"horizon": 20}})
+    with pytest.raises(ValueError, match="already holds files; pass --force"):
+        run_experiment(config, tmp_path / "out", progress=False)
+    assert (tmp_path / "out" / "mine.txt").read_text() == "keep me"
+
+
+def test_regimes_runs_no_results_folders_factory_unless_asked(tmp_path):
+    import importlib.util
+
+    root = Path(__file__).resolve().parent.parent
+    spec = importlib.util.spec_from_file_location("regimes", root / "examples" / "regimes.py")
+    regimes = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(regimes)
+    run = tmp_path / "run"
+    run.mkdir()
+    (tmp_path / "evil.py").write_text("raise SystemExit('ran the factory')\n")
+    config = {"name": "old", "plant": {"factory": "../evil.py:plant"}}
+    (run / "metrics.json").write_text(json.dumps({"config": config, "initial_states": []}))
+    np.savez(run / "closed_loop.npz", y=np.zeros((0, 1, 1)), u=np.zeros((0, 1, 1)),
+             predicted_cost=np.zeros((0, 1)), realised_cost=np.zeros((0, 1)))
+    with pytest.raises(ValueError, match="pass --trust-factories"):
+        regimes.read_regimes(run, (0.0, 1.0))

@@ -439,3 +439,23 @@ def test_warm_start_needs_a_surrogate_that_can_be_refitted():
     prepare(config_from_dict(dict(TINY_MLP, iterate=iterate)))
     with pytest.raises(ValueError, match="warm_start must be true or false"):
         config_from_dict(dict(TINY_MLP, iterate={"rounds": 1, "warm_start": 1}))
+
+
+def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numbers():
+    # The check runs of iterative learning: the same controller on refitted parameters.
+    import jaxmpc.experiment as experiment
+
+    config = config_from_dict(TINY_MLP)
+    setup = prepare(config)
+    data = experiment.prepare_learning_data(setup, progress=False)
+    first = experiment.fit_surrogate(data.learning_set, setup)
+    other = experiment.fit_surrogate(data.learning_set, setup._replace(
+        config=config.with_value("surrogate.mlp.seed", 5)))
+    controller = experiment.make_experiment_controller(setup, first)
+    experiment.run_closed_loop(setup, controller, first.params)
+    cached, compile_s, _ = experiment.run_closed_loop(setup, controller, other.params)
+    assert compile_s < 0.5  # no compilation: the cached executable
+    experiment._COMPILED.clear()
+    fresh, _, _ = experiment.run_closed_loop(setup, controller, other.params)
+    for name in ("u", "y", "predicted_cost"):
+        np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name))
