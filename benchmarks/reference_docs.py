@@ -13,10 +13,9 @@ import dataclasses
 import inspect
 import math
 import re
-import types
 import typing
 
-from jaxmpc.config import SECTIONS
+from jaxmpc.config import SECTIONS, strip_optional
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.surrogates import SURROGATES
 
@@ -33,18 +32,10 @@ def _sections() -> list[tuple[str, type]]:
             order.append(("controller", ControllerSettings))
             hints = typing.get_type_hints(ControllerSettings)
             for name in ("profile", "search"):
-                order.append((f"controller.{name}", _strip(hints[name])))
+                order.append((f"controller.{name}", strip_optional(hints[name])))
             order += [(f"surrogate.{kind}", entry.settings)
                       for kind, entry in SURROGATES.items()]
     return order
-
-
-def _strip(annotation):
-    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
-        members = [a for a in typing.get_args(annotation) if a is not type(None)]
-        if len(members) == 1:
-            return members[0]
-    return annotation
 
 
 def attribute_docs(cls) -> dict[str, str]:
@@ -67,7 +58,7 @@ def attribute_docs(cls) -> dict[str, str]:
 
 def _fields(cls):
     return [f for f in dataclasses.fields(cls) if f.init and f.name not in INJECTED
-            and not dataclasses.is_dataclass(_strip(typing.get_type_hints(cls)[f.name]))]
+            and not dataclasses.is_dataclass(strip_optional(typing.get_type_hints(cls)[f.name]))]
 
 
 def undocumented() -> list[str]:
@@ -80,7 +71,7 @@ def undocumented() -> list[str]:
 
 
 def _type(annotation) -> str:
-    annotation = _strip(annotation)
+    annotation = strip_optional(annotation)
     if typing.get_origin(annotation) is tuple:
         (item,) = [a for a in typing.get_args(annotation) if a is not Ellipsis]
         return f"list of {_type(item)}"

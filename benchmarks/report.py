@@ -529,9 +529,8 @@ def speed_defaults() -> str:
         f"\n\n`mlp_dof2` as shipped with {bench['states']:,} random initial states, each run "
         f"a fresh process, old and new alternated in {bench['rounds']} rounds: the closed loop "
         f"is {bench['speedup_closed_loop_median']:.2f}x faster (medians). The old and new "
-        f"runs differ in {bench['states_changed']:,} of the states (the wave shape is not the "
-        f"old one-batch shape), by at most {bench['largest_change_of_a_state_mean_y_6_10']:.3f}"
-        f" in a state's mean y. "
+        f"runs differ in {bench['states_changed']:,} of the states, by at most "
+        f"{bench['largest_change_of_a_state_mean_y_6_10']:.3f} in a state's mean y. "
         + _measured(bench, "benchmarks/defaults.json", bench["command"]))
 
 
@@ -557,25 +556,6 @@ def speed_seed() -> str:
         f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
         f"{bench['change_of_the_seed_mean']:+.4f}. "
         + _measured(bench, "benchmarks/seed.json", bench["command"]))
-
-
-def speed_study_workers() -> str:
-    bench = _load("benchmarks/study_workers.json")
-    lines = ["| workers | wall (s) | per seed: mean y [10, 30] | worst scenario | collapsed |",
-             "|---|---|---|---|---|"]
-    for r in bench["rows"]:
-        seeds = ", ".join(f"{s}: {v:.4f}" for s, v in r["per_seed_mean"].items())
-        lines.append(f"| {r['workers']} | {r['wall_s']:.0f} | {seeds} | "
-                     f"{r['worst_scenario']:.4f} | {r['n_collapsed']} |")
-    changes = ", ".join(f"{s}: {v['largest_change_of_a_state']:.4f}"
-                        for s, v in bench["against_artifact"].items())
-    same = "the same numbers" if bench["same_numbers_every_worker_count"] else "different numbers!"
-    return "\n".join(lines) + (
-        f"\n\n`{bench['config']}` on data seeds {', '.join(map(str, bench['seeds']))}, "
-        f"29 states each, as local Dask worker processes: {same} with every worker count. "
-        f"Against `{bench['artifact']}` (the earlier code and defaults), the largest change of "
-        f"a state's long-run mean y per seed: {changes}. "
-        + _measured(bench, "benchmarks/study_workers.json", bench["command"]))
 
 
 def speed_walk() -> str:
@@ -707,7 +687,6 @@ SECTIONS = {
     "speed-defaults": speed_defaults,
     "study-lineage": study_lineage,
     "speed-seed": speed_seed,
-    "speed-study-workers": speed_study_workers,
 }
 
 

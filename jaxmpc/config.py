@@ -467,7 +467,7 @@ def set_dotted(data: dict, parameter: str, value) -> None:
     table[key] = list(value) if isinstance(value, tuple) else value
 
 
-def _strip_optional(annotation):
+def strip_optional(annotation):
     """``X | None`` -> ``X``; anything else unchanged."""
     if typing.get_origin(annotation) in (typing.Union, types.UnionType):
         members = [a for a in typing.get_args(annotation) if a is not type(None)]
@@ -478,7 +478,7 @@ def _strip_optional(annotation):
 
 def _coerce(value, annotation, where: str):
     """Check / convert one TOML value against a dataclass field annotation."""
-    annotation = _strip_optional(annotation)
+    annotation = strip_optional(annotation)
     origin = typing.get_origin(annotation)
     if annotation is dict:
         if not isinstance(value, dict):
@@ -530,13 +530,13 @@ def _build(cls, table, where: str, inject: dict | None = None):
         raise ValueError(f"unknown key(s) {unknown} in [{where}]; known keys: {sorted(fields)}")
     kwargs = dict(given)
     for key, value in table.items():
-        hint = _strip_optional(hints[key])
+        hint = strip_optional(hints[key])
         if dataclasses.is_dataclass(hint):
             kwargs[key] = _build(hint, value, f"{where}.{key}", inject)
         else:
             kwargs[key] = _coerce(value, hint, f"{where}.{key}")
     for f in dataclasses.fields(cls):  # nested dataclasses the table leaves out
-        hint = _strip_optional(hints[f.name])
+        hint = strip_optional(hints[f.name])
         if f.name not in kwargs and hint in inject:
             kwargs[f.name] = _build(hint, {}, f"{where}.{f.name}", inject)
     try:
