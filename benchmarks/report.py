@@ -541,10 +541,11 @@ def speed_seed() -> str:
     lines = ["| side | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
                                     for n in names) + " | seed's mean y [10, 30] |",
              "|---" * (len(names) + 2) + "|"]
-    labels = {"before": "before: Kvaerno5, one device, one program",
-              "after": "after: " + ", ".join(f"{k} = {v}" for k, v in
-                                             bench["after_changes"].items())
-                       + "; one device per core, waves"}
+    labels = {"before": "before: the earlier code and defaults (Kvaerno5, one device, one "
+                        "program, a compilation per check run)",
+              "after": "after: the current code and defaults (one device per core in waves, "
+                       "one compilation for all check runs), "
+                       + ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())}
     for side in ("before", "after"):
         p = bench[side]["phases"][0]
         lines.append(f"| {labels[side]} | " + " | ".join(f"{p[n]:.0f}" for n in names)

@@ -229,7 +229,8 @@ def default_device_batch(n_scenarios: int, devices=None) -> int:
 class Placed(NamedTuple):
     """A batch laid out for :class:`BatchedClosedLoop`: ``waves`` of ``device_batch``
     scenarios each (the last padded by repeating the last scenario), ``(device, (x0s,
-    warmup_u, keys))`` per wave, and ``n`` the real scenarios."""
+    warmup_u, keys))`` per wave (over several processes: one wave over the global mesh, its
+    ``device`` ``None``), and ``n`` the real scenarios."""
 
     waves: list
     n: int
@@ -300,7 +301,9 @@ class BatchedClosedLoop:
                 arrays = [jnp.concatenate([a, jnp.repeat(a[-1:], pad, axis=0)]) for a in arrays]
             sharding = jax.sharding.NamedSharding(self._mesh,
                                                   jax.sharding.PartitionSpec("scenario"))
-            return Placed([(sharding, tuple(jax.device_put(a, sharding) for a in arrays))], n)
+            # No target for the parameters: jit replicates them (a device_put of a global
+            # sharding would compare them across processes, and NaN != NaN).
+            return Placed([(None, tuple(jax.device_put(a, sharding) for a in arrays))], n)
         size = self.wave_size(n)
         idx = np.minimum(np.arange(-(-n // size) * size), n - 1)  # pad the last wave
         arrays = [np.asarray(a)[idx] for a in (x0s, warmup_u, keys)]
@@ -314,7 +317,8 @@ class BatchedClosedLoop:
     def _dispatch(self, function, params, placed: Placed, guard) -> ClosedLoopResult:
         guard = self.guard_or_disabled(guard)
         # Every wave is dispatched before any is read: the devices run side by side.
-        results = [function(device, *jax.device_put((params, guard), device), *arrays)
+        results = [function(device, *(jax.device_put((params, guard), device)
+                                       if device is not None else (params, guard)), *arrays)
                    for device, arrays in placed.waves]
         return _gathered(results, placed.n)
 
@@ -336,7 +340,8 @@ class BatchedClosedLoop:
             first.setdefault(device, arrays)
 
         def build(device):
-            p, g = jax.device_put((params, guard), device)
+            p, g = (jax.device_put((params, guard), device) if device is not None
+                    else (params, guard))
             return self._jitted.lower(p, *first[device], g).compile()
 
         # One executable per device (an executable is bound to its device); XLA compiles
