@@ -59,7 +59,10 @@ def run_with_devices(tmp_path, n_devices, surrogate="forest"):
     return np.load(out)
 
 
-@pytest.mark.parametrize("surrogate", [pytest.param("forest", marks=pytest.mark.slow), "mlp"])
+# Both in the slow suite (each starts two processes that compile), to keep the default one
+# under 10 minutes; CI runs them.
+@pytest.mark.slow
+@pytest.mark.parametrize("surrogate", ["forest", "mlp"])
 def test_one_and_two_devices_give_the_same_closed_loops_bit_for_bit(tmp_path, surrogate):
     # The same waves (default_device_batch: one per core, whatever the device count) run on
     # one device in turn or on two side by side: every number is the same, to the last bit,
