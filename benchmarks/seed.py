@@ -60,11 +60,6 @@ open(sys.argv[2], "w").write(json.dumps(metrics))
 """
 
 
-def phases(metrics: dict) -> dict:
-    """Seconds per phase of one seed's run (the checks: the rounds less their refits)."""
-    return metrics["clock"]
-
-
 def run_side(source: Path, config: str, seed: int, changes: dict, work: Path, tag: str):
     script = work / "one_seed.py"
     script.write_text(ONE_SEED)
@@ -96,9 +91,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "seed.json")
     args = parser.parse_args(argv)
-    from jaxmpc.cli import _changes
+    from jaxmpc.cli import parse_changes
 
-    changes = _changes(args.set)
+    changes = parse_changes(args.set)
     sides = {"before": (args.before_src.resolve(), {}),
              "after": (args.after_src.resolve(), changes)}
     runs = {side: [] for side in sides}
@@ -109,8 +104,8 @@ def main(argv=None) -> dict:
                 metrics = run_side(source, args.config, args.seed, side_changes, Path(work),
                                    f"{side}_{r}")
                 runs[side].append(metrics)
-                print(side, r, phases(metrics), figures(metrics)["mean"], flush=True)
-    result = {side: {"phases": [phases(m) for m in rows], "figures": figures(rows[0])}
+                print(side, r, metrics["clock"], figures(metrics)["mean"], flush=True)
+    result = {side: {"phases": [m["clock"] for m in rows], "figures": figures(rows[0])}
               for side, rows in runs.items()}
     before, after = (np.asarray(result[s]["figures"]["per_state"]) for s in ("before", "after"))
     bench = {"date": time.strftime("%Y-%m-%d"),

@@ -40,7 +40,7 @@ def _value(text: str):
         return text
 
 
-def _changes(pairs) -> dict:
+def parse_changes(pairs) -> dict:
     changes = {}
     for pair in pairs or ():
         key, sep, value = pair.partition("=")
@@ -122,7 +122,7 @@ def _load(args):
     if args.cpu_devices is not None and args.cpu_devices < 0:
         raise ValueError(f"--cpu-devices must be >= 0; got {args.cpu_devices}")
     config = load_config(args.config)
-    changes = _changes(args.set)
+    changes = parse_changes(args.set)
     if changes:
         config = config.with_values(changes)
     n = args.cpu_devices if args.cpu_devices is not None else config.closed_loop.cpu_devices

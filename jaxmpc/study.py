@@ -153,10 +153,12 @@ def earlier_variants(config: ExperimentConfig, earlier: dict) -> dict[str, dict]
             if name in wanted and variant.get("overrides") == wanted[name]}
 
 
-def complete_variants(config: ExperimentConfig, out_dir: str | Path) -> list[str]:
+def complete_variants(config: ExperimentConfig, out_dir: str | Path,
+                      setups: dict | None = None) -> list[str]:
     """The variants of ``config.study`` whose every data seed has a complete run of the same
-    config in ``out_dir`` (what :func:`run_study` would reuse)."""
-    setups = study_setups(config)
+    config in ``out_dir`` (what :func:`run_study` would reuse). ``setups``: the study's
+    :func:`study_setups`, when already made."""
+    setups = study_setups(config) if setups is None else setups
     out = Path(out_dir)
     return [name for name in config.study.variants
             if all(_reuse(_run_path(out, name, seed), setups[name, seed]) is not None
@@ -176,14 +178,20 @@ def run_task(table: dict, base_dir: str, path: str) -> dict:
 
 
 def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-              resume: bool = True, plots: bool = True, client=None) -> dict:
+              resume: bool = True, plots: bool = True, client=None,
+              setups: dict | None = None) -> dict:
     """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
     write ``study.json`` / ``study.md`` / ``study.png`` to ``out_dir``. Returns the summary
     (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config and
     code. ``client``: a ``distributed.Client`` whose workers run the runs as tasks (a
     killed worker's task is run again elsewhere); ``None``: one after another here. The
-    numbers are the same either way."""
-    setups = study_setups(config)  # everything checked before the first run
+    numbers are the same either way. ``setups``: :func:`study_setups` of a study with these
+    variants or more, when already made (each setup checks a run against its plant, which
+    for an ``auto`` integrator means solving the plant)."""
+    if setups is None:
+        setups = study_setups(config)  # everything checked before the first run
+    setups = {(name, seed): setups[name, seed] for name in config.study.variants
+              for seed in config.study.data_seeds}
     out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
     out.mkdir(parents=True, exist_ok=True)
     runs, todo = {}, {}
@@ -219,6 +227,16 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     return summary
 
 
+def check_workers(workers, required: bool = False) -> None:
+    """``ValueError`` unless ``workers`` is an integer >= 1 (or ``None``, when not
+    ``required``)."""
+    if workers is None and not required:
+        return
+    if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
+            or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+
+
 def study_client(workers: int | None = None, scheduler: str | None = None):
     """A ``distributed.Client`` for a study: on a running cluster (``scheduler``: its
     address, ``tcp://host:8786``) or on ``workers`` local worker processes (one thread
@@ -230,9 +248,7 @@ def study_client(workers: int | None = None, scheduler: str | None = None):
                          "pip install 'jaxmpc[cluster]'") from err
     if scheduler:
         return Client(scheduler)
-    if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
-            or workers < 1:
-        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+    check_workers(workers, required=True)
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     return Client(cluster)
@@ -419,22 +435,20 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
       ``fraction_of_perfect_model``.
 
     Everything is checked before the first run (``ValueError`` naming the option)."""
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
-                                or workers < 1):
-        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+    check_workers(workers)
     if data_seeds:
         try:
             config = config.with_value("study.data_seeds", list(data_seeds))
         except ValueError as err:
             raise ValueError(f"--data-seeds: {err}") from err
-    study_setups(config)  # every run checked before the first
+    setups = study_setups(config)  # every run checked before the first, once
     out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
         if unknown:
             raise ValueError(f"--variants: no such variant(s) in [study]: {unknown}")
-        done = set(complete_variants(config, out)) | set(kept)
+        done = set(complete_variants(config, out, setups)) | set(kept)
         config = config.with_value("study.variants", {
             name: overrides for name, overrides in config.study.variants.items()
             if name in variants or name in done})
@@ -445,7 +459,8 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
         client = study_client(workers, scheduler) if distributed else None
         try:
             summary = run_study(config.with_value("study.variants", to_run), out,
-                                progress=progress, resume=resume, plots=False, client=client)
+                                progress=progress, resume=resume, plots=False, client=client,
+                                setups=setups)
         finally:
             if client is not None:
                 client.close()

@@ -84,7 +84,7 @@ def test_new_writes_a_plant_that_runs_as_written(tmp_path, monkeypatch):
 
 
 def test_set_overrides_keys_with_toml_values(tmp_path, monkeypatch):
-    from jaxmpc.cli import _changes
+    from jaxmpc.cli import parse_changes
 
-    assert _changes(["a.b=3", "a.c=[0, 10]", "a.d=true", "a.e=tsit5", "a.f=0.5"]) == {
+    assert parse_changes(["a.b=3", "a.c=[0, 10]", "a.d=true", "a.e=tsit5", "a.f=0.5"]) == {
         "a.b": 3, "a.c": [0, 10], "a.d": True, "a.e": "tsit5", "a.f": 0.5}
