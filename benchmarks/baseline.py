@@ -33,15 +33,8 @@ from benchmarks.paper_stack import paper_stack_run
 from benchmarks.suite import machine_description
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.config import ExperimentConfig, load_config
-from jaxmpc.experiment import (
-    DATA_SECTIONS,
-    closed_loop_inputs,
-    enable_x64,
-    fit_surrogate,
-    make_experiment_controller,
-    prepare,
-    prepare_learning_data,
-)
+from jaxmpc.experiment import DATA_SECTIONS
+from jaxmpc.pipeline import build_scenarios, enable_x64, train
 from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -49,35 +42,8 @@ SETTINGS = {"A": "paper_dof2", "B": "paper_dof4"}
 QUICK = {"excitation.n_samples": 3000, "closed_loop.t_final": 2.4}
 
 
-def numpy_mlp(params):
-    """The MLP ensemble ``params`` as a NumPy function of one feature row (the MLP
-    baseline): the members' mean plus ``spread_weight`` times their standard deviation."""
-    activations = {"swish": lambda x: x / (1.0 + np.exp(-x)), "tanh": np.tanh,
-                   "softplus": lambda x: np.logaddexp(x, 0.0),
-                   "gelu": lambda x: 0.5 * x * (1 + np.tanh(0.7978845608 * (x + 0.044715 * x**3)))}
-    act = activations[params.activation]
-    layers = [(np.asarray(params.weights[f"Dense_{i}"]["kernel"]),
-               np.asarray(params.weights[f"Dense_{i}"]["bias"]))
-              for i in range(len(params.widths) + 1)]
-    x_mean, x_std = np.asarray(params.x_mean), np.asarray(params.x_std)
-    y_mean, y_std = float(params.y_mean), float(params.y_std)
-    spread_weight = float(params.spread_weight)
-    dtype = layers[0][0].dtype
-
-    def evaluate(row):
-        h = np.broadcast_to(((row - x_mean) / x_std).astype(dtype),
-                            (layers[0][0].shape[0], x_mean.shape[0]))
-        for i, (kernel, bias) in enumerate(layers):
-            h = np.einsum("mi,mio->mo", h, kernel) + bias
-            if i < len(layers) - 1:
-                h = act(h)
-        members = h[:, 0].astype(float) * y_std + y_mean
-        return float(members.mean() + spread_weight * members.std())
-    return evaluate
-
-
-def row_jobs(quick: bool, sizes) -> list[tuple[str, str, int | None, ExperimentConfig]]:
-    """``(setting, surrogate, trees, config)`` per table row."""
+def row_jobs(quick: bool, sizes) -> list[tuple[str, str, int | None, ExperimentConfig, str]]:
+    """``(setting, surrogate, trees, config, baseline label)`` per table row."""
     extra = QUICK if quick else {}
     jobs = []
     for trees in sizes:
@@ -85,10 +51,12 @@ def row_jobs(quick: bool, sizes) -> list[tuple[str, str, int | None, ExperimentC
             config = load_config(ROOT / "configs" / f"{name}.toml").with_values(
                 {**extra, "surrogate.forest.spread_weight": 0.0,
                  "surrogate.forest.n_estimators": trees})
-            jobs.append((setting, f"forest, {trees} trees", trees, config))
-    mlp = load_config(ROOT / "configs" / "mlp_dof2.toml").with_values(
-        {**extra, **({"surrogate.mlp.max_epochs": 3} if quick else {})})
-    jobs.append(("A", "MLP (mlp_dof2)", None, mlp))
+            jobs.append((setting, f"forest, {trees} trees", trees, config,
+                         f"paper's stack (scikit-learn predict, {trees} trees)"))
+    mlp = load_config(ROOT / "configs" / "mlp_dof2.toml")
+    mlp = mlp.with_values({**extra, **(mlp.surrogate.surrogate.smoke_overrides() if quick
+                                       else {})})
+    jobs.append(("A", "MLP (mlp_dof2)", None, mlp, "NumPy MLP, one row, in PyPI torczon"))
     return jobs
 
 
@@ -102,29 +70,22 @@ def _summary(walls, cpus, evals, decisions_per_round) -> dict:
 
 
 def measure(job, data_cache: dict, rounds: int, states: int, steps: dict, log) -> dict:
-    setting, label, trees, config = job
-    setup = prepare(config)
+    setting, label, trees, config, base_label = job
     data_key = json.dumps({s: config.to_dict().get(s) for s in DATA_SECTIONS}, sort_keys=True)
-    if data_key not in data_cache:
-        data_cache[data_key] = prepare_learning_data(setup, progress=False).learning_set
-    fitted = fit_surrogate(data_cache[data_key], setup, progress=False)
-    controller = make_experiment_controller(setup, fitted)
-    scenarios = closed_loop_inputs(setup)
+    trained = train(config, data=data_cache.get(data_key))
+    data_cache[data_key] = trained.data
+    setup, fitted = trained.setup, trained.fitted
+    scenarios = build_scenarios(setup)
     n_steps = int(round(config.closed_loop.t_final / setup.plant.tau))
     horizon = config.features.horizon
-    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost)
+    run = batched_closed_loop(setup.plant, trained.controller, n_steps, cost=setup.cost)
     compiled = run.compile(fitted.params, scenarios.x0s, scenarios.warmup, scenarios.keys, None)
-    if fitted.kind.name == "forest":
-        forest = fitted.reference.forests[0]
-        forest.n_jobs = 1  # one-row predict: joblib threads only add overhead
-        evaluate = lambda row: float(forest.predict(row[None, :])[0])  # noqa: E731
-        base_label = f"paper's stack (scikit-learn predict, {trees} trees)"
-    else:
-        evaluate = numpy_mlp(fitted.params)
-        probe = np.asarray(data_cache[data_key].features[:5])
-        here = np.asarray(jax.vmap(lambda f: fitted.kind.predict(fitted.params, f))(probe))
-        np.testing.assert_allclose([evaluate(r) for r in probe], here, rtol=1e-4, atol=1e-6)
-        base_label = "NumPy MLP, one row, in PyPI torczon"
+    # The other stack's one-row evaluation of the same model (the kind's registry entry),
+    # checked against the JAX surrogate on a few rows.
+    evaluate = fitted.kind.host_predict(fitted.params, fitted.reference)
+    probe = np.asarray(trained.data.learning_set.features[:5])
+    here = np.asarray(jax.vmap(lambda f: fitted.kind.predict(fitted.params, f))(probe))
+    np.testing.assert_allclose([evaluate(r) for r in probe], here, rtol=1e-4, atol=1e-6)
     n_base = min(steps[setting], n_steps - horizon)
     jax_w, jax_c, jax_e, base_w, base_c, base_e = [], [], [], [], [], []
     for r in range(rounds):  # alternated: jaxmpc, baseline, jaxmpc, baseline, ...

@@ -13,7 +13,8 @@ from pathlib import Path
 
 from benchmarks.report import RESULT_CONFIGS
 from jaxmpc.config import load_config
-from jaxmpc.experiment import enable_x64, run_experiment
+from jaxmpc.experiment import run_experiment
+from jaxmpc.pipeline import enable_x64
 
 ROOT = Path(__file__).resolve().parent.parent
 FIGURES = ("paper_dof2", "paper_dof4")

@@ -24,38 +24,26 @@ import numpy as np
 
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.config import load_config
-from jaxmpc.experiment import (
-    closed_loop_inputs,
-    enable_x64,
-    fit_surrogate,
-    make_experiment_controller,
-    prepare,
-    prepare_learning_data,
-)
+from jaxmpc.pipeline import build_scenarios, enable_x64, train
 from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 PATHS = {"forest": "paper_dof2", "mlp": "mlp_dof2"}
 
 
-def fitted_setup(name: str, n_samples: int, states: int, quick: bool):
+def trained_path(name: str, n_samples: int, states: int, quick: bool):
     config = load_config(ROOT / "configs" / f"{name}.toml")
     changes = {"excitation.n_samples": n_samples, "closed_loop.n_random_states": states,
                "closed_loop.initial_states": [], "closed_loop.chunk_size": 0}
     if quick:  # a tiny fit of the config's own surrogate kind
-        changes.update({"surrogate.mlp.max_epochs": 3} if config.surrogate.kind == "mlp"
-                       else {"surrogate.forest.n_estimators": 5})
-    config = config.with_values(changes)
-    setup = prepare(config)
-    data = prepare_learning_data(setup, progress=False)
-    fitted = fit_surrogate(data.learning_set, setup, progress=False)
-    return setup, fitted
+        changes.update(config.surrogate.surrogate.smoke_overrides())
+    return train(config.with_values(changes))
 
 
-def agreement(setup, fitted, n_states: int = 9) -> dict:
+def agreement(trained, n_states: int = 9) -> dict:
     """The same closed loop on the default device and on the CPU: largest input difference."""
-    controller = make_experiment_controller(setup, fitted)
-    scen = closed_loop_inputs(setup)
+    setup, fitted, controller = trained.setup, trained.fitted, trained.controller
+    scen = build_scenarios(setup)
     args = (fitted.params, scen.x0s[:n_states], scen.warmup[:n_states], scen.keys[:n_states])
     loop = batched_closed_loop(setup.plant, controller, 300)
     here = loop(*args)
@@ -69,9 +57,9 @@ def agreement(setup, fitted, n_states: int = 9) -> dict:
             "same_decisions": bool(np.array_equal(np.asarray(here.u), np.asarray(on_cpu.u)))}
 
 
-def scaling(setup, fitted, states: int, chunk: int) -> dict:
-    controller = make_experiment_controller(setup, fitted)
-    scen = closed_loop_inputs(setup)
+def scaling(trained, states: int, chunk: int) -> dict:
+    setup, fitted, controller = trained.setup, trained.fitted, trained.controller
+    scen = build_scenarios(setup)
     n_steps = int(round(setup.config.closed_loop.t_final / setup.plant.tau))
     loop = batched_closed_loop(setup.plant, controller, n_steps)
     chunk = min(chunk, states)
@@ -105,10 +93,10 @@ def main(argv=None) -> dict:
     for path, name in PATHS.items():
         rows = []
         for states in args.sizes:
-            setup, fitted = fitted_setup(name, args.samples, states, args.quick)
+            trained = trained_path(name, args.samples, states, args.quick)
             if not rows:
-                results["paths"].setdefault(path, {})["agreement"] = agreement(setup, fitted)
-            rows.append(scaling(setup, fitted, states, args.chunk))
+                results["paths"].setdefault(path, {})["agreement"] = agreement(trained)
+            rows.append(scaling(trained, states, args.chunk))
             print(path, rows[-1], flush=True)
         results["paths"][path]["scaling"] = rows
     out = Path(args.out)

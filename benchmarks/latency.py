@@ -81,7 +81,7 @@ def run_table(args) -> dict:
 
     from benchmarks.suite import fitted_setting_a, machine_description
     from jaxmpc.controller import make_controller
-    from jaxmpc.experiment import enable_x64
+    from jaxmpc.pipeline import enable_x64
     from jaxmpc.live import LiveController
     from jaxmpc.persistence import save_controller, write_text_atomic
 
@@ -149,7 +149,7 @@ def run_worker(args) -> dict:
     import jax
     import numpy as np
 
-    from jaxmpc.experiment import enable_x64
+    from jaxmpc.pipeline import enable_x64
     from jaxmpc.live import LiveController
     from jaxmpc.persistence import load_controller
 

@@ -43,14 +43,8 @@ import numpy as np
 from benchmarks.suite import machine_description, median_time
 from jaxmpc.closed_loop import batched_closed_loop, realised_costs
 from jaxmpc.config import load_config
+from jaxmpc.pipeline import build_scenarios, enable_x64, prepare, train
 from jaxmpc.controller import make_controller
-from jaxmpc.experiment import (
-    closed_loop_inputs,
-    enable_x64,
-    fit_surrogate,
-    prepare,
-    prepare_learning_data,
-)
 from jaxmpc.guard import Guard, drift_score
 from jaxmpc.persistence import write_text_atomic
 
@@ -81,24 +75,17 @@ def sized(config, quick: bool, n_states: int):
         overrides.update({"excitation.n_samples": 3000, "excitation.max_duration": 20,
                           "features.horizon": 20, "controller.profile.knots": [0, 2],
                           "closed_loop.t_final": 1.0})
-        if config.surrogate.kind == "forest":
-            overrides.update({"surrogate.forest.n_estimators": 5,
-                              "surrogate.forest.max_leaf_nodes": 100})
-        else:
-            overrides.update({"surrogate.mlp.max_epochs": 2, "surrogate.mlp.n_members": 2})
+        overrides.update(config.surrogate.surrogate.smoke_overrides())
     return config.with_values(overrides)
 
 
 def profile_path(name: str, config, variant: dict, repeats: int) -> dict:
     """The breakdown of one path and variant (see the module docstring)."""
     config = config.with_values(variant)
-    setup = prepare(config)
+    trained = train(config)
+    setup, fitted, controller = trained.setup, trained.fitted, trained.controller
     plant, horizon = setup.plant, config.features.horizon
-    data = prepare_learning_data(setup, progress=False)
-    fitted = fit_surrogate(data.learning_set, setup)
-    controller = make_controller(config.controller, fitted.predict, plant.u_lo, plant.u_hi,
-                                 plant.n_y)
-    scenarios = closed_loop_inputs(setup)
+    scenarios = build_scenarios(setup)
     n_steps = int(round(config.closed_loop.t_final / plant.tau))
     guard = Guard.disabled(controller.n_features, controller.n_u)
     run = batched_closed_loop(plant, controller, n_steps, cost=setup.cost)

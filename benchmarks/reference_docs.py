@@ -28,6 +28,11 @@ def _sections() -> list[tuple[str, type]]:
     order = []
     for key, cls in SECTIONS.items():
         order.append((key, cls))
+        hints = typing.get_type_hints(cls)
+        # A field that is itself a dataclass is a sub-table (``[iterate.check]``).
+        order += [(f"{key}.{f.name}", strip_optional(hints[f.name]))
+                  for f in dataclasses.fields(cls)
+                  if dataclasses.is_dataclass(strip_optional(hints[f.name]))]
         if key == "learning":
             order.append(("controller", ControllerSettings))
             hints = typing.get_type_hints(ControllerSettings)
@@ -137,17 +142,14 @@ def config_reference() -> str:
 
 def cli_reference() -> str:
     """Markdown: ``jaxmpc --help`` and each command's help."""
-    import argparse
     import os
 
-    from jaxmpc.cli import _parser
+    from jaxmpc.cli import command_parsers
 
     width = os.environ.get("COLUMNS")
     os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal: the page must not vary
     try:
-        parser = _parser()
-        commands = next(a for a in parser._actions
-                        if isinstance(a, argparse._SubParsersAction)).choices
+        parser, commands = command_parsers()
         blocks = ["```text", parser.format_help().rstrip(), "```"]
         for name, command in commands.items():
             blocks += ["", f"### `jaxmpc {name}`", "", "```text",

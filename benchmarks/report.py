@@ -25,6 +25,9 @@ from pathlib import Path
 
 from benchmarks import reference_docs
 from jaxmpc.diagnostics import window_key, window_label
+from jaxmpc.optimisers import Search
+from jaxmpc.tables import build_from_table
+from jaxmpc.study_report import distribution_table, per_seed_table
 from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -60,9 +63,10 @@ def _describe(metrics: dict) -> str:
     settings = metrics["settings"]
     search, profile = settings["controller"]["search"], settings["controller"]["profile"]
     knots = "{" + ",".join(str(k) for k in profile["knots"]) + "}"
-    grad = " + grad" if "gradient" in search["solver"] else ""
-    return (f"{settings['surrogate']['kind']}, {knots}, {search['n_starts']} x "
-            f"{search['n_iterations']}{grad}")
+    # The solver's budget in words comes from its registry entry.
+    budget = build_from_table(Search, search, "controller.search").budget
+    return (f"{settings['surrogate']['kind']}, {knots}, {search['n_starts']} start(s) x "
+            f"{budget}")
 
 
 def results_table() -> str:
@@ -133,43 +137,7 @@ MARGIN_STUDY = ("docs/results/beyond_steady_switch_margin_study.json",
 
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
     path, command = artifact
-    study = _load(path)
-    headline = study["headline"]
-    others = [window_key("mean_y", w) for w in study["windows"]][:-1]
-    steady = study["references"]["steady_opt"]
-    perfect = study.get("perfect_model")
-    lines = [f"| variant | mean y {window_label(headline)} over seeds (of {steady:g}) | worst seed | "
-             f"best seed | spread | range over states | worst scenario | collapsed | "
-             + " | ".join(f"mean y {window_label(w)}" for w in others)
-             + " | cost gap | plant samples / seed |",
-             "|---" * (10 + len(others)) + "|"]
-    for name, v in study["variants"].items():
-        o = v["over_seeds"][headline]
-        gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
-        gap = f"{sum(gaps) / len(gaps):+.4f}" if gaps else ""
-        lines.append(
-            f"| {name} | **{o['mean']:.4f}** ({o['mean'] / steady:.3f}) | {o['worst']:.4f} | "
-            f"{o['best']:.4f} | {o['spread']:.4f} | {_state_range(v, study):.4f} | "
-            f"{v['worst_scenario']:.4f} ({v['worst_scenario'] / steady:.2f}) | "
-            f"{v['n_collapsed']} | "
-            + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
-            + f" | {gap} | {v['max_plant_samples']:,} |")
-    n_seeds = len(study["study"]["data_seeds"])
-    if perfect:
-        p = perfect["average"]
-        lines.append(f"| {perfect['name']} (no data; the yardstick) | **{p[headline]:.4f}** "
-                     f"({p[headline] / steady:.3f}) | | | | | "
-                     f"{min(r[headline] for r in perfect['per_state']):.4f} | | "
-                     + " | ".join(f"{p[w]:.4f}" for w in others) + " | | |")
-    return ("\n".join(lines)
-            + f"\n\n{n_seeds} data seeds x {study['n_states']} initial states per variant "
-              f"({len(study['study']['data_seeds']) * study['n_states']} closed loops of "
-              f"{study['study']['t_final']:g} time units each); collapsed: long-run mean below "
-              f"{study['collapse_threshold']:.4f}; range over states: the highest minus the "
-              f"lowest state's long-run mean within a seed (collapsed scenarios left out), "
-              f"averaged over the seeds; cost gap: realised minus predicted horizon cost, "
-              f"averaged over the scenarios' steps."
-            + _source(path, command=command))
+    return distribution_table(_load(path)) + _source(path, command=command)
 
 
 def _comparable(studies: list, caller: str) -> tuple[str, float]:
@@ -265,33 +233,9 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
                       command="; ".join(command for _, command in artifacts)))
 
 
-def _state_range(variant: dict, study: dict) -> float:
-    """How far apart a seed's initial states end: the range of the per-state headline values
-    within each seed (collapsed scenarios left out: the count says those), averaged over the
-    seeds."""
-    ranges = []
-    for seed in variant["seeds"]:
-        kept = [v for v in seed["per_state"] if v >= study["collapse_threshold"]]
-        ranges.append(max(kept) - min(kept) if kept else 0.0)
-    return sum(ranges) / len(ranges)
-
-
 def study_per_seed(artifact=BEYOND_STEADY_STUDY) -> str:
     path, command = artifact
-    study = _load(path)
-    headline = study["headline"]
-    seeds = study["study"]["data_seeds"]
-    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
-                                         for s in seeds) + " |",
-             "|---" * (len(seeds) + 1) + "|"]
-    for name, v in study["variants"].items():
-        lines.append(f"| {name} | " + " | ".join(
-            f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
-            + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
-            + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
-               if "fraction_of_perfect_model" in s else "")
-            for s in v["seeds"]) + " |")
-    return "\n".join(lines) + _source(path, command=command)
+    return per_seed_table(_load(path)) + _source(path, command=command)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -319,42 +263,26 @@ def chemostat_table() -> str:
 # ---------------------------------------------------------------------------------------------
 # Speed (benchmarks/results.json from `python -m benchmarks`; benchmarks/baseline.json).
 
-def speed_closed_loop_scaling() -> str:
+def _results_tables(*sections: str, command: str) -> str:
+    from benchmarks.suite import TABLES
+
     bench = _load("benchmarks/results.json")
-    lines = ["| surrogate | states | run (s) | state-steps / s | XLA memory per chunk (MB) |",
-             "|---|---|---|---|---|"]
-    for r in bench["states"]:
-        lines.append(f"| {r['surrogate']} | {r['states']:,} | {r['run_s']:.1f} | "
-                     f"{r['state_steps_per_s']:,.0f} | {r['xla_memory_mb']:.1f} |")
-    return "\n".join(lines) + (f"\n\n({bench['date']}, {bench['machine']}; "
-                               "`benchmarks/results.json`, `python -m benchmarks`.)\n")
+    lines = [line for section in sections for line in TABLES[section][1](bench)]
+    return "\n".join(lines).rstrip() + (f"\n\n({bench['date']}, {bench['machine']}; "
+                                         f"`benchmarks/results.json`, `{command}`.)\n")
+
+
+def speed_closed_loop_scaling() -> str:
+    return _results_tables("states", command="python -m benchmarks")
 
 
 def speed_horizon() -> str:
-    bench = _load("benchmarks/results.json")
-    lines = ["| N | forest depth | run (s) | ms / controlled step |", "|---|---|---|---|"]
-    for r in bench["horizon"]:
-        lines.append(f"| {r['horizon']} | {r['forest_depth']} | {r['run_s']:.2f} | "
-                     f"{r['ms_per_controlled_step']:.1f} |")
-    return "\n".join(lines) + (f"\n\n({bench['date']}; `benchmarks/results.json`, "
-                               "`python -m benchmarks --only horizon`.)\n")
+    return _results_tables("horizon", command="python -m benchmarks --only horizon")
 
 
 def speed_evaluation() -> str:
-    bench = _load("benchmarks/results.json")
-    lines = ["| model | one evaluation, one row (us) | batched, per row (us) |",
-             "|---|---|---|"]
-    for r in bench["evaluation"]:
-        lines.append(f"| {r['model']} | {r['one_row_us']:,.1f} | {r['batched_per_row_us']:.2f} |")
-    lines += ["", "| one decision, one state (ms) | forest, XLA's threads | forest, pinned to "
-              "1 core | MLP, XLA's threads | MLP, 1 core |", "|---|---|---|---|---|"]
-    for r in bench["decision"]:
-        lines.append(f"| setting {r['setting']} | {r['forest_ms']:.2f} | "
-                     f"{r['forest_1core_ms']:.2f} | {r['mlp_ms']:.2f} | "
-                     f"{r['mlp_1core_ms']:.2f} |")
-    return "\n".join(lines) + (f"\n\n({bench['date']}, {bench['machine']}; medians; "
-                               "`benchmarks/results.json`, `python -m benchmarks --only "
-                               "evaluation decision`.)\n")
+    return _results_tables("evaluation", "decision",
+                           command="python -m benchmarks --only evaluation decision")
 
 
 def _num(value: float) -> str:
@@ -497,12 +425,17 @@ def study_lineage() -> str:
              "|---|---|---|---|"]
     for stem in LINEAGE:
         table = tomllib.loads((folder / f"{stem}.toml").read_text())
+        base = table.get("base")
         changes = {k: v for k, v in _dotted(table).items()
                    if not k.startswith("study.") and k not in ("base", "name")}
         study = _load(f"docs/results/{stem}_study.json")["study"]
         seeds = study["data_seeds"]
-        said = "; ".join(f"`{k} = {json.dumps(v)}`" for k, v in changes.items()) or "(its study)"
-        lines.append(f"| `{stem}.toml` | `{table['base']}` | {said} | {seeds[0]}-{seeds[-1]}; "
+        # The root stands alone: a whole config, not a change.
+        said = ("(a whole config: the setting as first measured)" if base is None else
+                "; ".join(f"`{k} = {json.dumps(v)}`" for k, v in changes.items())
+                or "(its study)")
+        lines.append(f"| `{stem}.toml` | {f'`{base}`' if base else '-'} | {said} | "
+                     f"{seeds[0]}-{seeds[-1]}; "
                      + ", ".join(study["variants"]) + " |")
     return "\n".join(lines) + _source("studies/beyond_steady/*.toml", command="cat")
 

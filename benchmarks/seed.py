@@ -27,7 +27,8 @@ from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
 
-#: Runs in the side's own checkout: one seed of the beyond-steady study, its metrics to argv[2].
+#: Runs in the side's own checkout (one with jaxmpc.pipeline): one seed of the beyond-steady
+#: study through jaxmpc.run_experiment, its metrics (with the phases' clock) to argv[2].
 ONE_SEED = """
 import json, sys, time
 start = time.perf_counter()
@@ -39,23 +40,15 @@ changes = json.loads(sys.argv[5])
 if changes:
     config = config.with_values(changes)
 use_cpu_cores(config.closed_loop.cpu_devices or None)
-from jaxmpc import experiment as ex
-setup = ex.prepare(seeded_config(config, int(sys.argv[4])))
-clock = {"setup_s": time.perf_counter() - start}
-t = time.perf_counter(); data = ex.prepare_learning_data(setup, progress=False)
-clock["excitation_s"] = time.perf_counter() - t
-t = time.perf_counter(); fitted = ex.fit_surrogate(data.learning_set, setup)
-clock["first_fit_s"] = time.perf_counter() - t
-t = time.perf_counter(); data, fitted = ex.iterate_learning(setup, data, fitted, progress=False)
-clock["rounds_s"] = time.perf_counter() - t
-clock["refits_s"] = sum(r["refit_s"] for r in data.rounds)
-clock["check_runs_s"] = clock["rounds_s"] - clock["refits_s"]
-t = time.perf_counter()
-metrics = ex.run_experiment(setup, sys.argv[1], progress=False, plots=False, data=data,
-                            fitted=fitted)
-clock["final_closed_loop_s"] = time.perf_counter() - t
-clock["whole_process_s"] = time.perf_counter() - start
-metrics["clock"] = clock
+from jaxmpc.experiment import run_experiment
+metrics = run_experiment(seeded_config(config, int(sys.argv[4])), sys.argv[1], progress=False,
+                         plots=False)
+t = metrics["timing"]
+metrics["clock"] = {"excitation_s": t["simulate_s"] + t["features_s"],
+                    "first_fit_s": t["first_fit_s"], "refits_s": t["refits_s"],
+                    "check_runs_s": t["check_runs_s"] + t["collection_s"],
+                    "final_closed_loop_s": t["compile_s"] + t["closed_loop_s"],
+                    "whole_process_s": time.perf_counter() - start}
 open(sys.argv[2], "w").write(json.dumps(metrics))
 """
 

@@ -43,14 +43,7 @@ import numpy as np
 from benchmarks.paper_stack import paper_stack_steps
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
 from jaxmpc.controller import make_controller
-from jaxmpc.experiment import (
-    closed_loop_inputs,
-    enable_x64,
-    fit_surrogate,
-    prepare,
-    prepare_learning_data,
-    windows_of,
-)
+from jaxmpc.pipeline import build_scenarios, enable_x64, learning_data, prepare, train
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.persistence import save_controller, write_text_atomic
 
@@ -75,9 +68,8 @@ def fitted_setting_a(quick: bool = False, changes: dict | None = None, n_windows
     if quick:
         config = config.with_values({"excitation.n_samples": 3000,
                                      "surrogate.forest.n_estimators": 5})
-    setup = prepare(config)
-    data = prepare_learning_data(setup, progress=False)
-    fitted = fit_surrogate(data.learning_set, setup)
+    trained = train(config)
+    setup, data, fitted = trained.setup, trained.data, trained.fitted
     horizon = config.features.horizon
     rng = np.random.default_rng(0) if rng is None else rng
     starts = rng.integers(0, data.y.shape[0] - horizon - 1, size=n_windows)
@@ -119,15 +111,14 @@ class Bench:
         self.configs = {s: self._sized(load_config(ROOT / "configs" / f"{name}.toml"))
                         for s, name in SETTINGS.items()}
         base = self.configs["A"]
-        self.setup = prepare(base)
+        trained = train(base)
+        self.setup, self.data, self.forest = trained.setup, trained.data, trained.fitted
         self.plant = self.setup.plant
-        self.data = prepare_learning_data(self.setup, progress=False)
-        self.forest = fit_surrogate(self.data.learning_set, self.setup)
         mlp_settings = dict(spread_weight=1.0, **({"max_epochs": 3, "n_members": 2}
                                                   if quick else {"max_epochs": 100}))
         mlp_config = config_from_dict({**base.to_dict(), "surrogate": {
             "kind": "mlp", "mlp": mlp_settings}}, base.base_dir)
-        self.mlp = fit_surrogate(self.data.learning_set, prepare(mlp_config))
+        self.mlp = train(mlp_config, data=self.data).fitted
         self.n_steps = int(round(base.closed_loop.t_final / self.plant.tau))
 
     def _sized(self, config):
@@ -234,7 +225,7 @@ def paper_stack_per_step(b: Bench) -> dict:
     """The paper's stack: seconds per control step, timed on a few steps of two states."""
     out = {}
     for setting, config in b.configs.items():
-        scenarios = closed_loop_inputs(prepare(config))
+        scenarios = build_scenarios(prepare(config))
         n_steps = 2 if b.quick else (8 if setting == "A" else 2)
         sk = b.forest.reference.forests[0]
         sk.n_jobs = 1
@@ -272,7 +263,7 @@ def time_closed_loop(b: Bench, config: ExperimentConfig, fitted, x0s, warmup, ke
 def bench_closed_loop(b: Bench, paper: dict) -> list[dict]:
     rows = []
     for setting, config in b.configs.items():
-        scenarios = closed_loop_inputs(prepare(config))
+        scenarios = build_scenarios(prepare(config))
         for name, fitted in b.surrogates():
             row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
                                    scenarios.keys, b.n_steps)
@@ -290,7 +281,7 @@ def scenario_inputs(b: Bench, setting: str, n: int):
     draw = with_sections(config, closed_loop=dict(
         initial_states=[], n_random_states=n, state_lo=states.min(0).tolist(),
         state_hi=states.max(0).tolist()))
-    s = closed_loop_inputs(prepare(draw))
+    s = build_scenarios(prepare(draw))
     return s.x0s, s.warmup, s.keys
 
 
@@ -320,10 +311,9 @@ def bench_horizon(b: Bench) -> list[dict]:
         knots = [k for k in base.controller.profile.knots if k < horizon]
         config = with_sections(base, features=dict(horizon=horizon),
                                controller=dict(profile=dict(knots=knots)))
-        setup = prepare(config)
-        learning_set = windows_of(setup, b.data.y, b.data.u)
-        fitted = fit_surrogate(learning_set, setup)
-        scenarios = closed_loop_inputs(prepare(config))
+        setup = prepare(config)  # the same record, cut for this horizon
+        fitted = train(setup, data=learning_data(setup, b.data.y, b.data.u)).fitted
+        scenarios = build_scenarios(setup)
         n_steps = max(b.n_steps, horizon + (20 if b.quick else 300))
         row = time_closed_loop(b, config, fitted, scenarios.x0s, scenarios.warmup,
                                scenarios.keys, n_steps)
@@ -344,56 +334,75 @@ def walk_sentence(evaluation: list[dict]) -> list[str]:
             "lock-step work.", ""]
 
 
+def evaluation_table(results: dict) -> list[str]:
+    lines = ["| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
+    lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
+              for r in results["evaluation"]]
+    return lines + ["", *walk_sentence(results["evaluation"])]
+
+
+def decision_table(results: dict) -> list[str]:
+    lines = ["Two threads (the default process) and pinned to one core (a subprocess, "
+             "`benchmarks/latency.py`; XLA then runs the decision on one thread).", "",
+             "| setting | paper's stack (ms) | jaxmpc forest (ms) | jaxmpc MLP (ms) | "
+             "forest, 1 core (ms) | MLP, 1 core (ms) | forest speed-up (1 core) |",
+             "|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['setting']} | {r['paper_stack_ms']:.0f} | {r['forest_ms']:.2f} | "
+              f"{r['mlp_ms']:.2f} | {r['forest_1core_ms']:.2f} | {r['mlp_1core_ms']:.2f} | "
+              f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x) |"
+              for r in results["decision"]]
+    return lines + [""]
+
+
+def closed_loop_table(results: dict) -> list[str]:
+    lines = ["| setting | surrogate | compile (s) | run (s) | state-steps / s | evals / "
+             "decision | XLA memory (MB) | paper's stack (s, extrapolated) | speed-up |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['setting']} | {r['surrogate']} | {r['compile_s']:.1f} | {r['run_s']:.2f} "
+              f"| {r['state_steps_per_s']:.0f} | {r['evals_per_decision']:.0f} | "
+              f"{r['xla_memory_mb']:.1f} | {r['paper_stack_s']:.0f} | **{r['speedup']:.0f}x** |"
+              for r in results["closed_loop"]]
+    return lines + [""]
+
+
+def states_table(results: dict) -> list[str]:
+    lines = ["| surrogate | states | per chunk | samples | compile (s) | run (s) | ms / "
+             "controlled step | state-steps / s | XLA memory per chunk (MB) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['surrogate']} | {r['states']:,} | {r['chunk']} | {r['samples']} | "
+              f"{r['compile_s']:.1f} | {r['run_s']:.1f} | {r['ms_per_controlled_step']:.1f} | "
+              f"{r['state_steps_per_s']:,.0f} | {r['xla_memory_mb']:.1f} |"
+              for r in results["states"]]
+    return lines + [""]
+
+
+def horizon_table(results: dict) -> list[str]:
+    lines = ["| N | forest depth | samples | run (s) | ms / controlled step | "
+             "state-steps / s |", "|---|---|---|---|---|---|"]
+    lines += [f"| {r['horizon']} | {r['forest_depth']} | {r['samples']} | {r['run_s']:.2f} | "
+              f"{r['ms_per_controlled_step']:.1f} | {r['state_steps_per_s']:.0f} |"
+              for r in results["horizon"]]
+    return lines + [""]
+
+
+#: ``results.json``'s one renderer: each section's title and table (``benchmarks.report``
+#: renders the docs' speed tables with the same functions).
+TABLES = {
+    "evaluation": ("One cost evaluation", evaluation_table),
+    "decision": ("One MPC decision, one state", decision_table),
+    "closed_loop": ("Batched closed loop, 9 states x 500 samples (400 controlled)",
+                    closed_loop_table),
+    "states": ("Scaling with the number of initial states (setting A)", states_table),
+    "horizon": ("Scaling with the horizon N (setting A, forest, 9 states)", horizon_table),
+}
+
+
 def to_markdown(results: dict) -> str:
     lines = [f"Machine: {results['machine']}. Every number from one run of "
              f"`python -m benchmarks` ({results['date']}); wall times, medians where repeated.", ""]
-    if "evaluation" in results:
-        lines += ["### One cost evaluation", "",
-                  "| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
-        lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
-                  for r in results["evaluation"]]
-        lines += ["", *walk_sentence(results["evaluation"])]
-    if "decision" in results:
-        lines += ["### One MPC decision, one state", "",
-                  "Two threads (the default process) and pinned to one core (a subprocess, "
-                  "`benchmarks/latency.py`; XLA then runs the decision on one thread).", "",
-                  "| setting | paper's stack (ms) | jaxmpc forest (ms) | jaxmpc MLP (ms) | "
-                  "forest, 1 core (ms) | MLP, 1 core (ms) | forest speed-up (1 core) |",
-                  "|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['setting']} | {r['paper_stack_ms']:.0f} | {r['forest_ms']:.2f} | "
-                  f"{r['mlp_ms']:.2f} | {r['forest_1core_ms']:.2f} | {r['mlp_1core_ms']:.2f} | "
-                  f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x) |"
-                  for r in results["decision"]]
-        lines.append("")
-    if "closed_loop" in results:
-        lines += ["### Batched closed loop, 9 states x 500 samples (400 controlled)", "",
-                  "| setting | surrogate | compile (s) | run (s) | state-steps / s | evals / "
-                  "decision | XLA memory (MB) | paper's stack (s, extrapolated) | speed-up |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['setting']} | {r['surrogate']} | {r['compile_s']:.1f} | {r['run_s']:.2f} "
-                  f"| {r['state_steps_per_s']:.0f} | {r['evals_per_decision']:.0f} | "
-                  f"{r['xla_memory_mb']:.1f} | {r['paper_stack_s']:.0f} | **{r['speedup']:.0f}x** |"
-                  for r in results["closed_loop"]]
-        lines.append("")
-    if "states" in results:
-        lines += ["### Scaling with the number of initial states (setting A)", "",
-                  "| surrogate | states | per chunk | samples | compile (s) | run (s) | ms / "
-                  "controlled step | state-steps / s | XLA memory per chunk (MB) |",
-                  "|---|---|---|---|---|---|---|---|---|"]
-        lines += [f"| {r['surrogate']} | {r['states']} | {r['chunk']} | {r['samples']} | "
-                  f"{r['compile_s']:.1f} | "
-                  f"{r['run_s']:.1f} | {r['ms_per_controlled_step']:.1f} | "
-                  f"{r['state_steps_per_s']:.0f} | {r['xla_memory_mb']:.1f} |"
-                  for r in results["states"]]
-        lines.append("")
-    if "horizon" in results:
-        lines += ["### Scaling with the horizon N (setting A, forest, 9 states)", "",
-                  "| N | forest depth | samples | run (s) | ms / controlled step | "
-                  "state-steps / s |", "|---|---|---|---|---|---|"]
-        lines += [f"| {r['horizon']} | {r['forest_depth']} | {r['samples']} | {r['run_s']:.2f} | "
-                  f"{r['ms_per_controlled_step']:.1f} | {r['state_steps_per_s']:.0f} |"
-                  for r in results["horizon"]]
-        lines.append("")
+    for section, (title, table) in TABLES.items():
+        if section in results:
+            lines += [f"### {title}", "", *table(results)]
     lines.append("Peak host memory (ru_maxrss) after each section (MB): "
                  + ", ".join(f"{k} {v:.0f}" for k, v in results["peak_rss_mb"].items()))
     return "\n".join(lines) + "\n"

@@ -30,7 +30,8 @@ import numpy as np
 from jaxmpc import simulate
 from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.diagnostics import window_key
-from jaxmpc.experiment import Setup, enable_x64, prepare, run_experiment
+from jaxmpc.experiment import run_experiment
+from jaxmpc.pipeline import Setup, enable_x64, prepare
 from jaxmpc.persistence import save_figure, write_text_atomic
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"

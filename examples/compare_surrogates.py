@@ -21,13 +21,8 @@ import numpy as np
 
 from jaxmpc.persistence import save_figure, write_text_atomic
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
-from jaxmpc.experiment import (
-    DATA_SECTIONS,
-    fit_surrogate,
-    prepare,
-    prepare_learning_data,
-    run_experiment,
-)
+from jaxmpc.experiment import DATA_SECTIONS, run_experiment
+from jaxmpc.pipeline import collect_data, prepare, train
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -69,12 +64,12 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     setups = [prepare(c) for c in configs]
-    data = prepare_learning_data(setups[0], progress=progress)
+    data = collect_data(setups[0], progress=progress)
     results, fits = [], {}
     for setup in setups:
         config = setup.config
         if config.surrogate not in fits:  # configs differing only in the search share a fit
-            fits[config.surrogate] = fit_surrogate(data.learning_set, setup, progress=progress)
+            fits[config.surrogate] = train(setup, data=data, progress=progress).fitted
         metrics = run_experiment(setup, out / config.name, progress=progress, plots=False,
                                  data=data, fitted=fits[config.surrogate])
         metrics["trajectory"] = np.load(out / config.name / "closed_loop.npz")["y"][:, :, 0]

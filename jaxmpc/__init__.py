@@ -31,10 +31,14 @@ from jaxmpc.surrogates import (
 )
 from jaxmpc.live import LiveController, load_recording
 from jaxmpc.learning_set import (
+    SPLITS,
     LearningSet,
     LearningSettings,
+    Split,
     build_learning_set,
     regressor,
+    shuffled_window_split,
+    time_block_split,
     train_test_split,
 )
 from jaxmpc.optimisers.torczon import (
@@ -55,7 +59,33 @@ from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params,
 
 from jaxmpc._version import __version__
 
+# The layer above the library: configs, and a controller trained from one in one call.
+from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
+from jaxmpc.gate import CheckSettings
+from jaxmpc.iterate import IterateConfig, RoundRecord
+from jaxmpc.pipeline import Evaluation, Trained, evaluate, train
+from jaxmpc.scenarios import ClosedLoopConfig, Scenarios
+from jaxmpc.experiment import run_experiment, run_sweep
+
 __all__ = [
+    "CheckSettings",
+    "ClosedLoopConfig",
+    "Evaluation",
+    "ExperimentConfig",
+    "IterateConfig",
+    "RoundRecord",
+    "SPLITS",
+    "Scenarios",
+    "Split",
+    "Trained",
+    "config_from_dict",
+    "evaluate",
+    "load_config",
+    "run_experiment",
+    "run_sweep",
+    "shuffled_window_split",
+    "time_block_split",
+    "train",
     "SOLVERS",
     "SURROGATES",
     "CostRef",

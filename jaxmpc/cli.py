@@ -50,7 +50,13 @@ def parse_changes(pairs) -> dict:
     return changes
 
 
-def _parser() -> argparse.ArgumentParser:
+def parser() -> argparse.ArgumentParser:
+    """The ``jaxmpc`` command line (the CLI reference page is generated from it)."""
+    return command_parsers()[0]
+
+
+def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
+    """The ``jaxmpc`` parser and ``{command: its parser}``."""
     # --debug before or after the command (SUPPRESS: a command's default must not undo the
     # top level's).
     common = argparse.ArgumentParser(add_help=False)
@@ -71,11 +77,13 @@ def _parser() -> argparse.ArgumentParser:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    commands = {}
 
     def command(name, help, parents):
-        return sub.add_parser(name, help=help, description=help, epilog=EXAMPLES[name],
-                              parents=parents,
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
+        commands[name] = sub.add_parser(name, help=help, description=help,
+                                        epilog=EXAMPLES[name], parents=parents,
+                                        formatter_class=argparse.RawDescriptionHelpFormatter)
+        return commands[name]
 
     run = command("run", "excite, learn, fit and run the batched closed loop of a config",
                   [configured])
@@ -110,7 +118,7 @@ def _parser() -> argparse.ArgumentParser:
     new = command("new", "write NAME/plant.py and NAME/config.toml: a plant of your own to "
                          "edit, runnable as written", [common])
     new.add_argument("name", help="the folder to create (and the config's name)")
-    return parser
+    return parser, commands
 
 
 def _load(args):
@@ -140,7 +148,9 @@ def _summary(path: Path | None, flag: str) -> dict | None:
 
 
 def _run(args) -> int:
-    from jaxmpc.experiment import check_output_dir, prepare, run_experiment, run_sweep
+    from jaxmpc.experiment import run_experiment, run_sweep
+    from jaxmpc.pipeline import prepare
+    from jaxmpc.records import check_output_dir
 
     config = _load(args)
     out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,
@@ -202,7 +212,7 @@ def main(argv: list[str] | None = None, reference_run=None) -> int:
     """The command line (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit
     status. ``reference_run``: a perfect-model yardstick for ``study`` (see
     :func:`jaxmpc.study.study`), for scripts that bring one."""
-    args = _parser().parse_args(argv)
+    args = parser().parse_args(argv)
     try:
         if args.command == "study":
             return _study(args, reference_run)

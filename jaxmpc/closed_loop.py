@@ -314,7 +314,9 @@ class BatchedClosedLoop:
                                         for a in arrays)))
         return Placed(waves, n)
 
-    def _dispatch(self, function, params, placed: Placed, guard) -> ClosedLoopResult:
+    def dispatch(self, function, params, placed: Placed, guard) -> ClosedLoopResult:
+        """Run ``function(device, params, guard, x0s, warmup_u, keys)`` on every wave of
+        ``placed`` (on its device) and gather the results in scenario order."""
         guard = self.guard_or_disabled(guard)
         # Every wave is dispatched before any is read: the devices run side by side.
         results = [function(device, *(jax.device_put((params, guard), device)
@@ -325,7 +327,7 @@ class BatchedClosedLoop:
     def __call__(self, params, x0s, warmup_u, keys, guard=None) -> ClosedLoopResult:
         self.controller.check_params(params)
         placed = self.place(x0s, warmup_u, keys)
-        return self._dispatch(lambda device, p, g, *a: self._jitted(p, *a, g), params,
+        return self.dispatch(lambda device, p, g, *a: self._jitted(p, *a, g), params,
                               placed, guard)
 
     def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
@@ -376,7 +378,7 @@ class CompiledClosedLoop:
         if size != self.device_batch:
             raise ValueError(f"compiled for waves of {self.device_batch} scenarios; this batch "
                              f"of {x0s.shape[0]} runs in waves of {size}")
-        return self.loop._dispatch(lambda device, p, g, *a: self.executables[device](p, *a, g),
+        return self.loop.dispatch(lambda device, p, g, *a: self.executables[device](p, *a, g),
                                    params, placed, guard)
 
 

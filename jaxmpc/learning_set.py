@@ -45,6 +45,78 @@ def regressor(y_past, u_past, u_future, n_moments: int, smoothing: int, n_subwin
     )
 
 
+class Split(NamedTuple):
+    """Which rows of a learning set are fitted on and which are held out for the fit
+    diagnostics: ``train: (n_train,)`` and ``test: (n_test,)`` row indices of the first
+    ``n_rows`` rows (the open-loop record's). Rows appended later (the windows of iterative
+    learning's closed loops) are training rows: the test rows stay the same in every round,
+    so no refit is tested on rows that it or its starting weights were trained on."""
+
+    train: np.ndarray
+    test: np.ndarray
+    n_rows: int
+
+    def extended(self, n_rows: int) -> "Split":
+        """This split for a learning set of ``n_rows >= self.n_rows`` rows whose first
+        ``self.n_rows`` are the ones it was made for: the new rows are training rows."""
+        if n_rows < self.n_rows:
+            raise ValueError(f"a split of {self.n_rows} rows cannot serve a learning set of "
+                             f"{n_rows} rows")
+        return Split(np.concatenate([self.train, np.arange(self.n_rows, n_rows)]), self.test,
+                     n_rows)
+
+
+def time_block_split(decision_index, horizon: int, test_fraction: float, seed: int,
+                     n_blocks: int = 6) -> Split:
+    """Contiguous test blocks with a gap: the record's windows are cut into ``n_blocks``
+    blocks of consecutive decisions, ``round(test_fraction * n_blocks)`` of them (at least
+    one, drawn with ``seed``) are test blocks, and every training window whose samples come
+    within ``horizon`` samples of a test window's is dropped. A window at decision ``k``
+    covers samples ``k - N .. k + N``, so a training decision is kept only ``> 3N`` samples
+    from every test decision: no sample of a test window lies within ``N`` samples of a
+    sample of a training window.
+
+    ``decision_index: (n_rows,)`` increasing (a :class:`LearningSet`'s). ``ValueError`` when
+    the record is too short for the blocks and gaps to leave training and test rows."""
+    k = np.asarray(decision_index)
+    n_rows = k.size
+    positive_int(n_blocks, "n_blocks", minimum=2)
+    if not 0.0 < test_fraction < 1.0:
+        raise ValueError(f"test_fraction must be in (0, 1); got {test_fraction!r}")
+    n_test_blocks = min(n_blocks - 1, max(1, int(round(test_fraction * n_blocks))))
+    block = np.minimum(np.arange(n_rows) * n_blocks // max(n_rows, 1), n_blocks - 1)
+    test_blocks = np.random.default_rng(seed).choice(n_blocks, n_test_blocks, replace=False)
+    is_test = np.isin(block, test_blocks)
+    test_k = k[is_test]
+    # Distance of each row's decision to the nearest test decision (sorted search).
+    where = np.searchsorted(test_k, k)
+    before = np.abs(k - test_k[np.clip(where - 1, 0, test_k.size - 1)]) if test_k.size else k
+    after = np.abs(test_k[np.clip(where, 0, test_k.size - 1)] - k) if test_k.size else k
+    far = np.minimum(before, after) > 3 * horizon
+    train, test = np.flatnonzero(~is_test & far), np.flatnonzero(is_test)
+    if train.size == 0 or test.size == 0:
+        raise ValueError(f"learning.split = 'time_blocks': {n_rows} windows in {n_blocks} "
+                         f"blocks leave {train.size} training and {test.size} test windows "
+                         f"once the gaps of 3N = {3 * horizon} samples are cut; record more "
+                         f"samples or use fewer blocks")
+    return Split(train, test, n_rows)
+
+
+def shuffled_window_split(decision_index, horizon: int, test_fraction: float, seed: int,
+                          n_blocks: int = 6) -> Split:
+    """The paper's split (``siso_predictor.learn_model``: scikit-learn's
+    ``train_test_split(test_size=0.33, random_state=42)``): a random permutation of the
+    windows, which overlap at stride 1, so that a test window shares all but one sample with
+    its neighbours and the test scores read better than they are. Kept to reproduce the
+    paper; ``horizon`` and ``n_blocks`` are not used."""
+    train, test = train_test_split(np.asarray(decision_index).size, test_fraction, seed)
+    return Split(train, test, train.size + test.size)
+
+
+#: The learning-set splits by name (``[learning] split``).
+SPLITS = {"time_blocks": time_block_split, "shuffled_windows": shuffled_window_split}
+
+
 @dataclasses.dataclass(frozen=True)
 class LearningSettings:
     """How the learning set is cut and split (``[learning]``).
@@ -54,21 +126,32 @@ class LearningSettings:
         test_fraction: share of the windows held out for the fit diagnostics (test MAE, R2).
             Constraint: in (0, 1).
         split_seed: seeds the draw of the test windows. Constraint: >= 0.
+        split: ``"time_blocks"`` (contiguous test blocks with a gap of ``N`` samples to every
+            training window, :func:`time_block_split`) or ``"shuffled_windows"`` (the paper's
+            random permutation of overlapping windows, :func:`shuffled_window_split`, which
+            leaks: kept to reproduce the paper). Constraint: a name in ``SPLITS``.
+        n_blocks: blocks the record is cut into for ``"time_blocks"``. Constraint: >= 2.
     """
 
     stride: int = 1
     test_fraction: float = 0.33
     split_seed: int = 0
+    split: str = "time_blocks"
+    n_blocks: int = 6
 
     def __post_init__(self):
         positive_int(self.stride, "stride")
         if not 0.0 < self.test_fraction < 1.0:
             raise ValueError(f"test_fraction must be in (0, 1); got {self.test_fraction!r}")
         positive_int(self.split_seed, "split_seed", minimum=0)
+        if self.split not in SPLITS:
+            raise ValueError(f"split must be one of {sorted(SPLITS)}; got {self.split!r}")
+        positive_int(self.n_blocks, "n_blocks", minimum=2)
 
-    def split(self, n_rows: int):
-        """``(train_idx, test_idx)`` of ``n_rows`` windows."""
-        return train_test_split(n_rows, self.test_fraction, self.split_seed)
+    def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
+        """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""
+        return SPLITS[self.split](learning_set.decision_index, horizon, self.test_fraction,
+                                  self.split_seed, self.n_blocks)
 
 
 def build_learning_set(

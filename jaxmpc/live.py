@@ -151,6 +151,11 @@ class LiveController:
         self._worker = _DecisionWorker(self, core, spin_s) if isolate else None
         self.spin_s = spin_s if self._worker is None else self._worker.spin_s
 
+    @property
+    def key(self) -> jax.Array:
+        """The controller's own raw key, advanced at every decision without a ``key``."""
+        return self._key
+
     def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, phase, own_key,
               key, use_key, realised):
         """One call's device work in one executable: the key, the decision, the guard, and
@@ -267,9 +272,9 @@ class _DecisionWorker:
         # Polling on a core the other side needs would take the core from it: with one core
         # to share, both sides sleep in blocking reads.
         self.spin_s = spin_s if len(allowed) > 1 else 0.0
-        self._no_key = np.zeros_like(np.asarray(live._key, np.uint32))
+        self._no_key = np.zeros_like(np.asarray(live.key, np.uint32))
         self._conn.send((path, jax.tree_util.tree_map(np.asarray, live.guard),
-                         np.asarray(live._key), core, bool(jax.config.jax_enable_x64),
+                         np.asarray(live.key), core, bool(jax.config.jax_enable_x64),
                          self.spin_s))
         status = self._conn.recv()
         if status != "ready":
@@ -351,7 +356,7 @@ def _serve(fd: int) -> None:
         controller, params = load_controller(path)
         guard = jax.tree_util.tree_map(jnp.asarray, guard)
         live = LiveController(controller, params, jnp.asarray(key), guard)
-        key_size = int(np.asarray(live._key).size)
+        key_size = int(np.asarray(live.key).size)
         horizon = controller.settings.horizon
         shapes = ((horizon, controller.n_y), (horizon, controller.n_u))
         conn.send("ready")

@@ -24,10 +24,8 @@ import numpy as np
 
 from jaxmpc._version import __version__
 from jaxmpc.controller import Controller, ControllerSettings, make_controller
-from jaxmpc.features import MomentFeatures
-from jaxmpc.optimisers import Search
-from jaxmpc.parameterisation import InputProfile
 from jaxmpc.surrogates import get_surrogate, kind_of
+from jaxmpc.tables import build_from_table
 
 FORMAT = "jaxmpc-controller"
 FORMAT_VERSION = 3  # 3: settings as features / profile / search; surrogate kinds by name
@@ -53,15 +51,13 @@ def save_controller(path: str | Path, controller: Controller, params) -> None:
 
 
 def _settings_from(header: dict, where: str) -> ControllerSettings:
+    """The header's controller settings, built and checked as a config's ``[controller]``
+    is (:func:`jaxmpc.tables.build_from_table`)."""
     settings = header.get("settings")
     try:
-        profile = dict(settings["profile"])
-        profile["knots"] = tuple(profile["knots"])
-        return ControllerSettings(MomentFeatures(**settings["features"]),
-                                  InputProfile(**profile), Search(**settings["search"]),
-                                  settings["move_penalty"])
-    except (TypeError, KeyError, ValueError) as err:
-        raise ValueError(f"{where}: bad controller settings in the header ({err!r}): "
+        return build_from_table(ControllerSettings, settings, "controller")
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: bad controller settings in the header ({err}): "
                          f"{settings!r}") from err
 
 

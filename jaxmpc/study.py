@@ -24,18 +24,26 @@ import json
 import re
 from pathlib import Path
 
-import numpy as np
 
 from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
-from jaxmpc.diagnostics import window_key, window_label
-from jaxmpc.experiment import Setup, check_output_dir, prepare, run_experiment
-from jaxmpc.persistence import save_figure, write_bytes_atomic, write_text_atomic
+from jaxmpc.experiment import run_experiment
+from jaxmpc.pipeline import Setup, prepare
+from jaxmpc.records import check_output_dir
+from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
+from jaxmpc.study_report import (
+    STUDY_FORMAT,
+    package_versions,
+    plot_study,
+    study_table,
+    summarise_study,
+    with_yardstick,
+)
 
 __all__ = ["seeded_config", "study_setups", "run_study", "study", "summarise_study",
            "study_table", "plot_study", "STUDY_FORMAT"]
 
-STUDY_FORMAT = 1
+
 
 
 def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> ExperimentConfig:
@@ -111,24 +119,6 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
 
 
 #: The packages a study's numbers depend on, whose versions its summary records.
-PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn")
-
-
-def package_versions() -> dict[str, str | None]:
-    """The installed version of each of :data:`PACKAGES` (``None``: not installed). The
-    project pins lower bounds only, so two installs can differ, and so can the numbers of
-    a long closed loop: the summary says which install measured them."""
-    from importlib import metadata
-
-    versions = {}
-    for name in PACKAGES:
-        try:
-            versions[name] = metadata.version(name)
-        except metadata.PackageNotFoundError:
-            versions[name] = None
-    return versions
-
-
 def _shared(table: dict) -> dict:
     """A config table as JSON gives it back, without its study's variants (what every
     variant of the study shares)."""
@@ -254,160 +244,6 @@ def study_client(workers: int | None = None, scheduler: str | None = None):
     return Client(cluster)
 
 
-def _spread(values) -> dict:
-    values = np.asarray(values, float)
-    return {"mean": float(values.mean()), "worst": float(values.min()),
-            "best": float(values.max()), "spread": float(values.max() - values.min()),
-            "std": float(values.std(ddof=1)) if values.size > 1 else 0.0}
-
-
-_ROUND_KEYS = ("round", "kept", "held_out_before", "held_out_after", "plant_samples",
-               "candidates", "chosen")
-
-
-def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
-    """Per variant: per data seed and over the seeds, from the runs' metrics
-    ``{(variant, seed): metrics}``. The headline is the last window."""
-    study = config.study
-    first = next(iter(runs.values()))
-    windows = [window_key(study.metric, w) for w in study.windows]
-    headline = windows[-1]
-    references = first["references"]
-    reference = study.reference or next(iter(references), "")
-    threshold = (study.collapse_fraction * references[reference]) if reference else None
-    variants = {}
-    for name in study.variants:
-        seeds = []
-        for seed in study.data_seeds:
-            m = runs[name, seed]
-            rows = m["per_state"]
-            values = {w: [row[w] for row in rows] for w in windows}
-            gaps = [row["mean_cost_gap"] for row in rows if row.get("mean_cost_gap") is not None]
-            worst = int(np.argmin(values[headline]))
-            seeds.append({
-                "data_seed": seed,
-                "mean": {w: float(np.mean(v)) for w, v in values.items()},
-                "worst": {w: float(np.min(v)) for w, v in values.items()},
-                "worst_state": rows[worst]["initial_state"],
-                "n_collapsed": (int(np.sum(np.asarray(values[headline]) < threshold))
-                                if threshold is not None else None),
-                "n_failed": int(sum(row["failed"] for row in rows)),
-                "mean_cost_gap": float(np.mean(gaps)) if gaps else None,
-                "plant_samples": m["data"]["plant_samples"],
-                "guarded_steps": m["guarded_steps"],
-                "trust_shrunk_steps": m.get("trust_shrunk_steps", 0),
-                "per_state": values[headline],
-                # What iterative learning ran and kept (round 0: the candidate fits).
-                "rounds": [{k: r[k] for k in _ROUND_KEYS if k in r}
-                           for r in m["data"].get("iterate_rounds", [])],
-                "closed_loop_s": m["timing"]["closed_loop_s"],
-                "fit_s": m["timing"]["fit_s"],
-            })
-        over = {w: _spread([s["mean"][w] for s in seeds]) for w in windows}
-        variants[name] = {
-            "overrides": study.variants[name],
-            "seeds": seeds,
-            "over_seeds": over,
-            "worst_scenario": float(min(s["worst"][headline] for s in seeds)),
-            "n_collapsed": (sum(s["n_collapsed"] for s in seeds)
-                            if threshold is not None else None),
-            "max_plant_samples": max(s["plant_samples"] for s in seeds),
-        }
-    return {
-        "format": STUDY_FORMAT,
-        "name": config.name,
-        "plant": first["plant"],
-        "study": json.loads(json.dumps(dataclasses.asdict(study))),
-        "n_states": len(first["per_state"]),
-        "initial_states": first["initial_states"],
-        "windows": [list(w) for w in study.windows],
-        "headline": headline,
-        "references": references,
-        "reference": reference,
-        "collapse_threshold": threshold,
-        "config": config.to_dict(),
-        "packages": package_versions(),
-        "variants": variants,
-    }
-
-
-def study_table(summary: dict) -> str:
-    """A Markdown table: one row per variant and data seed, then the distribution over the
-    seeds, headline window first."""
-    metric = summary["study"]["metric"]
-    headline = summary["headline"]
-    others = [window_key(metric, w) for w in summary["windows"]][:-1]
-    name = "mean y" if metric == "mean_y" else "value"
-    label = window_label
-    ref = summary["references"].get(summary["reference"])
-    lines = [f"{summary['name']}: {summary['n_states']} initial states per seed; headline "
-             f"{label(headline)}" + (f"; {summary['reference']} = {ref:g}" if ref else ""), "",
-             f"| variant | data seed | {name} {label(headline)} | worst state | collapsed | "
-             + " | ".join(f"{name} {label(w)}" for w in others)
-             + " | cost gap (realised - predicted) | plant samples |",
-             "|---" * (7 + len(others)) + "|"]
-    for name, v in summary["variants"].items():
-        for s in v["seeds"]:
-            gap = "" if s["mean_cost_gap"] is None else f"{s['mean_cost_gap']:+.4f}"
-            lines.append(f"| {name} | {s['data_seed']} | {s['mean'][headline]:.4f} | "
-                         f"{s['worst'][headline]:.4f} | {s['n_collapsed']} | "
-                         + " | ".join(f"{s['mean'][w]:.4f}" for w in others)
-                         + f" | {gap} | {s['plant_samples']:,} |")
-        o = v["over_seeds"][headline]
-        lines.append(f"| **{name}** | **over seeds** | **{o['mean']:.4f}** (worst seed "
-                     f"{o['worst']:.4f}, spread {o['spread']:.4f}) | {v['worst_scenario']:.4f}"
-                     f" | {v['n_collapsed']} | "
-                     + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
-                     + " | | |")
-    return "\n".join(lines) + "\n"
-
-
-def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None) -> None:
-    """A strip plot per variant of every scenario's headline mean, coloured by data seed,
-    with each seed's mean, the spec's reference values and ``extra_lines`` (``{label:
-    value}``, e.g. a perfect-model yardstick)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = list(summary["variants"])
-    fig, ax = plt.subplots(figsize=(max(5.0, 1.8 * len(names) + 2), 4))
-    rng = np.random.default_rng(0)  # jitter only
-    for i, name in enumerate(names):
-        seeds = summary["variants"][name]["seeds"]
-        for j, s in enumerate(seeds):
-            x = i + (j - (len(seeds) - 1) / 2) * 0.12
-            values = np.asarray(s["per_state"])
-            ax.scatter(x + rng.uniform(-0.03, 0.03, values.size), values, s=8, alpha=0.6,
-                       color=f"C{j}", label=f"seed {s['data_seed']}" if i == 0 else None)
-            ax.plot([x - 0.05, x + 0.05], [values.mean()] * 2, color="k", lw=1.5)
-    lines = {**summary["references"], **(extra_lines or {})}
-    for k, (ref, value) in enumerate(lines.items()):
-        ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
-    ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
-    metric = "mean y" if summary["study"]["metric"] == "mean_y" else "value (-cost)"
-    ax.set_ylabel(f"{metric} over {window_label(summary['headline'])} per scenario")
-    ax.set_title(f"{summary['name']}: {len(summary['study']['data_seeds'])} data seeds x "
-                 f"{summary['n_states']} initial states", fontsize=9)
-    ax.legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    save_figure(fig, path)  # atomic: a killed run never leaves half a figure
-    plt.close(fig)
-
-
-def _with_yardstick(summary: dict, yardstick: dict) -> dict:
-    """``summary`` with ``yardstick`` (``{"name", "average", "per_state", "run_s"}`` on the
-    study's states and windows) as its ``perfect_model``, and each seed's fraction of it."""
-    headline = summary["headline"]
-    summary = {**summary, "perfect_model": yardstick}
-    for variant in summary["variants"].values():
-        for seed in variant["seeds"]:
-            seed["fraction_of_perfect_model"] = (seed["mean"][headline]
-                                                 / yardstick["average"][headline])
-    return summary
-
-
 def _same_scenarios(earlier: dict, summary: dict) -> bool:
     return (earlier.get("initial_states") == summary["initial_states"]
             and earlier.get("windows") == summary["windows"])
@@ -472,9 +308,9 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
     summary["config"] = config.to_dict()
     earlier = (reference_from or {}).get("perfect_model")
     if earlier and _same_scenarios(reference_from, summary):
-        summary = _with_yardstick(summary, earlier)
+        summary = with_yardstick(summary, earlier)
     elif reference_run is not None:
-        summary = _with_yardstick(summary, reference_run(config, summary["initial_states"]))
+        summary = with_yardstick(summary, reference_run(config, summary["initial_states"]))
     write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
     write_text_atomic(out / "study.md", study_table(summary))
     if plots:

@@ -14,7 +14,15 @@ GENERIC = ["plant.py", "excitation.py", "costs.py", "features.py", "learning_set
            "consistency.py"]
 #: The experiment layer: it may import the plant registry, but names no plant and holds no
 #: plant constant (plants come from the config, by name or factory).
-EXPERIMENT_LAYER = ["config.py", "experiment.py", "cli.py", "plots.py", "study.py"]
+EXPERIMENT_LAYER = ["config.py", "tables.py", "scenarios.py", "steps.py", "gate.py",
+                    "iterate.py", "pipeline.py", "records.py", "experiment.py", "cli.py",
+                    "plots.py", "study.py", "study_report.py", "study_settings.py"]
+ROOT = PACKAGE.parent
+#: Where benchmarks and examples come in: the public pipeline and the layer's public modules.
+PIPELINE_INTERNALS = ("jaxmpc.steps", "jaxmpc.gate", "jaxmpc.iterate", "jaxmpc.scenarios",
+                      "jaxmpc.records")
+#: NamedTuple's public API (its names start with an underscore so as not to clash).
+NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 
 
 def imported_modules(path):
@@ -78,3 +86,108 @@ def test_learning_control_and_loop_modules_know_no_example_plant(module):
     text = code_words(path)
     for word in ("cstr", "chemostat", "bailey", "0.049", "0.449"):
         assert word not in text, (module, word)
+
+
+def python_files(*folders):
+    for folder in folders:
+        yield from sorted((ROOT / folder).rglob("*.py"))
+
+
+@pytest.mark.parametrize("module", EXPERIMENT_LAYER)
+def test_no_module_of_the_experiment_layer_is_over_350_lines(module):
+    assert len((PACKAGE / module).read_text().splitlines()) <= 350
+
+
+def private_crossings(path: Path) -> list[str]:
+    """``x._name`` on anything but ``self`` / ``cls``, and ``from m import _name`` from
+    another module: a private name used outside its class or module."""
+    tree = ast.parse(path.read_text())
+    defined = {node.name for node in ast.walk(tree)
+               if isinstance(node, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module != "__future__":
+            found += [f"from {node.module} import {a.name}" for a in node.names
+                      if a.name.startswith("_") and not a.name.startswith("__")]
+        elif isinstance(node, ast.Attribute):
+            name = node.attr
+            if (name.startswith("_") and not name.startswith("__")
+                    and name not in NAMEDTUPLE_API
+                    and not (isinstance(node.value, ast.Name)
+                             and node.value.id in ("self", "cls"))
+                    and name not in defined):
+                found.append(f"{ast.unparse(node)} (line {node.lineno})")
+    return found
+
+
+def test_no_private_name_is_used_outside_its_class_or_module():
+    crossings = {str(path.relative_to(ROOT)): private_crossings(path)
+                 for path in python_files("jaxmpc", "benchmarks", "examples")}
+    assert {k: v for k, v in crossings.items() if v} == {}
+
+
+def test_the_private_crossing_check_finds_one(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("from jaxmpc.closed_loop import _gathered\nrun._place(1)\nself._ok()\n"
+                   "t._replace(a=1)\n")
+    assert private_crossings(bad) == ["from jaxmpc.closed_loop import _gathered",
+                                      "run._place (line 2)"]
+
+
+def registered_names() -> set[str]:
+    from jaxmpc.optimisers import SOLVERS
+    from jaxmpc.surrogates import SURROGATES
+
+    return set(SOLVERS) | set(SURROGATES)
+
+
+def name_comparisons(path: Path, names: set[str]) -> list[str]:
+    """Comparisons (``==``, ``!=``, ``in``, ``not in``) of anything with a registered solver
+    or surrogate name, or a part of one (``"gradient" in solver``)."""
+    parts = names | {part for name in names for part in name.split("+")}
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Compare):
+            operands = [node.left, *node.comparators]
+            if any(isinstance(o, ast.Constant) and o.value in parts for o in operands):
+                found.append(f"{ast.unparse(node)} (line {node.lineno})")
+    return found
+
+
+def test_no_solver_or_surrogate_name_is_compared_outside_the_registries():
+    names = registered_names()
+    registries = {PACKAGE / "surrogates", PACKAGE / "optimisers"}
+    found = {str(path.relative_to(ROOT)): name_comparisons(path, names)
+             for path in python_files("jaxmpc", "benchmarks", "examples")
+             if path.parent not in registries}
+    assert {k: v for k, v in found.items() if v} == {}
+
+
+def test_the_name_comparison_check_finds_one(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text('a = kind == "forest"\nb = "gradient" in solver\nc = x == "other"\n')
+    assert name_comparisons(bad, {"forest", "torczon+gradient"}) == [
+        "kind == 'forest' (line 1)", "'gradient' in solver (line 2)"]
+
+
+def internal_imports(path: Path) -> list[str]:
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.module in PIPELINE_INTERNALS:
+            found.append(f"from {node.module} import ...")
+        elif isinstance(node, ast.Import):
+            found += [a.name for a in node.names if a.name in PIPELINE_INTERNALS]
+    return found
+
+
+def test_benchmarks_and_examples_use_the_public_pipeline():
+    found = {str(path.relative_to(ROOT)): internal_imports(path)
+             for path in python_files("benchmarks", "examples")}
+    assert {k: v for k, v in found.items() if v} == {}
+
+
+def test_the_internal_import_check_finds_one(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text("from jaxmpc.steps import prepare\nimport jaxmpc.iterate\n"
+                   "from jaxmpc.pipeline import train\n")
+    assert internal_imports(bad) == ["from jaxmpc.steps import ...", "jaxmpc.iterate"]

@@ -165,9 +165,9 @@ def test_cli_bad_closed_loop_and_guard_sections_fail_before_any_data(case, tmp_p
     extra, name = CLI_CASES[case]
     path = tmp_path / "c.toml"
     path.write_text(CLI_TINY + extra)
-    import jaxmpc.experiment as experiment
+    import jaxmpc.steps as steps
 
-    monkeypatch.setattr(experiment, "generate_learning_data",
+    monkeypatch.setattr(steps, "simulate_excitation",
                         lambda *a, **k: pytest.fail("data generated before the check"))
     assert main(["run", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
@@ -199,15 +199,15 @@ UNSAFE_INPUTS = {
     "closed_loop.t_final = inf": ("[closed_loop]\nt_final = inf\n", r"t_final must be finite"),
     "iterate.t_final = inf": ("[iterate]\nt_final = inf\n", r"\[iterate\] t_final must be finite"),
     "study.t_final = inf": ("[study]\nt_final = inf\n", r"\[study\] t_final must be finite"),
-    "iterate.check_t_final = inf": ("[iterate]\ncheck_t_final = inf\n",
-                                    r"\[iterate\] check_t_final must be finite"),
+    "iterate.check.t_final = inf": ("[iterate.check]\nt_final = inf\n",
+                                    r"\[iterate.check\] t_final must be finite"),
     "closed_loop.state_hi with inf": (
         "[closed_loop]\nn_random_states = 3\nstate_lo = [0.0, 0.0, 0.0]\n"
         "state_hi = [inf, 1.0, 1.0]\n", r"\[closed_loop\] state_hi must be finite"),
     "closed_loop.seed = -1": ("[closed_loop]\nseed = -1\n", r"\[closed_loop\] seed must be"),
     "closed_loop.seeds with -1": ("[closed_loop]\nseeds = [1, -1]\n",
                                   r"\[closed_loop\] seeds\[1\] must be"),
-    "iterate.check_seed = -1": ("[iterate]\ncheck_seed = -1\n", r"\[iterate\] check_seed must be"),
+    "iterate.check.seed = -1": ("[iterate.check]\nseed = -1\n", r"\[iterate.check\] seed must be"),
     "iterate.seed = -1": ("[iterate]\nseed = -1\n", r"\[iterate\] seed must be"),
     "study with no states": ("[study]\nspec_states = false\nn_random_states = 0\n",
                              r"\[study\] spec_states = false and n_random_states = 0"),
@@ -229,9 +229,9 @@ def test_unsafe_inputs_are_errors_naming_the_field_before_any_data(case, tmp_pat
         text = text.replace("[excitation]\nn_samples = 2500\n", "")
     path = tmp_path / "c.toml"
     path.write_text(extra + text if extra.startswith("name") else text + extra)
-    import jaxmpc.experiment as experiment
+    import jaxmpc.steps as steps
 
-    monkeypatch.setattr(experiment, "generate_learning_data",
+    monkeypatch.setattr(steps, "simulate_excitation",
                         lambda *a, **k: pytest.fail("data generated before the check"))
     monkeypatch.chdir(tmp_path)
     assert main(["run", str(path)]) == 2
@@ -258,11 +258,11 @@ def test_run_experiment_does_not_replace_a_folder_unless_forced(tmp_path, monkey
     from jaxmpc.config import config_from_dict
     from jaxmpc.experiment import run_experiment
 
-    import jaxmpc.experiment as experiment
+    import jaxmpc.pipeline as pipeline
 
     (tmp_path / "out").mkdir()
     (tmp_path / "out" / "mine.txt").write_text("keep me")
-    monkeypatch.setattr(experiment, "prepare_learning_data",
+    monkeypatch.setattr(pipeline, "collect_data",
                         lambda *a, **k: pytest.fail("work started before the check"))
     config = config_from_dict({"name": "t", "plant": {"name": "cstr"},
                                "excitation": {"n_samples": 2500}, "features": {"horizon": 20}})

@@ -3,9 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from jaxmpc.config import config_from_dict, load_config
+from jaxmpc.config import CONFIG_FORMAT, config_from_dict, load_config, upgrade_recorded
 from jaxmpc.controller import ControllerSettings
-from jaxmpc.experiment import prepare
+from jaxmpc.pipeline import prepare
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
@@ -162,14 +162,21 @@ def test_each_study_artifact_records_its_resolved_override_file(artifact):
     stem = artifact.stem.removesuffix("_study")
     override = ROOT / "studies" / "beyond_steady" / f"{stem}.toml"
     assert override.is_file(), f"no override file for {artifact.name}"
-    recorded = config_from_dict(json.loads(artifact.read_text())["config"])
-    assert same_settings(load_config(override), recorded)
+    summary = json.loads(artifact.read_text())
+    table = summary["config"]
+    if summary.get("config_format", 1) < CONFIG_FORMAT:  # recorded before [iterate.check]
+        table = upgrade_recorded(table)
+    assert same_settings(load_config(override), config_from_dict(table))
 
 
 @pytest.mark.parametrize("path", STUDY_FILES, ids=lambda p: p.stem)
 def test_study_override_files_are_short_and_resolve(path):
     text = path.read_text()
-    assert text.count("\nbase = ") + text.startswith("base = ") == 1, "one base per file"
+    # One base per file, but the lineage's root: the setting as it was measured, in full
+    # (the shipped setting has since moved on, and a base cannot remove its [iterate.check]).
+    root = path == ROOT / "studies" / "beyond_steady" / "beyond_steady.toml"
+    bases = text.count("\nbase = ") + text.startswith("base = ")
+    assert bases == (0 if root else 1), "one base per file (none at the lineage's root)"
     load_config(path)
 
 
@@ -182,7 +189,12 @@ def test_the_beyond_steady_setting_is_the_switch_margin_variant():
     setting = load_config("beyond_steady")
     variant = from_checks.with_values(
         from_checks.study.variants["learn from checks + a restart with a switch margin"])
-    assert setting.same(variant, SETTING_SECTIONS)
+    # The same but for the split: the shipped setting splits by time blocks since config
+    # format 2; its lineage keeps the shuffled split it was measured with.
+    sections = tuple(s for s in SETTING_SECTIONS if s != "learning")
+    assert setting.same(variant, sections)
+    assert (variant.learning.split, setting.learning.split) == ("shuffled_windows",
+                                                                "time_blocks")
     assert (setting.controller.search.n_starts, setting.controller.search.switch_margin) == (
         2, 0.01)
     assert setting.study == dataclasses.replace(

@@ -76,7 +76,7 @@ def test_chemostat_example_runs_tiny_for_both_cases(tmp_path):
 def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
     # Long runs scored late: the best constant input is the best steady state, D* = 0.7818.
     chemostat = load_example("chemostat")
-    from jaxmpc.experiment import enable_x64, prepare
+    from jaxmpc.pipeline import enable_x64, prepare
 
     enable_x64()
     setup = prepare(chemostat.case_config("siso", {"closed_loop.t_final": 150.0,
@@ -89,7 +89,7 @@ def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
 def test_chemostat_mimo_grid_search_respects_the_soft_biomass_limit():
     # With the penalty in the score, the best constant input keeps X near or under 6.
     chemostat = load_example("chemostat")
-    from jaxmpc.experiment import enable_x64, prepare
+    from jaxmpc.pipeline import enable_x64, prepare
 
     enable_x64()
     setup = prepare(chemostat.case_config("mimo", {"closed_loop.t_final": 60.0,

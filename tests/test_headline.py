@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from jaxmpc.config import load_config
-from jaxmpc.experiment import enable_x64, learn_surrogate, prepare, prepare_learning_data, run_experiment
+from jaxmpc.experiment import run_experiment
+from jaxmpc.pipeline import enable_x64, train
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_runs.json").read_text())
@@ -72,9 +73,9 @@ def test_beyond_steady_beats_the_steady_optimum_at_10_and_20_time_units(tmp_path
     # The first setting of the beyond-steady investigation (no iterative rounds).
     enable_x64()
     config = load_config(FIRST_STEP)
-    setup = prepare(config)
-    data, fitted = learn_surrogate(setup, prepare_learning_data(setup, progress=False), False)
-    short = run_experiment(setup, tmp_path / "short", False, False, data, fitted)
+    trained = train(config)
+    data, fitted = trained.data, trained.fitted
+    short = run_experiment(trained.setup, tmp_path / "short", False, False, data, fitted)
     long = run_experiment(config.with_value("closed_loop.t_final", 20.0), tmp_path / "long",
                           False, False, data, fitted)
     mean, worst = window(short, "mean_y_6_10")

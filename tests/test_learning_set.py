@@ -55,3 +55,90 @@ def test_split_is_reproducible_and_disjoint():
     b_train, b_test = train_test_split(100, 0.33, 7)
     np.testing.assert_array_equal(a_test, b_test)
     assert len(a_test) == 33 and not set(a_train) & set(a_test)
+
+
+def window_samples(k, horizon):
+    """The samples a window at decision ``k`` covers: ``k - N .. k + N``."""
+    return np.arange(k - horizon, k + horizon + 1)
+
+
+def nearest_gap(train_k, test_k, horizon) -> int:
+    """The smallest distance between a sample of a test window and one of a training
+    window (the windows' spans, not their decisions)."""
+    if not len(train_k) or not len(test_k):
+        return np.iinfo(int).max
+    train_lo, train_hi = train_k - horizon, train_k + horizon
+    test_lo, test_hi = test_k - horizon, test_k + horizon
+    gaps = np.maximum(test_lo[:, None] - train_hi[None, :], train_lo[None, :] - test_hi[:, None])
+    return int(gaps.min())
+
+
+@pytest.mark.parametrize("n_rows, horizon, stride, seed", [(2460, 20, 1, 0), (5000, 50, 3, 4),
+                                                           (900, 10, 1, 11)])
+def test_time_blocks_keep_a_gap_of_n_samples_between_test_and_training_windows(
+        n_rows, horizon, stride, seed):
+    from jaxmpc.learning_set import time_block_split
+
+    k = horizon + stride * np.arange(n_rows)
+    split = time_block_split(k, horizon, 0.33, seed)
+    assert not set(split.train) & set(split.test)
+    # No sample of a test window lies within N samples of a sample of a training window.
+    assert nearest_gap(k[split.train], k[split.test], horizon) > horizon
+    # Contiguous test blocks: 2 of 6, each a run of consecutive rows.
+    runs = np.split(split.test, np.flatnonzero(np.diff(split.test) != 1) + 1)
+    assert len(runs) <= 2 and abs(split.test.size / n_rows - 2 / 6) < 0.01
+    # The gaps cost at most 3N / stride training rows on each side of a test block.
+    assert split.train.size >= n_rows - split.test.size - 4 * (3 * horizon // stride + 1)
+
+
+def test_the_shuffled_split_is_the_papers_and_leaks():
+    from jaxmpc.learning_set import shuffled_window_split
+
+    k = 20 + np.arange(2460)
+    split = shuffled_window_split(k, 20, 0.33, 42)
+    train, test = train_test_split(2460, 0.33, 42)
+    np.testing.assert_array_equal(split.train, train)
+    np.testing.assert_array_equal(split.test, test)
+    assert nearest_gap(k[split.train], k[split.test], 20) < 0  # overlapping windows
+
+
+def test_a_record_too_short_for_the_gaps_is_an_error():
+    from jaxmpc.learning_set import time_block_split
+
+    with pytest.raises(ValueError, match="learning.split = 'time_blocks': 120 windows in 6 "
+                                         "blocks leave 0 training"):
+        time_block_split(20 + np.arange(120), 20, 0.33, 0)
+
+
+def test_the_test_rows_stay_fixed_and_apart_through_three_iterative_rounds(monkeypatch):
+    # Three rounds of collection loops (their windows appended to the learning set): every
+    # refit is scored on the open-loop record's test rows, and trains on none of them or
+    # their neighbours within N samples.
+    import jaxmpc.iterate as iterate
+    from jaxmpc.config import config_from_dict
+    from jaxmpc.pipeline import collect_data, fit_surrogate, iterate_learning, prepare
+    from test_experiment import TINY
+
+    table = dict(TINY, learning={}, iterate={"rounds": 3, "n_states": 1, "t_final": 1.0})
+    setup = prepare(config_from_dict(table))
+    assert setup.config.learning.split == "time_blocks"  # the default
+    data = collect_data(setup, progress=False)
+    horizon, k = 20, data.learning_set.decision_index
+    first = fit_surrogate(data.learning_set, setup, data.split)
+    splits, real_fit = [], iterate.fit_surrogate
+
+    def recording(learning_set, setup, split, progress=False, init=None):
+        splits.append(split.extended(learning_set.labels.size))
+        return real_fit(learning_set, setup, split, progress, init)
+
+    monkeypatch.setattr(iterate, "fit_surrogate", recording)
+    new_data, last = iterate_learning(setup, data, first, progress=False)
+    assert len(splits) == 3 and [r.kept for r in new_data.rounds] == [True] * 3
+    n_open = k.size
+    for split in [data.split.extended(n_open)] + splits:
+        np.testing.assert_array_equal(split.test, data.split.test)
+        open_train = split.train[split.train < n_open]
+        assert nearest_gap(k[open_train], k[split.test], horizon) > horizon
+    assert splits[-1].train.size == data.split.train.size + sum(
+        r.windows_added for r in new_data.rounds)
+    np.testing.assert_array_equal(last.test_true, first.test_true)

@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from jaxmpc.config import config_from_dict
-from jaxmpc.experiment import closed_loop_inputs, prepare, run_sweep
+from jaxmpc.experiment import run_sweep
+from jaxmpc.pipeline import build_scenarios, prepare
 
 from test_experiment import TINY
 
@@ -115,7 +116,7 @@ def test_scenario_grid_random_draws_and_seeds():
     np.testing.assert_allclose(states[1:7, 2], [0.05, 0.2, 0.35, 0.05, 0.2, 0.35])
     assert np.all((states[7:] >= [0, 0.1, 0.05]) & (states[7:] <= [0.4, 0.1, 0.35]))
     jax.config.update("jax_enable_x64", True)
-    scenarios = closed_loop_inputs(setup)
+    scenarios = build_scenarios(setup)
     assert scenarios.x0s.shape == (22, 3) and list(np.unique(scenarios.seeds)) == [3, 4]
     # Two seeds: the same states, other warm-up inputs and search keys.
     np.testing.assert_array_equal(scenarios.x0s[:11], scenarios.x0s[11:])

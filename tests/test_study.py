@@ -34,7 +34,7 @@ def test_seeded_config_sets_every_data_seed_and_the_study_scenarios():
     assert run.closed_loop.windows == ((0.4, 1.6), (1.0, 1.6))
     assert run.study.data_seeds == ()  # a run is not a study
     # The states come from the state seed alone: other run seeds, the same states.
-    from jaxmpc.experiment import prepare
+    from jaxmpc.pipeline import prepare
 
     spec = prepare(run).spec
     other = run.with_value("closed_loop.seed", 99)

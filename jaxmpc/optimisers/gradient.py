@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import optax
 
 from jaxmpc._checks import positive_int
-from jaxmpc.optimisers.torczon import _torczon_solver
+from jaxmpc.optimisers.torczon import torczon_search
 from jaxmpc.optimisers.search import (
     SEARCH_NONFINITE,
     SEARCH_OK,
@@ -104,9 +104,12 @@ def _gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
 
 
 def _torczon_gradient_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
-    best = _torczon_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts)
+    best = torczon_search(search, fn, key, warm_x, args, lo, hi, fixed_starts)
     return refine(fn, best, args, lo, hi, search.gradient_steps, search.gradient_learning_rate)
 
 
-register_solver("gradient", _gradient_solver, needs_gradient=True)
-register_solver("torczon+gradient", _torczon_gradient_solver, needs_gradient=True)
+register_solver("gradient", _gradient_solver, needs_gradient=True,
+                budget=lambda search: f"{search.gradient_steps} gradient steps")
+register_solver("torczon+gradient", _torczon_gradient_solver, needs_gradient=True,
+                budget=lambda search: f"{search.n_iterations} iterations + "
+                                      f"{search.gradient_steps} gradient steps")

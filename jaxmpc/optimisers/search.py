@@ -74,23 +74,30 @@ Solver = Callable[..., SearchResult]
 
 
 class SolverEntry(NamedTuple):
-    """A registered solver: ``run(search, fn, key, warm_x, args, lo, hi, fixed_starts)`` and
-    whether it needs a differentiable objective."""
+    """A registered solver: ``run(search, fn, key, warm_x, args, lo, hi, fixed_starts)``,
+    whether it needs a differentiable objective, and ``budget(search) -> str``, its budget
+    in words (figure titles, reports)."""
 
     run: Solver
     needs_gradient: bool
+    budget: Callable[["Search"], str]
 
 
 #: Solvers by name; add one with :func:`register_solver`.
 SOLVERS: dict[str, SolverEntry] = {}
 
 
-def register_solver(name: str, run: Solver, needs_gradient: bool) -> None:
+def register_solver(name: str, run: Solver, needs_gradient: bool,
+                    budget: Callable[["Search"], str] | None = None) -> None:
     """Make ``run(search, fn, key, warm_x, args, lo, hi, fixed_starts) -> SearchResult``
-    available as ``Search(solver=name)``."""
+    available as ``Search(solver=name)``; ``budget(search)`` says its budget in words
+    (default: the starts)."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"solver name must be a non-empty string; got {name!r}")
-    SOLVERS[name] = SolverEntry(run, bool(needs_gradient))
+    if budget is not None and not callable(budget):
+        raise ValueError(f"budget must be a function of the Search; got {budget!r}")
+    SOLVERS[name] = SolverEntry(run, bool(needs_gradient),
+                                budget or (lambda search: f"{search.n_starts} start(s)"))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +139,11 @@ class Search:
     @property
     def needs_gradient(self) -> bool:
         return SOLVERS[self.solver].needs_gradient
+
+    @property
+    def budget(self) -> str:
+        """The solver's budget in words, e.g. ``"30 iterations"`` (its registry entry's)."""
+        return SOLVERS[self.solver].budget(self)
 
     def __call__(self, fn: Objective, key, warm_x, args, lo, hi,
                  fixed_starts=None) -> SearchResult:

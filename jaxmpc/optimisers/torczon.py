@@ -184,11 +184,13 @@ def multistart_torczon(
                       key, warm_start, lo, hi, n_starts)
 
 
-def _torczon_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
+def torczon_search(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
+    """The ``"torczon"`` solver: :func:`multistart` Torczon under ``search``'s budget."""
     return multistart(
         lambda x0: torczon(fn, x0, args, lo, hi, search.n_iterations,
                            search.initial_step * (hi - lo)),
         key, warm_x, lo, hi, search.n_starts, fixed_starts, search.switch_margin)
 
 
-register_solver("torczon", _torczon_solver, needs_gradient=False)
+register_solver("torczon", torczon_search, needs_gradient=False,
+                budget=lambda search: f"{search.n_iterations} iterations")

@@ -42,6 +42,12 @@ class SurrogateKind:
         refit: ``refit(params, features, labels, settings, progress) -> Fitted``: continue
             from fitted ``params`` on new rows (``[iterate] warm_start``); ``None``: the kind
             can only be fitted afresh.
+        smoke_settings: overrides of ``settings`` for a tiny, fast fit (smoke tests and
+            quick benchmarks), e.g. ``{"n_estimators": 5}``.
+        host_predict: ``host_predict(params, reference) -> (row: (n_features,) ndarray ->
+            float)``, one row on the host without JAX, as a Python stack would evaluate it
+            (scikit-learn's predict, NumPy): the baseline of the speed benchmarks;
+            ``None``: none.
     """
 
     name: str
@@ -54,6 +60,12 @@ class SurrogateKind:
     mean_params: Callable[[Any], Any] = lambda params: params
     differentiable: bool = False
     refit: Callable[..., Fitted] | None = None
+    smoke_settings: dict = dataclasses.field(default_factory=dict)
+    host_predict: Callable[[Any, Any], Callable] | None = None
+
+    def smoke_overrides(self) -> dict:
+        """``smoke_settings`` as dotted config overrides (``"surrogate.<name>.<key>"``)."""
+        return {f"surrogate.{self.name}.{k}": v for k, v in self.smoke_settings.items()}
 
 
 #: Surrogate kinds by name; add one with :func:`register_surrogate`.

@@ -313,8 +313,18 @@ def _from_arrays(arrays, static) -> ForestParams:
     return ForestParams(*(jnp.asarray(arrays[f]) for f in _ARRAYS), depth)
 
 
+def host_predict(params, reference: ClusteredForest):
+    """One row through the fitted scikit-learn model (the paper's stack's way), single
+    threaded: joblib's threads only add overhead to a one-row predict. ``params`` unused."""
+    for forest in reference.forests:
+        forest.n_jobs = 1
+    model = reference.forests[0] if reference.kmeans is None else reference
+    return lambda row: float(model.predict(np.asarray(row)[None, :])[0])
+
+
 FOREST = register_surrogate(SurrogateKind(
     name="forest", settings=ForestSettings, params_type=ForestParams, fit=_fit,
     predict=forest_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
     mean_params=lambda p: p.replace(spread_weight=jnp.zeros_like(p.spread_weight)),
-    differentiable=False))
+    differentiable=False,
+    smoke_settings={"n_estimators": 5, "max_leaf_nodes": 100}, host_predict=host_predict))

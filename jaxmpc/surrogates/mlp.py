@@ -454,7 +454,36 @@ def _mean_params(params: MLPParams) -> MLPParams:
     return params
 
 
+def numpy_predict(params, reference=None):
+    """The MLP ensemble ``params`` as a NumPy function of one feature row ``(n_features,)``
+    (the speed benchmarks' host baseline): the members' mean plus ``spread_weight`` times
+    their standard deviation, as :func:`mlp_predict` computes it. ``reference`` is unused."""
+    activations = {"swish": lambda x: x / (1.0 + np.exp(-x)), "tanh": np.tanh,
+                   "softplus": lambda x: np.logaddexp(x, 0.0),
+                   "gelu": lambda x: 0.5 * x * (1 + np.tanh(0.7978845608 * (x + 0.044715 * x**3)))}
+    act = activations[params.activation]
+    layers = [(np.asarray(params.weights[f"Dense_{i}"]["kernel"]),
+               np.asarray(params.weights[f"Dense_{i}"]["bias"]))
+              for i in range(len(params.widths) + 1)]
+    x_mean, x_std = np.asarray(params.x_mean), np.asarray(params.x_std)
+    y_mean, y_std = float(params.y_mean), float(params.y_std)
+    spread_weight = float(params.spread_weight)
+    dtype = layers[0][0].dtype
+
+    def evaluate(row):
+        h = np.broadcast_to(((row - x_mean) / x_std).astype(dtype),
+                            (layers[0][0].shape[0], x_mean.shape[0]))
+        for i, (kernel, bias) in enumerate(layers):
+            h = np.einsum("mi,mio->mo", h, kernel) + bias
+            if i < len(layers) - 1:
+                h = act(h)
+        members = h[:, 0].astype(float) * y_std + y_mean
+        return float(members.mean() + spread_weight * members.std())
+    return evaluate
+
+
 MLP = register_surrogate(SurrogateKind(
     name="mlp", settings=MLPTrainSettings, params_type=MLPParams, fit=_fit,
     predict=mlp_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
-    mean_params=_mean_params, differentiable=True, refit=_refit))
+    mean_params=_mean_params, differentiable=True, refit=_refit,
+    smoke_settings={"max_epochs": 2, "n_members": 2}, host_predict=numpy_predict))

@@ -1,0 +1,229 @@
+"""Iterative learning (``[iterate]``): run the closed loop with the current surrogate, add the
+windows of its recorded ``(y, u)`` to the learning set and refit, so that the surrogate sees
+the profiles its own optimiser picks, where an open-loop excitation rarely goes.
+
+With ``[iterate.check]`` (:class:`~jaxmpc.gate.CheckSettings`) every refit is judged by check
+runs on the plant and kept only when it does not do worse. Each round leaves a
+:class:`RoundRecord`. The test rows of every refit are the open-loop record's
+(:class:`~jaxmpc.learning_set.Split`): appended windows train, so no refit is scored on rows
+that it or its starting weights saw.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import numpy as np
+
+from jaxmpc._checks import finite_box, finite_positive, positive_int
+from jaxmpc.diagnostics import window_means
+from jaxmpc.gate import CheckRun, CheckSettings, checked_quality, run_checks, select_candidate
+from jaxmpc.scenarios import ClosedLoopConfig, run_closed_loop
+from jaxmpc.steps import (
+    FittedSurrogate,
+    LearningData,
+    Setup,
+    build_controller,
+    closed_loop_windows,
+    concatenated,
+    fit_surrogate,
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class IterateConfig:
+    """Iterative learning (``[iterate]``): ``rounds`` times, collect closed-loop data with the
+    current surrogate and refit. Round ``r`` draws its states and search keys from
+    ``seed + r``.
+
+    Attributes:
+        rounds: rounds of collect-and-refit (0: off). Constraint: >= 0.
+        n_states: random initial states of each round's collection loops (0 with
+            ``check.learn_from_checks``: no collection, learn from the check runs alone).
+            Constraint: >= 1, or >= 0 when learning from the check runs.
+        state_lo: the box of the rounds' and check runs' states (empty: the plant spec's).
+        state_hi: its upper corner (empty: the plant spec's).
+        t_final: length of each collection loop, in time units. Constraint: finite, > 0.
+        seed: the first round's seed. Constraint: >= 0.
+        warm_start: each refit continues from the kept fit's parameters (the kind's
+            ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
+            fresh initialisation.
+        check: ``[iterate.check]``, the check runs that judge each fit
+            (:class:`~jaxmpc.gate.CheckSettings`); absent: every refit is kept.
+    """
+
+    rounds: int = 0
+    n_states: int = 9
+    state_lo: tuple[float, ...] = ()
+    state_hi: tuple[float, ...] = ()
+    t_final: float = 10.0
+    seed: int = 100
+    warm_start: bool = False
+    check: CheckSettings | None = None
+
+    def __post_init__(self):
+        positive_int(self.rounds, "rounds", minimum=0)
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"warm_start must be true or false; got {self.warm_start!r}")
+        from_checks = self.check is not None and self.check.learn_from_checks
+        # Without collection loops a round learns from the check runs alone.
+        positive_int(self.n_states, "n_states", minimum=0 if from_checks else 1)
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.seed, "seed", minimum=0)
+        finite_box(self.state_lo, "state_lo")
+        finite_box(self.state_hi, "state_hi")
+
+    def check_scenarios(self) -> ClosedLoopConfig:
+        """The check runs of ``[iterate.check]`` (the same for every judged fit)."""
+        return self.check.scenarios(self.state_lo, self.state_hi)
+
+    def collection(self, round_index: int) -> ClosedLoopConfig:
+        """The closed-loop scenarios of round ``round_index``."""
+        return ClosedLoopConfig(t_final=self.t_final, seed=self.seed + round_index,
+                                n_random_states=self.n_states, state_lo=self.state_lo,
+                                state_hi=self.state_hi)
+
+
+@dataclasses.dataclass(frozen=True)
+class RoundRecord:
+    """What one round of iterative learning ran, added and decided (``round`` 0: the choice
+    among ``[iterate.check] candidates``, each ``{"seed", "check", "test_mae",
+    "plant_samples"}``). ``check_before`` / ``check_after``: the check runs' quality of the
+    kept fit and of the refit; ``check_failed``: the refit's check runs gave NaN (dropped).
+    ``check_states_held_out`` is false where the check runs' windows are trained on."""
+
+    round: int
+    kept: bool
+    plant_samples: int
+    test_mae: float | None = None
+    collection_mean_y: dict | None = None
+    windows_added: int = 0
+    check_windows_added: int = 0
+    windows_pooled: int = 0
+    closed_loop_s: float = 0.0
+    refit_s: float = 0.0
+    check_s: float = 0.0
+    check_before: float | None = None
+    check_after: float | None = None
+    check_failed: bool = False
+    check_states_held_out: bool | None = None
+    candidates: tuple = ()
+    chosen: int | None = None
+
+    def to_dict(self) -> dict:
+        return {**dataclasses.asdict(self), "candidates": [dict(c) for c in self.candidates]}
+
+    #: The names of records written before the check states were named for what they are.
+    LEGACY = {"held_out_before": "check_before", "held_out_after": "check_after"}
+
+    @classmethod
+    def from_dict(cls, record: dict) -> "RoundRecord":
+        """A record as written by :meth:`to_dict`, or by earlier versions (``held_out_*``)."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        values = {cls.LEGACY.get(k, k): v for k, v in record.items()}
+        values["candidates"] = tuple({("check" if k == "held_out" else k): v
+                                      for k, v in c.items()}
+                                     for c in values.get("candidates", ()))
+        return cls(**{k: v for k, v in values.items() if k in known})
+
+
+def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
+                     progress: bool = True, check: CheckRun | None = None):
+    """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
+    random states, its windows added to the learning set, refit (same seeds and test rows;
+    with ``warm_start``, continued from the kept fit's parameters). With ``[iterate.check]``
+    a round is kept only when the refit does not lower the check runs' quality; otherwise
+    its fit is dropped, and its windows too unless ``pool_dropped_windows``. With
+    ``learn_from_checks`` every fit's check runs are windows of the later rounds too (a
+    dropped fit's as well). ``check``: the check of ``fitted`` when already run (by
+    :func:`~jaxmpc.gate.select_candidate`, whose record counts those samples). Returns
+    ``(data, fitted)``: the learning set (``data.rounds`` gains a :class:`RoundRecord` per
+    round) and the kept fit."""
+    iterate = setup.config.iterate
+    gate = iterate.check
+    log = print if progress else (lambda *a, **k: None)
+    learning_set, rounds = data.learning_set, list(data.rounds)
+    # What the refits learn from: the kept fit's windows, plus, with pool_dropped_windows,
+    # those of dropped rounds (the returned learning set stays the kept fit's own).
+    pool = learning_set
+    # Refits change the parameters only, not the surrogate's predict function: one controller.
+    controller = build_controller(setup, fitted)
+    learn_checks = gate is not None and gate.learn_from_checks
+    first_check_samples = 0
+    if gate is not None and check is None:
+        check = run_checks(setup, controller, fitted.params, keep_windows=learn_checks)
+        first_check_samples = check.plant_samples
+    quality = checked_quality(check, "the first fit") if gate is not None else None
+    # learn_from_checks: the windows of check runs not yet in the pool (those of the kept
+    # fit and of the fits dropped since).
+    unlearned = check.windows if gate is not None else None
+    for r in range(iterate.rounds):
+        collected, mean_y, samples, run_s = None, None, 0, 0.0
+        if iterate.n_states:
+            collection = iterate.collection(r)
+            result, _, run_s = run_closed_loop(setup, controller, fitted.params,
+                                               scenario_config=collection)
+            collected = closed_loop_windows(result, setup)
+            samples = int(result.y.shape[0] * result.y.shape[1])
+            rows = window_means(result.y, setup.plant.tau, collection.report_windows(setup.spec))
+            mean_y = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
+        added = concatenated(collected, unlearned)
+        candidate = concatenated(pool, added)
+        refit = fit_surrogate(candidate, setup, data.split, progress=progress,
+                              init=fitted.params if iterate.warm_start else None)
+        # Every sample of the collection (and check) runs is a sample of the plant.
+        record = dict(round=r + 1, collection_mean_y=mean_y,
+                      windows_added=int(added.labels.size),
+                      check_windows_added=int(unlearned.labels.size if unlearned else 0),
+                      plant_samples=samples, closed_loop_s=run_s, refit_s=refit.fit_s,
+                      test_mae=refit.metrics["mae"], kept=True)
+        if gate is not None:
+            start = time.perf_counter()
+            new_check = run_checks(setup, controller, refit.params, keep_windows=learn_checks)
+            failed = math.isnan(new_check.quality)
+            record.update(check_before=quality, check_after=new_check.quality,
+                          check_failed=failed, kept=not failed and new_check.quality >= quality,
+                          check_s=time.perf_counter() - start,
+                          check_states_held_out=not learn_checks)
+            record["plant_samples"] += new_check.plant_samples + (first_check_samples
+                                                                  if r == 0 else 0)
+        if record["kept"]:
+            learning_set, fitted = candidate, refit
+            if gate is not None:
+                quality = new_check.quality
+        if record["kept"] or (gate is not None and gate.pool_dropped_windows):
+            pool = candidate
+            if gate is not None:
+                unlearned = new_check.windows
+        elif learn_checks:
+            # A dropped fit's check runs are new plant data all the same: learned from later
+            # (without them the next round would refit on the very same windows).
+            unlearned = concatenated(unlearned, new_check.windows)
+        record["windows_pooled"] = int(pool.labels.size)
+        rounds.append(RoundRecord(**record))
+        log(f"iterate round {r + 1}: collection mean y {mean_y}, "
+            f"+{added.labels.size} windows, refit test MAE {refit.metrics['mae']:.3e}"
+            + (f", check {record['check_before']:.4f} -> {record['check_after']:.4f}"
+               f" ({'kept' if record['kept'] else 'dropped'})" if gate is not None else ""))
+    return data._replace(learning_set=learning_set, rounds=tuple(rounds)), fitted
+
+
+def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
+    """Fit the surrogate on ``data`` (the best of ``[iterate.check] candidates`` fits when
+    more than one) and, if ``[iterate]`` asks, refine it by iterative learning; returns
+    ``(data, fitted)``."""
+    gate, check = setup.config.iterate.check, None
+    if gate is not None and gate.candidates > 1:
+        judged, chosen, fitted, check = select_candidate(setup, data, progress)
+        record = RoundRecord(round=0, kept=True, candidates=tuple(judged), chosen=chosen,
+                             plant_samples=sum(c["plant_samples"] for c in judged),
+                             test_mae=fitted.metrics["mae"],
+                             check_states_held_out=not gate.learn_from_checks)
+        data = data._replace(rounds=data.rounds + (record,))
+    else:
+        fitted = fit_surrogate(data.learning_set, setup, data.split, progress=progress)
+    if setup.config.iterate.rounds:
+        data, fitted = iterate_learning(setup, data, fitted, progress, check)
+    return data, fitted

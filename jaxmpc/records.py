@@ -1,0 +1,158 @@
+"""What a run leaves: its metrics, its figures and its output folder, written atomically
+(:func:`jaxmpc.persistence.atomic_folder`: a folder with ``metrics.json`` in it is complete).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from jaxmpc._version import code_version
+from jaxmpc.closed_loop import failed_scenarios
+from jaxmpc.diagnostics import window_means
+from jaxmpc.persistence import atomic_folder, save_controller
+from jaxmpc.pipeline import Evaluation, Trained
+from jaxmpc.scenarios import window_values
+
+
+def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
+    """The metrics of a run (``metrics.json``): per scenario and averaged over scenarios
+    (failed ones left out), with fractions of every reference value the plant spec names,
+    the fit's test scores, the data's size, the timings and the settings as resolved."""
+    setup, fitted, data_info = trained.setup, trained.fitted, trained.data.info()
+    result, scenarios = evaluation.result, evaluation.scenarios
+    config, spec = setup.config, setup.spec
+    windows = config.closed_loop.report_windows(spec)
+    per_state = window_means(result.y, setup.plant.tau, windows)
+    for row, values in zip(per_state, window_values(result, setup, windows)):
+        row.update(values)
+    horizon = config.features.horizon
+    n_control_steps = result.y.shape[1] - horizon
+    failures = failed_scenarios(result, scenarios.initial_states)
+    failed = {f["scenario"] for f in failures}
+    for i, row in enumerate(per_state):
+        row["initial_state"] = scenarios.initial_states[i]
+        row["seed"] = int(scenarios.seeds[i])
+        row["mean_evals_per_step"] = float(result.n_evals[i, horizon:].mean())
+        row["solver_failures"] = int(np.count_nonzero(result.solver_status[i]))
+        row["plant_status"] = int(result.plant_status[i])
+        row["guarded_steps"] = int(np.count_nonzero(result.guarded[i]))
+        # Decisions the consistency guard confined to a trust box smaller than the input box.
+        row["trust_shrunk_steps"] = int(np.count_nonzero(result.trust_radius[i] < 1.0))
+        row["max_drift"] = float(np.max(result.drift[i]))
+        gap = result.predicted_cost[i] - result.realised_cost[i]
+        finite = np.any(np.isfinite(gap))
+        row["mean_abs_cost_gap"] = float(np.nanmean(np.abs(gap))) if finite else None
+        # Signed, realised minus predicted: > 0 when the controller realises worse than it
+        # predicts (the winner's curse of a searched learned cost).
+        row["mean_cost_gap"] = float(np.nanmean(-gap)) if finite else None
+        row["failed"] = i in failed
+    keys = [k for k in per_state[0] if k.startswith("mean_y_")]
+    kept = [row for row in per_state if not row["failed"]] or per_state
+    averages = {k: float(np.mean([row[k] for row in kept])) for k in keys}
+    worst = {k: float(np.min([row[k] for row in kept])) for k in keys}
+    value_keys = [k for k in per_state[0] if k.startswith("value_")]
+    average_value = {k: float(np.mean([row[k] for row in kept])) for k in value_keys}
+    gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
+    return {
+        "name": config.name,
+        "plant": setup.plant.name,
+        "integrator": setup.plant.integrator,
+        "tau": setup.plant.tau,
+        "initial_states": scenarios.initial_states,
+        "n_scenarios": len(per_state),
+        "windows": [list(w) for w in windows],
+        "per_state": per_state,
+        "failed_scenarios": failures,
+        "guarded_steps": int(sum(row["guarded_steps"] for row in per_state)),
+        "trust_shrunk_steps": int(sum(row["trust_shrunk_steps"] for row in per_state)),
+        "mean_abs_cost_gap": float(np.mean(gaps)) if gaps else None,
+        "average": averages,
+        "worst": worst,
+        "average_value": average_value,
+        "references": dict(spec.references),
+        "fraction_of": {name: {k: v / value for k, v in averages.items()}
+                        for name, value in spec.references.items()},
+        "surrogate": {
+            "kind": fitted.kind.name,
+            "test_mae": fitted.metrics["mae"],
+            "test_r2": fitted.metrics["r2"],
+            **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},
+        },
+        "data": data_info,
+        "timing": {
+            **timing,
+            "closed_loop_s_per_step": timing["closed_loop_s"] / n_control_steps,
+        },
+        "config": config.to_dict(),
+        "code": code_version(),  # which code measured it (a study reuses a run only if same)
+        # The settings as resolved (defaults filled in), beside the config as written.
+        # (through JSON, so that the returned dict equals what metrics.json says)
+        "settings": json.loads(json.dumps({
+            "controller": dataclasses.asdict(config.controller),
+            "surrogate": {"kind": fitted.kind.name,
+                          **dataclasses.asdict(config.surrogate.settings)}})),
+    }
+
+
+def check_output_dir(out_dir: str | Path, force: bool = False) -> Path:
+    """``out_dir`` as a path whose parent is writable (created if missing); ``ValueError``
+    if it is a file, not writable, or (with ``force=False``) already holds a run."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
+    if out.exists() and not force and any(out.iterdir()):
+        raise ValueError(f"--out {str(out)!r} already holds files; pass --force to replace "
+                         f"it")
+    parent = out.resolve().parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ValueError(f"--out {str(out)!r}: cannot create {str(parent)!r} ({err})") from err
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {str(out)!r}: {str(parent)!r} is not writable")
+    return out
+
+
+def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
+    """The run's figures: the learning record, the fit, the closed loops (the first 12
+    scenarios) and their diagnostics."""
+    from jaxmpc import plots as figures  # matplotlib only where figures are made
+
+    setup, data, fitted = trained.setup, trained.data, trained.fitted
+    result, scenarios = evaluation.result, evaluation.scenarios
+    config, plant = setup.config, setup.plant
+    search = config.controller.search
+    figures.plot_learning_data(data.y, data.u, plant.tau, out / "learning_data.png")
+    figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
+                     out / "fit.png", title=fitted.kind.name)
+    # At most 12 panels: a large sweep shows its first scenarios (all are in the files).
+    shown = slice(0, min(12, scenarios.x0s.shape[0]))
+    shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
+    shown_states = scenarios.initial_states[shown]
+    figures.plot_closed_loop_grid(
+        shown_result.y, shown_result.u, plant.tau, shown_states, setup.spec.references,
+        out / "closed_loop.png",
+        title=f"{config.name}: {fitted.kind.name}, {search.solver}, knots "
+              f"{tuple(config.controller.profile.knots)}, {search.n_starts} start(s), {search.budget}",
+    )
+    figures.plot_diagnostics(shown_result, plant.tau, shown_states,
+                             config.guard.drift_threshold, out / "diagnostics.png")
+
+
+def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict,
+              plots: bool = True) -> None:
+    """Write ``closed_loop.npz``, ``controller.npz`` (for :func:`jaxmpc.load_controller`),
+    the figures and, last, ``metrics.json`` into ``out``, as one atomic folder."""
+    with atomic_folder(out) as folder:
+        np.savez_compressed(folder / "closed_loop.npz", **evaluation.result._asdict())
+        save_controller(folder / "controller.npz", trained.controller, trained.params)
+        if plots:
+            write_figures(folder, trained, evaluation)
+        # Last: a folder with metrics.json in it is a complete run.
+        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))

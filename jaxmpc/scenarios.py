@@ -1,0 +1,262 @@
+"""Closed-loop scenarios: which initial states, seeds and windows a run is judged on, and
+the batched closed loop over them (compiled once per shape, run in waves).
+
+``[closed_loop]`` is :class:`ClosedLoopConfig`; :func:`build_scenarios` turns it into the
+arrays the batched loop takes, and :func:`run_closed_loop` runs them for a prepared
+:class:`~jaxmpc.pipeline.Setup` (anything with ``config``, ``spec``, ``plant`` and ``cost``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxmpc._checks import finite_box, finite_positive, positive_int
+from jaxmpc.closed_loop import (
+    ClosedLoopResult,
+    batched_closed_loop,
+    default_device_batch,
+    run_in_chunks,
+)
+from jaxmpc.diagnostics import window_key
+from jaxmpc.excitation import random_piecewise_constant
+from jaxmpc.guard import Guard
+from jaxmpc.plant import check_rk4_stability
+
+
+@dataclasses.dataclass(frozen=True)
+class ClosedLoopConfig:
+    """Closed-loop scenarios (``[closed_loop]``): ``t_final`` time units from each initial
+    state, once per seed.
+
+    The initial states are ``initial_states`` (empty: the plant spec's), plus a grid over the
+    box ``[state_lo, state_hi]``, plus ``n_random_states`` uniform draws from that box.
+
+    Attributes:
+        t_final: length of each closed loop, in time units. Constraint: finite, longer than
+            the horizon's warm-up.
+        seed: draws the warm-up input and the search keys (and the random states unless
+            ``state_seed``). Constraint: >= 0.
+        initial_states: listed initial states ``(S, n_x)``; empty: the plant spec's (when no
+            grid or random states are asked for).
+        state_grid: points per state coordinate of a grid over the box. Constraint: one
+            count >= 1 per coordinate.
+        n_random_states: uniform draws from the box. Constraint: >= 0.
+        state_lo: the box's lower corner (empty: the plant spec's). Constraint: finite,
+            <= state_hi.
+        state_hi: the box's upper corner (empty: the plant spec's). Constraint: finite.
+        seeds: run every state once per seed (empty: ``seed`` alone).
+        chunk_size: run the scenarios this many at a time (memory); 0: all at once.
+            Constraint: >= 0.
+        windows: the ``[start, end]`` time windows the report averages over (empty: the
+            spec's, else the second half of the run). Constraint: start < end.
+        state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
+            its states while the run's seeds change. Constraint: >= 0.
+        cpu_devices: JAX CPU devices the scenarios are dealt to (0: one per core;
+            :func:`jaxmpc.closed_loop.use_cpu_cores`), set by ``jaxmpc run`` and ``jaxmpc
+            study`` before the process's first JAX computation (a library caller does it the
+            same way). The decisions do not depend on it. Constraint: >= 0.
+        device_batch: scenarios per wave, the shape each device computes at a time (0: the
+            scenarios split in one wave per CPU core,
+            :func:`jaxmpc.closed_loop.default_device_batch`). The decisions depend on it,
+            not on ``cpu_devices`` or ``chunk_size``. Constraint: >= 0.
+    """
+
+    t_final: float = 10.0
+    seed: int = 1
+    initial_states: tuple[tuple[float, ...], ...] = ()
+    state_grid: tuple[int, ...] = ()
+    n_random_states: int = 0
+    state_lo: tuple[float, ...] = ()
+    state_hi: tuple[float, ...] = ()
+    seeds: tuple[int, ...] = ()
+    chunk_size: int = 0
+    windows: tuple[tuple[float, ...], ...] = ()
+    state_seed: int | None = None
+    cpu_devices: int = 0
+    device_batch: int = 0
+
+    def __post_init__(self):
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.seed, "seed", minimum=0)
+        for i, seed in enumerate(self.seeds):
+            positive_int(seed, f"seeds[{i}]", minimum=0)
+        finite_box(self.state_lo, "state_lo")
+        finite_box(self.state_hi, "state_hi")
+        positive_int(self.cpu_devices, "cpu_devices", minimum=0)
+        positive_int(self.device_batch, "device_batch", minimum=0)
+        positive_int(self.n_random_states, "n_random_states", minimum=0)
+        if self.state_seed is not None:
+            positive_int(self.state_seed, "state_seed", minimum=0)
+        positive_int(self.chunk_size, "chunk_size", minimum=0)
+        for i, n in enumerate(self.state_grid):
+            positive_int(n, f"state_grid[{i}]")
+        for window in self.windows:
+            if len(window) != 2 or not window[0] < window[1]:
+                raise ValueError(f"windows must be [start, end] pairs with start < end; "
+                                 f"got {window!r}")
+
+    def scenario_states(self, spec) -> np.ndarray:
+        """All initial states ``(S, n_x)`` for the plant ``spec``: the listed ones (or the
+        spec's), then the grid, then the draws; ``ValueError`` naming ``closed_loop.*``."""
+        n_x = spec.plant.n_x
+        listed = self.initial_states or (spec.initial_states
+                                         if not (self.state_grid or self.n_random_states)
+                                         else ())
+        parts = [spec.plant.check_state(listed, "closed_loop.initial_states")] if listed else []
+        if self.state_grid or self.n_random_states:
+            lo = np.asarray(self.state_lo or spec.state_lo, float)
+            hi = np.asarray(self.state_hi or spec.state_hi, float)
+            if lo.shape != (n_x,) or hi.shape != (n_x,) or not np.all(lo <= hi):
+                raise ValueError(f"closed_loop.state_lo / state_hi must be a box of {n_x} "
+                                 f"coordinates (lo <= hi) for a grid or random states (the "
+                                 f"plant spec gives none); got {lo.tolist()}, {hi.tolist()}")
+            if self.state_grid:
+                if len(self.state_grid) != n_x:
+                    raise ValueError(f"closed_loop.state_grid needs one count per state "
+                                     f"coordinate ({n_x}); got {list(self.state_grid)!r}")
+                axes = [np.linspace(a, b, n) for a, b, n in zip(lo, hi, self.state_grid)]
+                parts.append(np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, n_x))
+            if self.n_random_states:
+                rng = np.random.default_rng(
+                    self.seed if self.state_seed is None else self.state_seed)
+                parts.append(rng.uniform(lo, hi, size=(self.n_random_states, n_x)))
+        if not parts:
+            raise ValueError("closed_loop: no initial states (initial_states is empty, the "
+                             "plant spec gives none, and no state_grid or n_random_states)")
+        return np.concatenate(parts)
+
+    def scenario_seeds(self) -> tuple[int, ...]:
+        return self.seeds or (self.seed,)
+
+    def report_windows(self, spec) -> list[tuple[float, float]]:
+        """The windows clipped to the run (``[0, t_final]`` if none is left)."""
+        t = self.t_final
+        windows = self.windows or spec.windows or ((0.5 * t, t),)
+        clipped = [(float(a), float(min(b, t))) for a, b in windows if min(b, t) > a]
+        return clipped or [(0.0, t)]
+
+
+
+class Scenarios(NamedTuple):
+    """The closed-loop scenarios of a config: ``S`` initial states times the seeds."""
+
+    x0s: jax.Array  # (B, n_x), B = S * n_seeds, seed-major
+    warmup: jax.Array  # (B, N, n_u)
+    keys: jax.Array  # (B,) search keys
+    seeds: np.ndarray  # (B,) the seed of each scenario
+
+    @property
+    def initial_states(self) -> list[list[float]]:
+        return np.asarray(self.x0s).tolist()
+
+
+def build_scenarios(setup, scenarios: ClosedLoopConfig | None = None) -> Scenarios:
+    """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``:
+    every initial state once per seed (one seed: the states in order)."""
+    config, plant = setup.config, setup.plant
+    scenarios = scenarios or config.closed_loop
+    states = scenarios.scenario_states(setup.spec)
+    ex, n, horizon = config.excitation, states.shape[0], config.features.horizon
+    draw = jax.jit(jax.vmap(lambda k: random_piecewise_constant(
+        k, horizon, plant.u_lo, plant.u_hi, ex.min_duration, ex.max_duration)))
+    x0s, warmups, search, seeds = [], [], [], []
+    for seed in scenarios.scenario_seeds():
+        keys = jax.random.split(jax.random.PRNGKey(seed), 2 * n)
+        x0s.append(states)
+        warmups.append(draw(keys[:n]))
+        search.append(keys[n:])
+        seeds.append(np.full(n, seed))
+    return Scenarios(jnp.asarray(np.concatenate(x0s)), jnp.concatenate(warmups),
+                     jnp.concatenate(search), np.concatenate(seeds))
+
+
+#: Compiled closed loops of this process, newest last: the check runs of every round of
+#: iterative learning are the same computation on other parameter values (a refit changes the
+#: numbers, not the shapes), so one compilation serves them all. The key holds the objects
+#: themselves (compared by identity) and the shapes of every argument.
+_COMPILED: list = []
+_COMPILED_KEEP = 8
+
+
+def _shapes(tree) -> tuple:
+    leaves, treedef = jax.tree_util.tree_flatten(tree)
+    return (treedef, tuple((np.shape(a), str(np.asarray(a).dtype) if not hasattr(a, "dtype")
+                            else str(a.dtype)) for a in leaves))
+
+
+def compiled_loops() -> int:
+    """How many compiled closed loops this process keeps (at most 8, newest last)."""
+    return len(_COMPILED)
+
+
+def clear_compiled_loops() -> None:
+    """Forget every compiled closed loop: the next run compiles afresh."""
+    _COMPILED.clear()
+
+
+def _compiled_loop(setup, controller, params, n_steps: int, wave: int,
+                   inputs, guard):
+    """The compiled batched closed loop for these objects and shapes, compiled once."""
+    objects = (setup.plant, controller, setup.cost)
+    shapes = (n_steps, wave, _shapes(params), _shapes(inputs), _shapes(guard),
+              tuple(jax.devices()))
+    for cached_objects, cached_shapes, compiled in _COMPILED:
+        if all(a is b for a, b in zip(cached_objects, objects)) and cached_shapes == shapes:
+            return compiled
+    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
+                              device_batch=wave)
+    compiled = run.compile(params, *inputs, guard)
+    _COMPILED.append((objects, shapes, compiled))
+    del _COMPILED[:-_COMPILED_KEEP]
+    return compiled
+
+
+def run_closed_loop(setup, controller, params, guard: Guard | None = None,
+                    progress: bool = False, scenarios: Scenarios | None = None,
+                    scenario_config: ClosedLoopConfig | None = None):
+    """Compile and run the batched closed loop over all scenarios, in waves of
+    ``device_batch`` scenarios (default: :func:`~jaxmpc.closed_loop.default_device_batch` of
+    all of them) dealt to the JAX devices, ``chunk_size`` (rounded up to whole waves) at a
+    time if set; returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
+    numbers depend on the wave size only: not on the device count, nor on the chunks."""
+    scenario_config = scenario_config or setup.config.closed_loop
+    n_steps = int(round(scenario_config.t_final / setup.plant.tau))
+    if scenarios is None:
+        scenarios = build_scenarios(setup, scenario_config)
+    x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
+    check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
+    n = x0s.shape[0]
+    # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
+    wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
+            or default_device_batch(n))
+    waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
+    chunk = min(waves_per_chunk * wave, -(-n // wave) * wave)
+    start = time.perf_counter()
+    compiled = _compiled_loop(setup, controller, params, n_steps, wave,
+                              (x0s[:chunk], warmup[:chunk], keys[:chunk]), guard)
+    compile_s = time.perf_counter() - start
+    start = time.perf_counter()
+    result = run_in_chunks(compiled, params, x0s, warmup, keys, guard, chunk, progress)
+    return result, compile_s, time.perf_counter() - start
+
+
+def window_values(result: ClosedLoopResult, setup, windows) -> list[dict]:
+    """Per scenario, the economic value ``-cost(y, u)`` of each window's whole record
+    (``{"value_<a>_<b>": float}``): the plant-independent score of a window, for any cost
+    (for a mean-type cost, the mean rate over the window; a terminal term of the cost then
+    weighs the window's last sample)."""
+    tau, out = setup.plant.tau, [dict() for _ in range(result.y.shape[0])]
+    times = np.arange(result.y.shape[1]) * tau
+    score = jax.jit(jax.vmap(lambda y, u: -setup.cost(y, u)))
+    for a, b in windows:
+        mask = (times >= a - 1e-9) & (times < b - 1e-9)
+        values = np.asarray(score(jnp.asarray(result.y[:, mask]), jnp.asarray(result.u[:, mask])))
+        for row, value in zip(out, values):
+            row[window_key("value", (a, b))] = float(value)
+    return out

@@ -1,0 +1,235 @@
+"""The pipeline's steps, each a function of typed values: prepare a config against its plant,
+collect the learning data, fit the surrogate, build the controller.
+
+:mod:`jaxmpc.pipeline` composes them into :func:`~jaxmpc.pipeline.train` and
+:func:`~jaxmpc.pipeline.evaluate` and exports them; :mod:`jaxmpc.iterate` refines a fit with
+closed-loop data. This module knows no plant, cost or surrogate by name: the config names
+them, :func:`prepare` resolves them (through :mod:`jaxmpc.registry` and the surrogate
+registry) and checks everything that needs the plant before any data are generated.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import TYPE_CHECKING, Any, Callable, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm.auto import tqdm
+
+from jaxmpc.closed_loop import ClosedLoopResult
+from jaxmpc.controller import Controller, make_controller
+from jaxmpc.costs import Cost
+from jaxmpc.diagnostics import fit_metrics
+from jaxmpc.excitation import n_segments_used
+from jaxmpc.learning_set import LearningSet, Split, build_learning_set
+from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, simulate
+from jaxmpc.scenarios import ClosedLoopConfig
+from jaxmpc.surrogates import SurrogateKind
+
+if TYPE_CHECKING:  # the config layer imports this module's users, not the other way
+    from jaxmpc.config import ExperimentConfig
+
+
+def enable_x64() -> None:
+    """Experiments run in float64: the stiff plant solve needs it at the default tolerances."""
+    jax.config.update("jax_enable_x64", True)
+
+
+class Setup(NamedTuple):
+    """A config resolved against its plant: everything a run needs, checked."""
+
+    config: ExperimentConfig
+    spec: PlantSpec
+    cost: Cost
+    surrogate: SurrogateKind
+
+    @property
+    def plant(self) -> Plant:
+        return self.spec.plant
+
+
+def prepare(config: ExperimentConfig) -> Setup:
+    """Resolve ``config``'s plant, cost and surrogate and check what needs the plant: the
+    cost's shapes, the initial states (length, finiteness), ``t_final`` against the horizon,
+    the excitation's start state and length, the guard's fallback, the iterative-learning
+    box. Cheap: no data are generated. Raises ``ValueError`` naming ``section.key``."""
+    enable_x64()
+    spec = config.plant.build(config.base_dir)
+    plant, horizon = spec.plant, config.features.horizon
+    cost = config.cost.build(horizon, plant.n_y, plant.n_u, config.base_dir)
+    x0 = config.excitation.x0 or spec.excitation_x0
+    if not x0:
+        raise ValueError("excitation.x0: the plant spec gives no excitation start state; "
+                         "set [excitation] x0")
+    plant.check_state(x0, "excitation.x0")
+    if config.excitation.n_samples < 2 * horizon + 1:
+        raise ValueError(f"excitation.n_samples = {config.excitation.n_samples} is too short "
+                         f"for horizon N = {horizon}: need at least 2N + 1 = {2 * horizon + 1}")
+    closed_loop_checks(config.closed_loop, spec, horizon, "closed_loop")
+    try:
+        config.guard.check(plant.n_u, plant.u_lo, plant.u_hi)
+    except ValueError as err:
+        raise ValueError(f"guard.{err}") from err
+    iterate = config.iterate
+    if iterate.rounds and iterate.n_states:
+        closed_loop_checks(iterate.collection(0), spec, horizon, "iterate")
+    if iterate.check is not None:
+        closed_loop_checks(iterate.check_scenarios(), spec, horizon, "iterate.check")
+    if iterate.rounds and iterate.warm_start and config.surrogate.surrogate.refit is None:
+        raise ValueError(f"iterate.warm_start = true continues each refit from the kept fit, "
+                         f"but surrogate kind {config.surrogate.kind!r} has no refit")
+    candidates = iterate.check.candidates if iterate.check is not None else 1
+    seeded = "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}
+    if candidates > 1 and not seeded:
+        raise ValueError(f"iterate.check.candidates = {candidates} varies the surrogate's "
+                         f"seed, but {type(config.surrogate.settings).__name__} has none")
+    return Setup(config, spec, cost, config.surrogate.surrogate)
+
+
+def closed_loop_checks(scenarios: ClosedLoopConfig, spec: PlantSpec, horizon: int,
+                       section: str) -> None:
+    """Raise ``ValueError`` naming ``section.*`` unless the scenarios fit the plant and run
+    past the warm-up of ``horizon`` samples."""
+    n_steps = int(round(scenarios.t_final / spec.plant.tau))
+    if n_steps <= horizon:
+        raise ValueError(f"{section}.t_final = {scenarios.t_final} is {n_steps} samples of "
+                         f"tau = {spec.plant.tau}: no longer than the warm-up of the horizon "
+                         f"N = {horizon}; nothing would be controlled")
+    try:
+        scenarios.scenario_states(spec)
+    except ValueError as err:
+        raise ValueError(str(err).replace("closed_loop.", f"{section}.")) from err
+
+
+def simulate_excitation(setup: Setup, n_chunks: int = 10, progress: bool = True):
+    """The excitation of the config and the open-loop response, ``(y: (T, n_y), u: (T,
+    n_u))``. Simulated in ``n_chunks`` scans (the same numbers as one scan) so that a
+    progress bar can move."""
+    plant, ex = setup.plant, setup.config.excitation
+    x0 = plant.check_state(ex.x0 or setup.spec.excitation_x0, "excitation.x0")[0]
+    plant.check(x0)
+    u = ex.signal(plant.u_lo, plant.u_hi)
+    run_chunk = jax.jit(lambda x, uc: simulate(plant, x, uc))
+    bounds = np.linspace(0, ex.n_samples, n_chunks + 1).astype(int)
+    x = jnp.asarray(x0)
+    ys = []
+    for a, b in tqdm(list(zip(bounds[:-1], bounds[1:])), desc="simulate excitation",
+                     disable=not progress):
+        xs, y_chunk, status = run_chunk(x, u[a:b])
+        if int(status) != PLANT_OK:
+            raise RuntimeError(f"plant solve failed during the excitation (samples {a}-{b})")
+        x = xs[-1]
+        ys.append(np.asarray(y_chunk))
+    return np.concatenate(ys), np.asarray(u)
+
+
+class LearningData(NamedTuple):
+    """The open-loop record ``y: (T, n_y)``, ``u: (T, n_u)``, its learning set and the split
+    of the record's windows (fixed for every later refit: rows appended by iterative
+    learning train), with how long each took and what iterative learning did."""
+
+    y: np.ndarray
+    u: np.ndarray
+    learning_set: LearningSet
+    split: Split
+    simulate_s: float
+    features_s: float
+    rounds: tuple = ()  # one jaxmpc.iterate.RoundRecord per round of iterative learning
+
+    def info(self) -> dict:
+        return {"n_samples": int(self.y.shape[0]), "n_segments": n_segments_used(self.u),
+                "plant_samples": int(self.y.shape[0])
+                + sum(r.plant_samples for r in self.rounds),
+                "n_windows": int(self.learning_set.features.shape[0]),
+                "n_train_windows": int(self.split.train.size),
+                "n_test_windows": int(self.split.test.size),
+                "iterate_rounds": [r.to_dict() for r in self.rounds]}
+
+
+def windows_of(setup: Setup, y, u) -> LearningSet:
+    """The learning set of one record ``y: (T, n_y)``, ``u: (T, n_u)`` under the config's
+    features, cost and stride (the same for the excitation and for closed-loop records)."""
+    config = setup.config
+    return build_learning_set(y, u, config.features, setup.cost,
+                              stride=config.learning.stride)
+
+
+def learning_data(setup: Setup, y, u, simulate_s: float = 0.0) -> LearningData:
+    """The :class:`LearningData` of a record ``y: (T, n_y)``, ``u: (T, n_u)`` (simulated or
+    measured): its windows and their split (``[learning]``)."""
+    start = time.perf_counter()
+    learning_set = windows_of(setup, y, u)
+    split = setup.config.learning.split_rows(learning_set, setup.config.features.horizon)
+    return LearningData(np.asarray(y), np.asarray(u), learning_set, split, simulate_s,
+                        time.perf_counter() - start)
+
+
+def collect_data(setup: Setup, progress: bool = True) -> LearningData:
+    """Excite the plant (``[excitation]``) and build the learning set and its split."""
+    start = time.perf_counter()
+    y, u = simulate_excitation(setup, progress=progress)
+    return learning_data(setup, y, u, time.perf_counter() - start)
+
+
+def concatenated(*sets: LearningSet | None) -> LearningSet | None:
+    """The rows of the given learning sets (``None``s skipped) in one; ``None`` if none."""
+    sets = [s for s in sets if s is not None]
+    if not sets:
+        return None
+    return LearningSet(*(np.concatenate(parts) for parts in zip(*sets)))
+
+
+def closed_loop_windows(result: ClosedLoopResult, setup: Setup) -> LearningSet:
+    """The learning-set windows of recorded closed-loop runs (warm-up included), one
+    trajectory at a time so that no window straddles two scenarios; failed plant solves are
+    left out."""
+    return concatenated(*(windows_of(setup, y, u) for y, u, status in
+                          zip(result.y, result.u, result.plant_status)
+                          if int(status) == PLANT_OK))
+
+
+class FittedSurrogate(NamedTuple):
+    """A fitted surrogate: its kind, parameters, what it was fitted from (the scikit-learn
+    forest, or ``None``), its test rows' true and predicted labels ``(n_test,)``, their
+    metrics and the fit's duration."""
+
+    kind: SurrogateKind
+    params: Any
+    reference: Any
+    test_true: np.ndarray
+    test_predicted: np.ndarray  # by the JAX surrogate's plain mean
+    metrics: dict
+    fit_s: float
+
+    @property
+    def predict(self) -> Callable:
+        return self.kind.predict
+
+
+def fit_surrogate(learning_set: LearningSet, setup: Setup, split: Split,
+                  progress: bool = False, init=None) -> FittedSurrogate:
+    """Fit on ``split``'s training rows (extended to ``learning_set``'s rows: appended rows
+    train) and score the plain mean on its test rows. ``init``: fitted parameters to
+    continue from (the kind's ``refit``) instead of a fresh fit."""
+    config, kind = setup.config, setup.surrogate
+    split = split.extended(len(learning_set.labels))
+    start = time.perf_counter()
+    rows = (learning_set.features[split.train], learning_set.labels[split.train],
+            config.surrogate.settings, progress)
+    fitted = kind.fit(*rows) if init is None else kind.refit(init, *rows)
+    fit_s = time.perf_counter() - start
+    mean_params = kind.mean_params(fitted.params)
+    predict_rows = jax.jit(jax.vmap(lambda f: kind.predict(mean_params, f)))
+    predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[split.test])))
+    true = learning_set.labels[split.test]
+    return FittedSurrogate(kind, fitted.params, fitted.reference, true, predicted,
+                           fit_metrics(true, predicted), fit_s)
+
+
+def build_controller(setup: Setup, fitted: FittedSurrogate) -> Controller:
+    """The receding-horizon controller of ``[controller]`` over ``fitted``'s predictor."""
+    return make_controller(setup.config.controller, fitted.predict, setup.plant.u_lo,
+                           setup.plant.u_hi, setup.plant.n_y)

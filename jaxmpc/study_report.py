@@ -1,0 +1,255 @@
+"""A study's summary and its one renderer: per variant, per data seed and over the seeds
+(:func:`summarise_study`), as Markdown (:func:`distribution_table`, :func:`per_seed_table`,
+``study.md``) and as a strip plot (:func:`plot_study`). ``benchmarks.report`` renders the
+committed study artifacts with the same functions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+
+from jaxmpc.config import CONFIG_FORMAT, ExperimentConfig
+from jaxmpc.diagnostics import window_key, window_label
+from jaxmpc.iterate import RoundRecord
+from jaxmpc.persistence import save_figure
+
+#: 2: configs of format 2 (``[iterate.check]``, ``[learning] split``), check-run names.
+STUDY_FORMAT = 2
+
+
+PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn")
+
+
+def package_versions() -> dict[str, str | None]:
+    """The installed version of each of :data:`PACKAGES` (``None``: not installed). The
+    project pins lower bounds only, so two installs can differ, and so can the numbers of
+    a long closed loop: the summary says which install measured them."""
+    from importlib import metadata
+
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def _spread(values) -> dict:
+    values = np.asarray(values, float)
+    return {"mean": float(values.mean()), "worst": float(values.min()),
+            "best": float(values.max()), "spread": float(values.max() - values.min()),
+            "std": float(values.std(ddof=1)) if values.size > 1 else 0.0}
+
+
+#: What a study keeps of each :class:`~jaxmpc.iterate.RoundRecord`.
+_ROUND_KEYS = ("round", "kept", "check_before", "check_after", "check_states_held_out",
+               "plant_samples", "test_mae", "candidates", "chosen")
+
+
+def _round_summary(record: dict) -> dict:
+    full = RoundRecord.from_dict(record).to_dict()
+    return {k: full[k] for k in _ROUND_KEYS}
+
+
+def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
+    """Per variant: per data seed and over the seeds, from the runs' metrics
+    ``{(variant, seed): metrics}``. The headline is the last window."""
+    study = config.study
+    first = next(iter(runs.values()))
+    windows = [window_key(study.metric, w) for w in study.windows]
+    headline = windows[-1]
+    references = first["references"]
+    reference = study.reference or next(iter(references), "")
+    threshold = (study.collapse_fraction * references[reference]) if reference else None
+    variants = {}
+    for name in study.variants:
+        seeds = []
+        for seed in study.data_seeds:
+            m = runs[name, seed]
+            rows = m["per_state"]
+            values = {w: [row[w] for row in rows] for w in windows}
+            gaps = [row["mean_cost_gap"] for row in rows if row.get("mean_cost_gap") is not None]
+            worst = int(np.argmin(values[headline]))
+            seeds.append({
+                "data_seed": seed,
+                "mean": {w: float(np.mean(v)) for w, v in values.items()},
+                "worst": {w: float(np.min(v)) for w, v in values.items()},
+                "worst_state": rows[worst]["initial_state"],
+                "n_collapsed": (int(np.sum(np.asarray(values[headline]) < threshold))
+                                if threshold is not None else None),
+                "n_failed": int(sum(row["failed"] for row in rows)),
+                "mean_cost_gap": float(np.mean(gaps)) if gaps else None,
+                "plant_samples": m["data"]["plant_samples"],
+                "guarded_steps": m["guarded_steps"],
+                "trust_shrunk_steps": m.get("trust_shrunk_steps", 0),
+                "per_state": values[headline],
+                # What iterative learning ran and kept (round 0: the candidate fits).
+                "rounds": [_round_summary(r) for r in m["data"]["iterate_rounds"]],
+                "test_mae": m["surrogate"]["test_mae"],
+                "closed_loop_s": m["timing"]["closed_loop_s"],
+                "fit_s": m["timing"]["fit_s"],
+            })
+        over = {w: _spread([s["mean"][w] for s in seeds]) for w in windows}
+        variants[name] = {
+            "overrides": study.variants[name],
+            "seeds": seeds,
+            "over_seeds": over,
+            "worst_scenario": float(min(s["worst"][headline] for s in seeds)),
+            "n_collapsed": (sum(s["n_collapsed"] for s in seeds)
+                            if threshold is not None else None),
+            "max_plant_samples": max(s["plant_samples"] for s in seeds),
+        }
+    return {
+        "format": STUDY_FORMAT,
+        "config_format": CONFIG_FORMAT,
+        "name": config.name,
+        "plant": first["plant"],
+        "study": json.loads(json.dumps(dataclasses.asdict(study))),
+        "n_states": len(first["per_state"]),
+        "initial_states": first["initial_states"],
+        "windows": [list(w) for w in study.windows],
+        "headline": headline,
+        "references": references,
+        "reference": reference,
+        "collapse_threshold": threshold,
+        "config": config.to_dict(),
+        "packages": package_versions(),
+        "variants": variants,
+    }
+
+
+def _state_range(variant: dict, summary: dict) -> float:
+    """How far apart a seed's initial states end: the range of the per-state headline values
+    within each seed (collapsed scenarios left out: the count says those), averaged over the
+    seeds."""
+    ranges = []
+    for seed in variant["seeds"]:
+        threshold = summary["collapse_threshold"]
+        kept = [v for v in seed["per_state"] if threshold is None or v >= threshold]
+        ranges.append(max(kept) - min(kept) if kept else 0.0)
+    return sum(ranges) / len(ranges)
+
+
+def distribution_table(summary: dict) -> str:
+    """Markdown: per variant, the headline over the seeds (mean with its fraction of the
+    reference, worst and best seed, spread), the range over states, the worst scenario, the
+    collapsed scenarios, the other windows, the cost gap and the plant samples; the
+    perfect-model yardstick as a last row when the summary has one."""
+    headline, metric = summary["headline"], summary["study"]["metric"]
+    others = [window_key(metric, w) for w in summary["windows"]][:-1]
+    name = "mean y" if metric == "mean_y" else "value"
+    reference = summary["references"].get(summary["reference"])
+
+    def of(value):
+        return f" ({value / reference:.3f})" if reference else ""
+
+    lines = [f"| variant | {name} {window_label(headline)} over seeds"
+             + (f" (of {reference:g})" if reference else "") + " | worst seed | best seed | "
+             f"spread | range over states | worst scenario | collapsed | "
+             + " | ".join(f"{name} {window_label(w)}" for w in others)
+             + " | cost gap | plant samples / seed |",
+             "|---" * (10 + len(others)) + "|"]
+    for variant, v in summary["variants"].items():
+        o = v["over_seeds"][headline]
+        gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
+        gap = f"{sum(gaps) / len(gaps):+.4f}" if gaps else ""
+        lines.append(
+            f"| {variant} | **{o['mean']:.4f}**{of(o['mean'])} | {o['worst']:.4f} | "
+            f"{o['best']:.4f} | {o['spread']:.4f} | {_state_range(v, summary):.4f} | "
+            f"{v['worst_scenario']:.4f}{of(v['worst_scenario'])} | {v['n_collapsed']} | "
+            + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
+            + f" | {gap} | {v['max_plant_samples']:,} |")
+    perfect = summary.get("perfect_model")
+    if perfect:
+        p = perfect["average"]
+        lines.append(f"| {perfect['name']} (no data; the yardstick) | **{p[headline]:.4f}**"
+                     f"{of(p[headline])} | | | | | "
+                     f"{min(r[headline] for r in perfect['per_state']):.4f} | | "
+                     + " | ".join(f"{p[w]:.4f}" for w in others) + " | | |")
+    n_seeds = len(summary["study"]["data_seeds"])
+    threshold = summary["collapse_threshold"]
+    return ("\n".join(lines)
+            + f"\n\n{n_seeds} data seeds x {summary['n_states']} initial states per variant "
+              f"({n_seeds * summary['n_states']} closed loops of "
+              f"{summary['study']['t_final']:g} time units each); "
+            + (f"collapsed: headline below {threshold:.4f}; " if threshold is not None else "")
+            + "range over states: the highest minus the lowest state's headline within a "
+              "seed (collapsed scenarios left out), averaged over the seeds; cost gap: "
+              "realised minus predicted horizon cost, averaged over the scenarios' steps.")
+
+
+def per_seed_table(summary: dict) -> str:
+    """Markdown: per variant, each seed's mean and worst state over the headline window
+    (with the collapsed scenarios and the fraction of the perfect model where known)."""
+    headline = summary["headline"]
+    seeds = summary["study"]["data_seeds"]
+    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
+                                         for s in seeds) + " |",
+             "|---" * (len(seeds) + 1) + "|"]
+    for name, v in summary["variants"].items():
+        lines.append(f"| {name} | " + " | ".join(
+            f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
+            + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
+            + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
+               if "fraction_of_perfect_model" in s else "")
+            for s in v["seeds"]) + " |")
+    return "\n".join(lines)
+
+
+def study_table(summary: dict) -> str:
+    """``study.md``: the study's name and states, :func:`distribution_table` and
+    :func:`per_seed_table`."""
+    return (f"{summary['name']}: {summary['n_states']} initial states per seed, headline "
+            f"{window_label(summary['headline'])}\n\n" + distribution_table(summary)
+            + "\n\n" + per_seed_table(summary) + "\n")
+
+
+def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None) -> None:
+    """A strip plot per variant of every scenario's headline mean, coloured by data seed,
+    with each seed's mean, the spec's reference values and ``extra_lines`` (``{label:
+    value}``, e.g. a perfect-model yardstick)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(summary["variants"])
+    fig, ax = plt.subplots(figsize=(max(5.0, 1.8 * len(names) + 2), 4))
+    rng = np.random.default_rng(0)  # jitter only
+    for i, name in enumerate(names):
+        seeds = summary["variants"][name]["seeds"]
+        for j, s in enumerate(seeds):
+            x = i + (j - (len(seeds) - 1) / 2) * 0.12
+            values = np.asarray(s["per_state"])
+            ax.scatter(x + rng.uniform(-0.03, 0.03, values.size), values, s=8, alpha=0.6,
+                       color=f"C{j}", label=f"seed {s['data_seed']}" if i == 0 else None)
+            ax.plot([x - 0.05, x + 0.05], [values.mean()] * 2, color="k", lw=1.5)
+    lines = {**summary["references"], **(extra_lines or {})}
+    for k, (ref, value) in enumerate(lines.items()):
+        ax.axhline(value, color="grey", ls=("--", ":", "-.")[k % 3], lw=1, label=ref)
+    ax.set_xticks(range(len(names)), names, rotation=15, fontsize=8)
+    metric = "mean y" if summary["study"]["metric"] == "mean_y" else "value (-cost)"
+    ax.set_ylabel(f"{metric} over {window_label(summary['headline'])} per scenario")
+    ax.set_title(f"{summary['name']}: {len(summary['study']['data_seeds'])} data seeds x "
+                 f"{summary['n_states']} initial states", fontsize=9)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    save_figure(fig, path)  # atomic: a killed run never leaves half a figure
+    plt.close(fig)
+
+
+def with_yardstick(summary: dict, yardstick: dict) -> dict:
+    """``summary`` with ``yardstick`` (``{"name", "average", "per_state", "run_s"}`` on the
+    study's states and windows) as its ``perfect_model``, and each seed's fraction of it."""
+    headline = summary["headline"]
+    summary = {**summary, "perfect_model": yardstick}
+    for variant in summary["variants"].values():
+        for seed in variant["seeds"]:
+            seed["fraction_of_perfect_model"] = (seed["mean"][headline]
+                                                 / yardstick["average"][headline])
+    return summary

@@ -1,0 +1,106 @@
+"""The settings of the layers that run one config many times: ``[sweep]`` (one run per value
+of a parameter, :func:`jaxmpc.experiment.run_sweep`) and ``[study]`` (data seeds x initial
+states, :mod:`jaxmpc.study`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+
+from jaxmpc._checks import finite_positive, positive_int
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepConfig:
+    """A sweep (``[sweep]``): run the experiment once per value of ``parameter``. Runs that
+    share data (same plant, cost, excitation, features and learning sections) reuse it, and
+    the same fitted surrogate where the surrogate section is the same too.
+
+    Attributes:
+        parameter: a dotted config path, e.g. ``"cost.options.alpha"`` or
+            ``"controller.profile.knots"``; empty: no sweep. Constraint: ``section.key``,
+            given with ``values``.
+        values: the values, one run each.
+    """
+
+    parameter: str = ""
+    values: tuple[typing.Any, ...] = ()
+
+    def __post_init__(self):
+        if bool(self.parameter) != bool(self.values):
+            raise ValueError(f"sweep needs both parameter and values; got "
+                             f"parameter={self.parameter!r}, values={self.values!r}")
+        if self.parameter:
+            section, _, key = self.parameter.partition(".")
+            if not key or section in ("sweep", "name"):
+                raise ValueError(f"parameter must be 'section.key'; got {self.parameter!r}")
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    """A study (``[study]``, :func:`jaxmpc.study.run_study`): the config judged as a
+    distribution over data seeds x initial states, every variant on the same seeds and
+    states. Each data seed sets the excitation's, the data split's, the surrogate's and the
+    iterative rounds' seeds.
+
+    Attributes:
+        data_seeds: the data seeds (empty: no study). Constraint: distinct, >= 0.
+        n_random_states: states drawn from the plant spec's box. Constraint: >= 0.
+        state_seed: seeds those states. Constraint: >= 0.
+        spec_states: include the plant spec's initial states.
+        t_final: length of each closed loop, in time units. Constraint: finite, > 0.
+        windows: the ``[start, end]`` windows reported; the last one is the headline.
+            Constraint: 0 <= start < end <= t_final.
+        reference: the spec's reference value a collapse is judged against (empty: its
+            first).
+        collapse_fraction: a scenario *collapses* when its headline is below this fraction
+            of the reference. Constraint: in [0, 1).
+        metric: ``"mean_y"`` (the mean of output 0 over a window) or ``"value"`` (``-cost``
+            of the window's record, for plants whose objective is not an output's mean).
+        variants: name -> dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``:
+            the config as it is). Constraint: at least one; keys outside ``[study]``.
+    """
+
+    data_seeds: tuple[int, ...] = ()
+    n_random_states: int = 20
+    state_seed: int = 2026
+    spec_states: bool = True
+    t_final: float = 30.0
+    windows: tuple[tuple[float, ...], ...] = ((2.0, 10.0), (6.0, 10.0), (10.0, 30.0))
+    reference: str = ""
+    collapse_fraction: float = 0.5
+    metric: str = "mean_y"
+    variants: dict = dataclasses.field(default_factory=lambda: {"as configured": {}})
+
+    def __post_init__(self):
+        for seed in self.data_seeds:
+            positive_int(seed, "data_seeds[i]", minimum=0)
+        if len(set(self.data_seeds)) != len(self.data_seeds):
+            raise ValueError(f"data_seeds must be distinct; got {list(self.data_seeds)!r}")
+        positive_int(self.n_random_states, "n_random_states", minimum=0)
+        positive_int(self.state_seed, "state_seed", minimum=0)
+        if not self.spec_states and not self.n_random_states:
+            raise ValueError("spec_states = false and n_random_states = 0 leave no initial "
+                             "states: set n_random_states > 0 or spec_states = true")
+        finite_positive(self.t_final, "t_final")
+        if not self.windows:
+            raise ValueError("windows must name at least one [start, end] window")
+        for window in self.windows:
+            if len(window) != 2 or not 0 <= window[0] < window[1] <= self.t_final:
+                raise ValueError(f"windows must be [start, end] pairs with 0 <= start < end "
+                                 f"<= t_final = {self.t_final:g}; got {list(window)!r}")
+        if not 0 <= self.collapse_fraction < 1:
+            raise ValueError(f"collapse_fraction must be in [0, 1); got "
+                             f"{self.collapse_fraction!r}")
+        if self.metric not in ("mean_y", "value"):
+            raise ValueError(f"metric must be 'mean_y' or 'value'; got {self.metric!r}")
+        if not self.variants:
+            raise ValueError("variants must name at least one variant ({} for the config)")
+        for name, overrides in self.variants.items():
+            if not isinstance(overrides, dict):
+                raise ValueError(f"variants.{name} must be a table of dotted overrides; got "
+                                 f"{overrides!r}")
+            for parameter in overrides:
+                if "." not in parameter or parameter.split(".")[0] in ("study", "name"):
+                    raise ValueError(f"variants.{name}: {parameter!r} must be a dotted "
+                                     f"'section.key' path outside [study]")

@@ -1,0 +1,327 @@
+"""Iterative learning and its check runs (``[iterate]``, ``[iterate.check]``)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import jaxmpc.gate as gate
+import jaxmpc.iterate as iterate
+from jaxmpc.config import config_from_dict, upgrade_recorded
+from jaxmpc.pipeline import (
+    build_controller,
+    collect_data,
+    fit_surrogate,
+    iterate_learning,
+    learn_surrogate,
+    prepare,
+    run_closed_loop,
+)
+from test_experiment import TINY, TINY_MLP
+
+CHECK = {"n_states": 2, "t_final": 1.5}
+
+
+def fitted_tiny(config_table):
+    setup = prepare(config_from_dict(config_table))
+    data = collect_data(setup, progress=False)
+    return setup, data, fit_surrogate(data.learning_set, setup, data.split)
+
+
+def scripted(monkeypatch, qualities, real=False):
+    """Replace the check runs' verdicts by ``qualities`` (the real runs too with ``real``);
+    returns the list the real checks are appended to."""
+    qualities, checked, run_checks = iter(qualities), [], gate.run_checks
+
+    def check(*args, **kwargs):
+        if real:
+            checked.append(run_checks(*args, **kwargs))
+            return checked[-1]._replace(quality=next(qualities))
+        return gate.CheckRun(next(qualities), 150)
+
+    monkeypatch.setattr(iterate, "run_checks", check)
+    return checked
+
+
+def recording_fit(monkeypatch):
+    """Record every refit's learning set and its ``init``; returns ``(sets, inits, fits)``."""
+    sets, inits, fits, real_fit = [], [], [], iterate.fit_surrogate
+
+    def fit(learning_set, setup, split, progress=False, init=None):
+        sets.append(learning_set)
+        inits.append(init)
+        fits.append(real_fit(learning_set, setup, split, progress, init=init))
+        return fits[-1]
+
+    monkeypatch.setattr(iterate, "fit_surrogate", fit)
+    return sets, inits, fits
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
+    from jaxmpc.costs import economic_cost
+    from jaxmpc.learning_set import build_learning_set
+    from jaxmpc.steps import closed_loop_windows
+
+    table = dict(TINY, iterate={"rounds": 1, "n_states": 3, "t_final": 1.0})
+    setup, data, fitted = fitted_tiny(table)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    n_open_loop = data.learning_set.labels.size
+    added = [r.windows_added for r in new_data.rounds]
+    # 3 states x 50 samples (warm-up included), each giving 50 - 2 * 20 windows, per round.
+    assert added == [3 * 10]
+    assert new_data.learning_set.labels.size == n_open_loop + sum(added)
+    np.testing.assert_array_equal(new_data.learning_set.features[:n_open_loop],
+                                  data.learning_set.features)
+    assert new_fit.params is not fitted.params
+    # The added windows are exactly those of the recorded first-round closed loop.
+    controller = build_controller(setup, fitted)
+    result, _, _ = run_closed_loop(setup, controller, fitted.params,
+                                   scenario_config=setup.config.iterate.collection(0))
+    first = build_learning_set(result.y[0], result.u[0], 20, economic_cost(0.0))
+    np.testing.assert_allclose(closed_loop_windows(result, setup).features[:10], first.features)
+    np.testing.assert_allclose(new_data.learning_set.labels[n_open_loop:n_open_loop + 10],
+                               first.labels)
+    info = new_data.info()
+    assert [r["round"] for r in info["iterate_rounds"]] == [1]
+    assert info["n_windows"] == n_open_loop + sum(added)
+    # The refit is scored on the open-loop record's test rows, the same as the first fit's.
+    np.testing.assert_array_equal(new_fit.test_true, fitted.test_true)
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_candidates_start_from_the_fit_whose_check_runs_are_best():
+    table = dict(TINY, iterate={"rounds": 1, "n_states": 2, "t_final": 1.0,
+                                "check": dict(CHECK, candidates=3)})
+    setup = prepare(config_from_dict(table))
+    data = collect_data(setup, progress=False)
+    new_data, new_fit = learn_surrogate(setup, data, progress=False)
+    selection, round_1 = new_data.rounds
+    # Each candidate is the config's fit with the surrogate seed seed + 1000 j, judged by the
+    # same check runs on the plant; the best starts the rounds.
+    qualities = []
+    for j, judged in enumerate(selection.candidates):
+        assert judged["seed"] == 1000 * j
+        seeded = setup._replace(config=setup.config.with_value("surrogate.forest.seed",
+                                                               1000 * j))
+        fitted = fit_surrogate(data.learning_set, seeded, data.split)
+        controller = build_controller(setup, fitted)
+        qualities.append(gate.run_checks(setup, controller, fitted.params).quality)
+    assert [c["check"] for c in selection.candidates] == qualities
+    assert selection.chosen == int(np.argmax(qualities))
+    assert round_1.check_before == max(qualities)
+    assert selection.check_states_held_out and round_1.check_states_held_out
+    # The check runs of all candidates are plant samples (3 x 2 states x 75), counted once.
+    assert selection.plant_samples == 3 * 150
+    assert round_1.plant_samples == 100 + 150
+    assert new_data.info()["plant_samples"] == 2500 + 450 + 250
+
+
+def test_the_check_table_is_the_switch_and_holds_its_own_settings():
+    config = config_from_dict(dict(TINY, iterate={"rounds": 1}))
+    assert config.iterate.check is None
+    config = config_from_dict(dict(TINY, iterate={"rounds": 1, "check": {}}))
+    assert config.iterate.check == gate.CheckSettings()
+    with pytest.raises(ValueError, match=r"\[iterate.check\] candidates must be an integer"):
+        config_from_dict(dict(TINY, iterate={"check": {"candidates": 0}}))
+    with pytest.raises(ValueError, match="unknown key.*keep_if_not_worse"):
+        config_from_dict(dict(TINY, iterate={"keep_if_not_worse": True}))
+    for flag in ("learn_from_checks", "pool_dropped_windows"):
+        with pytest.raises(ValueError, match=f"{flag} must be true or false"):
+            config_from_dict(dict(TINY, iterate={"rounds": 1, "check": {flag: 1}}))
+    # No collection loops only where the check runs are learned from.
+    with pytest.raises(ValueError, match="n_states must be an integer >= 1; got 0"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 0}))
+    config_from_dict(dict(TINY, iterate={"rounds": 1, "n_states": 0,
+                                         "check": {"learn_from_checks": True}}))
+
+
+def test_candidates_need_a_seeded_surrogate(monkeypatch):
+    import dataclasses
+
+    from jaxmpc.surrogates import SURROGATES, ForestSettings, register_surrogate
+
+    @dataclasses.dataclass(frozen=True)
+    class Unseeded:
+        spread_weight: float = 0.0
+
+    forest = SURROGATES["forest"]
+    monkeypatch.setitem(SURROGATES, "unseeded", dataclasses.replace(
+        forest, name="unseeded", settings=Unseeded))
+    table = dict(TINY, surrogate={"kind": "unseeded"},
+                 iterate={"check": {"candidates": 2}})
+    with pytest.raises(ValueError, match="iterate.check.candidates = 2 varies the surrogate"):
+        prepare(config_from_dict(table))
+    assert ForestSettings and register_surrogate  # the registry is the route for a user's kind
+
+
+def test_format_1_records_upgrade_to_the_check_table_and_the_shuffled_split():
+    recorded = {"iterate": {"rounds": 2, "keep_if_not_worse": True, "check_states": 6,
+                            "check_t_final": 20.0, "learn_from_checks": True},
+                "study": {"variants": {"a": {"iterate.keep_if_not_worse": True,
+                                             "iterate.check_states": 5,
+                                             "iterate.candidates": 3}}}}
+    upgraded = upgrade_recorded(recorded)
+    assert upgraded["iterate"] == {"rounds": 2, "check": {"n_states": 6, "t_final": 20.0,
+                                                          "learn_from_checks": True}}
+    assert upgraded["learning"] == {"split": "shuffled_windows"}
+    assert upgraded["study"]["variants"]["a"] == {"iterate.check.n_states": 5,
+                                                  "iterate.check.candidates": 3}
+    # keep_if_not_worse = false: the check keys did nothing, and go.
+    off = upgrade_recorded({"iterate": {"keep_if_not_worse": False, "check_states": 9}})
+    assert off["iterate"] == {}
+    assert recorded["iterate"]["keep_if_not_worse"]  # the record itself is not changed
+
+
+def test_round_records_read_the_names_of_earlier_versions():
+    old = {"round": 1, "kept": False, "held_out_before": 0.09, "held_out_after": 0.05,
+           "plant_samples": 300, "candidates": [{"seed": 0, "held_out": 0.1}]}
+    record = iterate.RoundRecord.from_dict(old)
+    assert (record.check_before, record.check_after) == (0.09, 0.05)
+    assert record.candidates == ({"seed": 0, "check": 0.1},)
+    assert iterate.RoundRecord.from_dict(record.to_dict()) == record
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_guarded_iterative_learning_keeps_only_rounds_that_do_not_hurt_the_check_runs():
+    table = dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0, "check": CHECK})
+    setup, data, fitted = fitted_tiny(table)
+    controller = build_controller(setup, fitted)
+    start = gate.run_checks(setup, controller, fitted.params).quality
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    rounds = new_data.rounds
+    assert rounds[0].check_before == start
+    quality = start
+    for r in rounds:
+        assert r.check_before == quality
+        assert r.kept == (r.check_after >= r.check_before)
+        quality = r.check_after if r.kept else quality
+    kept = sum(r.windows_added for r in rounds if r.kept)
+    assert new_data.learning_set.labels.size == data.learning_set.labels.size + kept
+    if not any(r.kept for r in rounds):
+        assert new_fit is fitted
+    # The check quality of the returned fit is the last kept one.
+    assert gate.run_checks(setup, controller, new_fit.params).quality == quality
+    # Collection and check runs are plant samples: 3 x 50 per round, 2 x 75 per check
+    # (the first check, before round 1, is counted in round 1).
+    assert [r.plant_samples for r in rounds] == [150 + 150 + 150, 150 + 150]
+    assert new_data.info()["plant_samples"] == 2500 + 450 + 300
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+@pytest.mark.parametrize("pool", [True, False])
+def test_a_dropped_rounds_windows_feed_later_refits_only_when_pooled(pool, monkeypatch):
+    table = dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0,
+                                "check": dict(CHECK, pool_dropped_windows=pool)})
+    setup, data, fitted = fitted_tiny(table)
+    # The check, scripted: the start, round 1 (worse: dropped), round 2 (kept).
+    scripted(monkeypatch, [0.5, 0.4, 0.6])
+    sets, _, _ = recording_fit(monkeypatch)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    first, second = new_data.rounds
+    assert (first.kept, second.kept) == (False, True)
+    n_open_loop, added = data.learning_set.labels.size, first.windows_added
+    carried = added if pool else 0  # the dropped round's windows
+    fitted_on = [s.labels.size for s in sets]
+    assert fitted_on == [n_open_loop + added, n_open_loop + carried + second.windows_added]
+    assert [r.windows_pooled for r in new_data.rounds] == [n_open_loop + carried, fitted_on[1]]
+    # The returned learning set is the one the kept fit learned from.
+    assert new_data.learning_set.labels.size == fitted_on[1]
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_rounds_learn_from_every_fits_check_runs(monkeypatch):
+    # No collection loops: each round learns from the check runs alone.
+    table = dict(TINY, iterate={"rounds": 3, "n_states": 0,
+                                "check": dict(CHECK, learn_from_checks=True)})
+    setup, data, fitted = fitted_tiny(table)
+    first_check = gate.run_checks(setup, build_controller(setup, fitted), fitted.params,
+                                  keep_windows=True)
+    # The real check runs, their verdicts scripted: the start, round 1 (kept), round 2
+    # (dropped), round 3 (kept).
+    checked = scripted(monkeypatch, [0.5, 0.6, 0.4, 0.7], real=True)
+    fitted_on, _, _ = recording_fit(monkeypatch)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    assert [r.kept for r in new_data.rounds] == [True, False, True]
+    # Trained on: the records say so.
+    assert not any(r.check_states_held_out for r in new_data.rounds)
+    n_open_loop = data.learning_set.labels.size
+    # Round 1 learns from the first fit's check runs (the same windows as run here), round 2
+    # from round 1's, round 3 from round 1's and the dropped round 2's: a dropped fit goes,
+    # its check runs stay.
+    c0, c1, c2, _ = (c.windows.labels.size for c in checked)
+    assert c0 == first_check.windows.labels.size > 0
+    np.testing.assert_array_equal(fitted_on[0].features[n_open_loop:],
+                                  first_check.windows.features)
+    assert [r.check_windows_added for r in new_data.rounds] == [c0, c1, c1 + c2]
+    assert [r.windows_added for r in new_data.rounds] == [c0, c1, c1 + c2]
+    assert [f.labels.size for f in fitted_on] == [n_open_loop + c0, n_open_loop + c0 + c1,
+                                                  n_open_loop + c0 + c1 + c2]
+    np.testing.assert_array_equal(fitted_on[2].features[-c2:], checked[2].windows.features)
+    assert new_data.learning_set is fitted_on[2] and new_fit.params is not fitted.params
+    # Only check runs used the plant: 2 states x 75 samples each time, the first check
+    # counted in round 1.
+    assert [r.plant_samples for r in new_data.rounds] == [150 + 150, 150, 150]
+    assert new_data.rounds[0].collection_mean_y is None
+
+
+def test_a_nan_check_fails_loudly_at_the_start_and_drops_a_refit_later(monkeypatch):
+    table = dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0, "check": CHECK})
+    setup, data, fitted = fitted_tiny(table)
+    scripted(monkeypatch, [math.nan])
+    with pytest.raises(RuntimeError, match="iterate.check: the check runs of the first fit "
+                                           "gave a NaN quality"):
+        iterate_learning(setup, data, fitted, progress=False)
+    # A refit whose check runs fail is dropped and recorded as failed; the next is judged
+    # against the kept fit's quality, not against NaN.
+    scripted(monkeypatch, [0.5, math.nan, 0.6])
+    new_data, _ = iterate_learning(setup, data, fitted, progress=False)
+    first, second = new_data.rounds
+    assert (first.kept, first.check_failed) == (False, True)
+    assert (second.kept, second.check_before, second.check_failed) == (True, 0.5, False)
+
+
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_warm_started_rounds_continue_from_the_kept_fit(monkeypatch):
+    table = dict(TINY_MLP, iterate={"rounds": 3, "n_states": 2, "t_final": 1.0,
+                                    "warm_start": True, "check": CHECK})
+    setup, data, fitted = fitted_tiny(table)
+    # The check, scripted: the start, round 1 (kept), round 2 (dropped), round 3.
+    scripted(monkeypatch, [0.5, 0.6, 0.4, 0.7])
+    _, inits, refits = recording_fit(monkeypatch)
+    new_data, new_fit = iterate_learning(setup, data, fitted, progress=False)
+    assert [r.kept for r in new_data.rounds] == [True, False, True]
+    # Round 1 continues from the first fit; rounds 2 and 3 from round 1's (round 2 dropped).
+    assert inits[0] is fitted.params
+    assert inits[1] is refits[0].params and inits[2] is refits[0].params
+    assert new_fit is refits[2]
+    # A continued fit keeps the standardisation its weights were trained in.
+    np.testing.assert_array_equal(new_fit.params.x_mean, fitted.params.x_mean)
+    assert float(new_fit.params.y_std) == float(fitted.params.y_std)
+
+
+def test_warm_start_needs_a_surrogate_that_can_be_refitted():
+    iterate_table = {"rounds": 1, "warm_start": True}
+    with pytest.raises(ValueError, match="iterate.warm_start .* 'forest' has no refit"):
+        prepare(config_from_dict(dict(TINY, iterate=iterate_table)))
+    prepare(config_from_dict(dict(TINY_MLP, iterate=iterate_table)))
+    with pytest.raises(ValueError, match="warm_start must be true or false"):
+        config_from_dict(dict(TINY_MLP, iterate={"rounds": 1, "warm_start": 1}))
+
+
+def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numbers():
+    # The check runs of iterative learning: the same controller on refitted parameters.
+    from jaxmpc.scenarios import clear_compiled_loops, compiled_loops
+
+    setup, data, first = fitted_tiny(TINY_MLP)
+    other = fit_surrogate(data.learning_set, setup._replace(
+        config=setup.config.with_value("surrogate.mlp.seed", 5)), data.split)
+    controller = build_controller(setup, first)
+    clear_compiled_loops()
+    run_closed_loop(setup, controller, first.params)
+    cached, _, _ = run_closed_loop(setup, controller, other.params)
+    assert compiled_loops() == 1  # the second run took the first one's executable
+    clear_compiled_loops()
+    fresh, _, _ = run_closed_loop(setup, controller, other.params)
+    for name in ("u", "y", "predicted_cost"):
+        np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name))
