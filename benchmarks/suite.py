@@ -334,55 +334,61 @@ def walk_sentence(evaluation: list[dict]) -> list[str]:
             "lock-step work.", ""]
 
 
+def _table(columns: list[str], rows: list[dict], cells) -> list[str]:
+    """A Markdown table of ``columns``, a row per entry of ``rows`` (``cells(row)``)."""
+    return (["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|"]
+            + ["| " + " | ".join(cells(r)) + " |" for r in rows] + [""])
+
+
 def evaluation_table(results: dict) -> list[str]:
-    lines = ["| model | one row, jit (us) | batched, per row (us) |", "|---|---|---|"]
-    lines += [f"| {r['model']} | {r['one_row_us']:.1f} | {r['batched_per_row_us']:.2f} |"
-              for r in results["evaluation"]]
-    return lines + ["", *walk_sentence(results["evaluation"])]
+    table = _table(["model", "one row, jit (us)", "batched, per row (us)"],
+                   results["evaluation"],
+                   lambda r: [r["model"], f"{r['one_row_us']:.1f}",
+                              f"{r['batched_per_row_us']:.2f}"])
+    return table + walk_sentence(results["evaluation"])
 
 
 def decision_table(results: dict) -> list[str]:
-    lines = ["Two threads (the default process) and pinned to one core (a subprocess, "
-             "`benchmarks/latency.py`; XLA then runs the decision on one thread).", "",
-             "| setting | paper's stack (ms) | jaxmpc forest (ms) | jaxmpc MLP (ms) | "
-             "forest, 1 core (ms) | MLP, 1 core (ms) | forest speed-up (1 core) |",
-             "|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['setting']} | {r['paper_stack_ms']:.0f} | {r['forest_ms']:.2f} | "
-              f"{r['mlp_ms']:.2f} | {r['forest_1core_ms']:.2f} | {r['mlp_1core_ms']:.2f} | "
-              f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x) |"
-              for r in results["decision"]]
-    return lines + [""]
+    return ["Two threads (the default process) and pinned to one core (a subprocess, "
+            "`benchmarks/latency.py`; XLA then runs the decision on one thread).", ""] + _table(
+        ["setting", "paper's stack (ms)", "jaxmpc forest (ms)", "jaxmpc MLP (ms)",
+         "forest, 1 core (ms)", "MLP, 1 core (ms)", "forest speed-up (1 core)"],
+        results["decision"],
+        lambda r: [r["setting"], f"{r['paper_stack_ms']:.0f}", f"{r['forest_ms']:.2f}",
+                   f"{r['mlp_ms']:.2f}", f"{r['forest_1core_ms']:.2f}",
+                   f"{r['mlp_1core_ms']:.2f}",
+                   f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x)"])
 
 
 def closed_loop_table(results: dict) -> list[str]:
-    lines = ["| setting | surrogate | compile (s) | run (s) | state-steps / s | evals / "
-             "decision | XLA memory (MB) | paper's stack (s, extrapolated) | speed-up |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['setting']} | {r['surrogate']} | {r['compile_s']:.1f} | {r['run_s']:.2f} "
-              f"| {r['state_steps_per_s']:.0f} | {r['evals_per_decision']:.0f} | "
-              f"{r['xla_memory_mb']:.1f} | {r['paper_stack_s']:.0f} | **{r['speedup']:.0f}x** |"
-              for r in results["closed_loop"]]
-    return lines + [""]
+    return _table(
+        ["setting", "surrogate", "compile (s)", "run (s)", "state-steps / s",
+         "evals / decision", "XLA memory (MB)", "paper's stack (s, extrapolated)", "speed-up"],
+        results["closed_loop"],
+        lambda r: [r["setting"], r["surrogate"], f"{r['compile_s']:.1f}", f"{r['run_s']:.2f}",
+                   f"{r['state_steps_per_s']:.0f}", f"{r['evals_per_decision']:.0f}",
+                   f"{r['xla_memory_mb']:.1f}", f"{r['paper_stack_s']:.0f}",
+                   f"**{r['speedup']:.0f}x**"])
 
 
 def states_table(results: dict) -> list[str]:
-    lines = ["| surrogate | states | per chunk | samples | compile (s) | run (s) | ms / "
-             "controlled step | state-steps / s | XLA memory per chunk (MB) |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['surrogate']} | {r['states']:,} | {r['chunk']} | {r['samples']} | "
-              f"{r['compile_s']:.1f} | {r['run_s']:.1f} | {r['ms_per_controlled_step']:.1f} | "
-              f"{r['state_steps_per_s']:,.0f} | {r['xla_memory_mb']:.1f} |"
-              for r in results["states"]]
-    return lines + [""]
+    return _table(
+        ["surrogate", "states", "per chunk", "samples", "compile (s)", "run (s)",
+         "ms / controlled step", "state-steps / s", "XLA memory per chunk (MB)"],
+        results["states"],
+        lambda r: [r["surrogate"], f"{r['states']:,}", str(r["chunk"]), str(r["samples"]),
+                   f"{r['compile_s']:.1f}", f"{r['run_s']:.1f}",
+                   f"{r['ms_per_controlled_step']:.1f}", f"{r['state_steps_per_s']:,.0f}",
+                   f"{r['xla_memory_mb']:.1f}"])
 
 
 def horizon_table(results: dict) -> list[str]:
-    lines = ["| N | forest depth | samples | run (s) | ms / controlled step | "
-             "state-steps / s |", "|---|---|---|---|---|---|"]
-    lines += [f"| {r['horizon']} | {r['forest_depth']} | {r['samples']} | {r['run_s']:.2f} | "
-              f"{r['ms_per_controlled_step']:.1f} | {r['state_steps_per_s']:.0f} |"
-              for r in results["horizon"]]
-    return lines + [""]
+    return _table(
+        ["N", "forest depth", "samples", "run (s)", "ms / controlled step", "state-steps / s"],
+        results["horizon"],
+        lambda r: [str(r["horizon"]), str(r["forest_depth"]), str(r["samples"]),
+                   f"{r['run_s']:.2f}", f"{r['ms_per_controlled_step']:.1f}",
+                   f"{r['state_steps_per_s']:.0f}"])
 
 
 #: ``results.json``'s one renderer: each section's title and table (``benchmarks.report``

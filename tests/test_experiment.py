@@ -81,6 +81,34 @@ def test_redesign_keeps_the_numbers_bit_for_bit(config, tmp_path):
             assert got[key] == pytest.approx(want[key], rel=1e-12, abs=0)
 
 
+def test_train_and_evaluate_make_the_decisions_of_jaxmpc_run(tmp_path):
+    # The public pipeline and the CLI are one route: the same config (the default time-block
+    # split, an MLP searched by multi-start Torczon + gradient) gives the same inputs.
+    import jaxmpc
+
+    config_file = tmp_path / "tiny.toml"
+    config_file.write_text('name = "tiny_mlp"\n[plant]\nname = "cstr"\n'
+                           '[plant.options]\nintegrator = "tsit5"\n'
+                           '[excitation]\nn_samples = 2500\nmax_duration = 20\n'
+                           '[features]\nhorizon = 20\n[surrogate]\nkind = "mlp"\n'
+                           '[surrogate.mlp]\nwidths = [8]\nmax_epochs = 3\nn_members = 2\n'
+                           '[controller.profile]\nknots = [0, 4]\n[controller.search]\n'
+                           'n_starts = 2\nn_iterations = 5\nsolver = "torczon+gradient"\n'
+                           'gradient_steps = 3\n[closed_loop]\nt_final = 1.2\n'
+                           'initial_states = [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]\n')
+    assert main(["run", str(config_file), "--out", str(tmp_path / "run"), "--no-plots"]) == 0
+    trained = jaxmpc.train(jaxmpc.load_config(config_file))
+    assert trained.setup.config.learning.split == "time_blocks"
+    evaluation = jaxmpc.evaluate(trained)
+    with np.load(tmp_path / "run" / "closed_loop.npz") as run:
+        np.testing.assert_array_equal(evaluation.result.u, run["u"])
+        np.testing.assert_array_equal(evaluation.result.y, run["y"])
+    summary = trained.summary()
+    assert summary["n_train_windows"] + summary["n_test_windows"] < summary["n_windows"]
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["surrogate"]["test_mae"] == summary["test"]["mae"]
+
+
 @pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
 def test_the_saved_controller_makes_the_runs_decisions(tmp_path):
     run_experiment(config_from_dict(TINY), tmp_path, progress=False, plots=False)
