@@ -135,6 +135,78 @@ MARGIN_STUDY = ("docs/results/beyond_steady_switch_margin_study.json",
     "--reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_switch_margin_study.json")
 
 
+#: The shipped setting re-measured under config format 2 (the time-block split).
+TIME_BLOCKS_STUDY = ("docs/results/beyond_steady_time_blocks_study.json",
+    "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_time_blocks.toml --out runs/beyond_steady_time_blocks "
+    "--workers 2 --reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_time_blocks_study.json")
+
+
+def split_before_after() -> str:
+    """The shipped setting per data seed, before (the shuffled split, format 1) and after
+    (the time-block split with fixed test rows): the seeds both studies ran."""
+    before, after = _load(MARGIN_STUDY[0]), _load(TIME_BLOCKS_STUDY[0])
+    b, a = (next(iter(s["variants"].values())) for s in (before, after))
+    headline = after["headline"]
+    by_seed = {s["data_seed"]: s for s in b["seeds"]}
+    lines = [f"| data seed | before: mean / worst {window_label(headline)} | after: mean / "
+             f"worst | change of the mean | after: test MAE | after: rounds kept |",
+             "|---|---|---|---|---|---|"]
+    changes = []
+    for s in a["seeds"]:
+        old = by_seed[s["data_seed"]]
+        changes.append(s["mean"][headline] - old["mean"][headline])
+        lines.append(f"| {s['data_seed']} | {old['mean'][headline]:.4f} / "
+                     f"{old['worst'][headline]:.4f} | {s['mean'][headline]:.4f} / "
+                     f"{s['worst'][headline]:.4f} | {changes[-1]:+.4f} | "
+                     f"{s['test_mae']:.2e} | {sum(r['kept'] for r in s['rounds'])} of "
+                     f"{len(s['rounds'])} |")
+    seeds = [s["data_seed"] for s in a["seeds"]]
+    same = [by_seed[k]["mean"][headline] for k in seeds]
+    now = [s["mean"][headline] for s in a["seeds"]]
+    lines.append(f"| **seeds {seeds[0]}-{seeds[-1]}** | **{sum(same) / len(same):.4f}** "
+                 f"(worst seed {min(same):.4f}) | **{sum(now) / len(now):.4f}** (worst seed "
+                 f"{min(now):.4f}) | {sum(changes) / len(changes):+.4f} | | |")
+    return "\n".join(lines) + _source(MARGIN_STUDY[0], TIME_BLOCKS_STUDY[0],
+                                      command=TIME_BLOCKS_STUDY[1])
+
+
+def split_configs() -> str:
+    """The MLP settings before (the shuffled split, as measured up to 2026-12-18:
+    ``docs/results/configs_format1/``) and after (the time-block split)."""
+    lines = ["| setting | before: mean y [6, 10] / worst (of steady) | before: test MAE / R2 | "
+             "after: mean y [6, 10] / worst | after: test MAE / R2 |", "|---|---|---|---|---|"]
+    for name in ("mlp_dof2", "mlp_wide", "mlp_dof4"):
+        cells = []
+        for folder in ("configs_format1", "configs"):
+            m = _load(f"docs/results/{folder}/{name}.json")
+            key, ref = list(m["average"])[-1], m["references"]["steady_opt"]
+            cells += [f"{m['average'][key]:.4f} ({m['average'][key] / ref:.3f}) / "
+                      f"{m['worst'][key]:.4f} ({m['worst'][key] / ref:.3f})",
+                      f"{m['surrogate']['test_mae']:.2e} / {m['surrogate']['test_r2']:.3f}"]
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + _source("docs/results/configs_format1/*.json",
+                                      "docs/results/configs/*.json",
+                                      command="python -m benchmarks.configs")
+
+
+def split_leak() -> str:
+    """The same record and first fit under each split: how much the shuffled split of
+    overlapping windows flatters the test scores."""
+    bench = _load("benchmarks/split.json")
+    lines = ["| data seed | shuffled windows: test MAE / R2 | time blocks: test MAE / R2 | "
+             "MAE ratio | time blocks: train / test windows |", "|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        sh, tb = r["shuffled_windows"], r["time_blocks"]
+        lines.append(f"| {r['data_seed']} | {sh['test_mae']:.2e} / {sh['test_r2']:.3f} | "
+                     f"{tb['test_mae']:.2e} / {tb['test_r2']:.3f} | {r['mae_ratio']:.2f}x | "
+                     f"{tb['n_train']:,} / {tb['n_test']:,} |")
+    ratio = bench["mae_ratio"]
+    return ("\n".join(lines) + f"\n\nThe honest test MAE is {ratio['min']:.2f}x-"
+            f"{ratio['max']:.2f}x the shuffled one (mean {ratio['mean']:.2f}x) on "
+            f"`{bench['config']}`'s first fit. "
+            + _measured(bench, "benchmarks/split.json", bench["command"]))
+
+
 def study_distribution(artifact=BEYOND_STEADY_STUDY) -> str:
     path, command = artifact
     return distribution_table(_load(path)) + _source(path, command=command)
@@ -621,6 +693,10 @@ SECTIONS = {
     "speed-defaults": speed_defaults,
     "study-lineage": study_lineage,
     "speed-seed": speed_seed,
+    "split-before-after": split_before_after,
+    "split-leak": split_leak,
+    "split-configs": split_configs,
+    "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
 }
 
 

@@ -73,7 +73,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
             m = runs[name, seed]
             rows = m["per_state"]
             values = {w: [row[w] for row in rows] for w in windows}
-            gaps = [row["mean_cost_gap"] for row in rows if row.get("mean_cost_gap") is not None]
+            gaps = [row["mean_cost_gap"] for row in rows if row["mean_cost_gap"] is not None]
             worst = int(np.argmin(values[headline]))
             seeds.append({
                 "data_seed": seed,
@@ -86,7 +86,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
                 "mean_cost_gap": float(np.mean(gaps)) if gaps else None,
                 "plant_samples": m["data"]["plant_samples"],
                 "guarded_steps": m["guarded_steps"],
-                "trust_shrunk_steps": m.get("trust_shrunk_steps", 0),
+                "trust_shrunk_steps": m["trust_shrunk_steps"],
                 "per_state": values[headline],
                 # What iterative learning ran and kept (round 0: the candidate fits).
                 "rounds": [_round_summary(r) for r in m["data"]["iterate_rounds"]],

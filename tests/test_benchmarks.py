@@ -166,3 +166,17 @@ def test_walk_benchmark_quick_compares_both_walks_on_the_same_leaves(tmp_path):
     assert [r["walk"] for r in bench["rows"]] == ["node-indexed", "record-carried"]
     assert all(r["same_as_node_indexed"] for r in bench["rows"])
     assert all(r["decision_ms"]["n"] == bench["decisions"] for r in bench["rows"])
+
+
+def test_split_benchmark_fits_one_record_under_each_split():
+    from benchmarks.split import SPLITS, measure
+    from jaxmpc.config import config_from_dict
+    from test_experiment import TINY
+
+    row = measure(config_from_dict(dict(TINY, learning={})), 3)
+    assert row["data_seed"] == 3
+    for split in SPLITS:
+        assert row[split]["test_mae"] > 0 and row[split]["n_train"] > row[split]["n_test"] > 0
+    # The shuffled split holds out a third of all windows; the time blocks lose the gaps too.
+    assert row["time_blocks"]["n_train"] < row["shuffled_windows"]["n_train"]
+    assert row["mae_ratio"] == row["time_blocks"]["test_mae"] / row["shuffled_windows"]["test_mae"]

@@ -48,22 +48,28 @@ def test_paper_configs_reach_the_steady_optimum_bit_for_bit_as_stored(name, tmp_
     assert mean >= 0.975 * STEADY and worst >= 0.94 * STEADY
 
 
-def test_mlp_dof4_beats_the_forest_with_the_same_budget(tmp_path, headline):
+def test_mlp_dof4_stays_near_the_steady_optimum(tmp_path, headline):
+    # Under the time-block split (config format 2) the MLP learns from two thirds of the
+    # record; the forest of paper_dof4 keeps the paper's shuffled split, whose training rows
+    # neighbour every test window, so the two no longer learn from the same data and the
+    # forest's figure is reported beside it, not compared (it was 0.0845 against 0.0833 under
+    # the shuffled split, 2026-12-18; 0.0817 under the time blocks).
     metrics = run_config("mlp_dof4", tmp_path)
     mean, worst = window(metrics, "mean_y_6_10")
     forest = float(np.mean([row["mean_y_6_10"] for row in REFERENCE["paper_dof4"]]))
     headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
-             f"({worst / STEADY:.3f}); paper_dof4 {forest:.4f}")
-    assert mean >= 0.98 * STEADY and worst >= 0.95 * STEADY
-    assert mean >= forest
+             f"({worst / STEADY:.3f}); paper_dof4 (shuffled split) {forest:.4f}")
+    assert mean >= 0.955 * STEADY and worst >= 0.88 * STEADY
 
 
-def test_mlp_wide_fixes_the_single_start(tmp_path, headline):
+def test_mlp_wide_stays_near_the_steady_optimum(tmp_path, headline):
+    # Measured 0.0821 / worst 0.0777 under the time-block split (0.0838 / 0.0822 under the
+    # shuffled split it was tuned with, 2026-12-18): thresholds just under.
     metrics = run_config("mlp_wide", tmp_path)
     mean, worst = window(metrics, "mean_y_6_10")
     headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
              f"({worst / STEADY:.3f})")
-    assert mean >= 0.98 * STEADY and worst >= 0.95 * STEADY
+    assert mean >= 0.96 * STEADY and worst >= 0.91 * STEADY
 
 
 FIRST_STEP = ROOT / "studies" / "beyond_steady" / "beyond_steady.toml"  # the study's first setting
