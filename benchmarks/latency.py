@@ -80,7 +80,6 @@ def run_table(args) -> dict:
     import numpy as np
 
     from benchmarks.suite import fitted_setting_a, machine_description
-    from jaxmpc.controller import make_controller
     from jaxmpc.pipeline import enable_x64
     from jaxmpc.live import LiveController
     from jaxmpc.persistence import save_controller, write_text_atomic
@@ -88,10 +87,9 @@ def run_table(args) -> dict:
     enable_x64()
     load_start = os.getloadavg()
     per_round = args.decisions // args.rounds
-    setup, _, fitted, windows = fitted_setting_a(args.quick, n_windows=per_round)
-    config, plant = setup.config, setup.plant
-    controller = make_controller(config.controller, fitted.predict, plant.u_lo, plant.u_hi,
-                                 plant.n_y)
+    trained, windows = fitted_setting_a(args.quick, n_windows=per_round)
+    config = trained.setup.config
+    controller, fitted = trained.controller, trained.fitted
     core = sorted(os.sched_getaffinity(0))[-1]
     paced, pinned_paced = (f"{mode}, {args.pace_ms:g} ms apart"
                            for mode in ("isolated", "pinned by hand"))

@@ -315,20 +315,23 @@ def study_per_seed(artifact=BEYOND_STEADY_STUDY) -> str:
 
 def chemostat_table() -> str:
     lines = ["| case | mean value over the window, closed loop (data) | worst state | best "
-             "constant input (grid search, true plant) | its value | ratio | mean bound "
-             "violation (loop / constant) |",
-             "|---|---|---|---|---|---|---|"]
+             "constant input (grid search, true plant) | its value | ratio | ratio under the "
+             "shuffled split (before 2026-12-18) | mean bound violation (loop / constant) |",
+             "|---|---|---|---|---|---|---|---|"]
     for case in ("siso", "mimo"):
         s = _load(f"docs/results/chemostat_{case}.json")
+        before = _load(f"docs/results/configs_format1/chemostat_{case}.json")
         violation = sum(s["closed_loop_violation"]) / len(s["closed_loop_violation"])
         u = ", ".join(f"{c:.3f}" for c in s["best_constant_input"])
         lines.append(
             f"| {s['config']['name']} [{s['window'][0]:g}, {s['window'][1]:g}] | "
             f"{s['closed_loop_mean_value']:.4f} | {s['closed_loop_worst_value']:.4f} | ({u}) | "
             f"{s['best_constant_value']:.4f} | **{s['ratio_to_best_constant']:.4f}** | "
+            f"{before['ratio_to_best_constant']:.4f} | "
             f"{violation:.4f} / {s['best_constant_violation']:.4f} |")
     return "\n".join(lines) + _source("docs/results/chemostat_siso.json",
                                       "docs/results/chemostat_mimo.json",
+                                      "docs/results/configs_format1/chemostat_*.json",
                                       command="python examples/chemostat.py")
 
 
@@ -406,10 +409,13 @@ def default_knots() -> str:
             lines.append(f"| {study['plant']} ({what}, {window_label(study['headline'])}) | {name} | "
                          f"**{o['mean']:.4f}** | {o['worst']:.4f} | {o['best']:.4f} | "
                          f"{v['worst_scenario']:.4f} |")
-    return "\n".join(lines) + _source("docs/results/default_knots_cstr.json",
+    # Measured before config format 2: the chemostat's study under the shuffled split.
+    return "\n".join(lines) + ("\n\nBoth studies ran before the time-block split (config "
+                              "format 1: the shuffled split for both plants)."
+                              + _source("docs/results/default_knots_cstr.json",
                                       "docs/results/default_knots_chemostat.json",
                                       command="jaxmpc study configs/paper_dof2.toml; jaxmpc "
-                                              "study configs/chemostat.toml")
+                                              "study configs/chemostat.toml"))
 
 
 

@@ -60,22 +60,20 @@ def machine_description() -> str:
 def fitted_setting_a(quick: bool = False, changes: dict | None = None, n_windows: int = 0,
                      rng: np.random.Generator | None = None):
     """Setting A (``configs/paper_dof2.toml`` with ``changes``; ``quick``: a 3,000-sample
-    record and 5 trees) fitted once, for the one-decision benchmarks. Returns ``(setup,
-    data, fitted, windows)``: ``windows`` are ``n_windows`` ``(y_past: (N, n_y), u_past:
-    (N, n_u))`` NumPy pairs drawn from the learning record with ``rng`` (default: a
-    generator seeded 0)."""
+    record and 5 trees) trained once, for the one-decision benchmarks. Returns ``(trained,
+    windows)``: ``windows`` are ``n_windows`` ``(y_past: (N, n_y), u_past: (N, n_u))`` NumPy
+    pairs drawn from the learning record with ``rng`` (default: a generator seeded 0)."""
     config = load_config(ROOT / "configs" / f"{SETTINGS['A']}.toml").with_values(changes or {})
     if quick:
         config = config.with_values({"excitation.n_samples": 3000,
                                      "surrogate.forest.n_estimators": 5})
     trained = train(config)
-    setup, data, fitted = trained.setup, trained.data, trained.fitted
-    horizon = config.features.horizon
+    data, horizon = trained.data, config.features.horizon
     rng = np.random.default_rng(0) if rng is None else rng
     starts = rng.integers(0, data.y.shape[0] - horizon - 1, size=n_windows)
     windows = [(np.asarray(data.y[s + 1:s + 1 + horizon]), np.asarray(data.u[s:s + horizon]))
                for s in starts]
-    return setup, data, fitted, windows
+    return trained, windows
 
 
 def peak_rss_mb() -> float:
