@@ -98,17 +98,13 @@ def test_latency_table_quick_times_every_mode_on_the_same_windows(tmp_path):
 
 
 @pytest.mark.slow
-def test_scale_quick_runs_every_case_and_the_old_walk_gives_the_same_closed_loops(tmp_path):
+def test_scale_quick_runs_each_path_in_its_own_process(tmp_path):
     from benchmarks.scale import main
 
     out = main(["--quick", "--out", str(tmp_path / "scale.json")])
-    cases = {r["path"]: {name: case["walk"] for name, case in r["cases"].items()}
-             for r in out["rows"]}
-    assert cases == {"mlp": {"before": "none", "after": "none"},
-                     "forest": {"before": "node-indexed", "old walk": "node-indexed",
-                                "after": "record-carried"}}
-    forest = next(r for r in out["rows"] if r["path"] == "forest")
-    assert forest["walk_same_y"] and forest["walk_speedup"] > 0
+    assert [(r["path"], r["states"], list(r["cases"])) for r in out["rows"]] == [
+        ("mlp", 4, ["after"]), ("forest", 4, ["after"])]
+    assert all(r["cases"]["after"]["run_s"] > 0 for r in out["rows"])
     assert json.loads((tmp_path / "scale.json").read_text()) == out
 
 
@@ -127,45 +123,6 @@ def test_profile_quick_breaks_the_closed_loop_down(tmp_path):
         assert sum(row["parts_s"].values()) == pytest.approx(row["total_s"])
         # Torczon + gradient on 2 knots: 3 + 30 x 4 simplex evaluations, then 31 gradients.
         assert row["evals_per_decision"] == 154 and row["states"] == 3
-
-
-def test_restriction_bounds_at_their_extremes(rng):
-    # With no feature fixed a restricted tree is the whole tree; with every feature fixed it
-    # is one path, one leaf. In between the bounds sit between the two.
-    from benchmarks.walk import restriction_bounds
-    from jaxmpc.surrogates import fit_forest, forest_to_jax
-
-    x = rng.uniform(size=(400, 3))
-    model = fit_forest(x, x[:, 0] + np.sin(4 * x[:, 1]) * x[:, 2], n_estimators=1,
-                       max_leaf_nodes=40)
-    params = forest_to_jax(model)
-    tree = model.forests[0].estimators_[0].tree_
-    free = restriction_bounds(params, 0)
-    assert free["share_of_splits_on_fixed"] == 0.0
-    assert free["most_free_levels"] == tree.max_depth == params.depth
-    assert free["most_leaves_kept_per_tree"] == tree.n_leaves == 40
-    assert free["most_nodes_kept_per_tree"] == tree.node_count
-    fixed = restriction_bounds(params, 3)
-    assert fixed["share_of_splits_on_fixed"] == 1.0
-    assert fixed["most_free_levels"] == 0 and fixed["most_leaves_kept_per_tree"] == 1
-    assert fixed["widest_level_kept"] == 1
-    assert fixed["most_nodes_kept_per_tree"] == tree.max_depth + 1
-    some = restriction_bounds(params, 1)
-    assert 0 < some["most_free_levels"] <= free["most_free_levels"]
-    assert 1 <= some["most_leaves_kept_per_tree"] <= 40
-
-
-@pytest.mark.slow
-def test_walk_benchmark_quick_compares_both_walks_on_the_same_leaves(tmp_path):
-    # A subprocess: the benchmark pins its process to one core before JAX starts.
-    out = tmp_path / "walk.json"
-    done = subprocess.run([sys.executable, "-m", "benchmarks.walk", "--quick", "--rounds", "1",
-                           "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr[-2000:]
-    bench = json.loads(out.read_text())
-    assert [r["walk"] for r in bench["rows"]] == ["node-indexed", "record-carried"]
-    assert all(r["same_as_node_indexed"] for r in bench["rows"])
-    assert all(r["decision_ms"]["n"] == bench["decisions"] for r in bench["rows"])
 
 
 def test_split_benchmark_fits_one_record_under_each_split():

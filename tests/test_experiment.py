@@ -192,12 +192,12 @@ def test_cli_checks_the_output_folder_first(tmp_path, capsys):
 
 
 def test_a_failed_run_leaves_no_complete_looking_output(tmp_path, monkeypatch):
-    import jaxmpc.experiment as experiment
+    import jaxmpc.records as records
 
     def broken(*args, **kwargs):
         raise RuntimeError("figure failed")
 
-    monkeypatch.setattr(experiment, "_figures", broken)
+    monkeypatch.setattr(records, "write_figures", broken)
     with pytest.raises(RuntimeError, match="figure failed"):
         run_experiment(config_from_dict(TINY), tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()

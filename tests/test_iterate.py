@@ -266,7 +266,7 @@ def test_rounds_learn_from_every_fits_check_runs(monkeypatch):
 
 
 def test_a_nan_check_fails_loudly_at_the_start_and_drops_a_refit_later(monkeypatch):
-    table = dict(TINY, iterate={"rounds": 2, "n_states": 3, "t_final": 1.0, "check": CHECK})
+    table = dict(TINY, iterate={"rounds": 2, "n_states": 1, "t_final": 1.0, "check": CHECK})
     setup, data, fitted = fitted_tiny(table)
     scripted(monkeypatch, [math.nan])
     with pytest.raises(RuntimeError, match="iterate.check: the check runs of the first fit "
@@ -313,6 +313,7 @@ def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numb
     # The check runs of iterative learning: the same controller on refitted parameters.
     from jaxmpc.scenarios import clear_compiled_loops, compiled_loops
 
+    # An MLP: a refit changes its numbers, not its shapes (a forest's trees change shape).
     setup, data, first = fitted_tiny(TINY_MLP)
     other = fit_surrogate(data.learning_set, setup._replace(
         config=setup.config.with_value("surrogate.mlp.seed", 5)), data.split)
