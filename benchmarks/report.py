@@ -599,7 +599,7 @@ def headline_table(pages: str = "docs/") -> str:
     wide = _load("docs/results/configs/mlp_wide.json")
     late = list(paper["paper_dof2"]["average"])[1]
     steady = paper["paper_dof2"]["references"]["steady_opt"]
-    margin = _load(MARGIN_STUDY[0])
+    margin = _load(TIME_BLOCKS_STUDY[0])  # the shipped setting, as it now learns
     variant = next(iter(margin["variants"].values()))
     headline = margin["headline"]
     over = variant["over_seeds"][headline]
@@ -618,7 +618,8 @@ def headline_table(pages: str = "docs/") -> str:
          f"{wide['fraction_of']['steady_opt'][late]:.3f} of the steady optimum with the "
          f"paper's two knots", "docs/results.md"),
         (f"Beyond the steady optimum (`configs/beyond_steady.toml`), "
-         f"{len(variant['seeds'])} data seeds x {margin['n_states']} initial states",
+         f"{len(variant['seeds'])} data seeds ({variant['seeds'][0]['data_seed']}-"
+         f"{variant['seeds'][-1]['data_seed']}) x {margin['n_states']} initial states",
          f"long-run mean y {window_label(headline)} {over['mean']:.4f} over the seeds (worst "
          f"seed {over['worst']:.4f}, spread {over['spread']:.4f}); worst scenario "
          f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / steady:.2f} x "

@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-from jaxmpc.config import CONFIG_FORMAT, config_from_dict, load_config, upgrade_recorded
+from jaxmpc.config import config_from_dict, load_config, upgrade_recorded
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.pipeline import prepare
 from jaxmpc.features import MomentFeatures
@@ -164,7 +164,7 @@ def test_each_study_artifact_records_its_resolved_override_file(artifact):
     assert override.is_file(), f"no override file for {artifact.name}"
     summary = json.loads(artifact.read_text())
     table = summary["config"]
-    if summary.get("config_format", 1) < CONFIG_FORMAT:  # recorded before [iterate.check]
+    if summary["format"] < 2:  # study format 1 recorded configs of format 1
         table = upgrade_recorded(table)
     assert same_settings(load_config(override), config_from_dict(table))
 

@@ -133,13 +133,14 @@ def test_one_seed_of_the_beyond_steady_study_meets_the_per_seed_target(tmp_path,
 
 
 def test_the_switch_margin_setting_meets_the_per_seed_target_on_a_fresh_seed(tmp_path, headline):
-    # configs/beyond_steady.toml (the switch-margin setting) on data seed 7 of its [study] (fresh seeds,
-    # never used to choose among beyond_steady.toml's variants; seed 7 was the slow test of
-    # the settings before it, chosen before they ran): 29 states x 30 time units, the 7
-    # guarded rounds that learn from the check runs included. The per-seed target:
-    # long-run mean over [10, 30] >= 0.093, no scenario below 0.95 x 0.0846, none collapsed,
-    # at most 100,000 plant samples (README, "A switch margin for the random restart": met on
-    # every one of the fifteen seeds 5-19).
+    # configs/beyond_steady.toml (the switch-margin setting, the time-block split since config
+    # format 2) on data seed 7 of its [study] (fresh seeds, never used to choose among
+    # beyond_steady.toml's variants; seed 7 was the slow test of the settings before it,
+    # chosen before they ran): 29 states x 30 time units, the 7 guarded rounds that learn from
+    # the check runs included. The per-seed target: long-run mean over [10, 30] >=
+    # 0.093, no scenario below 0.95 x 0.0846, none collapsed, at most 100,000 plant samples.
+    # Seed 7 measured 0.0936 (worst 0.0933) under the time blocks, 0.0966 under the shuffled
+    # split (docs/results/beyond_steady_time_blocks_study.json, ..._switch_margin_study.json).
     from jaxmpc.study import run_study
 
     config = load_config(ROOT / "configs" / "beyond_steady.toml")

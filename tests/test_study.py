@@ -71,9 +71,10 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
         over = variant["over_seeds"]["mean_y_1_1.6"]
         assert over["mean"] == pytest.approx(np.mean(means), rel=1e-12)
         assert over["worst"] == min(means) and over["spread"] == pytest.approx(np.ptp(means))
-    # Different data seeds give different data, so different closed loops.
+    # Different data seeds give different data, so different fits (the tiny closed loops
+    # may still end at the same bounds of the box).
     seeds = summary["variants"]["shipped"]["seeds"]
-    assert seeds[0]["per_state"] != seeds[1]["per_state"]
+    assert seeds[0]["test_mae"] != seeds[1]["test_mae"]
     assert "over seeds" in (tmp_path / "study" / "study.md").read_text()
     assert (tmp_path / "study" / "study.png").stat().st_size > 1000
     # A rerun reuses every complete run: same summary, no pipeline run.
