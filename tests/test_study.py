@@ -87,12 +87,14 @@ def test_tiny_study_reports_per_seed_and_over_seeds_and_resumes(tmp_path, capsys
     runs = {(name, seed): json.loads((tmp_path / "study" / name.replace(" ", "_")
                                       / f"seed_{seed}" / "metrics.json").read_text())
             for name in ("shipped", "one tree") for seed in (3, 4)}
+    # (A record as an earlier version wrote it: its held_out_* names are read as check_*.)
     runs["shipped", 4]["data"]["iterate_rounds"] = [
         {"round": 1, "kept": False, "held_out_before": 0.09, "held_out_after": 0.05,
-         "plant_samples": 300, "windows_added": 30}]
+         "plant_samples": 300, "windows_added": 30, "test_mae": 0.002}]
     rounds = summarise_study(config, runs)["variants"]["shipped"]["seeds"][1]["rounds"]
-    assert rounds == [{"round": 1, "kept": False, "held_out_before": 0.09,
-                       "held_out_after": 0.05, "plant_samples": 300}]
+    assert rounds == [{"round": 1, "kept": False, "check_before": 0.09, "check_after": 0.05,
+                       "check_states_held_out": None, "plant_samples": 300, "test_mae": 0.002,
+                       "candidates": [], "chosen": None}]
     # What a rerun would reuse, per variant: every seed complete, with the same config.
     assert complete_variants(config, tmp_path / "study") == ["shipped", "one tree"]
     (tmp_path / "study" / "one_tree" / "seed_4" / "metrics.json").unlink()
