@@ -15,7 +15,8 @@ import math
 import re
 import typing
 
-from jaxmpc.config import SECTIONS, strip_optional
+from jaxmpc.config import SECTIONS
+from jaxmpc.tables import strip_optional
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.surrogates import SURROGATES
 

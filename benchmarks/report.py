@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 
 from benchmarks import reference_docs
-from jaxmpc.diagnostics import window_key, window_label
+from jaxmpc.diagnostics import window_label
 from jaxmpc.optimisers import Search
 from jaxmpc.tables import build_from_table
 from jaxmpc.study_report import distribution_table, per_seed_table

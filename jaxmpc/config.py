@@ -50,7 +50,7 @@ from jaxmpc.parameterisation import InputProfile
 from jaxmpc.registry import CostRef, PlantRef
 from jaxmpc.study_settings import StudyConfig, SweepConfig
 from jaxmpc.scenarios import ClosedLoopConfig
-from jaxmpc.tables import build_from_table, strip_optional  # noqa: F401  (re-exported)
+from jaxmpc.tables import build_from_table
 from jaxmpc.surrogates import SURROGATES, get_surrogate
 
 

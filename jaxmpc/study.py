@@ -33,7 +33,6 @@ from jaxmpc.records import check_output_dir
 from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
 from jaxmpc.study_report import (
     STUDY_FORMAT,
-    package_versions,
     plot_study,
     study_table,
     summarise_study,
