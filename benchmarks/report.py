@@ -587,7 +587,8 @@ def speed_walk() -> str:
         f"{bench['batch_rows']} decision rows per walk and round, the walks alternated in "
         f"{bench['rounds']} rounds, the process pinned to core {bench['pinned_core']}; a row's "
         f"own path is {bench['mean_path_levels']:.1f} levels on average. "
-        + _measured(bench, "benchmarks/walk.json", "python -m benchmarks.walk"))
+        + _measured(bench, "benchmarks/walk.json",
+                    "python -m benchmarks.walk (retired; git show 901552b^:benchmarks/walk.py)"))
 
 
 # ---------------------------------------------------------------------------------------------
