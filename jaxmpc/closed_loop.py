@@ -319,8 +319,7 @@ class BatchedClosedLoop:
         ``placed`` (on its device) and gather the results in scenario order."""
         guard = self.guard_or_disabled(guard)
         # Every wave is dispatched before any is read: the devices run side by side.
-        results = [function(device, *(jax.device_put((params, guard), device)
-                                       if device is not None else (params, guard)), *arrays)
+        results = [function(device, *_put((params, guard), device), *arrays)
                    for device, arrays in placed.waves]
         return _gathered(results, placed.n)
 
@@ -328,7 +327,7 @@ class BatchedClosedLoop:
         self.controller.check_params(params)
         placed = self.place(x0s, warmup_u, keys)
         return self.dispatch(lambda device, p, g, *a: self._jitted(p, *a, g), params,
-                              placed, guard)
+                             placed, guard)
 
     def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
         """Compile ahead of time for the wave shape of this batch, once per device used;
@@ -342,8 +341,7 @@ class BatchedClosedLoop:
             first.setdefault(device, arrays)
 
         def build(device):
-            p, g = (jax.device_put((params, guard), device) if device is not None
-                    else (params, guard))
+            p, g = _put((params, guard), device)
             return self._jitted.lower(p, *first[device], g).compile()
 
         # One executable per device (an executable is bound to its device); XLA compiles
@@ -379,7 +377,13 @@ class CompiledClosedLoop:
             raise ValueError(f"compiled for waves of {self.device_batch} scenarios; this batch "
                              f"of {x0s.shape[0]} runs in waves of {size}")
         return self.loop.dispatch(lambda device, p, g, *a: self.executables[device](p, *a, g),
-                                   params, placed, guard)
+                                  params, placed, guard)
+
+
+def _put(tree, device):
+    """``tree`` on ``device``; as it is for a wave over the global mesh (``device`` ``None``:
+    jit replicates it)."""
+    return tree if device is None else jax.device_put(tree, device)
 
 
 def _gathered(results: list, n: int) -> ClosedLoopResult:

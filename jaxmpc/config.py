@@ -207,10 +207,9 @@ def config_from_dict(data: dict, base_dir: str | Path = ".") -> ExperimentConfig
                             source=source, base_dir=str(base_dir), **built)
 
 
-#: The format of the config tables that runs and studies record (``config_format``): 2 has
-#: ``[iterate.check]`` and ``[learning] split``.
-CONFIG_FORMAT = 2
-#: Format 1's ``[iterate]`` keys of the check runs -> their ``[iterate.check]`` keys.
+#: Config format 1 (the tables recorded by study format 1, before ``[iterate.check]`` and
+#: ``[learning] split``): its ``[iterate]`` keys of the check runs -> their ``[iterate.check]``
+#: keys.
 _FORMAT_1_CHECK_KEYS = {"check_states": "n_states", "check_seed": "seed",
                         "check_t_final": "t_final", "candidates": "candidates",
                         "pool_dropped_windows": "pool_dropped_windows",

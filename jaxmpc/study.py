@@ -24,7 +24,6 @@ import json
 import re
 from pathlib import Path
 
-
 from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
 from jaxmpc.experiment import run_experiment
@@ -41,8 +40,6 @@ from jaxmpc.study_report import (
 
 __all__ = ["seeded_config", "study_setups", "run_study", "study", "summarise_study",
            "study_table", "plot_study", "STUDY_FORMAT"]
-
-
 
 
 def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> ExperimentConfig:
@@ -117,7 +114,6 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
     return metrics if same else None
 
 
-#: The packages a study's numbers depend on, whose versions its summary records.
 def _shared(table: dict) -> dict:
     """A config table as JSON gives it back, without its study's variants (what every
     variant of the study shares)."""

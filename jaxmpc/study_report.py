@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmpc.config import CONFIG_FORMAT, ExperimentConfig
+from jaxmpc.config import ExperimentConfig
 from jaxmpc.diagnostics import window_key, window_label
 from jaxmpc.iterate import RoundRecord
 from jaxmpc.persistence import save_figure
@@ -20,7 +20,7 @@ from jaxmpc.persistence import save_figure
 #: 2: configs of format 2 (``[iterate.check]``, ``[learning] split``), check-run names.
 STUDY_FORMAT = 2
 
-
+#: The packages a study's numbers depend on, whose versions its summary records.
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn")
 
 
@@ -106,7 +106,6 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
         }
     return {
         "format": STUDY_FORMAT,
-        "config_format": CONFIG_FORMAT,
         "name": config.name,
         "plant": first["plant"],
         "study": json.loads(json.dumps(dataclasses.asdict(study))),
