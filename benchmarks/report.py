@@ -552,11 +552,12 @@ def speed_seed() -> str:
     lines = ["| side | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
                                     for n in names) + " | seed's mean y [10, 30] |",
              "|---" * (len(names) + 2) + "|"]
-    labels = {"before": "before: the earlier code and defaults (Kvaerno5, one device, one "
-                        "program, a compilation per check run)",
-              "after": "after: the current code and defaults (one device per core in waves, "
-                       "one compilation for all check runs), "
-                       + ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())}
+    changes = ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())
+    labels = {side: f"{side}: the code and `{bench['config']}` of "
+                    f"`{bench.get(side + '_commit', 'unknown')[:8]}`"
+              for side in ("before", "after")}
+    if changes:
+        labels["after"] += ", " + changes
     for side in ("before", "after"):
         p = bench[side]["phases"][0]
         lines.append(f"| {labels[side]} | " + " | ".join(f"{p[n]:.0f}" for n in names)
@@ -568,6 +569,28 @@ def speed_seed() -> str:
         f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
         f"{bench['change_of_the_seed_mean']:+.4f}. "
         + _measured(bench, "benchmarks/seed.json", bench["command"]))
+
+
+def speed_study_workers() -> str:
+    bench = _load("benchmarks/study_workers.json")
+    lines = ["| workers | study wall time (s) | per run (s) |", "|---|---|---|"]
+    for workers, wall in bench["wall_s"].items():
+        lines.append(f"| {workers} | {wall:.0f} | {bench['seconds_per_run'][workers]:.0f} |")
+    against = bench.get("against_before")
+    text = (f"\n\nA {len(bench['seeds'])}-seed study of `{bench['config']}` (data seeds "
+            f"{bench['seeds']}, {bench['runs']} runs) on local Dask worker processes, from an "
+            f"empty folder each time. The per-seed figures are "
+            f"{'bit for bit equal' if bench['bit_for_bit_equal'] else 'NOT equal'} between "
+            f"the worker counts.")
+    if against:
+        over = against["over_seeds"]
+        text += (f" Against the same seeds of `{bench['before_artifact']}` (the setting "
+                 f"before): mean over the seeds {over['before_mean']:.4f} -> "
+                 f"{over['after_mean']:.4f}, worst seed {over['before_worst_seed']:.4f} -> "
+                 f"{over['after_worst_seed']:.4f}; the largest change of one seed's mean is "
+                 f"{over['largest_seed_mean_change']:.4f}.")
+    return "\n".join(lines) + text + " " + _measured(bench, "benchmarks/study_workers.json",
+                                                      bench["command"])
 
 
 def speed_walk() -> str:
@@ -701,6 +724,7 @@ SECTIONS = {
     "speed-defaults": speed_defaults,
     "study-lineage": study_lineage,
     "speed-seed": speed_seed,
+    "speed-study-workers": speed_study_workers,
     "split-before-after": split_before_after,
     "split-leak": split_leak,
     "split-configs": split_configs,

@@ -74,6 +74,16 @@ def figures(metrics: dict) -> dict:
             "rounds_kept": [r["kept"] for r in metrics["data"]["iterate_rounds"]]}
 
 
+def _commit(source: Path) -> str:
+    """The commit a checkout is at (``"unknown"`` outside git), with ``+`` when it has
+    uncommitted changes."""
+    def git(*args):
+        return subprocess.run(["git", "-C", str(source), *args], capture_output=True,
+                              text=True).stdout.strip()
+    commit = git("rev-parse", "HEAD") or "unknown"
+    return commit + ("+" if git("status", "--porcelain", "--untracked-files=no") else "")
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before-src", type=Path, required=True)
@@ -103,7 +113,9 @@ def main(argv=None) -> dict:
     before, after = (np.asarray(result[s]["figures"]["per_state"]) for s in ("before", "after"))
     bench = {"date": time.strftime("%Y-%m-%d"),
              "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-             "command": "python -m benchmarks.seed --before-src <checkout of 704adef> "
+             "before_commit": _commit(args.before_src), "after_commit": _commit(args.after_src),
+             "command": f"python -m benchmarks.seed --before-src <checkout of "
+                        f"{_commit(args.before_src)[:7]}> "
                         + " ".join(f"--set {c}" for c in args.set)
                         + f" --seed {args.seed} --rounds {args.rounds}",
              "config": args.config, "seed": args.seed, "after_changes": changes,

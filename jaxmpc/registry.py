@@ -21,7 +21,7 @@ from typing import Callable
 
 from jaxmpc.costs import BUILTIN_COSTS, Cost, check_cost, with_output_bounds
 from jaxmpc.plant import PlantSpec
-from jaxmpc.plants import BUILTIN_PLANTS
+from jaxmpc.plants import BUILTIN_PLANTS, PLANT_FAMILIES
 
 
 def resolve_factory(reference: str, where: str, base_dir: str | Path | None = None) -> Callable:

@@ -30,6 +30,8 @@ from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, prepare
 from jaxmpc.records import check_output_dir
 from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
+from jaxmpc.study_cluster import check_workers, study_client
+from jaxmpc.study_family import family_config, family_summary, family_table
 from jaxmpc.study_report import (
     STUDY_FORMAT,
     plot_study,
@@ -77,6 +79,7 @@ def _slug(name: str) -> str:
 def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
     """Every run of the study, ``{(variant, data_seed): Setup}``, each validated (plant,
     cost, scenarios) before any data are generated."""
+    config, _ = family_config(config)
     study = config.study
     if not study.data_seeds:
         raise ValueError("study.data_seeds is empty: the config has no [study]")
@@ -173,6 +176,7 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     numbers are the same either way. ``setups``: :func:`study_setups` of a study with these
     variants or more, when already made (each setup checks a run against its plant, which
     for an ``auto`` integrator means solving the plant)."""
+    config, family = family_config(config)
     if setups is None:
         setups = study_setups(config)  # everything checked before the first run
     setups = {(name, seed): setups[name, seed] for name in config.study.variants
@@ -204,39 +208,26 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
         for key, future in futures.items():
             runs[key] = future.result()
     runs = {key: runs[key] for key in setups}  # the study's order
-    summary = summarise_study(config, runs)
-    write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
-    write_text_atomic(out / "study.md", study_table(summary))
+    summary = with_family(summarise_study(config, runs), family)
+    _write_summary(out, summary)
     if plots:
         plot_study(summary, out / "study.png")
     return summary
 
 
-def check_workers(workers, required: bool = False) -> None:
-    """``ValueError`` unless ``workers`` is an integer >= 1 (or ``None``, when not
-    ``required``)."""
-    if workers is None and not required:
-        return
-    if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
-            or workers < 1:
-        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+def with_family(summary: dict, family: dict | None) -> dict:
+    """``summary`` with its family's record and per-member results (``None``: as it is)."""
+    if family is None:
+        return summary
+    return {**summary, "family": {**family, "summary": family_summary(summary, family)}}
 
 
-def study_client(workers: int | None = None, scheduler: str | None = None):
-    """A ``distributed.Client`` for a study: on a running cluster (``scheduler``: its
-    address, ``tcp://host:8786``) or on ``workers`` local worker processes (one thread
-    each; each run is a whole pipeline). Needs ``pip install "jaxmpc[cluster]"``."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError as err:
-        raise ValueError("--workers / --scheduler need Dask's distributed scheduler: "
-                         "pip install 'jaxmpc[cluster]'") from err
-    if scheduler:
-        return Client(scheduler)
-    check_workers(workers, required=True)
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                           dashboard_address=None)
-    return Client(cluster)
+def _write_summary(out: Path, summary: dict) -> None:
+    write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
+    table = study_table(summary)
+    if "family" in summary:
+        table = family_table(summary) + "\n" + table
+    write_text_atomic(out / "study.md", table)
 
 
 def _same_scenarios(earlier: dict, summary: dict) -> bool:
@@ -272,6 +263,7 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
             config = config.with_value("study.data_seeds", list(data_seeds))
         except ValueError as err:
             raise ValueError(f"--data-seeds: {err}") from err
+    config, family = family_config(config)  # a family: its members are variants
     setups = study_setups(config)  # every run checked before the first, once
     out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
     kept = earlier_variants(config, keep_from) if keep_from else {}
@@ -295,6 +287,8 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
         finally:
             if client is not None:
                 client.close()
+                if client.cluster is not None:  # a local cluster of this study's own
+                    client.cluster.close()
     else:  # everything reported from keep_from: the summary's frame from it
         summary = {k: v for k, v in keep_from.items() if k not in ("perfect_model",)}
     summary["variants"] = {name: kept.get(name) or summary["variants"][name]
@@ -306,8 +300,8 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
         summary = with_yardstick(summary, earlier)
     elif reference_run is not None:
         summary = with_yardstick(summary, reference_run(config, summary["initial_states"]))
-    write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
-    write_text_atomic(out / "study.md", study_table(summary))
+    summary = with_family(summary, family)
+    _write_summary(out, summary)
     if plots:
         extra = ({"perfect model": summary["perfect_model"]["average"][summary["headline"]]}
                  if "perfect_model" in summary else None)

@@ -65,9 +65,11 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
     headline = windows[-1]
     references = first["references"]
     reference = study.reference or next(iter(references), "")
-    threshold = (study.collapse_fraction * references[reference]) if reference else None
     variants = {}
     for name in study.variants:
+        # Each variant against its own plant's reference (a family's members differ).
+        own = runs[name, study.data_seeds[0]]["references"]
+        threshold = (study.collapse_fraction * own[reference]) if reference else None
         seeds = []
         for seed in study.data_seeds:
             m = runs[name, seed]
@@ -97,6 +99,7 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
         over = {w: _spread([s["mean"][w] for s in seeds]) for w in windows}
         variants[name] = {
             "overrides": study.variants[name],
+            "references": own,
             "seeds": seeds,
             "over_seeds": over,
             "worst_scenario": float(min(s["worst"][headline] for s in seeds)),
@@ -115,7 +118,8 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
         "headline": headline,
         "references": references,
         "reference": reference,
-        "collapse_threshold": threshold,
+        "collapse_threshold": (study.collapse_fraction * references[reference]
+                               if reference else None),
         "config": config.to_dict(),
         "packages": package_versions(),
         "variants": variants,

@@ -37,6 +37,40 @@ class SweepConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class FamilySettings:
+    """A family of plants as one more axis of a study (``[study.family]``): every variant
+    runs on every member, each member a table of ``[plant.options]`` drawn by the family's
+    generator (:data:`jaxmpc.plants.PLANT_FAMILIES`) from ``seed``. Members drawn from
+    another seed are held out from those of this one.
+
+    Attributes:
+        kind: a registered family (:data:`jaxmpc.plants.PLANT_FAMILIES`), named after the
+            built-in plant it draws members of. Constraint: registered.
+        n_members: members drawn. Constraint: >= 1.
+        seed: seeds the draw. Constraint: >= 0.
+    """
+
+    kind: str = ""
+    n_members: int = 10
+    seed: int = 0
+
+    def __post_init__(self):
+        from jaxmpc.registry import PLANT_FAMILIES
+
+        if self.kind not in PLANT_FAMILIES:
+            raise ValueError(f"family.kind must be one of {sorted(PLANT_FAMILIES)}; got "
+                             f"{self.kind!r}")
+        positive_int(self.n_members, "n_members")
+        positive_int(self.seed, "seed", minimum=0)
+
+    def members(self) -> dict[str, dict]:
+        """``{member name: [plant.options] table}``."""
+        from jaxmpc.registry import PLANT_FAMILIES
+
+        return PLANT_FAMILIES[self.kind](self.n_members, self.seed)
+
+
+@dataclasses.dataclass(frozen=True)
 class StudyConfig:
     """A study (``[study]``, :func:`jaxmpc.study.run_study`): the config judged as a
     distribution over data seeds x initial states, every variant on the same seeds and
@@ -59,6 +93,8 @@ class StudyConfig:
             of the window's record, for plants whose objective is not an output's mean).
         variants: name -> dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``:
             the config as it is). Constraint: at least one; keys outside ``[study]``.
+        family: ``[study.family]``, a family of plants every variant runs on
+            (:class:`FamilySettings`); absent: the config's own plant.
     """
 
     data_seeds: tuple[int, ...] = ()
@@ -71,6 +107,7 @@ class StudyConfig:
     collapse_fraction: float = 0.5
     metric: str = "mean_y"
     variants: dict = dataclasses.field(default_factory=lambda: {"as configured": {}})
+    family: FamilySettings | None = None
 
     def __post_init__(self):
         for seed in self.data_seeds:

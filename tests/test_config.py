@@ -192,7 +192,12 @@ def test_the_beyond_steady_setting_is_the_switch_margin_variant():
     # The same but for the split: the shipped setting splits by time blocks since config
     # format 2; its lineage keeps the shuffled split it was measured with.
     sections = tuple(s for s in SETTING_SECTIONS if s != "learning")
-    assert setting.same(variant, sections)
+    # And for the faster seed (2026-12-18): Tsit5 ("auto") and 20-epoch refits.
+    faster = variant.with_values({"plant.options.integrator": "auto",
+                                  "surrogate.mlp.refit_epochs": 20})
+    assert setting.same(faster, sections)
+    assert variant.plant.options["integrator"] == "kvaerno5"
+    assert variant.surrogate.settings.refit_epochs == 50
     assert (variant.learning.split, setting.learning.split) == ("shuffled_windows",
                                                                 "time_blocks")
     assert (setting.controller.search.n_starts, setting.controller.search.switch_margin) == (

@@ -224,3 +224,52 @@ def test_a_refit_needs_parameters_its_settings_can_continue(fitted):
 def test_number_settings_name_themselves_when_bad(build, message):
     with pytest.raises(ValueError, match=message):
         build()
+
+
+SHARDED_FIT = """
+import json, sys
+import jax
+jax.config.update("jax_num_cpu_devices", 2)
+import numpy as np
+from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp, member_sharding, mlp_predict
+rng = np.random.default_rng(1)
+x = rng.uniform(-1, 1, size=(3000, 9))
+y = 0.08 + 0.01 * (np.sin(2 * x[:, 6]) * x[:, 7] + x[:, 8] ** 2 - 0.3 * x[:, 0])
+settings = MLPTrainSettings(widths=(32, 32), max_epochs=30, patience=10, batch_size=128,
+                            n_members=4)
+fits = {n: fit_mlp(x[:2000], y[:2000], settings, progress=False, devices=jax.devices()[:n])
+        for n in (1, 2)}
+print(json.dumps({
+    "shards": {n: len(fit.params.weights["Dense_0"]["kernel"].sharding.device_set)
+               for n, fit in fits.items()},
+    "odd_members": member_sharding(3) is None,
+    "history": {n: fit.history for n, fit in fits.items()},
+    "best_epoch": {n: fit.best_epoch for n, fit in fits.items()},
+    "predictions": {n: [float(mlp_predict(fit.params, row)) for row in x[2000:2050]]
+                    for n, fit in fits.items()}}))
+"""
+
+
+def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
+    """With two CPU devices the ensemble's members are dealt to both (two each) and train
+    side by side; the fit is the one-device fit up to float32 rounding of the products."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    script = tmp_path / "sharded_fit.py"
+    script.write_text(SHARDED_FIT)
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parent.parent)
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          env={**os.environ, "XLA_FLAGS": "", "PYTHONPATH": root}, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    assert result["shards"] == {"1": 1, "2": 2}
+    assert result["odd_members"]  # three members do not divide over two devices
+    assert result["best_epoch"]["1"] == result["best_epoch"]["2"]
+    np.testing.assert_allclose(result["history"]["2"], result["history"]["1"], rtol=1e-3)
+    np.testing.assert_allclose(result["predictions"]["2"], result["predictions"]["1"],
+                               rtol=0, atol=1e-5)

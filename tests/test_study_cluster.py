@@ -116,3 +116,16 @@ def _toml(table: dict, prefix: str = "") -> str:
             name = json.dumps(k) if " " in k else k
             lines.append(_toml(v, f"{prefix}.{name}" if prefix else name))
     return "\n".join(lines) + "\n"
+
+
+def test_local_study_workers_keep_glibcs_adaptive_malloc():
+    """Dask's nannies set MALLOC_TRIM_THRESHOLD_, which halves the speed of XLA's closed loops
+    on a CPU; the study's local cluster starts its workers without it."""
+    from jaxmpc.study_cluster import study_client
+
+    client = study_client(workers=1)
+    try:
+        environ = next(iter(client.run(lambda: dict(os.environ)).values()))
+    finally:
+        client.close()
+    assert "MALLOC_TRIM_THRESHOLD_" not in environ

@@ -13,10 +13,14 @@ is built with :func:`jaxmpc.plant.vector_field_plant` like any user plant.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 
 import jax.numpy as jnp
+import numpy as np
 
+from jaxmpc._checks import finite_positive, positive_int
 from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 CHEMOSTAT_MU_MAX = 1.0
@@ -40,39 +44,94 @@ CHEMOSTAT_INITIAL_STATES = (
 )
 
 
-def monod_growth(s):
+@dataclasses.dataclass(frozen=True)
+class ChemostatParameters:
+    """One chemostat: its Monod kinetics, feed and dilution-rate box (the defaults are the
+    built-in plant's).
+
+    Attributes:
+        mu_max: the largest specific growth rate (1/time). Constraint: > 0.
+        k_s: the half-saturation constant. Constraint: > 0.
+        yield_: biomass formed per substrate consumed. Constraint: > 0.
+        feed: the feed's substrate concentration ``S_f``. Constraint: > 0.
+        d_lo, d_hi: the dilution-rate box. Constraint: 0 < d_lo < d_hi.
+    """
+
+    mu_max: float = CHEMOSTAT_MU_MAX
+    k_s: float = CHEMOSTAT_KS
+    yield_: float = CHEMOSTAT_YIELD
+    feed: float = CHEMOSTAT_FEED
+    d_lo: float = CHEMOSTAT_D_BOX[0]
+    d_hi: float = CHEMOSTAT_D_BOX[1]
+
+    def __post_init__(self):
+        for name in ("mu_max", "k_s", "yield_", "feed", "d_lo", "d_hi"):
+            finite_positive(getattr(self, name), name)
+        if not self.d_lo < self.d_hi:
+            raise ValueError(f"d_lo must be < d_hi; got d_lo={self.d_lo!r}, d_hi={self.d_hi!r}")
+
+    @property
+    def washout_dilution(self) -> float:
+        """The dilution rate above which the culture washes out, ``mu(S_f)``."""
+        return self.mu_max * self.feed / (self.k_s + self.feed)
+
+    def steady_substrate(self, d: float) -> float:
+        """The steady substrate at dilution rate ``d`` (``S_f`` once washed out)."""
+        return self.k_s * d / (self.mu_max - d) if d < self.washout_dilution else self.feed
+
+    def steady_productivity(self, d: float) -> float:
+        """The steady biomass productivity ``D X = D Y (S_f - S)`` at dilution rate ``d``."""
+        return d * self.yield_ * (self.feed - self.steady_substrate(d))
+
+    def best_constant_dilution(self) -> float:
+        """The textbook optimum ``D* = mu_max (1 - sqrt(K / (K + S_f)))`` of the steady
+        productivity, moved to the nearer edge of the box when outside it (the steady
+        productivity rises to ``D*`` and falls after it, so the edge is then the box's best)."""
+        d_star = self.mu_max * (1.0 - math.sqrt(self.k_s / (self.k_s + self.feed)))
+        return min(max(d_star, self.d_lo), self.d_hi)
+
+    def best_constant_productivity(self) -> float:
+        """The productivity of :meth:`best_constant_dilution`: the family's yardstick."""
+        return self.steady_productivity(self.best_constant_dilution())
+
+
+def monod_growth(s, parameters: ChemostatParameters = ChemostatParameters()):
     """Specific growth rate ``mu(S)``."""
-    return CHEMOSTAT_MU_MAX * s / (CHEMOSTAT_KS + s)
+    return parameters.mu_max * s / (parameters.k_s + s)
 
 
-def chemostat_vector_field(x, u):
+def chemostat_vector_field(x, u, parameters: ChemostatParameters = ChemostatParameters()):
     """``dx/dt`` for ``x = (X, S)`` and ``u = (D,)`` or ``u = (D, S_f)``."""
     biomass, substrate = x[0], jnp.maximum(x[1], 0.0)
     dilution = u[0]
-    feed = u[1] if u.shape[0] > 1 else CHEMOSTAT_FEED
-    growth = monod_growth(substrate) * biomass
+    feed = u[1] if u.shape[0] > 1 else parameters.feed
+    growth = monod_growth(substrate, parameters) * biomass
     return jnp.stack([growth - dilution * biomass,
-                      dilution * (feed - substrate) - growth / CHEMOSTAT_YIELD])
+                      dilution * (feed - substrate) - growth / parameters.yield_])
 
 
 def chemostat(feed_input: bool = False, integrator: str = "tsit5", rtol: float = 1e-7,
-              atol: float = 1e-9) -> Plant:
+              atol: float = 1e-9, parameters: ChemostatParameters | None = None) -> Plant:
     """The chemostat as a :class:`~jaxmpc.plant.Plant`, sampled every 0.1 time units.
 
     Args:
         feed_input: ``False``: one input ``D``, one output ``X``. ``True``: inputs
             ``(D, S_f)``, outputs ``(X, S)`` (the MIMO example).
         integrator: the plant is not stiff, so the explicit adaptive Tsit5 is the default.
+        parameters: its kinetics, feed and dilution box (``None``: the built-in chemostat's).
     """
+    parameters = parameters or ChemostatParameters()
+    d_box = (parameters.d_lo, parameters.d_hi)
     if feed_input:
-        lo = (CHEMOSTAT_D_BOX[0], CHEMOSTAT_FEED_BOX[0])
-        hi = (CHEMOSTAT_D_BOX[1], CHEMOSTAT_FEED_BOX[1])
+        lo = (d_box[0], CHEMOSTAT_FEED_BOX[0])
+        hi = (d_box[1], CHEMOSTAT_FEED_BOX[1])
         output, n_y = (lambda x: x), 2
     else:
-        lo, hi = CHEMOSTAT_D_BOX
+        lo, hi = d_box
         output, n_y = (lambda x: x[:1]), 1
-    return vector_field_plant(chemostat_vector_field, output, lo, hi, CHEMOSTAT_TAU, n_x=2,
-                              n_y=n_y, integrator=integrator, rtol=rtol, atol=atol,
+    return vector_field_plant(functools.partial(chemostat_vector_field, parameters=parameters),
+                              output, lo, hi, CHEMOSTAT_TAU, n_x=2, n_y=n_y,
+                              integrator=integrator, rtol=rtol, atol=atol,
                               name="chemostat_mimo" if feed_input else "chemostat")
 
 
@@ -84,15 +143,36 @@ CHEMOSTAT_STATE_HI = (5.0, 9.0)
 CHEMOSTAT_WINDOWS = ((15.0, 40.0),)
 
 
+def _scaled(states, parameters: ChemostatParameters):
+    """The built-in chemostat's states ``(X, S)`` moved to a chemostat with another feed and
+    yield: ``X`` in units of ``Y S_f``, ``S`` in units of ``S_f`` (the same for the defaults)."""
+    sx = parameters.yield_ * parameters.feed / (CHEMOSTAT_YIELD * CHEMOSTAT_FEED)
+    ss = parameters.feed / CHEMOSTAT_FEED
+    return tuple((round(x * sx, 12), round(s_ * ss, 12)) for x, s_ in states)
+
+
 def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: float = 1e-7,
-                   atol: float = 1e-9) -> PlantSpec:
+                   atol: float = 1e-9, mu_max: float = CHEMOSTAT_MU_MAX,
+                   k_s: float = CHEMOSTAT_KS, yield_: float = CHEMOSTAT_YIELD,
+                   feed: float = CHEMOSTAT_FEED, d_lo: float = CHEMOSTAT_D_BOX[0],
+                   d_hi: float = CHEMOSTAT_D_BOX[1]) -> PlantSpec:
     """The chemostat with its experiment defaults (``[plant] name = "chemostat"``; the
-    arguments are :func:`chemostat`'s). No reference value: its best constant input depends
-    on the cost, which ``examples/chemostat.py`` finds by a grid search."""
-    return PlantSpec(chemostat(feed_input, integrator, rtol, atol),
-                     initial_states=CHEMOSTAT_INITIAL_STATES,
-                     excitation_x0=CHEMOSTAT_EXCITATION_X0, state_lo=CHEMOSTAT_STATE_LO,
-                     state_hi=CHEMOSTAT_STATE_HI, windows=CHEMOSTAT_WINDOWS)
+    arguments are :func:`chemostat`'s and :class:`ChemostatParameters`', all of them
+    ``[plant.options]``). Its states and state box scale with the feed and yield.
+
+    The one-input chemostat's reference ``best_constant`` is the steady productivity ``D X``
+    at the best constant dilution rate (:meth:`ChemostatParameters.best_constant_dilution`):
+    the yardstick of a study with ``metric = "value"`` and the productivity cost. The
+    two-input variant has none (its profit depends on the cost's feed price)."""
+    parameters = ChemostatParameters(mu_max, k_s, yield_, feed, d_lo, d_hi)
+    references = ({} if feed_input
+                  else {"best_constant": parameters.best_constant_productivity()})
+    (x0,), box = _scaled([CHEMOSTAT_EXCITATION_X0], parameters), _scaled(
+        [CHEMOSTAT_STATE_LO, CHEMOSTAT_STATE_HI], parameters)
+    return PlantSpec(chemostat(feed_input, integrator, rtol, atol, parameters),
+                     initial_states=_scaled(CHEMOSTAT_INITIAL_STATES, parameters),
+                     excitation_x0=x0, state_lo=box[0], state_hi=box[1],
+                     references=references, windows=CHEMOSTAT_WINDOWS)
 
 
 def productivity_cost():
@@ -113,3 +193,40 @@ def profit_cost(feed_price: float = 0.1):
     def cost(y_future, u_future):
         return -jnp.mean(u_future[:, 0] * (y_future[:, 0] - feed_price * u_future[:, 1]))
     return cost
+
+
+#: The box chemostat families are drawn from: ``(low, high)`` of ``mu_max``, ``k_s``
+#: (drawn log-uniformly), ``yield_``, ``feed``, and ``d_hi`` as a fraction of the washout
+#: dilution rate (above 1: the box reaches past washout). ``d_lo`` is 0.05 ``mu_max``.
+CHEMOSTAT_FAMILY_BOX = {"mu_max": (0.6, 1.6), "k_s": (0.1, 2.0), "yield_": (0.3, 0.7),
+                        "feed": (5.0, 20.0), "d_hi_of_washout": (0.85, 1.02)}
+
+
+def chemostat_family(n_members: int, seed: int, box: dict | None = None) -> dict[str, dict]:
+    """``n_members`` chemostats drawn at random over ``box`` (default
+    :data:`CHEMOSTAT_FAMILY_BOX`) from ``seed``: ``{name: [plant.options] table}``, each a
+    valid :func:`chemostat_spec`, names ``chemostat_<seed>_<i>``. Families drawn from
+    different seeds share no member (a held-out family: another seed)."""
+    positive_int(n_members, "n_members")
+    positive_int(seed, "seed", minimum=0)
+    box = {**CHEMOSTAT_FAMILY_BOX, **(box or {})}
+    unknown = sorted(set(box) - set(CHEMOSTAT_FAMILY_BOX))
+    if unknown:
+        raise ValueError(f"box: unknown parameter(s) {unknown}; known: "
+                         f"{sorted(CHEMOSTAT_FAMILY_BOX)}")
+    rng = np.random.default_rng([seed, 31])
+    members = {}
+    for i in range(n_members):
+        draw = {}
+        for name, (lo, hi) in box.items():
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+                raise ValueError(f"box.{name} must be finite with 0 < low <= high; got "
+                                 f"{(lo, hi)!r}")
+            draw[name] = float(math.exp(rng.uniform(math.log(lo), math.log(hi)))
+                               if name == "k_s" else rng.uniform(lo, hi))
+        fraction = draw.pop("d_hi_of_washout")
+        parameters = ChemostatParameters(**draw, d_lo=0.05 * draw["mu_max"])
+        options = {**draw, "d_lo": parameters.d_lo,
+                   "d_hi": fraction * parameters.washout_dilution}
+        members[f"chemostat_{seed}_{i}"] = {k: round(v, 6) for k, v in options.items()}
+    return members

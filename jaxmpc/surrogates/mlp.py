@@ -224,8 +224,25 @@ class MLPFit(NamedTuple):
     train_s: float
 
 
+def member_sharding(n_members: int, devices=None):
+    """The sharding that deals an ensemble's members (the leading axis of its weights) to
+    ``devices`` (``None``: every device of the default backend), or ``None`` with one device
+    or a member count they do not divide (then as many as divide it). A small network's
+    training step runs on about one thread: with one CPU device per core
+    (:func:`jaxmpc.closed_loop.use_cpu_cores`) the members train side by side, 1.5x faster on
+    2 cores (``benchmarks/seed.py``). Each member is trained by the same steps on any device;
+    the matrix products' blocking may differ in the last bits of float32
+    (``tests/test_mlp.py`` compares the two to a tolerance)."""
+    devices = list(jax.devices() if devices is None else devices)
+    n_devices = max(d for d in range(1, len(devices) + 1) if n_members % d == 0)
+    if n_devices == 1:
+        return None
+    mesh = jax.sharding.Mesh(np.array(devices[:n_devices]), ("member",))
+    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("member"))
+
+
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
-            progress: bool = True, init: MLPParams | None = None) -> MLPFit:
+            progress: bool = True, init: MLPParams | None = None, devices=None) -> MLPFit:
     """Fit the MLP ensemble with AdamW, a warm-up + cosine learning-rate schedule, minibatches
     and early stopping on a validation split (each member keeps its best-validation weights;
     training stops when the members' mean validation loss has not improved for ``patience``
@@ -236,6 +253,8 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         init: start from these fitted parameters (their weights *and* their standardisation,
             which the weights are tied to) instead of a fresh initialisation; ``settings``
             must have their widths, activation and number of members. ``None``: a fresh fit.
+        devices: the devices the members are trained on, side by side
+            (:func:`member_sharding`); ``None``: every device of the default backend.
 
     Raises:
         ValueError: non-finite features or labels, mismatched rows, too few rows, an ``init``
@@ -280,11 +299,14 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     weights = (jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
                if init is None else init.weights)
     weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
+    members = member_sharding(s.n_members, devices)
     steps_per_epoch = x_train.shape[0] // s.batch_size
     schedule = optax.warmup_cosine_decay_schedule(
         0.0, s.learning_rate, warmup_steps=steps_per_epoch,
         decay_steps=steps_per_epoch * s.max_epochs, end_value=s.learning_rate * 1e-2)
     optimiser = optax.adamw(schedule, weight_decay=s.weight_decay)
+    if members is not None:  # each device trains its share of the members
+        weights = jax.device_put(weights, members)
     opt_state = jax.vmap(optimiser.init)(weights)
 
     def loss_fn(w, x, y):
@@ -295,8 +317,11 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     member_rows = (rng.integers(0, n_train, size=(s.n_members, n_train)) if s.bootstrap
                    else np.broadcast_to(np.arange(n_train), (s.n_members, n_train)))
     member_rows = jnp.asarray(member_rows, jnp.int32)
+    if members is not None:
+        member_rows = jax.device_put(member_rows, members)
 
-    def member_epoch(w, opt_state, key, rows):
+    def member_epoch(w, opt_state, key, rows, rows_data):
+        x_train, y_train, x_val, y_val = rows_data
         perm = jax.random.permutation(key, n_train)[: steps_per_epoch * s.batch_size]
         batches = rows[perm].reshape(steps_per_epoch, s.batch_size)
 
@@ -309,11 +334,25 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         (w, opt_state), losses = jax.lax.scan(step, (w, opt_state), batches)
         return w, opt_state, jnp.mean(losses), loss_fn(w, x_val, y_val)
 
+    def members_epoch(w, opt_state, keys, rows, rows_data):
+        # One member after another, each with unbatched products (a vmap over the members
+        # would batch them: no faster on a CPU, and its rounding would depend on how many
+        # members a device holds). The data are passed in, not baked into the program.
+        return jax.lax.map(lambda member: member_epoch(*member, rows_data),
+                           (w, opt_state, keys, rows))
+
+    if members is not None:  # each device runs the epoch of its own members, side by side
+        replicated = jax.sharding.PartitionSpec()
+        members_epoch = jax.shard_map(
+            members_epoch, mesh=members.mesh, out_specs=members.spec,
+            in_specs=(members.spec,) * 4 + ((replicated,) * 4,))
+    rows_data = (x_train, y_train, x_val, y_val)
+
     @jax.jit
-    def epoch(w, opt_state, best_w, best_val, key):
-        # All members in one vmap; each keeps its own best-validation weights.
-        w, opt_state, train_loss, val_loss = jax.vmap(member_epoch)(
-            w, opt_state, jax.random.split(key, s.n_members), member_rows)
+    def epoch(w, opt_state, best_w, best_val, key, rows, rows_data):
+        w, opt_state, train_loss, val_loss = members_epoch(
+            w, opt_state, jax.random.split(key, s.n_members), rows, rows_data)
+        # Each member keeps its own best-validation weights.
         better = val_loss < best_val
         best_w = jax.tree_util.tree_map(
             lambda new, old: jnp.where(better.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
@@ -323,12 +362,14 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     start = time.perf_counter()
     key = jax.random.PRNGKey(s.seed + 1)
     best_weights, best_val = weights, jnp.full(s.n_members, jnp.inf, dtype)
+    if members is not None:  # placed as the epoch returns them: one compile, not two
+        opt_state, best_val = jax.device_put((opt_state, best_val), members)
     best_mean, best_epoch, history = np.inf, 0, []
     bar = tqdm(range(s.max_epochs), desc="fit mlp", disable=not progress, mininterval=1.0)
     for i in bar:
         key, sub = jax.random.split(key)
         weights, opt_state, best_weights, best_val, train_loss, val_loss = epoch(
-            weights, opt_state, best_weights, best_val, sub)
+            weights, opt_state, best_weights, best_val, sub, member_rows, rows_data)
         train_loss, val_loss = np.asarray(train_loss), np.asarray(val_loss)
         if not (np.all(np.isfinite(train_loss)) and np.all(np.isfinite(val_loss))):
             raise ValueError(f"MLP training loss is not finite at epoch {i} (train "

@@ -1,0 +1,48 @@
+"""Where a study's runs run: Dask's distributed scheduler, on local worker processes or on a
+running cluster (``jaxmpc study --workers N`` / ``--scheduler ADDRESS``). Each run is a task;
+a task whose worker dies is run again on another (``tests/test_study_cluster.py``)."""
+
+from __future__ import annotations
+
+__all__ = ["check_workers", "study_client"]
+
+
+def check_workers(workers, required: bool = False) -> None:
+    """``ValueError`` unless ``workers`` is an integer >= 1 (or ``None``, when not
+    ``required``)."""
+    if workers is None and not required:
+        return
+    if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
+            or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+
+
+def _keep_malloc_defaults() -> None:
+    """Dask's nannies start each worker with ``MALLOC_TRIM_THRESHOLD_=65536``, which turns
+    off glibc's adaptive mmap threshold: every large buffer XLA allocates is then mapped and
+    unmapped afresh, and a closed loop runs some 2x slower (benchmarks/study_workers.json).
+    The nannies of a local cluster live in this process and read the setting whenever they
+    (re)start a worker, so it is dropped here for the rest of the process."""
+    import dask
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    dask.config.set({"distributed.nanny.pre-spawn-environ": environ})
+
+
+def study_client(workers: int | None = None, scheduler: str | None = None):
+    """A ``distributed.Client`` for a study: on a running cluster (``scheduler``: its
+    address, ``tcp://host:8786``) or on ``workers`` local worker processes (one thread
+    each; each run is a whole pipeline). Needs ``pip install "jaxmpc[cluster]"``."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError as err:
+        raise ValueError("--workers / --scheduler need Dask's distributed scheduler: "
+                         "pip install 'jaxmpc[cluster]'") from err
+    if scheduler:
+        return Client(scheduler)
+    check_workers(workers, required=True)
+    _keep_malloc_defaults()
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                           dashboard_address=None)
+    return Client(cluster)
