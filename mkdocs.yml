@@ -47,4 +47,5 @@ nav:
   - Results: results.md
   - Studies:
       - Beyond the steady optimum: studies/beyond-steady.md
+      - Plants nobody tuned: studies/plant-family.md
   - Benchmarks: benchmarks.md

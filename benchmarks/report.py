@@ -140,6 +140,11 @@ TIME_BLOCKS_STUDY = ("docs/results/beyond_steady_time_blocks_study.json",
     "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_time_blocks.toml --out runs/beyond_steady_time_blocks "
     "--workers 2 --reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_time_blocks_study.json")
 
+#: The shipped setting since the faster seed (Tsit5, 20-epoch refits, members side by side).
+FAST_SEED_STUDY = ("docs/results/beyond_steady_fast_seed_study.json",
+    "jaxmpc study studies/beyond_steady/beyond_steady_fast_seed.toml --out runs/beyond_steady_fast_seed "
+    "--reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_fast_seed_study.json")
+
 
 def split_before_after() -> str:
     """The shipped setting per data seed, before (the shuffled split, format 1) and after
@@ -748,6 +753,8 @@ SECTIONS = {
     "split-leak": split_leak,
     "split-configs": split_configs,
     "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
+    "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
+    "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
 }
 
 

@@ -140,7 +140,9 @@ def test_the_switch_margin_setting_meets_the_per_seed_target_on_a_fresh_seed(tmp
     # the check runs included. The per-seed target: long-run mean over [10, 30] >=
     # 0.093, no scenario below 0.95 x 0.0846, none collapsed, at most 100,000 plant samples.
     # Seed 7 measured 0.0936 (worst 0.0933) under the time blocks, 0.0966 under the shuffled
-    # split (docs/results/beyond_steady_time_blocks_study.json, ..._switch_margin_study.json).
+    # split (docs/results/beyond_steady_time_blocks_study.json, ..._switch_margin_study.json),
+    # 0.0945 with the faster seed (Tsit5, 20-epoch refits, the members side by side:
+    # benchmarks/seed.json, benchmarks/study_workers.json).
     from jaxmpc.study import run_study
 
     config = load_config(ROOT / "configs" / "beyond_steady.toml")
