@@ -395,8 +395,11 @@ class PlantSpec:
         initial_states: ``(S, n_x)`` default closed-loop initial states.
         excitation_x0: ``(n_x,)`` the state the learning record starts from.
         state_lo, state_hi: ``(n_x,)`` the box random or grid initial states are drawn from.
-        references: named reference values of the mean of output 0 (e.g. a known optimum),
+        references: named reference values (e.g. a known optimum) of ``reference_metric``,
             which reports and figures compare against; none: no comparison.
+        reference_metric: what the references measure: ``"mean_y"``, the mean of output 0
+            (drawn on the closed-loop figures), or ``"value"``, ``-cost`` over the window
+            (for a plant whose objective is not an output's mean, e.g. a productivity).
         windows: ``((t_start, t_end), ...)`` the time windows reports average the output over
             (clipped to the run); none: the second half of the run.
 
@@ -411,6 +414,7 @@ class PlantSpec:
     state_hi: tuple[float, ...] = ()
     references: dict = dataclasses.field(default_factory=dict)
     windows: tuple[tuple[float, float], ...] = ()
+    reference_metric: str = "mean_y"
 
     def __post_init__(self):
         if not isinstance(self.plant, Plant):
@@ -426,6 +430,9 @@ class PlantSpec:
                                                       > np.asarray(self.state_hi)):
             raise ValueError(f"state_lo must be <= state_hi; got {self.state_lo!r}, "
                              f"{self.state_hi!r}")
+        if self.reference_metric not in ("mean_y", "value"):
+            raise ValueError(f"reference_metric must be 'mean_y' or 'value'; got "
+                             f"{self.reference_metric!r}")
         for name, value in self.references.items():
             if not (isinstance(name, str) and np.isfinite(value)):
                 raise ValueError(f"references must map names to finite numbers; got "

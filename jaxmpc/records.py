@@ -76,7 +76,9 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
         "worst": worst,
         "average_value": average_value,
         "references": dict(spec.references),
-        "fraction_of": {name: {k: v / value for k, v in averages.items()}
+        "reference_metric": spec.reference_metric,
+        "fraction_of": {name: {k: v / value for k, v in (
+            averages if spec.reference_metric == "mean_y" else average_value).items()}
                         for name, value in spec.references.items()},
         "surrogate": {
             "kind": fitted.kind.name,
@@ -136,7 +138,8 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
     shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
     shown_states = scenarios.initial_states[shown]
     figures.plot_closed_loop_grid(
-        shown_result.y, shown_result.u, plant.tau, shown_states, setup.spec.references,
+        shown_result.y, shown_result.u, plant.tau, shown_states,
+        setup.spec.references if setup.spec.reference_metric == "mean_y" else {},
         out / "closed_loop.png",
         title=f"{config.name}: {fitted.kind.name}, {search.solver}, knots "
               f"{tuple(config.controller.profile.knots)}, {search.n_starts} start(s), {search.budget}",

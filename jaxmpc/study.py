@@ -97,6 +97,10 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
     if reference and reference not in spec_refs:
         raise ValueError(f"study.reference = {reference!r} is not a reference value of the "
                          f"plant spec ({sorted(spec_refs)})")
+    metric = next(iter(setups.values())).spec.reference_metric
+    if spec_refs and metric != study.metric:
+        raise ValueError(f"study.metric = {study.metric!r}, but the plant spec's references "
+                         f"measure {metric!r}: set [study] metric = {metric!r}")
     return setups
 
 

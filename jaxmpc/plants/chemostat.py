@@ -172,7 +172,8 @@ def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: fl
     return PlantSpec(chemostat(feed_input, integrator, rtol, atol, parameters),
                      initial_states=_scaled(CHEMOSTAT_INITIAL_STATES, parameters),
                      excitation_x0=x0, state_lo=box[0], state_hi=box[1],
-                     references=references, windows=CHEMOSTAT_WINDOWS)
+                     references=references, reference_metric="value",
+                     windows=CHEMOSTAT_WINDOWS)
 
 
 def productivity_cost():
