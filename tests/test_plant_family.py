@@ -60,6 +60,11 @@ def test_the_built_in_chemostat_is_the_default_member():
     assert ChemostatParameters().best_constant_dilution() == pytest.approx(
         1 - np.sqrt(0.5 / 10.5))
     assert chemostat_spec(feed_input=True).references == {}
+    assert spec.reference_metric == "value"  # a productivity, not the mean of X
+    import dataclasses
+
+    with pytest.raises(ValueError, match="reference_metric must be"):
+        dataclasses.replace(spec, reference_metric="mean_x")
 
 
 @pytest.mark.parametrize("options, message", [
@@ -129,6 +134,11 @@ def test_a_family_of_another_plant_or_a_clashing_variant_is_refused():
         "fast": {"plant.options.mu_max": 1.0}}}}
     with pytest.raises(ValueError, match="which the family's members set"):
         family_config(config_from_dict(clash))
+    from jaxmpc.study import study_setups
+
+    mean_y = {**TINY_FAMILY_STUDY, "study": {**TINY_FAMILY_STUDY["study"], "metric": "mean_y"}}
+    with pytest.raises(ValueError, match="references measure 'value'"):
+        study_setups(config_from_dict(mean_y))
     with pytest.raises(ValueError, match="family.kind"):
         config_from_dict({**TINY_FAMILY_STUDY, "study": {
             **TINY_FAMILY_STUDY["study"], "family": {"kind": "tank"}}})
