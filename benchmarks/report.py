@@ -598,23 +598,6 @@ def speed_study_workers() -> str:
                                                       bench["command"])
 
 
-FAMILY_STUDIES = {"choosing": "docs/results/chemostat_family_choosing.json",
-                  "held-out": "docs/results/chemostat_family_held_out.json"}
-
-
-def family_study(kind: str) -> str:
-    """A plant-family study's table (per member and over the family, as fractions of each
-    member's best constant input), rendered by :func:`jaxmpc.study_family.family_table`."""
-    from jaxmpc.study_family import family_table
-
-    path = FAMILY_STUDIES[kind]
-    stem = Path(path).stem.removeprefix("chemostat_family_").replace("_", "-")
-    return family_table(_load(path)) + _source(
-        path, command=f"jaxmpc study studies/plant_family/chemostat_{stem.replace('-', '_')}"
-                      f".toml --workers 2 --out runs/family_{stem.replace('-', '_')} "
-                      f"--artifact {path}")
-
-
 def speed_walk() -> str:
     bench = _load("benchmarks/walk.json")
     lines = ["| forest walk | one decision (ms), median [range] | batched, per row (us) | "
@@ -747,14 +730,10 @@ SECTIONS = {
     "study-lineage": study_lineage,
     "speed-seed": speed_seed,
     "speed-study-workers": speed_study_workers,
-    "family-choosing": lambda: family_study("choosing"),
-    "family-held-out": lambda: family_study("held-out"),
     "split-before-after": split_before_after,
     "split-leak": split_leak,
     "split-configs": split_configs,
     "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
-    "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
-    "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
 }
 
 
