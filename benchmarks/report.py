@@ -628,7 +628,7 @@ def headline_table(pages: str = "docs/") -> str:
     wide = _load("docs/results/configs/mlp_wide.json")
     late = list(paper["paper_dof2"]["average"])[1]
     steady = paper["paper_dof2"]["references"]["steady_opt"]
-    margin = _load(TIME_BLOCKS_STUDY[0])  # the shipped setting, as it now learns
+    margin = _load(FAST_SEED_STUDY[0])  # the shipped setting, as it now learns
     variant = next(iter(margin["variants"].values()))
     headline = margin["headline"]
     over = variant["over_seeds"][headline]
@@ -734,6 +734,8 @@ SECTIONS = {
     "split-leak": split_leak,
     "split-configs": split_configs,
     "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
+    "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
+    "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
 }
 
 
