@@ -242,6 +242,9 @@ fits = {n: fit_mlp(x[:2000], y[:2000], settings, progress=False, devices=jax.dev
 print(json.dumps({
     "shards": {n: len(fit.params.weights["Dense_0"]["kernel"].sharding.device_set)
                for n, fit in fits.items()},
+    "same_weights": all(np.array_equal(a, b) for a, b in zip(
+        jax.tree_util.tree_leaves(fits[1].params.weights),
+        jax.tree_util.tree_leaves(fits[2].params.weights))),
     "odd_members": member_sharding(3) is None,
     "history": {n: fit.history for n, fit in fits.items()},
     "best_epoch": {n: fit.best_epoch for n, fit in fits.items()},
@@ -252,7 +255,7 @@ print(json.dumps({
 
 def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
     """With two CPU devices the ensemble's members are dealt to both (two each) and train
-    side by side; the fit is the one-device fit up to float32 rounding of the products."""
+    side by side; the fit is the one-device fit, bit for bit."""
     import json
     import os
     import subprocess
@@ -267,9 +270,10 @@ def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
                           env={**os.environ, "XLA_FLAGS": "", "PYTHONPATH": root}, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
-    assert result["shards"] == {"1": 1, "2": 2}
+    # Trained on two devices, the fit comes back on one, as the one-device fit does.
+    assert result["shards"] == {"1": 1, "2": 1}
     assert result["odd_members"]  # three members do not divide over two devices
-    assert result["best_epoch"]["1"] == result["best_epoch"]["2"]
-    np.testing.assert_allclose(result["history"]["2"], result["history"]["1"], rtol=1e-3)
-    np.testing.assert_allclose(result["predictions"]["2"], result["predictions"]["1"],
-                               rtol=0, atol=1e-5)
+    # Each member is computed alone on its device: the same numbers, to the last bit.
+    assert result["same_weights"]
+    assert result["history"]["2"] == result["history"]["1"]
+    assert result["predictions"]["2"] == result["predictions"]["1"]

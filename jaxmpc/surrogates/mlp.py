@@ -382,6 +382,10 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         if i - best_epoch >= s.patience:
             break
     bar.close()
+    if members is not None:
+        # Back on one device, as an unsharded fit leaves them: what the controller then
+        # computes with them does not depend on how the fit was dealt.
+        best_weights = jax.device_put(best_weights, jax.devices()[0])
     stats_dtype = jnp.asarray(0.0).dtype
     params = MLPParams(best_weights, jnp.asarray(x_mean, stats_dtype),
                        jnp.asarray(x_std, stats_dtype), jnp.asarray(y_mean, stats_dtype),
