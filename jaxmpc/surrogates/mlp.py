@@ -230,9 +230,9 @@ def member_sharding(n_members: int, devices=None):
     or a member count they do not divide (then as many as divide it). A small network's
     training step runs on about one thread: with one CPU device per core
     (:func:`jaxmpc.closed_loop.use_cpu_cores`) the members train side by side, 1.5x faster on
-    2 cores (``benchmarks/seed.py``). Each member is trained by the same steps on any device;
-    the matrix products' blocking may differ in the last bits of float32
-    (``tests/test_mlp.py`` compares the two to a tolerance)."""
+    2 cores (``benchmarks/seed.py``). Each device trains its members one after another with
+    unbatched products, so a member's numbers do not depend on how many devices there are:
+    the fit is the one-device fit to the last bit (``tests/test_mlp.py``)."""
     devices = list(jax.devices() if devices is None else devices)
     n_devices = max(d for d in range(1, len(devices) + 1) if n_members % d == 0)
     if n_devices == 1:
