@@ -231,31 +231,33 @@ import json, sys
 import jax
 jax.config.update("jax_num_cpu_devices", 2)
 import numpy as np
-from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp, member_sharding, mlp_predict
+from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp, member_devices, mlp_predict
 rng = np.random.default_rng(1)
 x = rng.uniform(-1, 1, size=(3000, 9))
 y = 0.08 + 0.01 * (np.sin(2 * x[:, 6]) * x[:, 7] + x[:, 8] ** 2 - 0.3 * x[:, 0])
-settings = MLPTrainSettings(widths=(32, 32), max_epochs=30, patience=10, batch_size=128,
-                            n_members=4)
-fits = {n: fit_mlp(x[:2000], y[:2000], settings, progress=False, devices=jax.devices()[:n])
-        for n in (1, 2)}
-print(json.dumps({
-    "shards": {n: len(fit.params.weights["Dense_0"]["kernel"].sharding.device_set)
-               for n, fit in fits.items()},
-    "same_weights": all(np.array_equal(a, b) for a, b in zip(
-        jax.tree_util.tree_leaves(fits[1].params.weights),
-        jax.tree_util.tree_leaves(fits[2].params.weights))),
-    "odd_members": member_sharding(3) is None,
-    "history": {n: fit.history for n, fit in fits.items()},
-    "best_epoch": {n: fit.best_epoch for n, fit in fits.items()},
-    "predictions": {n: [float(mlp_predict(fit.params, row)) for row in x[2000:2050]]
-                    for n, fit in fits.items()}}))
+out = {"dealt": [str(d) for d in member_devices(3)]}
+for n_members in (2, 3):  # one member per device, and members that do not divide evenly
+    settings = MLPTrainSettings(widths=(32, 32), max_epochs=12, patience=10, batch_size=128,
+                                n_members=n_members)
+    fits = {n: fit_mlp(x[:2000], y[:2000], settings, progress=False, devices=jax.devices()[:n])
+            for n in (1, 2)}
+    out[n_members] = {
+        "devices": {n: len(fit.params.weights["Dense_0"]["kernel"].sharding.device_set)
+                    for n, fit in fits.items()},
+        "same_weights": all(np.array_equal(a, b) for a, b in zip(
+            jax.tree_util.tree_leaves(fits[1].params.weights),
+            jax.tree_util.tree_leaves(fits[2].params.weights))),
+        "history": {n: fit.history for n, fit in fits.items()},
+        "predictions": {n: [float(mlp_predict(fit.params, row)) for row in x[2000:2050]]
+                        for n, fit in fits.items()}}
+print(json.dumps(out))
 """
 
 
 def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
-    """With two CPU devices the ensemble's members are dealt to both (two each) and train
-    side by side; the fit is the one-device fit, bit for bit."""
+    """With two CPU devices the ensemble's members are dealt to both and train side by side;
+    the fit is the one-device fit, bit for bit, with one member per device (2 members) or an
+    uneven deal (3 members)."""
     import json
     import os
     import subprocess
@@ -270,10 +272,13 @@ def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
                           env={**os.environ, "XLA_FLAGS": "", "PYTHONPATH": root}, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads(done.stdout.strip().splitlines()[-1])
-    # Trained on two devices, the fit comes back on one, as the one-device fit does.
-    assert result["shards"] == {"1": 1, "2": 1}
-    assert result["odd_members"]  # three members do not divide over two devices
-    # Each member is computed alone on its device: the same numbers, to the last bit.
-    assert result["same_weights"]
-    assert result["history"]["2"] == result["history"]["1"]
-    assert result["predictions"]["2"] == result["predictions"]["1"]
+    dealt = result["dealt"]  # three members, round-robin over the two devices
+    assert dealt[0] == dealt[2] != dealt[1]
+    for n_members in ("2", "3"):
+        fit = result[n_members]
+        # Trained on two devices, the fit comes back on one, as the one-device fit does.
+        assert fit["devices"] == {"1": 1, "2": 1}
+        # Each member runs the same one-member program: the same numbers, to the last bit.
+        assert fit["same_weights"], n_members
+        assert fit["history"]["2"] == fit["history"]["1"]
+        assert fit["predictions"]["2"] == fit["predictions"]["1"]

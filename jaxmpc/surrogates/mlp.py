@@ -224,21 +224,18 @@ class MLPFit(NamedTuple):
     train_s: float
 
 
-def member_sharding(n_members: int, devices=None):
-    """The sharding that deals an ensemble's members (the leading axis of its weights) to
-    ``devices`` (``None``: every device of the default backend), or ``None`` with one device
-    or a member count they do not divide (then as many as divide it). A small network's
-    training step runs on about one thread: with one CPU device per core
+def member_devices(n_members: int, devices=None) -> tuple:
+    """The device each of an ensemble's ``n_members`` members trains on: dealt round-robin to
+    ``devices`` (``None``: every device of the default backend). A small network's training
+    step runs on about one thread: with one CPU device per core
     (:func:`jaxmpc.closed_loop.use_cpu_cores`) the members train side by side, 1.5x faster on
-    2 cores (``benchmarks/seed.py``). Each device trains its members one after another with
-    unbatched products, so a member's numbers do not depend on how many devices there are:
-    the fit is the one-device fit to the last bit (``tests/test_mlp.py``)."""
+    2 cores (``benchmarks/seed.py``). Every member runs the same one-member program, whichever
+    device it is on and however many members share that device, so the fit is the one-device
+    fit to the last bit (``tests/test_mlp.py``)."""
     devices = list(jax.devices() if devices is None else devices)
-    n_devices = max(d for d in range(1, len(devices) + 1) if n_members % d == 0)
-    if n_devices == 1:
-        return None
-    mesh = jax.sharding.Mesh(np.array(devices[:n_devices]), ("member",))
-    return jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec("member"))
+    if not devices:
+        raise ValueError("devices must name at least one device; got an empty list")
+    return tuple(devices[m % len(devices)] for m in range(n_members))
 
 
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
@@ -254,7 +251,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             which the weights are tied to) instead of a fresh initialisation; ``settings``
             must have their widths, activation and number of members. ``None``: a fresh fit.
         devices: the devices the members are trained on, side by side
-            (:func:`member_sharding`); ``None``: every device of the default backend.
+            (:func:`member_devices`); ``None``: every device of the default backend.
 
     Raises:
         ValueError: non-finite features or labels, mismatched rows, too few rows, an ``init``
@@ -299,15 +296,12 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     weights = (jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
                if init is None else init.weights)
     weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
-    members = member_sharding(s.n_members, devices)
+    devices_of = member_devices(s.n_members, devices)
     steps_per_epoch = x_train.shape[0] // s.batch_size
     schedule = optax.warmup_cosine_decay_schedule(
         0.0, s.learning_rate, warmup_steps=steps_per_epoch,
         decay_steps=steps_per_epoch * s.max_epochs, end_value=s.learning_rate * 1e-2)
     optimiser = optax.adamw(schedule, weight_decay=s.weight_decay)
-    if members is not None:  # each device trains its share of the members
-        weights = jax.device_put(weights, members)
-    opt_state = jax.vmap(optimiser.init)(weights)
 
     def loss_fn(w, x, y):
         return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
@@ -316,11 +310,13 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     n_train = x_train.shape[0]
     member_rows = (rng.integers(0, n_train, size=(s.n_members, n_train)) if s.bootstrap
                    else np.broadcast_to(np.arange(n_train), (s.n_members, n_train)))
-    member_rows = jnp.asarray(member_rows, jnp.int32)
-    if members is not None:
-        member_rows = jax.device_put(member_rows, members)
 
-    def member_epoch(w, opt_state, key, rows, rows_data):
+    @jax.jit
+    def member_epoch(w, opt_state, best_w, best_val, key, rows, rows_data):
+        # One member's epoch. Every member runs this same program on its own device, so its
+        # numbers do not depend on how many devices there are or how many members share one
+        # (a loop or vmap over the members would compile differently for each count). The
+        # data are passed in, not baked into the program.
         x_train, y_train, x_val, y_val = rows_data
         perm = jax.random.permutation(key, n_train)[: steps_per_epoch * s.batch_size]
         batches = rows[perm].reshape(steps_per_epoch, s.batch_size)
@@ -332,45 +328,38 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             return (optax.apply_updates(w, updates), opt_state), loss
 
         (w, opt_state), losses = jax.lax.scan(step, (w, opt_state), batches)
-        return w, opt_state, jnp.mean(losses), loss_fn(w, x_val, y_val)
+        val_loss = loss_fn(w, x_val, y_val)
+        better = val_loss < best_val  # each member keeps its own best-validation weights
+        best_w = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), w, best_w)
+        return w, opt_state, best_w, jnp.minimum(best_val, val_loss), jnp.mean(losses), val_loss
 
-    def members_epoch(w, opt_state, keys, rows, rows_data):
-        # One member after another, each with unbatched products (a vmap over the members
-        # would batch them: no faster on a CPU, and its rounding would depend on how many
-        # members a device holds). The data are passed in, not baked into the program.
-        return jax.lax.map(lambda member: member_epoch(*member, rows_data),
-                           (w, opt_state, keys, rows))
-
-    if members is not None:  # each device runs the epoch of its own members, side by side
-        replicated = jax.sharding.PartitionSpec()
-        members_epoch = jax.shard_map(
-            members_epoch, mesh=members.mesh, out_specs=members.spec,
-            in_specs=(members.spec,) * 4 + ((replicated,) * 4,))
-    rows_data = (x_train, y_train, x_val, y_val)
-
-    @jax.jit
-    def epoch(w, opt_state, best_w, best_val, key, rows, rows_data):
-        w, opt_state, train_loss, val_loss = members_epoch(
-            w, opt_state, jax.random.split(key, s.n_members), rows, rows_data)
-        # Each member keeps its own best-validation weights.
-        better = val_loss < best_val
-        best_w = jax.tree_util.tree_map(
-            lambda new, old: jnp.where(better.reshape((-1,) + (1,) * (new.ndim - 1)), new, old),
-            w, best_w)
-        return w, opt_state, best_w, jnp.minimum(best_val, val_loss), train_loss, val_loss
+    # Each member's state lives on its device; the data once on every device used.
+    data_on = {d: jax.device_put((x_train, y_train, x_val, y_val), d) for d in set(devices_of)}
+    member_weights = [jax.device_put(jax.tree_util.tree_map(lambda a: a[m], weights), d)
+                      for m, d in enumerate(devices_of)]
+    states = [[w, jax.device_put(optimiser.init(w), d), w, jax.device_put(jnp.asarray(jnp.inf, dtype), d),
+               jax.device_put(jnp.asarray(member_rows[m], jnp.int32), d)]
+              for m, (w, d) in enumerate(zip(member_weights, devices_of))]
 
     start = time.perf_counter()
     key = jax.random.PRNGKey(s.seed + 1)
-    best_weights, best_val = weights, jnp.full(s.n_members, jnp.inf, dtype)
-    if members is not None:  # placed as the epoch returns them: one compile, not two
-        opt_state, best_val = jax.device_put((opt_state, best_val), members)
     best_mean, best_epoch, history = np.inf, 0, []
     bar = tqdm(range(s.max_epochs), desc="fit mlp", disable=not progress, mininterval=1.0)
     for i in bar:
         key, sub = jax.random.split(key)
-        weights, opt_state, best_weights, best_val, train_loss, val_loss = epoch(
-            weights, opt_state, best_weights, best_val, sub, member_rows, rows_data)
-        train_loss, val_loss = np.asarray(train_loss), np.asarray(val_loss)
+        # On the host: an op on the first device would queue behind its member's epoch and
+        # hold back the members dealt to the others.
+        member_keys = np.asarray(jax.random.split(sub, s.n_members))
+        losses = []
+        for m, d in enumerate(devices_of):  # dispatched without waiting: side by side
+            w, opt_state, best_w, best_val, rows = states[m]
+            w, opt_state, best_w, best_val, train_loss, val_loss = member_epoch(
+                w, opt_state, best_w, best_val, jax.device_put(member_keys[m], d), rows,
+                data_on[d])
+            states[m] = [w, opt_state, best_w, best_val, rows]
+            losses.append((train_loss, val_loss))
+        train_loss = np.array([float(t) for t, _ in losses])
+        val_loss = np.array([float(v) for _, v in losses])
         if not (np.all(np.isfinite(train_loss)) and np.all(np.isfinite(val_loss))):
             raise ValueError(f"MLP training loss is not finite at epoch {i} (train "
                              f"{train_loss.tolist()}, validation {val_loss.tolist()}); lower "
@@ -382,10 +371,12 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         if i - best_epoch >= s.patience:
             break
     bar.close()
-    if members is not None:
-        # Back on one device, as an unsharded fit leaves them: what the controller then
-        # computes with them does not depend on how the fit was dealt.
-        best_weights = jax.device_put(best_weights, jax.devices()[0])
+    # Stacked on one device, as the controller uses them: what it computes with them does
+    # not depend on how the fit was dealt.
+    home = jax.devices()[0]
+    best_weights = jax.tree_util.tree_map(
+        lambda *leaves: jnp.stack([jax.device_put(a, home) for a in leaves]),
+        *[state[2] for state in states])
     stats_dtype = jnp.asarray(0.0).dtype
     params = MLPParams(best_weights, jnp.asarray(x_mean, stats_dtype),
                        jnp.asarray(x_std, stats_dtype), jnp.asarray(y_mean, stats_dtype),
