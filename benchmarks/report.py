@@ -27,6 +27,7 @@ from benchmarks import reference_docs
 from jaxmpc.diagnostics import window_label
 from jaxmpc.optimisers import Search
 from jaxmpc.tables import build_from_table
+from jaxmpc.study_family import family_table
 from jaxmpc.study_report import distribution_table, per_seed_table
 from jaxmpc.persistence import write_text_atomic
 
@@ -576,6 +577,23 @@ def speed_seed() -> str:
         + _measured(bench, "benchmarks/seed.json", bench["command"]))
 
 
+FAMILY_STUDIES = {
+    "choosing": ("docs/results/chemostat_family_choosing.json",
+                 "studies/plant_family/chemostat_choosing.toml"),
+    "held-out": ("docs/results/chemostat_family_held_out.json",
+                 "studies/plant_family/chemostat_held_out.toml"),
+}
+
+
+def family_study(which: str) -> str:
+    """The per-member and over-the-family table of one plant-family study artifact."""
+    artifact, study_file = FAMILY_STUDIES[which]
+    name = Path(artifact).stem
+    return family_table(_load(artifact)) + _source(
+        artifact, command=f"jaxmpc study {study_file} --workers 2 --out runs/{name} "
+                          f"--artifact {artifact}")
+
+
 def speed_study_workers() -> str:
     bench = _load("benchmarks/study_workers.json")
     lines = ["| workers | study wall time (s) | per run (s) |", "|---|---|---|"]
@@ -736,6 +754,7 @@ SECTIONS = {
     "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
     "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
     "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
+    "family-choosing": lambda: family_study("choosing"),
 }
 
 

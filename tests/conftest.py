@@ -1,8 +1,20 @@
+import os
+import tempfile
+
 import jax
 import numpy as np
 import pytest
 
 jax.config.update("jax_enable_x64", True)
+# One XLA compilation cache for the run, shared with the processes the tests start (they
+# inherit the environment): many tests build the same small programs afresh (a new
+# controller, a new CLI process), and a cached executable is the same program, so the numbers
+# do not change. Empty at the start of each run, as in CI.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", tempfile.mkdtemp(prefix="jaxmpc-tests-xla-"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+jax.config.update("jax_compilation_cache_dir", os.environ["JAX_COMPILATION_CACHE_DIR"])
+jax.config.update("jax_persistent_cache_min_compile_time_secs",
+                  float(os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"]))
 jax.config.update("jax_numpy_rank_promotion", "allow")
 
 

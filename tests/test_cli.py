@@ -69,6 +69,7 @@ def test_an_unexpected_exception_is_one_line_and_debug_shows_the_traceback(
         main(["--debug", "list"])
 
 
+@pytest.mark.slow  # writes a plant and runs it end to end: keeps the default suite under 10 min
 def test_new_writes_a_plant_that_runs_as_written(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["new", "demo"]) == 0

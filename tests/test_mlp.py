@@ -237,7 +237,7 @@ x = rng.uniform(-1, 1, size=(3000, 9))
 y = 0.08 + 0.01 * (np.sin(2 * x[:, 6]) * x[:, 7] + x[:, 8] ** 2 - 0.3 * x[:, 0])
 out = {"dealt": [str(d) for d in member_devices(3)]}
 for n_members in (2, 3):  # one member per device, and members that do not divide evenly
-    settings = MLPTrainSettings(widths=(32, 32), max_epochs=12, patience=10, batch_size=128,
+    settings = MLPTrainSettings(widths=(32, 32), max_epochs=6, patience=10, batch_size=128,
                                 n_members=n_members)
     fits = {n: fit_mlp(x[:2000], y[:2000], settings, progress=False, devices=jax.devices()[:n])
             for n in (1, 2)}

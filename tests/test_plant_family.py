@@ -99,6 +99,7 @@ TINY_FAMILY_STUDY = {
 }
 
 
+@pytest.mark.slow  # four pipeline runs: keeps the default suite under 10 min
 def test_a_study_over_a_family_reports_each_member_against_its_own_reference(tmp_path):
     from jaxmpc.config import config_from_dict
     from jaxmpc.study import study

@@ -3,7 +3,7 @@
 Importing the package registers the built-in solvers of :class:`~jaxmpc.optimisers.search.Search`.
 """
 
-from jaxmpc.optimisers import gradient, torczon  # noqa: F401  (register the built-in solvers)
+from jaxmpc.optimisers import gradient, mppi, torczon  # noqa: F401  (register the built-in solvers)
 from jaxmpc.optimisers.search import SOLVERS, Search, SearchResult, multistart, register_solver
 
 __all__ = ["SOLVERS", "Search", "SearchResult", "multistart", "register_solver"]

@@ -37,11 +37,15 @@ class SearchResult(NamedTuple):
     status: jax.Array
 
 
-def multistart(local: Callable[[jax.Array], SearchResult], key, warm_start, lo, hi,
-               n_starts: int, fixed_starts=None, switch_margin: float = 0.0) -> SearchResult:
+def multistart(local: Callable[..., SearchResult], key, warm_start, lo, hi,
+               n_starts: int, fixed_starts=None, switch_margin: float = 0.0,
+               start_keys=None) -> SearchResult:
     """Run ``local`` from ``warm_start: (n,)``, then the ``fixed_starts: (k, n)`` (none by
     default), then ``n_starts - 1 - k`` uniform starts in the box drawn from ``key``, all
     ``vmap``-ed; the best result wins and ``n_evals`` is the total.
+
+    ``start_keys``: a key to split into one key per start, for a ``local(start, key)``
+    that draws random numbers of its own (``None``: ``local(start)``).
 
     ``switch_margin`` (``>= 0``, in the objective's units) is a hysteresis: another start
     wins over the warm start's result only when its value is lower by more than the margin
@@ -60,7 +64,8 @@ def multistart(local: Callable[[jax.Array], SearchResult], key, warm_start, lo, 
     random_starts = jax.random.uniform(key, (n_starts - 1 - fixed.shape[0],
                                              warm_start.shape[0]), warm_start.dtype, lo, hi)
     starts = jnp.concatenate([warm_start[None], fixed, random_starts], axis=0)
-    results = jax.vmap(local)(starts)
+    results = (jax.vmap(local)(starts) if start_keys is None else
+               jax.vmap(local)(starts, jax.random.split(start_keys, n_starts)))
     # The warm start is row 0; every other start is handicapped by the margin, so the
     # applied plan changes regime only for a clear predicted gain, not for a near-tie that
     # the surrogate's error decides.
@@ -107,14 +112,19 @@ class Search:
     Attributes:
         solver: a name in :data:`SOLVERS`: ``"torczon"`` (the paper's derivative-free
             search, any surrogate), ``"gradient"`` (multi-start projected Adam; needs a
-            differentiable objective) or ``"torczon+gradient"`` (Torczon, then gradient
-            refinement of its best point, kept only if better).
+            differentiable objective), ``"torczon+gradient"`` (Torczon, then gradient
+            refinement of its best point, kept only if better) or ``"mppi"`` (sampling, the
+            planner of learned-dynamics MPC).
         n_starts: starts per decision (the first is the warm start).
         switch_margin: how much lower (in the objective's units) another start's value must
             be to replace the warm start's plan (:func:`multistart`; 0: the lowest wins).
         n_iterations: Torczon iterations per start.
         initial_step: Torczon's initial simplex edge as a fraction of the box width.
         gradient_steps, gradient_learning_rate: the gradient phase, in box-normalised units.
+        n_samples, temperature: ``"mppi"``'s candidates per iteration and its temperature,
+            relative to the spread of their values (:mod:`jaxmpc.optimisers.mppi`; it runs
+            ``n_iterations`` iterations from an initial noise of ``initial_step`` box
+            widths).
     """
 
     solver: str = "torczon"
@@ -124,6 +134,8 @@ class Search:
     gradient_steps: int = 30
     gradient_learning_rate: float = 0.02
     switch_margin: float = 0.0
+    n_samples: int = 32
+    temperature: float = 0.1
 
     def __post_init__(self):
         if self.solver not in SOLVERS:
@@ -135,6 +147,8 @@ class Search:
         positive_int(self.gradient_steps, "gradient_steps", minimum=0)
         positive_number(self.gradient_learning_rate, "gradient_learning_rate")
         non_negative_number(self.switch_margin, "switch_margin")
+        positive_int(self.n_samples, "n_samples")
+        positive_number(self.temperature, "temperature")
 
     @property
     def needs_gradient(self) -> bool:
