@@ -39,9 +39,10 @@ class ModelControllerSettings:
         profile: the input parameterisation (the data-driven controller's
             :class:`~jaxmpc.parameterisation.InputProfile`; all ``N`` inputs free is
             ``knots = tuple(range(N))``).
-        search: a gradient search (:class:`~jaxmpc.optimisers.search.Search` with a solver
-            that needs gradients); the first start is the shifted previous plan, the others
-            uniform in the box.
+        search: a :class:`~jaxmpc.optimisers.search.Search`, usually a gradient search
+            through the model (the reference); ``Search("mppi")`` is the sampling planner of
+            learned-dynamics MPC on the true model. The first start is the shifted previous
+            plan, the others uniform in the box.
         cold_start: make the second start the box centre at every knot, the same every
             decision (a cold restart: the search does not only follow the previous plan's
             basin). Needs ``search.n_starts >= 2``.
@@ -55,9 +56,9 @@ class ModelControllerSettings:
     def __post_init__(self):
         if not isinstance(self.profile, InputProfile):
             raise ValueError(f"profile must be an InputProfile; got {self.profile!r}")
-        if not isinstance(self.search, Search) or not self.search.needs_gradient:
-            raise ValueError(f"search must be a Search whose solver uses gradients through "
-                             f"the model (e.g. 'gradient'); got {self.search!r}")
+        if not isinstance(self.search, Search):
+            raise ValueError(f"search must be a Search (e.g. Search('gradient'), with "
+                             f"gradients through the model); got {self.search!r}")
         if self.cold_start and self.search.n_starts < 2:
             raise ValueError(f"cold_start needs n_starts >= 2 (the warm start comes first); "
                              f"got n_starts={self.search.n_starts}")

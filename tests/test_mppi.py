@@ -56,13 +56,13 @@ def test_the_same_key_gives_the_same_plan_and_vmapped_equals_looped():
     search = Search("mppi", n_starts=3, n_iterations=6, n_samples=12)
     keys = jax.random.split(jax.random.PRNGKey(3), 5)
     warm = jnp.full((5, 4), 0.5)
+    one = jax.jit(lambda k, w: search(fn, k, w, c, lo, hi))
     batched = jax.jit(jax.vmap(lambda k, w: search(fn, k, w, c, lo, hi)))(keys, warm)
     for i in range(5):
-        single = search(fn, keys[i], warm[i], c, lo, hi)
+        single = one(keys[i], warm[i])
         np.testing.assert_allclose(batched.x[i], single.x, rtol=1e-12, atol=1e-12)
         assert int(batched.n_evals[i]) == 3 * (1 + 6 * 12)
-    again = search(fn, keys[0], warm[0], c, lo, hi)
-    np.testing.assert_array_equal(again.x, search(fn, keys[0], warm[0], c, lo, hi).x)
+    np.testing.assert_array_equal(one(keys[0], warm[0]).x, one(keys[0], warm[0]).x)
     assert not np.array_equal(batched.x[0], batched.x[1])  # other keys, other draws
     assert search.budget == "6 iterations x 12 samples" and not search.needs_gradient
 

@@ -99,8 +99,15 @@ class DeePC:
         s, n = settings, profile.horizon
         self.settings, self.profile, self.cost = settings, profile, cost
         self.n_y, self.n_u, self.horizon = y.shape[1], u.shape[1], n
+        # Each sample pairs u[j] with the output it leads to, y[j+1] (a record's y[j] is
+        # measured before u[j] is applied): the past rows are then u[k-T..k-1], y[k-T+1..k],
+        # the observation's, and the future rows u[k..k+N-1], y[k+1..k+N], the cost's.
+        u, y = u[:-1], y[1:]
         depth = s.t_ini + n
         total = y.shape[0] - depth + 1
+        if total < 1:
+            raise ValueError(f"the record ({y.shape[0] + 1} samples) is shorter than t_ini + "
+                             f"horizon + 1 = {depth + 1}")
         columns = np.unique(np.linspace(0, total - 1, min(s.n_columns, total)).astype(int))
         hu, hy = block_hankel(u, depth)[:, columns], block_hankel(y, depth)[:, columns]
         cut_u, cut_y = s.t_ini * self.n_u, s.t_ini * self.n_y
@@ -137,8 +144,8 @@ class DeePC:
         return problem, params, (g, p, u, y_f)
 
     def decide(self, y_past, u_past, warm_p, phase: int = 0):
-        """One decision from ``y_past: (>= T_ini, n_y)``, ``u_past: (>= T_ini, n_u)`` and the
-        previous plan shifted, ``warm_p: (n_knots, n_u)`` (the linearisation point).
+        """One decision from ``y_past: (>= T_ini, n_y)`` (``y[..k]``), ``u_past: (>= T_ini,
+        n_u)`` (``u[..k-1]``) and the previous plan shifted, ``warm_p: (n_knots, n_u)`` (the linearisation point).
 
         Returns ``(u: (n_u,), p: (n_knots, n_u), ok: bool, seconds)``: ``ok`` is false when the
         solver did not reach an optimum (the caller keeps the last input)."""

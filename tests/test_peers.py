@@ -1,0 +1,168 @@
+"""The peers' known answers, at tiny sizes: DeePC is the linear MPC on a linear plant with
+exact data; the sampling planner on the true model reaches the perfect-model reference;
+the NARX model's rows and its controller in the batched closed loop."""
+
+import cvxpy as cp
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from benchmarks.peers.deepc import DeePC, DeePCSettings, block_hankel, deepc_closed_loop
+from benchmarks.peers.learned_dynamics import (
+    NarxSettings,
+    fit_narx,
+    make_learned_dynamics_controller,
+    narx_learning_set,
+    narx_rollout,
+)
+from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.costs import economic_cost
+from jaxmpc.model_controller import (
+    ModelControllerSettings,
+    batched_model_closed_loop,
+    make_model_controller,
+)
+from jaxmpc.optimisers import Search
+from jaxmpc.parameterisation import InputProfile
+from jaxmpc.plant import simulate, step_plant
+from jaxmpc.plants import bailey_cstr
+from jaxmpc.surrogates.mlp import MLPTrainSettings
+
+A = np.array([[0.9, 0.2], [0.0, 0.7]])
+B = np.array([0.0, 0.5])
+C = np.array([1.0, 0.3])
+
+
+def linear_plant():
+    return step_plant(lambda x, u: jnp.asarray(A) @ x + jnp.asarray(B) * u[0],
+                      lambda x: jnp.atleast_1d(jnp.asarray(C) @ x), [0.0], [1.0], 1.0, 2, 1)
+
+
+def linear_mpc(x_k, profile, alpha, input_weight):
+    """The model-based linear MPC of the same cost, box and parameterisation (cvxpy)."""
+    matrix = profile.matrices()[0]
+    p = cp.Variable(matrix.shape[1])
+    u = matrix @ p
+    x, ys = x_k, []
+    for j in range(profile.horizon):
+        x = A @ x + B * u[j]
+        ys.append(C @ x)
+    y = cp.hstack(ys)
+    objective = -(cp.sum(y) / profile.horizon + alpha * y[-1])
+    objective = objective + input_weight * cp.sum_squares(u - 0.5)
+    cp.Problem(cp.Minimize(objective), [p >= 0, p <= 1]).solve(solver="CLARABEL")
+    return np.asarray(p.value)
+
+
+def test_block_hankel_stacks_consecutive_samples():
+    w = np.arange(12.0).reshape(6, 2)
+    h = block_hankel(w, 3)
+    assert h.shape == (6, 4)
+    np.testing.assert_array_equal(h[:, 1], w[1:4].reshape(-1))
+    with pytest.raises(ValueError, match="shorter than the depth"):
+        block_hankel(w, 7)
+
+
+@pytest.mark.parametrize("knots, kind", [((0, 3, 7), "linear"), ((0, 2, 4, 6), "constant")])
+def test_deepc_on_a_linear_plant_decides_as_the_linear_mpc(knots, kind):
+    jax.config.update("jax_enable_x64", True)
+    plant, rng = linear_plant(), np.random.default_rng(0)
+    u_record = rng.uniform(0, 1, (400, 1))
+    _, y_record, _ = simulate(plant, jnp.array([0.3, -0.2]), jnp.asarray(u_record))
+    profile = InputProfile(8, knots, kind)
+    # Exact data, no regularisation, no slack: the fundamental lemma's exact case. The input
+    # weight makes the optimum unique (the economic cost alone is linear).
+    settings = DeePCSettings(t_ini=4, n_columns=10**6, lambda_g=0.0, lambda_y=float("inf"),
+                             input_weight=0.5)
+    deepc = DeePC(settings, np.asarray(y_record), u_record, profile, economic_cost(0.3),
+                  plant.u_lo, plant.u_hi)
+    u_run = rng.uniform(0, 1, (30, 1))
+    xs, ys, _ = simulate(plant, jnp.array([1.0, 0.5]), jnp.asarray(u_run))
+    for k in (10, 20, 29):
+        u, p, ok, _ = deepc.decide(np.asarray(ys[:k + 1]), u_run[:k],
+                                   profile.initial_guess(plant.u_lo, plant.u_hi))
+        expected = linear_mpc(np.asarray(xs[k]), profile, 0.3, 0.5)
+        assert ok
+        np.testing.assert_allclose(p.reshape(-1), expected, atol=2e-6)
+        np.testing.assert_allclose(u, profile.matrices()[0][0] @ expected, atol=2e-6)
+
+
+def test_deepc_closed_loop_runs_from_the_warm_up_and_bad_settings_name_themselves():
+    plant, rng = linear_plant(), np.random.default_rng(1)
+    u_record = rng.uniform(0, 1, (200, 1))
+    _, y_record, _ = simulate(plant, jnp.zeros(2), jnp.asarray(u_record))
+    profile = InputProfile(6, (0, 5))
+    deepc = DeePC(DeePCSettings(t_ini=3, n_columns=100), np.asarray(y_record), u_record,
+                  profile, economic_cost(), plant.u_lo, plant.u_hi)
+    warm = rng.uniform(0, 1, (2, 6, 1))
+    run = deepc_closed_loop(plant, deepc, jnp.array([[0.0, 0.0], [1.0, -1.0]]), warm, 14)
+    assert run["y"].shape == (2, 14, 1) and run["u"].shape == (2, 14, 1)
+    np.testing.assert_array_equal(run["u"][:, :6], warm)
+    assert np.all((run["u"] >= 0) & (run["u"] <= 1)) and run["failed"].sum() == 0
+    assert run["decision_s"].shape == (2 * 8,)
+    for field, value in (("t_ini", 0), ("n_columns", 0), ("lambda_g", -1.0),
+                         ("lambda_y", 0.0), ("solver", "NOPE")):
+        with pytest.raises(ValueError, match=field if field != "solver" else "solver"):
+            DeePCSettings(**{field: value})
+
+
+def test_the_sampling_planner_on_the_true_model_reaches_the_perfect_model_reference():
+    jax.config.update("jax_enable_x64", True)
+    plant = bailey_cstr(integrator="rk4")
+    profile = InputProfile(15, (0, 5))
+    cost = economic_cost(0.3)
+    gradient = make_model_controller(ModelControllerSettings(profile, Search(
+        "gradient", n_starts=3, gradient_steps=15, gradient_learning_rate=0.1)), plant, cost)
+    mppi = make_model_controller(ModelControllerSettings(profile, Search(
+        "mppi", n_starts=1, n_iterations=6, n_samples=16)), plant, cost)
+    x0s = jnp.array([[0.1, 0.08, 0.2], [0.05, 0.05, 0.1]])
+    keys = jax.random.split(jax.random.PRNGKey(0), 2)
+    means = {}
+    for name, controller in (("gradient", gradient), ("mppi", mppi)):
+        _, ys, us, _, status = batched_model_closed_loop(plant, controller, 60)(x0s, keys)
+        assert np.all(np.asarray(status) == 0)
+        means[name] = np.asarray(ys)[:, 30:, 0].mean(axis=1)
+    # Within its sampling noise of the reference, state by state.
+    np.testing.assert_allclose(means["mppi"], means["gradient"], rtol=0.01)
+
+
+@pytest.mark.slow  # a fit and a closed loop: keeps the default suite under 10 min
+def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
+    jax.config.update("jax_enable_x64", True)
+    y = np.arange(10.0)[:, None] ** 2
+    u = -np.arange(10.0)[:, None]
+    features, labels = narx_learning_set(y, u, 2, 3)
+    # Row 0 is k = 2: y[1..2], u[0..2] -> y[3] - y[2].
+    np.testing.assert_array_equal(features[0], [1, 4, 0, -1, -2])
+    assert labels[0, 0] == 9 - 4 and features.shape == (7, 5)
+
+    plant, rng = linear_plant(), np.random.default_rng(2)
+    u_record = rng.uniform(0, 1, (3000, 1))
+    _, y_record, _ = simulate(plant, jnp.zeros(2), jnp.asarray(u_record))
+    narx = NarxSettings(2, 2, MLPTrainSettings(widths=(32, 32), max_epochs=100, n_members=2,
+                                               spread_weight=0.0))
+    params = fit_narx(np.asarray(y_record), u_record, narx)
+    u_test = rng.uniform(0, 1, (40, 1))
+    _, y_test, _ = simulate(plant, jnp.array([0.5, 0.3]), jnp.asarray(u_test))
+    # From k = 20, ten samples ahead under the inputs that were applied.
+    # y_hist = y[19..20], u_hist = u[19], u_future = u[20..29] -> y[21..30].
+    predicted = narx_rollout(params, jnp.asarray(y_test[19:21]), jnp.asarray(u_test[19:20]),
+                             jnp.asarray(u_test[20:30]))
+    np.testing.assert_allclose(predicted[:, 0], y_test[21:31, 0], atol=0.02)
+
+    profile = InputProfile(10, (0, 9))
+    controller = make_learned_dynamics_controller(
+        narx, profile, Search("mppi", n_starts=2, n_iterations=3, n_samples=8),
+        economic_cost(), plant.u_lo, plant.u_hi, 1)
+    run = batched_closed_loop(plant, controller, 25)
+    x0s = jnp.array([[0.0, 0.0], [1.0, 0.5]])
+    warm = jnp.full((2, 10, 1), 0.5)
+    result = run(params, x0s, warm, jax.random.split(jax.random.PRNGKey(0), 2))
+    assert np.asarray(result.u).shape == (2, 25, 1)
+    assert np.all(np.asarray(result.n_evals)[:, 10:] == 2 * (1 + 3 * 8))  # counted
+    # The economic cost rewards a high output, which a high input brings: the plan goes up.
+    assert float(np.asarray(result.u)[:, 15:].mean()) > 0.8
+    with pytest.raises(ValueError, match="lags"):
+        make_learned_dynamics_controller(NarxSettings(20, 2), profile, Search("mppi"),
+                                         economic_cost(), plant.u_lo, plant.u_hi, 1)
