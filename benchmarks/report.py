@@ -640,6 +640,21 @@ def speed_walk() -> str:
 # ---------------------------------------------------------------------------------------------
 # The front page: one row per headline, each from its artifact, linking to its docs page.
 
+def family_headline() -> tuple[str, str, str]:
+    """The front page's row of the plant family: choosing and held-out members."""
+    overs = {which: next(iter(_load(artifact)["family"]["summary"].values()))["over_family"]
+             for which, (artifact, _) in FAMILY_STUDIES.items()}
+    choosing, held_out = overs["choosing"], overs["held-out"]
+    return (f"The chemostat's shipped settings on chemostats nobody tuned: "
+            f"{choosing['n_members']} choosing + {held_out['n_members']} held-out members "
+            f"x 3 data seeds",
+            f"{choosing['mean']:.3f} / {held_out['mean']:.3f} of each member's best constant "
+            f"input (worst member {min(choosing['worst_member_mean'], held_out['worst_member_mean']):.3f}, "
+            f"worst run {min(choosing['worst_run'], held_out['worst_run']):.3f}, "
+            f"{choosing['runs_below_0.95'] + held_out['runs_below_0.95']} runs below 0.95)",
+            "docs/studies/plant-family.md")
+
+
 def headline_table(pages: str = "docs/") -> str:
     """The front page's table; ``pages``: the path from the document to the docs' pages."""
     paper = {n: _load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
@@ -673,6 +688,7 @@ def headline_table(pages: str = "docs/") -> str:
          f"steady); {variant['n_collapsed']} collapsed; "
          f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
          f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
+        family_headline(),
         ("Speed-up over the paper's stack, same forest and decisions",
          f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),
         ("One decision, isolated worker (`LiveController`)",
@@ -755,6 +771,7 @@ SECTIONS = {
     "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
     "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
     "family-choosing": lambda: family_study("choosing"),
+    "family-held-out": lambda: family_study("held-out"),
 }
 
 
