@@ -141,6 +141,11 @@ TIME_BLOCKS_STUDY = ("docs/results/beyond_steady_time_blocks_study.json",
     "python examples/beyond_steady.py studies/beyond_steady/beyond_steady_time_blocks.toml --out runs/beyond_steady_time_blocks "
     "--workers 2 --reference-from docs/results/beyond_steady_warm_start_study.json --artifact docs/results/beyond_steady_time_blocks_study.json")
 
+#: The third plant's shipped config over its study's data seeds and states.
+VAN_DE_VUSSE_STUDY = ("docs/results/van_de_vusse_study.json",
+    "jaxmpc study van_de_vusse --workers 2 --out runs/van_de_vusse_study "
+    "--artifact docs/results/van_de_vusse_study.json")
+
 #: The shipped setting since the faster seed (Tsit5, 20-epoch refits, members side by side).
 FAST_SEED_STUDY = ("docs/results/beyond_steady_fast_seed_study.json",
     "jaxmpc study studies/beyond_steady/beyond_steady_fast_seed.toml --out runs/beyond_steady_fast_seed "
@@ -772,6 +777,8 @@ SECTIONS = {
     "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
     "family-choosing": lambda: family_study("choosing"),
     "family-held-out": lambda: family_study("held-out"),
+    "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
+    "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
 
 
