@@ -569,13 +569,20 @@ def speed_seed() -> str:
               for side in ("before", "after")}
     if changes:
         labels["after"] += ", " + changes
+    rounds = len(bench["before"]["phases"])
+
+    def cell(phases, name):  # the median over the rounds, with the range when several
+        values = [p[name] for p in phases]
+        return f"{values[0]:.0f}" if rounds == 1 else _median_range(values)
+
     for side in ("before", "after"):
-        p = bench[side]["phases"][0]
-        lines.append(f"| {labels[side]} | " + " | ".join(f"{p[n]:.0f}" for n in names)
+        lines.append(f"| {labels[side]} | "
+                     + " | ".join(cell(bench[side]["phases"], n) for n in names)
                      + f" | {bench[side]['figures']['mean']:.4f} |")
     return "\n".join(lines) + (
         f"\n\nOne data seed ({bench['seed']}) of `{bench['config']}`: 29 states x 30 time "
-        f"units, 7 guarded rounds; each side a fresh process, alternated. "
+        f"units, 7 guarded rounds; each side a fresh process, alternated, {rounds} round(s) "
+        f"(medians, ranges in brackets; the figures are the same in every round). "
         f"{bench['speedup_median']:.2f}x faster; the largest change of a state's long-run "
         f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
         f"{bench['change_of_the_seed_mean']:+.4f}. "
@@ -644,6 +651,65 @@ def speed_walk() -> str:
 
 # ---------------------------------------------------------------------------------------------
 # The front page: one row per headline, each from its artifact, linking to its docs page.
+
+PEERS_CSTR = "benchmarks/peers/cstr.json"
+
+
+def peers_table(path: str = PEERS_CSTR) -> str:
+    """Cost identification and its peers on the same samples, states and windows."""
+    bench = _load(path)
+    ours = _load(bench["ours_artifact"])
+    steady = ours["references"]["steady_opt"]
+    variant = next(iter(ours["variants"].values()))
+    seeds = {str(s["data_seed"]): s for s in variant["seeds"]}
+    decisions = ours["n_states"] * bench["decisions_per_scenario"]
+    ours_rows = {seed: {"mean": seeds[seed]["mean"][ours["headline"]],
+                        "worst": seeds[seed]["worst"][ours["headline"]],
+                        "collapsed": seeds[seed]["n_collapsed"],
+                        "ms_per_decision_batched": seeds[seed]["closed_loop_s"] / decisions * 1e3}
+                 for seed in map(str, bench["seeds"]) if seed in seeds}
+    ceiling = [s[ours["headline"]] for s in ours["perfect_model"]["per_state"]]
+    perfect = {"all": {"mean": sum(ceiling) / len(ceiling), "worst": min(ceiling),
+                       "collapsed": 0}}
+    lines = ["| method | mean over seeds | worst seed | worst scenario | collapsed | "
+             "evaluations / decision | ms / decision |", "|---|---|---|---|---|---|---|"]
+    methods = {"ours (beyond_steady)": ours_rows, **bench["methods"], "perfect model": perfect}
+    for method, per_seed in methods.items():
+        runs = list(per_seed.values())
+        means = [r["mean"] for r in runs]
+        if method.startswith("ours"):
+            evals = f"{bench['our_evaluations_per_decision']} (value + gradient)"
+            ms = _median_range([r["ms_per_decision_batched"] for r in runs])
+        elif method == "perfect model":
+            evals, ms = "gradient through the plant", "-"
+        elif method == "deepc":
+            evals = "one QP"
+            ms = _median_range([r["ms_per_decision"] for r in runs])
+        else:
+            evals = f"{runs[0]['evaluations_per_decision']:.0f}"
+            ms = _median_range([r["ms_per_decision_batched"] for r in runs])
+        mean = sum(means) / len(means)
+        lines.append(f"| {method} | {mean:.4f} ({mean / steady:.3f}) | "
+                     f"{min(means):.4f} | {min(r['worst'] for r in runs):.4f} | "
+                     f"{sum(r['collapsed'] for r in runs)} | {evals} | {ms} |")
+    grid = bench["validation"].get("deepc")
+    text = (f"\n\nData seeds {bench['seeds']}, {ours['n_states']} initial states each, "
+            f"long-run mean y {window_label(ours['headline'])}; fractions of the steady "
+            f"optimum {steady:g}; every method learns from the same {bench['plant_samples']:,} "
+            f"plant samples per seed. Ours from `{bench['ours_artifact']}`; ms per decision "
+            f"of the batched loops (ours, learned dynamics) are the loop's time over every "
+            f"scenario's decisions, DeePC's one QP solve (median).")
+    if grid:
+        text += (" DeePC's `lambda_g, lambda_y` were chosen on a validation run (data seed "
+                 f"{bench.get('validation_seed', 1000)}, other states) from the grid "
+                 + ", ".join(f"{k}: {v:.4f}" for k, v in grid["grid"].items())
+                 + f"; chosen {grid['chosen']}.")
+    return "\n".join(lines) + text + " " + _measured_simple(bench, path)
+
+
+def _measured_simple(bench: dict, path: str) -> str:
+    return f"{bench['date']}, {bench['machine']}." + _source(path, command=bench["command"])
+
 
 def family_headline() -> tuple[str, str, str]:
     """The front page's row of the plant family: choosing and held-out members."""

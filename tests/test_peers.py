@@ -88,6 +88,30 @@ def test_deepc_on_a_linear_plant_decides_as_the_linear_mpc(knots, kind):
         np.testing.assert_allclose(u, profile.matrices()[0][0] @ expected, atol=2e-6)
 
 
+@pytest.mark.parametrize("input_weight", [0.0, 0.3])
+def test_the_condensed_deepc_decides_as_the_full_qp(input_weight):
+    # A record of the CSTR (nonlinear: the regularised, inexact case) with an aligned profile.
+    jax.config.update("jax_enable_x64", True)
+    plant, rng = bailey_cstr(integrator="rk4"), np.random.default_rng(4)
+    u_record = rng.uniform(plant.u_lo, plant.u_hi, (600, 1))
+    _, y_record, _ = simulate(plant, jnp.array([0.1, 0.08, 0.2]), jnp.asarray(u_record))
+    profile = InputProfile(10, (0, 5), "constant", aligned=True)
+    decisions = {}
+    for condensed in (False, True):
+        settings = DeePCSettings(t_ini=5, n_columns=300, lambda_g=0.1, lambda_y=100.0,
+                                 input_weight=input_weight, condensed=condensed)
+        deepc = DeePC(settings, np.asarray(y_record), u_record, profile, economic_cost(0.3),
+                      plant.u_lo, plant.u_hi)
+        decisions[condensed] = [deepc.decide(np.asarray(y_record[:k + 1]), u_record[:k],
+                                             profile.initial_guess(plant.u_lo, plant.u_hi),
+                                             phase)[:3] for k, phase in ((100, 0), (300, 3))]
+    for (u_full, p_full, ok_full), (u_fast, p_fast, ok_fast) in zip(*decisions.values()):
+        assert ok_full and ok_fast
+        np.testing.assert_allclose(p_fast, p_full, atol=1e-5 * float(plant.u_hi[0]))
+    with pytest.raises(ValueError, match="condensed needs lambda_g > 0"):
+        DeePCSettings(lambda_g=0.0, condensed=True)
+
+
 def test_deepc_closed_loop_runs_from_the_warm_up_and_bad_settings_name_themselves():
     plant, rng = linear_plant(), np.random.default_rng(1)
     u_record = rng.uniform(0, 1, (200, 1))
@@ -166,3 +190,26 @@ def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
     with pytest.raises(ValueError, match="lags"):
         make_learned_dynamics_controller(NarxSettings(20, 2), profile, Search("mppi"),
                                          economic_cost(), plant.u_lo, plant.u_hi, 1)
+
+
+@pytest.mark.slow  # two peers on the pipeline's own scenarios: in the slow suite
+def test_the_side_by_side_runs_each_peer_on_the_pipelines_scenarios():
+    from benchmarks.peers.side_by_side import run_deepc, run_learned_dynamics
+    from jaxmpc.config import config_from_dict
+    from jaxmpc.pipeline import collect_data, prepare
+
+    from test_experiment import TINY
+
+    jax.config.update("jax_enable_x64", True)
+    setup = prepare(config_from_dict(dict(TINY, closed_loop=dict(
+        TINY["closed_loop"], windows=[[0.6, 1.2]]))))
+    record = collect_data(setup, progress=False)
+    deepc = run_deepc(setup, record, DeePCSettings(t_ini=5, n_columns=200, condensed=True))
+    assert len(deepc["per_state"]) == 2 and deepc["failed_decisions"] == 0
+    narx = NarxSettings(2, 2, MLPTrainSettings(widths=(8,), max_epochs=3, n_members=2))
+    params = fit_narx(record.y, record.u, narx)
+    learned = run_learned_dynamics(setup, params, narx,
+                                   Search("mppi", n_starts=2, n_iterations=2, n_samples=4))
+    assert len(learned["per_state"]) == 2 and learned["evaluations_per_decision"] == 2 * 9
+    for result in (deepc, learned):
+        assert all(0 < v < 0.2 for v in result["per_state"])  # product concentrations

@@ -54,6 +54,9 @@ class DeePCSettings:
             the known-answer test's optimum unique).
         n_linearisations: cost linearisations a decision (1 for a cost linear in ``y, u``).
         solver: a cvxpy solver name.
+        condensed: solve the decision over the plan alone (:class:`CondensedQP`: the same
+            optimum, a QP of ``n_knots n_u`` variables instead of ``n_columns``); needs
+            ``lambda_g > 0`` and a finite ``lambda_y``.
     """
 
     t_ini: int = 10
@@ -63,6 +66,7 @@ class DeePCSettings:
     input_weight: float = 0.0
     n_linearisations: int = 1
     solver: str = "CLARABEL"
+    condensed: bool = False
 
     def __post_init__(self):
         positive_int(self.t_ini, "t_ini")
@@ -72,6 +76,9 @@ class DeePCSettings:
             raise ValueError(f"lambda_y must be > 0 (inf: no slack); got {self.lambda_y!r}")
         non_negative_number(self.input_weight, "input_weight")
         positive_int(self.n_linearisations, "n_linearisations")
+        if self.condensed and not (self.lambda_g > 0 and np.isfinite(self.lambda_y)):
+            raise ValueError(f"condensed needs lambda_g > 0 and a finite lambda_y; got "
+                             f"lambda_g={self.lambda_g!r}, lambda_y={self.lambda_y!r}")
         if self.solver not in cp.installed_solvers():
             raise ValueError(f"solver must be one of {cp.installed_solvers()}; got "
                              f"{self.solver!r}")
@@ -115,19 +122,60 @@ class DeePC:
         self.u_centre = 0.5 * (np.asarray(u_lo, float) + np.asarray(u_hi, float))
         self.matrices = profile.matrices()  # (n_phases, N, n_knots)
         self.gradient = jax.jit(jax.grad(lambda y, u: cost(y, u), argnums=(0, 1)))
-        self._problems = [self._problem(hu[:cut_u], hy[:cut_y], hu[cut_u:], hy[cut_y:], m)
-                          for m in self.matrices]
+        blocks = (hu[:cut_u], hy[:cut_y], hu[cut_u:], hy[cut_y:])
+        build = CondensedQP if s.condensed else FullQP
+        centre = np.tile(self.u_centre, self.horizon)
+        self._problems = [build(s, *blocks, np.kron(m, np.eye(self.n_u)), self.lo, self.hi,
+                                centre) for m in self.matrices]
 
-    def _problem(self, u_p, y_p, u_f, y_f, matrix):
-        s, n_knots = self.settings, self.matrices.shape[2]
-        g = cp.Variable(u_p.shape[1])
-        p = cp.Variable(n_knots * self.n_u)
-        params = {"u_ini": cp.Parameter(u_p.shape[0]), "y_ini": cp.Parameter(y_p.shape[0]),
-                  "c_y": cp.Parameter(y_f.shape[0]), "c_u": cp.Parameter(u_f.shape[0])}
+    def decide(self, y_past, u_past, warm_p, phase: int = 0):
+        """One decision from ``y_past: (>= T_ini, n_y)`` (``y[..k]``), ``u_past: (>= T_ini,
+        n_u)`` (``u[..k-1]``) and the previous plan shifted, ``warm_p: (n_knots, n_u)`` (the
+        linearisation point).
+
+        Returns ``(u: (n_u,), p: (n_knots, n_u), ok: bool, seconds)``: ``ok`` is false when the
+        solver did not reach an optimum (the caller keeps the last input)."""
+        s, start = self.settings, time.perf_counter()
+        problem = self._problems[phase]
+        u_ini = np.asarray(u_past, float)[-s.t_ini:].reshape(-1)
+        y_ini = np.asarray(y_past, float)[-s.t_ini:].reshape(-1)
+        p = np.asarray(warm_p, float)
+        y_plan = np.tile(np.asarray(y_past, float)[-1], (self.horizon, 1))
+        ok = False
+        for _ in range(s.n_linearisations):
+            u_plan = self.matrices[phase] @ p
+            c_y, c_u = self.gradient(jnp.asarray(y_plan), jnp.asarray(u_plan))
+            solved, y_next = problem.solve(u_ini, y_ini, np.asarray(c_y).reshape(-1),
+                                           np.asarray(c_u).reshape(-1))
+            ok = solved is not None
+            if not ok:
+                break
+            p = np.clip(solved, self.lo, self.hi).reshape(-1, self.n_u)
+            y_plan = y_next.reshape(self.horizon, self.n_y)
+        u = (self.matrices[phase] @ p)[0]
+        return u, p, ok, time.perf_counter() - start
+
+
+def _solved(problem: cp.Problem, solver: str) -> bool:
+    try:
+        problem.solve(solver=solver)
+    except cp.error.SolverError:
+        return False
+    return problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
+
+
+class FullQP:
+    """The decision as written in the module docstring, over ``g``, ``p`` and the slack."""
+
+    def __init__(self, s: DeePCSettings, u_p, y_p, u_f, y_f, lift, lo, hi, centre):
+        self.solver, self.y_f = s.solver, y_f
+        self.g = cp.Variable(u_p.shape[1])
+        self.p = cp.Variable(lift.shape[1])
+        self.params = {"u_ini": cp.Parameter(u_p.shape[0]), "y_ini": cp.Parameter(y_p.shape[0]),
+                       "c_y": cp.Parameter(y_f.shape[0]), "c_u": cp.Parameter(u_f.shape[0])}
         # u = A p, time-major like the Hankel rows: row (k, i) is sum_j A[k, j] p[j, i].
-        lift = np.kron(matrix, np.eye(self.n_u))
-        u = lift @ p
-        constraints = [u_p @ g == params["u_ini"], u_f @ g == u, p >= self.lo, p <= self.hi]
+        g, u, params = self.g, lift @ self.p, self.params
+        constraints = [u_p @ g == params["u_ini"], u_f @ g == u, self.p >= lo, self.p <= hi]
         objective = params["c_y"] @ (y_f @ g) + params["c_u"] @ u
         if np.isinf(s.lambda_y):
             constraints.append(y_p @ g == params["y_ini"])
@@ -138,41 +186,66 @@ class DeePC:
         if s.lambda_g > 0:
             objective = objective + s.lambda_g * cp.sum_squares(g)
         if s.input_weight > 0:
-            centre = np.tile(self.u_centre, self.horizon)
             objective = objective + s.input_weight * cp.sum_squares(u - centre)
-        problem = cp.Problem(cp.Minimize(objective), constraints)
-        return problem, params, (g, p, u, y_f)
+        self.problem = cp.Problem(cp.Minimize(objective), constraints)
 
-    def decide(self, y_past, u_past, warm_p, phase: int = 0):
-        """One decision from ``y_past: (>= T_ini, n_y)`` (``y[..k]``), ``u_past: (>= T_ini,
-        n_u)`` (``u[..k-1]``) and the previous plan shifted, ``warm_p: (n_knots, n_u)`` (the linearisation point).
+    def solve(self, u_ini, y_ini, c_y, c_u):
+        """The plan ``p`` (``None`` if the solve failed) and its predicted ``Y_f g``."""
+        for name, value in (("u_ini", u_ini), ("y_ini", y_ini), ("c_y", c_y), ("c_u", c_u)):
+            self.params[name].value = value
+        if not _solved(self.problem, self.solver):
+            return None, None
+        return self.p.value, self.y_f @ self.g.value
 
-        Returns ``(u: (n_u,), p: (n_knots, n_u), ok: bool, seconds)``: ``ok`` is false when the
-        solver did not reach an optimum (the caller keeps the last input)."""
-        s, start = self.settings, time.perf_counter()
-        problem, params, (g, p_var, u_var, y_f) = self._problems[phase]
-        params["u_ini"].value = np.asarray(u_past, float)[-s.t_ini:].reshape(-1)
-        params["y_ini"].value = np.asarray(y_past, float)[-s.t_ini:].reshape(-1)
-        p = np.asarray(warm_p, float)
-        y_plan = np.tile(np.asarray(y_past, float)[-1], (self.horizon, 1))
-        ok = False
-        for _ in range(s.n_linearisations):
-            u_plan = self.matrices[phase] @ p
-            c_y, c_u = self.gradient(jnp.asarray(y_plan), jnp.asarray(u_plan))
-            params["c_y"].value = np.asarray(c_y).reshape(-1)
-            params["c_u"].value = np.asarray(c_u).reshape(-1)
-            try:
-                problem.solve(solver=s.solver)
-            except cp.error.SolverError:
-                break
-            ok = problem.status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE)
-            if not ok:
-                break
-            p = np.clip(p_var.value.reshape(-1, self.n_u), self.lo.reshape(-1, self.n_u),
-                        self.hi.reshape(-1, self.n_u))
-            y_plan = (y_f @ g.value).reshape(self.horizon, self.n_y)
-        u = (self.matrices[phase] @ p)[0]
-        return u, p, ok, time.perf_counter() - start
+
+class CondensedQP:
+    """The same decision with ``g`` and the slack eliminated: a box QP over ``p`` alone.
+
+    For a plan ``p``, the best ``g`` solves an equality-constrained QP (``U_p g = u_ini``,
+    ``U_f g = A p``) with the Hessian ``H = 2 (lambda_g I + lambda_y Y_p' Y_p)``, positive
+    definite for ``lambda_g > 0``: its KKT solution is affine in ``(u_ini, y_ini, c_y, p)``, so
+    the objective is a quadratic in ``p`` whose Hessian depends on the data only. Everything
+    but the linear term is computed once; a decision is then a QP of ``n_knots n_u``
+    variables (``tests/test_peers.py`` checks it against :class:`FullQP`)."""
+
+    def __init__(self, s: DeePCSettings, u_p, y_p, u_f, y_f, lift, lo, hi, centre):
+        self.solver, n_cols = s.solver, u_p.shape[1]
+        hessian = 2 * (s.lambda_g * np.eye(n_cols) + s.lambda_y * y_p.T @ y_p)
+        constraint = np.concatenate([u_p, u_f])  # A g = [u_ini; lift p]
+        h_inv_at = np.linalg.solve(hessian, constraint.T)
+        gain = h_inv_at @ np.linalg.pinv(constraint @ h_inv_at)  # g = gain b + ...
+        n_ini = u_p.shape[0]
+        gain_u, gain_p = gain[:, :n_ini], gain[:, n_ini:] @ lift
+        # g = gain_u u_ini + gain_p p + E f, E = (gain A - I) H^-1, f = Y_f' c_y - 2 l_y Y_p' y_ini.
+        e_of = lambda m: (gain @ (constraint @ np.linalg.solve(hessian, m))  # noqa: E731
+                          - np.linalg.solve(hessian, m))
+        e_c, e_y = e_of(y_f.T), -2 * s.lambda_y * e_of(y_p.T)
+        self.g_of = (gain_u, gain_p, e_c, e_y)
+        # 1/2 g'Hg + f'g + c_u' lift p with g = g0 + gain_p p.
+        q = gain_p.T @ hessian @ gain_p
+        lin_u = gain_p.T @ hessian @ gain_u
+        lin_c = gain_p.T @ hessian @ e_c + gain_p.T @ y_f.T
+        lin_y = gain_p.T @ hessian @ e_y - 2 * s.lambda_y * gain_p.T @ y_p.T
+        self.linear = (lin_u, lin_c, lin_y, lift.T)
+        self.offset = np.zeros(q.shape[0])
+        if s.input_weight > 0:
+            q = q + 2 * s.input_weight * lift.T @ lift
+            self.offset = -2 * s.input_weight * lift.T @ centre
+        self.y_f = y_f
+        self.p = cp.Variable(q.shape[0])
+        self.r = cp.Parameter(q.shape[0])
+        objective = 0.5 * cp.quad_form(self.p, cp.psd_wrap(0.5 * (q + q.T))) + self.r @ self.p
+        self.problem = cp.Problem(cp.Minimize(objective), [self.p >= lo, self.p <= hi])
+
+    def solve(self, u_ini, y_ini, c_y, c_u):
+        """The plan ``p`` (``None`` if the solve failed) and its predicted ``Y_f g``."""
+        lin_u, lin_c, lin_y, lift_t = self.linear
+        self.r.value = lin_u @ u_ini + lin_c @ c_y + lin_y @ y_ini + lift_t @ c_u + self.offset
+        if not _solved(self.problem, self.solver):
+            return None, None
+        p = self.p.value
+        gain_u, gain_p, e_c, e_y = self.g_of
+        return p, self.y_f @ (gain_u @ u_ini + gain_p @ p + e_c @ c_y + e_y @ y_ini)
 
 
 def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):

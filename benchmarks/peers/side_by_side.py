@@ -123,14 +123,13 @@ def main(argv=None) -> int:
     parser.add_argument("--lambda-g", type=float, nargs="+", default=[0.1, 1.0, 10.0])
     parser.add_argument("--lambda-y", type=float, nargs="+", default=[1e2, 1e4])
     parser.add_argument("--deepc-columns", type=int, default=1000)
-    parser.add_argument("--mppi-budgets", type=int, nargs="+", default=[1, 4],
+    parser.add_argument("--mppi-budgets", type=int, nargs="+", default=[1],
                         help="MPPI evaluations per decision as multiples of ours")
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/peers/cstr.json")
     args = parser.parse_args(argv)
     use_cpu_cores()
     jax.config.update("jax_enable_x64", True)
     ours = json.loads(args.ours.read_text())
-    variant = next(iter(ours["variants"].values()))
     budget = budget_of(ours)
     our_search = load_config(args.config).controller.search
     our_evals = our_search.n_starts * (our_search.gradient_steps + 1)
@@ -141,26 +140,26 @@ def main(argv=None) -> int:
            "command": "python -m benchmarks.peers.side_by_side " + " ".join(argv or []),
            "config": args.config, "plant_samples": budget, "seeds": args.seeds,
            "ours_artifact": str(args.ours.relative_to(ROOT)),
-           "our_evaluations_per_decision": our_evals, "validation": {}, "methods": {}}
+           "our_evaluations_per_decision": our_evals,
+           "narx": {"y_lags": narx.y_lags, "u_lags": narx.u_lags,
+                    "widths": list(narx.mlp.widths), "n_members": narx.mlp.n_members}, "validation_seed": VALIDATION_SEED,
+           "validation": {}, "methods": {}}
     steady = ours["references"].get("steady_opt")
-    seeds_ours = {s["data_seed"]: s for s in variant["seeds"]}
-    out["methods"]["ours"] = {
-        str(seed): {"per_state": seeds_ours[seed]["per_state"],
-                    **summary(seeds_ours[seed]["per_state"], steady)}
-        for seed in args.seeds if seed in seeds_ours}
-    perfect = [s[ours["headline"]] for s in ours["perfect_model"]["per_state"]]
-    out["methods"]["perfect model"] = {"all": {"per_state": perfect,
-                                               **summary(perfect, steady)}}
-
+    narx = NarxSettings(mlp=dataclasses.replace(NarxSettings().mlp, widths=(32, 32)))
+    # Ours and the perfect-model ceiling are read from their artifact when the tables are
+    # rendered (benchmarks/report.py), so it can be re-measured on its own.
     # Tuning on the validation run (another data seed, other states).
     validation = peer_setup(args.config, VALIDATION_SEED, budget, validation=True)
+    out["decisions_per_scenario"] = (int(round(validation.config.closed_loop.t_final
+                                               / validation.plant.tau))
+                                     - validation.config.features.horizon)
     record = collect_data(validation, progress=False)
     if "deepc" in args.methods:
         grid = {}
         for lambda_g in args.lambda_g:
             for lambda_y in args.lambda_y:
                 settings = DeePCSettings(n_columns=args.deepc_columns, lambda_g=lambda_g,
-                                         lambda_y=lambda_y)
+                                         lambda_y=lambda_y, condensed=True)
                 grid[f"{lambda_g:g},{lambda_y:g}"] = run_deepc(validation, record, settings)
                 print("deepc validation", lambda_g, lambda_y,
                       np.mean(grid[f"{lambda_g:g},{lambda_y:g}"]["per_state"]), flush=True)
@@ -173,13 +172,14 @@ def main(argv=None) -> int:
         if "deepc" in args.methods:
             lambda_g, lambda_y = map(float, out["validation"]["deepc"]["chosen"].split(","))
             result = run_deepc(setup, record, DeePCSettings(
-                n_columns=args.deepc_columns, lambda_g=lambda_g, lambda_y=lambda_y))
+                n_columns=args.deepc_columns, lambda_g=lambda_g, lambda_y=lambda_y,
+                condensed=True))
             out["methods"].setdefault("deepc", {})[str(seed)] = {
                 **result, **summary(result["per_state"], steady)}
             print("deepc", seed, out["methods"]["deepc"][str(seed)]["mean"], flush=True)
         if "learned_dynamics" in args.methods:
             start = time.perf_counter()
-            params = fit_narx(record.y, record.u, NarxSettings())
+            params = fit_narx(record.y, record.u, narx)
             fit_s = time.perf_counter() - start
             for multiple in args.mppi_budgets:
                 n_samples = 16
@@ -187,7 +187,7 @@ def main(argv=None) -> int:
                                  // n_samples)
                 search = Search("mppi", n_starts=our_search.n_starts, n_iterations=iterations,
                                 n_samples=n_samples)
-                result = run_learned_dynamics(setup, params, NarxSettings(), search)
+                result = run_learned_dynamics(setup, params, narx, search)
                 name = f"learned_dynamics x{multiple}"
                 out["methods"].setdefault(name, {})[str(seed)] = {
                     **result, "fit_s": fit_s, **summary(result["per_state"], steady)}
