@@ -48,4 +48,5 @@ nav:
   - Studies:
       - Beyond the steady optimum: studies/beyond-steady.md
       - Plants nobody tuned: studies/plant-family.md
+      - Against the peers: studies/peers.md
   - Benchmarks: benchmarks.md

@@ -707,6 +707,22 @@ def peers_table(path: str = PEERS_CSTR) -> str:
     return "\n".join(lines) + text + " " + _measured_simple(bench, path)
 
 
+def peers_headline(path: str = PEERS_CSTR) -> tuple[str, str, str]:
+    """The front page's row of the side by side: each method's mean over the seeds."""
+    bench = _load(path)
+    ours = _load(bench["ours_artifact"])
+    variant = next(iter(ours["variants"].values()))
+    our_means = [s["mean"][ours["headline"]] for s in variant["seeds"]
+                 if s["data_seed"] in bench["seeds"]]
+    peers = {method: sum(r["mean"] for r in runs.values()) / len(runs)
+             for method, runs in bench["methods"].items()}
+    return (f"Against the peers on the same {bench['plant_samples']:,} plant samples, "
+            f"{len(bench['seeds'])} data seeds x {ours['n_states']} states (CSTR)",
+            f"ours {sum(our_means) / len(our_means):.4f}; "
+            + "; ".join(f"{m.replace('_', '-')} {v:.4f}" for m, v in peers.items())
+            + f" (long-run mean y {window_label(ours['headline'])})", "docs/studies/peers.md")
+
+
 def _measured_simple(bench: dict, path: str) -> str:
     return f"{bench['date']}, {bench['machine']}." + _source(path, command=bench["command"])
 
@@ -760,6 +776,7 @@ def headline_table(pages: str = "docs/") -> str:
          f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
          f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
         family_headline(),
+        peers_headline(),
         ("Speed-up over the paper's stack, same forest and decisions",
          f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),
         ("One decision, isolated worker (`LiveController`)",
@@ -845,6 +862,7 @@ SECTIONS = {
     "family-held-out": lambda: family_study("held-out"),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
+    "peers-cstr": peers_table,
 }
 
 

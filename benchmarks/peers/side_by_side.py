@@ -22,6 +22,7 @@ import dataclasses
 import json
 import platform
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -133,19 +134,28 @@ def main(argv=None) -> int:
     budget = budget_of(ours)
     our_search = load_config(args.config).controller.search
     our_evals = our_search.n_starts * (our_search.gradient_steps + 1)
+    # Four members of 32 x 32: a decision rolls the model out over the horizon for every
+    # evaluation, 100 model steps where ours evaluates its cost once.
+    narx = NarxSettings(mlp=dataclasses.replace(NarxSettings().mlp, widths=(32, 32)))
     out = {"date": time.strftime("%Y-%m-%d"), "machine": f"{platform.machine()}, "
            f"{len(jax.devices())} CPU devices",
            "commit": subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True,
                                     text=True, cwd=ROOT).stdout.strip(),
-           "command": "python -m benchmarks.peers.side_by_side " + " ".join(argv or []),
+           "command": "python -m benchmarks.peers.side_by_side "
+                      + " ".join(sys.argv[1:] if argv is None else argv),
            "config": args.config, "plant_samples": budget, "seeds": args.seeds,
            "ours_artifact": str(args.ours.relative_to(ROOT)),
            "our_evaluations_per_decision": our_evals,
            "narx": {"y_lags": narx.y_lags, "u_lags": narx.u_lags,
                     "widths": list(narx.mlp.widths), "n_members": narx.mlp.n_members}, "validation_seed": VALIDATION_SEED,
            "validation": {}, "methods": {}}
+    if args.out.exists():  # a run of some methods keeps the others' results
+        earlier = json.loads(args.out.read_text())
+        if earlier.get("seeds") == args.seeds and earlier.get("plant_samples") == budget:
+            out["methods"] = {k: v for k, v in earlier["methods"].items()}
+            out["validation"] = earlier.get("validation", {})
+            out["commands"] = earlier.get("commands", []) + [earlier["command"]]
     steady = ours["references"].get("steady_opt")
-    narx = NarxSettings(mlp=dataclasses.replace(NarxSettings().mlp, widths=(32, 32)))
     # Ours and the perfect-model ceiling are read from their artifact when the tables are
     # rendered (benchmarks/report.py), so it can be re-measured on its own.
     # Tuning on the validation run (another data seed, other states).
@@ -182,11 +192,11 @@ def main(argv=None) -> int:
             params = fit_narx(record.y, record.u, narx)
             fit_s = time.perf_counter() - start
             for multiple in args.mppi_budgets:
-                n_samples = 16
-                iterations = max(1, (multiple * our_evals // our_search.n_starts - 1)
-                                 // n_samples)
-                search = Search("mppi", n_starts=our_search.n_starts, n_iterations=iterations,
-                                n_samples=n_samples)
+                # Per start 1 + iterations x samples evaluations: ours' 41 (x1) is 5 x 8.
+                per_start = multiple * our_evals // our_search.n_starts - 1
+                n_samples = 8 * multiple
+                search = Search("mppi", n_starts=our_search.n_starts,
+                                n_iterations=max(1, per_start // n_samples), n_samples=n_samples)
                 result = run_learned_dynamics(setup, params, narx, search)
                 name = f"learned_dynamics x{multiple}"
                 out["methods"].setdefault(name, {})[str(seed)] = {
