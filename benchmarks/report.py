@@ -702,8 +702,9 @@ def peers_table(path: str = PEERS_CSTR) -> str:
     if grid:
         text += (" DeePC's `lambda_g, lambda_y` were chosen on a validation run (data seed "
                  f"{bench.get('validation_seed', 1000)}, other states) from the grid "
-                 + ", ".join(f"{k}: {v:.4f}" for k, v in grid["grid"].items())
-                 + f"; chosen {grid['chosen']}.")
+                 + ", ".join(f"({k.replace(',', ', ')}): {v:.4f}"
+                             for k, v in grid["grid"].items())
+                 + f"; chosen ({grid['chosen'].replace(',', ', ')}).")
     return "\n".join(lines) + text + " " + _measured_simple(bench, path)
 
 
@@ -724,7 +725,10 @@ def peers_headline(path: str = PEERS_CSTR) -> tuple[str, str, str]:
 
 
 def _measured_simple(bench: dict, path: str) -> str:
-    return f"{bench['date']}, {bench['machine']}." + _source(path, command=bench["command"])
+    """When and where; the commands that made the artifact, the earlier ones first (a later
+    run of some methods keeps the others' results)."""
+    commands = "`, then `".join(bench.get("commands", []) + [bench["command"]])
+    return f"{bench['date']}, {bench['machine']}." + _source(path, command=commands)
 
 
 def family_headline() -> tuple[str, str, str]:
