@@ -143,7 +143,7 @@ TIME_BLOCKS_STUDY = ("docs/results/beyond_steady_time_blocks_study.json",
 
 #: The third plant's shipped config over its study's data seeds and states.
 VAN_DE_VUSSE_STUDY = ("docs/results/van_de_vusse_study.json",
-    "jaxmpc study van_de_vusse --workers 2 --out runs/van_de_vusse_study "
+    "jaxmpc study studies/van_de_vusse/van_de_vusse.toml --workers 2 --out runs/van_de_vusse_study "
     "--artifact docs/results/van_de_vusse_study.json")
 
 #: The shipped setting since the faster seed (Tsit5, 20-epoch refits, members side by side).

@@ -146,7 +146,8 @@ def test_with_value_follows_dotted_paths():
 SETTING_SECTIONS = ("plant", "cost", "excitation", "features", "learning", "surrogate",
                     "controller", "guard", "closed_loop", "iterate")
 #: Every study artifact and the override file that resolves to the config it recorded:
-#: ``studies/<folder>/<stem>.toml`` for ``docs/results/<stem>_study.json``.
+#: ``studies/<folder>/<stem>.toml`` (one folder per lineage) for
+#: ``docs/results/<stem>_study.json``.
 STUDY_FILES = sorted((ROOT / "studies").glob("*/*.toml"))
 STUDY_ARTIFACTS = sorted((ROOT / "docs" / "results").glob("*_study.json"))
 
@@ -160,8 +161,9 @@ def test_each_study_artifact_records_its_resolved_override_file(artifact):
     import json
 
     stem = artifact.stem.removesuffix("_study")
-    override = ROOT / "studies" / "beyond_steady" / f"{stem}.toml"
-    assert override.is_file(), f"no override file for {artifact.name}"
+    overrides = [p for p in STUDY_FILES if p.stem == stem]
+    assert len(overrides) == 1, f"no override file (or several) for {artifact.name}"
+    override = overrides[0]
     summary = json.loads(artifact.read_text())
     table = summary["config"]
     if summary["format"] < 2:  # study format 1 recorded configs of format 1

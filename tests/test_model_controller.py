@@ -82,8 +82,10 @@ def test_bad_reference_settings_name_the_argument():
         InputProfile(10, (0, 10))
     with pytest.raises(ValueError, match="learning_rate"):
         Search("gradient", gradient_learning_rate=0.0)
-    with pytest.raises(ValueError, match="uses gradients"):
-        ModelControllerSettings(search=Search("torczon"))
+    with pytest.raises(ValueError, match="search must be a Search"):
+        ModelControllerSettings(search="gradient")
+    # A derivative-free search on the model is a search too (the sampling planner's peer).
+    assert ModelControllerSettings(search=Search("mppi")).search.solver == "mppi"
     with pytest.raises(ValueError, match="scalar"):
         make_model_controller(ModelControllerSettings(InputProfile(5)), bailey_cstr(),
                               lambda y, u: y)
