@@ -149,12 +149,16 @@ def main(argv=None) -> int:
            "narx": {"y_lags": narx.y_lags, "u_lags": narx.u_lags,
                     "widths": list(narx.mlp.widths), "n_members": narx.mlp.n_members}, "validation_seed": VALIDATION_SEED,
            "validation": {}, "methods": {}}
-    if args.out.exists():  # a run of some methods keeps the others' results
+    if args.out.exists():  # a later run keeps the runs already measured on the same work
         earlier = json.loads(args.out.read_text())
-        if earlier.get("seeds") == args.seeds and earlier.get("plant_samples") == budget:
-            out["methods"] = {k: v for k, v in earlier["methods"].items()}
+        if earlier.get("plant_samples") == budget and earlier.get("narx") == out["narx"]:
+            out["methods"] = earlier["methods"]
             out["validation"] = earlier.get("validation", {})
             out["commands"] = earlier.get("commands", []) + [earlier["command"]]
+            out["seeds"] = sorted(set(earlier["seeds"]) | set(args.seeds))
+
+    def done(method: str, seed: int) -> bool:
+        return str(seed) in out["methods"].get(method, {})
     steady = ours["references"].get("steady_opt")
     # Ours and the perfect-model ceiling are read from their artifact when the tables are
     # rendered (benchmarks/report.py), so it can be re-measured on its own.
@@ -163,8 +167,8 @@ def main(argv=None) -> int:
     out["decisions_per_scenario"] = (int(round(validation.config.closed_loop.t_final
                                                / validation.plant.tau))
                                      - validation.config.features.horizon)
-    record = collect_data(validation, progress=False)
-    if "deepc" in args.methods:
+    if "deepc" in args.methods and "deepc" not in out["validation"]:
+        record = collect_data(validation, progress=False)
         grid = {}
         for lambda_g in args.lambda_g:
             for lambda_y in args.lambda_y:
@@ -179,7 +183,7 @@ def main(argv=None) -> int:
     for seed in args.seeds:
         setup = peer_setup(args.config, seed, budget)
         record = collect_data(setup, progress=False)
-        if "deepc" in args.methods:
+        if "deepc" in args.methods and not done("deepc", seed):
             lambda_g, lambda_y = map(float, out["validation"]["deepc"]["chosen"].split(","))
             result = run_deepc(setup, record, DeePCSettings(
                 n_columns=args.deepc_columns, lambda_g=lambda_g, lambda_y=lambda_y,
@@ -187,11 +191,12 @@ def main(argv=None) -> int:
             out["methods"].setdefault("deepc", {})[str(seed)] = {
                 **result, **summary(result["per_state"], steady)}
             print("deepc", seed, out["methods"]["deepc"][str(seed)]["mean"], flush=True)
-        if "learned_dynamics" in args.methods:
+        budgets = [m for m in args.mppi_budgets if not done(f"learned_dynamics x{m}", seed)]
+        if "learned_dynamics" in args.methods and budgets:
             start = time.perf_counter()
             params = fit_narx(record.y, record.u, narx)
             fit_s = time.perf_counter() - start
-            for multiple in args.mppi_budgets:
+            for multiple in budgets:
                 # Per start 1 + iterations x samples evaluations: ours' 41 (x1) is 5 x 8.
                 per_start = multiple * our_evals // our_search.n_starts - 1
                 n_samples = 8 * multiple
