@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
 import cvxpy as cp
 import jax
@@ -122,11 +123,16 @@ class DeePC:
         self.u_centre = 0.5 * (np.asarray(u_lo, float) + np.asarray(u_hi, float))
         self.matrices = profile.matrices()  # (n_phases, N, n_knots)
         self.gradient = jax.jit(jax.grad(lambda y, u: cost(y, u), argnums=(0, 1)))
-        blocks = (hu[:cut_u], hy[:cut_y], hu[cut_u:], hy[cut_y:])
-        build = CondensedQP if s.condensed else FullQP
+        u_p, y_p, u_f, y_f = hu[:cut_u], hy[:cut_y], hu[cut_u:], hy[cut_y:]
         centre = np.tile(self.u_centre, self.horizon)
-        self._problems = [build(s, *blocks, np.kron(m, np.eye(self.n_u)), self.lo, self.hi,
-                                centre) for m in self.matrices]
+        if s.condensed:
+            kkt = condensed_kkt(s, u_p, y_p, u_f, y_f)  # the phases share it
+            build = lambda lift: CondensedQP(s, kkt, y_p, y_f, lift, self.lo,  # noqa: E731
+                                             self.hi, centre)
+        else:
+            build = lambda lift: FullQP(s, u_p, y_p, u_f, y_f, lift, self.lo,  # noqa: E731
+                                        self.hi, centre)
+        self._problems = [build(np.kron(m, np.eye(self.n_u))) for m in self.matrices]
 
     def decide(self, y_past, u_past, warm_p, phase: int = 0):
         """One decision from ``y_past: (>= T_ini, n_y)`` (``y[..k]``), ``u_past: (>= T_ini,
@@ -198,34 +204,55 @@ class FullQP:
         return self.p.value, self.y_f @ self.g.value
 
 
+class CondensedKKT(NamedTuple):
+    """What the condensed decision of every phase shares (:func:`condensed_kkt`): the best
+    ``g`` is ``gain_u u_ini + gain_plan u + e_c c_y + e_y y_ini`` for the input ``u`` over
+    the horizon, and ``hessian`` is ``H``."""
+
+    hessian: np.ndarray
+    gain_u: np.ndarray
+    gain_plan: np.ndarray
+    e_c: np.ndarray
+    e_y: np.ndarray
+
+
+def condensed_kkt(s: DeePCSettings, u_p, y_p, u_f, y_f) -> CondensedKKT:
+    """The KKT solution of the inner QP over ``g`` for a given input, once for all phases
+    (:class:`CondensedQP`): ``H`` is solved against every right-hand side together."""
+    n_cols, n_ini = u_p.shape[1], u_p.shape[0]
+    hessian = 2 * (s.lambda_g * np.eye(n_cols) + s.lambda_y * y_p.T @ y_p)
+    constraint = np.concatenate([u_p, u_f])  # A g = [u_ini; u]
+    n_a, n_yf = constraint.shape[0], y_f.shape[0]
+    solved = np.linalg.solve(hessian, np.concatenate([constraint.T, y_f.T, y_p.T], axis=1))
+    h_inv_at, h_inv_yf, h_inv_yp = (solved[:, :n_a], solved[:, n_a:n_a + n_yf],
+                                    solved[:, n_a + n_yf:])
+    gain = h_inv_at @ np.linalg.pinv(constraint @ h_inv_at)  # g = gain b + E f
+    # E = (gain A - I) H^-1 and f = Y_f' c_y - 2 lambda_y Y_p' y_ini.
+    e_c = gain @ (constraint @ h_inv_yf) - h_inv_yf
+    e_y = -2 * s.lambda_y * (gain @ (constraint @ h_inv_yp) - h_inv_yp)
+    return CondensedKKT(hessian, gain[:, :n_ini], gain[:, n_ini:], e_c, e_y)
+
+
 class CondensedQP:
     """The same decision with ``g`` and the slack eliminated: a box QP over ``p`` alone.
 
     For a plan ``p``, the best ``g`` solves an equality-constrained QP (``U_p g = u_ini``,
     ``U_f g = A p``) with the Hessian ``H = 2 (lambda_g I + lambda_y Y_p' Y_p)``, positive
-    definite for ``lambda_g > 0``: its KKT solution is affine in ``(u_ini, y_ini, c_y, p)``, so
-    the objective is a quadratic in ``p`` whose Hessian depends on the data only. Everything
-    but the linear term is computed once; a decision is then a QP of ``n_knots n_u``
-    variables (``tests/test_peers.py`` checks it against :class:`FullQP`)."""
+    definite for ``lambda_g > 0``: its KKT solution is affine in ``(u_ini, y_ini, c_y, p)``
+    (:func:`condensed_kkt`, shared by the phases), so the objective is a quadratic in ``p``
+    whose Hessian depends on the data only. Everything but the linear term is computed once;
+    a decision is then a QP of ``n_knots n_u`` variables (``tests/test_peers.py`` checks it
+    against :class:`FullQP`)."""
 
-    def __init__(self, s: DeePCSettings, u_p, y_p, u_f, y_f, lift, lo, hi, centre):
-        self.solver, n_cols = s.solver, u_p.shape[1]
-        hessian = 2 * (s.lambda_g * np.eye(n_cols) + s.lambda_y * y_p.T @ y_p)
-        constraint = np.concatenate([u_p, u_f])  # A g = [u_ini; lift p]
-        h_inv_at = np.linalg.solve(hessian, constraint.T)
-        gain = h_inv_at @ np.linalg.pinv(constraint @ h_inv_at)  # g = gain b + ...
-        n_ini = u_p.shape[0]
-        gain_u, gain_p = gain[:, :n_ini], gain[:, n_ini:] @ lift
-        # g = gain_u u_ini + gain_p p + E f, E = (gain A - I) H^-1, f = Y_f' c_y - 2 l_y Y_p' y_ini.
-        e_of = lambda m: (gain @ (constraint @ np.linalg.solve(hessian, m))  # noqa: E731
-                          - np.linalg.solve(hessian, m))
-        e_c, e_y = e_of(y_f.T), -2 * s.lambda_y * e_of(y_p.T)
-        self.g_of = (gain_u, gain_p, e_c, e_y)
+    def __init__(self, s: DeePCSettings, kkt: CondensedKKT, y_p, y_f, lift, lo, hi, centre):
+        self.solver, hessian = s.solver, kkt.hessian
+        gain_p = kkt.gain_plan @ lift
+        self.g_of = (kkt.gain_u, gain_p, kkt.e_c, kkt.e_y)
         # 1/2 g'Hg + f'g + c_u' lift p with g = g0 + gain_p p.
         q = gain_p.T @ hessian @ gain_p
-        lin_u = gain_p.T @ hessian @ gain_u
-        lin_c = gain_p.T @ hessian @ e_c + gain_p.T @ y_f.T
-        lin_y = gain_p.T @ hessian @ e_y - 2 * s.lambda_y * gain_p.T @ y_p.T
+        lin_u = gain_p.T @ hessian @ kkt.gain_u
+        lin_c = gain_p.T @ hessian @ kkt.e_c + gain_p.T @ y_f.T
+        lin_y = gain_p.T @ hessian @ kkt.e_y - 2 * s.lambda_y * gain_p.T @ y_p.T
         self.linear = (lin_u, lin_c, lin_y, lift.T)
         self.offset = np.zeros(q.shape[0])
         if s.input_weight > 0:
