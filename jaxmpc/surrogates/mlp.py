@@ -224,6 +224,16 @@ class MLPFit(NamedTuple):
     train_s: float
 
 
+class _MemberState(NamedTuple):
+    """One member's training state on its device, between epochs."""
+
+    weights: dict
+    opt_state: optax.OptState
+    best_weights: dict
+    best_val: jax.Array
+    rows: jax.Array  # its training rows (all of them, or its bootstrap resample)
+
+
 def member_devices(n_members: int, devices=None) -> tuple:
     """The device each of an ensemble's ``n_members`` members trains on: dealt round-robin to
     ``devices`` (``None``: every device of the default backend). A small network's training
@@ -335,11 +345,14 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
 
     # Each member's state lives on its device; the data once on every device used.
     data_on = {d: jax.device_put((x_train, y_train, x_val, y_val), d) for d in set(devices_of)}
-    member_weights = [jax.device_put(jax.tree_util.tree_map(lambda a: a[m], weights), d)
-                      for m, d in enumerate(devices_of)]
-    states = [[w, jax.device_put(optimiser.init(w), d), w, jax.device_put(jnp.asarray(jnp.inf, dtype), d),
-               jax.device_put(jnp.asarray(member_rows[m], jnp.int32), d)]
-              for m, (w, d) in enumerate(zip(member_weights, devices_of))]
+
+    def member_state(m, device):
+        w = jax.device_put(jax.tree_util.tree_map(lambda a: a[m], weights), device)
+        return _MemberState(w, jax.device_put(optimiser.init(w), device), w,
+                            jax.device_put(jnp.asarray(jnp.inf, dtype), device),
+                            jax.device_put(jnp.asarray(member_rows[m], jnp.int32), device))
+
+    states = [member_state(m, d) for m, d in enumerate(devices_of)]
 
     start = time.perf_counter()
     key = jax.random.PRNGKey(s.seed + 1)
@@ -352,11 +365,11 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         member_keys = np.asarray(jax.random.split(sub, s.n_members))
         losses = []
         for m, d in enumerate(devices_of):  # dispatched without waiting: side by side
-            w, opt_state, best_w, best_val, rows = states[m]
-            w, opt_state, best_w, best_val, train_loss, val_loss = member_epoch(
-                w, opt_state, best_w, best_val, jax.device_put(member_keys[m], d), rows,
-                data_on[d])
-            states[m] = [w, opt_state, best_w, best_val, rows]
+            state = states[m]
+            *trained, train_loss, val_loss = member_epoch(
+                state.weights, state.opt_state, state.best_weights, state.best_val,
+                jax.device_put(member_keys[m], d), state.rows, data_on[d])
+            states[m] = _MemberState(*trained, state.rows)
             losses.append((train_loss, val_loss))
         train_loss = np.array([float(t) for t, _ in losses])
         val_loss = np.array([float(v) for _, v in losses])
@@ -376,7 +389,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     home = jax.devices()[0]
     best_weights = jax.tree_util.tree_map(
         lambda *leaves: jnp.stack([jax.device_put(a, home) for a in leaves]),
-        *[state[2] for state in states])
+        *[state.best_weights for state in states])
     stats_dtype = jnp.asarray(0.0).dtype
     params = MLPParams(best_weights, jnp.asarray(x_mean, stats_dtype),
                        jnp.asarray(x_std, stats_dtype), jnp.asarray(y_mean, stats_dtype),
