@@ -655,25 +655,33 @@ def speed_walk() -> str:
 PEERS_CSTR = "benchmarks/peers/cstr.json"
 
 
-def peers_table(path: str = PEERS_CSTR) -> str:
-    """Cost identification and its peers on the same samples, states and windows."""
-    bench = _load(path)
+def _peer_rows(bench: dict) -> tuple[dict, dict]:
+    """Our study artifact and every method's runs by seed, ours (read from that artifact on
+    the side by side's seeds) first and the perfect-model ceiling last."""
     ours = _load(bench["ours_artifact"])
-    steady = ours["references"]["steady_opt"]
     variant = next(iter(ours["variants"].values()))
     seeds = {str(s["data_seed"]): s for s in variant["seeds"]}
     decisions = ours["n_states"] * bench["decisions_per_scenario"]
     ours_rows = {seed: {"mean": seeds[seed]["mean"][ours["headline"]],
                         "worst": seeds[seed]["worst"][ours["headline"]],
                         "collapsed": seeds[seed]["n_collapsed"],
-                        "ms_per_decision_batched": seeds[seed]["closed_loop_s"] / decisions * 1e3}
+                        "ms_per_decision_batched":
+                            seeds[seed]["closed_loop_s"] / decisions * 1e3}
                  for seed in map(str, bench["seeds"]) if seed in seeds}
     ceiling = [s[ours["headline"]] for s in ours["perfect_model"]["per_state"]]
     perfect = {"all": {"mean": sum(ceiling) / len(ceiling), "worst": min(ceiling),
                        "collapsed": 0}}
+    return ours, {"ours (beyond_steady)": ours_rows, **bench["methods"],
+                  "perfect model": perfect}
+
+
+def peers_table(path: str = PEERS_CSTR) -> str:
+    """Cost identification and its peers on the same samples, states and windows."""
+    bench = _load(path)
+    ours, methods = _peer_rows(bench)
+    steady = ours["references"]["steady_opt"]
     lines = ["| method | mean over seeds | worst seed | worst scenario | collapsed | "
              "evaluations / decision | ms / decision |", "|---|---|---|---|---|---|---|"]
-    methods = {"ours (beyond_steady)": ours_rows, **bench["methods"], "perfect model": perfect}
     for method, per_seed in methods.items():
         runs = list(per_seed.values())
         means = [r["mean"] for r in runs]
@@ -711,16 +719,12 @@ def peers_table(path: str = PEERS_CSTR) -> str:
 def peers_headline(path: str = PEERS_CSTR) -> tuple[str, str, str]:
     """The front page's row of the side by side: each method's mean over the seeds."""
     bench = _load(path)
-    ours = _load(bench["ours_artifact"])
-    variant = next(iter(ours["variants"].values()))
-    our_means = [s["mean"][ours["headline"]] for s in variant["seeds"]
-                 if s["data_seed"] in bench["seeds"]]
-    peers = {method: sum(r["mean"] for r in runs.values()) / len(runs)
-             for method, runs in bench["methods"].items()}
+    ours, methods = _peer_rows(bench)
+    means = {method.removesuffix(" (beyond_steady)"): sum(r["mean"] for r in runs.values())
+             / len(runs) for method, runs in methods.items() if method != "perfect model"}
     return (f"Against the peers on the same {bench['plant_samples']:,} plant samples, "
             f"{len(bench['seeds'])} data seeds x {ours['n_states']} states (CSTR)",
-            f"ours {sum(our_means) / len(our_means):.4f}; "
-            + "; ".join(f"{m.replace('_', '-')} {v:.4f}" for m, v in peers.items())
+            "; ".join(f"{m.replace('_', '-')} {v:.4f}" for m, v in means.items())
             + f" (long-run mean y {window_label(ours['headline'])})", "docs/studies/peers.md")
 
 
@@ -740,7 +744,8 @@ def family_headline() -> tuple[str, str, str]:
             f"{choosing['n_members']} choosing + {held_out['n_members']} held-out members "
             f"x 3 data seeds",
             f"{choosing['mean']:.3f} / {held_out['mean']:.3f} of each member's best constant "
-            f"input (worst member {min(choosing['worst_member_mean'], held_out['worst_member_mean']):.3f}, "
+            f"input (worst member "
+            f"{min(choosing['worst_member_mean'], held_out['worst_member_mean']):.3f}, "
             f"worst run {min(choosing['worst_run'], held_out['worst_run']):.3f}, "
             f"{choosing['runs_below_0.95'] + held_out['runs_below_0.95']} runs below 0.95)",
             "docs/studies/plant-family.md")

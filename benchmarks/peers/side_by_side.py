@@ -69,6 +69,11 @@ def peer_setup(config_name: str, data_seed: int, n_samples: int, validation: boo
     return prepare(seeded_config(config.with_values(changes), data_seed))
 
 
+def n_steps_of(setup) -> int:
+    """The closed loop's samples in all, its warm-up included."""
+    return int(round(setup.config.closed_loop.t_final / setup.plant.tau))
+
+
 def long_run_means(setup, y) -> np.ndarray:
     """Each scenario's mean of output 0 over the study's headline (last) window, ``(B,)``."""
     window = setup.config.closed_loop.windows[-1]
@@ -80,7 +85,7 @@ def run_deepc(setup, record, settings: DeePCSettings) -> dict:
     scenarios = build_scenarios(setup)
     deepc = DeePC(settings, record.y, record.u, setup.config.controller.profile, setup.cost,
                   setup.plant.u_lo, setup.plant.u_hi)
-    n_steps = int(round(setup.config.closed_loop.t_final / setup.plant.tau))
+    n_steps = n_steps_of(setup)
     start = time.perf_counter()
     run = deepc_closed_loop(setup.plant, deepc, scenarios.x0s, scenarios.warmup, n_steps)
     return {"per_state": long_run_means(setup, run["y"]).tolist(),
@@ -94,7 +99,7 @@ def run_learned_dynamics(setup, params, narx: NarxSettings, search: Search) -> d
         narx, setup.config.controller.profile, search, setup.cost, setup.plant.u_lo,
         setup.plant.u_hi, setup.plant.n_y)
     scenarios = build_scenarios(setup)
-    n_steps = int(round(setup.config.closed_loop.t_final / setup.plant.tau))
+    n_steps = n_steps_of(setup)
     run = batched_closed_loop(setup.plant, controller, n_steps)
     start = time.perf_counter()
     result = run(params, scenarios.x0s, scenarios.warmup, scenarios.keys)
@@ -108,10 +113,11 @@ def run_learned_dynamics(setup, params, narx: NarxSettings, search: Search) -> d
             "ms_per_decision_batched": loop_s / decisions * 1e3, "loop_s": loop_s}
 
 
-def summary(per_state, steady: float) -> dict:
+def summary(per_state, collapse_threshold: float) -> dict:
+    """The mean, the worst state and the collapsed states (below the study's threshold)."""
     per_state = np.asarray(per_state)
     return {"mean": float(per_state.mean()), "worst": float(per_state.min()),
-            "collapsed": int(np.sum(per_state < 0.5 * steady))}
+            "collapsed": int(np.sum(per_state < collapse_threshold))}
 
 
 def main(argv=None) -> int:
@@ -159,14 +165,13 @@ def main(argv=None) -> int:
 
     def done(method: str, seed: int) -> bool:
         return str(seed) in out["methods"].get(method, {})
-    steady = ours["references"].get("steady_opt")
+    # A collapse is what the study calls one (its collapse_fraction of its reference).
+    collapse = ours["collapse_threshold"]
     # Ours and the perfect-model ceiling are read from their artifact when the tables are
     # rendered (benchmarks/report.py), so it can be re-measured on its own.
     # Tuning on the validation run (another data seed, other states).
     validation = peer_setup(args.config, VALIDATION_SEED, budget, validation=True)
-    out["decisions_per_scenario"] = (int(round(validation.config.closed_loop.t_final
-                                               / validation.plant.tau))
-                                     - validation.config.features.horizon)
+    out["decisions_per_scenario"] = n_steps_of(validation) - validation.config.features.horizon
     if "deepc" in args.methods and "deepc" not in out["validation"]:
         record = collect_data(validation, progress=False)
         grid = {}
@@ -189,7 +194,7 @@ def main(argv=None) -> int:
                 n_columns=args.deepc_columns, lambda_g=lambda_g, lambda_y=lambda_y,
                 condensed=True))
             out["methods"].setdefault("deepc", {})[str(seed)] = {
-                **result, **summary(result["per_state"], steady)}
+                **result, **summary(result["per_state"], collapse)}
             print("deepc", seed, out["methods"]["deepc"][str(seed)]["mean"], flush=True)
         budgets = [m for m in args.mppi_budgets if not done(f"learned_dynamics x{m}", seed)]
         if "learned_dynamics" in args.methods and budgets:
@@ -205,7 +210,7 @@ def main(argv=None) -> int:
                 result = run_learned_dynamics(setup, params, narx, search)
                 name = f"learned_dynamics x{multiple}"
                 out["methods"].setdefault(name, {})[str(seed)] = {
-                    **result, "fit_s": fit_s, **summary(result["per_state"], steady)}
+                    **result, "fit_s": fit_s, **summary(result["per_state"], collapse)}
                 print(name, seed, out["methods"][name][str(seed)]["mean"], flush=True)
         write_text_atomic(args.out, json.dumps(out, indent=1))
     return 0
