@@ -24,6 +24,7 @@ import sys
 from pathlib import Path
 
 from benchmarks import reference_docs
+from benchmarks.peers import report as peers
 from jaxmpc.diagnostics import window_label
 from jaxmpc.optimisers import Search
 from jaxmpc.tables import build_from_table
@@ -652,89 +653,6 @@ def speed_walk() -> str:
 # ---------------------------------------------------------------------------------------------
 # The front page: one row per headline, each from its artifact, linking to its docs page.
 
-PEERS_CSTR = "benchmarks/peers/cstr.json"
-
-
-def _peer_rows(bench: dict) -> tuple[dict, dict]:
-    """Our study artifact and every method's runs by seed, ours (read from that artifact on
-    the side by side's seeds) first and the perfect-model ceiling last."""
-    ours = _load(bench["ours_artifact"])
-    variant = next(iter(ours["variants"].values()))
-    seeds = {str(s["data_seed"]): s for s in variant["seeds"]}
-    decisions = ours["n_states"] * bench["decisions_per_scenario"]
-    ours_rows = {seed: {"mean": seeds[seed]["mean"][ours["headline"]],
-                        "worst": seeds[seed]["worst"][ours["headline"]],
-                        "collapsed": seeds[seed]["n_collapsed"],
-                        "ms_per_decision_batched":
-                            seeds[seed]["closed_loop_s"] / decisions * 1e3}
-                 for seed in map(str, bench["seeds"]) if seed in seeds}
-    ceiling = [s[ours["headline"]] for s in ours["perfect_model"]["per_state"]]
-    perfect = {"all": {"mean": sum(ceiling) / len(ceiling), "worst": min(ceiling),
-                       "collapsed": 0}}
-    return ours, {"ours (beyond_steady)": ours_rows, **bench["methods"],
-                  "perfect model": perfect}
-
-
-def peers_table(path: str = PEERS_CSTR) -> str:
-    """Cost identification and its peers on the same samples, states and windows."""
-    bench = _load(path)
-    ours, methods = _peer_rows(bench)
-    steady = ours["references"]["steady_opt"]
-    lines = ["| method | mean over seeds | worst seed | worst scenario | collapsed | "
-             "evaluations / decision | ms / decision |", "|---|---|---|---|---|---|---|"]
-    for method, per_seed in methods.items():
-        runs = list(per_seed.values())
-        means = [r["mean"] for r in runs]
-        if method.startswith("ours"):
-            evals = f"{bench['our_evaluations_per_decision']} (value + gradient)"
-            ms = _median_range([r["ms_per_decision_batched"] for r in runs])
-        elif method == "perfect model":
-            evals, ms = "gradient through the plant", "-"
-        elif method == "deepc":
-            evals = "one QP"
-            ms = _median_range([r["ms_per_decision"] for r in runs])
-        else:
-            evals = f"{runs[0]['evaluations_per_decision']:.0f}"
-            ms = _median_range([r["ms_per_decision_batched"] for r in runs])
-        mean = sum(means) / len(means)
-        lines.append(f"| {method} | {mean:.4f} ({mean / steady:.3f}) | "
-                     f"{min(means):.4f} | {min(r['worst'] for r in runs):.4f} | "
-                     f"{sum(r['collapsed'] for r in runs)} | {evals} | {ms} |")
-    grid = bench["validation"].get("deepc")
-    text = (f"\n\nData seeds {bench['seeds']}, {ours['n_states']} initial states each, "
-            f"long-run mean y {window_label(ours['headline'])}; fractions of the steady "
-            f"optimum {steady:g}; every method learns from the same {bench['plant_samples']:,} "
-            f"plant samples per seed. Ours from `{bench['ours_artifact']}`; ms per decision "
-            f"of the batched loops (ours, learned dynamics) are the loop's time over every "
-            f"scenario's decisions, DeePC's one QP solve (median).")
-    if grid:
-        text += (" DeePC's `lambda_g, lambda_y` were chosen on a validation run (data seed "
-                 f"{bench.get('validation_seed', 1000)}, other states) from the grid "
-                 + ", ".join(f"({k.replace(',', ', ')}): {v:.4f}"
-                             for k, v in grid["grid"].items())
-                 + f"; chosen ({grid['chosen'].replace(',', ', ')}).")
-    return "\n".join(lines) + text + " " + _measured_simple(bench, path)
-
-
-def peers_headline(path: str = PEERS_CSTR) -> tuple[str, str, str]:
-    """The front page's row of the side by side: each method's mean over the seeds."""
-    bench = _load(path)
-    ours, methods = _peer_rows(bench)
-    means = {method.removesuffix(" (beyond_steady)"): sum(r["mean"] for r in runs.values())
-             / len(runs) for method, runs in methods.items() if method != "perfect model"}
-    return (f"Against the peers on the same {bench['plant_samples']:,} plant samples, "
-            f"{len(bench['seeds'])} data seeds x {ours['n_states']} states (CSTR)",
-            "; ".join(f"{m.replace('_', '-')} {v:.4f}" for m, v in means.items())
-            + f" (long-run mean y {window_label(ours['headline'])})", "docs/studies/peers.md")
-
-
-def _measured_simple(bench: dict, path: str) -> str:
-    """When and where; the commands that made the artifact, the earlier ones first (a later
-    run of some methods keeps the others' results)."""
-    commands = "`, then `".join(bench.get("commands", []) + [bench["command"]])
-    return f"{bench['date']}, {bench['machine']}." + _source(path, command=commands)
-
-
 def family_headline() -> tuple[str, str, str]:
     """The front page's row of the plant family: choosing and held-out members."""
     overs = {which: next(iter(_load(artifact)["family"]["summary"].values()))["over_family"]
@@ -785,7 +703,8 @@ def headline_table(pages: str = "docs/") -> str:
          f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
          f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
         family_headline(),
-        peers_headline(),
+        *(peers.headline(plant) for plant in peers.PLANTS
+          if (ROOT / peers.PLANTS[plant][0]).exists()),
         ("Speed-up over the paper's stack, same forest and decisions",
          f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),
         ("One decision, isolated worker (`LiveController`)",
@@ -871,7 +790,10 @@ SECTIONS = {
     "family-held-out": lambda: family_study("held-out"),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
-    "peers-cstr": peers_table,
+    "peers-cstr": lambda: peers.main_budget_table("cstr"),
+    "peers-budgets-cstr": lambda: peers.budgets_table("cstr"),
+    "peers-chemostat": lambda: peers.main_budget_table("chemostat"),
+    "peers-budgets-chemostat": lambda: peers.budgets_table("chemostat"),
 }
 
 

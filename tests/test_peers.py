@@ -213,3 +213,40 @@ def test_the_side_by_side_runs_each_peer_on_the_pipelines_scenarios():
     assert len(learned["per_state"]) == 2 and learned["evaluations_per_decision"] == 2 * 9
     for result in (deepc, learned):
         assert all(0 < v < 0.2 for v in result["per_state"])  # product concentrations
+
+
+def test_the_side_by_side_counts_evaluations_as_the_searches_do():
+    from benchmarks.peers.side_by_side import evaluations_per_decision, mppi_search
+
+    ours = Search("gradient", n_starts=2, gradient_steps=40)
+    assert evaluations_per_decision(ours, 20) == 2 * 41  # value + gradient, each step
+    # Torczon: every iteration evaluates the n reflected (or expanded) vertices twice.
+    counts = [evaluations_per_decision(Search("torczon", n_iterations=k), 3) for k in (4, 5)]
+    assert counts[1] - counts[0] == 2 * 3
+    # The learned-dynamics planner gets ours' budget (x1) and at most x4 of it.
+    assert evaluations_per_decision(mppi_search(ours, 82, 1), 20) == 82
+    assert 4 * 82 - 8 < evaluations_per_decision(mppi_search(ours, 82, 4), 20) <= 4 * 82
+    torczon = Search("torczon", n_starts=1, n_iterations=30)
+    assert evaluations_per_decision(mppi_search(torczon, 123, 1), 2) <= 123
+
+
+def test_the_side_by_side_scores_a_run_as_the_study_does():
+    from types import SimpleNamespace
+
+    from benchmarks.peers.side_by_side import headline_scores
+
+    rng = np.random.default_rng(0)
+    y, u = rng.uniform(size=(3, 40, 1)), rng.uniform(size=(3, 40, 1))
+    tau, window = 0.1, (1.0, 3.0)
+    inside = slice(10, 30)
+
+    def setup(metric):
+        return SimpleNamespace(
+            plant=SimpleNamespace(tau=tau), cost=lambda y, u: -jnp.mean(u[:, 0] * y[:, 0]),
+            config=SimpleNamespace(closed_loop=SimpleNamespace(windows=[(0.0, 1.0), window]),
+                                   study=SimpleNamespace(metric=metric)))
+
+    np.testing.assert_allclose(headline_scores(setup("mean_y"), y, u),
+                               y[:, inside, 0].mean(axis=1))
+    np.testing.assert_allclose(headline_scores(setup("value"), y, u),
+                               (u[:, inside, 0] * y[:, inside, 0]).mean(axis=1), rtol=1e-6)

@@ -110,3 +110,20 @@ def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monke
     with pytest.raises(ValueError, match="data seed 1 held twice"):
         report.targets_by_seed_set({"s": [(("a", "cmd a"), "v"), (("c", "cmd c"), "v")]},
                                    [(1, 2)])
+
+
+def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
+    from benchmarks.peers.report import leads, over_seeds
+
+    def seeds(*means):
+        return {str(i): {"mean": m, "worst": m - 0.01, "collapsed": 0}
+                for i, m in enumerate(means)}
+
+    plant = {"label": "ours", "runs": {
+        1000: {"ours": seeds(0.9, 0.8), "peer": seeds(0.85, 0.85)},   # worse worst seed
+        2000: {"ours": seeds(0.9, 0.9), "peer": seeds(1.0, 0.85)},    # worse mean
+        4000: {"ours": seeds(0.9, 0.9), "peer": seeds(0.8, 0.8), "other": seeds(0.89, 0.89)}}}
+    assert leads(plant) == {1000: False, 2000: False, 4000: True}
+    summary = over_seeds(seeds(0.9, 0.8))
+    assert summary["mean"] == pytest.approx(0.85) and summary["worst_seed"] == 0.8
+    assert summary["best_seed"] == 0.9 and summary["worst"] == pytest.approx(0.79)

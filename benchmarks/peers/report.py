@@ -1,0 +1,261 @@
+"""The side by side's tables, front-page rows and figure, rendered from its artifacts.
+
+    python -m benchmarks.peers.report      # writes docs/figures/peers.png
+
+The tables are sections of ``benchmarks/report.py`` (``peers-cstr``, ``peers-chemostat``,
+``peers-budgets-cstr``, ``peers-budgets-chemostat``). Every figure comes from the side by
+side's artifact (``benchmarks/peers/<plant>.json``: the peers, per budget and data seed), our
+study artifacts it names (ours, read on the same seeds) and the alternated timing run
+(``benchmarks/peers/timing_<plant>.json``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: Per plant: the side by side's artifact, its timing run, and our method's label.
+PLANTS = {
+    "cstr": ("benchmarks/peers/cstr.json", "benchmarks/peers/timing_cstr.json",
+             "ours (beyond_steady)"),
+    "chemostat": ("benchmarks/peers/chemostat.json", "benchmarks/peers/timing_chemostat.json",
+                  "ours (chemostat)"),
+}
+FIGURE = "docs/figures/peers.png"
+
+
+def _load(relative: str) -> dict:
+    return json.loads((ROOT / relative).read_text())
+
+
+def _window(key: str) -> str:
+    return "[" + ", ".join(key.split("_")[-2:]) + "]"
+
+
+def plant_runs(plant: str) -> dict:
+    """The side by side of ``plant`` as one table of runs: ``runs[budget][method][seed] =
+    {"mean", "worst", "collapsed"}`` (ours first, read from its study artifact on the same
+    seeds), with the yardstick, the headline window, the states and the timing run."""
+    path, timing_path, label = PLANTS[plant]
+    bench = _load(path)
+    runs, study = {}, None
+    for budget, entry in sorted(bench["budgets"].items(), key=lambda kv: int(kv[0])):
+        study = _load(entry["ours"]["artifact"])
+        seeds = {str(s["data_seed"]): s
+                 for s in study["variants"][entry["ours"]["variant"]]["seeds"]}
+        headline = study["headline"]
+        ours = {seed: {"mean": seeds[seed]["mean"][headline],
+                       "worst": seeds[seed]["worst"][headline],
+                       "collapsed": seeds[seed]["n_collapsed"]}
+                for seed in map(str, entry["seeds"]) if seed in seeds}
+        runs[int(budget)] = {label: ours, **{
+            method: {seed: {k: run[k] for k in ("mean", "worst", "collapsed")}
+                     for seed, run in per_seed.items() if int(seed) in entry["seeds"]}
+            for method, per_seed in entry["methods"].items()}}
+    timing = _load(timing_path) if (ROOT / timing_path).exists() else None
+    return {"bench": bench, "path": path, "label": label, "runs": runs, "study": study,
+            "headline": study["headline"], "reference": study["reference"],
+            "yardstick": study["references"][study["reference"]], "timing": timing,
+            "timing_path": timing_path}
+
+
+def over_seeds(per_seed: dict) -> dict:
+    """Mean over the seeds, the worst seed's mean, the worst scenario, collapses, seeds."""
+    means = [r["mean"] for r in per_seed.values()]
+    return {"mean": float(np.mean(means)), "worst_seed": float(min(means)),
+            "best_seed": float(max(means)),
+            "worst": float(min(r["worst"] for r in per_seed.values())),
+            "collapsed": sum(r["collapsed"] for r in per_seed.values()),
+            "n_seeds": len(means)}
+
+
+def _metric_label(plant: dict) -> str:
+    metric = "long-run mean y" if plant["bench"]["metric"] == "mean_y" else "productivity"
+    return f"{metric} {_window(plant['headline'])}"
+
+
+def _ms(timing: dict | None, method: str) -> str:
+    if timing is None or method not in timing["methods"]:
+        return "-"
+    row = timing["methods"][method]
+    return f"{row['median_ms']:.2f} ({row['min_ms']:.2f}–{row['max_ms']:.2f})"
+
+
+def _timing_text(plant: dict) -> str:
+    timing = plant["timing"]
+    if timing is None:
+        return ""
+    qp = timing["methods"]["deepc"]["qp_solve_median_ms"]
+    return (f" ms per decision: one alternated run ({timing['rounds']} rounds, "
+            f"{timing['states']} states x {timing['decisions_per_round'] // timing['states']} "
+            f"decisions, data seed {timing['data_seed']}), the closed loop's wall time over "
+            f"its decisions, plant steps included and compilation not, median (range); "
+            f"DeePC's QP alone {qp:.2f} ms ({timing['date']}, {timing['machine']}; "
+            f"`{plant['timing_path']}`, `{timing['command']}`).")
+
+
+def main_budget_table(name: str) -> str:
+    """Every method at the largest budget: the mean over the seeds and its worst cases."""
+    plant = plant_runs(name)
+    budget = max(plant["runs"])
+    entry = plant["bench"]["budgets"][str(budget)]
+    label, yard = plant["label"], plant["yardstick"]
+    lines = [f"| method | mean over seeds (of {plant['reference']}) | worst seed | "
+             "worst scenario | collapsed | evaluations / decision | ms / decision |",
+             "|---|---|---|---|---|---|---|"]
+    for method, per_seed in plant["runs"][budget].items():
+        o = over_seeds(per_seed)
+        if method == label:
+            evals = f"{entry['our_evaluations_per_decision']}"
+            timed = "ours"
+        elif method == "deepc":
+            evals, timed = "one QP", "deepc"
+        else:
+            run = next(iter(entry["methods"][method].values()))
+            evals, timed = f"{run['evaluations_per_decision']:.0f}", method
+        lines.append(f"| {method} | {o['mean']:.4g} ({o['mean'] / yard:.3f}) | "
+                     f"{o['worst_seed']:.4g} | {o['worst']:.4g} | {o['collapsed']} | {evals} | "
+                     f"{_ms(plant['timing'], timed)} |")
+    perfect = plant["study"].get("perfect_model")
+    if perfect:
+        ceiling = [s[plant["headline"]] for s in perfect["per_state"]]
+        lines.append(f"| perfect model | {np.mean(ceiling):.4g} ({np.mean(ceiling) / yard:.3f})"
+                     f" | - | {min(ceiling):.4g} | 0 | gradient through the plant | - |")
+    grid = entry["validation"].get("deepc")
+    text = (f"\n\n{budget:,} plant samples per data seed for every method; data seeds "
+            f"{entry['seeds']}, {plant['study']['n_states']} initial states each, "
+            f"{_metric_label(plant)}; in brackets the fraction of {plant['reference']} "
+            f"({yard:.4g}). Ours from `{entry['ours']['artifact']}` (variant "
+            f"\"{entry['ours']['variant']}\"); a collapse is a scenario below "
+            f"{plant['study']['collapse_threshold']:.4g}; evaluations per decision as each "
+            f"search counts them (value and gradient as one).")
+    if grid:
+        text += _grid_text(plant, budget)
+    return "\n".join(lines) + text + _timing_text(plant) + _commands(plant)
+
+
+def _grid_text(plant: dict, budget: int) -> str:
+    grid = plant["bench"]["budgets"][str(budget)]["validation"]["deepc"]
+    return (f" DeePC's `lambda_g, lambda_y` were chosen on a validation run (data seed "
+            f"{plant['bench']['validation_seed']}, "
+            f"{plant['bench']['validation_states']['n']} other states) from the grid "
+            + ", ".join(f"({k.replace(',', ', ')}): {v:.4g}"
+                        for k, v in sorted(grid["grid"].items(),
+                                           key=lambda kv: tuple(map(float, kv[0].split(",")))))
+            + f"; chosen ({grid['chosen'].replace(',', ', ')}).")
+
+
+def _commands(plant: dict) -> str:
+    bench = plant["bench"]
+    return (f"\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; `"
+            + "`, then `".join(bench["commands"]) + "`.)\n")
+
+
+def budgets_table(name: str) -> str:
+    """Every method at every budget: the mean over the seeds (worst seed, seeds)."""
+    plant = plant_runs(name)
+    budgets = sorted(plant["runs"])
+    methods = list(dict.fromkeys(m for b in budgets for m in plant["runs"][b]))
+    lines = ["| method | " + " | ".join(f"{b:,} samples" for b in budgets) + " |",
+             "|---|" + "---|" * len(budgets)]
+    for method in methods:
+        cells = []
+        for budget in budgets:
+            per_seed = plant["runs"][budget].get(method)
+            if not per_seed:
+                cells.append("-")
+                continue
+            o = over_seeds(per_seed)
+            cells.append(f"{o['mean']:.4g} (worst seed {o['worst_seed']:.4g}; "
+                         f"{o['n_seeds']} seeds, {o['collapsed']} collapsed)")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    lead = leads(plant)
+    text = (f"\n\n{_metric_label(plant)}, mean over the data seeds; {plant['reference']} is "
+            f"{plant['yardstick']:.4g}. Ours leads every peer on the mean and on the worst seed "
+            f"at {sum(lead.values())} of {len(lead)} budgets"
+            + (f" (not at {', '.join(f'{b:,}' for b, ok in lead.items() if not ok)})"
+               if not all(lead.values()) else "") + ".")
+    grids = [b for b in budgets if "deepc" in plant["bench"]["budgets"][str(b)]["validation"]]
+    for budget in grids:
+        if budget != max(budgets):
+            chosen = plant["bench"]["budgets"][str(budget)]["validation"]["deepc"]["chosen"]
+            text += (f" At {budget:,} samples DeePC's chosen `lambda_g, lambda_y` is "
+                     f"({chosen.replace(',', ', ')}).")
+    return "\n".join(lines) + text + _commands(plant)
+
+
+def leads(plant: dict) -> dict[int, bool]:
+    """Per budget: whether ours is ahead of every peer on the mean and the worst seed."""
+    out = {}
+    for budget, methods in plant["runs"].items():
+        ours = over_seeds(methods[plant["label"]])
+        peers = [over_seeds(r) for m, r in methods.items() if m != plant["label"] and r]
+        out[budget] = all(ours["mean"] > p["mean"] and ours["worst_seed"] > p["worst_seed"]
+                          for p in peers)
+    return out
+
+
+def headline(name: str) -> tuple[str, str, str]:
+    """The front page's row of the side by side on ``name``."""
+    plant = plant_runs(name)
+    budget = max(plant["runs"])
+    means = {m.split(" (")[0]: over_seeds(r)["mean"] / plant["yardstick"]
+             for m, r in plant["runs"][budget].items()}
+    lead = leads(plant)
+    n_seeds = over_seeds(plant["runs"][budget][plant["label"]])["n_seeds"]
+    return (f"Against the peers on the same plant samples ({name}, {n_seeds} data seeds x "
+            f"{plant['study']['n_states']} states at {budget:,} samples; "
+            f"{len(lead)} budgets)",
+            "; ".join(f"{m.replace('_', '-')} {v:.3f}" for m, v in means.items())
+            + f" of {plant['reference']} ({_metric_label(plant)}); ours ahead on the mean and "
+            f"the worst seed at {sum(lead.values())} of {len(lead)} budgets",
+            "docs/studies/peers.md")
+
+
+def plot(path: str = FIGURE) -> None:
+    """Each method's mean over the seeds against the plant samples, one panel per plant,
+    the seeds' range shaded; fractions of each plant's yardstick."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [n for n in PLANTS if (ROOT / PLANTS[n][0]).exists()]
+    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        plant = plant_runs(name)
+        budgets = sorted(plant["runs"])
+        methods = list(dict.fromkeys(m for b in budgets for m in plant["runs"][b]))
+        for method in methods:
+            xs = [b for b in budgets if plant["runs"][b].get(method)]
+            rows = [over_seeds(plant["runs"][b][method]) for b in xs]
+            scale = 1.0 / plant["yardstick"]
+            line, = ax.plot(xs, [r["mean"] * scale for r in rows], "o-", label=method)
+            ax.fill_between(xs, [r["worst_seed"] * scale for r in rows],
+                            [r["best_seed"] * scale for r in rows], color=line.get_color(),
+                            alpha=0.2, linewidth=0)
+        ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
+        ax.set_xscale("log")
+        ax.set_xticks(budgets, [f"{b:,}" for b in budgets])
+        ax.minorticks_off()
+        ax.set_xlabel("plant samples per data seed")
+        ax.set_ylabel(f"{_metric_label(plant)} / {plant['reference']}")
+        ax.set_title(f"{name}: mean over data seeds (range shaded)")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    target = ROOT / path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(f".{target.name}.partial.png")  # a failed write leaves no figure
+    fig.savefig(partial, dpi=110)
+    plt.close(fig)
+    os.replace(partial, target)
+
+
+if __name__ == "__main__":
+    plot(sys.argv[1] if len(sys.argv) > 1 else FIGURE)
