@@ -250,3 +250,70 @@ def test_the_side_by_side_scores_a_run_as_the_study_does():
                                y[:, inside, 0].mean(axis=1))
     np.testing.assert_allclose(headline_scores(setup("value"), y, u),
                                (u[:, inside, 0] * y[:, inside, 0]).mean(axis=1), rtol=1e-6)
+
+
+TINY_STUDY = """
+name = "tiny_peers"
+[learning]
+split = "shuffled_windows"
+[plant]
+name = "cstr"
+[plant.options]
+integrator = "tsit5"
+[excitation]
+n_samples = 2500
+max_duration = 20
+[features]
+horizon = 20
+[surrogate]
+kind = "forest"
+[surrogate.forest]
+n_estimators = 4
+max_leaf_nodes = 100
+spread_weight = 1.0
+[controller.profile]
+knots = [0, 4]
+[controller.search]
+n_iterations = 5
+[closed_loop]
+t_final = 1.2
+[study]
+data_seeds = [3]
+spec_states = false
+n_random_states = 2
+t_final = 1.2
+windows = [[0.6, 1.2]]
+"""
+
+
+@pytest.mark.slow  # a study, the side by side and its timing run, end to end at tiny sizes
+def test_the_side_by_side_and_its_timing_run_from_a_study_artifact(tmp_path):
+    import json
+
+    from benchmarks.peers import side_by_side, timing
+    from jaxmpc.config import load_config
+    from jaxmpc.study import study
+
+    config_path = tmp_path / "tiny_peers.toml"
+    config_path.write_text(TINY_STUDY)
+    ours = tmp_path / "ours.json"
+    study(load_config(config_path), tmp_path / "runs", artifact=ours, progress=False)
+    out, timed = tmp_path / "side.json", tmp_path / "timing.json"
+    common = ["--config", str(config_path), "--ours", str(ours), "--lambda-g", "10",
+              "--lambda-y", "1e4", "--out", str(out)]
+    assert side_by_side.main(common + ["--seeds", "3", "--methods", "deepc"]) == 0
+    # A second run adds a method and keeps the first's runs and grid.
+    assert side_by_side.main(common + ["--seeds", "3", "--methods", "learned_dynamics"]) == 0
+    bench = json.loads(out.read_text())
+    entry = bench["budgets"]["2500"]
+    assert set(entry["methods"]) == {"deepc", "learned_dynamics x1"}
+    assert entry["validation"]["deepc"]["chosen"] == "10,10000"
+    assert len(bench["commands"]) == 2 and entry["our_evaluations_per_decision"] > 0
+    for runs in entry["methods"].values():
+        assert len(runs["3"]["per_state"]) == 2
+        assert all(0 < v < 0.2 for v in runs["3"]["per_state"])
+    assert timing.main(["--config", str(config_path), "--seed", "3", "--states", "2",
+                        "--rounds", "2", "--side-by-side", str(out), "--out", str(timed)]) == 0
+    rows = json.loads(timed.read_text())["methods"]
+    assert set(rows) == {"ours", "deepc", "learned_dynamics x1"}
+    assert all(len(r["ms_per_decision"]) == 2 and r["median_ms"] > 0 for r in rows.values())

@@ -31,7 +31,7 @@ FIGURE = "docs/figures/peers.png"
 
 
 def _load(relative: str) -> dict:
-    return json.loads((ROOT / relative).read_text())
+    return json.loads((ROOT / relative).read_text())  # an absolute path stays itself
 
 
 def _window(key: str) -> str:

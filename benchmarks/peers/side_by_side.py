@@ -166,6 +166,13 @@ def grid_key(lambda_g: float, lambda_y: float) -> str:
     return f"{lambda_g:g},{lambda_y:g}"
 
 
+def _relative(path: Path) -> str:
+    """``path`` from the checkout's root when it lies inside it (as committed artifacts name
+    each other), else whole."""
+    path = path.resolve()
+    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
+
+
 def _commit() -> str:
     return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                           cwd=ROOT).stdout.strip()
@@ -227,8 +234,7 @@ def main(argv=None) -> int:
     out["commands"].append(command)
     entry = out["budgets"].setdefault(str(budget), {"seeds": [], "validation": {},
                                                     "methods": {}})
-    entry |= {"ours": {"artifact": str(args.ours.resolve().relative_to(ROOT)),
-                       "variant": variant_name}}
+    entry |= {"ours": {"artifact": _relative(args.ours), "variant": variant_name}}
     entry["seeds"] = sorted(set(entry["seeds"]) | set(args.seeds))
     # A collapse is what the study calls one (its collapse_fraction of its reference).
     collapse = ours["collapse_threshold"]
