@@ -317,3 +317,19 @@ def test_the_side_by_side_and_its_timing_run_from_a_study_artifact(tmp_path):
     rows = json.loads(timed.read_text())["methods"]
     assert set(rows) == {"ours", "deepc", "learned_dynamics x1"}
     assert all(len(r["ms_per_decision"]) == 2 and r["median_ms"] > 0 for r in rows.values())
+
+
+def test_the_narx_cost_of_each_window_is_its_rollout_scored_looped_or_vmapped():
+    from benchmarks.peers.prediction import narx_costs
+    from benchmarks.peers.side_by_side import NARX
+
+    rng = np.random.default_rng(3)
+    y, u = rng.uniform(size=(120, 1)), rng.uniform(size=(120, 1))
+    params = fit_narx(y, u, NarxSettings(NARX.y_lags, NARX.u_lags, MLPTrainSettings(
+        widths=(4,), max_epochs=2, n_members=2, batch_size=16)))
+    cost, horizon, ks = economic_cost(0.3), 10, np.array([5, 40, 100])
+    vmapped = narx_costs(params, cost, y, u, ks, horizon)
+    p, q = NARX.y_lags, NARX.u_lags
+    looped = [float(cost(narx_rollout(params, y[k - p + 1:k + 1], u[k - q + 1:k],
+                                      u[k:k + horizon]), u[k:k + horizon])) for k in ks]
+    np.testing.assert_allclose(vmapped, looped, rtol=1e-5)

@@ -119,10 +119,12 @@ def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
         return {str(i): {"mean": m, "worst": m - 0.01, "collapsed": 0}
                 for i, m in enumerate(means)}
 
-    plant = {"label": "ours", "runs": {
+    plant = {"label": "ours", "ours": {"ours", "ours too"}, "runs": {
+        500: {"ours too": seeds(0.5)},                                # no peer ran here
         1000: {"ours": seeds(0.9, 0.8), "peer": seeds(0.85, 0.85)},   # worse worst seed
         2000: {"ours": seeds(0.9, 0.9), "peer": seeds(1.0, 0.85)},    # worse mean
-        4000: {"ours": seeds(0.9, 0.9), "peer": seeds(0.8, 0.8), "other": seeds(0.89, 0.89)}}}
+        4000: {"ours": seeds(0.9, 0.9), "peer": seeds(0.8, 0.8), "other": seeds(0.89, 0.89),
+               "ours too": seeds(0.95, 0.95)}}}  # our other settings are not peers
     assert leads(plant) == {1000: False, 2000: False, 4000: True}
     summary = over_seeds(seeds(0.9, 0.8))
     assert summary["mean"] == pytest.approx(0.85) and summary["worst_seed"] == 0.8

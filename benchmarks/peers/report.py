@@ -27,6 +27,14 @@ PLANTS = {
     "chemostat": ("benchmarks/peers/chemostat.json", "benchmarks/peers/timing_chemostat.json",
                   "ours (chemostat)"),
 }
+#: Our other settings, each at its own budget (its study variant's plant samples), judged on
+#: the same states and windows: ``(label, study artifact, variant)``.
+OUR_OTHER_SETTINGS = {
+    "cstr": (("ours, paper path (paper_dof2)", "docs/results/peers_cstr_paper_path_study.json",
+              "paper path"),
+             ("ours, MLP path (mlp_dof2)", "docs/results/peers_cstr_mlp_path_study.json",
+              "mlp path")),
+}
 FIGURE = "docs/figures/peers.png"
 
 
@@ -47,22 +55,35 @@ def plant_runs(plant: str) -> dict:
     runs, study = {}, None
     for budget, entry in sorted(bench["budgets"].items(), key=lambda kv: int(kv[0])):
         study = _load(entry["ours"]["artifact"])
-        seeds = {str(s["data_seed"]): s
-                 for s in study["variants"][entry["ours"]["variant"]]["seeds"]}
-        headline = study["headline"]
-        ours = {seed: {"mean": seeds[seed]["mean"][headline],
-                       "worst": seeds[seed]["worst"][headline],
-                       "collapsed": seeds[seed]["n_collapsed"]}
-                for seed in map(str, entry["seeds"]) if seed in seeds}
-        runs[int(budget)] = {label: ours, **{
-            method: {seed: {k: run[k] for k in ("mean", "worst", "collapsed")}
-                     for seed, run in per_seed.items() if int(seed) in entry["seeds"]}
-            for method, per_seed in entry["methods"].items()}}
+        runs[int(budget)] = {label: study_runs(study, entry["ours"]["variant"], entry["seeds"]),
+                             **{method: {seed: {k: run[k] for k in ("mean", "worst", "collapsed")}
+                                         for seed, run in per_seed.items()
+                                         if int(seed) in entry["seeds"]}
+                                for method, per_seed in entry["methods"].items()}}
+    others = [other[0] for other in OUR_OTHER_SETTINGS.get(plant, ())
+              if (ROOT / other[1]).exists()]
+    for other, artifact, variant in OUR_OTHER_SETTINGS.get(plant, ()):
+        if other in others:
+            setting = _load(artifact)
+            budget = int(setting["variants"][variant]["max_plant_samples"])
+            runs.setdefault(budget, {})[other] = study_runs(setting, variant)
+    runs = dict(sorted(runs.items()))
     timing = _load(timing_path) if (ROOT / timing_path).exists() else None
     return {"bench": bench, "path": path, "label": label, "runs": runs, "study": study,
+            "ours": {label, *others},
             "headline": study["headline"], "reference": study["reference"],
             "yardstick": study["references"][study["reference"]], "timing": timing,
             "timing_path": timing_path}
+
+
+def study_runs(study: dict, variant: str, seeds=None) -> dict:
+    """A study artifact's runs of ``variant`` by data seed (``seeds`` only, if given):
+    ``{seed: {"mean", "worst", "collapsed"}}`` over its headline window."""
+    headline = study["headline"]
+    return {str(s["data_seed"]): {"mean": s["mean"][headline], "worst": s["worst"][headline],
+                                  "collapsed": s["n_collapsed"]}
+            for s in study["variants"][variant]["seeds"]
+            if seeds is None or s["data_seed"] in seeds}
 
 
 def over_seeds(per_seed: dict) -> dict:
@@ -103,7 +124,7 @@ def _timing_text(plant: dict) -> str:
 def main_budget_table(name: str) -> str:
     """Every method at the largest budget: the mean over the seeds and its worst cases."""
     plant = plant_runs(name)
-    budget = max(plant["runs"])
+    budget = max(map(int, plant["bench"]["budgets"]))
     entry = plant["bench"]["budgets"][str(budget)]
     label, yard = plant["label"], plant["yardstick"]
     lines = [f"| method | mean over seeds (of {plant['reference']}) | worst seed | "
@@ -181,9 +202,10 @@ def budgets_table(name: str) -> str:
             f"at {sum(lead.values())} of {len(lead)} budgets"
             + (f" (not at {', '.join(f'{b:,}' for b, ok in lead.items() if not ok)})"
                if not all(lead.values()) else "") + ".")
-    grids = [b for b in budgets if "deepc" in plant["bench"]["budgets"][str(b)]["validation"]]
+    grids = [b for b in budgets if "deepc" in plant["bench"]["budgets"].get(
+        str(b), {"validation": {}})["validation"]]
     for budget in grids:
-        if budget != max(budgets):
+        if budget != max(map(int, plant["bench"]["budgets"])):
             chosen = plant["bench"]["budgets"][str(budget)]["validation"]["deepc"]["chosen"]
             text += (f" At {budget:,} samples DeePC's chosen `lambda_g, lambda_y` is "
                      f"({chosen.replace(',', ', ')}).")
@@ -191,11 +213,14 @@ def budgets_table(name: str) -> str:
 
 
 def leads(plant: dict) -> dict[int, bool]:
-    """Per budget: whether ours is ahead of every peer on the mean and the worst seed."""
+    """Per budget the peers ran at: whether our setting (``label``) is ahead of every peer
+    (a method not in ``ours``) on the mean and on the worst seed."""
     out = {}
     for budget, methods in plant["runs"].items():
+        if plant["label"] not in methods:
+            continue  # only another of our settings at this budget
         ours = over_seeds(methods[plant["label"]])
-        peers = [over_seeds(r) for m, r in methods.items() if m != plant["label"] and r]
+        peers = [over_seeds(r) for m, r in methods.items() if m not in plant["ours"] and r]
         out[budget] = all(ours["mean"] > p["mean"] and ours["worst_seed"] > p["worst_seed"]
                           for p in peers)
     return out
@@ -204,7 +229,7 @@ def leads(plant: dict) -> dict[int, bool]:
 def headline(name: str) -> tuple[str, str, str]:
     """The front page's row of the side by side on ``name``."""
     plant = plant_runs(name)
-    budget = max(plant["runs"])
+    budget = max(map(int, plant["bench"]["budgets"]))
     means = {m.split(" (")[0]: over_seeds(r)["mean"] / plant["yardstick"]
              for m, r in plant["runs"][budget].items()}
     lead = leads(plant)

@@ -29,6 +29,7 @@ import argparse
 import dataclasses
 import json
 import platform
+import shlex
 import subprocess
 import sys
 import time
@@ -214,7 +215,7 @@ def main(argv=None) -> int:
     variant_name, variant = our_variant(ours, args.variant)
     budget = int(variant["max_plant_samples"])
     our_search = config.controller.search
-    command = "python -m benchmarks.peers.side_by_side " + " ".join(
+    command = "python -m benchmarks.peers.side_by_side " + shlex.join(
         sys.argv[1:] if argv is None else argv)
     narx_record = {"y_lags": NARX.y_lags, "u_lags": NARX.u_lags,
                    "widths": list(NARX.mlp.widths), "n_members": NARX.mlp.n_members}

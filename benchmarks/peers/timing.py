@@ -3,11 +3,12 @@
     python -m benchmarks.peers.timing --config beyond_steady [--seed 9] [--states 8]
         [--rounds 3] [--out benchmarks/peers/timing_cstr.json]
 
-One data seed at the config's own budget (its excitation; no iterative rounds, which change
-the fit's weights, not the work of a decision): ours (the config's surrogate and search, the
-library's ``train`` and ``evaluate``), DeePC (the side by side's chosen regularisation at that
-budget, read from ``--side-by-side``) and the learned-dynamics controller at ours' number of
-evaluations. Each round runs every method's closed loop from the same ``--states`` scenarios,
+One data seed and the config's excitation (no iterative rounds: they change the fit's
+weights, not the work of a decision; nor does the record's length change a DeePC decision, of
+``n_columns`` columns, or a NARX rollout): ours (the config's surrogate and search, the
+library's ``train`` and ``evaluate``), DeePC (the regularisation the side by side chose at
+``--budget``, read from ``--side-by-side``) and the learned-dynamics controller at ours'
+number of evaluations. Each round runs every method's closed loop from the same ``--states`` scenarios,
 in turn, after one untimed run that compiles; the figure is the loop's wall time over its
 decisions (plant steps included, compilation not), so the three count the same work. The
 rounds' median and range are recorded, and DeePC's median QP solve on its own.
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -49,22 +51,27 @@ def main(argv=None) -> int:
     parser.add_argument("--states", type=int, default=8)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--side-by-side", type=Path, default=ROOT / "benchmarks/peers/cstr.json")
+    parser.add_argument("--budget", default=None,
+                        help="the side by side's budget whose DeePC regularisation is timed "
+                             "(default: its largest)")
     parser.add_argument("--deepc-linearisations", type=int, default=1)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/peers/timing_cstr.json")
     args = parser.parse_args(argv)
+    if not args.side_by_side.exists():
+        parser.error(f"--side-by-side: no side-by-side artifact at {args.side_by_side}")
     if args.states < 1 or args.rounds < 1:
         parser.error(f"--states and --rounds must be >= 1; got {args.states}, {args.rounds}")
     use_cpu_cores()
     jax.config.update("jax_enable_x64", True)
     config = seeded_config(load_config(args.config).with_values({"iterate.rounds": 0}),
                            args.seed)
-    budget = str(config.excitation.n_samples)
     side = json.loads(args.side_by_side.read_text())
-    if budget not in side.get("budgets", {}):
+    budgets = side.get("budgets", {})
+    budget = args.budget or max(budgets, key=int, default=None)
+    if budget not in budgets:
         parser.error(f"--side-by-side: {args.side_by_side} has no budget {budget} (it has "
-                     f"{sorted(side.get('budgets', {}))})")
-    lambda_g, lambda_y = map(float,
-                             side["budgets"][budget]["validation"]["deepc"]["chosen"].split(","))
+                     f"{sorted(budgets)})")
+    lambda_g, lambda_y = map(float, budgets[budget]["validation"]["deepc"]["chosen"].split(","))
     setup = prepare(config)
     trained = train(setup)
     scenarios = build_scenarios(setup)
@@ -120,8 +127,9 @@ def main(argv=None) -> int:
     out = {"date": time.strftime("%Y-%m-%d"), "commit": _commit(),
            "machine": f"{platform.machine()}, {len(jax.devices())} CPU devices",
            "command": "python -m benchmarks.peers.timing "
-                      + " ".join(sys.argv[1:] if argv is None else argv),
-           "config": args.config, "data_seed": args.seed, "plant_samples": int(budget),
+                      + shlex.join(sys.argv[1:] if argv is None else argv),
+           "config": args.config, "data_seed": args.seed,
+           "excitation_samples": config.excitation.n_samples, "deepc_from_budget": int(budget),
            "states": args.states, "decisions_per_round": decisions, "rounds": args.rounds,
            "deepc": {"lambda_g": lambda_g, "lambda_y": lambda_y},
            "evaluations_per_decision": {
