@@ -794,6 +794,7 @@ SECTIONS = {
     "peers-budgets-cstr": lambda: peers.budgets_table("cstr"),
     "peers-chemostat": lambda: peers.main_budget_table("chemostat"),
     "peers-budgets-chemostat": lambda: peers.budgets_table("chemostat"),
+    "peers-prediction-cstr": lambda: peers.prediction_table("cstr"),
 }
 
 

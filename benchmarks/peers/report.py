@@ -243,6 +243,31 @@ def headline(name: str) -> tuple[str, str, str]:
             "docs/studies/peers.md")
 
 
+PREDICTION = {"cstr": "benchmarks/peers/prediction_cstr.json"}
+
+
+def prediction_table(name: str) -> str:
+    """Per data seed, how well each learned model predicts the horizon cost on a record
+    neither saw (``benchmarks/peers/prediction.py``)."""
+    bench = _load(PREDICTION[name])
+    lines = ["| data seed | ours: MAE | ours: R² | learned dynamics: MAE | "
+             "learned dynamics: R² |", "|---|---|---|---|---|"]
+    for seed, row in bench["seeds"].items():
+        ours, narx = row["ours"], row["learned_dynamics"]
+        lines.append(f"| {seed} | {ours['mae']:.2e} | {ours['r2']:.3f} | {narx['mae']:.2e} | "
+                     f"{narx['r2']:.3f} |")
+    return "\n".join(lines) + (
+        f"\n\nThe horizon cost of {bench['windows']:,} windows, evenly spaced, of the validation "
+        f"record (data seed {bench['validation_seed']}, {bench['plant_samples']:,} samples; its "
+        f"true cost has mean {bench['true_cost']['mean']:.4f} and standard deviation "
+        f"{bench['true_cost']['std']:.4f}), predicted by each model after learning from the "
+        f"same {bench['plant_samples']:,} excitation samples of the data seed (no rounds): "
+        f"ours from the window's features, the learned-dynamics model by a rollout of the "
+        f"horizon under the window's recorded input, scored with the same cost. "
+        f"{bench['date']}, {bench['machine']}."
+        f"\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
+
+
 def plot(path: str = FIGURE) -> None:
     """Each method's mean over the seeds against the plant samples, one panel per plant,
     the seeds' range shaded; fractions of each plant's yardstick."""
