@@ -204,12 +204,14 @@ def test_the_side_by_side_runs_each_peer_on_the_pipelines_scenarios():
     setup = prepare(config_from_dict(dict(TINY, closed_loop=dict(
         TINY["closed_loop"], windows=[[0.6, 1.2]]))))
     record = collect_data(setup, progress=False)
-    deepc = run_deepc(setup, record, DeePCSettings(t_ini=5, n_columns=200, condensed=True))
+    deepc = run_deepc(setup, record, DeePCSettings(t_ini=5, n_columns=200, condensed=True),
+                      "mean_y")
     assert len(deepc["per_state"]) == 2 and deepc["failed_decisions"] == 0
     narx = NarxSettings(2, 2, MLPTrainSettings(widths=(8,), max_epochs=3, n_members=2))
     params = fit_narx(record.y, record.u, narx)
     learned = run_learned_dynamics(setup, params, narx,
-                                   Search("mppi", n_starts=2, n_iterations=2, n_samples=4))
+                                   Search("mppi", n_starts=2, n_iterations=2, n_samples=4),
+                                   "mean_y")
     assert len(learned["per_state"]) == 2 and learned["evaluations_per_decision"] == 2 * 9
     for result in (deepc, learned):
         assert all(0 < v < 0.2 for v in result["per_state"])  # product concentrations
@@ -239,32 +241,28 @@ def test_the_side_by_side_scores_a_run_as_the_study_does():
     y, u = rng.uniform(size=(3, 40, 1)), rng.uniform(size=(3, 40, 1))
     tau, window = 0.1, (1.0, 3.0)
     inside = slice(10, 30)
-
-    def setup(metric):
-        return SimpleNamespace(
-            plant=SimpleNamespace(tau=tau), cost=lambda y, u: -jnp.mean(u[:, 0] * y[:, 0]),
-            config=SimpleNamespace(closed_loop=SimpleNamespace(windows=[(0.0, 1.0), window]),
-                                   study=SimpleNamespace(metric=metric)))
-
-    np.testing.assert_allclose(headline_scores(setup("mean_y"), y, u),
+    setup = SimpleNamespace(
+        plant=SimpleNamespace(tau=tau), cost=lambda y, u: -jnp.mean(u[:, 0] * y[:, 0]),
+        config=SimpleNamespace(closed_loop=SimpleNamespace(windows=[(0.0, 1.0), window])))
+    np.testing.assert_allclose(headline_scores(setup, y, u, "mean_y"),
                                y[:, inside, 0].mean(axis=1))
-    np.testing.assert_allclose(headline_scores(setup("value"), y, u),
+    np.testing.assert_allclose(headline_scores(setup, y, u, "value"),
                                (u[:, inside, 0] * y[:, inside, 0]).mean(axis=1), rtol=1e-6)
 
 
+#: A tiny chemostat study scored by its productivity (``metric = "value"``), as the side by
+#: side's chemostat is: a seeded run's config has no [study], so the metric must travel.
 TINY_STUDY = """
 name = "tiny_peers"
-[learning]
-split = "shuffled_windows"
 [plant]
-name = "cstr"
-[plant.options]
-integrator = "tsit5"
+name = "chemostat"
+[cost]
+factory = "jaxmpc.plants.chemostat:productivity_cost"
 [excitation]
 n_samples = 2500
-max_duration = 20
+max_duration = 30
 [features]
-horizon = 20
+horizon = 12
 [surrogate]
 kind = "forest"
 [surrogate.forest]
@@ -272,17 +270,18 @@ n_estimators = 4
 max_leaf_nodes = 100
 spread_weight = 1.0
 [controller.profile]
-knots = [0, 4]
+knots = [0, 11]
 [controller.search]
 n_iterations = 5
 [closed_loop]
-t_final = 1.2
+t_final = 4.0
 [study]
 data_seeds = [3]
 spec_states = false
 n_random_states = 2
-t_final = 1.2
-windows = [[0.6, 1.2]]
+t_final = 4.0
+windows = [[2.0, 4.0]]
+metric = "value"
 """
 
 
@@ -300,7 +299,7 @@ def test_the_side_by_side_and_its_timing_run_from_a_study_artifact(tmp_path):
     study(load_config(config_path), tmp_path / "runs", artifact=ours, progress=False)
     out, timed = tmp_path / "side.json", tmp_path / "timing.json"
     common = ["--config", str(config_path), "--ours", str(ours), "--lambda-g", "10",
-              "--lambda-y", "1e4", "--out", str(out)]
+              "--lambda-y", "1e4", "--deepc-linearisations", "2", "--out", str(out)]
     assert side_by_side.main(common + ["--seeds", "3", "--methods", "deepc"]) == 0
     # A second run adds a method and keeps the first's runs and grid.
     assert side_by_side.main(common + ["--seeds", "3", "--methods", "learned_dynamics"]) == 0
@@ -309,11 +308,13 @@ def test_the_side_by_side_and_its_timing_run_from_a_study_artifact(tmp_path):
     assert set(entry["methods"]) == {"deepc", "learned_dynamics x1"}
     assert entry["validation"]["deepc"]["chosen"] == "10,10000"
     assert len(bench["commands"]) == 2 and entry["our_evaluations_per_decision"] > 0
+    assert bench["metric"] == json.loads(ours.read_text())["study"]["metric"] == "value"
     for runs in entry["methods"].values():
-        assert len(runs["3"]["per_state"]) == 2
-        assert all(0 < v < 0.2 for v in runs["3"]["per_state"])
+        assert runs["3"]["metric"] == "value" and len(runs["3"]["per_state"]) == 2
+        assert all(0 < v < 5 for v in runs["3"]["per_state"])  # productivities D X
     assert timing.main(["--config", str(config_path), "--seed", "3", "--states", "2",
-                        "--rounds", "2", "--side-by-side", str(out), "--out", str(timed)]) == 0
+                        "--rounds", "2", "--side-by-side", str(out), "--deepc-linearisations",
+                        "2", "--out", str(timed)]) == 0
     rows = json.loads(timed.read_text())["methods"]
     assert set(rows) == {"ours", "deepc", "learned_dynamics x1"}
     assert all(len(r["ms_per_decision"]) == 2 and r["median_ms"] > 0 for r in rows.values())

@@ -93,12 +93,12 @@ def n_steps_of(setup) -> int:
     return int(round(setup.config.closed_loop.t_final / setup.plant.tau))
 
 
-def headline_scores(setup, y, u) -> np.ndarray:
-    """Each scenario's study metric over the headline (last) window, ``(B,)`` from ``y: (B, T,
-    n_y)``, ``u: (B, T, n_u)``: the mean of output 0 (``mean_y``) or the economic value
-    ``-cost`` of the window's record (``value``), as the study scores its runs."""
+def headline_scores(setup, y, u, metric: str) -> np.ndarray:
+    """Each scenario's study ``metric`` over the headline (last) window, ``(B,)`` from ``y:
+    (B, T, n_y)``, ``u: (B, T, n_u)``: the mean of output 0 (``mean_y``) or the economic value
+    ``-cost`` of the window's record (``value``), as the study scores its runs. The metric is
+    the study's (``config.study.metric``): a seeded run's config has no ``[study]``."""
     window = setup.config.closed_loop.windows[-1]
-    metric = setup.config.study.metric
     if metric == "mean_y":
         rows = window_means(y, setup.plant.tau, [window])
     else:
@@ -127,22 +127,24 @@ def mppi_search(our_search: Search, our_evals: int, multiple: int) -> Search:
                   n_samples=n_samples)
 
 
-def run_deepc(setup, record, settings: DeePCSettings) -> dict:
-    """DeePC on ``record`` in closed loop from the setup's scenarios."""
+def run_deepc(setup, record, settings: DeePCSettings, metric: str) -> dict:
+    """DeePC on ``record`` in closed loop from the setup's scenarios, scored by ``metric``."""
     scenarios = build_scenarios(setup)
     deepc = DeePC(settings, record.y, record.u, setup.config.controller.profile, setup.cost,
                   setup.plant.u_lo, setup.plant.u_hi)
     start = time.perf_counter()
     run = deepc_closed_loop(setup.plant, deepc, scenarios.x0s, scenarios.warmup,
                             n_steps_of(setup))
-    return {"per_state": headline_scores(setup, run["y"], run["u"]).tolist(),
+    return {"per_state": headline_scores(setup, run["y"], run["u"], metric).tolist(),
             "failed_decisions": int(run["failed"].sum()),
-            "lambda_g": settings.lambda_g, "lambda_y": settings.lambda_y,
+            "metric": metric, "lambda_g": settings.lambda_g, "lambda_y": settings.lambda_y,
             "wall_s": time.perf_counter() - start}
 
 
-def run_learned_dynamics(setup, params, narx: NarxSettings, search: Search) -> dict:
-    """The learned-dynamics controller on ``params`` in the batched closed loop."""
+def run_learned_dynamics(setup, params, narx: NarxSettings, search: Search,
+                         metric: str) -> dict:
+    """The learned-dynamics controller on ``params`` in the batched closed loop, scored by
+    ``metric``."""
     controller = make_learned_dynamics_controller(
         narx, setup.config.controller.profile, search, setup.cost, setup.plant.u_lo,
         setup.plant.u_hi, setup.plant.n_y)
@@ -151,8 +153,8 @@ def run_learned_dynamics(setup, params, narx: NarxSettings, search: Search) -> d
     start = time.perf_counter()
     result = run(params, scenarios.x0s, scenarios.warmup, scenarios.keys)
     evals = np.asarray(result.n_evals)[:, setup.config.features.horizon:]
-    return {"per_state": headline_scores(setup, result.y, result.u).tolist(),
-            "evaluations_per_decision": float(evals.mean()),
+    return {"per_state": headline_scores(setup, result.y, result.u, metric).tolist(),
+            "evaluations_per_decision": float(evals.mean()), "metric": metric,
             "wall_s": time.perf_counter() - start}
 
 
@@ -215,6 +217,10 @@ def main(argv=None) -> int:
     variant_name, variant = our_variant(ours, args.variant)
     budget = int(variant["max_plant_samples"])
     our_search = config.controller.search
+    metric = config.study.metric
+    if metric != ours["study"]["metric"]:
+        raise ValueError(f"--config scores by {metric!r}, the study artifact --ours by "
+                         f"{ours['study']['metric']!r}: they are not the same study")
     command = "python -m benchmarks.peers.side_by_side " + shlex.join(
         sys.argv[1:] if argv is None else argv)
     narx_record = {"y_lags": NARX.y_lags, "u_lags": NARX.u_lags,
@@ -261,7 +267,8 @@ def main(argv=None) -> int:
         if missing:
             record = collect_data(validation, progress=False)
             for lambda_g, lambda_y in missing:
-                run = run_deepc(validation, record, deepc_settings(lambda_g, lambda_y))
+                run = run_deepc(validation, record, deepc_settings(lambda_g, lambda_y),
+                                metric)
                 tuned["grid"][grid_key(lambda_g, lambda_y)] = float(np.mean(run["per_state"]))
                 print("deepc validation", lambda_g, lambda_y,
                       tuned["grid"][grid_key(lambda_g, lambda_y)], flush=True)
@@ -285,7 +292,7 @@ def main(argv=None) -> int:
         setup = peer_setup(config, seed, budget)
         record = collect_data(setup, progress=False)
         if need_deepc:
-            result = run_deepc(setup, record, deepc_settings(*chosen))
+            result = run_deepc(setup, record, deepc_settings(*chosen), metric)
             entry["methods"].setdefault("deepc", {})[str(seed)] = {
                 **result, **summary(result["per_state"], collapse)}
             print("deepc", budget, seed, entry["methods"]["deepc"][str(seed)]["mean"],
@@ -297,7 +304,8 @@ def main(argv=None) -> int:
             fit_s = time.perf_counter() - start
             for multiple in budgets:
                 result = run_learned_dynamics(setup, params, NARX,
-                                              mppi_search(our_search, our_evals, multiple))
+                                              mppi_search(our_search, our_evals, multiple),
+                                              metric)
                 name = f"learned_dynamics x{multiple}"
                 entry["methods"].setdefault(name, {})[str(seed)] = {
                     **result, "fit_s": fit_s, **summary(result["per_state"], collapse)}
