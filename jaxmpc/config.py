@@ -322,7 +322,22 @@ def read_config_table(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
             raise ValueError(f"config {str(path)!r}: base {base!r} is neither a file beside it "
                              f"nor a built-in setting ({', '.join(builtin_settings())})")
         base_path = builtin_settings()[base]
-    return merge(read_config_table(base_path, _seen + (path,)), data)
+    return merge(without_replaced_kind(read_config_table(base_path, _seen + (path,)), data),
+                 data)
+
+
+def without_replaced_kind(base: dict, override: dict) -> dict:
+    """``base`` without its ``[surrogate.<kind>]`` table when ``override`` names another
+    surrogate kind: that table holds the settings of a surrogate the override replaces (an
+    override of a forest setting with ``[surrogate] kind = "mlp"`` starts from the MLP's
+    defaults, not from a forest table the MLP could not read)."""
+    old = base.get("surrogate", {}).get("kind")
+    new = override.get("surrogate", {}).get("kind")
+    if old is None or new is None or new == old or old not in base["surrogate"]:
+        return base
+    base = copy.deepcopy(base)
+    del base["surrogate"][old]
+    return base
 
 
 def load_config(path: str | Path) -> ExperimentConfig:

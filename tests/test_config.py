@@ -265,3 +265,19 @@ def test_with_values_is_the_chained_with_value():
     assert config.with_values(changes).to_dict() == chained.to_dict()
     with pytest.raises(ValueError, match="bogus"):
         config.with_values({"excitation.n_samples": 3000, "excitation.bogus": 1})
+
+
+def test_an_override_that_changes_the_surrogate_kind_drops_the_bases_kind_table(tmp_path):
+    # configs/chemostat.toml has a [surrogate.forest] table; an override with another kind
+    # starts from that kind's defaults and its own table (without the forest's, which an MLP
+    # could not read), and keeps the base's other sections.
+    (tmp_path / "mlp.toml").write_text('base = "chemostat"\n[surrogate]\nkind = "mlp"\n'
+                                       '[surrogate.mlp]\nwidths = [16]\n')
+    config = load_config(tmp_path / "mlp.toml")
+    assert config.surrogate.kind == "mlp" and config.surrogate.settings.widths == (16,)
+    assert config.excitation == load_config("chemostat").excitation
+    # The same kind merges as before: the base's table stays, the override's keys win.
+    (tmp_path / "forest.toml").write_text('base = "chemostat"\n[surrogate]\nkind = "forest"\n'
+                                          '[surrogate.forest]\nn_estimators = 7\n')
+    forest = load_config(tmp_path / "forest.toml").surrogate.settings
+    assert (forest.n_estimators, forest.max_leaf_nodes) == (7, 1200)

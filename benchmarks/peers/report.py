@@ -34,6 +34,8 @@ OUR_OTHER_SETTINGS = {
               "paper path"),
              ("ours, MLP path (mlp_dof2)", "docs/results/peers_cstr_mlp_path_study.json",
               "mlp path")),
+    "chemostat": (("ours, MLP path", "docs/results/peers_chemostat_mlp_path_study.json",
+                   "mlp path"),),
 }
 FIGURE = "docs/figures/peers.png"
 
