@@ -327,17 +327,13 @@ def read_config_table(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
 
 
 def without_replaced_kind(base: dict, override: dict) -> dict:
-    """``base`` without its ``[surrogate.<kind>]`` table when ``override`` names another
-    surrogate kind: that table holds the settings of a surrogate the override replaces (an
-    override of a forest setting with ``[surrogate] kind = "mlp"`` starts from the MLP's
-    defaults, not from a forest table the MLP could not read)."""
-    old = base.get("surrogate", {}).get("kind")
-    new = override.get("surrogate", {}).get("kind")
-    if old is None or new is None or new == old or old not in base["surrogate"]:
+    """``base`` without its ``[surrogate.<kind>]`` table when ``override`` names another kind:
+    an override with ``[surrogate] kind = "mlp"`` of a forest setting starts from the MLP's
+    defaults, not from a forest table the MLP could not read."""
+    old, new = (t.get("surrogate", {}).get("kind") for t in (base, override))
+    if new in (None, old) or old not in base.get("surrogate", {}):
         return base
-    base = copy.deepcopy(base)
-    del base["surrogate"][old]
-    return base
+    return {**base, "surrogate": {k: v for k, v in base["surrogate"].items() if k != old}}
 
 
 def load_config(path: str | Path) -> ExperimentConfig:
