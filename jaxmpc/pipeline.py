@@ -19,7 +19,13 @@ from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.controller import Controller
 from jaxmpc.guard import Guard
 from jaxmpc.iterate import RoundRecord, iterate_learning, learn_surrogate
-from jaxmpc.scenarios import ClosedLoopConfig, Scenarios, build_scenarios, run_closed_loop
+from jaxmpc.scenarios import (
+    ClosedLoopConfig,
+    Scenarios,
+    build_scenarios,
+    run_closed_loop,
+    window_values,
+)
 from jaxmpc.steps import (
     FittedSurrogate,
     LearningData,
@@ -129,5 +135,5 @@ __all__ = [
     "ClosedLoopConfig", "Evaluation", "FittedSurrogate", "LearningData", "RoundRecord",
     "Scenarios", "Setup", "Trained", "build_controller", "build_scenarios", "collect_data",
     "enable_x64", "evaluate", "fit_surrogate", "iterate_learning", "learn_surrogate",
-    "learning_data", "prepare", "run_closed_loop", "train",
+    "learning_data", "prepare", "run_closed_loop", "train", "window_values",
 ]

@@ -35,7 +35,7 @@ from benchmarks.peers.side_by_side import (
     NARX,
     ROOT,
     VALIDATION_SEED,
-    _commit,
+    checkout_commit,
     peer_setup,
 )
 from jaxmpc.closed_loop import use_cpu_cores
@@ -95,7 +95,7 @@ def main(argv=None) -> int:
                                "narx_fit_s": narx_fit_s}
         print(seed, {m: round(per_seed[str(seed)][m]["mae"], 5)
                      for m in ("ours", "learned_dynamics")}, flush=True)
-    out = {"date": time.strftime("%Y-%m-%d"), "commit": _commit(),
+    out = {"date": time.strftime("%Y-%m-%d"), "commit": checkout_commit(),
            "machine": f"{platform.machine()}, {len(jax.devices())} CPU devices",
            "command": "python -m benchmarks.peers.prediction "
                       + shlex.join(sys.argv[1:] if argv is None else argv),

@@ -51,8 +51,7 @@ from jaxmpc.config import load_config
 from jaxmpc.diagnostics import window_key, window_means
 from jaxmpc.optimisers import Search
 from jaxmpc.persistence import write_text_atomic
-from jaxmpc.pipeline import build_scenarios, collect_data, prepare
-from jaxmpc.scenarios import window_values
+from jaxmpc.pipeline import build_scenarios, collect_data, prepare, window_values
 from jaxmpc.study import seeded_config
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -176,7 +175,7 @@ def _relative(path: Path) -> str:
     return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
 
 
-def _commit() -> str:
+def checkout_commit() -> str:
     return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True,
                           cwd=ROOT).stdout.strip()
 
@@ -236,7 +235,7 @@ def main(argv=None) -> int:
             raise ValueError(f"--out: {args.out} holds another side by side (format, config "
                              f"or NARX model differ); write to another file")
         out = earlier
-    out |= {"date": time.strftime("%Y-%m-%d"), "commit": _commit(),
+    out |= {"date": time.strftime("%Y-%m-%d"), "commit": checkout_commit(),
             "machine": f"{platform.machine()}, {len(jax.devices())} CPU devices"}
     out["commands"].append(command)
     entry = out["budgets"].setdefault(str(budget), {"seeds": [], "validation": {},

@@ -32,7 +32,7 @@ from benchmarks.peers.learned_dynamics import fit_narx, make_learned_dynamics_co
 from benchmarks.peers.side_by_side import (
     NARX,
     ROOT,
-    _commit,
+    checkout_commit,
     evaluations_per_decision,
     mppi_search,
     n_steps_of,
@@ -124,7 +124,7 @@ def main(argv=None) -> int:
                    "max_ms": float(np.max(values) / decisions * 1e3)}
             for name, values in seconds.items()}
     rows["deepc"]["qp_solve_median_ms"] = float(np.median(solves) * 1e3)
-    out = {"date": time.strftime("%Y-%m-%d"), "commit": _commit(),
+    out = {"date": time.strftime("%Y-%m-%d"), "commit": checkout_commit(),
            "machine": f"{platform.machine()}, {len(jax.devices())} CPU devices",
            "command": "python -m benchmarks.peers.timing "
                       + shlex.join(sys.argv[1:] if argv is None else argv),
