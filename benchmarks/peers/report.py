@@ -38,6 +38,10 @@ OUR_OTHER_SETTINGS = {
                    "mlp path"),),
 }
 FIGURE = "docs/figures/peers.png"
+#: The figure's colour of each method, the same on every panel.
+COLOURS = {"ours": "C0", "deepc": "C1", "learned_dynamics x1": "C2",
+           "learned_dynamics x4": "C3", "ours, paper path (paper_dof2)": "C4",
+           "ours, MLP path (mlp_dof2)": "C5", "ours, MLP path": "C5"}
 
 
 def _load(relative: str) -> dict:
@@ -288,10 +292,14 @@ def plot(path: str = FIGURE) -> None:
             xs = [b for b in budgets if plant["runs"][b].get(method)]
             rows = [over_seeds(plant["runs"][b][method]) for b in xs]
             scale = 1.0 / plant["yardstick"]
-            line, = ax.plot(xs, [r["mean"] * scale for r in rows], "o-", label=method)
-            ax.fill_between(xs, [r["worst_seed"] * scale for r in rows],
-                            [r["best_seed"] * scale for r in rows], color=line.get_color(),
-                            alpha=0.2, linewidth=0)
+            # One colour per method on both panels; our other settings as squares.
+            colour = COLOURS["ours"] if method == plant["label"] else COLOURS.get(method, "C7")
+            other = method in plant["ours"] and method != plant["label"]
+            ax.plot(xs, [r["mean"] * scale for r in rows], "s--" if other else "o-",
+                    color=colour, label=method)
+            low, high = ([r[k] * scale for r in rows] for k in ("worst_seed", "best_seed"))
+            ax.fill_between(xs, low, high, color=colour, alpha=0.2, linewidth=0)
+            ax.vlines(xs, low, high, color=colour, alpha=0.5)  # a lone budget's range too
         ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
         ax.set_xscale("log")
         ax.set_xticks(budgets, [f"{b:,}" for b in budgets])
