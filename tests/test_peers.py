@@ -334,3 +334,15 @@ def test_the_narx_cost_of_each_window_is_its_rollout_scored_looped_or_vmapped():
     looped = [float(cost(narx_rollout(params, y[k - p + 1:k + 1], u[k - q + 1:k],
                                       u[k:k + horizon]), u[k:k + horizon])) for k in ks]
     np.testing.assert_allclose(vmapped, looped, rtol=1e-5)
+
+
+def test_prediction_errors_are_not_dominated_by_a_runaway_rollout():
+    from benchmarks.peers.prediction import prediction_errors
+
+    truth = np.linspace(-1.0, 1.0, 100)
+    predicted = truth + 0.01
+    predicted[:3] = [1e9, np.inf, np.nan]  # three windows whose rollout ran away
+    errors = prediction_errors(truth, predicted)
+    assert errors["median_abs_error"] == pytest.approx(0.01)
+    assert errors["share_beyond_std"] == pytest.approx(0.03)
+    assert errors["n_nonfinite"] == 2 and errors["mae"] > 1e6  # the mean is dominated

@@ -61,6 +61,19 @@ def narx_costs(params, cost, y, u, ks, horizon: int) -> np.ndarray:
     return np.asarray(jax.jit(jax.vmap(one))(jnp.asarray(ks)))
 
 
+def prediction_errors(truth, predicted) -> dict:
+    """:func:`~jaxmpc.diagnostics.fit_metrics` of ``predicted: (W,)`` against ``truth: (W,)``,
+    and two that a few runaway predictions cannot dominate: the median absolute error and
+    the share of windows whose error exceeds the true cost's standard deviation (a rollout
+    that runs away from the record counts there, however far it runs)."""
+    error = np.abs(np.asarray(predicted, float) - np.asarray(truth, float))
+    finite = np.isfinite(error)
+    return {**fit_metrics(np.asarray(truth)[finite], np.asarray(predicted)[finite]),
+            "median_abs_error": float(np.median(np.where(finite, error, np.inf))),
+            "share_beyond_std": float(np.mean(~finite | (error > np.std(truth)))),
+            "n_nonfinite": int(np.sum(~finite))}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="beyond_steady")
@@ -90,8 +103,8 @@ def main(argv=None) -> int:
         narx_params = fit_narx(trained.data.y, trained.data.u, NARX)
         narx_fit_s = time.perf_counter() - start
         narx = narx_costs(narx_params, setup.cost, held_out.y, held_out.u, ks, horizon)
-        per_seed[str(seed)] = {"ours": fit_metrics(truth, ours),
-                               "learned_dynamics": fit_metrics(truth, narx),
+        per_seed[str(seed)] = {"ours": prediction_errors(truth, ours),
+                               "learned_dynamics": prediction_errors(truth, narx),
                                "narx_fit_s": narx_fit_s}
         print(seed, {m: round(per_seed[str(seed)][m]["mae"], 5)
                      for m in ("ours", "learned_dynamics")}, flush=True)

@@ -185,7 +185,9 @@ def _commands(plant: dict) -> str:
 
 
 def budgets_table(name: str) -> str:
-    """Every method at every budget: the mean over the seeds (worst seed, seeds)."""
+    """Every method at every budget: the mean over the seeds (the worst seed, the worst
+    scenario, the seeds and the collapsed scenarios). A decision's time does not depend on the
+    budget (the models' sizes and DeePC's columns are fixed): it is the main table's."""
     plant = plant_runs(name)
     budgets = sorted(plant["runs"])
     methods = list(dict.fromkeys(m for b in budgets for m in plant["runs"][b]))
@@ -199,12 +201,13 @@ def budgets_table(name: str) -> str:
                 cells.append("-")
                 continue
             o = over_seeds(per_seed)
-            cells.append(f"{o['mean']:.4g} (worst seed {o['worst_seed']:.4g}; "
-                         f"{o['n_seeds']} seeds, {o['collapsed']} collapsed)")
+            cells.append(f"{o['mean']:.4g} (worst seed {o['worst_seed']:.4g}, worst scenario "
+                         f"{o['worst']:.4g}; {o['n_seeds']} seeds, {o['collapsed']} collapsed)")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     lead = leads(plant)
     text = (f"\n\n{_metric_label(plant)}, mean over the data seeds; {plant['reference']} is "
-            f"{plant['yardstick']:.4g}. Ours leads every peer on the mean and on the worst seed "
+            f"{plant['yardstick']:.4g}; the plant samples are per data seed, the same for every "
+            f"method at a budget (ours: excitation and rounds together). Ours leads every peer on the mean and on the worst seed "
             f"at {sum(lead.values())} of {len(lead)} budgets"
             + (f" (not at {', '.join(f'{b:,}' for b, ok in lead.items() if not ok)})"
                if not all(lead.values()) else "") + ".")
@@ -256,12 +259,13 @@ def prediction_table(name: str) -> str:
     """Per data seed, how well each learned model predicts the horizon cost on a record
     neither saw (``benchmarks/peers/prediction.py``)."""
     bench = _load(PREDICTION[name])
-    lines = ["| data seed | ours: MAE | ours: R² | learned dynamics: MAE | "
-             "learned dynamics: R² |", "|---|---|---|---|---|"]
+    lines = ["| data seed | model | median absolute error | windows off by more than the "
+             "true cost's std | MAE | R² |", "|---|---|---|---|---|---|"]
     for seed, row in bench["seeds"].items():
-        ours, narx = row["ours"], row["learned_dynamics"]
-        lines.append(f"| {seed} | {ours['mae']:.2e} | {ours['r2']:.3f} | {narx['mae']:.2e} | "
-                     f"{narx['r2']:.3f} |")
+        for label, key in (("ours", "ours"), ("learned dynamics", "learned_dynamics")):
+            e = row[key]
+            lines.append(f"| {seed} | {label} | {e['median_abs_error']:.2e} | "
+                         f"{e['share_beyond_std']:.1%} | {e['mae']:.3g} | {e['r2']:.3g} |")
     return "\n".join(lines) + (
         f"\n\nThe horizon cost of {bench['windows']:,} windows, evenly spaced, of the validation "
         f"record (data seed {bench['validation_seed']}, {bench['plant_samples']:,} samples; its "
@@ -269,7 +273,9 @@ def prediction_table(name: str) -> str:
         f"{bench['true_cost']['std']:.4f}), predicted by each model after learning from the "
         f"same {bench['plant_samples']:,} excitation samples of the data seed (no rounds): "
         f"ours from the window's features, the learned-dynamics model by a rollout of the "
-        f"horizon under the window's recorded input, scored with the same cost. "
+        f"horizon under the window's recorded input, scored with the same cost. The MAE and "
+        f"R² count every window, so a few rollouts that run away dominate them; the median "
+        f"and the share of windows off by more than the true cost's spread do not. "
         f"{bench['date']}, {bench['machine']}."
         f"\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
 
