@@ -102,12 +102,22 @@ def over_seeds(per_seed: dict) -> dict:
             "n_seeds": len(means)}
 
 
+def _search_budget(method: str, plant: str) -> str:
+    """The search of our other setting ``method`` on ``plant``, in words (its study's config):
+    ``"torczon+gradient, 1 start(s) x 30 iterations + 30 gradient steps"``."""
+    from jaxmpc.config import config_from_dict
+
+    artifact = next(a for label, a, _ in OUR_OTHER_SETTINGS[plant] if label == method)
+    search = config_from_dict(_load(artifact)["config"]).controller.search
+    return f"{search.solver}, {search.n_starts} start(s) x {search.budget}"
+
+
 def _metric_label(plant: dict) -> str:
     metric = "long-run mean y" if plant["bench"]["metric"] == "mean_y" else "productivity"
     return f"{metric} {_window(plant['headline'])}"
 
 
-def _ms(timing: dict | None, method: str) -> str:
+def _ms(timing: dict | None, method: str | None) -> str:
     if timing is None or method not in timing["methods"]:
         return "-"
     row = timing["methods"][method]
@@ -143,6 +153,8 @@ def main_budget_table(name: str) -> str:
             timed = "ours"
         elif method == "deepc":
             evals, timed = "one QP", "deepc"
+        elif method in plant["ours"]:  # another of our settings: its search's budget
+            evals, timed = _search_budget(method, name), None
         else:
             run = next(iter(entry["methods"][method].values()))
             evals, timed = f"{run['evaluations_per_decision']:.0f}", method
