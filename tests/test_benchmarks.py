@@ -27,6 +27,7 @@ def test_benchmark_suite_quick_writes_every_section(tmp_path):
     assert [r["chunk"] for r in results["states"] if r["states"] == 4] == [2, 2]
 
 
+@pytest.mark.slow  # a pinned subprocess: in the slow suite, to keep the default one under 10 min
 def test_pinned_latency_process_makes_the_same_decision(tmp_path):
     """benchmarks.latency reloads a saved controller in a process pinned to one core and
     times it; its decision must be the one made here."""

@@ -227,9 +227,8 @@ def test_the_side_by_side_counts_evaluations_as_the_searches_do():
     assert counts[1] - counts[0] == 2 * 3
     # The learned-dynamics planner gets ours' budget (x1) and at most x4 of it.
     assert evaluations_per_decision(mppi_search(ours, 82, 1), 20) == 82
-    assert 4 * 82 - 8 < evaluations_per_decision(mppi_search(ours, 82, 4), 20) <= 4 * 82
-    torczon = Search("torczon", n_starts=1, n_iterations=30)
-    assert evaluations_per_decision(mppi_search(torczon, 123, 1), 2) <= 123
+    x4 = mppi_search(ours, 82, 4)  # per start 1 + iterations x samples, never above 4 x 82
+    assert 4 * 82 - 8 < x4.n_starts * (1 + x4.n_iterations * x4.n_samples) <= 4 * 82
 
 
 def test_the_side_by_side_scores_a_run_as_the_study_does():

@@ -88,6 +88,7 @@ def test_van_de_vusse_is_a_built_in_plant_with_its_reference():
     assert van_de_vusse_spec(integrator="kvaerno5").plant.integrator == "kvaerno5"
 
 
+@pytest.mark.slow  # a whole jaxmpc run: in the slow suite, to keep the default one under 10 min
 def test_van_de_vusse_runs_from_jaxmpc_run_with_its_config(tmp_path):
     import json
 
