@@ -18,6 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxmpc.diagnostics import window_label
+
 ROOT = Path(__file__).resolve().parents[2]
 
 #: Per plant: the side by side's artifact, its timing run, and our method's label.
@@ -48,14 +50,11 @@ def _load(relative: str) -> dict:
     return json.loads((ROOT / relative).read_text())  # an absolute path stays itself
 
 
-def _window(key: str) -> str:
-    return "[" + ", ".join(key.split("_")[-2:]) + "]"
-
-
 def plant_runs(plant: str) -> dict:
     """The side by side of ``plant`` as one table of runs: ``runs[budget][method][seed] =
     {"mean", "worst", "collapsed"}`` (ours first, read from its study artifact on the same
-    seeds), with the yardstick, the headline window, the states and the timing run."""
+    seeds), with the yardstick, the headline window, the states, the timing run and the main
+    budget (the largest the peers ran at)."""
     path, timing_path, label = PLANTS[plant]
     bench = _load(path)
     runs, study = {}, None
@@ -66,17 +65,17 @@ def plant_runs(plant: str) -> dict:
                                          for seed, run in per_seed.items()
                                          if int(seed) in entry["seeds"]}
                                 for method, per_seed in entry["methods"].items()}}
-    others = [other[0] for other in OUR_OTHER_SETTINGS.get(plant, ())
-              if (ROOT / other[1]).exists()]
+    others = []
     for other, artifact, variant in OUR_OTHER_SETTINGS.get(plant, ()):
-        if other in others:
+        if (ROOT / artifact).exists():
             setting = _load(artifact)
             budget = int(setting["variants"][variant]["max_plant_samples"])
             runs.setdefault(budget, {})[other] = study_runs(setting, variant)
+            others.append(other)
     runs = dict(sorted(runs.items()))
     timing = _load(timing_path) if (ROOT / timing_path).exists() else None
     return {"bench": bench, "path": path, "label": label, "runs": runs, "study": study,
-            "ours": {label, *others},
+            "ours": {label, *others}, "main_budget": max(map(int, bench["budgets"])),
             "headline": study["headline"], "reference": study["reference"],
             "yardstick": study["references"][study["reference"]], "timing": timing,
             "timing_path": timing_path}
@@ -114,7 +113,7 @@ def _search_budget(method: str, plant: str) -> str:
 
 def _metric_label(plant: dict) -> str:
     metric = "long-run mean y" if plant["bench"]["metric"] == "mean_y" else "productivity"
-    return f"{metric} {_window(plant['headline'])}"
+    return f"{metric} {window_label(plant['headline'])}"
 
 
 def _ms(timing: dict | None, method: str | None) -> str:
@@ -140,7 +139,7 @@ def _timing_text(plant: dict) -> str:
 def main_budget_table(name: str) -> str:
     """Every method at the largest budget: the mean over the seeds and its worst cases."""
     plant = plant_runs(name)
-    budget = max(map(int, plant["bench"]["budgets"]))
+    budget = plant["main_budget"]
     entry = plant["bench"]["budgets"][str(budget)]
     label, yard = plant["label"], plant["yardstick"]
     lines = [f"| method | mean over seeds (of {plant['reference']}) | worst seed | "
@@ -175,12 +174,12 @@ def main_budget_table(name: str) -> str:
             f"{plant['study']['collapse_threshold']:.4g}; evaluations per decision as each "
             f"search counts them (value and gradient as one).")
     if grid:
-        text += _grid_text(plant, budget)
+        text += _grid_text(plant, grid)
     return "\n".join(lines) + text + _timing_text(plant) + _commands(plant)
 
 
-def _grid_text(plant: dict, budget: int) -> str:
-    grid = plant["bench"]["budgets"][str(budget)]["validation"]["deepc"]
+def _grid_text(plant: dict, grid: dict) -> str:
+    """DeePC's validation ``grid`` (``{"grid": {key: value}, "chosen": key}``) in words."""
     return (f" DeePC's `lambda_g, lambda_y` were chosen on a validation run (data seed "
             f"{plant['bench']['validation_seed']}, "
             f"{plant['bench']['validation_states']['n']} other states) from the grid "
@@ -219,16 +218,14 @@ def budgets_table(name: str) -> str:
     lead = leads(plant)
     text = (f"\n\n{_metric_label(plant)}, mean over the data seeds; {plant['reference']} is "
             f"{plant['yardstick']:.4g}; the plant samples are per data seed, the same for every "
-            f"method at a budget (ours: excitation and rounds together). Ours leads every peer on the mean and on the worst seed "
-            f"at {sum(lead.values())} of {len(lead)} budgets"
+            f"method at a budget (ours: excitation and rounds together). Ours leads every peer "
+            f"on the mean and on the worst seed at {sum(lead.values())} of {len(lead)} budgets"
             + (f" (not at {', '.join(f'{b:,}' for b, ok in lead.items() if not ok)})"
                if not all(lead.values()) else "") + ".")
-    grids = [b for b in budgets if "deepc" in plant["bench"]["budgets"].get(
-        str(b), {"validation": {}})["validation"]]
-    for budget in grids:
-        if budget != max(map(int, plant["bench"]["budgets"])):
-            chosen = plant["bench"]["budgets"][str(budget)]["validation"]["deepc"]["chosen"]
-            text += (f" At {budget:,} samples DeePC's chosen `lambda_g, lambda_y` is "
+    for budget, entry in sorted(plant["bench"]["budgets"].items(), key=lambda kv: int(kv[0])):
+        if int(budget) != plant["main_budget"] and "deepc" in entry["validation"]:
+            chosen = entry["validation"]["deepc"]["chosen"]  # the main table lists its grid
+            text += (f" At {int(budget):,} samples DeePC's chosen `lambda_g, lambda_y` is "
                      f"({chosen.replace(',', ', ')}).")
     return "\n".join(lines) + text + _commands(plant)
 
@@ -250,7 +247,7 @@ def leads(plant: dict) -> dict[int, bool]:
 def headline(name: str) -> tuple[str, str, str]:
     """The front page's row of the side by side on ``name``."""
     plant = plant_runs(name)
-    budget = max(map(int, plant["bench"]["budgets"]))
+    budget = plant["main_budget"]
     means = {m.split(" (")[0]: over_seeds(r)["mean"] / plant["yardstick"]
              for m, r in plant["runs"][budget].items()}
     lead = leads(plant)

@@ -168,6 +168,13 @@ def grid_key(lambda_g: float, lambda_y: float) -> str:
     return f"{lambda_g:g},{lambda_y:g}"
 
 
+def chosen_lambdas(entry: dict) -> tuple[float, float]:
+    """DeePC's ``(lambda_g, lambda_y)`` chosen on a budget's validation grid (``entry``: one
+    budget of the artifact): the inverse of :func:`grid_key`."""
+    lambda_g, lambda_y = map(float, entry["validation"]["deepc"]["chosen"].split(","))
+    return lambda_g, lambda_y
+
+
 def _relative(path: Path) -> str:
     """``path`` from the checkout's root when it lies inside it (as committed artifacts name
     each other), else whole."""
@@ -224,7 +231,7 @@ def main(argv=None) -> int:
         sys.argv[1:] if argv is None else argv)
     narx_record = {"y_lags": NARX.y_lags, "u_lags": NARX.u_lags,
                    "widths": list(NARX.mlp.widths), "n_members": NARX.mlp.n_members}
-    out = {"format": FORMAT, "config": args.config, "metric": config.study.metric,
+    out = {"format": FORMAT, "config": args.config, "metric": metric,
            "narx": narx_record, "validation_seed": VALIDATION_SEED,
            "validation_states": {"n": VALIDATION_STATES, "state_seed": VALIDATION_STATE_SEED},
            "budgets": {}, "commands": []}
@@ -273,8 +280,7 @@ def main(argv=None) -> int:
                       tuned["grid"][grid_key(lambda_g, lambda_y)], flush=True)
         tuned["chosen"] = max(tuned["grid"], key=tuned["grid"].get)
         save()
-    chosen = (tuple(map(float, entry["validation"]["deepc"]["chosen"].split(",")))
-              if "deepc" in args.methods else None)
+    chosen = chosen_lambdas(entry) if "deepc" in args.methods else None
 
     def done(method: str, seed: int) -> bool:
         run = entry["methods"].get(method, {}).get(str(seed))

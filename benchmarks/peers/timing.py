@@ -33,6 +33,7 @@ from benchmarks.peers.side_by_side import (
     NARX,
     ROOT,
     checkout_commit,
+    chosen_lambdas,
     evaluations_per_decision,
     mppi_search,
     n_steps_of,
@@ -71,7 +72,7 @@ def main(argv=None) -> int:
     if budget not in budgets:
         parser.error(f"--side-by-side: {args.side_by_side} has no budget {budget} (it has "
                      f"{sorted(budgets)})")
-    lambda_g, lambda_y = map(float, budgets[budget]["validation"]["deepc"]["chosen"].split(","))
+    lambda_g, lambda_y = chosen_lambdas(budgets[budget])
     setup = prepare(config)
     trained = train(setup)
     scenarios = build_scenarios(setup)
