@@ -70,7 +70,9 @@ def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path):
         [row[key] for row in on_disk["per_state"]], rel=1e-12)
 
 
-@pytest.mark.parametrize("config", [TINY, TINY_MLP], ids=["forest", "mlp"])
+# The MLP case in the slow suite, to keep the default one under 10 minutes (CI runs both).
+@pytest.mark.parametrize("config", [TINY, pytest.param(TINY_MLP, marks=pytest.mark.slow)],
+                         ids=["forest", "mlp"])
 def test_redesign_keeps_the_numbers_bit_for_bit(config, tmp_path):
     # tests/data/reference_runs.json holds the per-state means of the code before the
     # experiment layer was redesigned (commit 9e2440b), on the same tiny runs.
@@ -125,6 +127,7 @@ def test_the_saved_controller_makes_the_runs_decisions(tmp_path):
         np.testing.assert_allclose(u_k, u[k], rtol=0, atol=1e-12)
 
 
+@pytest.mark.slow  # a whole CLI run: in the slow suite, to keep the default one under 10 min
 def test_a_user_plant_and_cost_from_a_file_run_through_the_cli(tmp_path):
     assert main(["new", str(tmp_path / "my_plant")]) == 0  # the user-plant template
     config = load_config(tmp_path / "my_plant" / "config.toml")
