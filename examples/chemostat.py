@@ -32,7 +32,7 @@ from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.diagnostics import window_key
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, enable_x64, prepare
-from jaxmpc.persistence import save_figure, write_text_atomic
+from jaxmpc.atomic import save_figure, write_text_atomic
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 CASES = {"siso": CONFIGS / "chemostat.toml", "mimo": CONFIGS / "chemostat_mimo.toml"}

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from jaxmpc.persistence import save_figure, write_text_atomic
+from jaxmpc.atomic import save_figure, write_text_atomic
 from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
 from jaxmpc.experiment import DATA_SECTIONS, run_experiment
 from jaxmpc.pipeline import collect_data, prepare, train

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc.persistence import save_figure, write_text_atomic
+from jaxmpc.atomic import save_figure, write_text_atomic
 from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import window_means
 from jaxmpc.optimisers import Search

@@ -19,7 +19,7 @@ import numpy as np
 
 from jaxmpc.config import config_from_dict
 from jaxmpc.diagnostics import regimes
-from jaxmpc.persistence import write_text_atomic
+from jaxmpc.atomic import write_text_atomic
 
 
 def read_regimes(run_dir: Path, window, trust_factories: bool = False) -> dict:

@@ -11,157 +11,92 @@ Notation (used throughout):
 * ``key``: a ``jax.random`` key; every random draw takes one.
 """
 
-from jaxmpc.closed_loop import BatchedClosedLoop, ClosedLoopResult, batched_closed_loop, closed_loop
-from jaxmpc.controller import Controller, ControllerSettings, Decision, make_controller
-from jaxmpc.costs import check_cost, economic_cost, tracking_cost, with_output_bounds
-from jaxmpc.excitation import Excitation, random_piecewise_constant, random_pulse_train
-from jaxmpc.features import MomentFeatures, moment_features, moment_matrix
-from jaxmpc.guard import Guard, GuardSettings
-from jaxmpc.optimisers import SOLVERS, Search, SearchResult, multistart, register_solver
-from jaxmpc.parameterisation import InputProfile
-from jaxmpc.plant import PlantSpec
-from jaxmpc.receding_horizon import PlanState, receding_horizon_step
-from jaxmpc.registry import CostRef, PlantRef, resolve_factory
-from jaxmpc.surrogates import (
-    SURROGATES,
-    ForestSettings,
-    SurrogateKind,
-    get_surrogate,
-    register_surrogate,
-)
-from jaxmpc.live import LiveController, load_recording
-from jaxmpc.learning_set import (
-    SPLITS,
-    LearningSet,
-    LearningSettings,
-    Split,
-    build_learning_set,
-    regressor,
-    shuffled_window_split,
-    time_block_split,
-    train_test_split,
-)
-from jaxmpc.optimisers.torczon import (
-    TorczonResult,
-    TorczonState,
-    multistart_torczon,
-    torczon,
-    torczon_init,
-    torczon_step,
-)
-from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
-from jaxmpc.persistence import load_controller, save_controller
-from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant, simulate, step_plant, vector_field_plant
-from jaxmpc.plants import bailey_cstr, chemostat, chemostat_spec, cstr_spec
-from jaxmpc.optimisers.gradient import multistart_gradient, projected_gradient, refine
-from jaxmpc.surrogates import ClusteredForest, ForestParams, fit_forest, forest_predict, forest_to_jax
-from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, check_mlp_params, fit_mlp, mlp_predict
+# The names below are imported when first used (PEP 562): ``import jaxmpc`` and the command
+# line's ``--version``, ``--help``, ``list`` and ``new`` load no numerical library; the
+# first use of, say, ``jaxmpc.train`` imports its module (and JAX) then.
+import importlib
+import sys
+import types
 
 from jaxmpc._version import __version__
 
-# The layer above the library: configs, and a controller trained from one in one call.
-from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
-from jaxmpc.gate import CheckSettings
-from jaxmpc.iterate import IterateConfig, RoundRecord
-from jaxmpc.pipeline import Evaluation, Trained, evaluate, train
-from jaxmpc.scenarios import ClosedLoopConfig, Scenarios
-from jaxmpc.experiment import run_experiment, run_sweep
+#: ``{module: names}`` of the public names, each imported from its module on first use.
+_EXPORTS = {
+    "jaxmpc.gate": ("CheckSettings",),
+    "jaxmpc.scenarios": ("ClosedLoopConfig", "Scenarios"),
+    "jaxmpc.pipeline": ("Evaluation", "Trained", "evaluate", "train"),
+    "jaxmpc.config": ("ExperimentConfig", "config_from_dict", "load_config"),
+    "jaxmpc.iterate": ("IterateConfig", "RoundRecord"),
+    "jaxmpc.learning_set": (
+        "LearningSet", "LearningSettings", "SPLITS", "Split", "build_learning_set", "regressor",
+        "shuffled_window_split", "time_block_split", "train_test_split"
+    ),
+    "jaxmpc.experiment": ("run_experiment", "run_sweep"),
+    "jaxmpc.optimisers": ("SOLVERS", "Search", "SearchResult", "multistart", "register_solver"),
+    "jaxmpc.surrogates": (
+        "ClusteredForest", "ForestParams", "ForestSettings", "SURROGATES", "SurrogateKind",
+        "fit_forest", "forest_predict", "forest_to_jax", "get_surrogate", "register_surrogate"
+    ),
+    "jaxmpc.registry": ("CostRef", "PlantRef", "resolve_factory"),
+    "jaxmpc.excitation": ("Excitation", "random_piecewise_constant", "random_pulse_train"),
+    "jaxmpc.guard": ("Guard", "GuardSettings"),
+    "jaxmpc.parameterisation": ("InputProfile", "interpolation_matrix", "piecewise_linear_profile"),
+    "jaxmpc.features": ("MomentFeatures", "moment_features", "moment_matrix"),
+    "jaxmpc.receding_horizon": ("PlanState", "receding_horizon_step"),
+    "jaxmpc.plant": (
+        "PLANT_OK", "PLANT_SOLVE_FAILED", "Plant", "PlantSpec", "simulate", "step_plant",
+        "vector_field_plant"
+    ),
+    "jaxmpc.plants": ("bailey_cstr", "chemostat", "chemostat_spec", "cstr_spec"),
+    "jaxmpc.closed_loop": (
+        "BatchedClosedLoop", "ClosedLoopResult", "batched_closed_loop", "closed_loop"
+    ),
+    "jaxmpc.controller": ("Controller", "ControllerSettings", "Decision", "make_controller"),
+    "jaxmpc.live": ("LiveController", "load_recording"),
+    "jaxmpc.surrogates.mlp": (
+        "MLPParams", "MLPTrainSettings", "check_mlp_params", "fit_mlp", "mlp_predict"
+    ),
+    "jaxmpc.optimisers.torczon": (
+        "TorczonResult", "TorczonState", "multistart_torczon", "torczon", "torczon_init",
+        "torczon_step"
+    ),
+    "jaxmpc.costs": ("check_cost", "economic_cost", "tracking_cost", "with_output_bounds"),
+    "jaxmpc.persistence": ("load_controller", "save_controller"),
+    "jaxmpc.optimisers.gradient": ("multistart_gradient", "projected_gradient", "refine"),
+}
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 
-__all__ = [
-    "CheckSettings",
-    "ClosedLoopConfig",
-    "Evaluation",
-    "ExperimentConfig",
-    "IterateConfig",
-    "RoundRecord",
-    "SPLITS",
-    "Scenarios",
-    "Split",
-    "Trained",
-    "config_from_dict",
-    "evaluate",
-    "load_config",
-    "run_experiment",
-    "run_sweep",
-    "shuffled_window_split",
-    "time_block_split",
-    "train",
-    "SOLVERS",
-    "SURROGATES",
-    "CostRef",
-    "Excitation",
-    "ForestSettings",
-    "Guard",
-    "GuardSettings",
-    "InputProfile",
-    "LearningSettings",
-    "MomentFeatures",
-    "PlanState",
-    "PlantRef",
-    "PlantSpec",
-    "Search",
-    "SearchResult",
-    "SurrogateKind",
-    "chemostat_spec",
-    "cstr_spec",
-    "get_surrogate",
-    "multistart",
-    "receding_horizon_step",
-    "register_solver",
-    "register_surrogate",
-    "resolve_factory",
-    "PLANT_OK",
-    "PLANT_SOLVE_FAILED",
-    "BatchedClosedLoop",
-    "ClosedLoopResult",
-    "ClusteredForest",
-    "Controller",
-    "ControllerSettings",
-    "Decision",
-    "ForestParams",
-    "LearningSet",
-    "LiveController",
-    "MLPParams",
-    "MLPTrainSettings",
-    "Plant",
-    "TorczonResult",
-    "TorczonState",
-    "__version__",
-    "bailey_cstr",
-    "chemostat",
-    "batched_closed_loop",
-    "build_learning_set",
-    "check_cost",
-    "check_mlp_params",
-    "closed_loop",
-    "economic_cost",
-    "tracking_cost",
-    "with_output_bounds",
-    "fit_forest",
-    "fit_mlp",
-    "forest_predict",
-    "forest_to_jax",
-    "interpolation_matrix",
-    "load_controller",
-    "load_recording",
-    "make_controller",
-    "mlp_predict",
-    "moment_features",
-    "moment_matrix",
-    "multistart_gradient",
-    "multistart_torczon",
-    "piecewise_linear_profile",
-    "projected_gradient",
-    "random_piecewise_constant",
-    "random_pulse_train",
-    "refine",
-    "regressor",
-    "save_controller",
-    "simulate",
-    "step_plant",
-    "torczon",
-    "torczon_init",
-    "torczon_step",
-    "train_test_split",
-    "vector_field_plant",
-]
+__all__ = ["__version__", *_MODULE_OF]
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:  # a namespace (jaxmpc.plants, jaxmpc.optimisers, ...)?
+        try:
+            return importlib.import_module(f"{__name__}.{name}")
+        except ModuleNotFoundError as err:
+            if err.name != f"{__name__}.{name}":
+                raise
+        raise AttributeError(f"module 'jaxmpc' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
+
+
+class _Package(types.ModuleType):
+    """The package, whose public names win over submodules of the same name: importing the
+    module ``jaxmpc.closed_loop`` binds it on the package, and would hide the function
+    ``jaxmpc.closed_loop`` (an eager ``from ... import`` rebinds the name afterwards; a lazy
+    one has to refuse the binding)."""
+
+    def __setattr__(self, name, value):
+        if name in _MODULE_OF and isinstance(value, types.ModuleType):
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

@@ -4,6 +4,26 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Field metadata of a float setting for which ``inf`` means "off" (a threshold): the config
+#: builder (:func:`jaxmpc.tables.coerce_value`) refuses NaN in every float setting, and inf
+#: in every one without this.
+INFINITE_OK = {"infinite_ok": True}
+
+#: Caps on sizes a user sets, so that a typo is a clear error naming the field and the cap,
+#: not a memory kill or a run that never returns.
+MAX_SCENARIOS = 100_000  # closed loops of one batch: initial states x seeds
+MAX_RUN_SAMPLES = 1_000_000  # samples of one closed loop (t_final / tau), or of a horizon
+MAX_BLOCKS = 1_000  # time blocks of a split
+MAX_CPU_DEVICES = 256  # JAX CPU devices of one process
+
+
+def capped_int(value, name: str, cap: int, minimum: int = 0) -> int:
+    """An integer in ``[minimum, cap]``; ``ValueError`` naming ``name`` and the cap."""
+    value = positive_int(value, name, minimum)
+    if value > cap:
+        raise ValueError(f"{name} = {value:,} is more than the cap of {cap:,}")
+    return value
+
 
 def as_box(lo, hi, name: str = "input box") -> tuple[np.ndarray, np.ndarray]:
     """Return ``(lo, hi)`` as float arrays of shape ``(n,)``; raise on an empty or reversed box."""

@@ -12,7 +12,6 @@ already complete there with the same config is reused, unless ``--fresh``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import tomllib
 from pathlib import Path
@@ -50,6 +49,16 @@ def parse_changes(pairs) -> dict:
     return changes
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse, with a usage error as one line (``jaxmpc: error: ...``), as every other
+    failure of the command."""
+
+    def error(self, message):
+        command = self.prog.removeprefix("jaxmpc").strip()
+        where = f"jaxmpc {command} --help" if command else "jaxmpc --help"
+        self.exit(2, f"jaxmpc: error: {' '.join(message.split())} ({where})\n")
+
+
 def parser() -> argparse.ArgumentParser:
     """The ``jaxmpc`` command line (the CLI reference page is generated from it)."""
     return command_parsers()[0]
@@ -59,10 +68,10 @@ def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argum
     """The ``jaxmpc`` parser and ``{command: its parser}``."""
     # --debug before or after the command (SUPPRESS: a command's default must not undo the
     # top level's).
-    common = argparse.ArgumentParser(add_help=False)
+    common = _Parser(add_help=False)
     common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                         help="show the traceback of a failure instead of one line")
-    configured = argparse.ArgumentParser(add_help=False, parents=[common])
+    configured = _Parser(add_help=False, parents=[common])
     configured.add_argument("config", help="a TOML config file or a built-in setting's name "
                                            "(jaxmpc list)")
     configured.add_argument("--set", action="append", metavar="KEY=VALUE",
@@ -73,10 +82,10 @@ def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argum
                                  "(0: one per core; default: the config's [closed_loop] "
                                  "cpu_devices)")
     configured.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    parser = argparse.ArgumentParser(prog="jaxmpc", description=__doc__, parents=[common],
+    parser = _Parser(prog="jaxmpc", description=__doc__, parents=[common],
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands = {}
 
     def command(name, help, parents):
@@ -121,14 +130,55 @@ def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argum
     return parser, commands
 
 
+#: The library's argument names that lead an error message, as this command's flags.
+FLAGS = {"out_dir": "--out", "workers": "--workers", "scheduler": "--scheduler",
+         "artifact": "--artifact"}
+
+
+def _as_flags(message: str) -> str:
+    """An error message of the library with its argument names said as this command's
+    flags (only the command line speaks of flags)."""
+    for name, flag in FLAGS.items():
+        if message.startswith(name + " "):
+            message = flag + message[len(name):]
+    return message.replace("replace it (force)", "pass --force to replace it")
+
+
+def _precheck(args, out_default: str) -> Path:
+    """What can be judged before any numerical library is imported: the config's files
+    (its base chain and factory files), the output folder against them, the counts of
+    devices and workers, the scheduler's address and the JSON files named. Returns the
+    output folder."""
+    from jaxmpc._checks import MAX_CPU_DEVICES, capped_int
+    from jaxmpc.config_files import config_chain, config_path
+    from jaxmpc.outputs import check_output_folder
+
+    if args.cpu_devices is not None:
+        capped_int(args.cpu_devices, "--cpu-devices", MAX_CPU_DEVICES)
+    path = config_path(args.config)
+    table, files = config_chain(path)
+    changes = parse_changes(args.set)
+    name = changes.get("name", table.get("name", "experiment"))
+    factories = [Path(str(table.get(s, {}).get("factory", "")).rpartition(":")[0])
+                 for s in ("plant", "cost") if isinstance(table.get(s), dict)]
+    inputs = files + [f if f.is_absolute() else path.resolve().parent / f
+                      for f in factories if f.suffix == ".py"]
+    out = Path(args.out) if args.out else Path("runs") / out_default.format(name=name)
+    if args.command == "study":
+        from jaxmpc.study_cluster import check_scheduler, check_workers
+
+        check_workers(args.workers)
+        check_scheduler(args.scheduler)
+        return check_output_folder(out, inputs, resume=True)
+    return check_output_folder(out, inputs, replace=args.force)
+
+
 def _load(args):
     """The config of ``args``, with ``--set`` applied, and the CPU devices set up (before the
     process's first JAX computation)."""
     from jaxmpc.closed_loop import use_cpu_cores
     from jaxmpc.config import load_config
 
-    if args.cpu_devices is not None and args.cpu_devices < 0:
-        raise ValueError(f"--cpu-devices must be >= 0; got {args.cpu_devices}")
     config = load_config(args.config)
     changes = parse_changes(args.set)
     if changes:
@@ -138,23 +188,20 @@ def _load(args):
     return config
 
 
-def _summary(path: Path | None, flag: str) -> dict | None:
-    if path is None:
-        return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, ValueError) as err:
-        raise ValueError(f"{flag} {str(path)!r}: {err}") from err
+def _summary(path: Path | None, flag: str, required: tuple[str, ...]) -> dict | None:
+    """The study summary of the JSON file ``path`` (``None``: none), with the keys its use
+    needs (checked before any run)."""
+    from jaxmpc.loaders import read_json_table
+
+    return None if path is None else read_json_table(path, flag, required)
 
 
 def _run(args) -> int:
+    out = _precheck(args, "{name}")
     from jaxmpc.experiment import run_experiment, run_sweep
     from jaxmpc.pipeline import prepare
-    from jaxmpc.records import check_output_dir
 
     config = _load(args)
-    out = check_output_dir(Path(args.out) if args.out else Path("runs") / config.name,
-                           force=args.force)
     if config.sweep.parameter:
         for cfg in config.sweep_configs():
             prepare(cfg)
@@ -165,20 +212,22 @@ def _run(args) -> int:
 
 
 def _study(args, reference_run=None) -> int:
+    out = _precheck(args, "{name}_study")
+    keep_from = _summary(args.keep_from, "--keep-from", ("format", "config", "variants"))
+    reference_from = _summary(args.reference_from, "--reference-from",
+                              ("perfect_model", "initial_states", "windows"))
     from jaxmpc.study import study
 
     config = _load(args)
-    out = Path(args.out) if args.out else Path("runs") / f"{config.name}_study"
     study(config, out, variants=args.variants, data_seeds=args.data_seeds,
-          keep_from=_summary(args.keep_from, "--keep-from"),
-          reference_from=_summary(args.reference_from, "--reference-from"),
+          keep_from=keep_from, reference_from=reference_from,
           reference_run=reference_run, artifact=args.artifact, resume=not args.fresh,
           plots=not args.no_plots, workers=args.workers, scheduler=args.scheduler)
     return 0
 
 
 def _list(args) -> int:
-    from jaxmpc.config import builtin_settings, describe
+    from jaxmpc.config_files import builtin_settings, describe
 
     settings = builtin_settings()
     width = max(map(len, settings))
@@ -194,7 +243,7 @@ def _new(args) -> int:
         raise ValueError(f"new: NAME must be letters, digits, '_' or '-'; got {args.name!r}")
     if folder.exists():
         raise ValueError(f"new: {str(folder)!r} already exists; choose another NAME")
-    from jaxmpc.persistence import write_text_atomic
+    from jaxmpc.atomic import write_text_atomic
 
     folder.mkdir(parents=True)
     write_text_atomic(folder / "plant.py", (TEMPLATES / "plant.py").read_text())
@@ -217,6 +266,9 @@ def main(argv: list[str] | None = None, reference_run=None) -> int:
         if args.command == "study":
             return _study(args, reference_run)
         return COMMANDS[args.command](args)
+    except BrokenPipeError:  # the reader went away (`jaxmpc list | head`): nothing to say
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt:
         print("jaxmpc: interrupted", file=sys.stderr)
         return 130
@@ -224,7 +276,7 @@ def main(argv: list[str] | None = None, reference_run=None) -> int:
         if getattr(args, "debug", False):
             raise
         kind = "" if isinstance(err, ValueError) else f"{type(err).__name__}: "
-        message = " ".join(str(err).split()) or type(err).__name__
+        message = _as_flags(" ".join(str(err).split())) or type(err).__name__
         print(f"jaxmpc: error: {kind}{message} (--debug shows the traceback)",
               file=sys.stderr)
         return 2

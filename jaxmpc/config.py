@@ -34,12 +34,20 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import tomllib
 import typing
 from pathlib import Path
 
 
 from jaxmpc._checks import path_name
+from jaxmpc.config_files import (  # noqa: F401  (the config's file side, re-exported)
+    BUILTIN_DIR,
+    builtin_settings,
+    config_chain,
+    config_path,
+    describe,
+    merge,
+    read_config_table,
+)
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.excitation import Excitation
 from jaxmpc.features import MomentFeatures
@@ -87,9 +95,10 @@ SECTIONS = {
 @dataclasses.dataclass(frozen=True, eq=False)
 class ExperimentConfig:
     """A validated experiment: each field is the library value its section builds (see the
-    module docstring). ``source`` is the table it was read from and ``base_dir`` the config
-    file's folder (relative factory paths start there). Build with :func:`config_from_dict`
-    or :func:`load_config`."""
+    module docstring). ``source`` is the table it was read from, ``base_dir`` the config
+    file's folder (relative factory paths of a table built in Python start there) and
+    ``files`` the config files read (the file and its ``base`` chain). Build with
+    :func:`config_from_dict` or :func:`load_config`."""
 
     name: str
     plant: PlantRef
@@ -106,12 +115,21 @@ class ExperimentConfig:
     study: StudyConfig
     source: dict
     base_dir: str = "."
+    files: tuple[str, ...] = ()
 
     def __post_init__(self):
         if self.controller.search.needs_gradient and not self.surrogate.surrogate.differentiable:
             raise ValueError(f"controller.search.solver = {self.controller.search.solver!r} "
                              f"needs a differentiable surrogate; surrogate.kind = "
                              f"{self.surrogate.kind!r} is not")
+
+    def input_files(self) -> list[Path]:
+        """Every file this config reads: its config files and its factory files (absolute);
+        an output folder may not be or contain any of them (:mod:`jaxmpc.outputs`)."""
+        factories = [ref.factory.rpartition(":")[0] for ref in (self.plant, self.cost)
+                     if ref.factory.rpartition(":")[0].endswith(".py")]
+        return [Path(f).resolve() for f in self.files] + [
+            (Path(self.base_dir) / f).resolve() for f in factories]
 
     def to_dict(self) -> dict:
         """The config as read (a TOML-shaped table), with its name."""
@@ -132,7 +150,7 @@ class ExperimentConfig:
         data = self.to_dict()
         for parameter, value in changes.items():
             set_dotted(data, parameter, value)
-        return config_from_dict(data, self.base_dir)
+        return config_from_dict(data, self.base_dir, self.files)
 
     def sweep_configs(self) -> list["ExperimentConfig"]:
         """One config per sweep value (named ``<name>_<key>=<value>``), without the sweep."""
@@ -144,7 +162,7 @@ class ExperimentConfig:
             data = self.with_value(sw.parameter, value).to_dict()
             data.pop("sweep", None)
             data["name"] = f"{self.name}_{key}={label}"
-            configs.append(config_from_dict(data, self.base_dir))
+            configs.append(config_from_dict(data, self.base_dir, self.files))
         return configs
 
 
@@ -183,8 +201,10 @@ def _surrogate(table, features_inject) -> SurrogateChoice:
     return SurrogateChoice(kind, settings)
 
 
-def config_from_dict(data: dict, base_dir: str | Path = ".") -> ExperimentConfig:
-    """Validate a nested dict (as read from TOML) into an :class:`ExperimentConfig`.
+def config_from_dict(data: dict, base_dir: str | Path = ".",
+                     files=()) -> ExperimentConfig:
+    """Validate a nested dict (as read from TOML) into an :class:`ExperimentConfig`
+    (``files``: the config files it was read from, if any).
 
     Raises:
         ValueError: an unknown section or key, or a bad value, naming ``section.key``.
@@ -204,7 +224,8 @@ def config_from_dict(data: dict, base_dir: str | Path = ".") -> ExperimentConfig
     surrogate = _surrogate(data.get("surrogate", {}), inject)
     source = {k: copy.deepcopy(v) for k, v in data.items() if k != "name"}
     return ExperimentConfig(name=name, surrogate=surrogate, controller=controller,
-                            source=source, base_dir=str(base_dir), **built)
+                            source=source, base_dir=str(base_dir),
+                            files=tuple(map(str, files)), **built)
 
 
 #: Config format 1 (the tables recorded by study format 1, before ``[iterate.check]`` and
@@ -241,109 +262,15 @@ def upgrade_recorded(data: dict) -> dict:
     return data
 
 
-#: The folder of the built-in settings: package data in an installed wheel, the checkout's
-#: ``configs/`` in an editable install (the same files).
-_PACKAGED = Path(__file__).resolve().parent / "configs"
-BUILTIN_DIR = _PACKAGED if _PACKAGED.is_dir() else Path(__file__).resolve().parent.parent / "configs"
-
-
-def builtin_settings() -> dict[str, Path]:
-    """``{name: path}`` of the built-in settings (``jaxmpc run NAME``, ``jaxmpc list``)."""
-    return {path.stem: path for path in sorted(BUILTIN_DIR.glob("*.toml"))}
-
-
-def describe(path: str | Path) -> str:
-    """A config file's one-line description: its first comment line."""
-    for line in Path(path).read_text().splitlines():
-        if line.startswith("#"):
-            return line.lstrip("# ").strip()
-        if line.strip():
-            break
-    return ""
-
-
-def config_path(name_or_path: str | Path) -> Path:
-    """The file of ``name_or_path``: an existing path, else a built-in setting's name
-    (``"paper_dof2"``); ``ValueError`` naming both when it is neither."""
-    path = Path(name_or_path)
-    if path.is_file():
-        return path
-    builtin = builtin_settings()
-    if str(name_or_path) in builtin:
-        return builtin[str(name_or_path)]
-    raise ValueError(f"config file not found: {str(name_or_path)!r}, and no built-in setting of "
-                     f"that name (built-in: {', '.join(builtin)}; `jaxmpc list`)")
-
-
-#: A table an override replaces whole instead of merging into: a study's variants are a set
-#: of named runs, so that an override file names exactly the runs its study made.
-REPLACED_TABLES = (("study", "variants"),)
-
-
-def merge(base: dict, override: dict, path: tuple = ()) -> dict:
-    """``override`` laid over ``base``: tables merge key by key (except
-    :data:`REPLACED_TABLES`), any other value replaces the base's."""
-    merged = copy.deepcopy(base)
-    for key, value in override.items():
-        here = path + (key,)
-        if (isinstance(value, dict) and isinstance(merged.get(key), dict)
-                and here not in REPLACED_TABLES):
-            merged[key] = merge(merged[key], value, here)
-        else:
-            merged[key] = copy.deepcopy(value)
-    return merged
-
-
-def read_config_table(path: str | Path, _seen: tuple[Path, ...] = ()) -> dict:
-    """The TOML table of ``path`` with its ``base`` chain resolved: ``base = "other.toml"``
-    (relative to the file's folder, or a built-in setting's name) is read first and this
-    file's keys are laid over it (:func:`merge`). ``ValueError`` naming the file for an
-    unreadable file, invalid TOML, an unknown base or a cycle."""
-    path = Path(path).resolve()
-    if path in _seen:
-        chain = " -> ".join(str(p) for p in _seen + (path,))
-        raise ValueError(f"config {str(path)!r}: its base chain is a cycle ({chain})")
-    if not path.is_file():
-        raise ValueError(f"config file not found: {str(path)!r}")
-    with path.open("rb") as handle:
-        try:
-            data = tomllib.load(handle)
-        except tomllib.TOMLDecodeError as err:
-            raise ValueError(f"config {str(path)!r} is not valid TOML: {err}") from err
-    base = data.pop("base", None)
-    if base is None:
-        return data
-    if not isinstance(base, str) or not base:
-        raise ValueError(f"config {str(path)!r}: base must be a file name or a built-in "
-                         f"setting's name; got {base!r}")
-    base_path = path.parent / base
-    if not base_path.is_file():
-        if base not in builtin_settings():
-            raise ValueError(f"config {str(path)!r}: base {base!r} is neither a file beside it "
-                             f"nor a built-in setting ({', '.join(builtin_settings())})")
-        base_path = builtin_settings()[base]
-    return merge(without_replaced_kind(read_config_table(base_path, _seen + (path,)), data),
-                 data)
-
-
-def without_replaced_kind(base: dict, override: dict) -> dict:
-    """``base`` without its ``[surrogate.<kind>]`` table when ``override`` names another kind:
-    an override with ``[surrogate] kind = "mlp"`` of a forest setting starts from the MLP's
-    defaults, not from a forest table the MLP could not read."""
-    old, new = (t.get("surrogate", {}).get("kind") for t in (base, override))
-    if new in (None, old) or old not in base.get("surrogate", {}):
-        return base
-    return {**base, "surrogate": {k: v for k, v in base["surrogate"].items() if k != old}}
-
-
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML config file, or a built-in setting by name
-    (:func:`builtin_settings`), with its ``base`` chain (:func:`read_config_table`).
-    Relative factory paths start at the file's folder. ``ValueError`` naming the file and
-    ``section.key`` for a bad config."""
+    (:func:`~jaxmpc.config_files.builtin_settings`), with its ``base`` chain
+    (:func:`~jaxmpc.config_files.config_chain`). A relative factory path starts at the folder
+    of the file that names it. ``ValueError`` naming the file and ``section.key`` for a bad
+    config."""
     path = config_path(path)
-    data = read_config_table(path)
+    data, files = config_chain(path)
     try:
-        return config_from_dict(data, path.resolve().parent)
+        return config_from_dict(data, path.resolve().parent, files=files)
     except ValueError as err:
         raise ValueError(f"{path.name}: {err}") from err

@@ -27,6 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._checks import INFINITE_OK
+
 
 class Consistency(NamedTuple):
     """Traced numbers of the consistency guard (changing them does not recompile).
@@ -63,7 +65,8 @@ class ConsistencySettings:
         consistency_smoothing: weight of the newest gap in the average, in (0, 1].
     """
 
-    consistency_threshold: float = float("inf")
+    consistency_threshold: float = dataclasses.field(default=float("inf"),
+                                                     metadata=INFINITE_OK)
     consistency_shrink: float = 0.5
     consistency_min_radius: float = 0.05
     consistency_smoothing: float = 0.1

@@ -13,9 +13,10 @@ from pathlib import Path
 import jax
 
 from jaxmpc.config import ExperimentConfig
-from jaxmpc.persistence import atomic_folder
+from jaxmpc.outputs import check_output_folder, folder_names, output_lock
+from jaxmpc.atomic import atomic_folder
 from jaxmpc.pipeline import FittedSurrogate, LearningData, Setup, evaluate, prepare, train
-from jaxmpc.records import check_output_dir, run_metrics, write_run
+from jaxmpc.records import run_metrics, write_run
 
 
 def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
@@ -29,9 +30,17 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
     learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings.
     ``force``: replace an ``out_dir`` that already holds files (otherwise a ``ValueError``,
     before any work). Returns the metrics dict."""
+    inputs = (config.config if isinstance(config, Setup) else config).input_files()
+    out = check_output_folder(out_dir, inputs, replace=force)  # before any work
     setup = config if isinstance(config, Setup) else prepare(config)
     config = setup.config
-    out = check_output_dir(out_dir, force=force)
+    with output_lock(out):
+        return _run_and_write(setup, out, progress, plots, data, fitted)
+
+
+def _run_and_write(setup: Setup, out: Path, progress: bool, plots: bool,
+                   data: LearningData | None, fitted: FittedSurrogate | None) -> dict:
+    config = setup.config
     log = print if progress else (lambda *a, **k: None)
     if fitted is None:
         log(f"fitting {setup.surrogate.name} {config.surrogate.settings} ...")
@@ -70,11 +79,12 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
     where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``.
     The whole sweep is one atomic folder: it replaces ``out_dir`` (with ``force``) only when
     every run is complete, so no earlier sub-run survives in it."""
-    out = check_output_dir(out_dir, force=force)
+    out = check_output_folder(out_dir, config.input_files(), replace=force)
     configs = config.sweep_configs()
+    folders = folder_names([cfg.name for cfg in configs], f"sweep {config.sweep.parameter}")
     setups = [prepare(cfg) for cfg in configs]  # every value checked before any run
     results, data, fitted, previous = [], None, None, None
-    with atomic_folder(out) as folder:
+    with output_lock(out), atomic_folder(out) as folder:
         for setup in setups:
             cfg = setup.config
             # Iterative learning makes the data depend on the whole config: nothing reused.
@@ -84,8 +94,8 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
             trained = train(setup, data=data if same_data else None,
                             fitted=fitted if same_fit else None, progress=progress)
             data, fitted = trained.data, trained.fitted
-            results.append(run_experiment(setup, folder / cfg.name, progress, plots, data,
-                                          fitted))
+            results.append(run_experiment(setup, folder / folders[cfg.name], progress, plots,
+                                          data, fitted))
             previous = cfg
         sw = config.sweep
         summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],

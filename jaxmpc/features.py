@@ -22,7 +22,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from jaxmpc._checks import positive_int
+from jaxmpc._checks import MAX_RUN_SAMPLES, capped_int, positive_int
 
 
 def check_moment_settings(horizon: int, n_moments: int, smoothing: int,
@@ -119,6 +119,7 @@ class MomentFeatures:
     n_subwindows: int = 1
 
     def __post_init__(self):
+        capped_int(self.horizon, "horizon", MAX_RUN_SAMPLES, minimum=1)
         check_moment_settings(self.horizon, self.n_moments, self.smoothing, self.n_subwindows)
 
     def __call__(self, s):

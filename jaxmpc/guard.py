@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._checks import INFINITE_OK
 from jaxmpc.consistency import Consistency, ConsistencySettings
 
 
@@ -79,13 +80,13 @@ class GuardSettings(ConsistencySettings):
             trusted input.
     """
 
-    drift_threshold: float = float("inf")
+    drift_threshold: float = dataclasses.field(default=float("inf"), metadata=INFINITE_OK)
     fallback: tuple[float, ...] = ()
 
     def __post_init__(self):
         super().__post_init__()
-        if not self.drift_threshold >= 0:
-            raise ValueError(f"drift_threshold must be >= 0; got {self.drift_threshold!r}")
+        if not self.drift_threshold > 0:
+            raise ValueError(f"drift_threshold must be > 0; got {self.drift_threshold!r}")
         if not all(np.isfinite(v) for v in self.fallback):
             raise ValueError(f"fallback must be finite; got {self.fallback!r}")
 

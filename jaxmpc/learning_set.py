@@ -21,7 +21,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_signal, positive_int
+from jaxmpc._checks import MAX_BLOCKS, as_signal, capped_int, positive_int
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.features import MomentFeatures, check_moment_settings, moment_features
 
@@ -146,7 +146,7 @@ class LearningSettings:
         positive_int(self.split_seed, "split_seed", minimum=0)
         if self.split not in SPLITS:
             raise ValueError(f"split must be one of {sorted(SPLITS)}; got {self.split!r}")
-        positive_int(self.n_blocks, "n_blocks", minimum=2)
+        capped_int(self.n_blocks, "n_blocks", MAX_BLOCKS, minimum=2)
 
     def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
         """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""

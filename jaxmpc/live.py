@@ -30,6 +30,7 @@ from jaxmpc.consistency import initial_trust
 from jaxmpc.controller import Controller
 from jaxmpc.costs import check_cost
 from jaxmpc.guard import Guard
+from jaxmpc.loaders import MAX_ARRAY_BYTES, read_npz
 from jaxmpc.receding_horizon import PlanState, receding_horizon_step
 
 
@@ -47,19 +48,29 @@ def load_recording(path: str | Path, y_columns: Sequence[str], u_columns: Sequen
         raise ValueError(f"recording not found: {str(path)!r}")
     names = list(y_columns) + list(u_columns)
     if path.suffix == ".npz":
-        with np.load(path) as data:
-            missing = [n for n in names if n not in data.files]
-            if missing:
-                raise ValueError(f"{path.name}: missing column(s) {missing}; has {data.files}")
-            columns = {}
-            for n in names:
-                raw = data[n]
-                if raw.dtype.kind not in "biuf":
-                    raise ValueError(f"{path.name}: column {n!r} is not numeric (dtype "
-                                     f"{raw.dtype})")
-                columns[n] = np.asarray(raw, dtype=float)
+        data = read_npz(path, "recording")  # sizes checked from the headers, no pickle
+        missing = [n for n in names if n not in data]
+        if missing:
+            raise ValueError(f"{path.name}: missing column(s) {missing}; has {sorted(data)}")
+        columns = {}
+        for n in names:
+            raw = data[n]
+            if raw.dtype.kind not in "biuf":
+                raise ValueError(f"{path.name}: column {n!r} is not numeric (dtype "
+                                 f"{raw.dtype})")
+            columns[n] = np.asarray(raw, dtype=float)
+        if any(c.shape[0] == 0 if c.ndim else True for c in columns.values()):
+            raise ValueError(f"{path.name}: needs at least one data row (a column is empty "
+                             f"or not an array of samples)")
     else:
-        lines = path.read_text().strip().splitlines()
+        if path.stat().st_size > MAX_ARRAY_BYTES:
+            raise ValueError(f"{path.name}: {path.stat().st_size} bytes is more than the cap "
+                             f"of {MAX_ARRAY_BYTES} for a CSV recording")
+        try:
+            lines = path.read_bytes().decode("utf-8").strip().splitlines()
+        except UnicodeDecodeError as err:
+            raise ValueError(f"{path.name}: a CSV recording must be UTF-8 text ({err.reason} "
+                             f"at byte {err.start})") from err
         if len(lines) < 2:
             raise ValueError(f"{path.name}: needs a header row and at least one data row")
         header = [h.strip() for h in lines[0].split(",")]

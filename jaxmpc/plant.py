@@ -23,7 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_box, positive_int
+from jaxmpc._checks import as_box, positive_int, positive_number
 
 # Status codes of a plant step, kept per scenario inside jit (diffrax's RESULTS collapsed to two).
 PLANT_OK = 0
@@ -164,6 +164,9 @@ def vector_field_plant(
     """
     if integrator not in INTEGRATORS:
         raise ValueError(f"integrator must be one of {INTEGRATORS}; got {integrator!r}")
+    positive_number(rtol, "rtol")
+    positive_number(atol, "atol")
+    positive_int(max_steps, "max_steps")
     if integrator == "auto":
         if fixed_steps is not None:
             raise ValueError("integrator='auto' chooses an adaptive integrator; it takes no "

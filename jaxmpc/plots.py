@@ -10,7 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from jaxmpc.persistence import save_figure
+from jaxmpc.atomic import save_figure
 
 
 def plot_learning_data(y, u, tau: float, path: Path, max_samples: int = 10_000) -> None:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import jax
@@ -100,25 +99,6 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
             "surrogate": {"kind": fitted.kind.name,
                           **dataclasses.asdict(config.surrogate.settings)}})),
     }
-
-
-def check_output_dir(out_dir: str | Path, force: bool = False) -> Path:
-    """``out_dir`` as a path whose parent is writable (created if missing); ``ValueError``
-    if it is a file, not writable, or (with ``force=False``) already holds a run."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a file, not a folder")
-    if out.exists() and not force and any(out.iterdir()):
-        raise ValueError(f"--out {str(out)!r} already holds files; pass --force to replace "
-                         f"it")
-    parent = out.resolve().parent
-    try:
-        parent.mkdir(parents=True, exist_ok=True)
-    except OSError as err:
-        raise ValueError(f"--out {str(out)!r}: cannot create {str(parent)!r} ({err})") from err
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ValueError(f"--out {str(out)!r}: {str(parent)!r} is not writable")
-    return out
 
 
 def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:

@@ -19,6 +19,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from jaxmpc._checks import INFINITE_OK
 from jaxmpc.costs import BUILTIN_COSTS, Cost, check_cost, with_output_bounds
 from jaxmpc.plant import PlantSpec
 from jaxmpc.plants import BUILTIN_PLANTS, PLANT_FAMILIES
@@ -46,13 +47,14 @@ def resolve_factory(reference: str, where: str, base_dir: str | Path | None = No
         sys.modules[unique] = module  # dataclasses and pickling look the module up
         try:
             spec.loader.exec_module(module)
-        except Exception as err:
-            raise ValueError(f"{where}: importing {str(path)!r} failed: {err!r}") from err
+        except (Exception, SystemExit) as err:  # a user's file: any failure, an exit too
+            raise ValueError(f"{where} {reference!r}: importing {str(path)!r} failed: "
+                             f"{err!r}") from err
     else:
         try:
             module = importlib.import_module(module_name)
-        except Exception as err:
-            raise ValueError(f"{where}: cannot import module {module_name!r} "
+        except (Exception, SystemExit) as err:
+            raise ValueError(f"{where} {reference!r}: cannot import module {module_name!r} "
                              f"({err!r})") from err
     function = getattr(module, attribute, None)
     if not callable(function):
@@ -60,7 +62,9 @@ def resolve_factory(reference: str, where: str, base_dir: str | Path | None = No
     return function
 
 
-def _call(factory: Callable, options: dict, where: str):
+def _call(factory: Callable, options: dict, where: str, reference: str):
+    """``factory(**options)``; any exception it raises (or a ``SystemExit``) becomes one
+    ``ValueError`` naming ``reference``, the factory string or built-in name."""
     try:
         inspect.signature(factory).bind(**options)
     except TypeError as err:
@@ -68,7 +72,12 @@ def _call(factory: Callable, options: dict, where: str):
                          f"{getattr(factory, '__name__', factory)!r}: {err}") from err
     except ValueError:  # no signature (a builtin): let the call tell
         pass
-    return factory(**options)
+    try:
+        return factory(**options)
+    except ValueError:
+        raise
+    except (Exception, SystemExit) as err:  # a user's factory: any failure, named
+        raise ValueError(f"{where} factory {reference!r} raised {err!r}") from err
 
 
 def _pick(name: str, factory: str, builtins: dict, where: str, base_dir) -> Callable:
@@ -107,7 +116,7 @@ class PlantRef:
         factory = _pick(self.name, self.factory, BUILTIN_PLANTS, "plant", base_dir)
         where = f"plant {self.name or self.factory!r}"
         try:
-            made = _call(factory, self.options, "plant")
+            made = _call(factory, self.options, "plant", self.name or self.factory)
         except ValueError as err:
             raise ValueError(f"{where}: {err}") from err
         return PlantSpec.of(made, f"plant.factory {self.factory!r}" if self.factory
@@ -128,9 +137,10 @@ class CostRef:
             ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar`` (lower is better).
             It runs that code, as an import does.
         options: keyword arguments of the cost's factory.
-        output_lo: soft lower bound per output (empty: none). Constraint: one value per
-            output, with ``output_hi``.
-        output_hi: soft upper bound per output (empty: none).
+        output_lo: soft lower bound per output (empty: none; ``-inf``: none on that
+            output). Constraint: one value per output, with ``output_hi``; not ``+inf``.
+        output_hi: soft upper bound per output (empty: none; ``inf``: none on that output).
+            Constraint: ``>= output_lo``; not ``-inf``.
         bound_weight: weight of the squared bound violation added to the cost. Constraint:
             >= 0.
     """
@@ -138,9 +148,19 @@ class CostRef:
     name: str = ""
     factory: str = ""
     options: dict = dataclasses.field(default_factory=dict)
-    output_lo: tuple[float, ...] = ()
-    output_hi: tuple[float, ...] = ()
+    output_lo: tuple[float, ...] = dataclasses.field(default=(), metadata=INFINITE_OK)
+    output_hi: tuple[float, ...] = dataclasses.field(default=(), metadata=INFINITE_OK)
     bound_weight: float = 100.0
+
+    def __post_init__(self):
+        lo, hi = self.output_lo, self.output_hi
+        if any(v == float("inf") for v in lo) or any(v == -float("inf") for v in hi):
+            raise ValueError(f"output_lo may not be +inf nor output_hi -inf (an infinite "
+                             f"bound is no bound on its side); got output_lo={list(lo)!r}, "
+                             f"output_hi={list(hi)!r}")
+        if lo and hi and (len(lo) != len(hi) or any(a > b for a, b in zip(lo, hi))):
+            raise ValueError(f"output_lo and output_hi must have one value per output with "
+                             f"lo <= hi; got {list(lo)!r}, {list(hi)!r}")
 
     def build(self, horizon: int, n_y: int, n_u: int,
               base_dir: str | Path | None = None) -> Cost:
@@ -150,7 +170,7 @@ class CostRef:
         factory = _pick(name, self.factory, BUILTIN_COSTS, "cost", base_dir)
         where = f"cost {name or self.factory!r}"
         try:
-            cost = _call(factory, self.options, "cost")
+            cost = _call(factory, self.options, "cost", name or self.factory)
             if not callable(cost):
                 raise ValueError(f"the factory must return a cost function "
                                  f"cost(y_future, u_future); got {cost!r}")

@@ -9,6 +9,7 @@ arrays the batched loop takes, and :func:`run_closed_loop` runs them for a prepa
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import NamedTuple
 
@@ -16,7 +17,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import finite_box, finite_positive, positive_int
+from jaxmpc._checks import (
+    MAX_CPU_DEVICES,
+    MAX_SCENARIOS,
+    capped_int,
+    finite_box,
+    finite_positive,
+    positive_int,
+)
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
     batched_closed_loop,
@@ -88,14 +96,20 @@ class ClosedLoopConfig:
             positive_int(seed, f"seeds[{i}]", minimum=0)
         finite_box(self.state_lo, "state_lo")
         finite_box(self.state_hi, "state_hi")
-        positive_int(self.cpu_devices, "cpu_devices", minimum=0)
+        capped_int(self.cpu_devices, "cpu_devices", MAX_CPU_DEVICES)
         positive_int(self.device_batch, "device_batch", minimum=0)
-        positive_int(self.n_random_states, "n_random_states", minimum=0)
+        capped_int(self.n_random_states, "n_random_states", MAX_SCENARIOS)
         if self.state_seed is not None:
             positive_int(self.state_seed, "state_seed", minimum=0)
         positive_int(self.chunk_size, "chunk_size", minimum=0)
         for i, n in enumerate(self.state_grid):
-            positive_int(n, f"state_grid[{i}]")
+            capped_int(n, f"state_grid[{i}]", MAX_SCENARIOS, minimum=1)
+        n_states = (len(self.initial_states) + math.prod(self.state_grid or (0,))
+                    + self.n_random_states)
+        if n_states * len(self.scenario_seeds()) > MAX_SCENARIOS:
+            raise ValueError(f"{n_states:,} initial states x {len(self.scenario_seeds())} "
+                             f"seed(s) is more than the cap of {MAX_SCENARIOS:,} scenarios "
+                             f"(initial_states, state_grid, n_random_states, seeds)")
         for window in self.windows:
             if len(window) != 2 or not window[0] < window[1]:
                 raise ValueError(f"windows must be [start, end] pairs with start < end; "

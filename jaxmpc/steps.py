@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, Callable, NamedTuple
 
 import jax
@@ -19,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from tqdm.auto import tqdm
 
+from jaxmpc._checks import MAX_RUN_SAMPLES
 from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
@@ -68,6 +70,7 @@ def prepare(config: ExperimentConfig) -> Setup:
     if config.excitation.n_samples < 2 * horizon + 1:
         raise ValueError(f"excitation.n_samples = {config.excitation.n_samples} is too short "
                          f"for horizon N = {horizon}: need at least 2N + 1 = {2 * horizon + 1}")
+    check_training_windows(config)
     closed_loop_checks(config.closed_loop, spec, horizon, "closed_loop")
     try:
         config.guard.check(plant.n_u, plant.u_lo, plant.u_hi)
@@ -89,11 +92,33 @@ def prepare(config: ExperimentConfig) -> Setup:
     return Setup(config, spec, cost, config.surrogate.surrogate)
 
 
+def check_training_windows(config: ExperimentConfig) -> None:
+    """``ValueError`` naming the settings unless the excitation record leaves training and
+    test windows after the split, from the settings alone (before any data): the split is
+    made on the decision indices the record will have (a long record, whose blocks are
+    each longer than the gaps, is let through without building them)."""
+    n_samples, horizon = config.excitation.n_samples, config.features.horizon
+    learning = config.learning
+    n_windows = -(-(n_samples - 2 * horizon) // learning.stride)
+    if n_windows < 2:
+        raise ValueError(f"learning.stride = {learning.stride} leaves {max(n_windows, 0)} "
+                         f"window(s) of the {n_samples} excitation samples (horizon "
+                         f"{horizon}): need at least 2; lower the stride")
+    block_span = n_samples / learning.n_blocks
+    if n_windows > 2_000_000 and block_span > 8 * horizon:
+        return  # every block outlasts the gaps of 3N either side: rows are left
+    learning.split_rows(SimpleNamespace(decision_index=np.arange(
+        horizon, n_samples - horizon, learning.stride)), horizon)
+
+
 def closed_loop_checks(scenarios: ClosedLoopConfig, spec: PlantSpec, horizon: int,
                        section: str) -> None:
     """Raise ``ValueError`` naming ``section.*`` unless the scenarios fit the plant and run
     past the warm-up of ``horizon`` samples."""
     n_steps = int(round(scenarios.t_final / spec.plant.tau))
+    if n_steps > MAX_RUN_SAMPLES:
+        raise ValueError(f"{section}.t_final = {scenarios.t_final} is {n_steps:,} samples of "
+                         f"tau = {spec.plant.tau}: more than the cap of {MAX_RUN_SAMPLES:,}")
     if n_steps <= horizon:
         raise ValueError(f"{section}.t_final = {scenarios.t_final} is {n_steps} samples of "
                          f"tau = {spec.plant.tau}: no longer than the warm-up of the horizon "

@@ -21,16 +21,21 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import re
 from pathlib import Path
 
 from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, prepare
-from jaxmpc.records import check_output_dir
-from jaxmpc.persistence import write_bytes_atomic, write_text_atomic
-from jaxmpc.study_cluster import check_workers, study_client
+from jaxmpc.outputs import (
+    check_inside,
+    check_output_file,
+    check_output_folder,
+    folder_names,
+    output_lock,
+)
+from jaxmpc.atomic import write_bytes_atomic, write_text_atomic
+from jaxmpc.study_cluster import check_scheduler, check_workers, study_client
 from jaxmpc.study_family import family_config, family_summary, family_table
 from jaxmpc.study_report import (
     STUDY_FORMAT,
@@ -69,11 +74,7 @@ def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> Experi
     for key in ("state_grid", "seeds"):
         closed.pop(key, None)
     data["name"] = f"{config.name}_seed{data_seed}"
-    return config_from_dict(data, config.base_dir)
-
-
-def _slug(name: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.=-]+", "_", name).strip("_") or "variant"
+    return config_from_dict(data, config.base_dir, config.files)
 
 
 def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
@@ -83,6 +84,7 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
     study = config.study
     if not study.data_seeds:
         raise ValueError("study.data_seeds is empty: the config has no [study]")
+    folder_names(study.variants, "study.variants")  # two variants, one folder: an error
     setups = {}
     for name, overrides in study.variants.items():
         try:
@@ -105,8 +107,11 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
 
 
 def _run_path(out: Path, variant: str, seed: int) -> Path:
-    """Where the run of ``variant`` on ``seed`` lands in a study's folder."""
-    return out / _slug(variant) / f"seed_{seed}"
+    """Where the run of ``variant`` on ``seed`` lands in a study's folder
+    (:func:`jaxmpc.outputs.folder_name` of the variant; checked to lie inside ``out``)."""
+    path = out / folder_names([variant], "study.variants")[variant] / f"seed_{seed}"
+    check_inside(path, out, f"the run of variant {variant!r}, data seed {seed},")
+    return path
 
 
 def _reuse(path: Path, setup: Setup) -> dict | None:
@@ -185,7 +190,12 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
         setups = study_setups(config)  # everything checked before the first run
     setups = {(name, seed): setups[name, seed] for name in config.study.variants
               for seed in config.study.data_seeds}
-    out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
+    out = check_output_folder(out_dir, config.input_files(), resume=True)
+    with output_lock(out):
+        return _run_study(config, family, setups, out, progress, resume, plots, client)
+
+
+def _run_study(config, family, setups, out: Path, progress, resume, plots, client) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     runs, todo = {}, {}
     for (name, seed), setup in setups.items():
@@ -203,7 +213,7 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
                                               force=True)
     elif todo:
         futures = {key: client.submit(run_task, setup.config.to_dict(), setup.config.base_dir,
-                                      str(path.resolve()), key=f"{_slug(key[0])}-seed-{key[1]}",
+                                      str(path.resolve()), key=f"{path.parent.name}-seed-{key[1]}",
                                       pure=False)
                    for key, (setup, path) in todo.items()}
         if progress:
@@ -262,14 +272,25 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
 
     Everything is checked before the first run (``ValueError`` naming the option)."""
     check_workers(workers)
+    check_scheduler(scheduler)
     if data_seeds:
         try:
             config = config.with_value("study.data_seeds", list(data_seeds))
         except ValueError as err:
             raise ValueError(f"--data-seeds: {err}") from err
     config, family = family_config(config)  # a family: its members are variants
+    out = check_output_folder(out_dir, config.input_files(), resume=True)
+    if artifact is not None:
+        for written in (Path(artifact), Path(artifact).with_suffix(".png")):
+            check_output_file(written, config.input_files(), "artifact")
     setups = study_setups(config)  # every run checked before the first, once
-    out = check_output_dir(out_dir, force=True)  # a study resumes into its folder
+    with output_lock(out):  # a second study on this folder is refused while this runs
+        return _study_in(config, family, setups, out, variants, keep_from, reference_from,
+                         reference_run, artifact, resume, plots, progress, workers, scheduler)
+
+
+def _study_in(config, family, setups, out, variants, keep_from, reference_from,
+              reference_run, artifact, resume, plots, progress, workers, scheduler) -> dict:
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
@@ -283,7 +304,9 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
               if name not in kept}
     if to_run:
         distributed = workers is not None or scheduler is not None
-        client = study_client(workers, scheduler) if distributed else None
+        n_runs = len(to_run) * len(config.study.data_seeds)
+        client = (study_client(min(workers, n_runs) if workers else None, scheduler)
+                  if distributed else None)
         try:
             summary = run_study(config.with_value("study.variants", to_run), out,
                                 progress=progress, resume=resume, plots=False, client=client,

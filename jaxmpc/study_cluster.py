@@ -4,17 +4,47 @@ a task whose worker dies is run again on another (``tests/test_study_cluster.py`
 
 from __future__ import annotations
 
-__all__ = ["check_workers", "study_client"]
+import os
+
+__all__ = ["check_workers", "check_scheduler", "max_workers", "study_client"]
+
+
+#: Local worker processes per core at most: each is a whole JAX process running a whole
+#: pipeline, so more than a few per core only thrash (and each holds its own memory).
+WORKERS_PER_CORE = 4
+
+#: Seconds a study waits to reach a scheduler before it reports it unreachable.
+CONNECT_TIMEOUT_S = 5
+
+
+def max_workers() -> int:
+    """The cap on local workers: :data:`WORKERS_PER_CORE` per core this process may use."""
+    return WORKERS_PER_CORE * len(os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity")
+                                  else range(os.cpu_count() or 1))
 
 
 def check_workers(workers, required: bool = False) -> None:
-    """``ValueError`` unless ``workers`` is an integer >= 1 (or ``None``, when not
-    ``required``)."""
+    """``ValueError`` unless ``workers`` is an integer in ``[1, max_workers()]`` (or
+    ``None``, when not ``required``)."""
     if workers is None and not required:
         return
     if workers is None or isinstance(workers, bool) or not isinstance(workers, int) \
             or workers < 1:
-        raise ValueError(f"--workers must be an integer >= 1; got {workers!r}")
+        raise ValueError(f"workers must be an integer >= 1; got {workers!r}")
+    if workers > max_workers():
+        raise ValueError(f"workers = {workers:,} is more than the cap of {max_workers()} "
+                         f"({WORKERS_PER_CORE} per core of this machine)")
+
+
+def check_scheduler(scheduler) -> None:
+    """``ValueError`` unless ``scheduler`` is ``None`` or an address ``host:port`` or
+    ``tcp://host:port``."""
+    if scheduler is None:
+        return
+    if not isinstance(scheduler, str) or ":" not in scheduler.strip() \
+            or not scheduler.strip().rpartition(":")[2].isdigit():
+        raise ValueError(f"scheduler must be a Dask scheduler address such as "
+                         f"'tcp://host:8786'; got {scheduler!r}")
 
 
 def _keep_malloc_defaults() -> None:
@@ -39,8 +69,13 @@ def study_client(workers: int | None = None, scheduler: str | None = None):
     except ImportError as err:
         raise ValueError("--workers / --scheduler need Dask's distributed scheduler: "
                          "pip install 'jaxmpc[cluster]'") from err
-    if scheduler:
-        return Client(scheduler)
+    if scheduler is not None:
+        check_scheduler(scheduler)
+        try:
+            return Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, TimeoutError) as err:
+            raise ValueError(f"scheduler {scheduler!r} cannot be reached within "
+                             f"{CONNECT_TIMEOUT_S} s ({err})") from err
     check_workers(workers, required=True)
     _keep_malloc_defaults()
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,

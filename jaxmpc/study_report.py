@@ -15,7 +15,7 @@ import numpy as np
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.diagnostics import window_key, window_label
 from jaxmpc.iterate import RoundRecord
-from jaxmpc.persistence import save_figure
+from jaxmpc.atomic import save_figure
 
 #: 2: configs of format 2 (``[iterate.check]``, ``[learning] split``), check-run names.
 STUDY_FORMAT = 2

@@ -9,6 +9,7 @@ the field's annotation, building a dataclass-typed field from a sub-table, and n
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 
@@ -22,8 +23,10 @@ def strip_optional(annotation):
     return annotation
 
 
-def coerce_value(value, annotation, where: str):
-    """Check / convert one TOML value against a dataclass field annotation."""
+def coerce_value(value, annotation, where: str, infinite_ok: bool = False):
+    """Check / convert one TOML value against a dataclass field annotation. A float is
+    refused when it is NaN, or infinite unless ``infinite_ok`` (a threshold whose ``inf``
+    means off, :data:`jaxmpc._checks.INFINITE_OK`)."""
     annotation = strip_optional(annotation)
     origin = typing.get_origin(annotation)
     if annotation is dict:
@@ -37,6 +40,8 @@ def coerce_value(value, annotation, where: str):
     if annotation is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ValueError(f"{where} must be a number; got {value!r}")
+        if math.isnan(value) or (math.isinf(value) and not infinite_ok):
+            raise ValueError(f"{where} must be finite; got {value!r}")
         return float(value)
     if annotation is int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -52,7 +57,8 @@ def coerce_value(value, annotation, where: str):
         if not isinstance(value, (list, tuple)):
             raise ValueError(f"{where} must be a list; got {value!r}")
         (item,) = [a for a in typing.get_args(annotation) if a is not Ellipsis]
-        return tuple(coerce_value(v, item, f"{where}[{i}]") for i, v in enumerate(value))
+        return tuple(coerce_value(v, item, f"{where}[{i}]", infinite_ok)
+                     for i, v in enumerate(value))
     raise TypeError(f"unsupported annotation {annotation!r} for {where}")
 
 
@@ -75,12 +81,14 @@ def build_from_table(cls, table, where: str, inject: dict | None = None):
     if unknown:
         raise ValueError(f"unknown key(s) {unknown} in [{where}]; known keys: {sorted(fields)}")
     kwargs = dict(given)
+    metadata = {f.name: f.metadata for f in dataclasses.fields(cls)}
     for key, value in table.items():
         hint = strip_optional(hints[key])
         if dataclasses.is_dataclass(hint):
             kwargs[key] = build_from_table(hint, value, f"{where}.{key}", inject)
         else:
-            kwargs[key] = coerce_value(value, hint, f"{where}.{key}")
+            kwargs[key] = coerce_value(value, hint, f"{where}.{key}",
+                                       metadata[key].get("infinite_ok", False))
     for f in dataclasses.fields(cls):  # nested dataclasses the table leaves out
         hint = strip_optional(hints[f.name])
         if f.name not in kwargs and hint in inject:

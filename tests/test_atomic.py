@@ -11,12 +11,12 @@ from pathlib import Path
 
 import pytest
 
-from jaxmpc.persistence import atomic_folder, sweep_stale, write_text_atomic
+from jaxmpc.atomic import atomic_folder, sweep_stale, write_text_atomic
 
 WRITER = textwrap.dedent("""
     import shutil, sys, time
     from pathlib import Path
-    from jaxmpc.persistence import atomic_folder, write_atomic
+    from jaxmpc.atomic import atomic_folder, write_atomic
 
     final, point = Path(sys.argv[1]), sys.argv[2]
 

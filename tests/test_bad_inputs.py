@@ -196,14 +196,15 @@ def test_cli_short_excitation_and_bad_out_folders_fail_first(tmp_path, capsys):
 #: Inputs that once gave a traceback, a message naming no field, or were accepted silently:
 #: each is now a ValueError naming the field, before any data are generated.
 UNSAFE_INPUTS = {
-    "closed_loop.t_final = inf": ("[closed_loop]\nt_final = inf\n", r"t_final must be finite"),
-    "iterate.t_final = inf": ("[iterate]\nt_final = inf\n", r"\[iterate\] t_final must be finite"),
-    "study.t_final = inf": ("[study]\nt_final = inf\n", r"\[study\] t_final must be finite"),
+    "closed_loop.t_final = inf": ("[closed_loop]\nt_final = inf\n",
+                                  r"closed_loop.t_final must be finite"),
+    "iterate.t_final = inf": ("[iterate]\nt_final = inf\n", r"iterate.t_final must be finite"),
+    "study.t_final = inf": ("[study]\nt_final = inf\n", r"study.t_final must be finite"),
     "iterate.check.t_final = inf": ("[iterate.check]\nt_final = inf\n",
-                                    r"\[iterate.check\] t_final must be finite"),
+                                    r"iterate.check.t_final must be finite"),
     "closed_loop.state_hi with inf": (
         "[closed_loop]\nn_random_states = 3\nstate_lo = [0.0, 0.0, 0.0]\n"
-        "state_hi = [inf, 1.0, 1.0]\n", r"\[closed_loop\] state_hi must be finite"),
+        "state_hi = [inf, 1.0, 1.0]\n", r"closed_loop.state_hi\[0\] must be finite"),
     "closed_loop.seed = -1": ("[closed_loop]\nseed = -1\n", r"\[closed_loop\] seed must be"),
     "closed_loop.seeds with -1": ("[closed_loop]\nseeds = [1, -1]\n",
                                   r"\[closed_loop\] seeds\[1\] must be"),
@@ -266,7 +267,7 @@ def test_run_experiment_does_not_replace_a_folder_unless_forced(tmp_path, monkey
                         lambda *a, **k: pytest.fail("work started before the check"))
     config = config_from_dict({"name": "t", "plant": {"name": "cstr"},
                                "excitation": {"n_samples": 2500}, "features": {"horizon": 20}})
-    with pytest.raises(ValueError, match="already holds files; pass --force"):
+    with pytest.raises(ValueError, match=r"already holds files; replace it \(force\)"):
         run_experiment(config, tmp_path / "out", progress=False)
     assert (tmp_path / "out" / "mine.txt").read_text() == "keep me"
 

@@ -37,11 +37,11 @@ def test_list_shows_every_built_in_setting_with_one_line(capsys):
     (["run", "paper_dof3"], "config file not found: 'paper_dof3', and no built-in setting"),
     (["run", "paper_dof2", "--set", "excitation.n_sample=3"], r"unknown key\(s\) \['n_sample'\]"),
     (["run", "paper_dof2", "--set", "nonsense"], "--set 'nonsense': expected section.key=value"),
-    (["run", "paper_dof2", "--cpu-devices", "-1"], "--cpu-devices must be >= 0"),
+    (["run", "paper_dof2", "--cpu-devices", "-1"], "--cpu-devices must be an integer >= 0"),
     (["study", "beyond_steady", "--data-seeds", "3", "3"], "--data-seeds: .*must be distinct"),
     (["study", "beyond_steady", "--data-seeds", "-1"], r"--data-seeds: .*data_seeds\[i\]"),
     (["study", "beyond_steady", "--variants", "nope"], r"--variants: no such variant"),
-    (["study", "beyond_steady", "--keep-from", "missing.json"], "--keep-from 'missing.json'"),
+    (["study", "beyond_steady", "--keep-from", "missing.json"], "--keep-from file not found: .missing.json."),
     (["new", "a b"], "NAME must be letters"),
 ])
 def test_every_failure_is_one_line_and_exit_status_2(tmp_path, capsys, monkeypatch, argv,

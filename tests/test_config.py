@@ -101,7 +101,7 @@ def test_bad_configs_name_the_key(data, message):
         ({"closed_loop": {"initial_states": [[0.1, 0.2]]}},
          "closed_loop.initial_states must have shape"),
         ({"closed_loop": {"initial_states": [[0.1, float("nan"), 0.1]]}},
-         "closed_loop.initial_states must be finite"),
+         r"closed_loop.initial_states\[0\]\[1\] must be finite"),
         ({"closed_loop": {"t_final": 1.0}}, "closed_loop.t_final = 1.0 is 50 samples"),
         ({"closed_loop": {"state_grid": [2, 2]}}, "closed_loop.state_grid needs one count"),
         ({"guard": {"fallback": [0.1, 0.2]}}, "guard.fallback must have 1 value"),

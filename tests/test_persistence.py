@@ -62,7 +62,7 @@ def test_truncated_foreign_and_mismatched_files_are_clear_errors(saved, tmp_path
     raw = path.read_bytes()
     truncated = tmp_path / "truncated.npz"
     truncated.write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(ValueError, match="truncated or not a jaxmpc controller file"):
+    with pytest.raises(ValueError, match="truncated or not"):
         load_controller(truncated)
     foreign = tmp_path / "foreign.npz"
     np.savez(foreign, a=np.zeros(3))

@@ -156,7 +156,7 @@ def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
         for k in a:  # equal up to the last bit of float64 rounding (batch-size codegen)
             assert a[k] == (pytest.approx(b[k], rel=1e-12) if isinstance(b[k], float) else b[k])
     # Run again, the sweep is replaced whole: only with force, and no earlier sub-run stays.
-    with pytest.raises(ValueError, match="already holds files; pass --force"):
+    with pytest.raises(ValueError, match=r"already holds files; replace it \(force\)"):
         run_sweep(config, tmp_path, progress=False, plots=False)
     (tmp_path / "stale_run").mkdir()
     one = config.with_value("sweep.values", [[0, 4]])

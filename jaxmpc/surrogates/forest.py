@@ -310,7 +310,51 @@ def _from_arrays(arrays, static) -> ForestParams:
     if nodes.ndim != 3 or nodes.shape[2] != 2 or nodes.dtype != np.int32:
         raise ValueError(f"forest: nodes must be int32 of shape (K, M, 2); got {nodes.dtype} "
                          f"{nodes.shape}")
+    check_node_table(arrays, depth)
     return ForestParams(*(jnp.asarray(arrays[f]) for f in _ARRAYS), depth)
+
+
+def check_node_table(arrays, depth: int) -> None:
+    """``ValueError`` unless a forest's arrays agree with each other and with ``depth``:
+    shapes ``centers (K, F)``, ``roots (K, E)``, ``value (K, M)`` beside ``nodes (K, M, 2)``;
+    every root, child and split feature in range (the jitted walk gathers without bounds
+    checks, and XLA would clamp a bad index silently); and ``depth`` the depth of the
+    deepest tree, walked here level by level (a bigger one would walk a decision that
+    long)."""
+    nodes, centers = np.asarray(arrays["nodes"]), np.asarray(arrays["centers"])
+    roots, value = np.asarray(arrays["roots"]), np.asarray(arrays["value"])
+    n_clusters, n_nodes = nodes.shape[:2]
+    if (centers.ndim != 2 or roots.ndim != 2 or centers.shape[0] != n_clusters
+            or roots.shape[0] != n_clusters or value.shape != nodes.shape[:2]
+            or np.asarray(arrays["spread_weight"]).shape != ()):
+        raise ValueError(f"forest: arrays of disagreeing shapes: centers {centers.shape}, "
+                         f"nodes {nodes.shape}, roots {roots.shape}, value {value.shape}")
+    feature = nodes[:, :, 1] & (MAX_FEATURES - 1)
+    left = nodes[:, :, 1] >> FEATURE_BITS
+    leaf = np.isposinf(nodes[:, :, 0].view(np.float32))
+    right = np.where(leaf, left, left + 1)
+    if (np.any(roots < 0) or np.any(roots >= n_nodes) or np.any(left < 0)
+            or np.any(right >= n_nodes) or np.any(feature[~leaf] >= centers.shape[1])):
+        raise ValueError("forest: a root, child or split feature index is out of range of "
+                         f"the node table ({n_nodes} nodes, {centers.shape[1]} features)")
+    frontier = [(k, r) for k in range(n_clusters) for r in np.unique(roots[k])]
+    clusters = np.array([k for k, _ in frontier], dtype=np.int64)
+    here = np.array([r for _, r in frontier], dtype=np.int64)
+    levels = 0
+    while here.size:
+        internal = ~leaf[clusters, here]
+        clusters, parents = clusters[internal], here[internal]
+        if not parents.size:
+            break
+        levels += 1
+        if levels > n_nodes:
+            raise ValueError("forest: the node table has a cycle")
+        clusters = np.concatenate([clusters, clusters])
+        here = np.concatenate([left[clusters[:parents.size], parents],
+                               right[clusters[:parents.size], parents]])
+    if depth != levels:
+        raise ValueError(f"forest: depth = {depth} in the header, but its trees are "
+                         f"{levels} levels deep")
 
 
 def host_predict(params, reference: ClusteredForest):
