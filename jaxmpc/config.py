@@ -39,6 +39,7 @@ from pathlib import Path
 
 
 from jaxmpc._checks import path_name
+from jaxmpc.outputs import folder_name
 from jaxmpc.config_files import (  # noqa: F401  (the config's file side, re-exported)
     BUILTIN_DIR,
     builtin_settings,
@@ -158,7 +159,8 @@ class ExperimentConfig:
         key = sw.parameter.rpartition(".")[2]
         configs = []
         for value in sw.values:
-            label = "-".join(map(str, value)) if isinstance(value, (list, tuple)) else value
+            label = folder_name("-".join(map(str, value)) if isinstance(value, (list, tuple))
+                                else str(value))  # a run's name is a folder name
             data = self.with_value(sw.parameter, value).to_dict()
             data.pop("sweep", None)
             data["name"] = f"{self.name}_{key}={label}"

@@ -50,7 +50,7 @@ def folder_names(names, what: str) -> dict[str, str]:
     owner: dict[str, str] = {}
     for name in names:
         folder = folder_name(name)
-        if folder in owner and owner[folder] != name:
+        if folder in owner:
             raise ValueError(f"{what}: {owner[folder]!r} and {name!r} would both be written "
                              f"to the folder {folder!r}; rename one of them")
         owner[folder] = name

@@ -5,6 +5,7 @@ states, :mod:`jaxmpc.study`)."""
 from __future__ import annotations
 
 import dataclasses
+import json
 import typing
 
 from jaxmpc._checks import finite_positive, positive_int
@@ -30,6 +31,11 @@ class SweepConfig:
         if bool(self.parameter) != bool(self.values):
             raise ValueError(f"sweep needs both parameter and values; got "
                              f"parameter={self.parameter!r}, values={self.values!r}")
+        labels = [json.dumps(v, sort_keys=True, default=repr) for v in self.values]
+        doubled = sorted({label for label in labels if labels.count(label) > 1})
+        if doubled:
+            raise ValueError(f"sweep.values has {', '.join(doubled)} more than once: each value "
+                             f"is one run")
         if self.parameter:
             section, _, key = self.parameter.partition(".")
             if not key or section in ("sweep", "name"):
