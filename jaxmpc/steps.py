@@ -22,6 +22,7 @@ from tqdm.auto import tqdm
 
 from jaxmpc._checks import MAX_RUN_SAMPLES
 from jaxmpc.closed_loop import ClosedLoopResult
+from jaxmpc.compile_cache import use_compilation_cache
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
 from jaxmpc.diagnostics import fit_metrics
@@ -57,8 +58,10 @@ def prepare(config: ExperimentConfig) -> Setup:
     """Resolve ``config``'s plant, cost and surrogate and check what needs the plant: the
     cost's shapes, the initial states (length, finiteness), ``t_final`` against the horizon,
     the excitation's start state and length, the guard's fallback, the iterative-learning
-    box. Cheap: no data are generated. Raises ``ValueError`` naming ``section.key``."""
+    box. Cheap: no data are generated. Raises ``ValueError`` naming ``section.key``. Turns
+    on the persistent compilation cache (:mod:`jaxmpc.compile_cache`)."""
     enable_x64()
+    use_compilation_cache()
     spec = config.plant.build(config.base_dir)
     plant, horizon = spec.plant, config.features.horizon
     cost = config.cost.build(horizon, plant.n_y, plant.n_u, config.base_dir)

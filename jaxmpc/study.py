@@ -321,6 +321,8 @@ def _study_in(config, family, setups, out, variants, keep_from, reference_from,
     summary["variants"] = {name: kept.get(name) or summary["variants"][name]
                            for name in config.study.variants}
     summary["study"]["variants"] = json.loads(json.dumps(config.study.variants))
+    # Each variant's folder under out_dir, beside its name (jaxmpc.outputs.folder_name).
+    summary["study"]["folders"] = folder_names(config.study.variants, "study.variants")
     summary["config"] = config.to_dict()
     earlier = (reference_from or {}).get("perfect_model")
     if earlier and _same_scenarios(reference_from, summary):

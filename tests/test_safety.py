@@ -96,6 +96,7 @@ def test_a_variant_named_dotdot_writes_inside_out_and_leaves_its_neighbours(tmp_
     assert (tmp_path / "out" / folder_name("..") / "seed_0" / "metrics.json").is_file()
     summary = json.loads((tmp_path / "out" / "study.json").read_text())
     assert list(summary["variants"]) == [".."]  # the name as given, beside its folder
+    assert summary["study"]["folders"] == {"..": "__"}
 
 
 def test_force_never_replaces_the_folder_of_the_inputs(tmp_path, capsys, no_data):
@@ -512,3 +513,18 @@ def test_no_sweep_value_or_run_name_leaves_out(tmp_path_factory, value):
     assert len(set(folders.values())) == 2
     for folder in folders.values():
         check_inside(out / folder, out, "a sweep run")
+
+
+def test_an_mlp_whose_layers_do_not_chain_is_refused_on_load():
+    from jaxmpc.surrogates import get_surrogate
+    from jaxmpc.surrogates.mlp import MLPTrainSettings, fit_mlp
+
+    x = np.random.default_rng(0).uniform(size=(400, 9))
+    fit = fit_mlp(x, x.sum(1), MLPTrainSettings(widths=(8, 8), max_epochs=2, n_members=2,
+                                                batch_size=64), progress=False)
+    kind = get_surrogate("mlp")
+    arrays, static = kind.to_arrays(fit.params)
+    kind.from_arrays(arrays, static)
+    arrays["weights/Dense_1/kernel"] = np.zeros((2, 8, 7), np.float32)
+    with pytest.raises(ValueError, match=r"layer Dense_1 has kernel \(2, 8, 7\)"):
+        kind.from_arrays(arrays, static)

@@ -481,6 +481,19 @@ def _from_arrays(arrays, static) -> MLPParams:
     expected = {f"Dense_{i}" for i in range(len(widths) + 1)}
     if set(weights) != expected or any(set(v) != {"kernel", "bias"} for v in weights.values()):
         raise ValueError(f"mlp: weight arrays {sorted(weights)} do not match widths {widths}")
+    # Each layer's kernel (members, in, out) and bias (members, out) chain into the next
+    # (a mismatch would fail inside jit, or broadcast silently).
+    first = weights["Dense_0"]["kernel"]
+    n_members, width_in = (first.shape[0], first.shape[1]) if first.ndim == 3 else (0, 0)
+    for i, width_out in enumerate(list(widths) + [1]):
+        kernel, bias = weights[f"Dense_{i}"]["kernel"], weights[f"Dense_{i}"]["bias"]
+        if kernel.shape != (n_members, width_in, width_out) or \
+                bias.shape != (n_members, width_out):
+            raise ValueError(f"mlp: layer Dense_{i} has kernel {kernel.shape} and bias "
+                             f"{bias.shape}; widths {widths} and {n_members} members need "
+                             f"({n_members}, {width_in}, {width_out}) and "
+                             f"({n_members}, {width_out})")
+        width_in = width_out
     params = MLPParams(weights, *(jnp.asarray(arrays[f]) for f in _STATS), tuple(widths),
                        activation)
     present = [f for f in _SUPPORT if f in arrays]
