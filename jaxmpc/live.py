@@ -30,7 +30,7 @@ from jaxmpc.consistency import initial_trust
 from jaxmpc.controller import Controller
 from jaxmpc.costs import check_cost
 from jaxmpc.guard import Guard
-from jaxmpc.loaders import MAX_ARRAY_BYTES, read_npz
+from jaxmpc.loaders import read_csv_columns, read_npz
 from jaxmpc.receding_horizon import PlanState, receding_horizon_step
 
 
@@ -63,35 +63,7 @@ def load_recording(path: str | Path, y_columns: Sequence[str], u_columns: Sequen
             raise ValueError(f"{path.name}: needs at least one data row (a column is empty "
                              f"or not an array of samples)")
     else:
-        if path.stat().st_size > MAX_ARRAY_BYTES:
-            raise ValueError(f"{path.name}: {path.stat().st_size} bytes is more than the cap "
-                             f"of {MAX_ARRAY_BYTES} for a CSV recording")
-        try:
-            lines = path.read_bytes().decode("utf-8").strip().splitlines()
-        except UnicodeDecodeError as err:
-            raise ValueError(f"{path.name}: a CSV recording must be UTF-8 text ({err.reason} "
-                             f"at byte {err.start})") from err
-        if len(lines) < 2:
-            raise ValueError(f"{path.name}: needs a header row and at least one data row")
-        header = [h.strip() for h in lines[0].split(",")]
-        doubled = sorted({h for h in header if header.count(h) > 1})
-        if doubled:
-            raise ValueError(f"{path.name}: column name(s) {doubled} appear more than once in "
-                             f"the header {header}")
-        missing = [n for n in names if n not in header]
-        if missing:
-            raise ValueError(f"{path.name}: missing column(s) {missing}; header is {header}")
-        index = {n: header.index(n) for n in names}
-        columns = {n: np.empty(len(lines) - 1) for n in names}
-        for row, line in enumerate(lines[1:], start=2):
-            cells = line.split(",")
-            for n, j in index.items():
-                try:
-                    columns[n][row - 2] = float(cells[j])
-                except (ValueError, IndexError):
-                    cell = cells[j] if j < len(cells) else ""
-                    raise ValueError(f"{path.name}: row {row}, column {n!r}: not a number: "
-                                     f"{cell!r}") from None
+        columns = read_csv_columns(path, names, "recording")
     lengths = {n: c.shape for n, c in columns.items()}
     if len({s for s in lengths.values()}) != 1:
         raise ValueError(f"{path.name}: columns have different shapes {lengths}")

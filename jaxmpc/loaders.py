@@ -14,7 +14,7 @@ import tomllib
 import zipfile
 from pathlib import Path
 
-__all__ = ["MAX_ARRAY_BYTES", "read_toml", "read_npz", "read_json_table"]
+__all__ = ["MAX_ARRAY_BYTES", "read_toml", "read_npz", "read_csv_columns", "read_json_table"]
 
 #: The most bytes one NPZ file may unpack to (a recording or a controller claiming more is
 #: refused from its headers, before anything is read).
@@ -103,6 +103,47 @@ def read_npz(path: str | Path, what: str) -> dict:
     except (zipfile.BadZipFile, EOFError, OSError, KeyError) as err:
         raise ValueError(f"{what} {str(path)!r} is truncated or not an NPZ archive: "
                          f"{err}") from err
+
+
+def read_csv_columns(path: str | Path, names, what: str) -> dict:
+    """``{name: (T,) float array}`` of the named columns of the CSV file ``path`` (a header
+    row, then one row per sample); ``ValueError`` naming ``what``, the file and, for a bad
+    cell, its row and column: a file over :data:`MAX_ARRAY_BYTES` (from its size, before
+    reading), not UTF-8, without data rows, with a doubled or missing column, or a cell that
+    is not a number."""
+    import numpy as np
+
+    path = _existing(path, what)
+    if path.stat().st_size > MAX_ARRAY_BYTES:
+        raise ValueError(f"{path.name}: {path.stat().st_size} bytes is more than the cap "
+                         f"of {MAX_ARRAY_BYTES} for a CSV {what}")
+    try:
+        lines = path.read_bytes().decode("utf-8").strip().splitlines()
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path.name}: a CSV {what} must be UTF-8 text ({err.reason} at "
+                         f"byte {err.start})") from err
+    if len(lines) < 2:
+        raise ValueError(f"{path.name}: needs a header row and at least one data row")
+    header = [h.strip() for h in lines[0].split(",")]
+    doubled = sorted({h for h in header if header.count(h) > 1})
+    if doubled:
+        raise ValueError(f"{path.name}: column name(s) {doubled} appear more than once in "
+                         f"the header {header}")
+    missing = [n for n in names if n not in header]
+    if missing:
+        raise ValueError(f"{path.name}: missing column(s) {missing}; header is {header}")
+    index = {n: header.index(n) for n in names}
+    columns = {n: np.empty(len(lines) - 1) for n in names}
+    for row, line in enumerate(lines[1:], start=2):
+        cells = line.split(",")
+        for n, j in index.items():
+            try:
+                columns[n][row - 2] = float(cells[j])
+            except (ValueError, IndexError):
+                cell = cells[j] if j < len(cells) else ""
+                raise ValueError(f"{path.name}: row {row}, column {n!r}: not a number: "
+                                 f"{cell!r}") from None
+    return columns
 
 
 def read_json_table(path: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:
