@@ -22,11 +22,11 @@ from jaxmpc._version import __version__
 
 #: ``{module: names}`` of the public names, each imported from its module on first use.
 _EXPORTS = {
-    "jaxmpc.gate": ("CheckSettings",),
     "jaxmpc.scenarios": ("ClosedLoopConfig", "Scenarios"),
     "jaxmpc.pipeline": ("Evaluation", "Trained", "evaluate", "train"),
     "jaxmpc.config": ("ExperimentConfig", "config_from_dict", "load_config"),
-    "jaxmpc.iterate": ("IterateConfig", "RoundRecord"),
+    "jaxmpc.iterate": ("RoundRecord",),
+    "jaxmpc.settings": ("CheckSettings", "IterateConfig"),
     "jaxmpc.learning_set": (
         "LearningSet", "LearningSettings", "SPLITS", "Split", "build_learning_set", "regressor",
         "shuffled_window_split", "time_block_split", "train_test_split"

@@ -17,10 +17,10 @@ declared, defaulted and checked in exactly one place:
                        and ``[controller.search]`` (:class:`~jaxmpc.optimisers.search.Search`)
 ``[guard]``            :class:`jaxmpc.guard.GuardSettings`
 ``[closed_loop]``      :class:`jaxmpc.scenarios.ClosedLoopConfig` (the scenarios)
-``[iterate]``          :class:`jaxmpc.iterate.IterateConfig` with ``[iterate.check]``
-                       (:class:`~jaxmpc.gate.CheckSettings`; its presence is the switch)
-``[sweep]``            :class:`SweepConfig`
-``[study]``            :class:`StudyConfig` (a setting as a distribution, ``jaxmpc.study``)
+``[iterate]``          :class:`jaxmpc.settings.IterateConfig` with ``[iterate.check]``
+                       (:class:`~jaxmpc.settings.CheckSettings`; its presence is the switch)
+``[sweep]``            :class:`~jaxmpc.settings.SweepConfig`
+``[study]``            :class:`~jaxmpc.settings.StudyConfig` (a setting as a distribution, ``jaxmpc.study``)
 =====================  ======================================================
 
 The horizon is ``[features] horizon``, shared by the learning set, the profile and the
@@ -53,11 +53,10 @@ from jaxmpc.controller import ControllerSettings
 from jaxmpc.excitation import Excitation
 from jaxmpc.features import MomentFeatures
 from jaxmpc.guard import GuardSettings
-from jaxmpc.iterate import IterateConfig
 from jaxmpc.learning_set import LearningSettings
 from jaxmpc.parameterisation import InputProfile
 from jaxmpc.registry import CostRef, PlantRef
-from jaxmpc.study_settings import StudyConfig, SweepConfig
+from jaxmpc.settings import IterateConfig, StudyConfig, SweepConfig
 from jaxmpc.scenarios import ClosedLoopConfig
 from jaxmpc.tables import build_from_table
 from jaxmpc.surrogates import SURROGATES, get_surrogate

@@ -15,11 +15,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxmpc._checks import finite_positive, positive_int
 from jaxmpc.controller import Controller
 from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
-from jaxmpc.scenarios import ClosedLoopConfig, run_closed_loop
+from jaxmpc.scenarios import run_closed_loop
 from jaxmpc.steps import (
     LearningData,
     Setup,
@@ -27,53 +26,6 @@ from jaxmpc.steps import (
     closed_loop_windows,
     fit_surrogate,
 )
-
-
-@dataclasses.dataclass(frozen=True)
-class CheckSettings:
-    """``[iterate.check]``: the check runs on the plant that judge every fit. The table's
-    presence is the switch: with it, a round of iterative learning is kept only when its
-    refit does not lower the check runs' quality, the long-run mean of output 0 over the
-    last two thirds of ``t_final`` (so that a transient cannot pass for a gain). Their
-    samples count in the data's ``plant_samples``.
-
-    Attributes:
-        n_states: check runs per judged fit, from random states in ``[iterate]``'s box.
-            Constraint: >= 1.
-        seed: seeds the check runs' states and keys. Constraint: >= 0.
-        t_final: length of each check run, in time units. Constraint: finite, > 0.
-        candidates: fit this many surrogates on the open-loop set (seeds ``seed + 1000 j``
-            of the surrogate's own) and start from the one whose check runs are best (1: the
-            config's one fit). Constraint: >= 1; > 1 needs a surrogate with a ``seed``.
-        pool_dropped_windows: a dropped round drops its fit but not its windows: they stay in
-            the pool that later refits learn from.
-        learn_from_checks: every fit's check runs (already paid for) are windows of the
-            later rounds' refits too; a dropped fit's check runs stay with the windows still
-            to learn from. The check states stay apart from the evaluation's states, but are
-            no longer held out from the learning set.
-    """
-
-    n_states: int = 9
-    seed: int = 500
-    t_final: float = 30.0
-    candidates: int = 1
-    pool_dropped_windows: bool = False
-    learn_from_checks: bool = False
-
-    def __post_init__(self):
-        positive_int(self.n_states, "n_states")
-        positive_int(self.seed, "seed", minimum=0)
-        finite_positive(self.t_final, "t_final")
-        positive_int(self.candidates, "candidates")
-        for flag in ("pool_dropped_windows", "learn_from_checks"):
-            if not isinstance(getattr(self, flag), bool):
-                raise ValueError(f"{flag} must be true or false; got {getattr(self, flag)!r}")
-
-    def scenarios(self, state_lo=(), state_hi=()) -> ClosedLoopConfig:
-        """The check runs (the same for every judged fit)."""
-        t = self.t_final
-        return ClosedLoopConfig(t_final=t, seed=self.seed, n_random_states=self.n_states,
-                                state_lo=state_lo, state_hi=state_hi, windows=((t / 3, t),))
 
 
 class CheckRun(NamedTuple):

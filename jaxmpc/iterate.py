@@ -2,7 +2,7 @@
 windows of its recorded ``(y, u)`` to the learning set and refit, so that the surrogate sees
 the profiles its own optimiser picks, where an open-loop excitation rarely goes.
 
-With ``[iterate.check]`` (:class:`~jaxmpc.gate.CheckSettings`) every refit is judged by check
+With ``[iterate.check]`` (:class:`~jaxmpc.settings.CheckSettings`) every refit is judged by check
 runs on the plant and kept only when it does not do worse. Each round leaves a
 :class:`RoundRecord`. The test rows of every refit are the open-loop record's
 (:class:`~jaxmpc.learning_set.Split`): appended windows train, so no refit is scored on rows
@@ -17,10 +17,9 @@ import time
 
 import numpy as np
 
-from jaxmpc._checks import finite_box, finite_positive, positive_int
 from jaxmpc.diagnostics import window_means
-from jaxmpc.gate import CheckRun, CheckSettings, checked_quality, run_checks, select_candidate
-from jaxmpc.scenarios import ClosedLoopConfig, run_closed_loop
+from jaxmpc.gate import CheckRun, checked_quality, run_checks, select_candidate
+from jaxmpc.scenarios import run_closed_loop
 from jaxmpc.steps import (
     FittedSurrogate,
     LearningData,
@@ -30,60 +29,6 @@ from jaxmpc.steps import (
     concatenated,
     fit_surrogate,
 )
-
-
-@dataclasses.dataclass(frozen=True)
-class IterateConfig:
-    """Iterative learning (``[iterate]``): ``rounds`` times, collect closed-loop data with the
-    current surrogate and refit. Round ``r`` draws its states and search keys from
-    ``seed + r``.
-
-    Attributes:
-        rounds: rounds of collect-and-refit (0: off). Constraint: >= 0.
-        n_states: random initial states of each round's collection loops (0 with
-            ``check.learn_from_checks``: no collection, learn from the check runs alone).
-            Constraint: >= 1, or >= 0 when learning from the check runs.
-        state_lo: the box of the rounds' and check runs' states (empty: the plant spec's).
-        state_hi: its upper corner (empty: the plant spec's).
-        t_final: length of each collection loop, in time units. Constraint: finite, > 0.
-        seed: the first round's seed. Constraint: >= 0.
-        warm_start: each refit continues from the kept fit's parameters (the kind's
-            ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
-            fresh initialisation.
-        check: ``[iterate.check]``, the check runs that judge each fit
-            (:class:`~jaxmpc.gate.CheckSettings`); absent: every refit is kept.
-    """
-
-    rounds: int = 0
-    n_states: int = 9
-    state_lo: tuple[float, ...] = ()
-    state_hi: tuple[float, ...] = ()
-    t_final: float = 10.0
-    seed: int = 100
-    warm_start: bool = False
-    check: CheckSettings | None = None
-
-    def __post_init__(self):
-        positive_int(self.rounds, "rounds", minimum=0)
-        if not isinstance(self.warm_start, bool):
-            raise ValueError(f"warm_start must be true or false; got {self.warm_start!r}")
-        from_checks = self.check is not None and self.check.learn_from_checks
-        # Without collection loops a round learns from the check runs alone.
-        positive_int(self.n_states, "n_states", minimum=0 if from_checks else 1)
-        finite_positive(self.t_final, "t_final")
-        positive_int(self.seed, "seed", minimum=0)
-        finite_box(self.state_lo, "state_lo")
-        finite_box(self.state_hi, "state_hi")
-
-    def check_scenarios(self) -> ClosedLoopConfig:
-        """The check runs of ``[iterate.check]`` (the same for every judged fit)."""
-        return self.check.scenarios(self.state_lo, self.state_hi)
-
-    def collection(self, round_index: int) -> ClosedLoopConfig:
-        """The closed-loop scenarios of round ``round_index``."""
-        return ClosedLoopConfig(t_final=self.t_final, seed=self.seed + round_index,
-                                n_random_states=self.n_states, state_lo=self.state_lo,
-                                state_hi=self.state_hi)
 
 
 @dataclasses.dataclass(frozen=True)

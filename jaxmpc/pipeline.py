@@ -13,9 +13,10 @@ here too, as a function of typed values, for a caller who replaces one (their ow
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 from jaxmpc.closed_loop import ClosedLoopResult
+from jaxmpc.config import ExperimentConfig
 from jaxmpc.controller import Controller
 from jaxmpc.guard import Guard
 from jaxmpc.iterate import RoundRecord, iterate_learning, learn_surrogate
@@ -39,8 +40,6 @@ from jaxmpc.steps import (
     prepare,
 )
 
-if TYPE_CHECKING:
-    from jaxmpc.config import ExperimentConfig
 
 
 class Trained(NamedTuple):

@@ -13,7 +13,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from types import SimpleNamespace
-from typing import TYPE_CHECKING, Any, Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -23,6 +23,7 @@ from tqdm.auto import tqdm
 from jaxmpc._checks import MAX_RUN_SAMPLES
 from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.compile_cache import use_compilation_cache
+from jaxmpc.config import ExperimentConfig
 from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
 from jaxmpc.diagnostics import fit_metrics
@@ -32,8 +33,6 @@ from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, simulate
 from jaxmpc.scenarios import ClosedLoopConfig
 from jaxmpc.surrogates import SurrogateKind
 
-if TYPE_CHECKING:  # the config layer imports this module's users, not the other way
-    from jaxmpc.config import ExperimentConfig
 
 
 def enable_x64() -> None:

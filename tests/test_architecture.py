@@ -16,7 +16,7 @@ GENERIC = ["plant.py", "excitation.py", "costs.py", "features.py", "learning_set
 #: plant constant (plants come from the config, by name or factory).
 EXPERIMENT_LAYER = ["config.py", "tables.py", "scenarios.py", "steps.py", "gate.py",
                     "iterate.py", "pipeline.py", "records.py", "experiment.py", "cli.py",
-                    "plots.py", "study.py", "study_report.py", "study_settings.py",
+                    "plots.py", "study.py", "study_report.py", "settings.py",
                     "study_cluster.py", "study_family.py"]
 ROOT = PACKAGE.parent
 #: Where benchmarks and examples come in: the public pipeline and the layer's public modules.

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import jaxmpc.gate as gate
+from jaxmpc.settings import CheckSettings
 import jaxmpc.iterate as iterate
 from jaxmpc.config import config_from_dict, upgrade_recorded
 from jaxmpc.pipeline import (
@@ -121,7 +122,7 @@ def test_the_check_table_is_the_switch_and_holds_its_own_settings():
     config = config_from_dict(dict(TINY, iterate={"rounds": 1}))
     assert config.iterate.check is None
     config = config_from_dict(dict(TINY, iterate={"rounds": 1, "check": {}}))
-    assert config.iterate.check == gate.CheckSettings()
+    assert config.iterate.check == CheckSettings()
     with pytest.raises(ValueError, match=r"\[iterate.check\] candidates must be an integer"):
         config_from_dict(dict(TINY, iterate={"check": {"candidates": 0}}))
     with pytest.raises(ValueError, match="unknown key.*keep_if_not_worse"):

@@ -1,6 +1,9 @@
-"""The settings of the layers that run one config many times: ``[sweep]`` (one run per value
-of a parameter, :func:`jaxmpc.experiment.run_sweep`) and ``[study]`` (data seeds x initial
-states, :mod:`jaxmpc.study`)."""
+"""The settings of the experiment layer, below the code that uses them: ``[iterate]`` and
+``[iterate.check]`` (iterative learning judged by check runs, :mod:`jaxmpc.iterate`,
+:mod:`jaxmpc.gate`), ``[sweep]`` (one run per value of a parameter,
+:func:`jaxmpc.experiment.run_sweep`) and ``[study]`` with ``[study.family]`` (data seeds x
+initial states x plants, :mod:`jaxmpc.study`). The config (:mod:`jaxmpc.config`) builds its
+sections from them; nothing here imports the code that runs them."""
 
 from __future__ import annotations
 
@@ -8,7 +11,109 @@ import dataclasses
 import json
 import typing
 
-from jaxmpc._checks import finite_positive, positive_int
+from jaxmpc._checks import finite_box, finite_positive, positive_int
+from jaxmpc.scenarios import ClosedLoopConfig
+
+
+@dataclasses.dataclass(frozen=True)
+class CheckSettings:
+    """``[iterate.check]``: the check runs on the plant that judge every fit. The table's
+    presence is the switch: with it, a round of iterative learning is kept only when its
+    refit does not lower the check runs' quality, the long-run mean of output 0 over the
+    last two thirds of ``t_final`` (so that a transient cannot pass for a gain). Their
+    samples count in the data's ``plant_samples``.
+
+    Attributes:
+        n_states: check runs per judged fit, from random states in ``[iterate]``'s box.
+            Constraint: >= 1.
+        seed: seeds the check runs' states and keys. Constraint: >= 0.
+        t_final: length of each check run, in time units. Constraint: finite, > 0.
+        candidates: fit this many surrogates on the open-loop set (seeds ``seed + 1000 j``
+            of the surrogate's own) and start from the one whose check runs are best (1: the
+            config's one fit). Constraint: >= 1; > 1 needs a surrogate with a ``seed``.
+        pool_dropped_windows: a dropped round drops its fit but not its windows: they stay in
+            the pool that later refits learn from.
+        learn_from_checks: every fit's check runs (already paid for) are windows of the
+            later rounds' refits too; a dropped fit's check runs stay with the windows still
+            to learn from. The check states stay apart from the evaluation's states, but are
+            no longer held out from the learning set.
+    """
+
+    n_states: int = 9
+    seed: int = 500
+    t_final: float = 30.0
+    candidates: int = 1
+    pool_dropped_windows: bool = False
+    learn_from_checks: bool = False
+
+    def __post_init__(self):
+        positive_int(self.n_states, "n_states")
+        positive_int(self.seed, "seed", minimum=0)
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.candidates, "candidates")
+        for flag in ("pool_dropped_windows", "learn_from_checks"):
+            if not isinstance(getattr(self, flag), bool):
+                raise ValueError(f"{flag} must be true or false; got {getattr(self, flag)!r}")
+
+    def scenarios(self, state_lo=(), state_hi=()) -> ClosedLoopConfig:
+        """The check runs (the same for every judged fit)."""
+        t = self.t_final
+        return ClosedLoopConfig(t_final=t, seed=self.seed, n_random_states=self.n_states,
+                                state_lo=state_lo, state_hi=state_hi, windows=((t / 3, t),))
+
+
+@dataclasses.dataclass(frozen=True)
+class IterateConfig:
+    """Iterative learning (``[iterate]``): ``rounds`` times, collect closed-loop data with the
+    current surrogate and refit. Round ``r`` draws its states and search keys from
+    ``seed + r``.
+
+    Attributes:
+        rounds: rounds of collect-and-refit (0: off). Constraint: >= 0.
+        n_states: random initial states of each round's collection loops (0 with
+            ``check.learn_from_checks``: no collection, learn from the check runs alone).
+            Constraint: >= 1, or >= 0 when learning from the check runs.
+        state_lo: the box of the rounds' and check runs' states (empty: the plant spec's).
+        state_hi: its upper corner (empty: the plant spec's).
+        t_final: length of each collection loop, in time units. Constraint: finite, > 0.
+        seed: the first round's seed. Constraint: >= 0.
+        warm_start: each refit continues from the kept fit's parameters (the kind's
+            ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
+            fresh initialisation.
+        check: ``[iterate.check]``, the check runs that judge each fit
+            (:class:`CheckSettings`); absent: every refit is kept.
+    """
+
+    rounds: int = 0
+    n_states: int = 9
+    state_lo: tuple[float, ...] = ()
+    state_hi: tuple[float, ...] = ()
+    t_final: float = 10.0
+    seed: int = 100
+    warm_start: bool = False
+    check: CheckSettings | None = None
+
+    def __post_init__(self):
+        positive_int(self.rounds, "rounds", minimum=0)
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"warm_start must be true or false; got {self.warm_start!r}")
+        from_checks = self.check is not None and self.check.learn_from_checks
+        # Without collection loops a round learns from the check runs alone.
+        positive_int(self.n_states, "n_states", minimum=0 if from_checks else 1)
+        finite_positive(self.t_final, "t_final")
+        positive_int(self.seed, "seed", minimum=0)
+        finite_box(self.state_lo, "state_lo")
+        finite_box(self.state_hi, "state_hi")
+
+    def check_scenarios(self) -> ClosedLoopConfig:
+        """The check runs of ``[iterate.check]`` (the same for every judged fit)."""
+        return self.check.scenarios(self.state_lo, self.state_hi)
+
+    def collection(self, round_index: int) -> ClosedLoopConfig:
+        """The closed-loop scenarios of round ``round_index``."""
+        return ClosedLoopConfig(t_final=self.t_final, seed=self.seed + round_index,
+                                n_random_states=self.n_states, state_lo=self.state_lo,
+                                state_hi=self.state_hi)
 
 
 @dataclasses.dataclass(frozen=True)
