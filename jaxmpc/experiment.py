@@ -15,13 +15,22 @@ import jax
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.outputs import check_output_folder, folder_names, output_lock
 from jaxmpc.atomic import atomic_folder
-from jaxmpc.pipeline import FittedSurrogate, LearningData, Setup, evaluate, prepare, train
+from jaxmpc.pipeline import (
+    FittedSurrogate,
+    LearningData,
+    Setup,
+    Trained,
+    evaluate,
+    prepare,
+    train,
+)
 from jaxmpc.records import run_metrics, write_run
 
 
 def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
                    progress: bool = True, plots: bool = True, data: LearningData | None = None,
-                   fitted: FittedSurrogate | None = None, force: bool = False) -> dict:
+                   fitted: FittedSurrogate | None = None, force: bool = False,
+                   trained: Trained | None = None) -> dict:
     """Run the whole pipeline for ``config`` (:func:`~jaxmpc.pipeline.train`, then
     :func:`~jaxmpc.pipeline.evaluate` on ``[closed_loop]``) and write ``metrics.json``,
     ``closed_loop.npz``, ``controller.npz`` (the trained controller, for
@@ -29,23 +38,24 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
     reuses a learning record made for the same plant, cost, excitation, features and
     learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings.
     ``force``: replace an ``out_dir`` that already holds files (otherwise a ``ValueError``,
-    before any work). Returns the metrics dict."""
+    before any work). ``trained``: the controller already trained from this config (a
+    sweep's), evaluated and written as it is, its phase timings recorded. Returns the
+    metrics dict."""
     inputs = (config.config if isinstance(config, Setup) else config).input_files()
     out = check_output_folder(out_dir, inputs, replace=force)  # before any work
     setup = config if isinstance(config, Setup) else prepare(config)
     config = setup.config
-    with output_lock(out):
-        return _run_and_write(setup, out, progress, plots, data, fitted)
-
-
-def _run_and_write(setup: Setup, out: Path, progress: bool, plots: bool,
-                   data: LearningData | None, fitted: FittedSurrogate | None) -> dict:
-    config = setup.config
     log = print if progress else (lambda *a, **k: None)
-    if fitted is None:
-        log(f"fitting {setup.surrogate.name} {config.surrogate.settings} ...")
-    trained = train(setup, data=data, fitted=fitted, progress=progress)
-    data, fitted = trained.data, trained.fitted
+    with output_lock(out):
+        if trained is None:
+            if fitted is None:
+                log(f"fitting {setup.surrogate.name} {config.surrogate.settings} ...")
+            trained = train(setup, data=data, fitted=fitted, progress=progress)
+        return _evaluate_and_write(trained, out, plots, log, progress)
+
+
+def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress: bool) -> dict:
+    config, data, fitted = trained.setup.config, trained.data, trained.fitted
     log(f"learning set: {data.learning_set.features.shape[0]} windows x "
         f"{data.learning_set.features.shape[1]} features ({data.split.train.size} train, "
         f"{data.split.test.size} test); test MAE {fitted.metrics['mae']:.3e}, "
@@ -95,7 +105,7 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
                             fitted=fitted if same_fit else None, progress=progress)
             data, fitted = trained.data, trained.fitted
             results.append(run_experiment(setup, folder / folders[cfg.name], progress, plots,
-                                          data, fitted))
+                                          trained=trained))  # trained once, timed once
             previous = cfg
         sw = config.sweep
         summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],

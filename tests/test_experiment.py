@@ -216,3 +216,17 @@ def test_window_metrics_for_the_paper_horizon(tmp_path):
     assert {"mean_y_2_10", "mean_y_6_10"} <= set(row)
     # A tiny forest still runs the reactor near its steady optimum (0.0846), not collapsed.
     assert 0.07 < row["mean_y_6_10"] < 0.1
+
+
+def test_a_sweep_trains_each_run_once_and_records_its_real_phase_timings(tmp_path):
+    from jaxmpc.experiment import run_sweep
+
+    config = config_from_dict(dict(TINY, sweep={"parameter": "surrogate.forest.n_estimators",
+                                                "values": [1, 2]}))
+    results = run_sweep(config, tmp_path / "sweep", progress=False, plots=False)
+    for metrics in results:  # each fitted its own forest: the fit is inside learn_s
+        timing = metrics["timing"]
+        assert timing["fit_s"] > 0 and timing["learn_s"] >= timing["fit_s"]
+        assert timing["first_fit_s"] == pytest.approx(timing["learn_s"])
+        saved = json.loads((tmp_path / "sweep" / metrics["name"] / "metrics.json").read_text())
+        assert saved["timing"] == timing
