@@ -53,11 +53,14 @@ open(sys.argv[2], "w").write(json.dumps(metrics))
 """
 
 
-def run_side(source: Path, config: str, seed: int, changes: dict, work: Path, tag: str):
+def run_side(source: Path, config: str, seed: int, changes: dict, work: Path, tag: str,
+             environment: dict | None = None):
+    """One seed in a fresh process on the checkout ``source`` (``environment``: variables
+    set for it); its metrics, with the phases' clock."""
     script = work / "one_seed.py"
     script.write_text(ONE_SEED)
     out_json = work / f"{tag}.json"
-    env = {**os.environ, "PYTHONPATH": str(source)}
+    env = {**os.environ, "PYTHONPATH": str(source), **(environment or {})}
     done = subprocess.run([sys.executable, str(script), str(work / tag), str(out_json),
                            config, str(seed), json.dumps(changes)], env=env,
                           capture_output=True, text=True)
