@@ -257,11 +257,32 @@ def _new(args) -> int:
 COMMANDS = {"run": _run, "study": _study, "list": _list, "new": _new}
 
 
+def _describe_setting_in_help(argv: list[str], commands: dict) -> None:
+    """``jaxmpc run NAME --help``: the help of ``run`` opens its epilog with NAME's summary
+    (a built-in setting's or a config file's leading comment)."""
+    if not ({"-h", "--help"} & set(argv)) or not argv or argv[0] not in ("run", "study"):
+        return
+    named = [a for a in argv[1:] if not a.startswith("-")]
+    if not named:
+        return
+    from jaxmpc.config_files import config_path, describe
+
+    try:
+        summary = describe(config_path(named[0]))
+    except (OSError, ValueError):
+        return
+    command = commands[argv[0]]
+    command.epilog = f"{named[0]}: {summary or '(no summary)'}\n\n{command.epilog}"
+
+
 def main(argv: list[str] | None = None, reference_run=None) -> int:
     """The command line (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit
     status. ``reference_run``: a perfect-model yardstick for ``study`` (see
     :func:`jaxmpc.study.study`), for scripts that bring one."""
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    top, commands = command_parsers()
+    _describe_setting_in_help(argv, commands)
+    args = top.parse_args(argv)
     try:
         if args.command == "study":
             return _study(args, reference_run)

@@ -14,6 +14,7 @@ the absolute path it used.
 from __future__ import annotations
 
 import copy
+import re
 from pathlib import Path
 
 from jaxmpc.loaders import read_toml
@@ -45,8 +46,8 @@ def builtin_settings() -> dict[str, Path]:
 
 
 def describe(path: str | Path) -> str:
-    """A config file's summary: its leading comment block, as one sentence or more (the
-    comment lines up to the first blank comment line or the first key, joined)."""
+    """A config file's one-sentence summary: the first sentence of its leading comment block
+    (the comment lines up to the first blank comment line or the first key, joined)."""
     lines = []
     for line in Path(path).read_text(encoding="utf-8").splitlines():
         if not line.startswith("#"):
@@ -58,8 +59,8 @@ def describe(path: str | Path) -> str:
             continue
         lines.append(text)
     summary = " ".join(lines)
-    end = summary.find(". ")
-    return summary[:end + 1] if end >= 0 else summary
+    end = re.search(r"(?<!\be\.g)(?<!\bi\.e)\.\s+(?=[A-Z])", summary)  # a sentence's end
+    return summary[:end.start() + 1] if end else summary
 
 
 def config_path(name_or_path: str | Path) -> Path:

@@ -49,19 +49,24 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
     with output_lock(out):
         if trained is None:
             if fitted is None:
-                log(f"fitting {setup.surrogate.name} {config.surrogate.settings} ...")
+                rounds = config.iterate.rounds
+                log(f"learning: {config.excitation.n_samples:,} samples of excitation, the "
+                    f"{setup.surrogate.name} surrogate"
+                    + (f", {rounds} round(s) of iterative learning" if rounds else "") + " ...")
             trained = train(setup, data=data, fitted=fitted, progress=progress)
         return _evaluate_and_write(trained, out, plots, log, progress)
 
 
 def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress: bool) -> dict:
     config, data, fitted = trained.setup.config, trained.data, trained.fitted
-    log(f"learning set: {data.learning_set.features.shape[0]} windows x "
-        f"{data.learning_set.features.shape[1]} features ({data.split.train.size} train, "
-        f"{data.split.test.size} test); test MAE {fitted.metrics['mae']:.3e}, "
-        f"R2 {fitted.metrics['r2']:.4f}, fit {fitted.fit_s:.1f} s")
-    log(f"closed loop: {config.closed_loop.t_final} time units on {jax.device_count()} "
-        f"device(s) (compiling, then batched runs) ...")
+    split = data.split
+    gaps = split.n_rows - split.train.size - split.test.size
+    log(f"learning set: {data.learning_set.features.shape[0]:,} windows of "
+        f"{data.learning_set.features.shape[1]} features ({split.train.size:,} train, "
+        f"{split.test.size:,} test, {gaps:,} dropped as gaps between them); test MAE "
+        f"{fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, fit {fitted.fit_s:.1f} s")
+    log(f"closed loop: {config.closed_loop.t_final:g} time units on {jax.device_count()} "
+        f"device(s): compiling, then the batched runs ...")
     evaluation = evaluate(trained, progress=progress)
     timing = {**trained.timing, "fit_s": fitted.fit_s, "compile_s": evaluation.compile_s,
               "closed_loop_s": evaluation.run_s}
@@ -70,13 +75,27 @@ def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress:
     for failure in metrics["failed_scenarios"]:
         log(f"scenario {failure['scenario']} {failure['initial_state']} failed: "
             f"{failure['reason']} (the other scenarios are kept)")
-    summary = ", ".join(f"{k} {v:.4f}" for k, v in metrics["average"].items())
-    fractions = "; ".join(f"{v.get(key, float('nan')):.3f} of {name}"
-                          for name, v in metrics["fraction_of"].items()
-                          for key in list(metrics["average"])[-1:])
-    log(f"average {summary}{' (' + fractions + ')' if fractions else ''}; closed loop "
-        f"{evaluation.run_s:.2f} s after {evaluation.compile_s:.1f} s compile; wrote {out}")
+    log(f"wrote {out} (closed loop {evaluation.run_s:.2f} s after {evaluation.compile_s:.1f} s "
+        f"compile)")
+    for line in headline_lines(metrics):
+        log(line)
     return metrics
+
+
+def headline_lines(metrics: dict) -> list[str]:
+    """What a run measured, in words, one line per report window, the last one the longest
+    run: the scenarios' average (of the output, or of the cost's value) over the window,
+    against each reference value of the plant spec."""
+    by_value = metrics["reference_metric"] == "value"
+    averages = metrics["average_value"] if by_value else metrics["average"]
+    what = "value (minus the cost)" if by_value else "mean output y[0]"
+    lines = []
+    for (a, b), (key, value) in zip(metrics["windows"], averages.items()):
+        against = ", ".join(f"{metrics['fraction_of'][name][key]:.3f} of {name} {ref:.4g}"
+                            for name, ref in metrics["references"].items())
+        lines.append(f"{what} over [{a:g}, {b:g}], averaged over {metrics['n_scenarios']} "
+                     f"scenario(s): {value:.4g}" + (f" ({against})" if against else ""))
+    return lines
 
 
 DATA_SECTIONS = ("plant", "cost", "excitation", "features", "learning")

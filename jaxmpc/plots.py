@@ -67,14 +67,22 @@ def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Pat
         if i >= n:
             ax.axis("off")
             continue
-        ax.plot(t, y[i, :, 0], lw=1.0, label="y")
+        ax.plot(t, y[i, :, 0], lw=1.0, label="output y[0]")
         for (name, value), style in zip(references.items(), ("--", ":", "-.", "-")):
             ax.axhline(value, color="k", ls=style, lw=0.8, label=f"{name} {value:.4g}")
         ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
         twin = ax.twinx()
-        twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7)
+        twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7, label="input u[0]")
+        if i % cols == 0:
+            ax.set_ylabel("output y[0]", fontsize=8)
+        if i % cols == cols - 1 or i == n - 1:
+            twin.set_ylabel("input u[0]", fontsize=8, color="tab:orange")
+        if i >= n - cols:
+            ax.set_xlabel("time (plant time units)", fontsize=8)
         if i == 0:
-            ax.legend(fontsize=7, loc="upper right")
+            lines = ax.get_legend_handles_labels()
+            extra = twin.get_legend_handles_labels()
+            ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, loc="upper right")
     fig.suptitle(title)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)

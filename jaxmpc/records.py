@@ -128,14 +128,42 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
                              config.guard.drift_threshold, out / "diagnostics.png")
 
 
+#: What each file of a run folder is (its ``README.txt``).
+RUN_FILES = {
+    "metrics.json": "what the run measured: per scenario and averaged over the report "
+                    "windows, as fractions of the plant's reference values; the fit's test "
+                    "scores, the data, the phase timings, the config and the settings as "
+                    "resolved (written last: a folder with it is complete)",
+    "closed_loop.npz": "every closed loop: outputs y (B, T, n_y), inputs u (B, T, n_u), "
+                       "predicted and realised horizon costs, drift, guard and solver status",
+    "controller.npz": "the trained controller (jaxmpc.load_controller, LiveController)",
+    "learning_data.png": "the excitation record the cost was learned from",
+    "fit.png": "the learned cost against the true one on the held-out test windows",
+    "closed_loop.png": "the first scenarios' output and input over time, with the plant's "
+                       "reference levels",
+    "diagnostics.png": "predicted against realised horizon cost, and the drift score with "
+                       "the guarded steps",
+}
+
+
+def run_readme(name: str, files) -> str:
+    """The ``README.txt`` of a run folder: a line per file of ``files`` it holds."""
+    lines = [f"jaxmpc run {name}: what each file is", ""]
+    lines += [f"{file:<18} {RUN_FILES[file]}" for file in RUN_FILES if file in files]
+    return "\n".join(lines) + "\n"
+
+
 def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict,
               plots: bool = True) -> None:
     """Write ``closed_loop.npz``, ``controller.npz`` (for :func:`jaxmpc.load_controller`),
-    the figures and, last, ``metrics.json`` into ``out``, as one atomic folder."""
+    the figures, ``README.txt`` (what each file is) and, last, ``metrics.json`` into
+    ``out``, as one atomic folder."""
     with atomic_folder(out) as folder:
         np.savez_compressed(folder / "closed_loop.npz", **evaluation.result._asdict())
         save_controller(folder / "controller.npz", trained.controller, trained.params)
         if plots:
             write_figures(folder, trained, evaluation)
+        written = {p.name for p in folder.iterdir()} | {"metrics.json"}
+        (folder / "README.txt").write_text(run_readme(metrics["name"], written))
         # Last: a folder with metrics.json in it is a complete run.
         (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))

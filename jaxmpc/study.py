@@ -21,10 +21,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import time
 from pathlib import Path
 
 from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
+from jaxmpc.diagnostics import window_label
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, prepare
 from jaxmpc.outputs import (
@@ -205,13 +207,17 @@ def _run_study(config, family, setups, out: Path, progress, resume, plots, clien
             todo[name, seed] = (setup, path)
         else:
             runs[name, seed] = metrics
+    report = _Progress(len(todo), config.study.metric, progress)
     if client is None:
         for (name, seed), (setup, path) in todo.items():
             if progress:
                 print(f"study: {name}, data seed {seed} ...")
             runs[name, seed] = run_experiment(setup, path, progress=progress, plots=False,
                                               force=True)
+            report.done(name, seed, runs[name, seed])
     elif todo:
+        from distributed import as_completed
+
         futures = {key: client.submit(run_task, setup.config.to_dict(), setup.config.base_dir,
                                       str(path.resolve()), key=f"{path.parent.name}-seed-{key[1]}",
                                       pure=False)
@@ -219,14 +225,38 @@ def _run_study(config, family, setups, out: Path, progress, resume, plots, clien
         if progress:
             print(f"study: {len(futures)} runs on {len(client.scheduler_info()['workers'])} "
                   f"worker(s) ({len(runs)} reused)")
-        for key, future in futures.items():
+        key_of = {future.key: key for key, future in futures.items()}
+        for future in as_completed(list(futures.values())):  # each as it completes
+            key = key_of[future.key]
             runs[key] = future.result()
+            report.done(*key, runs[key])
     runs = {key: runs[key] for key in setups}  # the study's order
     summary = with_family(summarise_study(config, runs), family)
     _write_summary(out, summary)
     if plots:
         plot_study(summary, out / "study.png")
     return summary
+
+
+class _Progress:
+    """Says each run of a study as it completes: its variant, data seed and headline
+    figure, the runs done, the time elapsed and an estimate of the time left."""
+
+    def __init__(self, total: int, metric: str, enabled: bool):
+        self.total, self.metric, self.enabled = total, metric, enabled
+        self.count, self.start = 0, time.perf_counter()
+
+    def done(self, variant: str, seed: int, metrics: dict) -> None:
+        self.count += 1
+        if not self.enabled:
+            return
+        averages = metrics["average_value" if self.metric == "value" else "average"]
+        key, value = list(averages.items())[-1]
+        elapsed = time.perf_counter() - self.start
+        left = elapsed / self.count * (self.total - self.count)
+        print(f"study: {variant}, data seed {seed} done: {self.metric} over "
+              f"{window_label(key)} {value:.4g} ({self.count}/{self.total} runs, "
+              f"{elapsed:.0f} s elapsed, about {left:.0f} s left)", flush=True)
 
 
 def with_family(summary: dict, family: dict | None) -> dict:

@@ -40,9 +40,22 @@ def means(metrics):
             for row in metrics["per_state"]]
 
 
-def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path):
-    metrics = run_experiment(config_from_dict(TINY), tmp_path / "run", progress=False)
+def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path, capsys):
+    metrics = run_experiment(config_from_dict(TINY), tmp_path / "run", progress=True)
     out = tmp_path / "run"
+    # It says what it measured against what, last; its folder says what each file is.
+    said = capsys.readouterr().out.splitlines()
+    window = metrics["windows"][-1]
+    key = list(metrics["average"])[-1]
+    assert said[-1] == (
+        f"mean output y[0] over [{window[0]:g}, {window[1]:g}], averaged over 2 scenario(s): "
+        f"{metrics['average'][key]:.4g} ({metrics['fraction_of']['steady_opt'][key]:.3f} of "
+        f"steady_opt 0.08464, {metrics['fraction_of']['periodic_opt'][key]:.3f} of "
+        f"periodic_opt 0.097)")
+    assert any("dropped as gaps between them" in line for line in said)
+    readme = (out / "README.txt").read_text()
+    assert all(f"\n{name} " in readme for name in ("metrics.json", "closed_loop.npz",
+                                                    "controller.npz", "closed_loop.png"))
     on_disk = json.loads((out / "metrics.json").read_text())
     assert on_disk["initial_states"] == [[0.05, 0.05, 0.1], [0.5, 0.0, 0.3]]
     assert set(on_disk["references"]) == {"steady_opt", "periodic_opt"}

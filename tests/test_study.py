@@ -153,3 +153,16 @@ def test_regimes_reads_each_loops_mean_costs_and_input_period():
     assert [r["mean_y"] for r in rows] == pytest.approx([0.097, 0.076, 0.085])
     assert [r["predicted_cost"] for r in rows] == pytest.approx([-0.143, -0.119, -0.1])
     assert [r["realised_cost"] for r in rows] == pytest.approx([-0.123, -0.099, -0.08])
+
+
+def test_a_study_says_each_run_as_it_completes(tmp_path, capsys):
+    one = dict(TINY_STUDY, study=dict(TINY_STUDY["study"], variants={"shipped": {}}))
+    summary = run_study(config_from_dict(one), tmp_path / "study", progress=True, plots=False)
+    done = [line for line in capsys.readouterr().out.splitlines() if " done: " in line]
+    seeds = summary["variants"]["shipped"]["seeds"]
+    assert len(done) == 2
+    for k, (line, seed) in enumerate(zip(done, seeds), start=1):
+        assert line.startswith(f"study: shipped, data seed {seed['data_seed']} done: mean_y "
+                               f"over [1, 1.6] ")
+        assert f"({k}/2 runs, " in line and "s left)" in line
+        assert f"{seed['mean']['mean_y_1_1.6']:.4g}" in line

@@ -41,7 +41,8 @@ def serial(tmp_path_factory):
 
 @pytest.mark.slow  # worker processes start JAX and compile: in the slow suite
 def test_a_study_on_a_local_cluster_with_a_worker_killed_equals_the_serial_study(tmp_path,
-                                                                                 serial):
+                                                                                 serial,
+                                                                                 capsys):
     from distributed import Client, LocalCluster
 
     config = config_from_dict(TINY_STUDY)
@@ -51,7 +52,7 @@ def test_a_study_on_a_local_cluster_with_a_worker_killed_equals_the_serial_study
         pids = client.run(os.getpid)
         result = {}
         study = threading.Thread(target=lambda: result.update(
-            summary=run_study(config, tmp_path / "out", progress=False, plots=False,
+            summary=run_study(config, tmp_path / "out", progress=True, plots=False,
                               client=client)))
         study.start()
         # Kill a worker while it runs a task (its nanny starts a new one; the scheduler
@@ -69,6 +70,10 @@ def test_a_study_on_a_local_cluster_with_a_worker_killed_equals_the_serial_study
         assert not study.is_alive()
         assert victim not in client.scheduler_info()["workers"]
     assert numbers(result["summary"]) == serial
+    # Each run is said as it completes, on workers as in one process.
+    done = [line for line in capsys.readouterr().out.splitlines() if " done: " in line]
+    assert [line.split("(")[1].split(" runs")[0] for line in done] == ["1/4", "2/4", "3/4",
+                                                                       "4/4"]
 
 
 @pytest.mark.slow  # a study process killed and resumed: in the slow suite
