@@ -18,10 +18,12 @@ import typing
 from jaxmpc.config import SECTIONS
 from jaxmpc.tables import strip_optional
 from jaxmpc.controller import ControllerSettings
+from jaxmpc.parameterisation import InputProfile
 from jaxmpc.surrogates import SURROGATES
 
-#: Fields the config fixes elsewhere (the horizon is ``[features] horizon``): not keys.
-INJECTED = {"features", "horizon"}
+#: Fields the config fixes elsewhere (the profile's horizon is ``[features] horizon``, the
+#: controller's feature map is ``[features]``): not keys of those tables.
+INJECTED = {(InputProfile, "horizon"), (ControllerSettings, "features")}
 
 
 def _sections() -> list[tuple[str, type]]:
@@ -63,7 +65,7 @@ def attribute_docs(cls) -> dict[str, str]:
 
 
 def _fields(cls):
-    return [f for f in dataclasses.fields(cls) if f.init and f.name not in INJECTED
+    return [f for f in dataclasses.fields(cls) if f.init and (cls, f.name) not in INJECTED
             and not dataclasses.is_dataclass(strip_optional(typing.get_type_hints(cls)[f.name]))]
 
 

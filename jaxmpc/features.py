@@ -104,10 +104,14 @@ class MomentFeatures:
     agree, so one value serves both).
 
     Attributes:
-        horizon: ``N``, the window length (static).
-        n_moments: ``m``, moments per (sub-)window.
-        smoothing: moving-average width before differencing (1 = none).
-        n_subwindows: ``S``, equal sub-windows the moments are taken on (divides ``N``).
+        horizon: ``N``, the window length in samples (static): the past window, the
+            future horizon of the learned cost and of the controller's profile.
+            Constraint: >= 1 and <= 1,000,000.
+        n_moments: ``m``, moments per (sub-)window. Constraint: >= 1, and a (sub-)window of
+            ``N / S`` samples keeps at least ``m`` after the smoothing.
+        smoothing: moving-average width before differencing (1 = none). Constraint: >= 1.
+        n_subwindows: ``S``, equal sub-windows the moments are taken on. Constraint: >= 1,
+            divides ``N``.
 
     Raises:
         ValueError: see :func:`check_moment_settings`.
