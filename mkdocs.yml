@@ -33,6 +33,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - The CSTR: cstr.md
   - Tutorials:
       - Your own plant: tutorials/own-plant.md
       - A recording and a LiveController: tutorials/live.md

@@ -127,7 +127,8 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
                                           trained=trained))  # trained once, timed once
             previous = cfg
         sw = config.sweep
-        summary = [{"value": v, "name": m["name"], "average": m["average"], "worst": m["worst"],
+        summary = [{"value": v, "name": m["name"], "folder": folders[m["name"]],
+                    "average": m["average"], "worst": m["worst"],
                     "fraction_of": m["fraction_of"],
                     "closed_loop_s": m["timing"]["closed_loop_s"]}
                    for v, m in zip(sw.values, results)]

@@ -54,3 +54,14 @@ def test_the_site_builds_in_strict_mode(tmp_path):
                           timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     assert (tmp_path / "site" / "reference" / "config" / "index.html").is_file()
+
+
+def test_no_page_config_or_module_cites_a_file_outside_the_repository():
+    root = Path(__file__).resolve().parent.parent
+    cited = []
+    for pattern in ("docs/**/*.md", "configs/*.toml", "studies/**/*.toml", "jaxmpc/**/*.py",
+                    "README.md"):
+        for path in root.glob(pattern):
+            if "shared/reference" in path.read_text():
+                cited.append(str(path.relative_to(root)))
+    assert cited == []

@@ -15,7 +15,7 @@ from jaxmpc.pipeline import enable_x64, train
 
 ROOT = Path(__file__).resolve().parent.parent
 REFERENCE = json.loads((Path(__file__).parent / "data" / "reference_runs.json").read_text())
-STEADY = 0.0846  # the CSTR's steady optimum (shared/reference/cstr.md)
+STEADY = 0.0846  # the CSTR's steady optimum (docs/cstr.md)
 
 pytestmark = pytest.mark.slow
 

@@ -36,7 +36,7 @@ def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
 
 
 def numpy_cstr(x, u):
-    """The CSTR's vector field in plain NumPy (as written in shared/reference/cstr.md), for
+    """The CSTR's vector field in plain NumPy (as written in docs/cstr.md), for
     scipy: independent of the library's JAX code, and fast."""
     r1 = 1e4 * x[0] ** 2 * np.exp(-1.0 / x[2])
     r2 = 400.0 * x[0] * np.exp(-0.55 / x[2])

@@ -15,7 +15,7 @@ from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 CSTR_U_LO = 0.049
 CSTR_U_HI = 0.449
 CSTR_TAU = 0.02
-#: Best steady output, u = 0.1491 (independent float64 computation, shared/reference/cstr.md).
+#: Best steady output, u = 0.1491 (independent float64 computation, docs/cstr.md).
 CSTR_Y_STEADY_OPT = 0.084638
 #: Best periodic operation (period average), about +14.6 % over the steady optimum.
 CSTR_Y_PERIODIC_OPT = 0.09700
