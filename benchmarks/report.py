@@ -43,7 +43,7 @@ def _load(relative: str) -> dict:
 
 def _source(*paths: str, command: str) -> str:
     files = ", ".join(f"`{p}`" for p in paths)
-    return f"\n(From {files}; `{command}`.)\n"
+    return f"\n\n(From {files}; `{command}`.)\n"  # a paragraph of its own, after a table too
 
 
 def _measured(bench: dict, path: str, command: str) -> str:

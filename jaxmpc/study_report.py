@@ -151,29 +151,32 @@ def distribution_table(summary: dict) -> str:
     def of(value):
         return f" ({value / reference:.3f})" if reference else ""
 
-    lines = [f"| variant | {name} {window_label(headline)} over seeds"
-             + (f" (of {reference:g})" if reference else "") + " | worst seed | best seed | "
-             f"spread | range over states | worst scenario | collapsed | "
-             + " | ".join(f"{name} {window_label(w)}" for w in others)
-             + " | cost gap | plant samples / seed |",
-             "|---" * (10 + len(others)) + "|"]
+    def row(cells) -> str:
+        return "| " + " | ".join(cells) + " |"
+
+    header = (["variant", f"{name} {window_label(headline)} over seeds"
+               + (f" (of {reference:g})" if reference else ""), "worst seed", "best seed",
+               "spread", "range over states", "worst scenario", "collapsed"]
+              + [f"{name} {window_label(w)}" for w in others]
+              + ["cost gap", "plant samples / seed"])
+    lines = [row(header), "|---" * len(header) + "|"]
     for variant, v in summary["variants"].items():
         o = v["over_seeds"][headline]
         gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
-        gap = f"{sum(gaps) / len(gaps):+.4f}" if gaps else ""
-        lines.append(
-            f"| {variant} | **{o['mean']:.4f}**{of(o['mean'])} | {o['worst']:.4f} | "
-            f"{o['best']:.4f} | {o['spread']:.4f} | {_state_range(v, summary):.4f} | "
-            f"{v['worst_scenario']:.4f}{of(v['worst_scenario'])} | {v['n_collapsed']} | "
-            + " | ".join(f"{v['over_seeds'][w]['mean']:.4f}" for w in others)
-            + f" | {gap} | {v['max_plant_samples']:,} |")
+        lines.append(row(
+            [variant, f"**{o['mean']:.4f}**{of(o['mean'])}", f"{o['worst']:.4f}",
+             f"{o['best']:.4f}", f"{o['spread']:.4f}", f"{_state_range(v, summary):.4f}",
+             f"{v['worst_scenario']:.4f}{of(v['worst_scenario'])}", f"{v['n_collapsed']}"]
+            + [f"{v['over_seeds'][w]['mean']:.4f}" for w in others]
+            + [f"{sum(gaps) / len(gaps):+.4f}" if gaps else "", f"{v['max_plant_samples']:,}"]))
     perfect = summary.get("perfect_model")
     if perfect:
         p = perfect["average"]
-        lines.append(f"| {perfect['name']} (no data; the yardstick) | **{p[headline]:.4f}**"
-                     f"{of(p[headline])} | | | | | "
-                     f"{min(r[headline] for r in perfect['per_state']):.4f} | | "
-                     + " | ".join(f"{p[w]:.4f}" for w in others) + " | | |")
+        lines.append(row(
+            [f"{perfect['name']} (no data; the yardstick)", f"**{p[headline]:.4f}**"
+             f"{of(p[headline])}", "", "", "", "",
+             f"{min(r[headline] for r in perfect['per_state']):.4f}", ""]
+            + [f"{p[w]:.4f}" for w in others] + ["", ""]))
     n_seeds = len(summary["study"]["data_seeds"])
     threshold = summary["collapse_threshold"]
     return ("\n".join(lines)

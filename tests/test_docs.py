@@ -3,6 +3,7 @@ in strict mode (CI runs ``mkdocs build --strict``; here when MkDocs is installed
 
 import dataclasses
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -65,3 +66,18 @@ def test_no_page_config_or_module_cites_a_file_outside_the_repository():
             if "shared/reference" in path.read_text():
                 cited.append(str(path.relative_to(root)))
     assert cited == []
+
+
+def test_every_table_has_a_separator_like_its_header_and_no_line_glued_under_it():
+    root = Path(__file__).resolve().parent.parent
+    bad = []
+    for path in [*root.glob("docs/**/*.md"), root / "README.md"]:
+        lines = path.read_text().splitlines()
+        for i, line in enumerate(lines[1:], start=1):
+            above = lines[i - 1]
+            if re.match(r"^\|\s*:?-{3,}", line) and above.startswith("|"):
+                if above.strip().strip("|").count("|") != line.strip().strip("|").count("|"):
+                    bad.append(f"{path.name}:{i + 1}: header and separator differ")
+            if above.startswith("|") and line and not line.startswith(("|", "<!--")):
+                bad.append(f"{path.name}:{i + 1}: a line glued under a table: {line[:40]}")
+    assert bad == []

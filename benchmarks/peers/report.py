@@ -191,7 +191,7 @@ def _grid_text(plant: dict, grid: dict) -> str:
 
 def _commands(plant: dict) -> str:
     bench = plant["bench"]
-    return (f"\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; `"
+    return (f"\n\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; `"
             + "`, then `".join(bench["commands"]) + "`.)\n")
 
 
@@ -286,7 +286,7 @@ def prediction_table(name: str) -> str:
         f"R² count every window, so a few rollouts that run away dominate them; the median "
         f"and the share of windows off by more than the true cost's spread do not. "
         f"{bench['date']}, {bench['machine']}."
-        f"\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
+        f"\n\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
 
 
 def plot(path: str = FIGURE) -> None:
