@@ -138,3 +138,12 @@ def test_split_benchmark_fits_one_record_under_each_split():
     # The shuffled split holds out a third of all windows; the time blocks lose the gaps too.
     assert row["time_blocks"]["n_train"] < row["shuffled_windows"]["n_train"]
     assert row["mae_ratio"] == row["time_blocks"]["test_mae"] / row["shuffled_windows"]["test_mae"]
+
+
+def test_the_cli_startup_benchmark_times_every_command_on_both_sides(tmp_path):
+    from benchmarks.cli_startup import COMMANDS, main
+
+    root = Path(__file__).resolve().parent.parent
+    bench = main(["--before-src", str(root), "--rounds", "1", "--out", str(tmp_path / "b.json")])
+    assert set(bench["median_s"]["before"]) == set(bench["median_s"]["after"]) == set(COMMANDS)
+    assert json.loads((tmp_path / "b.json").read_text())["seconds"] == bench["seconds"]

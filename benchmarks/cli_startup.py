@@ -1,0 +1,71 @@
+"""How long the command line takes to answer where nothing heavy has to run: ``--version``,
+``--help``, ``list``, and a run refused because its ``--out`` already holds files; each a
+fresh process, the checkouts before and after alternated, medians and ranges.
+
+    python -m benchmarks.cli_startup --before-src /tmp/old [--after-src .] [--rounds 5]
+        [--out benchmarks/cli_startup.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.seed import ROOT, _commit
+from jaxmpc.atomic import write_text_atomic
+
+#: What is timed: a name and the command's arguments.
+COMMANDS = {"--version": ["--version"], "--help": ["--help"], "list": ["list"],
+            "run into a full --out": ["run", "paper_dof2", "--out", "full"]}
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before-src", type=Path, required=True)
+    parser.add_argument("--after-src", type=Path, default=ROOT)
+    parser.add_argument("--rounds", type=int, default=5)
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "cli_startup.json")
+    args = parser.parse_args(argv)
+    sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
+    seconds = {side: {name: [] for name in COMMANDS} for side in sides}
+    load_start = os.getloadavg()
+    with tempfile.TemporaryDirectory() as work:
+        (Path(work) / "full").mkdir()
+        (Path(work) / "full" / "old.txt").write_text("a user's file")
+        for _ in range(args.rounds):
+            for name, command in COMMANDS.items():
+                for side, source in sides.items():
+                    env = {**os.environ, "PYTHONPATH": str(source)}
+                    start = time.perf_counter()
+                    done = subprocess.run([sys.executable, "-m", "jaxmpc.cli", *command],
+                                          env=env, cwd=work, capture_output=True, text=True)
+                    seconds[side][name].append(time.perf_counter() - start)
+                    if done.returncode not in (0, 2):
+                        raise RuntimeError(f"{side} {name}: {done.stderr[-2000:]}")
+    bench = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
+        "before_commit": _commit(args.before_src), "after_commit": _commit(args.after_src),
+        "command": f"python -m benchmarks.cli_startup --before-src <checkout of "
+                   f"{_commit(args.before_src)[:7]}> --rounds {args.rounds}",
+        "load_average": {"start": load_start, "end": os.getloadavg()},
+        "seconds": seconds,
+        "median_s": {side: {name: statistics.median(v) for name, v in rows.items()}
+                     for side, rows in seconds.items()},
+        "range_s": {side: {name: [min(v), max(v)] for name, v in rows.items()}
+                    for side, rows in seconds.items()},
+    }
+    write_text_atomic(args.out, json.dumps(bench, indent=2))
+    return bench
+
+
+if __name__ == "__main__":
+    main()
