@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.seed import ROOT, _commit
+from benchmarks.seed import ROOT, commit_of
 from jaxmpc.atomic import write_text_atomic
 
 #: What is timed: a name and the command's arguments.
@@ -53,9 +53,9 @@ def main(argv=None) -> dict:
     bench = {
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-        "before_commit": _commit(args.before_src), "after_commit": _commit(args.after_src),
+        "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
         "command": f"python -m benchmarks.cli_startup --before-src <checkout of "
-                   f"{_commit(args.before_src)[:7]}> --rounds {args.rounds}",
+                   f"{commit_of(args.before_src)[:7]}> --rounds {args.rounds}",
         "load_average": {"start": load_start, "end": os.getloadavg()},
         "seconds": seconds,
         "median_s": {side: {name: statistics.median(v) for name, v in rows.items()}

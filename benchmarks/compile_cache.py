@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.seed import ROOT, _commit, figures, run_side
+from benchmarks.seed import ROOT, commit_of, figures, run_side
 from jaxmpc.atomic import write_text_atomic
 from jaxmpc.compile_cache import ENVIRONMENT
 
@@ -57,7 +57,7 @@ def main(argv=None) -> dict:
     bench = {
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-        "commit": _commit(ROOT),
+        "commit": commit_of(ROOT),
         "command": f"python -m benchmarks.compile_cache --config {args.config} "
                    f"--seed {args.seed} --rounds {args.rounds}",
         "config": args.config, "seed": args.seed,

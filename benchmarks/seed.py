@@ -77,7 +77,7 @@ def figures(metrics: dict) -> dict:
             "rounds_kept": [r["kept"] for r in metrics["data"]["iterate_rounds"]]}
 
 
-def _commit(source: Path) -> str:
+def commit_of(source: Path) -> str:
     """The commit a checkout is at (``"unknown"`` outside git), with ``+`` when it has
     uncommitted changes."""
     def git(*args):
@@ -116,9 +116,9 @@ def main(argv=None) -> dict:
     before, after = (np.asarray(result[s]["figures"]["per_state"]) for s in ("before", "after"))
     bench = {"date": time.strftime("%Y-%m-%d"),
              "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-             "before_commit": _commit(args.before_src), "after_commit": _commit(args.after_src),
+             "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
              "command": f"python -m benchmarks.seed --before-src <checkout of "
-                        f"{_commit(args.before_src)[:7]}> "
+                        f"{commit_of(args.before_src)[:7]}> "
                         + " ".join(f"--set {c}" for c in args.set)
                         + f" --seed {args.seed} --rounds {args.rounds}",
              "config": args.config, "seed": args.seed, "after_changes": changes,

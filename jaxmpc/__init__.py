@@ -20,49 +20,30 @@ import types
 
 from jaxmpc._version import __version__
 
-#: ``{module: names}`` of the public names, each imported from its module on first use.
+#: ``{module: names}`` of the front door, each imported from its module on first use: a
+#: config and the pipeline, a plant and a cost, a controller and how it runs, the settings a
+#: library user builds by hand, and the registries. The rest lives in namespaces:
+#: :mod:`jaxmpc.controllers` (the control layer), :mod:`jaxmpc.search` (the searches),
+#: :mod:`jaxmpc.surrogates`, :mod:`jaxmpc.plants` (the example plants), and the modules
+#: themselves (:mod:`jaxmpc.learning_set`, :mod:`jaxmpc.features`, ...).
 _EXPORTS = {
-    "jaxmpc.scenarios": ("ClosedLoopConfig", "Scenarios"),
-    "jaxmpc.pipeline": ("Evaluation", "Trained", "evaluate", "train"),
     "jaxmpc.config": ("ExperimentConfig", "config_from_dict", "load_config"),
-    "jaxmpc.iterate": ("RoundRecord",),
-    "jaxmpc.settings": ("CheckSettings", "IterateConfig"),
-    "jaxmpc.learning_set": (
-        "LearningSet", "LearningSettings", "SPLITS", "Split", "build_learning_set", "regressor",
-        "shuffled_window_split", "time_block_split", "train_test_split"
-    ),
+    "jaxmpc.pipeline": ("Evaluation", "Trained", "evaluate", "train"),
     "jaxmpc.experiment": ("run_experiment", "run_sweep"),
-    "jaxmpc.optimisers": ("SOLVERS", "Search", "SearchResult", "multistart", "register_solver"),
-    "jaxmpc.surrogates": (
-        "ClusteredForest", "ForestParams", "ForestSettings", "SURROGATES", "SurrogateKind",
-        "fit_forest", "forest_predict", "forest_to_jax", "get_surrogate", "register_surrogate"
-    ),
-    "jaxmpc.registry": ("CostRef", "PlantRef", "resolve_factory"),
-    "jaxmpc.excitation": ("Excitation", "random_piecewise_constant", "random_pulse_train"),
-    "jaxmpc.guard": ("Guard", "GuardSettings"),
-    "jaxmpc.parameterisation": ("InputProfile", "interpolation_matrix", "piecewise_linear_profile"),
-    "jaxmpc.features": ("MomentFeatures", "moment_features", "moment_matrix"),
-    "jaxmpc.receding_horizon": ("PlanState", "receding_horizon_step"),
-    "jaxmpc.plant": (
-        "PLANT_OK", "PLANT_SOLVE_FAILED", "Plant", "PlantSpec", "simulate", "step_plant",
-        "vector_field_plant"
-    ),
-    "jaxmpc.plants": ("bailey_cstr", "chemostat", "chemostat_spec", "cstr_spec"),
-    "jaxmpc.closed_loop": (
-        "BatchedClosedLoop", "ClosedLoopResult", "batched_closed_loop", "closed_loop"
-    ),
-    "jaxmpc.controller": ("Controller", "ControllerSettings", "Decision", "make_controller"),
+    "jaxmpc.study": ("run_study",),
+    "jaxmpc.plant": ("Plant", "PlantSpec", "simulate", "vector_field_plant"),
+    "jaxmpc.plants": ("chemostat_spec", "cstr_spec"),
+    "jaxmpc.registry": ("CostRef", "PlantRef"),
+    "jaxmpc.costs": ("check_cost", "economic_cost", "tracking_cost"),
+    "jaxmpc.controller": ("Controller", "ControllerSettings", "make_controller"),
+    "jaxmpc.closed_loop": ("batched_closed_loop", "closed_loop"),
     "jaxmpc.live": ("LiveController", "load_recording"),
-    "jaxmpc.surrogates.mlp": (
-        "MLPParams", "MLPTrainSettings", "check_mlp_params", "fit_mlp", "mlp_predict"
-    ),
-    "jaxmpc.optimisers.torczon": (
-        "TorczonResult", "TorczonState", "multistart_torczon", "torczon", "torczon_init",
-        "torczon_step"
-    ),
-    "jaxmpc.costs": ("check_cost", "economic_cost", "tracking_cost", "with_output_bounds"),
     "jaxmpc.persistence": ("load_controller", "save_controller"),
-    "jaxmpc.optimisers.gradient": ("multistart_gradient", "projected_gradient", "refine"),
+    "jaxmpc.features": ("MomentFeatures",),
+    "jaxmpc.parameterisation": ("InputProfile",),
+    "jaxmpc.excitation": ("Excitation",),
+    "jaxmpc.optimisers": ("Search", "register_solver"),
+    "jaxmpc.surrogates": ("SurrogateKind", "register_surrogate"),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 

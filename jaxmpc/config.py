@@ -20,7 +20,8 @@ declared, defaulted and checked in exactly one place:
 ``[iterate]``          :class:`jaxmpc.settings.IterateConfig` with ``[iterate.check]``
                        (:class:`~jaxmpc.settings.CheckSettings`; its presence is the switch)
 ``[sweep]``            :class:`~jaxmpc.settings.SweepConfig`
-``[study]``            :class:`~jaxmpc.settings.StudyConfig` (a setting as a distribution, ``jaxmpc.study``)
+``[study]``            :class:`~jaxmpc.settings.StudyConfig` (a setting as a distribution,
+                       :mod:`jaxmpc.study`)
 =====================  ======================================================
 
 The horizon is ``[features] horizon``, shared by the learning set, the profile and the

@@ -21,12 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import time
 from pathlib import Path
 
 from jaxmpc._version import code_version
 from jaxmpc.config import ExperimentConfig, config_from_dict, set_dotted
-from jaxmpc.diagnostics import window_label
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, prepare
 from jaxmpc.outputs import (
@@ -37,7 +35,7 @@ from jaxmpc.outputs import (
     output_lock,
 )
 from jaxmpc.atomic import write_bytes_atomic, write_text_atomic
-from jaxmpc.study_cluster import check_scheduler, check_workers, study_client
+from jaxmpc.study_cluster import RunProgress, check_scheduler, check_workers, study_client
 from jaxmpc.study_family import family_config, family_summary, family_table
 from jaxmpc.study_report import (
     STUDY_FORMAT,
@@ -207,7 +205,7 @@ def _run_study(config, family, setups, out: Path, progress, resume, plots, clien
             todo[name, seed] = (setup, path)
         else:
             runs[name, seed] = metrics
-    report = _Progress(len(todo), config.study.metric, progress)
+    report = RunProgress(len(todo), config.study.metric, progress)
     if client is None:
         for (name, seed), (setup, path) in todo.items():
             if progress:
@@ -236,27 +234,6 @@ def _run_study(config, family, setups, out: Path, progress, resume, plots, clien
     if plots:
         plot_study(summary, out / "study.png")
     return summary
-
-
-class _Progress:
-    """Says each run of a study as it completes: its variant, data seed and headline
-    figure, the runs done, the time elapsed and an estimate of the time left."""
-
-    def __init__(self, total: int, metric: str, enabled: bool):
-        self.total, self.metric, self.enabled = total, metric, enabled
-        self.count, self.start = 0, time.perf_counter()
-
-    def done(self, variant: str, seed: int, metrics: dict) -> None:
-        self.count += 1
-        if not self.enabled:
-            return
-        averages = metrics["average_value" if self.metric == "value" else "average"]
-        key, value = list(averages.items())[-1]
-        elapsed = time.perf_counter() - self.start
-        left = elapsed / self.count * (self.total - self.count)
-        print(f"study: {variant}, data seed {seed} done: {self.metric} over "
-              f"{window_label(key)} {value:.4g} ({self.count}/{self.total} runs, "
-              f"{elapsed:.0f} s elapsed, about {left:.0f} s left)", flush=True)
 
 
 def with_family(summary: dict, family: dict | None) -> dict:

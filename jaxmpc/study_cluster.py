@@ -1,12 +1,16 @@
 """Where a study's runs run: Dask's distributed scheduler, on local worker processes or on a
 running cluster (``jaxmpc study --workers N`` / ``--scheduler ADDRESS``). Each run is a task;
-a task whose worker dies is run again on another (``tests/test_study_cluster.py``)."""
+a task whose worker dies is run again on another (``tests/test_study_cluster.py``). Each run
+is said as it completes (:class:`RunProgress`), here as in one process."""
 
 from __future__ import annotations
 
 import os
+import time
 
-__all__ = ["check_workers", "check_scheduler", "max_workers", "study_client"]
+from jaxmpc.diagnostics import window_label
+
+__all__ = ["RunProgress", "check_workers", "check_scheduler", "max_workers", "study_client"]
 
 
 #: Local worker processes per core at most: each is a whole JAX process running a whole
@@ -81,3 +85,24 @@ def study_client(workers: int | None = None, scheduler: str | None = None):
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                            dashboard_address=None)
     return Client(cluster)
+
+
+class RunProgress:
+    """Says each run of a study as it completes: its variant, data seed and headline
+    figure, the runs done, the time elapsed and an estimate of the time left."""
+
+    def __init__(self, total: int, metric: str, enabled: bool):
+        self.total, self.metric, self.enabled = total, metric, enabled
+        self.count, self.start = 0, time.perf_counter()
+
+    def done(self, variant: str, seed: int, metrics: dict) -> None:
+        self.count += 1
+        if not self.enabled:
+            return
+        averages = metrics["average_value" if self.metric == "value" else "average"]
+        key, value = list(averages.items())[-1]
+        elapsed = time.perf_counter() - self.start
+        left = elapsed / self.count * (self.total - self.count)
+        print(f"study: {variant}, data seed {seed} done: {self.metric} over "
+              f"{window_label(key)} {value:.4g} ({self.count}/{self.total} runs, "
+              f"{elapsed:.0f} s elapsed, about {left:.0f} s left)", flush=True)

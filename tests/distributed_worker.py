@@ -17,9 +17,10 @@ def problem():
     """A small forest controller on the CSTR, the same in every process (seeded)."""
     import jax.numpy as jnp
 
-    from jaxmpc import (batched_closed_loop, build_learning_set, economic_cost, fit_forest,
-                        forest_predict, forest_to_jax, make_controller,
-                        random_piecewise_constant, simulate)
+    from jaxmpc import batched_closed_loop, economic_cost, make_controller, simulate
+    from jaxmpc.excitation import random_piecewise_constant
+    from jaxmpc.learning_set import build_learning_set
+    from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
     from jaxmpc.plants import bailey_cstr
     from helpers import flat_settings
 

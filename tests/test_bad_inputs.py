@@ -16,16 +16,14 @@ from jaxmpc import (
     check_cost,
     closed_loop,
     economic_cost,
-    forest_predict,
-    interpolation_matrix,
     make_controller,
-    moment_features,
-    multistart_torczon,
-    piecewise_linear_profile,
-    step_plant,
-    torczon,
     vector_field_plant,
 )
+from jaxmpc.features import moment_features
+from jaxmpc.parameterisation import interpolation_matrix, piecewise_linear_profile
+from jaxmpc.plant import step_plant
+from jaxmpc.search import multistart_torczon, torczon
+from jaxmpc.surrogates import forest_predict
 from jaxmpc.cli import main
 from jaxmpc.optimisers import Search, multistart
 from jaxmpc.persistence import load_controller, save_controller

@@ -330,8 +330,8 @@ def test_recordings_that_are_not_numeric_npz_archives_are_errors_naming_the_file
 
 @pytest.fixture(scope="module")
 def saved_forest(tmp_path_factory):
-    from jaxmpc import forest_predict, make_controller, save_controller
-    from jaxmpc.surrogates import fit_forest, forest_to_jax
+    from jaxmpc import make_controller, save_controller
+    from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
     from helpers import flat_settings
 
     rng = np.random.default_rng(0)

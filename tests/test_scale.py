@@ -20,9 +20,11 @@ SHARDED_RUN = textwrap.dedent("""
     import sys, jax, jax.numpy as jnp, numpy as np
     jax.config.update("jax_enable_x64", True)
     from jaxmpc import (ControllerSettings, InputProfile, MomentFeatures, Search,
-                        batched_closed_loop, bailey_cstr, build_learning_set, economic_cost,
-                        fit_forest, forest_predict, forest_to_jax, make_controller,
-                        random_piecewise_constant, simulate)
+                        batched_closed_loop, economic_cost, make_controller, simulate)
+    from jaxmpc.excitation import random_piecewise_constant
+    from jaxmpc.learning_set import build_learning_set
+    from jaxmpc.plants import bailey_cstr
+    from jaxmpc.surrogates import fit_forest, forest_predict, forest_to_jax
     plant = bailey_cstr(integrator="tsit5")
     u = random_piecewise_constant(jax.random.PRNGKey(0), 2000, plant.u_lo, plant.u_hi, 1, 20)
     _, y, _ = jax.jit(lambda x, u: simulate(plant, x, u))(jnp.array([0.1, 0.1, 0.15]), u)
@@ -32,7 +34,7 @@ SHARDED_RUN = textwrap.dedent("""
                                           max_leaf_nodes=100, n_jobs=1), 1.0)
         predict, search = forest_predict, Search(n_starts=2, n_iterations=6)
     else:  # the MLP path: float32 matmuls, Torczon then gradient steps
-        from jaxmpc import MLPTrainSettings, fit_mlp, mlp_predict
+        from jaxmpc.surrogates import MLPTrainSettings, fit_mlp, mlp_predict
         params = fit_mlp(ls.features, ls.labels, MLPTrainSettings(widths=(16, 16),
                          max_epochs=3, n_members=2), progress=False).params
         predict, search = mlp_predict, Search("torczon+gradient", n_starts=4, n_iterations=6,
