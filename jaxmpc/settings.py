@@ -139,7 +139,7 @@ class SweepConfig:
         labels = [json.dumps(v, sort_keys=True, default=repr) for v in self.values]
         doubled = sorted({label for label in labels if labels.count(label) > 1})
         if doubled:
-            raise ValueError(f"sweep.values has {', '.join(doubled)} more than once: each value "
+            raise ValueError(f"values has {', '.join(doubled)} more than once: each value "
                              f"is one run")
         if self.parameter:
             section, _, key = self.parameter.partition(".")

@@ -164,7 +164,7 @@ def test_a_sweep_with_a_repeated_value_fails_before_its_first_run(tmp_path, no_d
 
     table = dict(TINY, sweep={"parameter": "controller.search.n_iterations",
                               "values": [3, 4, 3]})
-    with pytest.raises(ValueError, match=r"sweep.values has 3 more than once"):
+    with pytest.raises(ValueError, match=r"\[sweep\] values has 3 more than once"):
         run_sweep(config_from_dict(table), tmp_path / "out", progress=False)
     assert not (tmp_path / "out").exists() and not list(tmp_path.iterdir())
 
