@@ -113,7 +113,9 @@ def _cell(text: str) -> str:
     """Docstring text as a Markdown table cell: Sphinx roles and literals as code."""
     text = re.sub(r":\w+:`~?([^`]+)`", lambda m: f"`{m[1].rsplit('.', 1)[-1]}`"
                   if m[0].split("`")[1].startswith("~") else f"`{m[1]}`", text)
-    return text.replace("|", "\\|").replace("``", "`")
+    text = text.replace("|", "\\|").replace("``", "`")
+    # A placeholder such as <name> outside code would read as an HTML tag: shown as code.
+    return re.sub(r"(?<!`)<(\w+)>(?!`)", r"`<\1>`", text)
 
 
 def config_reference() -> str:
@@ -143,20 +145,37 @@ def config_reference() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _argument_row(flags, options) -> str:
+    """A table row of one argument: how it is written, what it means."""
+    if not flags[0].startswith("-"):
+        return f"| `{flags[0]}` | {_cell(options['help'])} |"
+    takes_value = options.get("action") not in ("store_true", "version")
+    metavar = options.get("metavar") or flags[-1].lstrip("-").upper()
+    shown = ", ".join(flags) + (f" {metavar}" if takes_value else "")
+    shown += " ..." if options.get("nargs") == "+" else ""
+    return f"| `{shown}` | {_cell(options['help'])} |"
+
+
 def cli_reference() -> str:
-    """Markdown: ``jaxmpc --help`` and each command's help."""
+    """Markdown: the command line from its declared arguments (:mod:`jaxmpc.cli`), a table
+    per command, with its usage and examples."""
     import os
 
-    from jaxmpc.cli import command_parsers
+    from jaxmpc.cli import COMMAND_ARGUMENTS, DESCRIPTION, EXAMPLES, arguments_of, command_parsers
 
     width = os.environ.get("COLUMNS")
     os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal: the page must not vary
     try:
         parser, commands = command_parsers()
-        blocks = ["```text", parser.format_help().rstrip(), "```"]
+        header = ["| argument | meaning |", "|---|---|"]
+        blocks = [DESCRIPTION, "", "```text", parser.format_usage().strip(), "```", "",
+                  *header, *(_argument_row(*a) for a in arguments_of(None))]
         for name, command in commands.items():
-            blocks += ["", f"### `jaxmpc {name}`", "", "```text",
-                       command.format_help().rstrip(), "```"]
+            blocks += ["", f"### `jaxmpc {name}`", "", COMMAND_ARGUMENTS[name][0].capitalize()
+                       + ".", "", "```text", command.format_usage().strip(), "```", "",
+                       *header, *(_argument_row(*a) for a in arguments_of(name)), "",
+                       "```text", *(line.strip().removeprefix("example: ")
+                                    for line in EXAMPLES[name].splitlines()), "```"]
     finally:
         if width is None:
             os.environ.pop("COLUMNS")

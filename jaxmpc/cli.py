@@ -1,13 +1,8 @@
 """The ``jaxmpc`` command: run a setting, judge it in a study, list the built-in settings,
-start a new plant.
-
-A config is a TOML file or a built-in setting's name (``jaxmpc list``). The whole config is
-validated against its plant before any data are generated. Every failure is one line on
-stderr and exit status 2 (``--debug`` shows the traceback). Results are written to a
-temporary folder and moved into place when complete; an existing ``--out`` folder is
-replaced whole only with ``--force``. A study resumes into its ``--out`` folder: a run
-already complete there with the same config is reused, unless ``--fresh``.
-"""
+start a new plant. What it does and promises is :data:`DESCRIPTION`, its ``--help``; its
+arguments are declared once (:data:`COMMON`, :data:`CONFIGURED`, :data:`COMMAND_ARGUMENTS`).
+Only this module speaks of flags: the library's errors name its arguments, said here as
+flags (:data:`FLAGS`)."""
 
 from __future__ import annotations
 
@@ -64,69 +59,115 @@ def parser() -> argparse.ArgumentParser:
     return command_parsers()[0]
 
 
+#: What ``jaxmpc --help`` says first (plain text: a terminal shows no markup).
+DESCRIPTION = """\
+Run a setting, judge it in a study, list the built-in settings, start a new plant.
+
+A config is a TOML file or a built-in setting's name (jaxmpc list). The whole config is
+checked against its plant before any data are generated. Every failure is one line on
+stderr with exit status 2 (--debug shows the traceback). Results are written to a temporary
+folder and moved into place when complete; an --out folder that holds files is replaced
+only with --force, and never when it is, or holds, the folder of an input. A study resumes
+into its --out folder: a run complete there with the same config is reused, unless --fresh."""
+
+#: The arguments, each declared once as ``(flags, add_argument options)``: the parsers are
+#: built from them and the command-line reference page is rendered from them
+#: (``benchmarks/reference_docs.py``). ``common``: every command; ``configured``: the
+#: commands that read a config.
+COMMON = [
+    (("--debug",), dict(action="store_true", default=argparse.SUPPRESS,
+                        help="show the traceback of a failure instead of one line")),
+]
+CONFIGURED = [
+    (("config",), dict(help="a TOML config file or a built-in setting's name (jaxmpc list)")),
+    (("--set",), dict(action="append", metavar="KEY=VALUE",
+                      help="override one key of the config (repeatable), e.g. "
+                           "excitation.n_samples=5000")),
+    (("--cpu-devices",), dict(type=int, default=None, metavar="N",
+                              help="JAX CPU devices the closed loop shards its scenarios over "
+                                   "(0: one per core; default: the config's [closed_loop] "
+                                   "cpu_devices)")),
+    (("--no-plots",), dict(action="store_true", help="skip the PNG figures")),
+]
+#: ``{command: (what it does, reads a config, its own arguments, one-of groups)}``.
+COMMAND_ARGUMENTS = {
+    "run": ("excite, learn, fit and run the batched closed loop of a config", True, [
+        (("--out",), dict(default=None, help="output folder (default: runs/<name>)")),
+        (("--force",), dict(action="store_true",
+                            help="replace an --out folder that already holds files")),
+    ], []),
+    "study": ("a config's [study]: variants x data seeds x initial states", True, [
+        (("--out",), dict(default=None, help="output folder (default: runs/<name>_study)")),
+        (("--fresh",), dict(action="store_true",
+                            help="rerun every run instead of reusing complete ones in --out")),
+        (("--variants",), dict(nargs="+", metavar="NAME",
+                               help="run only these variants (and report those complete in "
+                                    "--out or in --keep-from)")),
+        (("--data-seeds",), dict(type=int, nargs="+", metavar="SEED",
+                                 help="run on these data seeds instead of [study] data_seeds")),
+        (("--keep-from",), dict(type=Path, metavar="PATH",
+                                help="report the variants of this earlier study JSON that the "
+                                     "config would run exactly, instead of running them")),
+        (("--reference-from",), dict(type=Path, metavar="PATH",
+                                     help="report the perfect-model yardstick of this earlier "
+                                          "study JSON, when it was run on the same states and "
+                                          "windows")),
+        (("--artifact",), dict(type=Path, metavar="PATH",
+                               help="also write the study JSON here (and its figure beside "
+                                    "it)")),
+    ], [[
+        (("--workers",), dict(type=int, metavar="N",
+                              help="run the (variant, seed) runs on N local worker processes "
+                                   "(Dask)")),
+        (("--scheduler",), dict(metavar="ADDRESS",
+                                help="run them on a running Dask cluster, e.g. "
+                                     "tcp://host:8786")),
+    ]]),
+    "list": ("the built-in settings, one line each", False, [], []),
+    "new": ("write NAME/plant.py and NAME/config.toml: a plant of your own to edit, runnable "
+            "as written", False, [
+                (("name",), dict(help="the folder to create (and the config's name)")),
+            ], []),
+}
+
+
+def arguments_of(command: str | None) -> list[tuple[tuple[str, ...], dict]]:
+    """Every argument of ``command`` (``None``: the top level), its own and its parents'."""
+    if command is None:
+        return COMMON + [(("--version",), dict(action="version",
+                                               help="show the version and exit"))]
+    _, configured, own, groups = COMMAND_ARGUMENTS[command]
+    return COMMON + (CONFIGURED if configured else []) + own + [a for g in groups for a in g]
+
+
+def _add(parser, arguments) -> None:
+    for flags, options in arguments:
+        parser.add_argument(*flags, **options)
+
+
 def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
-    """The ``jaxmpc`` parser and ``{command: its parser}``."""
+    """The ``jaxmpc`` parser and ``{command: its parser}``, built from :data:`COMMON`,
+    :data:`CONFIGURED` and :data:`COMMAND_ARGUMENTS`."""
     # --debug before or after the command (SUPPRESS: a command's default must not undo the
     # top level's).
     common = _Parser(add_help=False)
-    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                        help="show the traceback of a failure instead of one line")
+    _add(common, COMMON)
     configured = _Parser(add_help=False, parents=[common])
-    configured.add_argument("config", help="a TOML config file or a built-in setting's name "
-                                           "(jaxmpc list)")
-    configured.add_argument("--set", action="append", metavar="KEY=VALUE",
-                            help="override one key of the config (repeatable), e.g. "
-                                 "excitation.n_samples=5000")
-    configured.add_argument("--cpu-devices", type=int, default=None, metavar="N",
-                            help="JAX CPU devices the closed loop shards its scenarios over "
-                                 "(0: one per core; default: the config's [closed_loop] "
-                                 "cpu_devices)")
-    configured.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    parser = _Parser(prog="jaxmpc", description=__doc__, parents=[common],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}")
+    _add(configured, CONFIGURED)
+    parser = _Parser(prog="jaxmpc", description=DESCRIPTION, parents=[common],
+                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}",
+                        help="show the version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands = {}
-
-    def command(name, help, parents):
-        commands[name] = sub.add_parser(name, help=help, description=help,
-                                        epilog=EXAMPLES[name], parents=parents,
-                                        formatter_class=argparse.RawDescriptionHelpFormatter)
-        return commands[name]
-
-    run = command("run", "excite, learn, fit and run the batched closed loop of a config",
-                  [configured])
-    run.add_argument("--out", default=None, help="output folder (default: runs/<name>)")
-    run.add_argument("--force", action="store_true",
-                     help="replace an --out folder that already holds files")
-    study = command("study", "a config's [study]: variants x data seeds x initial states",
-                    [configured])
-    study.add_argument("--out", default=None,
-                       help="output folder (default: runs/<name>_study)")
-    study.add_argument("--fresh", action="store_true",
-                       help="rerun every run instead of reusing complete ones in --out")
-    study.add_argument("--variants", nargs="+", metavar="NAME",
-                       help="run only these variants (and report those complete in --out or "
-                            "in --keep-from)")
-    study.add_argument("--data-seeds", type=int, nargs="+", metavar="SEED",
-                       help="run on these data seeds instead of [study] data_seeds")
-    study.add_argument("--keep-from", type=Path, metavar="PATH",
-                       help="report the variants of this earlier study JSON that the config "
-                            "would run exactly, instead of running them")
-    study.add_argument("--reference-from", type=Path, metavar="PATH",
-                       help="report the perfect-model yardstick of this earlier study JSON, "
-                            "when it was run on the same states and windows")
-    study.add_argument("--artifact", type=Path, metavar="PATH",
-                       help="also write the study JSON here (and its figure beside it)")
-    where = study.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="N",
-                       help="run the (variant, seed) runs on N local worker processes (Dask)")
-    where.add_argument("--scheduler", metavar="ADDRESS",
-                       help="run them on a running Dask cluster, e.g. tcp://host:8786")
-    command("list", "the built-in settings, one line each", [common])
-    new = command("new", "write NAME/plant.py and NAME/config.toml: a plant of your own to "
-                         "edit, runnable as written", [common])
-    new.add_argument("name", help="the folder to create (and the config's name)")
+    for name, (help, reads_config, own, groups) in COMMAND_ARGUMENTS.items():
+        command = sub.add_parser(name, help=help, description=help, epilog=EXAMPLES[name],
+                                 parents=[configured if reads_config else common],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+        _add(command, own)
+        for group in groups:
+            _add(command.add_mutually_exclusive_group(), group)
+        commands[name] = command
     return parser, commands
 
 

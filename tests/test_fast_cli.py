@@ -49,3 +49,16 @@ def test_a_full_out_folder_is_refused_before_jax_is_imported(tmp_path):
     assert result["code"] == 2 and "already holds files; pass --force" in result["err"]
     assert not {"jax", "sklearn", "flax"} & set(result["loaded"]), result
     assert (tmp_path / "out" / "old.txt").read_text() == "keep"
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["study", "--help"]])
+def test_help_prints_no_markup_and_ends_with_examples(argv, tmp_path):
+    out = probe(argv, tmp_path)["out"]
+    assert "``" not in out and ":class:" not in out and ":func:" not in out
+    if argv != ["--help"]:
+        assert "example: jaxmpc " in out
+
+
+def test_run_name_help_gives_that_settings_summary(tmp_path):
+    out = probe(["run", "paper_dof2", "--help"], tmp_path)["out"]
+    assert "paper_dof2: The paper's setting A (Fig. 6): knots {0, 10}" in out
