@@ -89,6 +89,9 @@ CONFIGURED = [
                                    "cpu_devices)")),
     (("--no-plots",), dict(action="store_true", help="skip the PNG figures")),
 ]
+#: The top level's own argument.
+TOP = [(("--version",), dict(action="version", version=f"jaxmpc {__version__}",
+                             help="show the version and exit"))]
 #: ``{command: (what it does, reads a config, its own arguments, one-of groups)}``.
 COMMAND_ARGUMENTS = {
     "run": ("excite, learn, fit and run the batched closed loop of a config", True, [
@@ -134,8 +137,7 @@ COMMAND_ARGUMENTS = {
 def arguments_of(command: str | None) -> list[tuple[tuple[str, ...], dict]]:
     """Every argument of ``command`` (``None``: the top level), its own and its parents'."""
     if command is None:
-        return COMMON + [(("--version",), dict(action="version",
-                                               help="show the version and exit"))]
+        return COMMON + TOP
     _, configured, own, groups = COMMAND_ARGUMENTS[command]
     return COMMON + (CONFIGURED if configured else []) + own + [a for g in groups for a in g]
 
@@ -156,8 +158,7 @@ def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argum
     _add(configured, CONFIGURED)
     parser = _Parser(prog="jaxmpc", description=DESCRIPTION, parents=[common],
                      formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--version", action="version", version=f"jaxmpc {__version__}",
-                        help="show the version and exit")
+    _add(parser, TOP)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     commands = {}
     for name, (help, reads_config, own, groups) in COMMAND_ARGUMENTS.items():
