@@ -725,7 +725,8 @@ def suite_durations() -> str:
     suites = _load("docs/results/test_suites.json")
 
     def minutes(values):
-        return f"{round(min(values) / 60)}-{round(max(values) / 60)} minutes"
+        low, high = round(min(values) / 60), round(max(values) / 60)
+        return f"{low} minutes" if low == high else f"{low}-{high} minutes"
 
     return (f"The default suite takes about {minutes(suites['default_s'])} on two cores, the "
             f"slow suite (`-m slow`: the headline checks) about {minutes(suites['slow_s'])} "
