@@ -192,7 +192,7 @@ def _precheck(args, out_default: str) -> Path:
     devices and workers, the scheduler's address and the JSON files named. Returns the
     output folder."""
     from jaxmpc._checks import MAX_CPU_DEVICES, capped_int
-    from jaxmpc.config_files import config_chain, config_path
+    from jaxmpc.config_files import config_chain, config_path, factory_files
     from jaxmpc.outputs import check_output_folder
 
     if args.cpu_devices is not None:
@@ -201,10 +201,7 @@ def _precheck(args, out_default: str) -> Path:
     table, files = config_chain(path)
     changes = parse_changes(args.set)
     name = changes.get("name", table.get("name", "experiment"))
-    factories = [Path(str(table.get(s, {}).get("factory", "")).rpartition(":")[0])
-                 for s in ("plant", "cost") if isinstance(table.get(s), dict)]
-    inputs = files + [f if f.is_absolute() else path.resolve().parent / f
-                      for f in factories if f.suffix == ".py"]
+    inputs = files + factory_files(table, path.resolve().parent)
     out = Path(args.out) if args.out else Path("runs") / out_default.format(name=name)
     if args.command == "study":
         from jaxmpc.study_cluster import check_scheduler, check_workers

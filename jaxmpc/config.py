@@ -47,6 +47,7 @@ from jaxmpc.config_files import (  # noqa: F401  (the config's file side, re-exp
     config_chain,
     config_path,
     describe,
+    factory_files,
     merge,
     read_config_table,
 )
@@ -127,10 +128,8 @@ class ExperimentConfig:
     def input_files(self) -> list[Path]:
         """Every file this config reads: its config files and its factory files (absolute);
         an output folder may not be or contain any of them (:mod:`jaxmpc.outputs`)."""
-        factories = [ref.factory.rpartition(":")[0] for ref in (self.plant, self.cost)
-                     if ref.factory.rpartition(":")[0].endswith(".py")]
-        return [Path(f).resolve() for f in self.files] + [
-            (Path(self.base_dir) / f).resolve() for f in factories]
+        return ([Path(f).resolve() for f in self.files]
+                + factory_files(self.source, Path(self.base_dir)))
 
     def to_dict(self) -> dict:
         """The config as read (a TOML-shaped table), with its name."""

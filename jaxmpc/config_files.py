@@ -21,7 +21,7 @@ from jaxmpc.loaders import read_toml
 
 __all__ = ["BUILTIN_DIR", "MAX_BASE_CHAIN", "builtin_settings", "describe", "config_path",
            "merge", "read_config_table", "config_chain", "without_replaced_kind",
-           "absolute_factory", "REPLACED_TABLES"]
+           "absolute_factory", "factory_files", "REPLACED_TABLES"]
 
 #: The folder of the built-in settings: package data in an installed wheel, the checkout's
 #: ``configs/`` in an editable install (the same files).
@@ -99,6 +99,20 @@ def absolute_factory(reference, folder: Path):
     if not module.endswith(".py") or Path(module).is_absolute():
         return reference
     return f"{(folder / module).resolve()}:{attribute}"
+
+
+def factory_files(table: dict, folder: Path) -> list[Path]:
+    """The factory files (``"file.py:function"``) a config table names in ``[plant]`` and
+    ``[cost]``, absolute from ``folder``: inputs of the run, as its config files are."""
+    files = []
+    for dotted in _FACTORY_KEYS:
+        name, key = dotted.split(".")
+        section = table.get(name)
+        reference = section.get(key) if isinstance(section, dict) else None
+        module = reference.rpartition(":")[0] if isinstance(reference, str) else ""
+        if module.endswith(".py"):
+            files.append((folder / module).resolve())
+    return files
 
 
 def _absolute_paths(data: dict, folder: Path) -> dict:

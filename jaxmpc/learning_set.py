@@ -150,8 +150,19 @@ class LearningSettings:
 
     def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
         """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""
-        return SPLITS[self.split](learning_set.decision_index, horizon, self.test_fraction,
+        return self.split_indices(learning_set.decision_index, horizon)
+
+    def split_indices(self, decision_index, horizon: int) -> Split:
+        """The :class:`Split` of the windows at ``decision_index: (n_rows,)`` (increasing),
+        before any data exist (:func:`decision_indices` gives a record's)."""
+        return SPLITS[self.split](decision_index, horizon, self.test_fraction,
                                   self.split_seed, self.n_blocks)
+
+
+def decision_indices(n_samples: int, horizon: int, stride: int = 1) -> np.ndarray:
+    """The decisions ``k`` of a record of ``n_samples`` whose windows of ``horizon`` N
+    (``k - N .. k + N``) fit in it, every ``stride`` samples: ``(n_rows,)``."""
+    return np.arange(horizon, n_samples - horizon, stride)
 
 
 def build_learning_set(
@@ -190,7 +201,7 @@ def build_learning_set(
         )
     check_cost(cost, horizon, y.shape[1], u.shape[1])
 
-    decision_index = np.arange(horizon, y.shape[0] - horizon, stride)
+    decision_index = decision_indices(y.shape[0], horizon, stride)
     y_j, u_j = jnp.asarray(y), jnp.asarray(u)
 
     @jax.jit

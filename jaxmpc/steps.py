@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from types import SimpleNamespace
 from typing import Any, Callable, NamedTuple
 
 import jax
@@ -28,7 +27,7 @@ from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
 from jaxmpc.diagnostics import fit_metrics
 from jaxmpc.excitation import n_segments_used
-from jaxmpc.learning_set import LearningSet, Split, build_learning_set
+from jaxmpc.learning_set import LearningSet, Split, build_learning_set, decision_indices
 from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, simulate
 from jaxmpc.scenarios import ClosedLoopConfig
 from jaxmpc.surrogates import SurrogateKind
@@ -101,7 +100,7 @@ def check_training_windows(config: ExperimentConfig) -> None:
     each longer than the gaps, is let through without building them)."""
     n_samples, horizon = config.excitation.n_samples, config.features.horizon
     learning = config.learning
-    n_windows = -(-(n_samples - 2 * horizon) // learning.stride)
+    n_windows = len(range(horizon, n_samples - horizon, learning.stride))
     if n_windows < 2:
         raise ValueError(f"learning.stride = {learning.stride} leaves {max(n_windows, 0)} "
                          f"window(s) of the {n_samples} excitation samples (horizon "
@@ -109,8 +108,7 @@ def check_training_windows(config: ExperimentConfig) -> None:
     block_span = n_samples / learning.n_blocks
     if n_windows > 2_000_000 and block_span > 8 * horizon:
         return  # every block outlasts the gaps of 3N either side: rows are left
-    learning.split_rows(SimpleNamespace(decision_index=np.arange(
-        horizon, n_samples - horizon, learning.stride)), horizon)
+    learning.split_indices(decision_indices(n_samples, horizon, learning.stride), horizon)
 
 
 def closed_loop_checks(scenarios: ClosedLoopConfig, spec: PlantSpec, horizon: int,
