@@ -19,6 +19,7 @@ from jaxmpc.config import SECTIONS
 from jaxmpc.tables import strip_optional
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.parameterisation import InputProfile
+from jaxmpc.methods import METHODS
 from jaxmpc.surrogates import SURROGATES
 
 #: Fields the config fixes elsewhere (the profile's horizon is ``[features] horizon``, the
@@ -41,6 +42,14 @@ def _sections() -> list[tuple[str, type]]:
             hints = typing.get_type_hints(ControllerSettings)
             for name in ("profile", "search"):
                 order.append((f"controller.{name}", strip_optional(hints[name])))
+            for name, method in METHODS.items():
+                if method.settings is None:
+                    continue
+                order.append((f"controller.{name}", method.settings))
+                hints = typing.get_type_hints(method.settings)
+                order += [(f"controller.{name}.{f.name}", strip_optional(hints[f.name]))
+                          for f in dataclasses.fields(method.settings)
+                          if dataclasses.is_dataclass(strip_optional(hints[f.name]))]
             order += [(f"surrogate.{kind}", entry.settings)
                       for kind, entry in SURROGATES.items()]
     return order
@@ -132,6 +141,11 @@ def config_reference() -> str:
                       "`kind`: the registered surrogate kind (string, default `\"forest\"`; "
                       f"registered: {', '.join(f'`{k}`' for k in SURROGATES)}); its settings "
                       "are the table `[surrogate.<kind>]`."]
+        if table == "controller":
+            summary += (" Beside these keys, `method` chooses the control method (string, "
+                        "default `\"cost_identification\"`; registered: "
+                        + ", ".join(f"`{k}`" for k in METHODS)
+                        + "); a method's own settings are the table `[controller.<method>]`.")
         lines += ["", f"### `[{table}]`", "",
                   f"{_cell(' '.join(summary.split()))} "
                   f"(`{cls.__module__}.{cls.__qualname__}`)", "",

@@ -2,8 +2,10 @@
 itself allows, before any learning.
 
 The same horizon (``N = 100``), the same box and the same cost as the data-driven controller,
-solved on the true plant model (gradients through the diffrax solve) from the 9 reference
-initial states, in one batched run per setting:
+solved on the true plant model (gradients through the plant solve) from the 9 reference
+initial states, in one batched run per setting of the one closed loop (the model method of
+:mod:`jaxmpc.methods`: the loop hands it the state), after the same warm-up of ``N``
+samples at the box centre as every method's scenarios:
 
 * ``knots``: the paper's two knots ``{0, 10}``, ``alpha = 0``, a thorough multi-start search;
 * ``free``: all ``N`` inputs free, terminal weight ``alpha = 0.3``, the shifted previous plan
@@ -31,11 +33,8 @@ from jaxmpc.costs import economic_cost
 from jaxmpc.diagnostics import window_means
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
-from jaxmpc.model_controller import (
-    ModelControllerSettings,
-    batched_model_closed_loop,
-    make_model_controller,
-)
+from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.model_controller import ModelControllerSettings, make_model_controller
 from jaxmpc.plants import (
     CSTR_INITIAL_STATES,
     CSTR_Y_PERIODIC_OPT,
@@ -85,10 +84,14 @@ def run(names, out_dir, t_final: float = 10.0, settings: dict | None = None,
     for ax, name in zip(axes[:, 0], names):
         s, alpha = settings[name]
         controller = make_model_controller(s, model, economic_cost(alpha))
-        loop = batched_model_closed_loop(plant, controller, n_steps)
+        loop = batched_closed_loop(plant, controller, n_steps)
         keys = jax.random.split(jax.random.PRNGKey(0), x0s.shape[0])
+        centre = 0.5 * (plant.u_lo + plant.u_hi)
+        warmup = jnp.broadcast_to(jnp.asarray(centre, float),
+                                  (x0s.shape[0], controller.horizon, plant.n_u))
         start = time.perf_counter()
-        xs, ys, us, costs, status = jax.block_until_ready(loop(x0s, keys))
+        result = jax.block_until_ready(loop(None, x0s, warmup, keys))
+        ys, us, status = result.y, result.u, result.plant_status
         seconds = time.perf_counter() - start
         rows = window_means(np.asarray(ys), plant.tau, windows)
         averages = {k: float(np.mean([r[k] for r in rows])) for k in rows[0]}

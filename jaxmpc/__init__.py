@@ -44,6 +44,7 @@ _EXPORTS = {
     "jaxmpc.excitation": ("Excitation",),
     "jaxmpc.optimisers": ("Search", "register_solver"),
     "jaxmpc.surrogates": ("SurrogateKind", "register_surrogate"),
+    "jaxmpc.methods": ("register_method",),
 }
 _MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
 

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import finite_array
-from jaxmpc.controller import Controller
+from jaxmpc.protocol import Observation, RecedingHorizon
 from jaxmpc.guard import Guard, GuardedInput, drift_score, guard_decision  # noqa: F401 (re-exported)
 from jaxmpc.plant import PLANT_OK, PLANT_SOLVE_FAILED, Plant
 from jaxmpc.receding_horizon import PlanState, initial_plan, receding_horizon_step
@@ -73,13 +73,13 @@ class LoopCarry(NamedTuple):
     plant_status: jax.Array  # () worst plant status so far
 
 
-def check_loop_inputs(plant: Plant, controller: Controller, x0s, warmup_u, keys=None,
+def check_loop_inputs(plant: Plant, controller: RecedingHorizon, x0s, warmup_u, keys=None,
                       n_steps: int | None = None) -> None:
     """Raise ``ValueError`` (naming the argument) unless ``x0s: (B, n_x)`` is finite,
     ``warmup_u: (B, N, n_u)`` is finite and inside the box, ``keys`` holds ``B`` keys and
     ``n_steps >= N``; unbatched ``(n_x,)``, ``(N, n_u)`` and one key are checked alike
     when ``x0s`` is 1-D."""
-    horizon = controller.settings.horizon
+    horizon = controller.horizon
     x0s = np.asarray(x0s)
     batched = x0s.ndim == 2
     lead = (x0s.shape[0],) if batched else ()
@@ -109,7 +109,7 @@ def check_loop_inputs(plant: Plant, controller: Controller, x0s, warmup_u, keys=
         raise ValueError(f"n_steps must be an integer >= horizon N={horizon}; got {n_steps!r}")
 
 
-def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key, n_steps: int,
+def closed_loop(plant: Plant, controller: RecedingHorizon, params, x0, warmup_u, key, n_steps: int,
                 guard: Guard | None = None, cost: Callable | None = None):
     """One closed-loop run (write for one instance; see :func:`batched_closed_loop`).
 
@@ -128,7 +128,7 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
         ValueError: (at the Python edge, or at trace time under ``vmap``) arguments of the
             wrong shape, ``n_steps < N``, surrogate parameters of another feature width.
     """
-    horizon = controller.settings.horizon
+    horizon = controller.horizon
     if not isinstance(x0, jax.core.Tracer):
         check_loop_inputs(plant, controller, x0, warmup_u, key, n_steps)
         controller.check_params(params)
@@ -158,8 +158,8 @@ def closed_loop(plant: Plant, controller: Controller, params, x0, warmup_u, key,
         # N samples ago, whose realised cost the consistency guard scores.
         realised = None if cost is None else cost(y_buffer, carry.u_buffer)
         plan, decision, guarded = receding_horizon_step(
-            controller, params, guard, carry.plan, (y_buffer, carry.u_buffer), key_k,
-            realised)
+            controller, params, guard, carry.plan,
+            Observation(y_buffer, carry.u_buffer, carry.x), key_k, realised)
         u_k = guarded.u
         x_next, step_status = plant.step(carry.x, u_k)
         out = (carry.x, y_k, u_k, decision.predicted_cost, decision.n_evals, decision.status,
@@ -256,7 +256,7 @@ class BatchedClosedLoop:
     (``jax.distributed``) the batch is instead one program sharded over the global mesh.
     """
 
-    def __init__(self, plant: Plant, controller: Controller, n_steps: int,
+    def __init__(self, plant: Plant, controller: RecedingHorizon, n_steps: int,
                  cost: Callable | None = None, devices=None, device_batch: int | None = None):
         self.plant, self.controller, self.n_steps, self.cost = plant, controller, n_steps, cost
         self.devices = list(jax.devices() if devices is None else devices)
@@ -422,7 +422,7 @@ def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
     return jax.tree_util.tree_map(lambda *v: np.concatenate(v), *pieces)
 
 
-def batched_closed_loop(plant: Plant, controller: Controller, n_steps: int,
+def batched_closed_loop(plant: Plant, controller: RecedingHorizon, n_steps: int,
                         cost: Callable | None = None, devices=None,
                         device_batch: int | None = None) -> BatchedClosedLoop:
     """A jit-compiled ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,),

@@ -12,7 +12,9 @@ declared, defaulted and checked in exactly one place:
 ``[surrogate]``        ``kind`` and one table ``[surrogate.<kind>]``: the registered kind's
                        settings (:class:`~jaxmpc.surrogates.ForestSettings`,
                        :class:`~jaxmpc.surrogates.MLPTrainSettings`, or a user's)
-``[controller]``       :class:`jaxmpc.controller.ControllerSettings` with
+``[controller]``       ``method`` (:mod:`jaxmpc.methods`; default ``cost_identification``) and
+                       its table ``[controller.<method>]``, beside the planning settings
+                       :class:`jaxmpc.controller.ControllerSettings` with
                        ``[controller.profile]`` (:class:`~jaxmpc.parameterisation.InputProfile`)
                        and ``[controller.search]`` (:class:`~jaxmpc.optimisers.search.Search`)
 ``[guard]``            :class:`jaxmpc.guard.GuardSettings`
@@ -56,6 +58,7 @@ from jaxmpc.excitation import Excitation
 from jaxmpc.features import MomentFeatures
 from jaxmpc.guard import GuardSettings
 from jaxmpc.learning_set import LearningSettings
+from jaxmpc.methods import METHODS, MethodChoice
 from jaxmpc.parameterisation import InputProfile
 from jaxmpc.registry import CostRef, PlantRef
 from jaxmpc.settings import IterateConfig, StudyConfig, SweepConfig
@@ -110,6 +113,7 @@ class ExperimentConfig:
     learning: LearningSettings
     surrogate: SurrogateChoice
     controller: ControllerSettings
+    method: MethodChoice
     guard: GuardSettings
     closed_loop: ClosedLoopConfig
     iterate: IterateConfig
@@ -120,10 +124,12 @@ class ExperimentConfig:
     files: tuple[str, ...] = ()
 
     def __post_init__(self):
-        if self.controller.search.needs_gradient and not self.surrogate.surrogate.differentiable:
+        if self.controller.search.needs_gradient and not self.method.method.differentiable(self):
+            what = (f"surrogate; surrogate.kind = {self.surrogate.kind!r}"
+                    if self.method.name == "cost_identification"
+                    else f"objective; controller.method = {self.method.name!r}")
             raise ValueError(f"controller.search.solver = {self.controller.search.solver!r} "
-                             f"needs a differentiable surrogate; surrogate.kind = "
-                             f"{self.surrogate.kind!r} is not")
+                             f"needs a differentiable {what} is not")
 
     def input_files(self) -> list[Path]:
         """Every file this config reads: its config files and its factory files (absolute);
@@ -202,6 +208,31 @@ def _surrogate(table, features_inject) -> SurrogateChoice:
     return SurrogateChoice(kind, settings)
 
 
+def _controller(table, inject) -> tuple[ControllerSettings, MethodChoice]:
+    """``[controller]``: the planning settings, and ``method`` with its table
+    ``[controller.<method>]``."""
+    if not isinstance(table, dict):
+        raise ValueError(f"[controller] must be a table; got {table!r}")
+    table = dict(table)
+    name = table.pop("method", "cost_identification")
+    if not isinstance(name, str) or name not in METHODS:
+        raise ValueError(f"controller.method must be one of {sorted(METHODS)}; got {name!r}")
+    for other in sorted(set(table) & (set(METHODS) - {name})):
+        raise ValueError(f"[controller.{other}] is the table of method {other!r}, but "
+                         f"controller.method = {name!r}; rename it [controller.{name}] or "
+                         f"set method = {other!r}")
+    own = table.pop(name, {})
+    method = METHODS[name]
+    if method.settings is None:
+        if own:
+            raise ValueError(f"method {name!r} has no table [controller.{name}]")
+        choice = MethodChoice(name)
+    else:
+        choice = MethodChoice(name, build_from_table(method.settings, own,
+                                                     f"controller.{name}", inject))
+    return build_from_table(ControllerSettings, table, "controller", inject), choice
+
+
 def config_from_dict(data: dict, base_dir: str | Path = ".",
                      files=()) -> ExperimentConfig:
     """Validate a nested dict (as read from TOML) into an :class:`ExperimentConfig`
@@ -221,10 +252,10 @@ def config_from_dict(data: dict, base_dir: str | Path = ".",
     features = built["features"]
     inject = {InputProfile: {"horizon": features.horizon},
               ControllerSettings: {"features": features}}
-    controller = build_from_table(ControllerSettings, data.get("controller", {}), "controller", inject)
+    controller, method = _controller(data.get("controller", {}), inject)
     surrogate = _surrogate(data.get("surrogate", {}), inject)
     source = {k: copy.deepcopy(v) for k, v in data.items() if k != "name"}
-    return ExperimentConfig(name=name, surrogate=surrogate, controller=controller,
+    return ExperimentConfig(name=name, surrogate=surrogate, controller=controller, method=method,
                             source=source, base_dir=str(base_dir),
                             files=tuple(map(str, files)), **built)
 

@@ -13,17 +13,18 @@ length-``N`` profile; the past features are computed once per decision.
 from __future__ import annotations
 
 import dataclasses
-from typing import Any, Callable, NamedTuple
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import as_box, non_negative_number, positive_int
-from jaxmpc.consistency import trust_box
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
+from jaxmpc.planner import Decision, PlannedController, ProfilePlanner, make_planner
+from jaxmpc.protocol import Observation
 
 Predict = Callable[[Any, jax.Array], jax.Array]
 
@@ -73,45 +74,22 @@ class ControllerSettings:
         return self.features.horizon
 
 
-class Decision(NamedTuple):
-    """One decision: ``u: (n_u,)`` to apply, ``p: (n_knots, n_u)``, predicted cost,
-    number of surrogate evaluations, solver status (0 = ok), and the regressor
-    ``features: (n_features,)`` of the chosen profile (for drift checks)."""
-
-    u: jax.Array
-    p: jax.Array
-    predicted_cost: jax.Array
-    n_evals: jax.Array
-    status: jax.Array
-    features: jax.Array
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
-class Controller:
-    """Features + surrogate + optimiser. Build with :func:`make_controller`."""
+class Controller(PlannedController):
+    """Cost identification: features + surrogate over a :class:`~jaxmpc.planner.ProfilePlanner`.
+    Build with :func:`make_controller`.
+
+    Its observation is ``(y_past: (N, n_y), u_past: (N, n_u))`` (a
+    :class:`~jaxmpc.protocol.Observation`; the state is not read), its ``params`` the
+    surrogate's, its objective the predicted cost of the regressor
+    ``[phi(y_past), phi(u_past), phi(U(p))]`` and its decision's row that regressor."""
 
     settings: ControllerSettings
     predict: Predict
-    u_lo: np.ndarray
-    u_hi: np.ndarray
+    planner: ProfilePlanner
     n_y: int
     # (n_phases, S m, n_knots): knot values of one channel -> profile features, per phase
     knot_features: np.ndarray
-    # (n_phases, n_knots, n_knots): knot values of the profile delayed by one sample, per phase
-    shift: np.ndarray
-
-    @property
-    def n_u(self) -> int:
-        return int(self.u_lo.shape[0])
-
-    @property
-    def n_knots(self) -> int:
-        return self.settings.profile.n_knots
-
-    @property
-    def n_phases(self) -> int:
-        """Phases of the decision (:attr:`~jaxmpc.parameterisation.InputProfile.n_phases`)."""
-        return self.settings.profile.n_phases
 
     @property
     def n_features(self) -> int:
@@ -129,72 +107,46 @@ class Controller:
                 f"n_u={self.n_u})"
             )
 
-    def initial_guess(self):
-        """Box centre at every knot, ``(n_knots, n_u)``."""
-        return jnp.asarray(self.settings.profile.initial_guess(self.u_lo, self.u_hi))
-
     def regressor_of(self, x, past_features, phase=0):
         """The regressor ``[past_features, phi(U(p))]`` of the flat decision ``x`` at
         ``phase`` (``()`` int; 0 unless the profile is aligned)."""
-        p = x.reshape(self.n_knots, self.n_u)
+        p = self.planner.knots(x)
         knot_features = jnp.asarray(self.knot_features, p.dtype)[phase]
         future_features = (knot_features @ p).T.reshape(-1)
         return jnp.concatenate([past_features, future_features])
 
+    def prepare(self, params, observation, phase):
+        """``(params, past_features, phase)`` of ``observation = (y_past, u_past, ...)``: the
+        past features are computed once per decision."""
+        y_past, u_past = observation[0], observation[1]
+        n = self.horizon
+        for name, value, shape in (("y_past", y_past, (n, self.n_y)),
+                                   ("u_past", u_past, (n, self.n_u))):
+            if jnp.shape(value) != shape:
+                raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
+        features = self.settings.features
+        return params, jnp.concatenate([features(y_past), features(u_past)]), phase
+
     def objective(self, x, args):
-        """Predicted cost of the flat decision ``x: (n_knots * n_u,)`` plus the move penalty;
-        ``args = (params, past_features, warm_x, phase)``."""
-        params, past_features, warm_x, phase = args
-        predicted = self.predict(params, self.regressor_of(x, past_features, phase))
-        if self.settings.move_penalty == 0.0:
-            return predicted
-        width = jnp.asarray(np.tile(self.u_hi - self.u_lo, self.n_knots), x.dtype)
-        return predicted + self.settings.move_penalty * jnp.mean(((x - warm_x) / width) ** 2)
+        """Predicted cost of the flat decision ``x: (n_knots * n_u,)``;
+        ``args = (params, past_features, phase)`` (the planner adds the move penalty)."""
+        params, past_features, phase = args
+        return self.predict(params, self.regressor_of(x, past_features, phase))
+
+    def row(self, x, args):
+        """The regressor of the decision ``x`` (a row of the learning set)."""
+        return self.regressor_of(x, args[1], args[2])
 
     def decide(self, params, y_past, u_past, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """Solve one decision (pure, jit-able, vmap-able).
-
-        Args:
-            params: surrogate parameters (pytree) for ``self.predict``.
-            y_past: ``(N, n_y)``; u_past: ``(N, n_u)``; warm_p: ``(n_knots, n_u)``; key.
-            radius: ``()`` trust radius in box widths around ``warm_p``
-                (:func:`jaxmpc.consistency.trust_box`; 1: the whole input box).
-            phase: ``()`` int in ``[0, n_phases)``, the aligned blocks' phase (0 otherwise).
+        """:meth:`decide_on` on ``(y_past: (N, n_y), u_past: (N, n_u))`` (pure, jit-able,
+        vmap-able): the plan in the trust box of ``radius`` box widths around
+        ``warm_p: (n_knots, n_u)`` at ``phase`` (``()`` int in ``[0, n_phases)``).
 
         Raises:
             ValueError: (at trace time) an argument of the wrong shape, or a phase outside
                 ``[0, n_phases)``.
         """
-        n = self.settings.horizon
-        for name, value, shape in (("y_past", y_past, (n, self.n_y)),
-                                   ("u_past", u_past, (n, self.n_u)),
-                                   ("warm_p", warm_p, (self.n_knots, self.n_u))):
-            if jnp.shape(value) != shape:
-                raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
-        if isinstance(phase, (int, np.integer)):  # a traced phase is the loop's own
-            self.settings.profile.check_phase(phase)
-        features = self.settings.features
-        past_features = jnp.concatenate([features(y_past), features(u_past)])
-        lo, hi = (jnp.asarray(b, y_past.dtype)
-                  for b in self.settings.profile.box(self.u_lo, self.u_hi))
-        warm_x = warm_p.reshape(-1).astype(y_past.dtype)
-        lo, hi = trust_box(lo, hi, warm_x, radius)
-        args = (params, past_features, warm_x, phase)
-        result = self.settings.search(self.objective, key, warm_x, args, lo, hi)
-        p = result.x.reshape(self.n_knots, self.n_u)
-        return Decision(p[0], p, result.f, result.n_evals, result.status,
-                        self.regressor_of(result.x, past_features, phase))
-
-    def decide_on(self, params, observation, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """:meth:`decide` on ``observation = (y_past, u_past)`` (the receding-horizon step's
-        common form, see :func:`jaxmpc.receding_horizon.receding_horizon_step`)."""
-        y_past, u_past = observation
-        return self.decide(params, y_past, u_past, warm_p, key, radius, phase)
-
-    def warm_start(self, p, phase=0):
-        """The plan ``p: (n_knots, n_u)`` decided at ``phase``, one sample later: knot values
-        ``(n_knots, n_u)`` at the next phase."""
-        return jnp.asarray(self.shift, p.dtype)[phase] @ p
+        return self.decide_on(params, Observation(y_past, u_past), warm_p, key, radius, phase)
 
 
 def make_controller(
@@ -214,6 +166,6 @@ def make_controller(
     positive_int(n_y, "n_y")
     with jax.ensure_compile_time_eval():
         weights = np.asarray(settings.features.matrix())
-    knot_features = weights @ settings.profile.matrices()
-    return Controller(settings, predict, lo, hi, int(n_y), knot_features,
-                      settings.profile.shifts())
+    planner = make_planner(settings.profile, settings.search, lo, hi, settings.move_penalty)
+    return Controller(settings, predict, planner, int(n_y),
+                      weights @ settings.profile.matrices())

@@ -51,7 +51,8 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
             if fitted is None:
                 rounds = config.iterate.rounds
                 log(f"learning: {config.excitation.n_samples:,} samples of excitation, the "
-                    f"{setup.surrogate.name} surrogate"
+                    + (f"{setup.surrogate.name} surrogate" if setup.method.name ==
+                       "cost_identification" else f"{setup.method.name} method")
                     + (f", {rounds} round(s) of iterative learning" if rounds else "") + " ...")
             trained = train(setup, data=data, fitted=fitted, progress=progress)
         return _evaluate_and_write(trained, out, plots, log, progress)
@@ -61,10 +62,12 @@ def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress:
     config, data, fitted = trained.setup.config, trained.data, trained.fitted
     split = data.split
     gaps = split.n_rows - split.train.size - split.test.size
-    log(f"learning set: {data.learning_set.features.shape[0]:,} windows of "
+    scores = (f"; test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, fit "
+              f"{fitted.fit_s:.1f} s" if fitted.metrics["mae"] is not None
+              else f"; the {trained.learner} method learns nothing from them")
+    log(f"learning set: {data.learning_set.features.shape[0]:,} rows of "
         f"{data.learning_set.features.shape[1]} features ({split.train.size:,} train, "
-        f"{split.test.size:,} test, {gaps:,} dropped as gaps between them); test MAE "
-        f"{fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, fit {fitted.fit_s:.1f} s")
+        f"{split.test.size:,} test, {gaps:,} dropped as gaps between them){scores}")
     log(f"closed loop: {config.closed_loop.t_final:g} time units on {jax.device_count()} "
         f"device(s): compiling, then the batched runs ...")
     evaluation = evaluate(trained, progress=progress)

@@ -15,7 +15,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from jaxmpc.controller import Controller
+from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
 from jaxmpc.scenarios import run_closed_loop
@@ -38,7 +38,7 @@ class CheckRun(NamedTuple):
     windows: LearningSet | None = None
 
 
-def run_checks(setup: Setup, controller: Controller, params,
+def run_checks(setup: Setup, controller: RecedingHorizon, params,
                keep_windows: bool = False) -> CheckRun:
     """The check runs of ``setup``'s ``[iterate.check]`` on the plant with ``params``: their
     quality and plant samples, and with ``keep_windows`` their learning-set windows."""
@@ -62,21 +62,21 @@ def checked_quality(check: CheckRun, what: str) -> float:
 
 
 def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
-    """``[iterate.check] candidates`` fits on ``data``'s learning set, their surrogate seeds
-    ``seed + 1000 j``, each judged by the check runs on the plant (:func:`run_checks`);
+    """``[iterate.check] candidates`` fits on ``data``'s learning set, their fit seeds
+    ``seed + 1000 j`` (the method's ``seed_parameter``), each judged by the check runs on the plant (:func:`run_checks`);
     returns ``(candidates, fitted, check)``: one ``{"seed", "check", "test_mae"}`` per
     candidate, and the best fit (the first on a tie; a fit whose check is NaN never wins)
     with its :class:`CheckRun`."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
-    kind, base_seed = config.surrogate.kind, config.surrogate.settings.seed
+    seed_path, base_seed = setup.method.seed_parameter(config)
     keep_windows = config.iterate.check.learn_from_checks
     best, judged, controller = None, [], None
     for j in range(config.iterate.check.candidates):
         seed = base_seed + 1000 * j
-        candidate = setup._replace(config=config.with_value(f"surrogate.{kind}.seed", seed))
+        candidate = setup._replace(config=config.with_value(seed_path, seed))
         fitted = fit_surrogate(data.learning_set, candidate, data.split, progress=progress)
-        # Every candidate has the same predict function: one controller.
+        # Every candidate has the same objective function: one controller.
         controller = controller or build_controller(setup, fitted)
         check = run_checks(setup, controller, fitted.params, keep_windows=keep_windows)
         judged.append({"seed": seed, "check": check.quality,

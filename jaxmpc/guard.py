@@ -102,10 +102,15 @@ class GuardSettings(ConsistencySettings):
                 raise ValueError(f"fallback {list(self.fallback)!r} lies outside the input box "
                                  f"[{np.asarray(u_lo).tolist()}, {np.asarray(u_hi).tolist()}]")
 
-    def build(self, training_features, n_u: int) -> Guard:
-        """The :class:`Guard` over the range of ``training_features: (n_rows, n_features)``."""
+    def build(self, training_features, n_u: int, n_features: int | None = None) -> Guard:
+        """The :class:`Guard` over the range of ``training_features: (n_rows, n_features)``;
+        ``None`` (a method that learns nothing): no drift range over ``n_features``."""
         self.check(n_u)
         fallback = np.asarray(self.fallback) if self.fallback else None
+        if training_features is None:
+            unbounded = np.stack([np.full(n_features, -np.inf), np.full(n_features, np.inf)])
+            return Guard.from_features(unbounded, self.drift_threshold, fallback, n_u,
+                                       self.consistency())
         return Guard.from_features(training_features, self.drift_threshold, fallback, n_u,
                                    self.consistency())
 

@@ -27,10 +27,10 @@ import numpy as np
 
 from jaxmpc._checks import as_signal, non_negative_number
 from jaxmpc.consistency import initial_trust
-from jaxmpc.controller import Controller
 from jaxmpc.costs import check_cost
 from jaxmpc.guard import Guard
 from jaxmpc.loaders import read_csv_columns, read_npz
+from jaxmpc.protocol import Observation, RecedingHorizon
 from jaxmpc.receding_horizon import PlanState, receding_horizon_step
 
 
@@ -76,8 +76,10 @@ class LiveController:
     """Step-by-step controller: ``u = controller(y_past, u_past)``.
 
     Args:
-        controller: from :func:`jaxmpc.make_controller`.
-        params: surrogate parameters.
+        controller: any :class:`~jaxmpc.protocol.RecedingHorizon` (a cost-identification,
+            learned-dynamics or model controller, e.g. from
+            :func:`~jaxmpc.persistence.load_controller`).
+        params: the controller's parameters (the surrogate's, the NARX model's, ``None``).
         key: ``jax.random`` key for the multi-start search (split once per call, as the
             batched closed loop does).
         guard: optional :class:`~jaxmpc.closed_loop.Guard` (with its consistency guard,
@@ -103,21 +105,22 @@ class LiveController:
             in use.
 
     Call with ``y_past: (N, n_y)`` = the last ``N`` measurements including the current one,
-    ``u_past: (N, n_u)`` = the last ``N`` applied inputs. Returns ``u: (n_u,)`` (NumPy). The
-    latest decision's diagnostics are in :attr:`last`.
+    ``u_past: (N, n_u)`` = the last ``N`` applied inputs, and ``x: (n_x,)`` the plant state
+    for a controller that decides on it (the model method; not with ``isolate``). Returns
+    ``u: (n_u,)`` (NumPy). The latest decision's diagnostics are in :attr:`last`.
 
     Raises:
         ValueError: parameters of another feature width, a cost of the wrong shape, a core
             this process may not use (named), windows of the wrong shape at each call.
     """
 
-    def __init__(self, controller: Controller, params, key, guard: Guard | None = None,
+    def __init__(self, controller: RecedingHorizon, params, key, guard: Guard | None = None,
                  cost=None, isolate: bool = False, core: int | None = None,
                  spin_s: float = 0.002):
         controller.check_params(params)
         spin_s = non_negative_number(spin_s, "spin_s")
         if cost is not None:
-            check_cost(cost, controller.settings.horizon, controller.n_y, controller.n_u)
+            check_cost(cost, controller.horizon, controller.n_y, controller.n_u)
         self.controller = controller
         self.params = params
         self.guard = guard if guard is not None else Guard.disabled(controller.n_features,
@@ -139,8 +142,8 @@ class LiveController:
         """The controller's own raw key, advanced at every decision without a ``key``."""
         return self._key
 
-    def _step(self, params, guard, y_past, u_past, warm_p, last_good_u, trust, phase, own_key,
-              key, use_key, realised):
+    def _step(self, params, guard, y_past, u_past, x, warm_p, last_good_u, trust, phase,
+              own_key, key, use_key, realised):
         """One call's device work in one executable: the key, the decision, the guard, and
         everything the caller reads packed into one vector (one transfer back)."""
         # The controller's own key stream advances only on the calls that use it.
@@ -149,7 +152,7 @@ class LiveController:
         own_key = jnp.where(use_key, own_key, advanced)
         plan, decision, guarded = receding_horizon_step(
             self.controller, params, guard, PlanState(warm_p, last_good_u, trust, phase),
-            (y_past, u_past), key, realised)
+            Observation(y_past, u_past, x), key, realised)
         dtype = y_past.dtype
         report = jnp.concatenate([guarded.u.astype(dtype), jnp.stack([
             decision.predicted_cost.astype(dtype), decision.n_evals.astype(dtype),
@@ -161,38 +164,45 @@ class LiveController:
         c = self.controller
         y_past = as_signal(y_past, "y_past")
         u_past = as_signal(u_past, "u_past")
-        expected = {"y_past": (c.settings.horizon, c.n_y), "u_past": (c.settings.horizon, c.n_u)}
+        expected = {"y_past": (c.horizon, c.n_y), "u_past": (c.horizon, c.n_u)}
         for name, arr in (("y_past", y_past), ("u_past", u_past)):
             if arr.shape != expected[name]:
                 raise ValueError(f"{name} must have shape {expected[name]}; got {arr.shape}")
         return y_past, u_past
 
-    def __call__(self, y_past, u_past, key=None):
-        """One decision; ``key`` overrides the controller's own key stream for this call."""
+    def __call__(self, y_past, u_past, key=None, x=None):
+        """One decision; ``key`` overrides the controller's own key stream for this call;
+        ``x``: the plant state, for a controller that decides on it."""
         y_past, u_past = self._checked(y_past, u_past)
+        if x is not None:
+            if self._worker is not None:
+                raise ValueError("x: an isolated LiveController does not carry the state; "
+                                 "use isolate=False")
+            x = as_signal(x, "x").reshape(-1)
         realised = (jnp.nan if self._score is None
                     else float(self._score(jnp.asarray(y_past), jnp.asarray(u_past))))
         if self._worker is not None:
             report = self._worker.decide(y_past, u_past, key, realised)
         else:
-            report = self._report_here(y_past, u_past, key, realised)
+            report = self._report_here(y_past, u_past, key, realised, x)
         n_u = self.controller.n_u
         self.last = {"predicted_cost": float(report[n_u]), "n_evals": int(report[n_u + 1]),
                      "drift": float(report[n_u + 2]), "guarded": bool(report[n_u + 3]),
                      "trust_radius": float(report[n_u + 4])}
         return report[:n_u]
 
-    def _report_here(self, y_past, u_past, key, realised) -> np.ndarray:
+    def _report_here(self, y_past, u_past, key, realised, x=None) -> np.ndarray:
         """One decision in this process: its packed report ``(n_u + 5,)`` (see ``_step``)."""
         if self.trust is None:  # the first call: state in the measurements' dtype
-            self.trust = initial_trust(self.controller.settings.horizon, y_past.dtype)
+            self.trust = initial_trust(self.controller.horizon, y_past.dtype)
             self.last_good_u = jnp.asarray(u_past[-1])
             self.warm_p = jnp.asarray(self.warm_p, y_past.dtype)
             self._override = jnp.zeros_like(self._key)
         use_key = key is not None
         (self.warm_p, self.last_good_u, self.trust, self.phase, self._key,
          report) = self._decide(
-            self.params, self.guard, y_past, u_past, self.warm_p, self.last_good_u, self.trust,
+            self.params, self.guard, y_past, u_past, x, self.warm_p, self.last_good_u,
+            self.trust,
             self.phase,
             self._key, _raw_key(key) if use_key else self._override, use_key,
             np.asarray(realised, y_past.dtype))
@@ -340,7 +350,7 @@ def _serve(fd: int) -> None:
         guard = jax.tree_util.tree_map(jnp.asarray, guard)
         live = LiveController(controller, params, jnp.asarray(key), guard)
         key_size = int(np.asarray(live.key).size)
-        horizon = controller.settings.horizon
+        horizon = controller.horizon
         shapes = ((horizon, controller.n_y), (horizon, controller.n_u))
         conn.send("ready")
     except Exception:

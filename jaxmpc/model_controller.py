@@ -7,28 +7,23 @@ gradient with gradients through the diffrax plant solve. It applies ``U[0]``. It
 yardstick of how much of the attainable economic performance a data-driven controller
 recovers, and a model-based economic NMPC on its own for users who have a model.
 
-Write for one instance (:meth:`ModelController.decide`, :func:`model_closed_loop`);
-:func:`batched_model_closed_loop` vmaps and jit-compiles over initial states.
+It runs in the one closed loop (:func:`jaxmpc.closed_loop.closed_loop`), which hands every
+controller the plant state in its :class:`~jaxmpc.protocol.Observation`: the same scenarios,
+warm-up and guard as the data-driven methods.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
-
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from jaxmpc._checks import positive_int
-from jaxmpc.consistency import trust_box
-from jaxmpc.controller import Decision
 from jaxmpc.costs import Cost, check_cost
-from jaxmpc.guard import Guard
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
 from jaxmpc.plant import PLANT_OK, Plant, simulate
-from jaxmpc.receding_horizon import initial_plan, receding_horizon_step
+from jaxmpc.planner import Decision, PlannedController, ProfilePlanner, make_planner
+from jaxmpc.protocol import Observation
 
 
 @dataclasses.dataclass(frozen=True)
@@ -46,12 +41,15 @@ class ModelControllerSettings:
         cold_start: make the second start the box centre at every knot, the same every
             decision (a cold restart: the search does not only follow the previous plan's
             basin). Needs ``search.n_starts >= 2``.
+        move_penalty: weight of the planner's move penalty
+            (:meth:`jaxmpc.planner.ProfilePlanner.penalised`); 0: none.
     """
 
     profile: InputProfile = InputProfile(100, (0, 10))
     search: Search = Search(solver="gradient", n_starts=4, gradient_steps=40,
                             gradient_learning_rate=0.05)
     cold_start: bool = False
+    move_penalty: float = 0.0
 
     def __post_init__(self):
         if not isinstance(self.profile, InputProfile):
@@ -69,105 +67,69 @@ class ModelControllerSettings:
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
-class ModelController:
-    """Receding-horizon economic control on the plant model (see the module docstring)."""
+class ModelController(PlannedController):
+    """Receding-horizon economic control on the plant model (see the module docstring).
+
+    Its observation must carry the state (``Observation(y_past, u_past, x)``); its ``params``
+    are unused (``None``: the model is known); its decision's row is the state."""
 
     settings: ModelControllerSettings
     plant: Plant
     cost: Cost
-    profile: np.ndarray  # (n_phases, N, n_knots) interpolation matrix per phase
-    shift: np.ndarray  # (n_phases, n_knots, n_knots) warm start: the plan one sample later
+    planner: ProfilePlanner
+    n_y: int
 
     @property
-    def n_knots(self) -> int:
-        return self.settings.profile.n_knots
+    def n_features(self) -> int:
+        """The state's width ``n_x`` (the decision's row)."""
+        return self.plant.n_x
 
-    @property
-    def n_phases(self) -> int:
-        """Phases of the decision (:attr:`~jaxmpc.parameterisation.InputProfile.n_phases`)."""
-        return self.settings.profile.n_phases
-
-    def initial_guess(self):
-        """Box centre at every knot, ``(n_knots, n_u)``."""
-        return jnp.asarray(self.settings.profile.initial_guess(self.plant.u_lo,
-                                                               self.plant.u_hi))
+    def check_params(self, params) -> None:
+        """Any ``params`` serve (the model is known; ``None`` by convention)."""
 
     def horizon_cost(self, x_flat, x_state, phase=0):
         """``cost(y[k+1..k+N], U(p))`` predicted by the model from state ``x_state``, with the
         profile at ``phase``; ``+inf`` where the solve fails. ``x_flat: (n_knots * n_u,)``."""
-        p = x_flat.reshape(self.n_knots, self.plant.n_u)
-        u = jnp.asarray(self.profile, p.dtype)[phase] @ p
+        u = self.planner.inputs(x_flat, phase)
         xs, _, status = simulate(self.plant, x_state, u)
         y_future = jax.vmap(self.plant.output)(xs[1:])
         value = self.cost(y_future, u)
         return jnp.where(status == PLANT_OK, value, jnp.inf)
 
-    def _phased_cost(self, x_flat, args):
-        """:meth:`horizon_cost` as a search objective, ``args = (x_state, phase)``."""
-        return self.horizon_cost(x_flat, *args)
+    def prepare(self, params, observation, phase):
+        """``(x_state, phase)``: the state of ``observation``; ``ValueError`` without one."""
+        x_state = observation[2] if len(observation) > 2 else None
+        if x_state is None:
+            raise ValueError("the model controller decides on the plant state: give "
+                             "Observation(y_past, u_past, x)")
+        if jnp.shape(x_state) != (self.plant.n_x,):
+            raise ValueError(f"the observed state must have shape ({self.plant.n_x},); got "
+                             f"{jnp.shape(x_state)}")
+        return x_state, phase
+
+    def objective(self, x, args):
+        """:meth:`horizon_cost` as the planner's objective, ``args = (x_state, phase)``."""
+        return self.horizon_cost(x, *args)
+
+    def row(self, x, args):
+        return args[0]
 
     def decide(self, x_state, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """One decision from the state ``x_state: (n_x,)`` (pure, jit-able, vmap-able), in
-        the trust box of ``radius`` around ``warm_p`` (:func:`jaxmpc.consistency.trust_box`;
-        1: the whole input box), at ``phase`` (the aligned blocks'; 0 otherwise)."""
-        if isinstance(phase, (int, np.integer)):  # a traced phase is the loop's own
-            self.settings.profile.check_phase(phase)
-        s, n_u = self.settings, self.plant.n_u
-        lo, hi = (jnp.asarray(b, x_state.dtype)
-                  for b in s.profile.box(self.plant.u_lo, self.plant.u_hi))
-        warm_x = warm_p.reshape(-1).astype(x_state.dtype)
-        lo, hi = trust_box(lo, hi, warm_x, radius)
-        cold = 0.5 * (lo + hi)[None] if s.cold_start else None
-        result = s.search(self._phased_cost, key, warm_x, (x_state, phase), lo, hi,
-                          fixed_starts=cold)
-        p = result.x.reshape(self.n_knots, n_u)
-        return Decision(p[0], p, result.f, result.n_evals, result.status, x_state)
-
-    def decide_on(self, params, observation, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """:meth:`decide` on the observed state (``params`` is unused: the model is known)."""
-        del params
-        return self.decide(observation, warm_p, key, radius, phase)
-
-    def warm_start(self, p, phase=0):
-        """The plan ``p`` decided at ``phase``, one sample later (at the next phase)."""
-        return jnp.asarray(self.shift, p.dtype)[phase] @ p
+        """:meth:`decide_on` from the state ``x_state: (n_x,)`` alone (pure, jit-able,
+        vmap-able)."""
+        n, dtype = self.horizon, x_state.dtype
+        observation = Observation(jnp.zeros((n, self.n_y), dtype),
+                                  jnp.zeros((n, self.n_u), dtype), x_state)
+        return self.decide_on(None, observation, warm_p, key, radius, phase)
 
 
 def make_model_controller(settings: ModelControllerSettings, plant: Plant,
                           cost: Cost) -> ModelController:
-    """A reference controller for ``plant`` (its model) and ``cost``; checks the cost."""
+    """A model-based controller for ``plant`` (its model: the true plant or a user's) and
+    ``cost``; checks the cost. ``ValueError`` for bad settings (named)."""
+    if not isinstance(settings, ModelControllerSettings):
+        raise ValueError(f"settings must be ModelControllerSettings; got {settings!r}")
     check_cost(cost, settings.horizon, plant.n_y, plant.n_u)
-    return ModelController(settings, plant, cost, settings.profile.matrices(),
-                           settings.profile.shifts())
-
-
-def model_closed_loop(plant: Plant, controller: ModelController, x0, key, n_steps: int):
-    """Closed loop of the reference controller on ``plant`` (which may differ from its model),
-    through the same :func:`~jaxmpc.receding_horizon.receding_horizon_step` as the
-    data-driven loop (a decision with a non-finite cost falls back to the last input).
-
-    Returns ``(x: (T+1, n_x), y: (T, n_y), u: (T, n_u), predicted_cost: (T,), plant_status)``.
-    No warm-up: the state is known from the first sample.
-    """
-    guard = Guard.disabled(plant.n_x, plant.n_u)
-
-    def body(carry, key_k):
-        x, plan, status = carry
-        plan, decision, guarded = receding_horizon_step(controller, None, guard, plan, x, key_k)
-        x_next, step_status = plant.step(x, guarded.u)
-        carry = (x_next, plan, jnp.maximum(status, step_status))
-        return carry, (x, plant.output(x), guarded.u, decision.predicted_cost)
-
-    centre = jnp.asarray(0.5 * (plant.u_lo + plant.u_hi), x0.dtype)
-    init = (x0, initial_plan(controller, centre), jnp.int32(PLANT_OK))
-    (x_last, _, status), (xs, ys, us, costs) = jax.lax.scan(
-        body, init, jax.random.split(key, n_steps))
-    return jnp.concatenate([xs, x_last[None]]), ys, us, costs, status
-
-
-def batched_model_closed_loop(plant: Plant, controller: ModelController,
-                              n_steps: int) -> Callable:
-    """A jit-compiled ``run(x0s: (B, n_x), keys: (B,))`` of :func:`model_closed_loop`."""
-    positive_int(n_steps, "n_steps")
-    return jax.jit(jax.vmap(
-        lambda x0, key: model_closed_loop(plant, controller, x0, key, n_steps)))
+    planner = make_planner(settings.profile, settings.search, plant.u_lo, plant.u_hi,
+                           settings.move_penalty, settings.cold_start)
+    return ModelController(settings, plant, cost, planner, int(plant.n_y))

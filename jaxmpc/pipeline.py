@@ -17,7 +17,7 @@ from typing import Any, NamedTuple
 
 from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.config import ExperimentConfig
-from jaxmpc.controller import Controller
+from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.guard import Guard
 from jaxmpc.iterate import RoundRecord, iterate_learning, learn_surrogate
 from jaxmpc.scenarios import (
@@ -53,18 +53,25 @@ class Trained(NamedTuple):
     setup: Setup
     data: LearningData
     fitted: FittedSurrogate
-    controller: Controller
+    controller: RecedingHorizon
     guard: Guard | None
     timing: dict
 
     @property
     def params(self) -> Any:
-        """The surrogate's fitted parameters: the controller's ``params``."""
+        """The fitted parameters: the controller's ``params`` (``None`` for a known model)."""
         return self.fitted.params
+
+    @property
+    def learner(self) -> str:
+        """What was learned: the surrogate kind's name for cost identification, the
+        method's name otherwise."""
+        kind = self.fitted.kind
+        return kind.name if kind is not None else self.setup.method.name
 
     def summary(self) -> dict:
         """The learning set and the fit in numbers: windows, plant samples, test metrics."""
-        return {**self.data.info(), "surrogate": self.fitted.kind.name,
+        return {**self.data.info(), "surrogate": self.learner,
                 "test": dict(self.fitted.metrics), "fit_s": self.fitted.fit_s}
 
 
@@ -95,8 +102,12 @@ def train(config: ExperimentConfig | Setup, *, data: LearningData | None = None,
     # The candidates' fits and checks (round 0) count as the first fit.
     timing = {"simulate_s": data.simulate_s, "features_s": data.features_s,
               "learn_s": learn_s, "first_fit_s": learn_s - sum(phases.values()), **phases}
-    guard = setup.config.guard.build(data.learning_set.features, setup.plant.n_u)
-    return Trained(setup, data, fitted, build_controller(setup, fitted), guard, timing)
+    controller = build_controller(setup, fitted)
+    # A method that learns nothing has no data to drift from: the guard keeps its fallback
+    # and consistency check, with no drift range.
+    rows = data.learning_set.features if setup.method.learns else None
+    guard = setup.config.guard.build(rows, setup.plant.n_u, controller.n_features)
+    return Trained(setup, data, fitted, controller, guard, timing)
 
 
 class Evaluation(NamedTuple):

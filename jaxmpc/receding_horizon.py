@@ -2,14 +2,10 @@
 
 Decide on the latest observation, let the guard look at the decision, and shift the plan by
 one sample to warm-start the next decision. The batched closed loop
-(:func:`jaxmpc.closed_loop.closed_loop`), the step-by-step
-:class:`~jaxmpc.live.LiveController` and the perfect-model loop
-(:func:`jaxmpc.model_controller.model_closed_loop`) all call :func:`receding_horizon_step`;
-a controller only has to provide ``decide_on(params, observation, warm_p, key, radius,
-phase)`` (``radius``: the consistency guard's trust radius,
-:func:`jaxmpc.consistency.trust_box`; ``phase``: the aligned blocks' phase,
-:class:`~jaxmpc.parameterisation.InputProfile`), ``warm_start(p, phase)``, ``n_phases``,
-``initial_guess()`` and ``settings.horizon``.
+(:func:`jaxmpc.closed_loop.closed_loop`) and the step-by-step
+:class:`~jaxmpc.live.LiveController` both call :func:`receding_horizon_step`, for every
+method; what it needs of a controller is the protocol :class:`jaxmpc.protocol.RecedingHorizon`
+(``decide_on``, ``warm_start``, ``initial_guess``, ``n_phases`` and ``horizon``).
 """
 
 from __future__ import annotations
@@ -36,7 +32,7 @@ def initial_plan(controller, last_u) -> PlanState:
     """The plan before the first decision: the controller's initial guess, and ``last_u:
     (n_u,)`` (e.g. the last warm-up input) as the input to fall back on."""
     return PlanState(controller.initial_guess().astype(last_u.dtype), last_u,
-                     initial_trust(controller.settings.horizon, last_u.dtype), jnp.int32(0))
+                     initial_trust(controller.horizon, last_u.dtype), jnp.int32(0))
 
 
 def receding_horizon_step(controller, params, guard: Guard, state: PlanState, observation,
@@ -44,10 +40,10 @@ def receding_horizon_step(controller, params, guard: Guard, state: PlanState, ob
     """One decision, guarded, and the next plan state (pure, jit-able, vmap-able).
 
     Args:
-        controller: a :class:`~jaxmpc.controller.Controller` (``observation = (y_past: (N,
-            n_y), u_past: (N, n_u))``) or a :class:`~jaxmpc.model_controller.ModelController`
-            (``observation = x: (n_x,)``).
-        params: the controller's parameters (the surrogate's; ``None`` for a model).
+        controller: a :class:`~jaxmpc.protocol.RecedingHorizon`.
+        params: the controller's parameters (the surrogate's, the learned model's; ``None``
+            for a known model).
+        observation: a :class:`~jaxmpc.protocol.Observation`.
         guard: :class:`~jaxmpc.guard.Guard`.
         state: :class:`PlanState`.
         key: randomness of the search.
@@ -56,7 +52,7 @@ def receding_horizon_step(controller, params, guard: Guard, state: PlanState, ob
 
     Returns:
         ``(next_state, decision, guarded)``: the :class:`PlanState` for the next sample, the
-        :class:`~jaxmpc.controller.Decision` and the :class:`~jaxmpc.guard.GuardedInput`
+        :class:`~jaxmpc.planner.Decision` and the :class:`~jaxmpc.guard.GuardedInput`
         (``guarded.u`` is the input to apply).
     """
     realised = jnp.nan if realised is None else realised

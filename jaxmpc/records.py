@@ -80,7 +80,7 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
             averages if spec.reference_metric == "mean_y" else average_value).items()}
                         for name, value in spec.references.items()},
         "surrogate": {
-            "kind": fitted.kind.name,
+            "kind": trained.learner,
             "test_mae": fitted.metrics["mae"],
             "test_r2": fitted.metrics["r2"],
             **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},
@@ -97,8 +97,17 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
         "settings": json.loads(json.dumps({
             "controller": dataclasses.asdict(config.controller),
             "surrogate": {"kind": fitted.kind.name,
-                          **dataclasses.asdict(config.surrogate.settings)}})),
+                          **dataclasses.asdict(config.surrogate.settings)}}
+            if trained.learner == fitted_kind_name(fitted) else {
+            "controller": dataclasses.asdict(config.controller),
+            "method": {"name": config.method.name, **(dataclasses.asdict(
+                config.method.settings) if config.method.settings is not None else {})}})),
     }
+
+
+def fitted_kind_name(fitted) -> str | None:
+    """The surrogate kind's name of a cost-identification fit (``None`` for another method)."""
+    return None if fitted.kind is None else fitted.kind.name
 
 
 def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
@@ -111,8 +120,9 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
     config, plant = setup.config, setup.plant
     search = config.controller.search
     figures.plot_learning_data(data.y, data.u, plant.tau, out / "learning_data.png")
-    figures.plot_fit(fitted.test_true, fitted.test_predicted, fitted.metrics,
-                     out / "fit.png", title=fitted.kind.name)
+    if fitted.test_true.size and np.all(np.isfinite(fitted.test_predicted)):
+        figures.plot_fit(np.ravel(fitted.test_true), np.ravel(fitted.test_predicted),
+                         fitted.metrics, out / "fit.png", title=trained.learner)
     # At most 12 panels: a large sweep shows its first scenarios (all are in the files).
     shown = slice(0, min(12, scenarios.x0s.shape[0]))
     shown_result = jax.tree_util.tree_map(lambda a: a[shown], result)
@@ -121,7 +131,7 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
         shown_result.y, shown_result.u, plant.tau, shown_states,
         setup.spec.references if setup.spec.reference_metric == "mean_y" else {},
         out / "closed_loop.png",
-        title=f"{config.name}: {fitted.kind.name}, {search.solver}, knots "
+        title=f"{config.name}: {trained.learner}, {search.solver}, knots "
               f"{tuple(config.controller.profile.knots)}, {search.n_starts} start(s), {search.budget}",
     )
     figures.plot_diagnostics(shown_result, plant.tau, shown_states,
@@ -153,6 +163,18 @@ def run_readme(name: str, files) -> str:
     return "\n".join(lines) + "\n"
 
 
+def save_trained(path: Path, trained: Trained) -> None:
+    """:func:`~jaxmpc.persistence.save_controller` of a trained controller, with the
+    config's cost and model references (the model: ``[controller.model] plant``, or the
+    config's plant)."""
+    config = trained.setup.config
+    model = getattr(config.method.settings, "plant", None)
+    if model is None or not (model.name or model.factory):
+        model = config.plant
+    save_controller(path, trained.controller, trained.params, cost=config.cost, model=model,
+                    base_dir=config.base_dir)
+
+
 def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict,
               plots: bool = True) -> None:
     """Write ``closed_loop.npz``, ``controller.npz`` (for :func:`jaxmpc.load_controller`),
@@ -160,7 +182,8 @@ def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict
     ``out``, as one atomic folder."""
     with atomic_folder(out) as folder:
         np.savez_compressed(folder / "closed_loop.npz", **evaluation.result._asdict())
-        save_controller(folder / "controller.npz", trained.controller, trained.params)
+        if not getattr(trained.controller, "host", False):  # DeePC's QPs are not saved
+            save_trained(folder / "controller.npz", trained)
         if plots:
             write_figures(folder, trained, evaluation)
         written = {p.name for p in folder.iterdir()} | {"metrics.json"}

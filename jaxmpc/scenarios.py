@@ -246,6 +246,12 @@ def run_closed_loop(setup, controller, params, guard: Guard | None = None,
     x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
     check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
     n = x0s.shape[0]
+    if getattr(controller, "host", False):  # a host-side method (DeePC): no jit, no waves
+        from jaxmpc.deepc import host_closed_loop
+
+        start = time.perf_counter()
+        result = host_closed_loop(setup.plant, params, x0s, warmup, n_steps, setup.cost)
+        return result, 0.0, time.perf_counter() - start
     # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
     wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
             or default_device_batch(n))

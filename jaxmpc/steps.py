@@ -10,7 +10,6 @@ registry) and checks everything that needs the plant before any data are generat
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from typing import Any, Callable, NamedTuple
 
@@ -23,11 +22,11 @@ from jaxmpc._checks import MAX_RUN_SAMPLES
 from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.compile_cache import use_compilation_cache
 from jaxmpc.config import ExperimentConfig
-from jaxmpc.controller import Controller, make_controller
 from jaxmpc.costs import Cost
 from jaxmpc.diagnostics import fit_metrics
 from jaxmpc.excitation import n_segments_used
-from jaxmpc.learning_set import LearningSet, Split, build_learning_set, decision_indices
+from jaxmpc.learning_set import LearningSet, Split, decision_indices
+from jaxmpc.methods import COST_IDENTIFICATION, Method
 from jaxmpc.plant import PLANT_OK, Plant, PlantSpec, simulate
 from jaxmpc.scenarios import ClosedLoopConfig
 from jaxmpc.surrogates import SurrogateKind
@@ -40,12 +39,15 @@ def enable_x64() -> None:
 
 
 class Setup(NamedTuple):
-    """A config resolved against its plant: everything a run needs, checked."""
+    """A config resolved against its plant: everything a run needs, checked: the config, the
+    plant's spec, the cost, the surrogate kind (``[surrogate]``, read by cost
+    identification) and the method (``[controller] method``)."""
 
     config: ExperimentConfig
     spec: PlantSpec
     cost: Cost
     surrogate: SurrogateKind
+    method: Method = COST_IDENTIFICATION
 
     @property
     def plant(self) -> Plant:
@@ -82,15 +84,20 @@ def prepare(config: ExperimentConfig) -> Setup:
         closed_loop_checks(iterate.collection(0), spec, horizon, "iterate")
     if iterate.check is not None:
         closed_loop_checks(iterate.check_scenarios(), spec, horizon, "iterate.check")
-    if iterate.rounds and iterate.warm_start and config.surrogate.surrogate.refit is None:
+    method = config.method.method
+    what = (f"surrogate kind {config.surrogate.kind!r}" if method is COST_IDENTIFICATION
+            else f"controller.method = {method.name!r}")
+    if not method.learns and (iterate.rounds or iterate.check is not None):
+        raise ValueError(f"[iterate] refits what a method learns, but {what} learns nothing; "
+                         f"set iterate.rounds = 0 and leave out [iterate.check]")
+    if iterate.rounds and iterate.warm_start and not method.can_refit(config):
         raise ValueError(f"iterate.warm_start = true continues each refit from the kept fit, "
-                         f"but surrogate kind {config.surrogate.kind!r} has no refit")
+                         f"but {what} has no refit")
     candidates = iterate.check.candidates if iterate.check is not None else 1
-    seeded = "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}
-    if candidates > 1 and not seeded:
-        raise ValueError(f"iterate.check.candidates = {candidates} varies the surrogate's "
-                         f"seed, but {type(config.surrogate.settings).__name__} has none")
-    return Setup(config, spec, cost, config.surrogate.surrogate)
+    if candidates > 1 and method.seed_parameter(config) is None:
+        raise ValueError(f"iterate.check.candidates = {candidates} varies the fit's seed, "
+                         f"but {what} has none")
+    return Setup(config, spec, cost, config.surrogate.surrogate, method)
 
 
 def check_training_windows(config: ExperimentConfig) -> None:
@@ -175,11 +182,10 @@ class LearningData(NamedTuple):
 
 
 def windows_of(setup: Setup, y, u) -> LearningSet:
-    """The learning set of one record ``y: (T, n_y)``, ``u: (T, n_u)`` under the config's
-    features, cost and stride (the same for the excitation and for closed-loop records)."""
-    config = setup.config
-    return build_learning_set(y, u, config.features, setup.cost,
-                              stride=config.learning.stride)
+    """The learning rows of one record ``y: (T, n_y)``, ``u: (T, n_u)`` for the setup's
+    method (cost identification: the windows under the config's features, cost and stride;
+    the same for the excitation and for closed-loop records)."""
+    return setup.method.rows(setup, y, u)
 
 
 def learning_data(setup: Setup, y, u, simulate_s: float = 0.0) -> LearningData:
@@ -217,11 +223,12 @@ def closed_loop_windows(result: ClosedLoopResult, setup: Setup) -> LearningSet:
 
 
 class FittedSurrogate(NamedTuple):
-    """A fitted surrogate: its kind, parameters, what it was fitted from (the scikit-learn
-    forest, or ``None``), its test rows' true and predicted labels ``(n_test,)``, their
-    metrics and the fit's duration."""
+    """A fit of the setup's method: the surrogate kind (cost identification; ``None`` for
+    another method), its parameters, what it was fitted from (the scikit-learn forest, or
+    ``None``), its test rows' true and predicted labels, their metrics and the fit's
+    duration."""
 
-    kind: SurrogateKind
+    kind: SurrogateKind | None
     params: Any
     reference: Any
     test_true: np.ndarray
@@ -234,27 +241,35 @@ class FittedSurrogate(NamedTuple):
         return self.kind.predict
 
 
+#: The metrics of a method that learns nothing (no rows are predicted; ``None`` in JSON).
+NO_METRICS = {"mae": None, "r2": None, "error_mean": None, "error_std": None,
+              "error_p05": None, "error_p95": None, "n_rows": 0}
+
+
 def fit_surrogate(learning_set: LearningSet, setup: Setup, split: Split,
                   progress: bool = False, init=None) -> FittedSurrogate:
-    """Fit on ``split``'s training rows (extended to ``learning_set``'s rows: appended rows
-    train) and score the plain mean on its test rows. ``init``: fitted parameters to
-    continue from (the kind's ``refit``) instead of a fresh fit."""
-    config, kind = setup.config, setup.surrogate
+    """Fit the setup's method on ``split``'s training rows (extended to ``learning_set``'s
+    rows: appended rows train) and score the plain mean on its test rows. ``init``: fitted
+    parameters to continue from (the method's refit) instead of a fresh fit."""
+    method = setup.method
+    kind = setup.surrogate if method is COST_IDENTIFICATION else None
+    if not method.learns:
+        return FittedSurrogate(kind, None, None, np.zeros(0), np.zeros(0), dict(NO_METRICS),
+                               0.0)
     split = split.extended(len(learning_set.labels))
     start = time.perf_counter()
-    rows = (learning_set.features[split.train], learning_set.labels[split.train],
-            config.surrogate.settings, progress)
-    fitted = kind.fit(*rows) if init is None else kind.refit(init, *rows)
+    params, reference = method.fit(setup, learning_set, split.train, init, progress)
     fit_s = time.perf_counter() - start
-    mean_params = kind.mean_params(fitted.params)
-    predict_rows = jax.jit(jax.vmap(lambda f: kind.predict(mean_params, f)))
-    predicted = np.asarray(predict_rows(jnp.asarray(learning_set.features[split.test])))
-    true = learning_set.labels[split.test]
-    return FittedSurrogate(kind, fitted.params, fitted.reference, true, predicted,
-                           fit_metrics(true, predicted), fit_s)
+    if method.predict_rows is None:  # no labels to score (DeePC)
+        return FittedSurrogate(kind, params, reference, np.zeros(0), np.zeros(0),
+                               dict(NO_METRICS), fit_s)
+    predicted = method.predict_rows(setup, params, learning_set.features[split.test])
+    true = np.asarray(learning_set.labels)[split.test]
+    return FittedSurrogate(kind, params, reference, true, predicted,
+                           fit_metrics(true.ravel(), np.asarray(predicted).ravel()), fit_s)
 
 
-def build_controller(setup: Setup, fitted: FittedSurrogate) -> Controller:
-    """The receding-horizon controller of ``[controller]`` over ``fitted``'s predictor."""
-    return make_controller(setup.config.controller, fitted.predict, setup.plant.u_lo,
-                           setup.plant.u_hi, setup.plant.n_y)
+def build_controller(setup: Setup, fitted: FittedSurrogate):
+    """The receding-horizon controller of the setup's method over ``fitted``'s parameters
+    (a :class:`~jaxmpc.protocol.RecedingHorizon`)."""
+    return setup.method.controller(setup, fitted.params)

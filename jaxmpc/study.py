@@ -58,11 +58,11 @@ def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> Experi
     data = config.to_dict()
     data.pop("study", None)
     data.pop("sweep", None)
-    kind = config.surrogate.kind
     set_dotted(data, "excitation.seed", data_seed)
     set_dotted(data, "learning.split_seed", data_seed)
-    if "seed" in {f.name for f in dataclasses.fields(config.surrogate.settings)}:
-        set_dotted(data, f"surrogate.{kind}.seed", data_seed)
+    fit_seed = config.method.method.seed_parameter(config)
+    if fit_seed is not None:
+        set_dotted(data, fit_seed[0], data_seed)
     set_dotted(data, "iterate.seed", config.iterate.seed + 1000 * data_seed)
     if spec is None:
         spec = prepare(config).spec

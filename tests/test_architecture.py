@@ -8,13 +8,16 @@ import pytest
 PACKAGE = Path(__file__).resolve().parent.parent / "jaxmpc"
 GENERIC = ["plant.py", "excitation.py", "costs.py", "features.py", "learning_set.py",
            "parameterisation.py", "controller.py", "closed_loop.py", "live.py",
-           "persistence.py", "diagnostics.py", "surrogates/forest.py", "surrogates/mlp.py",
+           "diagnostics.py", "surrogates/forest.py", "surrogates/mlp.py",
            "optimisers/torczon.py", "optimisers/gradient.py", "optimisers/search.py",
-           "guard.py", "receding_horizon.py", "surrogates/base.py", "model_controller.py",
-           "consistency.py"]
+           "optimisers/mppi.py", "guard.py", "receding_horizon.py", "surrogates/base.py",
+           "model_controller.py", "consistency.py", "planner.py", "protocol.py",
+           "learned_dynamics.py", "deepc.py"]
 #: The experiment layer: it may import the plant registry, but names no plant and holds no
-#: plant constant (plants come from the config, by name or factory).
-EXPERIMENT_LAYER = ["config.py", "tables.py", "scenarios.py", "steps.py", "gate.py",
+#: plant constant (plants come from the config, by name or factory). The methods' registry
+#: and the saved controllers resolve a model's and a cost's references through it.
+EXPERIMENT_LAYER = ["methods.py", "persistence.py", "config.py", "tables.py", "scenarios.py",
+                    "steps.py", "gate.py",
                     "iterate.py", "pipeline.py", "records.py", "experiment.py", "cli.py",
                     "plots.py", "study.py", "study_report.py", "settings.py",
                     "study_cluster.py", "study_family.py"]

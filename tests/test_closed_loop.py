@@ -30,7 +30,7 @@ def test_objective_builds_the_learning_set_regressor(small_problem, rng):
     full = forest_predict(params, regressor(y_past, u_past, profile, 3, 1))
     s = controller.settings
     past = regressor(y_past, u_past, profile, s.features.n_moments, s.features.smoothing)[:6]
-    assert float(controller.objective(p.reshape(-1), (params, past, p.reshape(-1), 0))) == pytest.approx(
+    assert float(controller.objective(p.reshape(-1), (params, past, 0))) == pytest.approx(
         float(full), rel=1e-12)
 
 
@@ -44,7 +44,7 @@ def test_decision_stays_in_the_box_and_beats_the_warm_start(small_problem, key, 
         np.asarray(d.p) <= plant.u_hi + 1e-15)
     past = regressor(y_past, u_past, jnp.zeros((HORIZON, 1)), 3, 1)[:6]
     warm_x = warm.reshape(-1)
-    assert float(d.predicted_cost) <= float(controller.objective(warm_x, (params, past, warm_x, 0)))
+    assert float(d.predicted_cost) <= float(controller.objective(warm_x, (params, past, 0)))
     np.testing.assert_allclose(d.u, d.p[0])
 
 

@@ -151,7 +151,7 @@ def test_candidates_need_a_seeded_surrogate(monkeypatch):
         forest, name="unseeded", settings=Unseeded))
     table = dict(TINY, surrogate={"kind": "unseeded"},
                  iterate={"check": {"candidates": 2}})
-    with pytest.raises(ValueError, match="iterate.check.candidates = 2 varies the surrogate"):
+    with pytest.raises(ValueError, match="iterate.check.candidates = 2 varies the fit.s seed"):
         prepare(config_from_dict(table))
     assert ForestSettings and register_surrogate  # the registry is the route for a user's kind
 

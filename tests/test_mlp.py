@@ -52,7 +52,7 @@ def test_gradient_through_features_and_mlp_matches_finite_differences(fitted, rn
     ctrl = make_controller(settings, mlp_predict, 0.049, 0.449, n_y=1)
     past = jnp.asarray(rng.uniform(-1, 1, size=6))
     x = jnp.asarray(rng.uniform(0.1, 0.4, size=4))
-    args = (params, past, x, 0)
+    args = (params, past, 0)
     grad = np.asarray(jax.grad(ctrl.objective)(x, args))
     eps = 1e-6
     fd = [(ctrl.objective(x.at[i].add(eps), args) - ctrl.objective(x.at[i].add(-eps), args))
@@ -79,7 +79,7 @@ def test_refinement_is_never_worse_on_random_problems(fitted, rng):
 
     @jax.jit
     def both(past, warm, key):
-        args = (fit.params, past, warm, 0)
+        args = (fit.params, past, 0)
         base = multistart_torczon(ctrl.objective, key, warm, args, lo, hi, 3, 10, 0.1)
         return base, refine(ctrl.objective, base, args, lo, hi, 20, 0.05)
 
@@ -90,7 +90,7 @@ def test_refinement_is_never_worse_on_random_problems(fitted, rng):
         base, refined = both(past, warm, jax.random.PRNGKey(i))
         assert float(refined.f) <= float(base.f)
         assert float(refined.f) == pytest.approx(
-            float(ctrl.objective(refined.x, (fit.params, past, warm, 0))), rel=1e-6)  # float32 net
+            float(ctrl.objective(refined.x, (fit.params, past, 0))), rel=1e-6)  # float32 net
         assert np.all(np.asarray(refined.x) >= 0.049) and np.all(np.asarray(refined.x) <= 0.449)
         improved += float(refined.f) < float(base.f)
     assert improved > 0  # refinement does something on a smooth cost

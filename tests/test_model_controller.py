@@ -8,12 +8,8 @@ import pytest
 from jaxmpc.costs import economic_cost
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
-from jaxmpc.model_controller import (
-    ModelControllerSettings,
-    batched_model_closed_loop,
-    make_model_controller,
-    model_closed_loop,
-)
+from jaxmpc.closed_loop import batched_closed_loop, closed_loop
+from jaxmpc.model_controller import ModelControllerSettings, make_model_controller
 from jaxmpc.plant import simulate
 from jaxmpc.plants import bailey_cstr
 
@@ -37,7 +33,7 @@ def test_horizon_cost_is_the_simulated_cost_and_its_gradient_matches_finite_diff
     plant, controller = reference
     x_state = jnp.array([0.1, 0.08, 0.2])
     p = jnp.array([0.12, 0.3])
-    u = jnp.asarray(controller.profile[0]) @ p[:, None]
+    u = jnp.asarray(controller.planner.interpolation[0]) @ p[:, None]
     xs, ys, _ = simulate(plant, x_state, u)
     expected = -(np.mean(np.asarray(xs[1:, 1])) + 0.3 * float(xs[-1, 1]))
     assert float(controller.horizon_cost(p, x_state)) == pytest.approx(expected, rel=1e-12)
@@ -64,17 +60,22 @@ def test_decision_beats_every_start_and_stays_in_the_box(reference):
     assert float(decision.predicted_cost) <= best + 0.02 * abs(best)
 
 
-def test_batched_reference_loop_equals_the_single_loop_and_drives_the_plant(reference):
+def test_the_model_runs_in_the_one_closed_loop_batched_as_looped_and_drives_the_plant(
+        reference):
     plant, controller = reference
     x0s = jnp.array([[0.05, 0.05, 0.1], [0.3, 0.05, 0.05]])
+    warmup = jnp.full((2, HORIZON, 1), 0.25)
     keys = jax.random.split(jax.random.PRNGKey(1), 2)
-    xs, ys, us, costs, status = batched_model_closed_loop(plant, controller, 30)(x0s, keys)
-    assert xs.shape == (2, 31, 3) and us.shape == (2, 30, 1) and np.all(np.asarray(status) == 0)
-    single = jax.jit(lambda x0, k: model_closed_loop(plant, controller, x0, k, 30))(x0s[1],
-                                                                                     keys[1])
-    np.testing.assert_allclose(us[1], single[2], rtol=1e-10)
-    _, y_sim, _ = simulate(plant, x0s[0], us[0])
-    np.testing.assert_allclose(ys[0], y_sim, rtol=1e-9, atol=1e-12)
+    result = batched_closed_loop(plant, controller, 45)(None, x0s, warmup, keys)
+    assert result.x.shape == (2, 46, 3) and result.u.shape == (2, 45, 1)
+    assert np.all(np.asarray(result.plant_status) == 0)
+    single = jax.jit(lambda x0, w, k: closed_loop(plant, controller, None, x0, w, k, 45))(
+        x0s[1], warmup[1], keys[1])
+    np.testing.assert_allclose(result.u[1], single.u, rtol=1e-10)
+    _, y_sim, _ = simulate(plant, x0s[0], result.u[0])
+    np.testing.assert_allclose(result.y[0], y_sim, rtol=1e-9, atol=1e-12)
+    # The decisions' rows are the observed states (what the drift guard would compare).
+    assert result.feature_drift.shape == (2, 45, 3)
 
 
 def test_bad_reference_settings_name_the_argument():
@@ -139,6 +140,8 @@ def test_an_aligned_profiles_cost_is_the_simulated_cost_at_its_phase(reference):
         expected = -(np.mean(np.asarray(xs[1:, 1])) + 0.3 * float(xs[-1, 1]))
         assert float(controller.horizon_cost(p, x_state, phase)) == pytest.approx(expected,
                                                                                  rel=1e-12)
-    run = jax.jit(lambda x0, key: model_closed_loop(plant, controller, x0, key, 12))
-    _, _, us, _, status = run(x_state, jax.random.PRNGKey(0))
-    assert int(status) == 0 and np.all((us >= plant.u_lo) & (us <= plant.u_hi))
+    run = jax.jit(lambda x0, key: closed_loop(plant, controller, None, x0,
+                                              jnp.full((HORIZON, 1), 0.2), key, 27))
+    result = run(x_state, jax.random.PRNGKey(0))
+    us = result.u
+    assert int(result.plant_status) == 0 and np.all((us >= plant.u_lo) & (us <= plant.u_hi))

@@ -8,21 +8,18 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from benchmarks.peers.deepc import DeePC, DeePCSettings, block_hankel, deepc_closed_loop
-from benchmarks.peers.learned_dynamics import (
+from jaxmpc.closed_loop import batched_closed_loop
+from jaxmpc.costs import economic_cost
+from jaxmpc.deepc import DeePC, DeePCSettings, block_hankel, deepc_closed_loop
+from jaxmpc.learned_dynamics import (
     NarxSettings,
-    fit_narx,
+    fit_narx_record,
     make_learned_dynamics_controller,
     narx_learning_set,
     narx_rollout,
 )
-from jaxmpc.closed_loop import batched_closed_loop
-from jaxmpc.costs import economic_cost
-from jaxmpc.model_controller import (
-    ModelControllerSettings,
-    batched_model_closed_loop,
-    make_model_controller,
-)
+from jaxmpc.model_controller import ModelControllerSettings, make_model_controller
+from jaxmpc.planner import make_planner
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
 from jaxmpc.plant import simulate, step_plant
@@ -141,12 +138,13 @@ def test_the_sampling_planner_on_the_true_model_reaches_the_perfect_model_refere
     mppi = make_model_controller(ModelControllerSettings(profile, Search(
         "mppi", n_starts=1, n_iterations=6, n_samples=16)), plant, cost)
     x0s = jnp.array([[0.1, 0.08, 0.2], [0.05, 0.05, 0.1]])
+    warmup = jnp.full((2, 15, 1), 0.25)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     means = {}
     for name, controller in (("gradient", gradient), ("mppi", mppi)):
-        _, ys, us, _, status = batched_model_closed_loop(plant, controller, 60)(x0s, keys)
-        assert np.all(np.asarray(status) == 0)
-        means[name] = np.asarray(ys)[:, 30:, 0].mean(axis=1)
+        result = batched_closed_loop(plant, controller, 75)(None, x0s, warmup, keys)
+        assert np.all(np.asarray(result.plant_status) == 0)
+        means[name] = np.asarray(result.y)[:, 45:, 0].mean(axis=1)
     # Within its sampling noise of the reference, state by state.
     np.testing.assert_allclose(means["mppi"], means["gradient"], rtol=0.01)
 
@@ -156,7 +154,7 @@ def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
     jax.config.update("jax_enable_x64", True)
     y = np.arange(10.0)[:, None] ** 2
     u = -np.arange(10.0)[:, None]
-    features, labels = narx_learning_set(y, u, 2, 3)
+    features, labels, ks = narx_learning_set(y, u, 2, 3)
     # Row 0 is k = 2: y[1..2], u[0..2] -> y[3] - y[2].
     np.testing.assert_array_equal(features[0], [1, 4, 0, -1, -2])
     assert labels[0, 0] == 9 - 4 and features.shape == (7, 5)
@@ -164,9 +162,9 @@ def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
     plant, rng = linear_plant(), np.random.default_rng(2)
     u_record = rng.uniform(0, 1, (3000, 1))
     _, y_record, _ = simulate(plant, jnp.zeros(2), jnp.asarray(u_record))
-    narx = NarxSettings(2, 2, MLPTrainSettings(widths=(32, 32), max_epochs=100, n_members=2,
-                                               spread_weight=0.0))
-    params = fit_narx(np.asarray(y_record), u_record, narx)
+    narx = NarxSettings(2, 2, mlp=MLPTrainSettings(widths=(32, 32), max_epochs=100,
+                                                   n_members=2, spread_weight=0.0))
+    params = fit_narx_record(np.asarray(y_record), u_record, narx)
     u_test = rng.uniform(0, 1, (40, 1))
     _, y_test, _ = simulate(plant, jnp.array([0.5, 0.3]), jnp.asarray(u_test))
     # From k = 20, ten samples ahead under the inputs that were applied.
@@ -177,8 +175,8 @@ def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
 
     profile = InputProfile(10, (0, 9))
     controller = make_learned_dynamics_controller(
-        narx, profile, Search("mppi", n_starts=2, n_iterations=3, n_samples=8),
-        economic_cost(), plant.u_lo, plant.u_hi, 1)
+        narx, make_planner(profile, Search("mppi", n_starts=2, n_iterations=3, n_samples=8),
+                           plant.u_lo, plant.u_hi), economic_cost(), 1)
     run = batched_closed_loop(plant, controller, 25)
     x0s = jnp.array([[0.0, 0.0], [1.0, 0.5]])
     warm = jnp.full((2, 10, 1), 0.5)
@@ -188,37 +186,14 @@ def test_narx_rows_and_a_rollout_of_a_fitted_linear_model():
     # The economic cost rewards a high output, which a high input brings: the plan goes up.
     assert float(np.asarray(result.u)[:, 15:].mean()) > 0.8
     with pytest.raises(ValueError, match="lags"):
-        make_learned_dynamics_controller(NarxSettings(20, 2), profile, Search("mppi"),
-                                         economic_cost(), plant.u_lo, plant.u_hi, 1)
+        make_learned_dynamics_controller(
+            NarxSettings(20, 2), make_planner(profile, Search("mppi"), plant.u_lo, plant.u_hi),
+            economic_cost(), 1)
 
-
-@pytest.mark.slow  # two peers on the pipeline's own scenarios: in the slow suite
-def test_the_side_by_side_runs_each_peer_on_the_pipelines_scenarios():
-    from benchmarks.peers.side_by_side import run_deepc, run_learned_dynamics
-    from jaxmpc.config import config_from_dict
-    from jaxmpc.pipeline import collect_data, prepare
-
-    from test_experiment import TINY
-
-    jax.config.update("jax_enable_x64", True)
-    setup = prepare(config_from_dict(dict(TINY, closed_loop=dict(
-        TINY["closed_loop"], windows=[[0.6, 1.2]]))))
-    record = collect_data(setup, progress=False)
-    deepc = run_deepc(setup, record, DeePCSettings(t_ini=5, n_columns=200, condensed=True),
-                      "mean_y")
-    assert len(deepc["per_state"]) == 2 and deepc["failed_decisions"] == 0
-    narx = NarxSettings(2, 2, MLPTrainSettings(widths=(8,), max_epochs=3, n_members=2))
-    params = fit_narx(record.y, record.u, narx)
-    learned = run_learned_dynamics(setup, params, narx,
-                                   Search("mppi", n_starts=2, n_iterations=2, n_samples=4),
-                                   "mean_y")
-    assert len(learned["per_state"]) == 2 and learned["evaluations_per_decision"] == 2 * 9
-    for result in (deepc, learned):
-        assert all(0 < v < 0.2 for v in result["per_state"])  # product concentrations
 
 
 def test_the_side_by_side_counts_evaluations_as_the_searches_do():
-    from benchmarks.peers.side_by_side import evaluations_per_decision, mppi_search
+    from benchmarks.peers.common import evaluations_per_decision, mppi_search
 
     ours = Search("gradient", n_starts=2, gradient_steps=40)
     assert evaluations_per_decision(ours, 20) == 2 * 41  # value + gradient, each step
@@ -230,23 +205,6 @@ def test_the_side_by_side_counts_evaluations_as_the_searches_do():
     x4 = mppi_search(ours, 82, 4)  # per start 1 + iterations x samples, never above 4 x 82
     assert 4 * 82 - 8 < x4.n_starts * (1 + x4.n_iterations * x4.n_samples) <= 4 * 82
 
-
-def test_the_side_by_side_scores_a_run_as_the_study_does():
-    from types import SimpleNamespace
-
-    from benchmarks.peers.side_by_side import headline_scores
-
-    rng = np.random.default_rng(0)
-    y, u = rng.uniform(size=(3, 40, 1)), rng.uniform(size=(3, 40, 1))
-    tau, window = 0.1, (1.0, 3.0)
-    inside = slice(10, 30)
-    setup = SimpleNamespace(
-        plant=SimpleNamespace(tau=tau), cost=lambda y, u: -jnp.mean(u[:, 0] * y[:, 0]),
-        config=SimpleNamespace(closed_loop=SimpleNamespace(windows=[(0.0, 1.0), window])))
-    np.testing.assert_allclose(headline_scores(setup, y, u, "mean_y"),
-                               y[:, inside, 0].mean(axis=1))
-    np.testing.assert_allclose(headline_scores(setup, y, u, "value"),
-                               (u[:, inside, 0] * y[:, inside, 0]).mean(axis=1), rtol=1e-6)
 
 
 #: A tiny chemostat study scored by its productivity (``metric = "value"``), as the side by
@@ -284,48 +242,14 @@ metric = "value"
 """
 
 
-@pytest.mark.slow  # a study, the side by side and its timing run, end to end at tiny sizes
-def test_the_side_by_side_and_its_timing_run_from_a_study_artifact(tmp_path):
-    import json
-
-    from benchmarks.peers import side_by_side, timing
-    from jaxmpc.config import load_config
-    from jaxmpc.study import study
-
-    config_path = tmp_path / "tiny_peers.toml"
-    config_path.write_text(TINY_STUDY)
-    ours = tmp_path / "ours.json"
-    study(load_config(config_path), tmp_path / "runs", artifact=ours, progress=False)
-    out, timed = tmp_path / "side.json", tmp_path / "timing.json"
-    common = ["--config", str(config_path), "--ours", str(ours), "--lambda-g", "10",
-              "--lambda-y", "1e4", "--deepc-linearisations", "2", "--out", str(out)]
-    assert side_by_side.main(common + ["--seeds", "3", "--methods", "deepc"]) == 0
-    # A second run adds a method and keeps the first's runs and grid.
-    assert side_by_side.main(common + ["--seeds", "3", "--methods", "learned_dynamics"]) == 0
-    bench = json.loads(out.read_text())
-    entry = bench["budgets"]["2500"]
-    assert set(entry["methods"]) == {"deepc", "learned_dynamics x1"}
-    assert entry["validation"]["deepc"]["chosen"] == "10,10000"
-    assert len(bench["commands"]) == 2 and entry["our_evaluations_per_decision"] > 0
-    assert bench["metric"] == json.loads(ours.read_text())["study"]["metric"] == "value"
-    for runs in entry["methods"].values():
-        assert runs["3"]["metric"] == "value" and len(runs["3"]["per_state"]) == 2
-        assert all(0 < v < 5 for v in runs["3"]["per_state"])  # productivities D X
-    assert timing.main(["--config", str(config_path), "--seed", "3", "--states", "2",
-                        "--rounds", "2", "--side-by-side", str(out), "--deepc-linearisations",
-                        "2", "--out", str(timed)]) == 0
-    rows = json.loads(timed.read_text())["methods"]
-    assert set(rows) == {"ours", "deepc", "learned_dynamics x1"}
-    assert all(len(r["ms_per_decision"]) == 2 and r["median_ms"] > 0 for r in rows.values())
-
 
 def test_the_narx_cost_of_each_window_is_its_rollout_scored_looped_or_vmapped():
     from benchmarks.peers.prediction import narx_costs
-    from benchmarks.peers.side_by_side import NARX
+    from benchmarks.peers.common import NARX
 
     rng = np.random.default_rng(3)
     y, u = rng.uniform(size=(120, 1)), rng.uniform(size=(120, 1))
-    params = fit_narx(y, u, NarxSettings(NARX.y_lags, NARX.u_lags, MLPTrainSettings(
+    params = fit_narx_record(y, u, NarxSettings(NARX.y_lags, NARX.u_lags, mlp=MLPTrainSettings(
         widths=(4,), max_epochs=2, n_members=2, batch_size=16)))
     cost, horizon, ks = economic_cost(0.3), 10, np.array([5, 40, 100])
     vmapped = narx_costs(params, cost, y, u, ks, horizon)

@@ -98,4 +98,4 @@ def test_an_aligned_profile_is_saved_and_loaded(tmp_path):
     save_controller(path, make_controller(settings, forest_predict, 0.049, 0.449, 1), params)
     loaded, _ = load_controller(path)
     assert loaded.settings == settings and loaded.n_phases == 5
-    np.testing.assert_array_equal(loaded.shift, settings.profile.shifts())
+    np.testing.assert_array_equal(loaded.planner.shift, settings.profile.shifts())

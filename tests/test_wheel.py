@@ -13,6 +13,12 @@ ROOT = Path(__file__).resolve().parent.parent
 TINY = ["excitation.n_samples=1500", "features.horizon=10", "surrogate.forest.n_estimators=4",
         "surrogate.forest.max_leaf_nodes=50", "closed_loop.t_final=0.6",
         "controller.profile.knots=[0, 5]"]
+#: The built-in learned-dynamics setting at a tiny size (a chemostat of 2,000 samples).
+TINY_NARX = ["excitation.n_samples=2000", "features.horizon=10", "closed_loop.t_final=3.0",
+             "controller.learned_dynamics.mlp.max_epochs=2",
+             "controller.learned_dynamics.mlp.widths=[8]",
+             "controller.learned_dynamics.mlp.n_members=2", "controller.search.n_iterations=2",
+             "closed_loop.initial_states=[[2.0, 5.0]]"]
 
 
 def run(args, cwd, env=None, timeout=600):
@@ -50,5 +56,11 @@ def test_a_wheel_installed_outside_the_checkout_runs_a_built_in_setting(tmp_path
     sets = [arg for change in TINY for arg in ("--set", change)]
     run([jaxmpc, "run", "paper_dof2", *sets, "--no-plots"], cwd=empty, env=env)
     assert (empty / "runs" / "paper_dof2" / "metrics.json").is_file()
+    # The method a config chooses: learned-dynamics MPC, from the wheel's built-in setting.
+    sets = [arg for change in TINY_NARX for arg in ("--set", change)]
+    run([jaxmpc, "run", "chemostat_learned_dynamics", *sets, "--no-plots"], cwd=empty, env=env)
+    metrics = (empty / "runs" / "chemostat_learned_dynamics" / "metrics.json").read_text()
+    assert '"kind": "learned_dynamics"' in metrics
+    assert (empty / "runs" / "chemostat_learned_dynamics" / "controller.npz").is_file()
     run([jaxmpc, "new", "demo"], cwd=empty, env=env)
     assert (empty / "demo" / "plant.py").is_file()

@@ -7,7 +7,7 @@ record neither model saw.
 Per data seed, both models learn from the same record, the side by side's (``--budget``
 excitation samples of the config's family and seed, no rounds): our cost model (the config's
 surrogate on the config's features) and the learned-dynamics peer's NARX ensemble
-(:data:`benchmarks.peers.side_by_side.NARX`). Both are then asked for the cost of ``--windows``
+(:data:`benchmarks.peers.common.NARX`). Both are then asked for the cost of ``--windows``
 windows, evenly spaced, of the validation record (data seed
 :data:`~benchmarks.peers.side_by_side.VALIDATION_SEED`, which tunes the peers and is never
 evaluated): ours reads it off the window's features, the NARX model rolls out ``N`` steps from
@@ -30,8 +30,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks.peers.learned_dynamics import fit_narx, narx_rollout
-from benchmarks.peers.side_by_side import (
+from jaxmpc.learned_dynamics import fit_narx_record, narx_rollout
+from benchmarks.peers.common import (
     NARX,
     ROOT,
     VALIDATION_SEED,
@@ -100,7 +100,7 @@ def main(argv=None) -> int:
         predict = jax.jit(jax.vmap(lambda f: trained.fitted.predict(trained.params, f)))
         ours = np.asarray(predict(jnp.asarray(features)))
         start = time.perf_counter()
-        narx_params = fit_narx(trained.data.y, trained.data.u, NARX)
+        narx_params = fit_narx_record(trained.data.y, trained.data.u, NARX)
         narx_fit_s = time.perf_counter() - start
         narx = narx_costs(narx_params, setup.cost, held_out.y, held_out.u, ks, horizon)
         per_seed[str(seed)] = {"ours": prediction_errors(truth, ours),

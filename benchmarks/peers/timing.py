@@ -27,9 +27,10 @@ from pathlib import Path
 import jax
 import numpy as np
 
-from benchmarks.peers.deepc import DeePC, DeePCSettings, deepc_closed_loop
-from benchmarks.peers.learned_dynamics import fit_narx, make_learned_dynamics_controller
-from benchmarks.peers.side_by_side import (
+from jaxmpc.deepc import DeePC, DeePCSettings, deepc_closed_loop
+from jaxmpc.learned_dynamics import fit_narx_record, make_learned_dynamics_controller
+from jaxmpc.planner import make_planner
+from benchmarks.peers.common import (
     NARX,
     ROOT,
     checkout_commit,
@@ -88,10 +89,10 @@ def main(argv=None) -> int:
     our_evals = evaluations_per_decision(config.controller.search,
                                          config.controller.profile.n_knots * setup.plant.n_u)
     narx_search = mppi_search(config.controller.search, our_evals, 1)
-    narx_params = fit_narx(record.y, record.u, NARX)
+    narx_params = fit_narx_record(record.y, record.u, NARX)
     narx = make_learned_dynamics_controller(
-        NARX, config.controller.profile, narx_search, setup.cost, setup.plant.u_lo,
-        setup.plant.u_hi, setup.plant.n_y)
+        NARX, make_planner(config.controller.profile, narx_search, setup.plant.u_lo,
+                           setup.plant.u_hi), setup.cost, setup.plant.n_y)
     narx_loop = batched_closed_loop(setup.plant, narx, n_steps)
 
     def ours():

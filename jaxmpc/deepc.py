@@ -1,4 +1,10 @@
-"""The DeePC peer: regularised economic data-enabled predictive control on cvxpy.
+"""Economic DeePC: regularised data-enabled predictive control on cvxpy (the ``deepc`` extra,
+``pip install "jaxmpc[deepc]"``), the method ``[controller] method = "deepc"``.
+
+It is host-side: each decision is a convex QP that cvxpy compiles once and a maintained
+solver solves, so it runs outside jit, one scenario and one decision at a time, in the same
+scenarios, warm-up and scoring as the JAX methods (:func:`host_closed_loop`), and says so
+(``ClosedLoopResult.n_evals`` counts QP solves).
 
 DeePC (Coulson, Lygeros and Doerfler, "Data-enabled predictive control: in the shallows of
 the DeePC", ECC 2019) predicts with the recorded trajectories themselves. From one record it
@@ -32,7 +38,6 @@ import dataclasses
 import time
 from typing import NamedTuple
 
-import cvxpy as cp
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -80,9 +85,19 @@ class DeePCSettings:
         if self.condensed and not (self.lambda_g > 0 and np.isfinite(self.lambda_y)):
             raise ValueError(f"condensed needs lambda_g > 0 and a finite lambda_y; got "
                              f"lambda_g={self.lambda_g!r}, lambda_y={self.lambda_y!r}")
-        if self.solver not in cp.installed_solvers():
-            raise ValueError(f"solver must be one of {cp.installed_solvers()}; got "
-                             f"{self.solver!r}")
+        solvers = cvxpy().installed_solvers()
+        if self.solver not in solvers:
+            raise ValueError(f"solver must be one of {solvers}; got {self.solver!r}")
+
+
+def cvxpy():
+    """The cvxpy module; ``ValueError`` naming the extra when it is not installed."""
+    try:
+        import cvxpy as cp
+    except ImportError as err:
+        raise ValueError('controller.method = "deepc" needs cvxpy: pip install '
+                         '"jaxmpc[deepc]"') from err
+    return cp
 
 
 def block_hankel(w, depth: int):
@@ -100,24 +115,32 @@ class DeePC:
 
     def __init__(self, settings: DeePCSettings, y, u, profile: InputProfile, cost: Cost,
                  u_lo, u_hi):
-        y, u = np.asarray(y, float), np.asarray(u, float)
-        if y.ndim != 2 or u.ndim != 2 or y.shape[0] != u.shape[0]:
-            raise ValueError(f"y and u must be (T, n_y) and (T, n_u) of one length; got "
-                             f"{y.shape} and {u.shape}")
+        segments = (list(zip(y, u)) if isinstance(y, (list, tuple)) else [(y, u)])
         s, n = settings, profile.horizon
         self.settings, self.profile, self.cost = settings, profile, cost
-        self.n_y, self.n_u, self.horizon = y.shape[1], u.shape[1], n
-        # Each sample pairs u[j] with the output it leads to, y[j+1] (a record's y[j] is
-        # measured before u[j] is applied): the past rows are then u[k-T..k-1], y[k-T+1..k],
-        # the observation's, and the future rows u[k..k+N-1], y[k+1..k+N], the cost's.
-        u, y = u[:-1], y[1:]
         depth = s.t_ini + n
-        total = y.shape[0] - depth + 1
-        if total < 1:
-            raise ValueError(f"the record ({y.shape[0] + 1} samples) is shorter than t_ini + "
+        blocks_u, blocks_y = [], []
+        for y_seg, u_seg in segments:
+            y_seg, u_seg = np.asarray(y_seg, float), np.asarray(u_seg, float)
+            if y_seg.ndim != 2 or u_seg.ndim != 2 or y_seg.shape[0] != u_seg.shape[0]:
+                raise ValueError(f"y and u must be (T, n_y) and (T, n_u) of one length; got "
+                                 f"{y_seg.shape} and {u_seg.shape}")
+            # Each sample pairs u[j] with the output it leads to, y[j+1] (a record's y[j] is
+            # measured before u[j] is applied): the past rows are then u[k-T..k-1],
+            # y[k-T+1..k], the observation's, and the future rows u[k..k+N-1], y[k+1..k+N],
+            # the cost's.
+            if y_seg.shape[0] - 1 >= depth:
+                blocks_u.append(block_hankel(u_seg[:-1], depth))
+                blocks_y.append(block_hankel(y_seg[1:], depth))
+        if not blocks_u:
+            longest = max(np.shape(y_seg)[0] for y_seg, _ in segments)
+            raise ValueError(f"the record ({longest} samples) is shorter than t_ini + "
                              f"horizon + 1 = {depth + 1}")
+        hu, hy = np.concatenate(blocks_u, axis=1), np.concatenate(blocks_y, axis=1)
+        self.n_y, self.n_u, self.horizon = hy.shape[0] // depth, hu.shape[0] // depth, n
+        total = hu.shape[1]
         columns = np.unique(np.linspace(0, total - 1, min(s.n_columns, total)).astype(int))
-        hu, hy = block_hankel(u, depth)[:, columns], block_hankel(y, depth)[:, columns]
+        hu, hy = hu[:, columns], hy[:, columns]
         cut_u, cut_y = s.t_ini * self.n_u, s.t_ini * self.n_y
         self.lo, self.hi = (np.asarray(b, float) for b in profile.box(u_lo, u_hi))
         self.u_centre = 0.5 * (np.asarray(u_lo, float) + np.asarray(u_hi, float))
@@ -162,7 +185,8 @@ class DeePC:
         return u, p, ok, time.perf_counter() - start
 
 
-def _solved(problem: cp.Problem, solver: str) -> bool:
+def _solved(problem, solver: str) -> bool:
+    cp = cvxpy()
     try:
         problem.solve(solver=solver)
     except cp.error.SolverError:
@@ -174,6 +198,7 @@ class FullQP:
     """The decision as written in the module docstring, over ``g``, ``p`` and the slack."""
 
     def __init__(self, s: DeePCSettings, u_p, y_p, u_f, y_f, lift, lo, hi, centre):
+        cp = cvxpy()
         self.solver, self.y_f = s.solver, y_f
         self.g = cp.Variable(u_p.shape[1])
         self.p = cp.Variable(lift.shape[1])
@@ -245,6 +270,7 @@ class CondensedQP:
     against :class:`FullQP`)."""
 
     def __init__(self, s: DeePCSettings, kkt: CondensedKKT, y_p, y_f, lift, lo, hi, centre):
+        cp = cvxpy()
         self.solver, hessian = s.solver, kkt.hessian
         gain_p = kkt.gain_plan @ lift
         self.g_of = (kkt.gain_u, gain_p, kkt.e_c, kkt.e_y)
@@ -295,6 +321,8 @@ def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):
         x, _ = step(x, jnp.asarray(warmup_u[:, k]))
     plans = np.stack([controller.profile.initial_guess(plant.u_lo, plant.u_hi)] * n_batch)
     failed, seconds = np.zeros(n_batch, int), []
+    failed_steps = np.zeros((n_batch, n_steps), bool)
+    status = np.zeros(n_batch, np.int32)
     n_phases = controller.matrices.shape[0]
     shifts = controller.profile.shifts()
     for k in range(horizon, n_steps):
@@ -309,8 +337,62 @@ def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):
                 u_now[b], plans[b] = u, shifts[phase] @ p
             else:
                 failed[b] += 1
+                failed_steps[b, k] = True
                 u_now[b], plans[b] = us[-1][b], shifts[phase] @ plans[b]
         us.append(u_now)
-        x, _ = step(x, jnp.asarray(u_now))
+        x, step_status = step(x, jnp.asarray(u_now))
+        status = np.maximum(status, np.asarray(step_status))
     return {"y": np.stack(ys, 1), "u": np.stack(us, 1), "failed": failed,
+            "failed_steps": failed_steps, "plant_status": status,
             "decision_s": np.asarray(seconds)}
+
+
+class DeePCController:
+    """DeePC as a controller of the library: the receding-horizon attributes of
+    :class:`~jaxmpc.protocol.RecedingHorizon` beside a host-side decision (``host = True``:
+    it runs in :func:`host_closed_loop`, not in the jitted loop). Its ``params`` are the
+    :class:`DeePC` built from the data."""
+
+    host = True
+
+    def __init__(self, profile: InputProfile, u_lo, u_hi, n_y: int):
+        self.profile = profile
+        self.u_lo = np.atleast_1d(np.asarray(u_lo, float))
+        self.u_hi = np.atleast_1d(np.asarray(u_hi, float))
+        self.n_y, self.n_u, self.horizon = int(n_y), int(self.u_lo.size), profile.horizon
+        self.n_knots, self.n_phases = profile.n_knots, profile.n_phases
+        self.n_features = 0
+
+    def check_params(self, params) -> None:
+        if not isinstance(params, DeePC):
+            raise ValueError(f"params must be a DeePC built from the data; got "
+                             f"{type(params).__name__}")
+
+
+def host_closed_loop(plant, params: DeePC, x0s, warmup_u, n_steps: int, cost=None):
+    """:func:`deepc_closed_loop` as a :class:`~jaxmpc.closed_loop.ClosedLoopResult` (NumPy
+    arrays, a leading ``B`` axis): the states are not recorded (NaN), ``n_evals`` counts
+    the QP solves of each decision, ``solver_status`` is 1 where a solve failed (the last
+    input was kept), and the realised cost is scored as the jitted loop scores it."""
+    from jaxmpc.closed_loop import ClosedLoopResult, realised_costs
+
+    run = deepc_closed_loop(plant, params, x0s, warmup_u, n_steps)
+    y, u = run["y"], run["u"]
+    n_batch, horizon = y.shape[0], np.shape(warmup_u)[1]
+    controlled = np.arange(n_steps) >= horizon
+    failed_steps = run["failed_steps"]
+    if cost is not None:
+        realised = np.array(jax.vmap(lambda y, u: realised_costs(cost, y, u, horizon))(
+            jnp.asarray(y), jnp.asarray(u)))
+        realised[:, :horizon] = np.nan
+    else:
+        realised = np.full((n_batch, n_steps), np.nan)
+    return ClosedLoopResult(
+        x=np.full((n_batch, n_steps + 1, plant.n_x), np.nan), y=y, u=u,
+        predicted_cost=np.full((n_batch, n_steps), np.nan),
+        n_evals=np.where(controlled, params.settings.n_linearisations, 0).astype(np.int32)
+        [None].repeat(n_batch, 0),
+        solver_status=failed_steps.astype(np.int32), plant_status=run["plant_status"],
+        drift=np.zeros((n_batch, n_steps)), feature_drift=np.zeros((n_batch, n_steps, 0)),
+        guarded=failed_steps.astype(bool), realised_cost=realised,
+        trust_radius=np.ones((n_batch, n_steps)))
