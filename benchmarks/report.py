@@ -795,6 +795,9 @@ SECTIONS = {
     "peers-budgets-cstr": lambda: peers.budgets_table("cstr"),
     "peers-chemostat": lambda: peers.main_budget_table("chemostat"),
     "peers-budgets-chemostat": lambda: peers.budgets_table("chemostat"),
+    "peers-methods-chemostat": lambda: peers.methods_rematch("chemostat"),
+    "peers-methods-chemostat-distribution": lambda: study_distribution((
+        peers.REMATCH["chemostat"][0], peers.REMATCH["chemostat"][1])),
     "peers-prediction-cstr": lambda: peers.prediction_table("cstr"),
 }
 

@@ -118,12 +118,7 @@ class Controller(PlannedController):
     def prepare(self, params, observation, phase):
         """``(params, past_features, phase)`` of ``observation = (y_past, u_past, ...)``: the
         past features are computed once per decision."""
-        y_past, u_past = observation[0], observation[1]
-        n = self.horizon
-        for name, value, shape in (("y_past", y_past, (n, self.n_y)),
-                                   ("u_past", u_past, (n, self.n_u))):
-            if jnp.shape(value) != shape:
-                raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
+        y_past, u_past = self.past_windows(observation)
         features = self.settings.features
         return params, jnp.concatenate([features(y_past), features(u_past)]), phase
 

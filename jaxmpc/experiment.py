@@ -64,7 +64,7 @@ def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress:
     gaps = split.n_rows - split.train.size - split.test.size
     scores = (f"; test MAE {fitted.metrics['mae']:.3e}, R2 {fitted.metrics['r2']:.4f}, fit "
               f"{fitted.fit_s:.1f} s" if fitted.metrics["mae"] is not None
-              else f"; the {trained.learner} method learns nothing from them")
+              else f"; no test scores for the {trained.learner} method")
     log(f"learning set: {data.learning_set.features.shape[0]:,} rows of "
         f"{data.learning_set.features.shape[1]} features ({split.train.size:,} train, "
         f"{split.test.size:,} test, {gaps:,} dropped as gaps between them){scores}")

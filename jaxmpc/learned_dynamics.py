@@ -257,12 +257,8 @@ class LearnedDynamicsController(PlannedController):
 
     def prepare(self, params, observation, phase):
         """``(params, y_hist, u_hist, phase)``: the model's history from the observation."""
-        y_past, u_past = observation[0], observation[1]
+        y_past, u_past = self.past_windows(observation)
         n = self.horizon
-        for name, value, shape in (("y_past", y_past, (n, self.n_y)),
-                                   ("u_past", u_past, (n, self.n_u))):
-            if jnp.shape(value) != shape:
-                raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
         y_hist = y_past[n - self.narx.y_lags:]
         u_hist = u_past[n - (self.narx.u_lags - 1):]
         return params, y_hist, u_hist, phase

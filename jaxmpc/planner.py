@@ -204,6 +204,17 @@ class PlannedController:
     def prepare(self, params, observation, phase) -> Any:  # pragma: no cover (abstract)
         raise NotImplementedError
 
+    def past_windows(self, observation):
+        """``(y_past: (N, n_y), u_past: (N, n_u))`` of ``observation``; ``ValueError`` (at
+        trace time) for a window of another shape."""
+        y_past, u_past = observation[0], observation[1]
+        n = self.horizon
+        for name, value, shape in (("y_past", y_past, (n, self.n_y)),
+                                   ("u_past", u_past, (n, self.n_u))):
+            if jnp.shape(value) != shape:
+                raise ValueError(f"{name} must have shape {shape}; got {jnp.shape(value)}")
+        return y_past, u_past
+
     def decide_on(self, params, observation, warm_p, key, radius=1.0, phase=0) -> Decision:
         """One decision on ``observation`` (pure, jit-able, vmap-able): the plan searched in
         the trust box of ``radius`` around ``warm_p: (n_knots, n_u)``, at ``phase`` (the

@@ -197,3 +197,47 @@ def test_the_model_method_reaches_the_perfect_model_reference_at_the_benchmarks_
     tau = trained.setup.plant.tau
     reached = np.asarray(evaluation.result.y)[:, round(10 / tau):round(30 / tau), 0].mean(1)
     np.testing.assert_allclose(reached, yardstick, rtol=0.02)
+
+
+def test_the_gradient_search_plans_through_the_narx_rollout():
+    """Any registered search plans a learned-dynamics decision: the rollout's gradient
+    matches finite differences, and a gradient search decides through it."""
+    jax.config.update("jax_enable_x64", True)
+    from jaxmpc.costs import economic_cost
+    from jaxmpc.learned_dynamics import fit_narx_record, make_learned_dynamics_controller
+    from jaxmpc.optimisers import Search
+    from jaxmpc.parameterisation import InputProfile
+    from jaxmpc.planner import make_planner
+
+    rng = np.random.default_rng(1)
+    u = rng.uniform(0, 1, (400, 1))
+    y = np.cumsum(0.1 * u - 0.05, axis=0) * 0.1
+    narx = NarxSettings(y_lags=2, u_lags=2, mlp=MLPTrainSettings(
+        widths=(8,), max_epochs=3, n_members=2, batch_size=32, dtype="float64"))
+    params = fit_narx_record(y, u, narx)
+    planner = make_planner(InputProfile(10, (0, 4, 9)), Search(
+        "gradient", n_starts=2, gradient_steps=5), [0.0], [1.0])
+    controller = make_learned_dynamics_controller(narx, planner, economic_cost(), 1)
+    observation = Observation(jnp.asarray(y[:10]), jnp.asarray(u[:10]))
+    args = controller.prepare(params, observation, 0)
+    x = jnp.array([0.3, 0.6, 0.2])
+    grad = np.asarray(jax.grad(controller.objective)(x, args))
+    eps = 1e-6
+    fd = [(controller.objective(x.at[i].add(eps), args)
+           - controller.objective(x.at[i].add(-eps), args)) / (2 * eps) for i in range(3)]
+    np.testing.assert_allclose(grad, np.asarray(fd), rtol=1e-5, atol=1e-9)
+    check_controller(controller, params, observation, jax.random.PRNGKey(0))
+
+
+def test_every_method_gets_the_rounds_judged_by_check_runs():
+    """The one protocol: a learned-dynamics refit on its closed-loop windows is kept or
+    dropped by the check runs on the plant, as ours is."""
+    jax.config.update("jax_enable_x64", True)
+    config = config_from_dict(dict(TINY_METHODS["learned_dynamics"], iterate={
+        "rounds": 1, "n_states": 1, "t_final": 1.2,
+        "check": {"n_states": 1, "t_final": 1.2}}))
+    trained = train(config)
+    (record,) = trained.data.rounds
+    assert record.check_before is not None and record.check_after is not None
+    assert record.windows_added > 0 and record.plant_samples > 0
+    assert trained.data.info()["plant_samples"] > config.excitation.n_samples

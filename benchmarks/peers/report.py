@@ -101,6 +101,38 @@ def over_seeds(per_seed: dict) -> dict:
             "n_seeds": len(means)}
 
 
+#: The side by side re-measured through the study route (every method a variant of one
+#: ``jaxmpc study``, :mod:`jaxmpc.methods`): ``(study artifact, its command, the side-by-side
+#: artifact's budget, {study variant: the side-by-side method})``.
+REMATCH = {
+    "chemostat": ("docs/results/peers_chemostat_methods_study.json",
+                  "jaxmpc study studies/peers/peers_chemostat_methods.toml --out "
+                  "runs/peers_chemostat_methods --artifact "
+                  "docs/results/peers_chemostat_methods_study.json", 30000,
+                  {"cost identification": "ours (chemostat)",
+                   "learned dynamics x1": "learned_dynamics x1", "deepc": "deepc"}),
+}
+
+
+def methods_rematch(name: str) -> str:
+    """Each method's mean per data seed through the study route, beside the side-by-side
+    artifact's figure for the same method, budget and seed (and the change)."""
+    path, command, budget, methods = REMATCH[name]
+    study, plant = _load(path), plant_runs(name)
+    before = plant["runs"][budget]
+    headline, yardstick = study["headline"], plant["yardstick"]
+    lines = [f"| method | data seed | through the study, {window_label(headline)} (of "
+             f"{plant['reference']}) | side-by-side artifact | change |", "|---|---|---|---|---|"]
+    for variant, method in methods.items():
+        for seed in study["variants"][variant]["seeds"]:
+            now = seed["mean"][headline]
+            then = before[method][str(seed["data_seed"])]["mean"]
+            lines.append(f"| {variant} | {seed['data_seed']} | {now:.4f} ({now / yardstick:.3f}) "
+                         f"| {then:.4f} ({then / yardstick:.3f}) | {now - then:+.4f} |")
+    return "\n".join(lines) + (f"\n\n(From `{path}` (`{command}`) and `{plant['path']}`, "
+                               f"{plant['bench']['date']}.)")
+
+
 def _search_budget(method: str, plant: str) -> str:
     """The search of our other setting ``method`` on ``plant``, in words (its study's config):
     ``"torczon+gradient, 1 start(s) x 30 iterations + 30 gradient steps"``."""
