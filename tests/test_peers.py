@@ -269,3 +269,20 @@ def test_prediction_errors_are_not_dominated_by_a_runaway_rollout():
     assert errors["median_abs_error"] == pytest.approx(0.01)
     assert errors["share_beyond_std"] == pytest.approx(0.03)
     assert errors["n_nonfinite"] == 2 and errors["mae"] > 1e6  # the mean is dominated
+
+
+@pytest.mark.slow  # ours, DeePC and the learned dynamics timed side by side at tiny sizes
+def test_the_timing_run_times_every_method_through_the_librarys_controllers(tmp_path):
+    import json
+
+    from benchmarks.peers import timing
+
+    config_path = tmp_path / "tiny_peers.toml"
+    config_path.write_text(TINY_STUDY)
+    timed = tmp_path / "timing.json"
+    assert timing.main(["--config", str(config_path), "--seed", "3", "--states", "2",
+                        "--rounds", "2", "--deepc-lambdas", "10", "1e4",
+                        "--deepc-linearisations", "2", "--out", str(timed)]) == 0
+    rows = json.loads(timed.read_text())["methods"]
+    assert set(rows) == {"ours", "deepc", "learned_dynamics x1"}
+    assert all(len(r["ms_per_decision"]) == 2 and r["median_ms"] > 0 for r in rows.values())

@@ -56,10 +56,13 @@ def main(argv=None) -> int:
     parser.add_argument("--budget", default=None,
                         help="the side by side's budget whose DeePC regularisation is timed "
                              "(default: its largest)")
+    parser.add_argument("--deepc-lambdas", type=float, nargs=2, metavar=("G", "Y"),
+                        help="DeePC's lambda_g and lambda_y (default: those the side by side "
+                             "chose at --budget)")
     parser.add_argument("--deepc-linearisations", type=int, default=1)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks/peers/timing_cstr.json")
     args = parser.parse_args(argv)
-    if not args.side_by_side.exists():
+    if args.deepc_lambdas is None and not args.side_by_side.exists():
         parser.error(f"--side-by-side: no side-by-side artifact at {args.side_by_side}")
     if args.states < 1 or args.rounds < 1:
         parser.error(f"--states and --rounds must be >= 1; got {args.states}, {args.rounds}")
@@ -67,13 +70,16 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     config = seeded_config(load_config(args.config).with_values({"iterate.rounds": 0}),
                            args.seed)
-    side = json.loads(args.side_by_side.read_text())
-    budgets = side.get("budgets", {})
-    budget = args.budget or max(budgets, key=int, default=None)
-    if budget not in budgets:
-        parser.error(f"--side-by-side: {args.side_by_side} has no budget {budget} (it has "
-                     f"{sorted(budgets)})")
-    lambda_g, lambda_y = chosen_lambdas(budgets[budget])
+    if args.deepc_lambdas is not None:
+        (lambda_g, lambda_y), budget = args.deepc_lambdas, None
+    else:
+        side = json.loads(args.side_by_side.read_text())
+        budgets = side.get("budgets", {})
+        budget = args.budget or max(budgets, key=int, default=None)
+        if budget not in budgets:
+            parser.error(f"--side-by-side: {args.side_by_side} has no budget {budget} (it "
+                         f"has {sorted(budgets)})")
+        lambda_g, lambda_y = chosen_lambdas(budgets[budget])
     setup = prepare(config)
     trained = train(setup)
     scenarios = build_scenarios(setup)
@@ -131,7 +137,7 @@ def main(argv=None) -> int:
            "command": "python -m benchmarks.peers.timing "
                       + shlex.join(sys.argv[1:] if argv is None else argv),
            "config": args.config, "data_seed": args.seed,
-           "excitation_samples": config.excitation.n_samples, "deepc_from_budget": int(budget),
+           "excitation_samples": config.excitation.n_samples, "deepc_from_budget": None if budget is None else int(budget),
            "states": args.states, "decisions_per_round": decisions, "rounds": args.rounds,
            "deepc": {"lambda_g": lambda_g, "lambda_y": lambda_y},
            "evaluations_per_decision": {
