@@ -20,10 +20,12 @@ from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
 from jaxmpc.scenarios import run_closed_loop
 from jaxmpc.steps import (
+    FittedSurrogate,
     LearningData,
     Setup,
     build_controller,
     closed_loop_windows,
+    fit_all_rows,
     fit_surrogate,
 )
 
@@ -88,3 +90,34 @@ def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
     checked_quality(check, "every candidate")
     return judged, chosen, fitted, check
 
+
+
+def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
+               controller, scored_check: CheckRun | None, progress: bool = False, init=None):
+    """``[learning] deploy = "all_rows"``: refit on every row of ``learning_set`` with the
+    choices ``scored``'s held-out rows made (:func:`~jaxmpc.steps.fit_all_rows`; ``init``:
+    to continue from). Under ``[iterate.check]`` it is one more candidate: its check runs
+    against the scored fit's (``scored_check``, run here when ``None``), kept when it does
+    not lose. Returns ``(fitted, check, judged)``: the fit to use, its check (``None``
+    without ``[iterate.check]``, or when ``scored_check`` was ``None`` and no judging was
+    needed) and ``{"check_scored", "check_all_rows", "plant_samples"}`` of the judging
+    (``None`` when nothing was judged). With ``deploy = "scored"`` it returns ``scored``
+    as it is."""
+    if setup.config.learning.deploy != "all_rows" or not setup.method.learns:
+        return scored, scored_check, None
+    full = fit_all_rows(learning_set, setup, scored, progress, init)
+    gate = setup.config.iterate.check
+    if gate is None:
+        return full, None, None
+    samples = 0
+    if scored_check is None:
+        scored_check = run_checks(setup, controller, scored.params,
+                                  keep_windows=gate.learn_from_checks)
+        samples += scored_check.plant_samples
+    full_check = run_checks(setup, controller, full.params, keep_windows=gate.learn_from_checks)
+    samples += full_check.plant_samples
+    judged = {"check_scored": scored_check.quality, "check_all_rows": full_check.quality,
+              "plant_samples": samples}
+    keep = not math.isnan(full_check.quality) and (math.isnan(scored_check.quality)
+                                                   or full_check.quality >= scored_check.quality)
+    return (full, full_check, judged) if keep else (scored, scored_check, judged)

@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from jaxmpc.diagnostics import window_means
-from jaxmpc.gate import CheckRun, checked_quality, run_checks, select_candidate
+from jaxmpc.gate import CheckRun, checked_quality, deploy_fit, run_checks, select_candidate
 from jaxmpc.scenarios import run_closed_loop
 from jaxmpc.steps import (
     FittedSurrogate,
@@ -56,6 +56,9 @@ class RoundRecord:
     check_states_held_out: bool | None = None
     candidates: tuple = ()
     chosen: int | None = None
+    deployed: str | None = None
+    check_scored: float | None = None
+    check_all_rows: float | None = None
 
     def to_dict(self) -> dict:
         return {**dataclasses.asdict(self), "candidates": [dict(c) for c in self.candidates]}
@@ -75,7 +78,8 @@ class RoundRecord:
 
 
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
-                     progress: bool = True, check: CheckRun | None = None):
+                     progress: bool = True, check: CheckRun | None = None,
+                     scored: FittedSurrogate | None = None):
     """``iterate.rounds`` rounds of: closed loop with the current surrogate from the round's
     random states, its windows added to the learning set, refit (same seeds and test rows;
     with ``warm_start``, continued from the kept fit's parameters). With ``[iterate.check]``
@@ -90,6 +94,10 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     gate = iterate.check
     log = print if progress else (lambda *a, **k: None)
     learning_set, rounds = data.learning_set, list(data.rounds)
+    # The scored lineage: each round's scored refit continues from the kept scored fit, so
+    # that no scored fit, nor its starting weights, has seen the test rows (the deployed
+    # fit of [learning] deploy = "all_rows" has).
+    scored = scored or fitted
     # What the refits learn from: the kept fit's windows, plus, with pool_dropped_windows,
     # those of dropped rounds (the returned learning set stays the kept fit's own).
     pool = learning_set
@@ -116,26 +124,41 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
             mean_y = {k: float(np.mean([row[k] for row in rows])) for k in rows[0]}
         added = concatenated(collected, unlearned)
         candidate = concatenated(pool, added)
-        refit = fit_surrogate(candidate, setup, data.split, progress=progress,
-                              init=fitted.params if iterate.warm_start else None)
+        scored_refit = fit_surrogate(candidate, setup, data.split, progress=progress,
+                                     init=scored.params if iterate.warm_start else None)
+        start = time.perf_counter()
+        refit, new_check, judged = deploy_fit(
+            setup, candidate, scored_refit, controller, None, progress,
+            init=fitted.params if iterate.warm_start else None)
+        deploy_s = time.perf_counter() - start
         # Every sample of the collection (and check) runs is a sample of the plant.
         record = dict(round=r + 1, collection_mean_y=mean_y,
-                      windows_added=int(added.labels.size),
-                      check_windows_added=int(unlearned.labels.size if unlearned else 0),
-                      plant_samples=samples, closed_loop_s=run_s, refit_s=refit.fit_s,
-                      test_mae=refit.metrics["mae"], kept=True)
+                      windows_added=len(added.labels),
+                      check_windows_added=len(unlearned.labels) if unlearned else 0,
+                      plant_samples=samples, closed_loop_s=run_s,
+                      refit_s=scored_refit.fit_s + (refit.fit_s if refit is not scored_refit
+                                                    else 0.0),
+                      test_mae=scored_refit.metrics["mae"], kept=True,
+                      deployed=refit.deployed if judged or refit is not scored_refit else None)
+        if judged:
+            record.update(check_scored=judged["check_scored"],
+                          check_all_rows=judged["check_all_rows"])
         if gate is not None:
             start = time.perf_counter()
-            new_check = run_checks(setup, controller, refit.params, keep_windows=learn_checks)
+            if new_check is None:
+                new_check = run_checks(setup, controller, refit.params,
+                                       keep_windows=learn_checks)
+            else:  # judged by deploy_fit: both fits' check runs are plant samples
+                record["plant_samples"] += judged["plant_samples"] - new_check.plant_samples
             failed = math.isnan(new_check.quality)
             record.update(check_before=quality, check_after=new_check.quality,
                           check_failed=failed, kept=not failed and new_check.quality >= quality,
-                          check_s=time.perf_counter() - start,
+                          check_s=time.perf_counter() - start + (deploy_s if judged else 0.0),
                           check_states_held_out=not learn_checks)
             record["plant_samples"] += new_check.plant_samples + (first_check_samples
                                                                   if r == 0 else 0)
         if record["kept"]:
-            learning_set, fitted = candidate, refit
+            learning_set, fitted, scored = candidate, refit, scored_refit
             if gate is not None:
                 quality = new_check.quality
         if record["kept"] or (gate is not None and gate.pool_dropped_windows):
@@ -159,16 +182,30 @@ def learn_surrogate(setup: Setup, data: LearningData, progress: bool = True):
     """Fit the surrogate on ``data`` (the best of ``[iterate.check] candidates`` fits when
     more than one) and, if ``[iterate]`` asks, refine it by iterative learning; returns
     ``(data, fitted)``."""
-    gate, check = setup.config.iterate.check, None
+    gate, check, record = setup.config.iterate.check, None, None
     if gate is not None and gate.candidates > 1:
         judged, chosen, fitted, check = select_candidate(setup, data, progress)
         record = RoundRecord(round=0, kept=True, candidates=tuple(judged), chosen=chosen,
                              plant_samples=sum(c["plant_samples"] for c in judged),
                              test_mae=fitted.metrics["mae"],
                              check_states_held_out=not gate.learn_from_checks)
-        data = data._replace(rounds=data.rounds + (record,))
     else:
         fitted = fit_surrogate(data.learning_set, setup, data.split, progress=progress)
+    scored = fitted
+    if setup.config.learning.deploy == "all_rows" and setup.method.learns:
+        controller = build_controller(setup, fitted)
+        fitted, check, deployed = deploy_fit(setup, data.learning_set, fitted, controller,
+                                             check, progress)
+        if deployed:  # judged by check runs: round 0 records the choice and its samples
+            record = record or RoundRecord(round=0, kept=True, plant_samples=0,
+                                           test_mae=scored.metrics["mae"],
+                                           check_states_held_out=not gate.learn_from_checks)
+            record = dataclasses.replace(
+                record, plant_samples=record.plant_samples + deployed["plant_samples"],
+                deployed=fitted.deployed, check_scored=deployed["check_scored"],
+                check_all_rows=deployed["check_all_rows"])
+    if record is not None:
+        data = data._replace(rounds=data.rounds + (record,))
     if setup.config.iterate.rounds:
-        data, fitted = iterate_learning(setup, data, fitted, progress, check)
+        data, fitted = iterate_learning(setup, data, fitted, progress, check, scored)
     return data, fitted

@@ -204,7 +204,10 @@ def fit_narx(rows: LearningSet, train: np.ndarray, settings: NarxSettings, n_y: 
         len(train), -1)
     if labels.shape[1] != n_y:
         raise ValueError(f"the NARX labels have {labels.shape[1]} channels; n_y = {n_y}")
-    params = tuple(fit_mlp(features, labels[:, i], settings.mlp, progress=progress).params
+    # Early stopping by time where the settings ask: the rows' samples, a gap of the lags.
+    index = np.asarray(rows.decision_index)[train]
+    params = tuple(fit_mlp(features, labels[:, i], settings.mlp, progress=progress,
+                           decision_index=index, gap=settings.lags).params
                    for i in range(n_y))
     if settings.loss == "multi_step":
         params = multi_step_fit(params, rows, train, settings, n_y, n_u, settings.mlp.seed)

@@ -113,6 +113,49 @@ def shuffled_window_split(decision_index, horizon: int, test_fraction: float, se
     return Split(train, test, train.size + test.size)
 
 
+def record_ids(decision_index) -> np.ndarray:
+    """Which record each row of a learning set comes from, ``(n_rows,)``: rows are appended
+    record by record, each in increasing decision order, so a drop of the decision index
+    starts the next record (:func:`jaxmpc.steps.concatenated`)."""
+    k = np.asarray(decision_index)
+    return np.concatenate([[0], np.cumsum(np.diff(k) < 0)]).astype(int) if k.size else k
+
+
+def validation_blocks(decision_index, gap: int, fraction: float, seed: int):
+    """Early-stopping rows by time: ``(train, validation)`` row indices among rows whose
+    decision indices are ``decision_index: (n,)`` (in record order, :func:`record_ids`).
+
+    The rows are cut into ``round(1 / fraction)`` (at least 2) contiguous blocks; one, drawn
+    with ``seed``, validates; and every other row of the same record whose decision lies
+    within ``gap`` samples of a validation row's is left out of both (the gap rule of
+    :func:`time_block_split`: overlapping windows are near-duplicates of their neighbours,
+    so a validation row next to a training row would read low). ``ValueError`` when the
+    gap leaves no training rows."""
+    k = np.asarray(decision_index)
+    n = k.size
+    n_blocks = max(2, int(round(1.0 / fraction)))
+    block = np.minimum(np.arange(n) * n_blocks // max(n, 1), n_blocks - 1)
+    chosen = int(np.random.default_rng(seed).integers(n_blocks))
+    is_val = block == chosen
+    records = record_ids(k)
+    near = np.zeros(n, bool)
+    for r in np.unique(records[is_val]):
+        rows = records == r
+        val_k = np.sort(k[rows & is_val])
+        where = np.searchsorted(val_k, k[rows])
+        before = np.abs(k[rows] - val_k[np.clip(where - 1, 0, val_k.size - 1)])
+        after = np.abs(val_k[np.clip(where, 0, val_k.size - 1)] - k[rows])
+        near[rows] = np.minimum(before, after) <= gap
+    train, val = np.flatnonzero(~is_val & ~near), np.flatnonzero(is_val)
+    if train.size == 0 or val.size == 0:
+        raise ValueError(f"validation = 'time_blocks': {n} rows in {n_blocks} blocks leave "
+                         f"{train.size} training rows once the gaps of {gap} samples are cut")
+    return train, val
+
+
+#: Which fit the controller uses (``[learning] deploy``).
+DEPLOYS = ("scored", "all_rows")
+
 #: The learning-set splits by name (``[learning] split``).
 SPLITS = {"time_blocks": time_block_split, "shuffled_windows": shuffled_window_split}
 
@@ -131,6 +174,11 @@ class LearningSettings:
             random permutation of overlapping windows, :func:`shuffled_window_split`, which
             leaks: kept to reproduce the paper). Constraint: a name in ``SPLITS``.
         n_blocks: blocks the record is cut into for ``"time_blocks"``. Constraint: >= 2.
+        deploy: the fit the controller uses: ``"scored"`` (the fit on the training rows,
+            whose test rows are scored) or ``"all_rows"`` (then refit on every row, the test
+            blocks included, with the choices the held-out rows made, such as the MLP's
+            epochs; under ``[iterate.check]`` kept only when its check runs do not lose to
+            the scored fit's). Constraint: one of these.
     """
 
     stride: int = 1
@@ -138,6 +186,7 @@ class LearningSettings:
     split_seed: int = 0
     split: str = "time_blocks"
     n_blocks: int = 6
+    deploy: str = "scored"
 
     def __post_init__(self):
         positive_int(self.stride, "stride")
@@ -147,6 +196,8 @@ class LearningSettings:
         if self.split not in SPLITS:
             raise ValueError(f"split must be one of {sorted(SPLITS)}; got {self.split!r}")
         capped_int(self.n_blocks, "n_blocks", MAX_BLOCKS, minimum=2)
+        if self.deploy not in DEPLOYS:
+            raise ValueError(f"deploy must be one of {DEPLOYS}; got {self.deploy!r}")
 
     def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
         """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""

@@ -46,9 +46,12 @@ class Method:
         settings: the dataclass of its table ``[controller.<name>]`` (``None``: no table).
         rows: ``rows(setup, y: (T, n_y), u: (T, n_u)) -> LearningSet``: what it learns from
             in one record (``decision_index`` the sample of each row, for the split).
-        fit: ``fit(setup, rows, train: (n,), init, progress) -> (params, reference)`` on the
-            training rows ``train`` (``init``: parameters to continue from, or ``None``);
-            ``None``: the method learns nothing (its ``params`` are ``None``).
+        fit: ``fit(setup, rows, train: (n,), init, progress, choices=None) -> (params,
+            reference, choices)`` on the training rows ``train`` (``init``: parameters to
+            continue from, or ``None``). A scored fit returns the ``choices`` its held-out
+            rows made (e.g. the epochs); given ``choices``, it is a fit on every row that
+            reuses them (``[learning] deploy = "all_rows"``). ``None``: the method learns
+            nothing (its ``params`` are ``None``).
         predict_rows: ``predict_rows(setup, params, features) -> (n, ...)``, the labels of
             rows as the fit predicts them (test diagnostics); ``None``: the method predicts
             no labels (no test scores).
@@ -142,11 +145,21 @@ def _windows(setup, y, u) -> LearningSet:
                               stride=config.learning.stride)
 
 
-def _fit_surrogate(setup, rows: LearningSet, train, init, progress):
+def time_of(setup, rows: LearningSet, train) -> dict:
+    """The ``decision_index`` and ``gap`` keywords of a time-aware fit: the training rows'
+    decision indices and the split's gap of ``3 N`` samples."""
+    return {"decision_index": np.asarray(rows.decision_index)[train],
+            "gap": 3 * setup.config.features.horizon}
+
+
+def _fit_surrogate(setup, rows: LearningSet, train, init, progress, choices=None):
     kind, settings = setup.surrogate, setup.config.surrogate.settings
+    if choices is not None and kind.deploy_settings is not None:
+        settings = kind.deploy_settings(settings, choices)
     data = (rows.features[train], rows.labels[train], settings, progress)
-    fitted = kind.fit(*data) if init is None else kind.refit(init, *data)
-    return fitted.params, fitted.reference
+    extra = time_of(setup, rows, train) if kind.time_aware else {}
+    fitted = kind.fit(*data, **extra) if init is None else kind.refit(init, *data, **extra)
+    return fitted.params, fitted.reference, dict(fitted.choices)
 
 
 def _predict_costs(setup, params, features):
@@ -187,9 +200,10 @@ def _narx_rows(setup, y, u) -> LearningSet:
     return narx_learning_set(y, u, s.y_lags, s.u_lags)
 
 
-def _fit_narx(setup, rows: LearningSet, train, init, progress):
+def _fit_narx(setup, rows: LearningSet, train, init, progress, choices=None):
     plant = setup.plant
-    return fit_narx(rows, train, _narx_settings(setup), plant.n_y, plant.n_u, progress), None
+    return (fit_narx(rows, train, _narx_settings(setup), plant.n_y, plant.n_u, progress),
+            None, {})
 
 
 def _narx_controller(setup, params):
@@ -251,7 +265,7 @@ def _samples(setup, y, u) -> LearningSet:
                        np.arange(y.shape[0]))
 
 
-def _fit_deepc(setup, rows: LearningSet, train, init, progress):
+def _fit_deepc(setup, rows: LearningSet, train, init, progress, choices=None):
     from jaxmpc.deepc import DeePC
 
     train = np.sort(np.asarray(train))
@@ -263,7 +277,7 @@ def _fit_deepc(setup, rows: LearningSet, train, init, progress):
     deepc = DeePC(setup.config.method.settings, [seg[:, :n_y] for seg in segments],
                   [seg[:, n_y:] for seg in segments], controller.profile, setup.cost,
                   plant.u_lo, plant.u_hi)
-    return deepc, None
+    return deepc, None, {}
 
 
 def _deepc_controller(setup, params):

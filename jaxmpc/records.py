@@ -81,6 +81,8 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
                         for name, value in spec.references.items()},
         "surrogate": {
             "kind": trained.learner,
+            # Which fit the controller uses; the test scores are always the scored fit's.
+            "deployed": fitted.deployed,
             "test_mae": fitted.metrics["mae"],
             "test_r2": fitted.metrics["r2"],
             **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},

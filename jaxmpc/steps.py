@@ -235,6 +235,11 @@ class FittedSurrogate(NamedTuple):
     test_predicted: np.ndarray  # by the JAX surrogate's plain mean
     metrics: dict
     fit_s: float
+    #: ``"scored"``: the fit on the training rows, whose test rows gave ``metrics``;
+    #: ``"all_rows"``: refit on every row with the scored fit's ``choices`` (its metrics are
+    #: the scored fit's: it has no held-out rows).
+    deployed: str = "scored"
+    choices: dict = {}
 
     @property
     def predict(self) -> Callable:
@@ -258,15 +263,30 @@ def fit_surrogate(learning_set: LearningSet, setup: Setup, split: Split,
                                0.0)
     split = split.extended(len(learning_set.labels))
     start = time.perf_counter()
-    params, reference = method.fit(setup, learning_set, split.train, init, progress)
+    params, reference, choices = method.fit(setup, learning_set, split.train, init, progress)
     fit_s = time.perf_counter() - start
     if method.predict_rows is None:  # no labels to score (DeePC)
         return FittedSurrogate(kind, params, reference, np.zeros(0), np.zeros(0),
-                               dict(NO_METRICS), fit_s)
+                               dict(NO_METRICS), fit_s, choices=choices)
     predicted = method.predict_rows(setup, params, learning_set.features[split.test])
     true = np.asarray(learning_set.labels)[split.test]
     return FittedSurrogate(kind, params, reference, true, predicted,
-                           fit_metrics(true.ravel(), np.asarray(predicted).ravel()), fit_s)
+                           fit_metrics(true.ravel(), np.asarray(predicted).ravel()), fit_s,
+                           choices=choices)
+
+
+def fit_all_rows(learning_set: LearningSet, setup: Setup, scored: FittedSurrogate,
+                 progress: bool = False, init=None) -> FittedSurrogate:
+    """Refit on every row of ``learning_set`` (the test blocks and the gaps included) with
+    the choices the held-out rows made for ``scored`` (scikit-learn's ``refit=True``):
+    the deployed fit of ``[learning] deploy = "all_rows"``. Its test labels and metrics are
+    ``scored``'s, the honest score; ``deployed`` says which fit it is."""
+    start = time.perf_counter()
+    every_row = np.arange(len(learning_set.labels))
+    params, reference, _ = setup.method.fit(setup, learning_set, every_row, init, progress,
+                                            choices=scored.choices)
+    return scored._replace(params=params, reference=reference, deployed="all_rows",
+                           fit_s=time.perf_counter() - start)
 
 
 def build_controller(setup: Setup, fitted: FittedSurrogate):

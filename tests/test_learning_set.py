@@ -142,3 +142,88 @@ def test_the_test_rows_stay_fixed_and_apart_through_three_iterative_rounds(monke
     assert splits[-1].train.size == data.split.train.size + sum(
         r.windows_added for r in new_data.rounds)
     np.testing.assert_array_equal(last.test_true, first.test_true)
+
+
+def test_early_stopping_rows_are_a_block_of_time_with_the_gap_kept():
+    from jaxmpc.learning_set import validation_blocks
+
+    # Two records (the excitation's, then a closed loop's), decisions at stride 1.
+    k = np.concatenate([np.arange(20, 980), np.arange(20, 300)])
+    train, val = validation_blocks(k, gap=30, fraction=0.15, seed=3)
+    assert np.all(np.diff(val) == 1)  # one contiguous block of rows
+    records = np.concatenate([np.zeros(960, int), np.ones(280, int)])
+    for r in (0, 1):
+        v, t = k[val][records[val] == r], k[train][records[train] == r]
+        if v.size and t.size:
+            assert np.min(np.abs(t[:, None] - v[None, :])) > 30  # the gap to every row
+    assert np.intersect1d(train, val).size == 0 and train.size > 0.6 * k.size
+    with pytest.raises(ValueError, match="training rows"):
+        validation_blocks(np.arange(20), gap=50, fraction=0.5, seed=0)
+
+
+@pytest.mark.slow  # three guarded rounds of an MLP, each fitted twice and checked twice
+def test_the_deployed_fit_sees_every_row_and_the_scored_fit_no_test_row_over_three_rounds(
+        monkeypatch):
+    """[learning] deploy = "all_rows" with the MLP's early stopping by time: in every round
+    the scored fit (and every fit it continues from) trains on no test row, its early-stopping
+    rows keep the gap to its training rows, and the deployed fit trains on every row."""
+    import dataclasses
+
+    import jaxmpc.surrogates.mlp as mlp
+    from jaxmpc.config import config_from_dict
+    from jaxmpc.pipeline import train
+    from jaxmpc.surrogates import SURROGATES
+    from test_experiment import TINY_MLP
+
+    table = dict(TINY_MLP, learning={"deploy": "all_rows"},
+                 surrogate={"kind": "mlp", "mlp": dict(TINY_MLP["surrogate"]["mlp"],
+                                                       validation="time_blocks",
+                                                       batch_size=32)},
+                 iterate={"rounds": 3, "n_states": 1, "t_final": 1.0, "warm_start": True,
+                          "check": {"n_states": 1, "t_final": 1.0}})
+    calls, blocks, kind = [], [], SURROGATES["mlp"]
+    real_blocks = mlp.validation_blocks
+
+    def spy_blocks(time, gap, fraction, seed):
+        train, val = real_blocks(time, gap, fraction, seed)
+        blocks.append((np.asarray(time), gap, train, val))
+        return train, val
+
+    def spy(fit, refit):
+        def wrapped(*args, **kwargs):
+            features = args[1] if refit else args[0]
+            settings = args[3] if refit else args[2]
+            fitted = fit(*args, **kwargs)
+            calls.append({"rows": {row.tobytes() for row in np.asarray(features)},
+                          "deployed": settings.validation == "none", "params": fitted.params,
+                          "init": args[0] if refit else None})
+            return fitted
+        return wrapped
+
+    monkeypatch.setattr(mlp, "validation_blocks", spy_blocks)
+    monkeypatch.setitem(SURROGATES, "mlp", dataclasses.replace(
+        kind, fit=spy(kind.fit, False), refit=spy(kind.refit, True)))
+    trained = train(config_from_dict(table))
+    data = trained.data
+    every = {row.tobytes() for row in data.learning_set.features}
+    test = {row.tobytes() for row in data.learning_set.features[data.split.test]}
+    scored = [c for c in calls if not c["deployed"]]
+    deployed = [c for c in calls if c["deployed"]]
+    assert len(scored) == len(deployed) == 4  # the first fit and three rounds
+    scored_params = [id(c["params"]) for c in scored]
+    for c in scored:
+        assert not (c["rows"] & test)  # no test row, nor any row of the gaps
+        assert c["init"] is None or id(c["init"]) in scored_params  # a scored lineage
+    assert deployed[0]["rows"] >= test  # the first deployed fit: the test blocks too
+    kept_rounds = [r for r in data.rounds if r.round > 0 and r.kept]
+    if kept_rounds:  # the kept learning set's rows, every one, trained the deployed fit
+        assert any(c["rows"] >= every for c in deployed)
+    for time, gap, train_rows, val_rows in blocks:  # early stopping by time, the gap kept
+        records = np.concatenate([[0], np.cumsum(np.diff(time) < 0)])
+        for r in np.unique(records[val_rows]):
+            t = time[train_rows][records[train_rows] == r]
+            v = time[val_rows][records[val_rows] == r]
+            if t.size:
+                assert np.min(np.abs(t[:, None] - v[None, :])) > gap
+    assert blocks and all(r.deployed in ("scored", "all_rows") for r in data.rounds)
+    assert trained.fitted.metrics["mae"] is not None

@@ -16,11 +16,15 @@ from typing import Any, Callable, NamedTuple
 
 
 class Fitted(NamedTuple):
-    """What a kind's ``fit`` returns: JAX ``params`` for ``predict`` and the ``reference``
-    model it came from (e.g. the scikit-learn forest; ``None`` if there is none)."""
+    """What a kind's ``fit`` returns: JAX ``params`` for ``predict``, the ``reference``
+    model it came from (e.g. the scikit-learn forest; ``None`` if there is none), and the
+    ``choices`` a held-out score made (settings overrides, e.g. the MLP's early-stopping
+    epoch as ``{"max_epochs": ...}``), which a fit on every row reuses
+    (``[learning] deploy = "all_rows"``)."""
 
     params: Any
     reference: Any
+    choices: dict = {}
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -48,6 +52,11 @@ class SurrogateKind:
             float)``, one row on the host without JAX, as a Python stack would evaluate it
             (scikit-learn's predict, NumPy): the baseline of the speed benchmarks;
             ``None``: none.
+        time_aware: ``fit`` and ``refit`` take the keywords ``decision_index`` (the rows'
+            decision indices, in record order) and ``gap`` (samples), to hold out rows by
+            time.
+        deploy_settings: ``deploy_settings(settings, choices) -> settings`` of a fit on every
+            row that reuses a scored fit's ``choices`` (``None``: the same settings).
     """
 
     name: str
@@ -62,6 +71,8 @@ class SurrogateKind:
     refit: Callable[..., Fitted] | None = None
     smoke_settings: dict = dataclasses.field(default_factory=dict)
     host_predict: Callable[[Any, Any], Callable] | None = None
+    time_aware: bool = False
+    deploy_settings: Callable[[Any, dict], Any] | None = None
 
     def smoke_overrides(self) -> dict:
         """``smoke_settings`` as dotted config overrides (``"surrogate.<name>.<key>"``)."""

@@ -32,6 +32,7 @@ from tqdm.auto import tqdm
 from jaxmpc._checks import (check_spread_weight, finite_array, non_negative_number, positive_int,
                             positive_number)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
+from jaxmpc.learning_set import validation_blocks
 
 ACTIVATIONS = {"swish": nn.swish, "tanh": jnp.tanh, "softplus": nn.softplus, "gelu": nn.gelu}
 
@@ -150,6 +151,13 @@ class MLPTrainSettings:
             Constraint: >= 1.
         validation_fraction: share of the training rows held out for early stopping.
             Constraint: in (0, 1).
+        validation: how they are held out: ``"random_rows"`` (drawn at random: rows next to
+            training rows, which overlapping windows make near-duplicates, so the
+            validation loss reads low), ``"time_blocks"`` (a contiguous block of the
+            record, with the learning split's gap of ``3 N`` samples to every training row;
+            :func:`jaxmpc.learning_set.validation_blocks`) or ``"none"`` (no early stopping:
+            every row trains for ``max_epochs`` and the last weights are kept, as a fit on
+            every row that reuses a scored fit's epochs does). Constraint: one of these.
         weight_decay: AdamW's decoupled weight decay. Constraint: >= 0.
         n_members: networks in the deep ensemble. Constraint: >= 1.
         spread_weight: predict ``mean + spread_weight * std`` over the members (pessimism
@@ -176,6 +184,7 @@ class MLPTrainSettings:
     max_epochs: int = 300
     patience: int = 25
     validation_fraction: float = 0.15
+    validation: str = "random_rows"
     weight_decay: float = 1e-5
     n_members: int = 5
     spread_weight: float = 0.0
@@ -210,11 +219,18 @@ class MLPTrainSettings:
         positive_int(self.batch_size, "batch_size")
         positive_int(self.max_epochs, "max_epochs")
         positive_int(self.patience, "patience")
+        if self.validation not in VALIDATIONS:
+            raise ValueError(f"validation must be one of {VALIDATIONS}; got "
+                             f"{self.validation!r}")
         if not 0.0 < self.validation_fraction < 1.0:
             raise ValueError(f"validation_fraction must be in (0, 1); "
                              f"got {self.validation_fraction!r}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0; got {self.learning_rate!r}")
+
+
+#: How the early-stopping rows are held out (:attr:`MLPTrainSettings.validation`).
+VALIDATIONS = ("random_rows", "time_blocks", "none")
 
 
 class MLPFit(NamedTuple):
@@ -249,7 +265,8 @@ def member_devices(n_members: int, devices=None) -> tuple:
 
 
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
-            progress: bool = True, init: MLPParams | None = None, devices=None) -> MLPFit:
+            progress: bool = True, init: MLPParams | None = None, devices=None,
+            decision_index=None, gap: int = 0) -> MLPFit:
     """Fit the MLP ensemble with AdamW, a warm-up + cosine learning-rate schedule, minibatches
     and early stopping on a validation split (each member keeps its best-validation weights;
     training stops when the members' mean validation loss has not improved for ``patience``
@@ -262,6 +279,9 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             must have their widths, activation and number of members. ``None``: a fresh fit.
         devices: the devices the members are trained on, side by side
             (:func:`member_devices`); ``None``: every device of the default backend.
+        decision_index: ``(n,)`` the rows' decision indices in record order, and ``gap``
+            the samples kept between validation and training rows (``validation =
+            "time_blocks"``).
 
     Raises:
         ValueError: non-finite features or labels, mismatched rows, too few rows, an ``init``
@@ -275,12 +295,23 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                          f"{features.shape[0]} and {labels.shape[0]}")
     s = settings
     rng = np.random.default_rng(s.seed)
-    order = rng.permutation(features.shape[0])
-    n_val = max(1, int(round(s.validation_fraction * features.shape[0])))
-    if features.shape[0] - n_val < s.batch_size:
-        raise ValueError(f"need at least batch_size + validation rows ({s.batch_size} + {n_val});"
-                         f" got {features.shape[0]} rows")
-    val_idx, train_idx = order[:n_val], order[n_val:]
+    validates = s.validation != "none"
+    if s.validation == "random_rows":
+        order = rng.permutation(features.shape[0])
+        n_val = max(1, int(round(s.validation_fraction * features.shape[0])))
+        val_idx, train_idx = order[:n_val], order[n_val:]
+    elif s.validation == "time_blocks":
+        if decision_index is None or np.shape(decision_index) != (features.shape[0],):
+            raise ValueError("validation = 'time_blocks' needs decision_index: the rows' "
+                             "decision indices, one per row")
+        train_idx, val_idx = validation_blocks(decision_index, gap, s.validation_fraction,
+                                               s.seed)
+    else:
+        train_idx, val_idx = np.arange(features.shape[0]), np.arange(0)
+    if train_idx.size < s.batch_size:
+        raise ValueError(f"need at least batch_size + validation rows ({s.batch_size} + "
+                         f"{val_idx.size}); got {train_idx.size} training rows of "
+                         f"{features.shape[0]}")
 
     if init is None:
         x_mean = features[train_idx].mean(0)
@@ -338,8 +369,11 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             return (optax.apply_updates(w, updates), opt_state), loss
 
         (w, opt_state), losses = jax.lax.scan(step, (w, opt_state), batches)
-        val_loss = loss_fn(w, x_val, y_val)
-        better = val_loss < best_val  # each member keeps its own best-validation weights
+        if validates:
+            val_loss = loss_fn(w, x_val, y_val)
+            better = val_loss < best_val  # each member keeps its best-validation weights
+        else:  # no validation rows: the last weights are kept
+            val_loss, better = jnp.mean(losses), jnp.asarray(True)
         best_w = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), w, best_w)
         return w, opt_state, best_w, jnp.minimum(best_val, val_loss), jnp.mean(losses), val_loss
 
@@ -381,7 +415,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         if history[-1] < best_mean:
             best_mean, best_epoch = history[-1], i
         bar.set_postfix(val=f"{history[-1]:.2e}", best=f"{best_mean:.2e}")
-        if i - best_epoch >= s.patience:
+        if validates and i - best_epoch >= s.patience:
             break
     bar.close()
     # Stacked on one device, as the controller uses them: what it computes with them does
@@ -420,7 +454,8 @@ def check_init(init, settings: MLPTrainSettings, n_features: int) -> None:
 
 
 def refit_mlp(params: MLPParams, features, labels,
-              settings: MLPTrainSettings = MLPTrainSettings(), progress: bool = True) -> MLPFit:
+              settings: MLPTrainSettings = MLPTrainSettings(), progress: bool = True,
+              decision_index=None, gap: int = 0) -> MLPFit:
     """Continue training ``params`` on ``features: (n, n_features)``, ``labels: (n,)`` (for
     iterative learning: the old rows plus new closed-loop ones): :func:`fit_mlp` from
     ``params``, with ``settings.refit_learning_rate`` and ``settings.refit_epochs``. A fresh
@@ -428,7 +463,8 @@ def refit_mlp(params: MLPParams, features, labels,
     fitted weights lets the new rows, not the initialisation, decide what changes."""
     continued = dataclasses.replace(settings, learning_rate=settings.refit_learning_rate,
                                     max_epochs=settings.refit_epochs)
-    return fit_mlp(features, labels, continued, progress=progress, init=params)
+    return fit_mlp(features, labels, continued, progress=progress, init=params,
+                   decision_index=decision_index, gap=gap)
 
 
 def _checked(fit: MLPFit, features) -> Fitted:
@@ -436,13 +472,24 @@ def _checked(fit: MLPFit, features) -> Fitted:
     return Fitted(fit.params, None)
 
 
-def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False) -> Fitted:
-    return _checked(fit_mlp(features, labels, settings, progress=progress), features)
+def _fit(features, labels, settings: MLPTrainSettings, progress: bool = False,
+         decision_index=None, gap: int = 0) -> Fitted:
+    fit = fit_mlp(features, labels, settings, progress=progress,
+                  decision_index=decision_index, gap=gap)
+    # The epochs the held-out rows chose: a fit on every row trains as long.
+    return _checked(fit, features)._replace(choices={"max_epochs": fit.best_epoch + 1})
 
 
 def _refit(params, features, labels, settings: MLPTrainSettings,
-           progress: bool = False) -> Fitted:
-    return _checked(refit_mlp(params, features, labels, settings, progress=progress), features)
+           progress: bool = False, decision_index=None, gap: int = 0) -> Fitted:
+    fit = refit_mlp(params, features, labels, settings, progress=progress,
+                    decision_index=decision_index, gap=gap)
+    return _checked(fit, features)._replace(choices={"refit_epochs": fit.best_epoch + 1})
+
+
+def _deploy_settings(settings: MLPTrainSettings, choices: dict) -> MLPTrainSettings:
+    """A fit on every row: no validation rows, for the epochs the scored fit chose."""
+    return dataclasses.replace(settings, validation="none", **choices)
 
 
 _STATS = ("x_mean", "x_std", "y_mean", "y_std", "spread_weight")
@@ -547,5 +594,6 @@ def numpy_predict(params, reference=None):
 MLP = register_surrogate(SurrogateKind(
     name="mlp", settings=MLPTrainSettings, params_type=MLPParams, fit=_fit,
     predict=mlp_predict, to_arrays=_to_arrays, from_arrays=_from_arrays,
-    mean_params=_mean_params, differentiable=True, refit=_refit,
+    mean_params=_mean_params, differentiable=True, refit=_refit, time_aware=True,
+    deploy_settings=_deploy_settings,
     smoke_settings={"max_epochs": 2, "n_members": 2}, host_predict=numpy_predict))
