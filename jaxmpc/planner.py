@@ -153,6 +153,16 @@ def make_planner(profile: InputProfile, search: Search, u_lo, u_hi, move_penalty
                           profile.matrices(), profile.shifts())
 
 
+class _FromPlanner:
+    """An attribute of a controller that is its planner's attribute of the same name."""
+
+    def __set_name__(self, owner, name):
+        self.name = name
+
+    def __get__(self, controller, owner=None):
+        return self if controller is None else getattr(controller.planner, self.name)
+
+
 class PlannedController:
     """A receding-horizon controller over a :class:`ProfilePlanner` (the protocol's one
     implementation, :class:`jaxmpc.protocol.RecedingHorizon`).
@@ -169,29 +179,13 @@ class PlannedController:
     planner: ProfilePlanner
     n_y: int
 
-    @property
-    def horizon(self) -> int:
-        return self.planner.horizon
-
-    @property
-    def n_u(self) -> int:
-        return self.planner.n_u
-
-    @property
-    def u_lo(self) -> np.ndarray:
-        return self.planner.u_lo
-
-    @property
-    def u_hi(self) -> np.ndarray:
-        return self.planner.u_hi
-
-    @property
-    def n_knots(self) -> int:
-        return self.planner.n_knots
-
-    @property
-    def n_phases(self) -> int:
-        return self.planner.n_phases
+    # The planner's own: the horizon, the box, the knots and the phases.
+    horizon = _FromPlanner()
+    n_u = _FromPlanner()
+    u_lo = _FromPlanner()
+    u_hi = _FromPlanner()
+    n_knots = _FromPlanner()
+    n_phases = _FromPlanner()
 
     def initial_guess(self):
         """Box centre at every knot, ``(n_knots, n_u)``."""
