@@ -50,4 +50,5 @@ nav:
       - Beyond the steady optimum: studies/beyond-steady.md
       - Plants nobody tuned: studies/plant-family.md
       - Against the peers: studies/peers.md
+      - Scored on held-out time, deployed on all rows: studies/honest-fit.md
   - Benchmarks: benchmarks.md

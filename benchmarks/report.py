@@ -796,6 +796,11 @@ SECTIONS = {
     "peers-chemostat": lambda: peers.main_budget_table("chemostat"),
     "peers-budgets-chemostat": lambda: peers.budgets_table("chemostat"),
     "peers-methods-chemostat": lambda: peers.methods_rematch("chemostat"),
+    "honest-fit-mlp-wide": lambda: study_distribution((
+        "docs/results/mlp_wide_deploy_study.json",
+        "jaxmpc study studies/surrogates/mlp_wide_deploy.toml --out runs/mlp_wide_deploy "
+        "--artifact docs/results/mlp_wide_deploy_study.json")) + "\n\n" + per_seed_table(
+            _load("docs/results/mlp_wide_deploy_study.json")),
     "peers-methods-chemostat-distribution": lambda: study_distribution((
         peers.REMATCH["chemostat"][0], peers.REMATCH["chemostat"][1])),
     "peers-prediction-cstr": lambda: peers.prediction_table("cstr"),
