@@ -317,6 +317,36 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
                       command="; ".join(command for _, command in artifacts)))
 
 
+#: mlp_wide as shipped against deploy = "all_rows" with early stopping by time (issue 39).
+MLP_WIDE_DEPLOY = ("docs/results/mlp_wide_deploy_study.json",
+                   "jaxmpc study studies/surrogates/mlp_wide_deploy.toml --out "
+                   "runs/mlp_wide_deploy --artifact docs/results/mlp_wide_deploy_study.json")
+
+
+def deploy_beside_shipped(deployed: tuple, shipped: tuple, shipped_variant: str) -> str:
+    """Per data seed of the ``deployed`` study: the shipped setting's mean and worst state
+    (from the ``shipped`` study, the same states and windows) beside the deployed variant's,
+    with the scenarios below the steady optimum and the plant samples."""
+    (path, command), (shipped_path, _) = deployed, shipped
+    new, old = _load(path), _load(shipped_path)
+    headline, steady = _comparable([new, old], "deploy_beside_shipped")
+    (variant, runs), = new["variants"].items()
+    before = {s["data_seed"]: s for s in old["variants"][shipped_variant]["seeds"]}
+    lines = [f"| data seed | shipped: mean / worst {window_label(headline)} | below steady | "
+             f"{variant}: mean / worst | below steady | plant samples |",
+             "|---|---|---|---|---|---|"]
+    for seed in runs["seeds"]:
+        then = before[seed["data_seed"]]
+        cells = []
+        for run in (then, seed):
+            below = sum(v < steady for v in run["per_state"])
+            cells.append(f"{run['mean'][headline]:.4f} / {run['worst'][headline]:.4f} | "
+                         f"{below} of {len(run['per_state'])}")
+        lines.append(f"| {seed['data_seed']} | {cells[0]} | {cells[1]} | "
+                     f"{seed['plant_samples']:,} |")
+    return "\n".join(lines) + _source(path, shipped_path, command=command)
+
+
 def study_per_seed(artifact=BEYOND_STEADY_STUDY) -> str:
     path, command = artifact
     return per_seed_table(_load(path)) + _source(path, command=command)
@@ -796,11 +826,15 @@ SECTIONS = {
     "peers-chemostat": lambda: peers.main_budget_table("chemostat"),
     "peers-budgets-chemostat": lambda: peers.budgets_table("chemostat"),
     "peers-methods-chemostat": lambda: peers.methods_rematch("chemostat"),
-    "honest-fit-mlp-wide": lambda: study_distribution((
-        "docs/results/mlp_wide_deploy_study.json",
-        "jaxmpc study studies/surrogates/mlp_wide_deploy.toml --out runs/mlp_wide_deploy "
-        "--artifact docs/results/mlp_wide_deploy_study.json")) + "\n\n" + per_seed_table(
-            _load("docs/results/mlp_wide_deploy_study.json")),
+    "honest-fit-beyond-steady": lambda: deploy_beside_shipped((
+        "docs/results/beyond_steady_deploy_study.json",
+        "jaxmpc study studies/beyond_steady/beyond_steady_deploy.toml --out "
+        "runs/beyond_steady_deploy --artifact docs/results/beyond_steady_deploy_study.json"),
+        FAST_SEED_STUDY, "fast seed"),
+    "honest-fit-mlp-wide": lambda: (
+        distribution_table(_load(MLP_WIDE_DEPLOY[0])) + "\n\n"
+        + per_seed_table(_load(MLP_WIDE_DEPLOY[0])) + _source(*MLP_WIDE_DEPLOY[:1],
+                                                             command=MLP_WIDE_DEPLOY[1])),
     "peers-methods-chemostat-distribution": lambda: study_distribution((
         peers.REMATCH["chemostat"][0], peers.REMATCH["chemostat"][1])),
     "peers-prediction-cstr": lambda: peers.prediction_table("cstr"),

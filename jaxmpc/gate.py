@@ -107,7 +107,7 @@ def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
         return scored, scored_check, None
     full = fit_all_rows(learning_set, setup, scored, progress, init)
     gate = setup.config.iterate.check
-    if gate is None:
+    if gate is None or not gate.judge_deployed:  # judged (if at all) as the round's fit
         return full, None, None
     samples = 0
     if scored_check is None:

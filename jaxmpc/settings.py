@@ -37,6 +37,10 @@ class CheckSettings:
             later rounds' refits too; a dropped fit's check runs stay with the windows still
             to learn from. The check states stay apart from the evaluation's states, but are
             no longer held out from the learning set.
+        judge_deployed: with ``[learning] deploy = "all_rows"``, judge the fit on every row
+            against the scored fit by check runs of its own (more plant samples); false:
+            the fit on every row is the fit the round's one check judges, against the kept
+            fit, as the scored fit would be (no more samples).
     """
 
     n_states: int = 9
@@ -45,6 +49,7 @@ class CheckSettings:
     candidates: int = 1
     pool_dropped_windows: bool = False
     learn_from_checks: bool = False
+    judge_deployed: bool = True
 
     def __post_init__(self):
         positive_int(self.n_states, "n_states")
