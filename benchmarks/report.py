@@ -831,6 +831,12 @@ SECTIONS = {
         "jaxmpc study studies/beyond_steady/beyond_steady_deploy.toml --out "
         "runs/beyond_steady_deploy --artifact docs/results/beyond_steady_deploy_study.json"),
         FAST_SEED_STUDY, "fast seed"),
+    "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped((
+        "docs/results/beyond_steady_deploy_unjudged_study.json",
+        "jaxmpc study studies/beyond_steady/beyond_steady_deploy_unjudged.toml --out "
+        "runs/beyond_steady_deploy_unjudged --artifact "
+        "docs/results/beyond_steady_deploy_unjudged_study.json"), FAST_SEED_STUDY,
+        "fast seed"),
     "honest-fit-mlp-wide": lambda: (
         distribution_table(_load(MLP_WIDE_DEPLOY[0])) + "\n\n"
         + per_seed_table(_load(MLP_WIDE_DEPLOY[0])) + _source(*MLP_WIDE_DEPLOY[:1],
