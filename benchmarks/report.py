@@ -319,7 +319,7 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
 
 #: mlp_wide as shipped against deploy = "all_rows" with early stopping by time (issue 39).
 MLP_WIDE_DEPLOY = ("docs/results/mlp_wide_deploy_study.json",
-                   "jaxmpc study studies/surrogates/mlp_wide_deploy.toml --out "
+                   "jaxmpc study studies/honest_fit/mlp_wide_deploy.toml --out "
                    "runs/mlp_wide_deploy --artifact docs/results/mlp_wide_deploy_study.json")
 
 
