@@ -323,6 +323,13 @@ MLP_WIDE_DEPLOY = ("docs/results/mlp_wide_deploy_study.json",
                    "runs/mlp_wide_deploy --artifact docs/results/mlp_wide_deploy_study.json")
 
 
+#: The confirmation of deploy = "all_rows" within the plant budget on unchosen seeds.
+DEPLOY_CONFIRM = ("docs/results/beyond_steady_deploy_confirm_study.json",
+                  "jaxmpc study studies/beyond_steady/beyond_steady_deploy_confirm.toml --out "
+                  "runs/beyond_steady_deploy_confirm --artifact "
+                  "docs/results/beyond_steady_deploy_confirm_study.json")
+
+
 def deploy_beside_shipped(deployed: tuple, shipped: tuple, shipped_variant: str) -> str:
     """Per data seed of the ``deployed`` study: the shipped setting's mean and worst state
     (from the ``shipped`` study, the same states and windows) beside the deployed variant's,
@@ -837,6 +844,10 @@ SECTIONS = {
         "runs/beyond_steady_deploy_unjudged --artifact "
         "docs/results/beyond_steady_deploy_unjudged_study.json"), FAST_SEED_STUDY,
         "fast seed"),
+    "honest-fit-confirm": lambda: (
+        distribution_table(_load(DEPLOY_CONFIRM[0])) + "\n\n"
+        + per_seed_table(_load(DEPLOY_CONFIRM[0])) + _source(*DEPLOY_CONFIRM[:1],
+                                                            command=DEPLOY_CONFIRM[1])),
     "honest-fit-mlp-wide": lambda: (
         distribution_table(_load(MLP_WIDE_DEPLOY[0])) + "\n\n"
         + per_seed_table(_load(MLP_WIDE_DEPLOY[0])) + _source(*MLP_WIDE_DEPLOY[:1],
