@@ -390,8 +390,8 @@ def host_closed_loop(plant, params: DeePC, x0s, warmup_u, n_steps: int, cost=Non
     return ClosedLoopResult(
         x=np.full((n_batch, n_steps + 1, plant.n_x), np.nan), y=y, u=u,
         predicted_cost=np.full((n_batch, n_steps), np.nan),
-        n_evals=np.where(controlled, params.settings.n_linearisations, 0).astype(np.int32)
-        [None].repeat(n_batch, 0),
+        n_evals=np.broadcast_to(np.where(controlled, params.settings.n_linearisations, 0),
+                                (n_batch, n_steps)).astype(np.int32),
         solver_status=failed_steps.astype(np.int32), plant_status=run["plant_status"],
         drift=np.zeros((n_batch, n_steps)), feature_drift=np.zeros((n_batch, n_steps, 0)),
         guarded=failed_steps.astype(bool), realised_cost=realised,

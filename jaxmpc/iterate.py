@@ -139,7 +139,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                       refit_s=scored_refit.fit_s + (refit.fit_s if refit is not scored_refit
                                                     else 0.0),
                       test_mae=scored_refit.metrics["mae"], kept=True,
-                      deployed=refit.deployed if judged or refit is not scored_refit else None)
+                      deployed=(refit.deployed if setup.config.learning.deploy == "all_rows"
+                                else None))
         if judged:
             record.update(check_scored=judged["check_scored"],
                           check_all_rows=judged["check_all_rows"])

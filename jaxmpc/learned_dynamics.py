@@ -296,5 +296,5 @@ def make_learned_dynamics_controller(narx: NarxSettings, planner: ProfilePlanner
 
 
 __all__ = ["LOSSES", "LearnedDynamicsController", "NarxSettings", "fit_narx",
-           "fit_narx_record", "make_learned_dynamics_controller", "make_planner",
+           "fit_narx_record", "make_learned_dynamics_controller",
            "narx_learning_set", "narx_rollout"]

@@ -298,10 +298,5 @@ DEEPC = register_method(Method(
     predict_rows=None, controller=_deepc_controller, host=True))
 
 
-def settings_type(name: str) -> type | None:
-    """The settings dataclass of method ``name`` (for the config reference)."""
-    return get_method(name).settings
-
-
 __all__ = ["COST_IDENTIFICATION", "DEEPC", "LEARNED_DYNAMICS", "METHODS", "MODEL", "Method",
            "MethodChoice", "ModelSettings", "get_method", "planner_of", "register_method"]

@@ -58,6 +58,13 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
     value_keys = [k for k in per_state[0] if k.startswith("value_")]
     average_value = {k: float(np.mean([row[k] for row in kept])) for k in value_keys}
     gaps = [row["mean_abs_cost_gap"] for row in kept if row["mean_abs_cost_gap"] is not None]
+    # What was learned: the surrogate (cost identification) or the method's own settings.
+    method_settings = config.method.settings
+    learned = ({"surrogate": {"kind": fitted.kind.name,
+                              **dataclasses.asdict(config.surrogate.settings)}}
+               if fitted.kind is not None else
+               {"method": {"name": config.method.name,
+                           **(dataclasses.asdict(method_settings) if method_settings is not None else {})}})
     return {
         "name": config.name,
         "plant": setup.plant.name,
@@ -97,19 +104,8 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
         # The settings as resolved (defaults filled in), beside the config as written.
         # (through JSON, so that the returned dict equals what metrics.json says)
         "settings": json.loads(json.dumps({
-            "controller": dataclasses.asdict(config.controller),
-            "surrogate": {"kind": fitted.kind.name,
-                          **dataclasses.asdict(config.surrogate.settings)}}
-            if trained.learner == fitted_kind_name(fitted) else {
-            "controller": dataclasses.asdict(config.controller),
-            "method": {"name": config.method.name, **(dataclasses.asdict(
-                config.method.settings) if config.method.settings is not None else {})}})),
+            "controller": dataclasses.asdict(config.controller), **learned})),
     }
-
-
-def fitted_kind_name(fitted) -> str | None:
-    """The surrogate kind's name of a cost-identification fit (``None`` for another method)."""
-    return None if fitted.kind is None else fitted.kind.name
 
 
 def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
