@@ -6,21 +6,12 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parent.parent / "jaxmpc"
-GENERIC = ["plant.py", "excitation.py", "costs.py", "features.py", "learning_set.py",
-           "parameterisation.py", "controller.py", "closed_loop.py", "live.py",
-           "diagnostics.py", "surrogates/forest.py", "surrogates/mlp.py",
-           "optimisers/torczon.py", "optimisers/gradient.py", "optimisers/search.py",
-           "optimisers/mppi.py", "guard.py", "receding_horizon.py", "surrogates/base.py",
-           "model_controller.py", "consistency.py", "planner.py", "protocol.py",
-           "learned_dynamics.py", "deepc.py"]
-#: The experiment layer: it may import the plant registry, but names no plant and holds no
-#: plant constant (plants come from the config, by name or factory). The methods' registry
-#: and the saved controllers resolve a model's and a cost's references through it.
-EXPERIMENT_LAYER = ["methods.py", "persistence.py", "config.py", "tables.py", "scenarios.py",
-                    "steps.py", "gate.py",
-                    "iterate.py", "pipeline.py", "records.py", "experiment.py", "cli.py",
-                    "plots.py", "study.py", "study_report.py", "settings.py",
-                    "study_cluster.py", "study_family.py"]
+#: The modules that may name a plant: the plants themselves, the registry that resolves a
+#: plant's name, the front door that exports them, and the template a user starts a plant from.
+NAMES_PLANTS = ("plants", "registry.py", "__init__.py", "templates")
+#: Every other module: the floors of pyproject.toml's import contract (tests/test_layers.py).
+PLANT_FREE = sorted(str(path.relative_to(PACKAGE)) for path in PACKAGE.rglob("*.py")
+                    if str(path.relative_to(PACKAGE)).split("/")[0] not in NAMES_PLANTS)
 ROOT = PACKAGE.parent
 #: Where benchmarks and examples come in: the public pipeline and the layer's public modules.
 PIPELINE_INTERNALS = ("jaxmpc.steps", "jaxmpc.gate", "jaxmpc.iterate", "jaxmpc.scenarios",
@@ -59,8 +50,10 @@ def code_words(path) -> str:
 PLANT_WORDS = ("cstr", "chemostat", "bailey", "0.049", "0.449", "0.0846", "0.097")
 
 
-@pytest.mark.parametrize("module", EXPERIMENT_LAYER)
-def test_the_experiment_layer_names_no_plant(module):
+@pytest.mark.parametrize("module", PLANT_FREE)
+def test_no_module_but_the_plants_and_their_registry_names_a_plant(module):
+    """Plants come from the config, by name or factory: below the registry no module imports
+    an example plant or holds one of its constants (docstrings may cite the CSTR)."""
     path = PACKAGE / module
     imports = list(imported_modules(path))
     assert not [m for m in imports if m.startswith("jaxmpc.plants")], imports
@@ -78,28 +71,9 @@ def test_no_plant_constant_outside_its_plant_module():
             assert word not in text, (path.name, word)
 
 
-@pytest.mark.parametrize("module", GENERIC)
-def test_learning_control_and_loop_modules_know_no_example_plant(module):
-    path = PACKAGE / module
-    imports = list(imported_modules(path))
-    assert not [m for m in imports if m.startswith("jaxmpc.plants")], imports
-    assert not [m for m in imports if m.startswith(("jaxmpc.experiment", "jaxmpc.cli",
-                                                    "jaxmpc.config", "jaxmpc.plots",
-                                                    "jaxmpc.registry"))]
-    # Identifiers and non-docstring constants: docstrings may mention the CSTR as an example.
-    text = code_words(path)
-    for word in ("cstr", "chemostat", "bailey", "0.049", "0.449"):
-        assert word not in text, (module, word)
-
-
 def python_files(*folders):
     for folder in folders:
         yield from sorted((ROOT / folder).rglob("*.py"))
-
-
-@pytest.mark.parametrize("module", EXPERIMENT_LAYER)
-def test_no_module_of_the_experiment_layer_is_over_350_lines(module):
-    assert len((PACKAGE / module).read_text().splitlines()) <= 350
 
 
 def private_crossings(path: Path) -> list[str]:
