@@ -30,7 +30,7 @@ import jax
 import numpy as np
 
 from benchmarks.paper_stack import paper_stack_run
-from benchmarks.suite import machine_description
+from benchmarks.bench import machine_description
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.experiment import DATA_SECTIONS

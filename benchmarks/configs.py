@@ -11,12 +11,13 @@ import argparse
 import shutil
 from pathlib import Path
 
-from benchmarks.report import RESULT_CONFIGS
 from jaxmpc.config import load_config
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import enable_x64
 
 ROOT = Path(__file__).resolve().parent.parent
+#: The shipped configs whose metrics are the results table's columns, in its order.
+RESULT_CONFIGS = ("paper_dof2", "paper_dof4", "mlp_dof2", "mlp_wide", "mlp_dof4")
 FIGURES = ("paper_dof2", "paper_dof4")
 
 

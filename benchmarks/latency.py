@@ -79,7 +79,7 @@ def run_table(args) -> dict:
     import jax
     import numpy as np
 
-    from benchmarks.suite import fitted_setting_a, machine_description
+    from benchmarks.bench import fitted_setting_a, machine_description
     from jaxmpc.pipeline import enable_x64
     from jaxmpc.live import LiveController
     from jaxmpc.persistence import save_controller, write_text_atomic
@@ -163,7 +163,7 @@ def run_worker(args) -> dict:
             windows = list(zip(arrays["y"], arrays["u"]))
             out[name] = {"times_s": time_calls(live, windows, gap_s=args.gap_ms / 1e3)}
             continue
-        from benchmarks.suite import median_time
+        from benchmarks.bench import median_time
 
         y_past, u_past = jax.numpy.asarray(arrays["y_past"]), jax.numpy.asarray(arrays["u_past"])
         decide = jax.jit(controller.decide)

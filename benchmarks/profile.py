@@ -40,7 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks.suite import machine_description, median_time
+from benchmarks.bench import machine_description, median_time
 from jaxmpc.closed_loop import batched_closed_loop, realised_costs
 from jaxmpc.config import load_config
 from jaxmpc.pipeline import build_scenarios, enable_x64, prepare, train

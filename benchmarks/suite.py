@@ -2,7 +2,8 @@
 
     python -m benchmarks [--out benchmarks] [--quick] [--only SECTION ...]
 
-Sections (each a table in ``benchmarks/results.md``, all numbers in ``results.json``):
+Sections (all numbers in ``results.json``; ``python -m reports`` renders them as the tables of
+``benchmarks/results.md``):
 
 * ``evaluation``: one cost evaluation — scikit-learn ``predict`` on one row, the JAX forest
   and the MLP ensemble, one row at a time (jit, latency) and in a batch (per row).
@@ -28,8 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import resource
 import subprocess
 import sys
 import tempfile
@@ -40,104 +39,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from benchmarks.bench import (
+    ROOT,
+    SETTINGS,
+    Bench,
+    machine_description,
+    median_time,
+    peak_rss_mb,
+    with_sections,
+)
 from benchmarks.paper_stack import paper_stack_steps
-from jaxmpc.config import ExperimentConfig, config_from_dict, load_config
-from jaxmpc.controller import make_controller
+from jaxmpc.config import ExperimentConfig
 from jaxmpc.pipeline import build_scenarios, enable_x64, learning_data, prepare, train
 from jaxmpc.closed_loop import batched_closed_loop, run_in_chunks
 from jaxmpc.persistence import save_controller, write_text_atomic
-
-ROOT = Path(__file__).resolve().parent.parent
-SETTINGS = {"A": "paper_dof2", "B": "paper_dof4"}
-
-
-def machine_description() -> str:
-    """The machine line every benchmark artifact records (architecture, cores, JAX devices)."""
-    return (f"{platform.machine()}, {os.cpu_count()} CPU cores, {jax.device_count()} JAX "
-            f"device(s) ({jax.devices()[0].platform}), jax {jax.__version__}")
-
-
-def fitted_setting_a(quick: bool = False, changes: dict | None = None, n_windows: int = 0,
-                     rng: np.random.Generator | None = None):
-    """Setting A (``configs/paper_dof2.toml`` with ``changes``; ``quick``: a 3,000-sample
-    record and 5 trees) trained once, for the one-decision benchmarks. Returns ``(trained,
-    windows)``: ``windows`` are ``n_windows`` ``(y_past: (N, n_y), u_past: (N, n_u))`` NumPy
-    pairs drawn from the learning record with ``rng`` (default: a generator seeded 0)."""
-    config = load_config(ROOT / "configs" / f"{SETTINGS['A']}.toml").with_values(changes or {})
-    if quick:
-        config = config.with_values({"excitation.n_samples": 3000,
-                                     "surrogate.forest.n_estimators": 5})
-    trained = train(config)
-    data, horizon = trained.data, config.features.horizon
-    rng = np.random.default_rng(0) if rng is None else rng
-    starts = rng.integers(0, data.y.shape[0] - horizon - 1, size=n_windows)
-    windows = [(np.asarray(data.y[s + 1:s + 1 + horizon]), np.asarray(data.u[s:s + horizon]))
-               for s in starts]
-    return trained, windows
-
-
-def peak_rss_mb() -> float:
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-
-
-def median_time(fn, repeats: int) -> float:
-    """Median wall time of ``fn()`` (results blocked on) over ``repeats`` calls, after one."""
-    jax.block_until_ready(fn())
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn())
-        times.append(time.perf_counter() - start)
-    return float(np.median(times))
-
-
-def with_sections(config: ExperimentConfig, **sections) -> ExperimentConfig:
-    """``config`` with some keys of some sections (nested tables merged) replaced,
-    validated."""
-    def merge(base, extra):
-        return {k: merge(base.get(k, {}), v) if isinstance(v, dict) and isinstance(
-            base.get(k, {}), dict) else v for k, v in {**base, **extra}.items()}
-
-    return config_from_dict(merge(config.to_dict(), sections), config.base_dir)
-
-
-class Bench:
-    """Shared state: one learning record, one forest and one MLP per setting."""
-
-    def __init__(self, quick: bool):
-        self.quick = quick
-        self.configs = {s: self._sized(load_config(ROOT / "configs" / f"{name}.toml"))
-                        for s, name in SETTINGS.items()}
-        base = self.configs["A"]
-        trained = train(base)
-        self.setup, self.data, self.forest = trained.setup, trained.data, trained.fitted
-        self.plant = self.setup.plant
-        mlp_settings = dict(spread_weight=1.0, **({"max_epochs": 3, "n_members": 2}
-                                                  if quick else {"max_epochs": 100}))
-        mlp_config = config_from_dict({**base.to_dict(), "surrogate": {
-            "kind": "mlp", "mlp": mlp_settings}}, base.base_dir)
-        self.mlp = train(mlp_config, data=self.data).fitted
-        self.n_steps = int(round(base.closed_loop.t_final / self.plant.tau))
-
-    def _sized(self, config):
-        if not self.quick:
-            return config
-        states = prepare(config).spec.initial_states
-        return with_sections(
-            config, excitation=dict(n_samples=3000, max_duration=20),
-            features=dict(horizon=20),
-            controller=dict(profile=dict(
-                knots=[k // 5 for k in config.controller.profile.knots])),
-            surrogate=dict(forest=dict(n_estimators=5, max_leaf_nodes=100)),
-            closed_loop=dict(t_final=1.0, initial_states=[list(x) for x in states[:3]]))
-
-    def controller(self, config: ExperimentConfig, fitted):
-        return make_controller(config.controller, fitted.predict, self.plant.u_lo,
-                               self.plant.u_hi, self.plant.n_y)
-
-    def surrogates(self):
-        return [("forest", self.forest), ("mlp", self.mlp)]
-
 
 def bench_evaluation(b: Bench) -> list[dict]:
     features = b.data.learning_set.features
@@ -320,98 +235,6 @@ def bench_horizon(b: Bench) -> list[dict]:
     return rows
 
 
-def walk_sentence(evaluation: list[dict]) -> list[str]:
-    """The forest row's walk statistics as a sentence (none in results that predate them)."""
-    walk = next((r for r in evaluation if "levels_walked" in r), None)
-    if walk is None:
-        return []
-    share = walk["mean_path_levels"] / walk["levels_walked"]
-    return [f"The JAX forest walks {walk['trees']} trees x {walk['levels_walked']} levels in "
-            f"lock-step ({walk['ns_per_node_visit']:.2f} ns per node visit, batched); a row's "
-            f"own path is {walk['mean_path_levels']:.1f} levels on average, {share:.0%} of the "
-            "lock-step work.", ""]
-
-
-def _table(columns: list[str], rows: list[dict], cells) -> list[str]:
-    """A Markdown table of ``columns``, a row per entry of ``rows`` (``cells(row)``)."""
-    return (["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|"]
-            + ["| " + " | ".join(cells(r)) + " |" for r in rows] + [""])
-
-
-def evaluation_table(results: dict) -> list[str]:
-    table = _table(["model", "one row, jit (us)", "batched, per row (us)"],
-                   results["evaluation"],
-                   lambda r: [r["model"], f"{r['one_row_us']:.1f}",
-                              f"{r['batched_per_row_us']:.2f}"])
-    return table + walk_sentence(results["evaluation"])
-
-
-def decision_table(results: dict) -> list[str]:
-    return ["Two threads (the default process) and pinned to one core (a subprocess, "
-            "`benchmarks/latency.py`; XLA then runs the decision on one thread).", ""] + _table(
-        ["setting", "paper's stack (ms)", "jaxmpc forest (ms)", "jaxmpc MLP (ms)",
-         "forest, 1 core (ms)", "MLP, 1 core (ms)", "forest speed-up (1 core)"],
-        results["decision"],
-        lambda r: [r["setting"], f"{r['paper_stack_ms']:.0f}", f"{r['forest_ms']:.2f}",
-                   f"{r['mlp_ms']:.2f}", f"{r['forest_1core_ms']:.2f}",
-                   f"{r['mlp_1core_ms']:.2f}",
-                   f"{r['speedup_forest']:.0f}x ({r['speedup_forest_1core']:.0f}x)"])
-
-
-def closed_loop_table(results: dict) -> list[str]:
-    return _table(
-        ["setting", "surrogate", "compile (s)", "run (s)", "state-steps / s",
-         "evals / decision", "XLA memory (MB)", "paper's stack (s, extrapolated)", "speed-up"],
-        results["closed_loop"],
-        lambda r: [r["setting"], r["surrogate"], f"{r['compile_s']:.1f}", f"{r['run_s']:.2f}",
-                   f"{r['state_steps_per_s']:.0f}", f"{r['evals_per_decision']:.0f}",
-                   f"{r['xla_memory_mb']:.1f}", f"{r['paper_stack_s']:.0f}",
-                   f"**{r['speedup']:.0f}x**"])
-
-
-def states_table(results: dict) -> list[str]:
-    return _table(
-        ["surrogate", "states", "per chunk", "samples", "compile (s)", "run (s)",
-         "ms / controlled step", "state-steps / s", "XLA memory per chunk (MB)"],
-        results["states"],
-        lambda r: [r["surrogate"], f"{r['states']:,}", str(r["chunk"]), str(r["samples"]),
-                   f"{r['compile_s']:.1f}", f"{r['run_s']:.1f}",
-                   f"{r['ms_per_controlled_step']:.1f}", f"{r['state_steps_per_s']:,.0f}",
-                   f"{r['xla_memory_mb']:.1f}"])
-
-
-def horizon_table(results: dict) -> list[str]:
-    return _table(
-        ["N", "forest depth", "samples", "run (s)", "ms / controlled step", "state-steps / s"],
-        results["horizon"],
-        lambda r: [str(r["horizon"]), str(r["forest_depth"]), str(r["samples"]),
-                   f"{r['run_s']:.2f}", f"{r['ms_per_controlled_step']:.1f}",
-                   f"{r['state_steps_per_s']:.0f}"])
-
-
-#: ``results.json``'s one renderer: each section's title and table (``benchmarks.report``
-#: renders the docs' speed tables with the same functions).
-TABLES = {
-    "evaluation": ("One cost evaluation", evaluation_table),
-    "decision": ("One MPC decision, one state", decision_table),
-    "closed_loop": ("Batched closed loop, 9 states x 500 samples (400 controlled)",
-                    closed_loop_table),
-    "states": ("Scaling with the number of initial states (setting A)", states_table),
-    "horizon": ("Scaling with the horizon N (setting A, forest, 9 states)", horizon_table),
-}
-
-
-def to_markdown(results: dict) -> str:
-    lines = [f"Machine: {results['machine']}. Every number from one run of "
-             f"`python -m benchmarks` ({results['date']}); wall times, medians where repeated.", ""]
-    for section, (title, table) in TABLES.items():
-        if section in results:
-            lines += [f"### {title}", "", *table(results)]
-    lines.append("Peak host memory (ru_maxrss) after each section (MB): "
-                 + ", ".join(f"{k} {v:.0f}" for k, v in results["peak_rss_mb"].items()))
-    return "\n".join(lines) + "\n"
-
-
 SECTIONS = ("evaluation", "decision", "closed_loop", "states", "horizon")
 
 
@@ -423,6 +246,7 @@ def main(argv=None) -> dict:
     args = parser.parse_args(argv)
     enable_x64()
     results = {
+        "command": " ".join(["python -m benchmarks", *(argv if argv is not None else sys.argv[1:])]),
         "machine": machine_description(),
         "date": time.strftime("%Y-%m-%d"),
         "quick": args.quick,
@@ -448,6 +272,6 @@ def main(argv=None) -> dict:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     write_text_atomic(out / "results.json", json.dumps(results, indent=2))
-    write_text_atomic(out / "results.md", to_markdown(results))
-    print(to_markdown(results))
+    print(f"wrote {out / 'results.json'}; python -m reports renders benchmarks/results.md "
+          f"from it")
     return results

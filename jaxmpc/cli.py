@@ -7,6 +7,7 @@ flags (:data:`FLAGS`)."""
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 import tomllib
 from pathlib import Path
@@ -72,7 +73,7 @@ into its --out folder: a run complete there with the same config is reused, unle
 
 #: The arguments, each declared once as ``(flags, add_argument options)``: the parsers are
 #: built from them and the command-line reference page is rendered from them
-#: (``benchmarks/reference_docs.py``). ``common``: every command; ``configured``: the
+#: (``reports/reference.py``). ``common``: every command; ``configured``: the
 #: commands that read a config.
 COMMON = [
     (("--debug",), dict(action="store_true", default=argparse.SUPPRESS,
@@ -261,7 +262,8 @@ def _study(args, reference_run=None) -> int:
     study(config, out, variants=args.variants, data_seeds=args.data_seeds,
           keep_from=keep_from, reference_from=reference_from,
           reference_run=reference_run, artifact=args.artifact, resume=not args.fresh,
-          plots=not args.no_plots, workers=args.workers, scheduler=args.scheduler)
+          plots=not args.no_plots, workers=args.workers, scheduler=args.scheduler,
+          command=args.command_line)
     return 0
 
 
@@ -322,6 +324,7 @@ def main(argv: list[str] | None = None, reference_run=None) -> int:
     top, commands = command_parsers()
     _describe_setting_in_help(argv, commands)
     args = top.parse_args(argv)
+    args.command_line = shlex.join(["jaxmpc", *argv])  # what an artifact records of its run
     try:
         if args.command == "study":
             return _study(args, reference_run)

@@ -25,6 +25,7 @@ from jaxmpc.pipeline import (
     train,
 )
 from jaxmpc.records import run_metrics, write_run
+from jaxmpc.report import sweep_table
 
 
 def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
@@ -136,12 +137,5 @@ def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
                     "closed_loop_s": m["timing"]["closed_loop_s"]}
                    for v, m in zip(sw.values, results)]
         (folder / "sweep.json").write_text(json.dumps(summary, indent=2))
-        keys = list(results[0]["average"])
-        rows = [f"| {sw.parameter} | " + " | ".join(f"{k} (avg / worst)" for k in keys)
-                + " | closed loop (s) |", "|---" * (len(keys) + 2) + "|"]
-        for v, m in zip(sw.values, results):
-            rows.append(f"| {v} | " + " | ".join(f"{m['average'][k]:.4f} / {m['worst'][k]:.4f}"
-                                                 for k in keys)
-                        + f" | {m['timing']['closed_loop_s']:.2f} |")
-        (folder / "sweep.md").write_text("\n".join(rows) + "\n")
+        (folder / "sweep.md").write_text(sweep_table(sw.parameter, sw.values, results))
     return results

@@ -105,6 +105,9 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
         # (through JSON, so that the returned dict equals what metrics.json says)
         "settings": json.loads(json.dumps({
             "controller": dataclasses.asdict(config.controller), **learned})),
+        # The search in words, as its solver counts it (what a report shows of it).
+        "search": f"{config.controller.search.solver}, {config.controller.search.n_starts} "
+                  f"start(s) x {config.controller.search.budget}",
     }
 
 

@@ -19,7 +19,6 @@ complete run), so an interrupted study resumes where it stopped. ``study.json`` 
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -36,11 +35,11 @@ from jaxmpc.outputs import (
 )
 from jaxmpc.atomic import write_bytes_atomic, write_text_atomic
 from jaxmpc.study_cluster import RunProgress, check_scheduler, check_workers, study_client
-from jaxmpc.study_family import family_config, family_summary, family_table
+from jaxmpc.report import family_table, study_table
+from jaxmpc.study_family import family_config, family_summary
 from jaxmpc.study_report import (
     STUDY_FORMAT,
     plot_study,
-    study_table,
     summarise_study,
     with_yardstick,
 )
@@ -260,10 +259,11 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
           keep_from: dict | None = None, reference_from: dict | None = None,
           reference_run=None, artifact: str | Path | None = None, resume: bool = True,
           plots: bool = True, progress: bool = True, workers: int | None = None,
-          scheduler: str | None = None) -> dict:
+          scheduler: str | None = None, command: str | None = None) -> dict:
     """The study of ``config`` as ``jaxmpc study`` runs it; returns its summary, also
     written to ``out_dir/study.json`` (``study.md``, ``study.png``) and, with ``artifact``,
-    copied there (and its figure beside it, ``.png``).
+    copied there (and its figure beside it, ``.png``), with ``command`` (the command line
+    that ran it) as its ``"command"``: what the docs cite beside its tables.
 
     * ``data_seeds``: run on these seeds instead of ``[study] data_seeds``.
     * ``variants``: run only these (names of ``[study] variants``); the summary also reports
@@ -293,11 +293,13 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
     setups = study_setups(config)  # every run checked before the first, once
     with output_lock(out):  # a second study on this folder is refused while this runs
         return _study_in(config, family, setups, out, variants, keep_from, reference_from,
-                         reference_run, artifact, resume, plots, progress, workers, scheduler)
+                         reference_run, artifact, resume, plots, progress, workers, scheduler,
+                         command)
 
 
 def _study_in(config, family, setups, out, variants, keep_from, reference_from,
-              reference_run, artifact, resume, plots, progress, workers, scheduler) -> dict:
+              reference_run, artifact, resume, plots, progress, workers, scheduler,
+              command) -> dict:
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
@@ -344,7 +346,8 @@ def _study_in(config, family, setups, out, variants, keep_from, reference_from,
         plot_study(summary, out / "study.png", extra_lines=extra)
     if artifact is not None:
         artifact = Path(artifact)
-        write_text_atomic(artifact, json.dumps(summary, indent=2))
+        recorded = summary if command is None else {**summary, "command": command}
+        write_text_atomic(artifact, json.dumps(recorded, indent=2))
         if plots:
             write_bytes_atomic(artifact.with_suffix(".png"), (out / "study.png").read_bytes())
     return summary

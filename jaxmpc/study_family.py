@@ -15,7 +15,7 @@ import numpy as np
 
 from jaxmpc.config import ExperimentConfig, config_from_dict
 
-__all__ = ["family_config", "family_summary", "family_table", "MEMBER_SEPARATOR"]
+__all__ = ["family_config", "family_summary", "MEMBER_SEPARATOR"]
 
 MEMBER_SEPARATOR = " | "
 
@@ -86,27 +86,3 @@ def family_summary(summary: dict, family: dict) -> dict:
             "runs_below_0.95": int(sum(f < 0.95 for f in runs)),
             "n_members": len(members), "n_runs": len(runs)}
     return result
-
-
-def family_table(summary: dict) -> str:
-    """Markdown: per variant, one row per member and one over the family, as fractions of
-    each member's reference."""
-    family = summary["family"]
-    lines = [f"Family `{family['kind']}` (seed {family['seed']}, {family['n_members']} members)"
-             f" x data seeds {summary['study']['data_seeds']}, {summary['n_states']} states; "
-             f"fractions of each member's `{summary['reference']}` over "
-             f"`{summary['headline']}`.", ""]
-    for variant, result in family["summary"].items():
-        lines += [f"**{variant}**", "",
-                  "| member | reference | mean over seeds | worst seed | worst scenario |",
-                  "|---|---|---|---|---|"]
-        for member, row in result["members"].items():
-            lines.append(f"| {member} | {row['reference']:.4g} | {row['mean']:.3f} | "
-                         f"{row['worst_seed']:.3f} | {row['worst_scenario']:.3f} |")
-        over = result["over_family"]
-        lines += [f"| **over the family** | | {over['mean']:.3f} (worst member "
-                  f"{over['worst_member_mean']:.3f}, {over['worst_member']}) | "
-                  f"{over['worst_run']:.3f} | {over['worst_scenario']:.3f} |", "",
-                  f"Members at >= 0.98: {over['members_at_least_0.98']} of "
-                  f"{over['n_members']}; runs below 0.95: {over['runs_below_0.95']}.", ""]
-    return "\n".join(lines)

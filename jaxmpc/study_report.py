@@ -1,7 +1,6 @@
-"""A study's summary and its one renderer: per variant, per data seed and over the seeds
-(:func:`summarise_study`), as Markdown (:func:`distribution_table`, :func:`per_seed_table`,
-``study.md``) and as a strip plot (:func:`plot_study`). ``benchmarks.report`` renders the
-committed study artifacts with the same functions.
+"""A study's summary: per variant, per data seed and over the seeds
+(:func:`summarise_study`), and its strip plot (:func:`plot_study`). Its Markdown tables
+(``study.md``, and the docs' study pages) are rendered by :mod:`jaxmpc.report`.
 """
 
 from __future__ import annotations
@@ -106,6 +105,8 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
             "n_collapsed": (sum(s["n_collapsed"] for s in seeds)
                             if threshold is not None else None),
             "max_plant_samples": max(s["plant_samples"] for s in seeds),
+            # The variant's search in words (runs of metrics before it have none).
+            "search": runs[name, study.data_seeds[0]].get("search"),
         }
     return {
         "format": STUDY_FORMAT,
@@ -124,95 +125,6 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
         "packages": package_versions(),
         "variants": variants,
     }
-
-
-def _state_range(variant: dict, summary: dict) -> float:
-    """How far apart a seed's initial states end: the range of the per-state headline values
-    within each seed (collapsed scenarios left out: the count says those), averaged over the
-    seeds."""
-    ranges = []
-    for seed in variant["seeds"]:
-        threshold = summary["collapse_threshold"]
-        kept = [v for v in seed["per_state"] if threshold is None or v >= threshold]
-        ranges.append(max(kept) - min(kept) if kept else 0.0)
-    return sum(ranges) / len(ranges)
-
-
-def distribution_table(summary: dict) -> str:
-    """Markdown: per variant, the headline over the seeds (mean with its fraction of the
-    reference, worst and best seed, spread), the range over states, the worst scenario, the
-    collapsed scenarios, the other windows, the cost gap and the plant samples; the
-    perfect-model yardstick as a last row when the summary has one."""
-    headline, metric = summary["headline"], summary["study"]["metric"]
-    others = [window_key(metric, w) for w in summary["windows"]][:-1]
-    name = "mean y" if metric == "mean_y" else "value"
-    reference = summary["references"].get(summary["reference"])
-
-    def of(value):
-        return f" ({value / reference:.3f})" if reference else ""
-
-    def row(cells) -> str:
-        return "| " + " | ".join(cells) + " |"
-
-    header = (["variant", f"{name} {window_label(headline)} over seeds"
-               + (f" (of {reference:g})" if reference else ""), "worst seed", "best seed",
-               "spread", "range over states", "worst scenario", "collapsed"]
-              + [f"{name} {window_label(w)}" for w in others]
-              + ["cost gap", "plant samples / seed"])
-    lines = [row(header), "|---" * len(header) + "|"]
-    for variant, v in summary["variants"].items():
-        o = v["over_seeds"][headline]
-        gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
-        lines.append(row(
-            [variant, f"**{o['mean']:.4f}**{of(o['mean'])}", f"{o['worst']:.4f}",
-             f"{o['best']:.4f}", f"{o['spread']:.4f}", f"{_state_range(v, summary):.4f}",
-             f"{v['worst_scenario']:.4f}{of(v['worst_scenario'])}", f"{v['n_collapsed']}"]
-            + [f"{v['over_seeds'][w]['mean']:.4f}" for w in others]
-            + [f"{sum(gaps) / len(gaps):+.4f}" if gaps else "", f"{v['max_plant_samples']:,}"]))
-    perfect = summary.get("perfect_model")
-    if perfect:
-        p = perfect["average"]
-        lines.append(row(
-            [f"{perfect['name']} (no data; the yardstick)", f"**{p[headline]:.4f}**"
-             f"{of(p[headline])}", "", "", "", "",
-             f"{min(r[headline] for r in perfect['per_state']):.4f}", ""]
-            + [f"{p[w]:.4f}" for w in others] + ["", ""]))
-    n_seeds = len(summary["study"]["data_seeds"])
-    threshold = summary["collapse_threshold"]
-    return ("\n".join(lines)
-            + f"\n\n{n_seeds} data seeds x {summary['n_states']} initial states per variant "
-              f"({n_seeds * summary['n_states']} closed loops of "
-              f"{summary['study']['t_final']:g} time units each); "
-            + (f"collapsed: headline below {threshold:.4f}; " if threshold is not None else "")
-            + "range over states: the highest minus the lowest state's headline within a "
-              "seed (collapsed scenarios left out), averaged over the seeds; cost gap: "
-              "realised minus predicted horizon cost, averaged over the scenarios' steps.")
-
-
-def per_seed_table(summary: dict) -> str:
-    """Markdown: per variant, each seed's mean and worst state over the headline window
-    (with the collapsed scenarios and the fraction of the perfect model where known)."""
-    headline = summary["headline"]
-    seeds = summary["study"]["data_seeds"]
-    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
-                                         for s in seeds) + " |",
-             "|---" * (len(seeds) + 1) + "|"]
-    for name, v in summary["variants"].items():
-        lines.append(f"| {name} | " + " | ".join(
-            f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
-            + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
-            + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
-               if "fraction_of_perfect_model" in s else "")
-            for s in v["seeds"]) + " |")
-    return "\n".join(lines)
-
-
-def study_table(summary: dict) -> str:
-    """``study.md``: the study's name and states, :func:`distribution_table` and
-    :func:`per_seed_table`."""
-    return (f"{summary['name']}: {summary['n_states']} initial states per seed, headline "
-            f"{window_label(summary['headline'])}\n\n" + distribution_table(summary)
-            + "\n\n" + per_seed_table(summary) + "\n")
 
 
 def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None) -> None:

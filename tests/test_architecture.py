@@ -100,7 +100,7 @@ def private_crossings(path: Path) -> list[str]:
 
 def test_no_private_name_is_used_outside_its_class_or_module():
     crossings = {str(path.relative_to(ROOT)): private_crossings(path)
-                 for path in python_files("jaxmpc", "benchmarks", "examples")}
+                 for path in python_files("jaxmpc", "benchmarks", "examples", "reports")}
     assert {k: v for k, v in crossings.items() if v} == {}
 
 
@@ -136,7 +136,7 @@ def test_no_solver_or_surrogate_name_is_compared_outside_the_registries():
     names = registered_names()
     registries = {PACKAGE / "surrogates", PACKAGE / "optimisers"}
     found = {str(path.relative_to(ROOT)): name_comparisons(path, names)
-             for path in python_files("jaxmpc", "benchmarks", "examples")
+             for path in python_files("jaxmpc", "benchmarks", "examples", "reports")
              if path.parent not in registries}
     assert {k: v for k, v in found.items() if v} == {}
 

@@ -1,4 +1,5 @@
-"""The benchmark suite runs end to end at tiny sizes and writes its tables (slow: ~3 min)."""
+"""The benchmark suite runs end to end at tiny sizes and writes its artifact, whose tables
+render (slow: ~3 min)."""
 
 import json
 import subprocess
@@ -19,7 +20,9 @@ def test_benchmark_suite_quick_writes_every_section(tmp_path):
     results = main(["--quick", "--out", str(tmp_path)])
     on_disk = json.loads((tmp_path / "results.json").read_text())
     assert set(SECTIONS) <= set(on_disk) and on_disk["quick"] is True
-    table = (tmp_path / "results.md").read_text()
+    from reports.speed import suite_results
+
+    table = suite_results(on_disk)  # the tables of benchmarks/results.md
     for heading in ("One cost evaluation", "One MPC decision", "Batched closed loop",
                     "number of initial states", "horizon N"):
         assert heading in table

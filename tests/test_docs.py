@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks import reference_docs
+from reports import reference as reference_docs
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -36,7 +36,7 @@ def test_an_undocumented_field_fails(monkeypatch):
         documented: int = 1
         forgotten: int = 2
 
-    monkeypatch.setitem(reference_docs.SECTIONS, "extra", Extra)
+    monkeypatch.setitem(reference_docs.CONFIG_SECTIONS, "extra", Extra)
     assert reference_docs.undocumented() == ["extra.forgotten"]
     assert "| `documented` | integer | `1` | > 0. | it is. |" in reference_docs.config_reference()
 

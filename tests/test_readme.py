@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmarks.report import MARKER
+from jaxmpc.report import MARKER
 
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"

@@ -5,7 +5,19 @@ from pathlib import Path
 
 import pytest
 
-from benchmarks.report import DOCUMENTS, MARKER, SECTIONS, differing_sections, render
+from jaxmpc import report
+from reports import DOCUMENTS, SECTIONS
+
+
+def render(text: str) -> str:
+    return report.render(text, SECTIONS)
+
+
+def differing_sections(text: str) -> list[str]:
+    return report.differing_sections(text, SECTIONS)
+
+
+MARKER = report.MARKER
 
 README = Path(__file__).resolve().parent.parent / "README.md"
 
@@ -20,7 +32,7 @@ def test_every_table_section_is_in_a_document_and_rendered_from_its_artifacts():
     assert set(names) == set(SECTIONS)
     for path in DOCUMENTS:
         text = path.read_text()
-        assert differing_sections(text) == [], f"{path.name}: run python -m benchmarks.report"
+        assert differing_sections(text) == [], f"{path.name}: run python -m reports"
         assert render(text) == text
 
 
@@ -48,23 +60,33 @@ def test_an_unknown_section_is_an_error():
         render("<!-- report:nope -->\n<!-- /report:nope -->")
 
 
-def test_studies_pooled_counts_over_every_seed_of_both_studies(monkeypatch):
-    import benchmarks.report as report
+def with_studies(monkeypatch, studies):
+    """The topic modules read ``studies`` (``{path: artifact}``) instead of the checkout's."""
+    import reports.artifacts
+    import reports.beyond_steady
 
-    def study(seeds, name, means, per_state):
+    for module in (reports.artifacts, reports.beyond_steady):
+        monkeypatch.setattr(module, "load", studies)
+    return reports.beyond_steady
+
+
+def test_studies_pooled_counts_over_every_seed_of_both_studies(monkeypatch):
+    def study(seeds, name, means, per_state, command):
         runs = [{"mean": {"h": m}, "per_state": p} for m, p in zip(means, per_state)]
         return {"headline": "h", "initial_states": [[0.0], [1.0]], "n_states": 2,
+                "command": command,
                 "references": {"steady_opt": 0.08}, "study": {"data_seeds": seeds},
                 "variants": {name: {"seeds": runs, "n_collapsed": sum(
                     x < 0.04 for p in per_state for x in p), "max_plant_samples": 900},
                     "only here": {"seeds": [], "n_collapsed": 0, "max_plant_samples": 1}}}
 
     studies = {"a": study([1, 2], "robust, fresh seeds", [0.094, 0.090],
-                          [[0.095, 0.093], [0.089, 0.091]]),
-               "b": study([3], "robust", [0.080], [[0.13, 0.03]])}
-    other = dict(studies["b"], variants={"robust": studies["b"]["variants"]["robust"]})
-    monkeypatch.setattr(report, "_load", lambda path: studies.get(path, other))
-    table = report.studies_pooled(("a", "cmd a"), ("c", "cmd c"))
+                          [[0.095, 0.093], [0.089, 0.091]], "cmd a"),
+               "b": study([3], "robust", [0.080], [[0.13, 0.03]], "cmd b")}
+    other = dict(studies["b"], variants={"robust": studies["b"]["variants"]["robust"]},
+                 command="cmd c")
+    topic = with_studies(monkeypatch, lambda path: studies.get(path, other))
+    table = topic.studies_pooled("a", "c")
     row = next(line for line in table.splitlines() if line.startswith("| robust |"))
     # 1 of 3 seeds >= 0.093; the mean (0.094 + 0.090 + 0.080) / 3; the worst scenario 0.03,
     # the only one below 0.95 x 0.08, and collapsed.
@@ -74,28 +96,26 @@ def test_studies_pooled_counts_over_every_seed_of_both_studies(monkeypatch):
     assert "`cmd a; cmd c`" in table
     studies["c"] = dict(other, initial_states=[[2.0], [1.0]])
     with pytest.raises(ValueError, match="differ in states"):
-        report.studies_pooled(("a", "cmd a"), ("c", "cmd c"))
+        topic.studies_pooled("a", "c")
 
 
 def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monkeypatch):
-    import benchmarks.report as report
-
     def run(seed, mean, per_state, samples=98_000):
         return {"data_seed": seed, "mean": {"h": mean}, "per_state": per_state,
                 "n_collapsed": sum(x < 0.04 for x in per_state), "plant_samples": samples}
 
-    def study(runs):
+    def study(runs, name):
         return {"headline": "h", "initial_states": [[0.0], [1.0]], "n_states": 2,
+                "command": f"cmd {name}",
                 "references": {"steady_opt": 0.08}, "variants": {"v": {"seeds": runs}}}
 
-    studies = {"a": study([run(1, 0.094, [0.095, 0.093]), run(2, 0.095, [0.096, 0.094])]),
-               "b": study([run(3, 0.094, [0.094, 0.075]), run(4, 0.093, [0.093, 0.093])]),
+    studies = {"a": study([run(1, 0.094, [0.095, 0.093]), run(2, 0.095, [0.096, 0.094])], "a"),
+               "b": study([run(3, 0.094, [0.094, 0.075]), run(4, 0.093, [0.093, 0.093])], "b"),
                "c": study([run(1, 0.0931, [0.09, 0.09], samples=101_000),
-                           run(2, 0.092, [0.09, 0.09])])}
-    monkeypatch.setattr(report, "_load", studies.__getitem__)
-    table = report.targets_by_seed_set(
-        {"s": [(("a", "cmd a"), "v"), (("b", "cmd b"), "v")], "t": [(("c", "cmd c"), "v")]},
-        [(1, 2), (3, 4)])
+                           run(2, 0.092, [0.09, 0.09])], "c")}
+    topic = with_studies(monkeypatch, studies.__getitem__)
+    table = topic.targets_by_seed_set(
+        {"s": [("a", "v"), ("b", "v")], "t": [("c", "v")]}, [(1, 2), (3, 4)])
     rows = [line for line in table.splitlines() if line.startswith("| s |")
             or line.startswith("| t |")]
     assert rows == [
@@ -106,14 +126,13 @@ def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monke
         "| t | 1–2 | 0.0931, 0.0920 | 1 of 2 | 0.0900 (1.12) | 0 | 0 | 101,000 | no |"]
     assert "`cmd a; cmd b; cmd c`" in table
     with pytest.raises(ValueError, match=r"no run of data seed\(s\) \[5\]"):
-        report.targets_by_seed_set({"s": [(("a", "cmd a"), "v")]}, [(1, 5)])
+        topic.targets_by_seed_set({"s": [("a", "v")]}, [(1, 5)])
     with pytest.raises(ValueError, match="data seed 1 held twice"):
-        report.targets_by_seed_set({"s": [(("a", "cmd a"), "v"), (("c", "cmd c"), "v")]},
-                                   [(1, 2)])
+        topic.targets_by_seed_set({"s": [("a", "v"), ("c", "v")]}, [(1, 2)])
 
 
 def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
-    from benchmarks.peers.report import leads, over_seeds
+    from reports.peers import leads, over_seeds
 
     def seeds(*means):
         return {str(i): {"mean": m, "worst": m - 0.01, "collapsed": 0}
@@ -129,3 +148,27 @@ def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
     summary = over_seeds(seeds(0.9, 0.8))
     assert summary["mean"] == pytest.approx(0.85) and summary["worst_seed"] == 0.8
     assert summary["best_seed"] == 0.9 and summary["worst"] == pytest.approx(0.79)
+
+
+def test_every_cited_artifact_records_its_own_command():
+    """The docs cite each JSON artifact by the command it records: none is missing one."""
+    from reports.artifacts import ROOT, command_of
+
+    cited = set()
+    for path in DOCUMENTS:
+        for match in MARKER.finditer(path.read_text()):
+            cited |= set(re.findall(r"`((?:benchmarks|docs/results)/[\w/]+\.json)`",
+                                    match["body"]))
+    assert len(cited) > 30
+    for artifact in sorted(cited):
+        if (ROOT / artifact).exists():
+            assert command_of(artifact), artifact
+
+
+def test_no_module_of_benchmarks_renders_a_document_or_is_over_300_lines():
+    root = Path(__file__).resolve().parent.parent / "benchmarks"
+    for path in root.rglob("*.py"):
+        text = path.read_text()
+        assert len(text.splitlines()) <= 300, path.name
+        assert "jaxmpc.report" not in text and "reports" not in text.split('"""', 2)[-1] \
+            .replace("python -m reports", ""), path.name

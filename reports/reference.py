@@ -4,7 +4,7 @@ own dataclasses, and the command line from its parser.
 A field's documentation is its entry in the ``Attributes:`` section of its dataclass's
 docstring (Google style, which mkdocstrings renders too); a sentence starting with
 ``Constraint:`` goes to the constraint column. :func:`undocumented` lists the fields with no
-entry, which a test keeps empty. ``python -m benchmarks.report`` renders both pages.
+entry, which a test keeps empty. ``python -m reports`` renders both pages.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import math
 import re
 import typing
 
-from jaxmpc.config import SECTIONS
+from jaxmpc.config import SECTIONS as CONFIG_SECTIONS
 from jaxmpc.tables import strip_optional
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.parameterisation import InputProfile
@@ -30,7 +30,7 @@ INJECTED = {(InputProfile, "horizon"), (ControllerSettings, "features")}
 def _sections() -> list[tuple[str, type]]:
     """``(table, dataclass)`` in the order a config reads."""
     order = []
-    for key, cls in SECTIONS.items():
+    for key, cls in CONFIG_SECTIONS.items():
         order.append((key, cls))
         hints = typing.get_type_hints(cls)
         # A field that is itself a dataclass is a sub-table (``[iterate.check]``).
@@ -196,3 +196,9 @@ def cli_reference() -> str:
         else:
             os.environ["COLUMNS"] = width
     return "\n".join(blocks) + "\n"
+
+
+SECTIONS = {
+    "config-reference": config_reference,
+    "cli-reference": cli_reference,
+}

@@ -1,26 +1,16 @@
-"""The side by side's tables, front-page rows and figure, rendered from its artifacts.
-
-    python -m benchmarks.peers.report      # writes docs/figures/peers.png
-
-The tables are sections of ``benchmarks/report.py`` (``peers-cstr``, ``peers-chemostat``,
-``peers-budgets-cstr``, ``peers-budgets-chemostat``). Every figure comes from the side by
-side's artifact (``benchmarks/peers/<plant>.json``: the peers, per budget and data seed), our
-study artifacts it names (ours, read on the same seeds) and the alternated timing run
-(``benchmarks/peers/timing_<plant>.json``).
+"""The side by side's tables and front-page rows (docs/studies/peers.md), rendered from its
+artifacts: the side by side's (``benchmarks/peers/<plant>.json``: the peers, per budget and
+data seed), our study artifacts it names (ours, read on the same seeds) and the alternated
+timing run (``benchmarks/peers/timing_<plant>.json``). Its figure: :mod:`reports.peers_figure`.
 """
 
 from __future__ import annotations
 
-import json
-import os
-import sys
-from pathlib import Path
-
 import numpy as np
 
 from jaxmpc.diagnostics import window_label
-
-ROOT = Path(__file__).resolve().parents[2]
+from reports.artifacts import ROOT, command_of, load
+from reports.beyond_steady import study_distribution
 
 #: Per plant: the side by side's artifact, its timing run, and our method's label.
 PLANTS = {
@@ -39,15 +29,6 @@ OUR_OTHER_SETTINGS = {
     "chemostat": (("ours, MLP path", "docs/results/peers_chemostat_mlp_path_study.json",
                    "mlp path"),),
 }
-FIGURE = "docs/figures/peers.png"
-#: The figure's colour of each method, the same on every panel.
-COLOURS = {"ours": "C0", "deepc": "C1", "learned_dynamics x1": "C2",
-           "learned_dynamics x4": "C3", "ours, paper path (paper_dof2)": "C4",
-           "ours, MLP path (mlp_dof2)": "C5", "ours, MLP path": "C5"}
-
-
-def _load(relative: str) -> dict:
-    return json.loads((ROOT / relative).read_text())  # an absolute path stays itself
 
 
 def plant_runs(plant: str) -> dict:
@@ -56,10 +37,10 @@ def plant_runs(plant: str) -> dict:
     seeds), with the yardstick, the headline window, the states, the timing run and the main
     budget (the largest the peers ran at)."""
     path, timing_path, label = PLANTS[plant]
-    bench = _load(path)
+    bench = load(path)
     runs, study = {}, None
     for budget, entry in sorted(bench["budgets"].items(), key=lambda kv: int(kv[0])):
-        study = _load(entry["ours"]["artifact"])
+        study = load(entry["ours"]["artifact"])
         runs[int(budget)] = {label: study_runs(study, entry["ours"]["variant"], entry["seeds"]),
                              **{method: {seed: {k: run[k] for k in ("mean", "worst", "collapsed")}
                                          for seed, run in per_seed.items()
@@ -68,12 +49,12 @@ def plant_runs(plant: str) -> dict:
     others = []
     for other, artifact, variant in OUR_OTHER_SETTINGS.get(plant, ()):
         if (ROOT / artifact).exists():
-            setting = _load(artifact)
+            setting = load(artifact)
             budget = int(setting["variants"][variant]["max_plant_samples"])
             runs.setdefault(budget, {})[other] = study_runs(setting, variant)
             others.append(other)
     runs = dict(sorted(runs.items()))
-    timing = _load(timing_path) if (ROOT / timing_path).exists() else None
+    timing = load(timing_path) if (ROOT / timing_path).exists() else None
     return {"bench": bench, "path": path, "label": label, "runs": runs, "study": study,
             "ours": {label, *others}, "main_budget": max(map(int, bench["budgets"])),
             "headline": study["headline"], "reference": study["reference"],
@@ -102,13 +83,10 @@ def over_seeds(per_seed: dict) -> dict:
 
 
 #: The side by side re-measured through the study route (every method a variant of one
-#: ``jaxmpc study``, :mod:`jaxmpc.methods`): ``(study artifact, its command, the side-by-side
-#: artifact's budget, {study variant: the side-by-side method})``.
+#: ``jaxmpc study``, :mod:`jaxmpc.methods`): ``(study artifact, the side-by-side artifact's
+#: budget, {study variant: the side-by-side method})``.
 REMATCH = {
-    "chemostat": ("docs/results/peers_chemostat_methods_study.json",
-                  "jaxmpc study studies/peers/peers_chemostat_methods.toml --out "
-                  "runs/peers_chemostat_methods --artifact "
-                  "docs/results/peers_chemostat_methods_study.json", 30000,
+    "chemostat": ("docs/results/peers_chemostat_methods_study.json", 30000,
                   {"cost identification": "ours (chemostat)",
                    "learned dynamics x1": "learned_dynamics x1", "deepc": "deepc"}),
 }
@@ -117,8 +95,8 @@ REMATCH = {
 def methods_rematch(name: str) -> str:
     """Each method's mean per data seed through the study route, beside the side-by-side
     artifact's figure for the same method, budget and seed (and the change)."""
-    path, command, budget, methods = REMATCH[name]
-    study, plant = _load(path), plant_runs(name)
+    path, budget, methods = REMATCH[name]
+    study, plant = load(path), plant_runs(name)
     before = plant["runs"][budget]
     headline, yardstick = study["headline"], plant["yardstick"]
     lines = [f"| method | data seed | through the study, {window_label(headline)} (of "
@@ -129,21 +107,19 @@ def methods_rematch(name: str) -> str:
             then = before[method][str(seed["data_seed"])]["mean"]
             lines.append(f"| {variant} | {seed['data_seed']} | {now:.4f} ({now / yardstick:.3f}) "
                          f"| {then:.4f} ({then / yardstick:.3f}) | {now - then:+.4f} |")
-    return "\n".join(lines) + (f"\n\n(From `{path}` (`{command}`) and `{plant['path']}`, "
+    return "\n".join(lines) + (f"\n\n(From `{path}` (`{command_of(path)}`) and `{plant['path']}`, "
                                f"{plant['bench']['date']}.)")
 
 
 def _search_budget(method: str, plant: str) -> str:
-    """The search of our other setting ``method`` on ``plant``, in words (its study's config):
-    ``"torczon+gradient, 1 start(s) x 30 iterations + 30 gradient steps"``."""
-    from jaxmpc.config import config_from_dict
-
-    artifact = next(a for label, a, _ in OUR_OTHER_SETTINGS[plant] if label == method)
-    search = config_from_dict(_load(artifact)["config"]).controller.search
-    return f"{search.solver}, {search.n_starts} start(s) x {search.budget}"
+    """The search of our other setting ``method`` on ``plant``, in words, as its study
+    recorded it: ``"torczon+gradient, 1 start(s) x 30 iterations + 30 gradient steps"``."""
+    artifact, variant = next((a, v) for label, a, v in OUR_OTHER_SETTINGS[plant]
+                             if label == method)
+    return load(artifact)["variants"][variant]["search"]
 
 
-def _metric_label(plant: dict) -> str:
+def metric_label(plant: dict) -> str:
     metric = "long-run mean y" if plant["bench"]["metric"] == "mean_y" else "productivity"
     return f"{metric} {window_label(plant['headline'])}"
 
@@ -200,7 +176,7 @@ def main_budget_table(name: str) -> str:
     grid = entry["validation"].get("deepc")
     text = (f"\n\n{budget:,} plant samples per data seed for every method; data seeds "
             f"{entry['seeds']}, {plant['study']['n_states']} initial states each, "
-            f"{_metric_label(plant)}; in brackets the fraction of {plant['reference']} "
+            f"{metric_label(plant)}; in brackets the fraction of {plant['reference']} "
             f"({yard:.4g}). Ours from `{entry['ours']['artifact']}` (variant "
             f"\"{entry['ours']['variant']}\"); a collapse is a scenario below "
             f"{plant['study']['collapse_threshold']:.4g}; evaluations per decision as each "
@@ -248,7 +224,7 @@ def budgets_table(name: str) -> str:
                          f"{o['worst']:.4g}; {o['n_seeds']} seeds, {o['collapsed']} collapsed)")
         lines.append(f"| {method} | " + " | ".join(cells) + " |")
     lead = leads(plant)
-    text = (f"\n\n{_metric_label(plant)}, mean over the data seeds; {plant['reference']} is "
+    text = (f"\n\n{metric_label(plant)}, mean over the data seeds; {plant['reference']} is "
             f"{plant['yardstick']:.4g}; the plant samples are per data seed, the same for every "
             f"method at a budget (ours: excitation and rounds together). Ours leads every peer "
             f"on the mean and on the worst seed at {sum(lead.values())} of {len(lead)} budgets"
@@ -288,7 +264,7 @@ def headline(name: str) -> tuple[str, str, str]:
             f"{plant['study']['n_states']} states at {budget:,} samples; "
             f"{len(lead)} budgets)",
             "; ".join(f"{m.replace('_', '-')} {v:.3f}" for m, v in means.items())
-            + f" of {plant['reference']} ({_metric_label(plant)}); ours ahead on the mean and "
+            + f" of {plant['reference']} ({metric_label(plant)}); ours ahead on the mean and "
             f"the worst seed at {sum(lead.values())} of {len(lead)} budgets",
             "docs/studies/peers.md")
 
@@ -299,7 +275,7 @@ PREDICTION = {"cstr": "benchmarks/peers/prediction_cstr.json"}
 def prediction_table(name: str) -> str:
     """Per data seed, how well each learned model predicts the horizon cost on a record
     neither saw (``benchmarks/peers/prediction.py``)."""
-    bench = _load(PREDICTION[name])
+    bench = load(PREDICTION[name])
     lines = ["| data seed | model | median absolute error | windows off by more than the "
              "true cost's std | MAE | R² |", "|---|---|---|---|---|---|"]
     for seed, row in bench["seeds"].items():
@@ -321,48 +297,12 @@ def prediction_table(name: str) -> str:
         f"\n\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
 
 
-def plot(path: str = FIGURE) -> None:
-    """Each method's mean over the seeds against the plant samples, one panel per plant,
-    the seeds' range shaded; fractions of each plant's yardstick."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    names = [n for n in PLANTS if (ROOT / PLANTS[n][0]).exists()]
-    fig, axes = plt.subplots(1, len(names), figsize=(5.5 * len(names), 4.2), squeeze=False)
-    for ax, name in zip(axes[0], names):
-        plant = plant_runs(name)
-        budgets = sorted(plant["runs"])
-        methods = list(dict.fromkeys(m for b in budgets for m in plant["runs"][b]))
-        for method in methods:
-            xs = [b for b in budgets if plant["runs"][b].get(method)]
-            rows = [over_seeds(plant["runs"][b][method]) for b in xs]
-            scale = 1.0 / plant["yardstick"]
-            # One colour per method on both panels; our other settings as squares.
-            colour = COLOURS["ours"] if method == plant["label"] else COLOURS.get(method, "C7")
-            other = method in plant["ours"] and method != plant["label"]
-            ax.plot(xs, [r["mean"] * scale for r in rows], "s--" if other else "o-",
-                    color=colour, label=method)
-            low, high = ([r[k] * scale for r in rows] for k in ("worst_seed", "best_seed"))
-            ax.fill_between(xs, low, high, color=colour, alpha=0.2, linewidth=0)
-            ax.vlines(xs, low, high, color=colour, alpha=0.5)  # a lone budget's range too
-        ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
-        ax.set_xscale("log")
-        ax.set_xticks(budgets, [f"{b:,}" for b in budgets])
-        ax.minorticks_off()
-        ax.set_xlabel("plant samples per data seed")
-        ax.set_ylabel(f"{_metric_label(plant)} / {plant['reference']}")
-        ax.set_title(f"{name}: mean over data seeds (range shaded)")
-        ax.legend(fontsize=8)
-    fig.tight_layout()
-    target = ROOT / path
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(f".{target.name}.partial.png")  # a failed write leaves no figure
-    fig.savefig(partial, dpi=110)
-    plt.close(fig)
-    os.replace(partial, target)
-
-
-if __name__ == "__main__":
-    plot(sys.argv[1] if len(sys.argv) > 1 else FIGURE)
+SECTIONS = {
+    "peers-cstr": lambda: main_budget_table("cstr"),
+    "peers-budgets-cstr": lambda: budgets_table("cstr"),
+    "peers-chemostat": lambda: main_budget_table("chemostat"),
+    "peers-budgets-chemostat": lambda: budgets_table("chemostat"),
+    "peers-methods-chemostat": lambda: methods_rematch("chemostat"),
+    "peers-prediction-cstr": lambda: prediction_table("cstr"),
+    "peers-methods-chemostat-distribution": lambda: study_distribution(REMATCH["chemostat"][0]),
+}

@@ -1,0 +1,243 @@
+"""The beyond-steady investigation on the CSTR: each study's distribution and per-seed
+tables, the settings pooled over studies on disjoint data seeds, the targets by seed set,
+and the lineage of its override files."""
+
+from __future__ import annotations
+
+import json
+
+from jaxmpc.diagnostics import window_label
+from jaxmpc.report import distribution_table, per_seed_table
+from reports.artifacts import ROOT, load, note
+
+#: The beyond-steady investigation's study artifacts. Each records the command that reproduces
+#: it: the study's override file (studies/beyond_steady/, exactly the config the artifact
+#: recorded; a test checks it), with the earlier artifacts it reused (--keep-from: variants;
+#: --reference-from: the perfect-model yardstick, which examples/beyond_steady.py otherwise
+#: computes).
+BEYOND_STEADY_STUDY = "docs/results/beyond_steady_study.json"
+
+
+ROBUST_STUDY = "docs/results/beyond_steady_robust_study.json"
+
+
+WARM_START_STUDY = "docs/results/beyond_steady_warm_start_study.json"
+
+
+ALIGNED_STUDY = "docs/results/beyond_steady_aligned_study.json"
+
+
+CONFIRM_STUDY = "docs/results/beyond_steady_confirm_study.json"
+
+
+FROM_CHECKS_STUDY = "docs/results/beyond_steady_learn_from_checks_study.json"
+
+
+FRESH_STUDY = "docs/results/beyond_steady_learn_from_checks_15_19_study.json"
+
+
+# The same settings under another name in one of the studies.
+SAME_SETTING = {"robust, fresh seeds": "robust",
+                "learn from checks": "aligned + 7 rounds from the check runs"}
+
+
+TARGET = 0.093  # the issue's per-seed target for the long-run mean
+
+
+FLOOR = 0.95  # the issue's floor for every scenario, as a fraction of the steady optimum
+
+
+MAX_SAMPLES = 100_000  # the issue's budget of plant samples per seed
+
+
+MARGIN_STUDY = "docs/results/beyond_steady_switch_margin_study.json"
+
+
+#: The shipped setting re-measured under config format 2 (the time-block split).
+TIME_BLOCKS_STUDY = "docs/results/beyond_steady_time_blocks_study.json"
+
+
+#: The third plant's shipped config over its study's data seeds and states.
+VAN_DE_VUSSE_STUDY = "docs/results/van_de_vusse_study.json"
+
+
+#: The shipped setting since the faster seed (Tsit5, 20-epoch refits, members side by side).
+FAST_SEED_STUDY = "docs/results/beyond_steady_fast_seed_study.json"
+
+
+def study_distribution(path=BEYOND_STEADY_STUDY) -> str:
+    return distribution_table(load(path)) + note(path)
+
+
+def comparable(studies: list, caller: str) -> tuple[str, float]:
+    """The headline and steady optimum of studies run on the same states with the same
+    headline (what pooling their seeds needs); a ``ValueError`` naming ``caller`` if not."""
+    first = studies[0]
+    if any(s["initial_states"] != first["initial_states"] or s["headline"] != first["headline"]
+           for s in studies):
+        raise ValueError(f"{caller}: the studies differ in states or headline")
+    return first["headline"], first["references"]["steady_opt"]
+
+
+def studies_pooled(*artifacts) -> str:
+    """The settings run in every one of the given studies (on disjoint data seeds, the same
+    states and windows), over all their seeds together: how many seeds reach the per-seed
+    target, the mean, worst and best seed, the worst scenario, the collapsed ones."""
+    studies = [load(path) for path in artifacts]
+    headline, steady = comparable(studies, "studies_pooled")
+    named = [{SAME_SETTING.get(name, name): v for name, v in s["variants"].items()}
+             for s in studies]
+    seeds = [seed for s in studies for seed in s["study"]["data_seeds"]]
+    lines = [f"| variant | seeds at or above {TARGET} | mean y {window_label(headline)} over "
+             f"seeds (of {steady:g}) | worst seed | best seed | worst scenario | scenarios "
+             f"below {FLOOR} x steady | collapsed | plant samples / seed |",
+             "|---" * 9 + "|"]
+    for name in (n for n in named[0] if all(n in v for v in named)):
+        runs = [seed for v in named for seed in v[name]["seeds"]]
+        means = [run["mean"][headline] for run in runs]
+        scenarios = [x for run in runs for x in run["per_state"]]
+        worst = min(scenarios)
+        lines.append(
+            f"| {name} | {sum(m >= TARGET for m in means)} of {len(means)} | "
+            f"**{sum(means) / len(means):.4f}** | {min(means):.4f} | {max(means):.4f} | "
+            f"{worst:.4f} ({worst / steady:.2f}) | "
+            f"{sum(x < FLOOR * steady for x in scenarios)} | "
+            f"{sum(v[name]['n_collapsed'] for v in named)} | "
+            f"{max(v[name]['max_plant_samples'] for v in named):,} |")
+    return ("\n".join(lines)
+            + f"\n\nData seeds {', '.join(map(str, seeds))} x {studies[0]['n_states']} initial "
+              f"states; seeds at or above {TARGET}: a seed's mean over its states."
+            + note(*artifacts))
+
+
+def targets_by_seed_set(settings: dict, seed_sets) -> str:
+    """Each setting on each set of data seeds against every target of the issue: each seed's
+    mean at or above :data:`TARGET`, no scenario below :data:`FLOOR` x the steady optimum,
+    none collapsed, at most :data:`MAX_SAMPLES` plant samples per seed.
+
+    ``settings``: ``{label: [(artifact, variant name), ...]}``, the studies that hold the
+    setting's seeds (the same states and headline in all); ``seed_sets``: tuples of data
+    seeds, one row each per setting (none where the setting ran on none of them). A set
+    that a setting's studies hold in part, or a seed held twice, is a ``ValueError``."""
+    studies = {path: load(path) for runs in settings.values() for path, _ in runs}
+    first = next(iter(studies.values()))
+    headline, steady = comparable(list(studies.values()), "targets_by_seed_set")
+    lines = [f"| setting | data seeds | mean y {window_label(headline)} per seed | seeds at or "
+             f"above {TARGET} | worst scenario (of {steady:g}) | scenarios below {FLOOR} x "
+             f"steady | collapsed | plant samples / seed | every target |",
+             "|---" * 9 + "|"]
+    for label, runs in settings.items():
+        by_seed = {}
+        for path, variant in runs:
+            for run in studies[path]["variants"][variant]["seeds"]:
+                if run["data_seed"] in by_seed:
+                    raise ValueError(f"{label}: data seed {run['data_seed']} held twice")
+                by_seed[run["data_seed"]] = run
+        for seeds in seed_sets:
+            missing = [seed for seed in seeds if seed not in by_seed]
+            if len(missing) == len(seeds):
+                continue  # a set the setting was not run on
+            if missing:
+                raise ValueError(f"{label}: no run of data seed(s) {missing}")
+            chosen = [by_seed[seed] for seed in seeds]
+            means = [run["mean"][headline] for run in chosen]
+            scenarios = [x for run in chosen for x in run["per_state"]]
+            below = sum(x < FLOOR * steady for x in scenarios)
+            collapsed = sum(run["n_collapsed"] for run in chosen)
+            samples = max(run["plant_samples"] for run in chosen)
+            met = (all(m >= TARGET for m in means) and not below and not collapsed
+                   and samples <= MAX_SAMPLES)
+            lines.append(
+                f"| {label} | {seeds[0]}–{seeds[-1]} | {', '.join(f'{m:.4f}' for m in means)} "
+                f"| {sum(m >= TARGET for m in means)} of {len(means)} | "
+                f"{min(scenarios):.4f} ({min(scenarios) / steady:.2f}) | {below} | {collapsed} "
+                f"| {samples:,} | {'**yes**' if met else 'no'} |")
+    artifacts = list(dict.fromkeys(path for runs in settings.values() for path, _ in runs))
+    return ("\n".join(lines)
+            + f"\n\n{first['n_states']} initial states per seed; every target: every seed at "
+              f"or above {TARGET}, no scenario below {FLOOR} x the steady optimum, none "
+              f"collapsed, at most {MAX_SAMPLES:,} plant samples per seed."
+            + note(*artifacts))
+
+
+def study_per_seed(path=BEYOND_STEADY_STUDY) -> str:
+    return per_seed_table(load(path)) + note(path)
+
+
+def _dotted(table: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in table.items():
+        if isinstance(value, dict):
+            out.update(_dotted(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def study_lineage() -> str:
+    """The steps of the beyond-steady investigation: each override file, its base, the keys it
+    changes (its study aside), and its artifact's seeds and variants."""
+    import tomllib
+
+    folder = ROOT / "studies" / "beyond_steady"
+    lines = ["| step (override file) | base | what it changes | its study: data seeds, variants |",
+             "|---|---|---|---|"]
+    for stem in LINEAGE:
+        table = tomllib.loads((folder / f"{stem}.toml").read_text())
+        base = table.get("base")
+        changes = {k: v for k, v in _dotted(table).items()
+                   if not k.startswith("study.") and k not in ("base", "name")}
+        study = load(f"docs/results/{stem}_study.json")["study"]
+        seeds = study["data_seeds"]
+        # The root stands alone: a whole config, not a change.
+        said = ("(a whole config: the setting as first measured)" if base is None else
+                "; ".join(f"`{k} = {json.dumps(v)}`" for k, v in changes.items())
+                or "(its study)")
+        lines.append(f"| `{stem}.toml` | {f'`{base}`' if base else '-'} | {said} | "
+                     f"{seeds[0]}-{seeds[-1]}; "
+                     + ", ".join(study["variants"]) + " |")
+    return "\n".join(lines) + note("studies/beyond_steady/*.toml", command="cat")
+
+
+#: The investigation's steps, in the order they were taken.
+LINEAGE = ("beyond_steady", "beyond_steady_robust", "beyond_steady_warm_start",
+           "beyond_steady_aligned", "beyond_steady_confirm", "beyond_steady_learn_from_checks",
+           "beyond_steady_learn_from_checks_15_19", "beyond_steady_switch_margin")
+
+
+
+SECTIONS = {
+    "study-distribution": study_distribution,
+    "study-per-seed": study_per_seed,
+    "robust-distribution": lambda: study_distribution(ROBUST_STUDY),
+    "robust-per-seed": lambda: study_per_seed(ROBUST_STUDY),
+    "warm-start-distribution": lambda: study_distribution(WARM_START_STUDY),
+    "warm-start-per-seed": lambda: study_per_seed(WARM_START_STUDY),
+    "aligned-distribution": lambda: study_distribution(ALIGNED_STUDY),
+    "aligned-per-seed": lambda: study_per_seed(ALIGNED_STUDY),
+    "confirm-distribution": lambda: study_distribution(CONFIRM_STUDY),
+    "confirm-per-seed": lambda: study_per_seed(CONFIRM_STUDY),
+    "from-checks-distribution": lambda: study_distribution(FROM_CHECKS_STUDY),
+    "from-checks-per-seed": lambda: study_per_seed(FROM_CHECKS_STUDY),
+    "ten-seeds": lambda: studies_pooled(FROM_CHECKS_STUDY, CONFIRM_STUDY),
+    "fresh-15-19-distribution": lambda: study_distribution(FRESH_STUDY),
+    "fresh-15-19-per-seed": lambda: study_per_seed(FRESH_STUDY),
+    "fifteen-seeds": lambda: studies_pooled(FROM_CHECKS_STUDY, CONFIRM_STUDY, FRESH_STUDY),
+    "margin-distribution": lambda: study_distribution(MARGIN_STUDY),
+    "targets-by-seed-set": lambda: targets_by_seed_set(
+        {"learn from checks": [(FROM_CHECKS_STUDY, "aligned + 7 rounds from the check runs"),
+                               (CONFIRM_STUDY, "aligned + 7 rounds from the check runs"),
+                               (FRESH_STUDY, "learn from checks")],
+         "+ a random restart": [
+             (FROM_CHECKS_STUDY, "aligned + 7 rounds from the check runs + a random restart"),
+             (CONFIRM_STUDY, "aligned + 7 rounds from the check runs + a random restart")],
+         "+ a restart with a switch margin of 0.01": [
+             (MARGIN_STUDY, "learn from checks + a restart with a switch margin")]},
+        [(5, 6, 7, 8, 9), (10, 11, 12, 13, 14), (15, 16, 17, 18, 19)]),
+    "study-lineage": study_lineage,
+    "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
+    "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
+    "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
+    "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
+    "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
+}

@@ -1,0 +1,86 @@
+"""The front page's table (README.md, docs/index.md): one row per headline result, each from
+its page's artifacts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from jaxmpc.diagnostics import window_label
+from reports import peers
+from reports.artifacts import ROOT, load
+from reports.beyond_steady import FAST_SEED_STUDY
+from reports.family import FAMILY_STUDIES
+
+def family_headline() -> tuple[str, str, str]:
+    """The front page's row of the plant family: choosing and held-out members."""
+    overs = {which: next(iter(load(artifact)["family"]["summary"].values()))["over_family"]
+             for which, artifact in FAMILY_STUDIES.items()}
+    choosing, held_out = overs["choosing"], overs["held-out"]
+    return (f"The chemostat's shipped settings on chemostats nobody tuned: "
+            f"{choosing['n_members']} choosing + {held_out['n_members']} held-out members "
+            f"x 3 data seeds",
+            f"{choosing['mean']:.3f} / {held_out['mean']:.3f} of each member's best constant "
+            f"input (worst member "
+            f"{min(choosing['worst_member_mean'], held_out['worst_member_mean']):.3f}, "
+            f"worst run {min(choosing['worst_run'], held_out['worst_run']):.3f}, "
+            f"{choosing['runs_below_0.95'] + held_out['runs_below_0.95']} runs below 0.95)",
+            "docs/studies/plant-family.md")
+
+
+def headline_table(pages: str = "docs/") -> str:
+    """The front page's table; ``pages``: the path from the document to the docs' pages."""
+    paper = {n: load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
+    wide = load("docs/results/configs/mlp_wide.json")
+    late = list(paper["paper_dof2"]["average"])[1]
+    steady = paper["paper_dof2"]["references"]["steady_opt"]
+    margin = load(FAST_SEED_STUDY)  # the shipped setting, as it now learns
+    variant = next(iter(margin["variants"].values()))
+    headline = margin["headline"]
+    over = variant["over_seeds"][headline]
+    of_perfect = [s["fraction_of_perfect_model"] for s in variant["seeds"]]
+    speed = [r["speedup_wall"] for r in load("benchmarks/baseline.json")["rows"]
+             if r["surrogate"].startswith("forest")]
+    latency = {r["mode"]: r for r in load("benchmarks/latency.json")["rows"]}["isolated"]
+    scale_bench = load("benchmarks/scale.json")
+    scale = max(scale_bench["rows"], key=lambda r: r["states"])
+    fraction = " / ".join(f"{paper[n]['fraction_of']['steady_opt'][late]:.3f}" for n in paper)
+    rows = [
+        ("Paper parity: the paper's forest + Torczon, its settings A / B",
+         f"mean y {window_label(late)} at {fraction} of the steady optimum {steady:.4f}",
+         "docs/results.md"),
+        ("The smooth path: an MLP ensemble, many vmapped starts + gradient",
+         f"{wide['fraction_of']['steady_opt'][late]:.3f} of the steady optimum with the "
+         f"paper's two knots", "docs/results.md"),
+        (f"Beyond the steady optimum (`configs/beyond_steady.toml`), "
+         f"{len(variant['seeds'])} data seeds ({variant['seeds'][0]['data_seed']}-"
+         f"{variant['seeds'][-1]['data_seed']}) x {margin['n_states']} initial states",
+         f"long-run mean y {window_label(headline)} {over['mean']:.4f} over the seeds (worst "
+         f"seed {over['worst']:.4f}, spread {over['spread']:.4f}); worst scenario "
+         f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / steady:.2f} x "
+         f"steady); {variant['n_collapsed']} collapsed; "
+         f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
+         f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
+        family_headline(),
+        *(peers.headline(plant) for plant in peers.PLANTS
+          if (ROOT / peers.PLANTS[plant][0]).exists()),
+        ("Speed-up over the paper's stack, same forest and decisions",
+         f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),
+        ("One decision, isolated worker (`LiveController`)",
+         f"{latency['p50_ms']:.2f} ms median, {latency['p99_ms']:.2f} ms p99",
+         "docs/benchmarks.md"),
+        ("Many scenarios in one batched, sharded run",
+         f"{scale['states']:,} closed loops ({scale['path']}) in "
+         f"{scale['cases']['after']['run_s']:,.0f} s ({scale_bench['machine'].split(',')[1].strip()})",
+         "docs/benchmarks.md"),
+    ]
+    lines = ["| result | measured | page |", "|---|---|---|"]
+    lines += [f"| {what} | {value} | [{Path(page).stem}]({pages}{page.removeprefix('docs/')}) |"
+              for what, value, page in rows]
+    return "\n".join(lines) + "\n\n(From the JSON artifacts each page names; `python -m reports`.)\n"
+
+
+
+SECTIONS = {
+    "headline": headline_table,
+    "headline-docs": lambda: headline_table(pages=""),
+}

@@ -1,0 +1,57 @@
+"""Honest and strong (docs/studies/honest-fit.md): a learned cost scored on held-out time and
+deployed as a fit on every row, beside the shipped setting."""
+
+from __future__ import annotations
+
+from jaxmpc.diagnostics import window_label
+from jaxmpc.report import distribution_table, per_seed_table
+from reports.artifacts import load, note
+from reports.beyond_steady import FAST_SEED_STUDY, comparable
+
+#: mlp_wide as shipped against deploy = "all_rows" with early stopping by time.
+MLP_WIDE_DEPLOY = "docs/results/mlp_wide_deploy_study.json"
+#: beyond_steady deployed on every row, each fit judged by check runs of its own.
+DEPLOY_JUDGED = "docs/results/beyond_steady_deploy_study.json"
+#: beyond_steady deployed on every row within the plant budget (judge_deployed = false).
+DEPLOY_WITHIN_BUDGET = "docs/results/beyond_steady_deploy_unjudged_study.json"
+#: The confirmation of deploy = "all_rows" within the plant budget on unchosen seeds.
+DEPLOY_CONFIRM = "docs/results/beyond_steady_deploy_confirm_study.json"
+
+
+def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
+    """Per data seed of the study at ``path``: the shipped setting's mean and worst state
+    (from the study at ``shipped_path``, the same states and windows) beside the deployed
+    variant's, with the scenarios below the steady optimum and the plant samples."""
+    new, old = load(path), load(shipped_path)
+    headline, steady = comparable([new, old], "deploy_beside_shipped")
+    (variant, runs), = new["variants"].items()
+    before = {s["data_seed"]: s for s in old["variants"][shipped_variant]["seeds"]}
+    lines = [f"| data seed | shipped: mean / worst {window_label(headline)} | below steady | "
+             f"{variant}: mean / worst | below steady | plant samples |",
+             "|---|---|---|---|---|---|"]
+    for seed in runs["seeds"]:
+        then = before[seed["data_seed"]]
+        cells = []
+        for run in (then, seed):
+            below = sum(v < steady for v in run["per_state"])
+            cells.append(f"{run['mean'][headline]:.4f} / {run['worst'][headline]:.4f} | "
+                         f"{below} of {len(run['per_state'])}")
+        lines.append(f"| {seed['data_seed']} | {cells[0]} | {cells[1]} | "
+                     f"{seed['plant_samples']:,} |")
+    return "\n".join(lines) + note(path, shipped_path, commands_of=(path,))
+
+
+def both_tables(path: str) -> str:
+    """A study's distribution and per-seed tables, one source line under both."""
+    summary = load(path)
+    return distribution_table(summary) + "\n\n" + per_seed_table(summary) + note(path)
+
+
+SECTIONS = {
+    "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
+                                                              "fast seed"),
+    "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped(
+        DEPLOY_WITHIN_BUDGET, FAST_SEED_STUDY, "fast seed"),
+    "honest-fit-confirm": lambda: both_tables(DEPLOY_CONFIRM),
+    "honest-fit-mlp-wide": lambda: both_tables(MLP_WIDE_DEPLOY),
+}

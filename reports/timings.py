@@ -1,0 +1,213 @@
+"""Where the time goes (docs/benchmarks.md, benchmarks/results.md): the side by side with the
+paper's stack, the profile, scale, latency, the defaults, a data seed, a study's workers and
+the forest's walk, each from its own artifact under benchmarks/."""
+
+from __future__ import annotations
+
+from reports.artifacts import load, measured, note
+
+
+def _num(value: float) -> str:
+    """Three significant digits, thousands separated: 0.317, 1.41, 862, 7,201."""
+    return f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}"
+
+
+def _median_range(values, scale=1.0) -> str:
+    values = sorted(v * scale for v in values)
+    mid = values[len(values) // 2] if len(values) % 2 else 0.5 * (
+        values[len(values) // 2 - 1] + values[len(values) // 2])
+    return f"{_num(mid)} ({_num(values[0])}–{_num(values[-1])})"
+
+
+def speed_baseline() -> str:
+    base = load("benchmarks/baseline.json")
+    lines = ["| setting | surrogate (both stacks) | stack | ms / decision, wall: median "
+             "(range) | ms / decision, process CPU | evals / decision | us / evaluation "
+             "(wall) | 9 x 400 decisions (s, from the median) | speed-up (medians) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for row in base["rows"]:
+        for stack in ("baseline", "jaxmpc"):
+            r = row[stack]
+            speed = f"**{row['speedup_wall']:,.0f}x**" if stack == "jaxmpc" else ""
+            lines.append(
+                f"| {row['setting']} | {row['surrogate']} | {r['label']} | "
+                f"{_median_range(r['wall_s_per_decision'], 1e3)} | "
+                f"{_median_range(r['cpu_s_per_decision'], 1e3)} | "
+                f"{r['evals_per_decision']:.0f} | "
+                f"{_median_range(r['wall_s_per_decision'], 1e6 / r['evals_per_decision'])} | "
+                f"{r['study_s_median']:,.1f} | {speed} |")
+    return ("\n".join(lines)
+            + f"\n\n{base['date']}, {base['machine']}; {base['rounds']} alternated rounds; "
+              f"load average {base['load_start'][0]:.2f} at the start, "
+              f"{base['load_end'][0]:.2f} at the end."
+            + note("benchmarks/baseline.json"))
+
+
+PROFILE_PARTS = ("surrogate evaluations", "plant", "search bookkeeping", "features",
+                 "diagnostics", "host transfers", "loop machinery")
+
+
+def speed_profile() -> str:
+    bench = load("benchmarks/profile.json")
+    names = {"kvaerno5": "before (Kvaerno5)", "auto": "after (`auto`: Tsit5)"}
+    lines = ["| path | variant | total (s) | " + " | ".join(PROFILE_PARTS) + " |",
+             "|---|---|---|" + "---|" * len(PROFILE_PARTS)]
+    for r in bench["rows"]:
+        parts = " | ".join(f"{r['parts_s'][p]:.2f} ({100 * r['parts_share'][p]:.0f} %)"
+                           for p in PROFILE_PARTS)
+        lines.append(f"| {r['path']} ({r['config']}) | {names.get(r['variant_name'], r['variant_name'])}"
+                     f" | {r['total_s']:.2f} | {parts} |")
+    first = bench["rows"][0]
+    return "\n".join(lines) + (
+        f"\n\n{first['states']} states x {first['samples']} samples ({first['decisions_per_state']}"
+        f" decisions each), one JAX device; seconds (share of the total). "
+        + measured(bench, "benchmarks/profile.json"))
+
+
+def speed_scale() -> str:
+    bench = load("benchmarks/scale.json")
+    lines = ["| path | states | before: Kvaerno5, 1 device, old walk (s) | after, old walk (s) "
+             "| after: `auto`, one device per core, new walk (s) | speed-up | of it, the walk "
+             "| compile, after (s) | mean y [6, 10], before / after | "
+             "largest change of a state's mean y |", "|---|---|---|---|---|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        after, before = r["cases"]["after"], r["cases"].get("before")
+        old_walk = r["cases"].get("old walk")
+        cells = [f"{r['path']} ({r['config']})", f"{r['states']:,}",
+                 f"{before['run_s']:.1f}" if before else "(not run)",
+                 (f"{old_walk['run_s']:.1f}" + ("" if r["walk_same_y"] else " (other y!)"))
+                 if old_walk else "",
+                 f"{after['run_s']:.1f} ({after['devices']} devices, {after['integrator']})",
+                 f"{r['speedup']:.2f}x" if before else "",
+                 f"{r['walk_speedup']:.2f}x" if old_walk else "", f"{after['compile_s']:.1f}",
+                 (f"{r['mean_y_late']['before']:.4f} / {r['mean_y_late']['after']:.4f}"
+                  if before else ""),
+                 f"{r['max_abs_change_mean_y_late']:.1e}" if before else ""]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + (
+        f"\n\n500 samples per state, chunks of {bench['rows'][0]['chunk']} scenarios, the same "
+        f"fitted controller, states, warm-ups and keys in every column; the walk matters on "
+        f"the forest path only (its old-walk case has the after plant and devices). "
+        + measured(bench, "benchmarks/scale.json"))
+
+
+def speed_latency() -> str:
+    bench = load("benchmarks/latency.json")
+    lines = ["| mode | pinned | p50 (ms) | p95 (ms) | p99 (ms) | decisions |",
+             "|---|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        lines.append(f"| {r['mode']} | {r['pinned']} | {r['p50_ms']:.3f} | {r['p95_ms']:.3f} | "
+                     f"{r['p99_ms']:.3f} | {r['n']:,} |")
+    return "\n".join(lines) + (
+        f"\n\nSetting {bench['setting']}, {bench['evals_per_decision']} evaluations per "
+        f"decision; one `LiveController` call per decision on windows of the learning record; "
+        f"the modes alternate in {bench['rounds']} rounds. "
+        + measured(bench, "benchmarks/latency.json"))
+
+
+def speed_defaults() -> str:
+    bench = load("benchmarks/defaults.json")
+    lines = ["| defaults | closed loop (s), each round | compile (s) | whole `jaxmpc run` (s) | "
+             "average mean y [6, 10] | rounds reproduce |", "|---|---|---|---|---|---|"]
+    labels = {"old": "old: one JAX device, one program over the batch",
+              "new": "new: one device per core, waves of one shape"}
+    for side in ("old", "new"):
+        r = bench[side]
+        lines.append(f"| {labels[side]} | {', '.join(f'{v:.1f}' for v in r['closed_loop_s'])} | "
+                     f"{', '.join(f'{v:.1f}' for v in r['compile_s'])} | "
+                     f"{', '.join(f'{v:.0f}' for v in r['process_s'])} | "
+                     f"{r['average_mean_y_6_10']:.5f} | {'yes' if r['rounds_reproduce'] else 'no'} |")
+    return "\n".join(lines) + (
+        f"\n\n`mlp_dof2` as shipped with {bench['states']:,} random initial states, each run "
+        f"a fresh process, old and new alternated in {bench['rounds']} rounds: the closed loop "
+        f"is {bench['speedup_closed_loop_median']:.2f}x faster (medians). The old and new "
+        f"runs differ in {bench['states_changed']:,} of the states, by at most "
+        f"{bench['largest_change_of_a_state_mean_y_6_10']:.3f} in a state's mean y. "
+        + measured(bench, "benchmarks/defaults.json"))
+
+
+def speed_seed() -> str:
+    bench = load("benchmarks/seed.json")
+    names = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s", "final_closed_loop_s",
+             "whole_process_s"]
+    lines = ["| side | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
+                                    for n in names) + " | seed's mean y [10, 30] |",
+             "|---" * (len(names) + 2) + "|"]
+    changes = ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())
+    labels = {side: f"{side}: the code and `{bench['config']}` of "
+                    f"`{bench.get(side + '_commit', 'unknown')[:8]}`"
+              for side in ("before", "after")}
+    if changes:
+        labels["after"] += ", " + changes
+    rounds = len(bench["before"]["phases"])
+
+    def cell(phases, name):  # the median over the rounds, with the range when several
+        values = [p[name] for p in phases]
+        return f"{values[0]:.0f}" if rounds == 1 else _median_range(values)
+
+    for side in ("before", "after"):
+        lines.append(f"| {labels[side]} | "
+                     + " | ".join(cell(bench[side]["phases"], n) for n in names)
+                     + f" | {bench[side]['figures']['mean']:.4f} |")
+    return "\n".join(lines) + (
+        f"\n\nOne data seed ({bench['seed']}) of `{bench['config']}`: 29 states x 30 time "
+        f"units, 7 guarded rounds; each side a fresh process, alternated, {rounds} round(s) "
+        f"(medians, ranges in brackets; the figures are the same in every round). "
+        f"{bench['speedup_median']:.2f}x faster; the largest change of a state's long-run "
+        f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
+        f"{bench['change_of_the_seed_mean']:+.4f}. "
+        + measured(bench, "benchmarks/seed.json"))
+
+
+def speed_study_workers() -> str:
+    bench = load("benchmarks/study_workers.json")
+    lines = ["| workers | study wall time (s) | per run (s) |", "|---|---|---|"]
+    for workers, wall in bench["wall_s"].items():
+        lines.append(f"| {workers} | {wall:.0f} | {bench['seconds_per_run'][workers]:.0f} |")
+    against = bench.get("against_before")
+    text = (f"\n\nA {len(bench['seeds'])}-seed study of `{bench['config']}` (data seeds "
+            f"{bench['seeds']}, {bench['runs']} runs) on local Dask worker processes, from an "
+            f"empty folder each time. The per-seed figures are "
+            f"{'bit for bit equal' if bench['bit_for_bit_equal'] else 'NOT equal'} between "
+            f"the worker counts.")
+    if against:
+        over = against["over_seeds"]
+        text += (f" Against the same seeds of `{bench['before_artifact']}` (the setting "
+                 f"before): mean over the seeds {over['before_mean']:.4f} -> "
+                 f"{over['after_mean']:.4f}, worst seed {over['before_worst_seed']:.4f} -> "
+                 f"{over['after_worst_seed']:.4f}; the largest change of one seed's mean is "
+                 f"{over['largest_seed_mean_change']:.4f}.")
+    return "\n".join(lines) + text + " " + measured(bench, "benchmarks/study_workers.json")
+
+
+def speed_walk() -> str:
+    bench = load("benchmarks/walk.json")
+    lines = ["| forest walk | one decision (ms), median [range] | batched, per row (us) | "
+             "ns per node visit | levels walked per row | closed loop, "
+             f"{bench['closed_loop_states']} states x 500 samples (s) | same leaves |",
+             "|---|---|---|---|---|---|---|"]
+    for r in bench["rows"]:
+        d, b, c = r["decision_ms"], r["batch_per_row_us"], r["closed_loop_s"]
+        lines.append(f"| {r['walk']} | {d['median']:.3f} [{d['min']:.3f}, {d['max']:.3f}] | "
+                     f"{b['median']:.2f} | {r['ns_per_node_visit']:.2f} | "
+                     f"{r['levels_walked_per_row']} | {c['median']:.2f} [{c['min']:.2f}, "
+                     f"{c['max']:.2f}] | {'yes' if r['same_as_node_indexed'] else 'no'} |")
+    return "\n".join(lines) + (
+        f"\n\nSetting {bench['setting']}; {bench['decisions']} decisions and a batch of "
+        f"{bench['batch_rows']} decision rows per walk and round, the walks alternated in "
+        f"{bench['rounds']} rounds, the process pinned to core {bench['pinned_core']}; a row's "
+        f"own path is {bench['mean_path_levels']:.1f} levels on average. "
+        + measured(bench, "benchmarks/walk.json"))
+
+
+
+SECTIONS = {
+    "speed-baseline": speed_baseline,
+    "speed-profile": speed_profile,
+    "speed-scale": speed_scale,
+    "speed-latency": speed_latency,
+    "speed-defaults": speed_defaults,
+    "speed-seed": speed_seed,
+    "speed-study-workers": speed_study_workers,
+    "speed-walk": speed_walk,
+}
