@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 
 #: Field metadata of a float setting for which ``inf`` means "off" (a threshold): the config
@@ -113,3 +117,111 @@ def path_name(name: str, what: str = "name") -> str:
         raise ValueError(f"{what} must be a plain folder name (no '/', no leading '.'); "
                          f"got {name!r}")
     return name
+
+
+# ---------------------------------------------------------------------------------------------
+# Constraints of settings, declared once in field metadata: the config reference shows their
+# text, and check_settings (from the dataclass's __post_init__) checks them.
+
+@dataclasses.dataclass(frozen=True)
+class Constraint:
+    """A setting's constraint: ``text`` as the config reference shows it, and ``check(value,
+    name, settings)``, which raises a ``ValueError`` naming the field (``settings``: the
+    dataclass, for a constraint relative to another field). ``check = None``: the setting is
+    checked where it is used, and ``text`` says it (a plant reference, when it is built)."""
+
+    text: str
+    check: Callable[[Any, str, Any], None] | None = None  # None: checked where it is used
+
+
+def setting(default: Any, constraint: Constraint, metadata: dict | None = None):
+    """A dataclass field with ``default`` and ``constraint`` in its metadata."""
+    return dataclasses.field(default=default,
+                             metadata={**(metadata or {}), "constraint": constraint})
+
+
+def constraint_of(field: dataclasses.Field) -> Constraint | None:
+    """The constraint a field declares, if any."""
+    return field.metadata.get("constraint")
+
+
+def check_settings(settings) -> None:
+    """Check every constrained field of the dataclass instance ``settings``, in field order
+    (the first failure is the error)."""
+    for field in dataclasses.fields(settings):
+        declared = constraint_of(field)
+        if declared is not None and declared.check is not None:
+            declared.check(getattr(settings, field.name), field.name, settings)
+
+
+def at_least(minimum: int, cap: int | None = None) -> Constraint:
+    """An integer ``>= minimum`` (and ``<= cap``, a size cap, when given)."""
+    def check(value, name, _):
+        if cap is None:
+            positive_int(value, name, minimum)
+        else:
+            capped_int(value, name, cap, minimum)
+    return Constraint(f">= {minimum}", check)
+
+
+def at_least_field(other: str) -> Constraint:
+    """An integer ``>= minimum`` and ``>=`` the field ``other``."""
+    def check(value, name, settings):
+        positive_int(value, name)
+        if value < getattr(settings, other):
+            raise ValueError(f"{name} ({value}) must be >= {other} ({getattr(settings, other)})")
+    return Constraint(f">= {other}", check)
+
+
+def interval(lo: float, hi: float, closed: str = "[]") -> Constraint:
+    """A number in the interval from ``lo`` to ``hi``, ``closed`` saying which ends belong
+    (``"[]"``, ``"()"``, ``"[)"``, ``"(]"``)."""
+    text = f"in {closed[0]}{lo:g}, {hi:g}{closed[1]}"
+
+    def check(value, name, _):
+        ok = (isinstance(value, (int, float, np.number)) and not isinstance(value, bool)
+              and (lo <= value if closed[0] == "[" else lo < value)
+              and (value <= hi if closed[1] == "]" else value < hi))
+        if not ok:
+            raise ValueError(f"{name} must be {text}; got {value!r}")
+    return Constraint(text, check)
+
+
+def one_of(choices, text: str) -> Constraint:
+    """A name among ``choices`` (a mapping or a collection, read at check time)."""
+    def check(value, name, _):
+        if value not in choices:
+            shown = sorted(choices) if isinstance(choices, dict) else list(choices)
+            raise ValueError(f"{name} must be one of {shown}; got {value!r}")
+    return Constraint(text, check)
+
+
+def optional(inner: Constraint) -> Constraint:
+    """``None``, or a value ``inner`` accepts."""
+    def check(value, name, settings):
+        if value is not None:
+            inner.check(value, name, settings)
+    return Constraint(inner.text, check)
+
+
+def each(inner: Constraint, text: str | None = None) -> Constraint:
+    """A list whose every item ``inner`` accepts (named ``name[i]``)."""
+    def check(values, name, settings):
+        for i, value in enumerate(values):
+            inner.check(value, f"{name}[{i}]", settings)
+    return Constraint(text or f"each {inner.text}", check)
+
+
+def described(text: str, check: Callable[[Any, str, Any], None]) -> Constraint:
+    """A constraint of its own: ``text`` and a ``check(value, name, settings)``."""
+    return Constraint(text, check)
+
+
+#: A finite number > 0.
+POSITIVE = Constraint("> 0", lambda value, name, _: positive_number(value, name))
+#: A finite number >= 0.
+NON_NEGATIVE = Constraint(">= 0", lambda value, name, _: non_negative_number(value, name))
+#: A duration: a finite number > 0.
+FINITE_POSITIVE = Constraint("finite, > 0", lambda value, name, _: finite_positive(value, name))
+#: A seed or a count that may be zero: an integer >= 0.
+SEED = at_least(0)

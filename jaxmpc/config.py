@@ -260,40 +260,6 @@ def config_from_dict(data: dict, base_dir: str | Path = ".",
                             files=tuple(map(str, files)), **built)
 
 
-#: Config format 1 (the tables recorded by study format 1, before ``[iterate.check]`` and
-#: ``[learning] split``): its ``[iterate]`` keys of the check runs -> their ``[iterate.check]``
-#: keys.
-_FORMAT_1_CHECK_KEYS = {"check_states": "n_states", "check_seed": "seed",
-                        "check_t_final": "t_final", "candidates": "candidates",
-                        "pool_dropped_windows": "pool_dropped_windows",
-                        "learn_from_checks": "learn_from_checks"}
-
-
-def upgrade_recorded(data: dict) -> dict:
-    """A config table recorded in format 1 (runs and studies before ``[iterate.check]``), in
-    today's keys, describing what ran: ``[iterate] keep_if_not_worse = true`` and its
-    ``check_*`` keys become the table ``[iterate.check]`` (dropped with
-    ``keep_if_not_worse = false``, when they did nothing), the same in the study's dotted
-    variant overrides, and ``[learning] split = "shuffled_windows"`` (format 1's only
-    split) unless set."""
-    data = copy.deepcopy(data)
-    iterate = data.get("iterate", {})
-    legacy = {k: iterate.pop(k) for k in list(iterate) if k in _FORMAT_1_CHECK_KEYS}
-    if iterate.pop("keep_if_not_worse", False):
-        iterate["check"] = {_FORMAT_1_CHECK_KEYS[k]: v for k, v in legacy.items()}
-    data.setdefault("learning", {}).setdefault("split", "shuffled_windows")
-    for name, overrides in data.get("study", {}).get("variants", {}).items():
-        upgraded = {}
-        for parameter, value in overrides.items():
-            section, _, key = parameter.partition(".")
-            if section == "iterate" and key in _FORMAT_1_CHECK_KEYS:
-                upgraded[f"iterate.check.{_FORMAT_1_CHECK_KEYS[key]}"] = value
-            elif parameter != "iterate.keep_if_not_worse":
-                upgraded[parameter] = value
-        data["study"]["variants"][name] = upgraded
-    return data
-
-
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML config file, or a built-in setting by name
     (:func:`~jaxmpc.config_files.builtin_settings`), with its ``base`` chain

@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import INFINITE_OK
+from jaxmpc._checks import INFINITE_OK, check_settings, interval, setting
 
 
 class Consistency(NamedTuple):
@@ -60,29 +60,22 @@ class ConsistencySettings:
     Attributes:
         consistency_threshold: shrink the search while the averaged gap between realised and
             predicted horizon cost exceeds this (cost units; ``inf``: off).
-        consistency_shrink: radius factor per sample over the threshold, in (0, 1).
-        consistency_min_radius: smallest radius, in box widths, in (0, 1].
-        consistency_smoothing: weight of the newest gap in the average, in (0, 1].
+        consistency_shrink: radius factor per sample over the threshold.
+        consistency_min_radius: smallest radius, in box widths.
+        consistency_smoothing: weight of the newest gap in the average.
     """
 
     consistency_threshold: float = dataclasses.field(default=float("inf"),
                                                      metadata=INFINITE_OK)
-    consistency_shrink: float = 0.5
-    consistency_min_radius: float = 0.05
-    consistency_smoothing: float = 0.1
+    consistency_shrink: float = setting(0.5, interval(0, 1, "()"))
+    consistency_min_radius: float = setting(0.05, interval(0, 1, "(]"))
+    consistency_smoothing: float = setting(0.1, interval(0, 1, "(]"))
 
     def __post_init__(self):
         if np.isnan(self.consistency_threshold):
             raise ValueError(f"consistency_threshold must be a number or inf; got "
                              f"{self.consistency_threshold!r}")
-        for name, value, closed_top in (("consistency_shrink", self.consistency_shrink, False),
-                                        ("consistency_min_radius", self.consistency_min_radius,
-                                         True),
-                                        ("consistency_smoothing", self.consistency_smoothing,
-                                         True)):
-            if not (0.0 < value < 1.0 or (closed_top and value == 1.0)):
-                raise ValueError(f"{name} must be in (0, 1{']' if closed_top else ')'}; "
-                                 f"got {value!r}")
+        check_settings(self)
 
     def consistency(self) -> Consistency:
         """The traced numbers."""

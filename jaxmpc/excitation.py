@@ -12,7 +12,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_box, positive_int
+from jaxmpc._checks import (
+    SEED,
+    as_box,
+    at_least,
+    at_least_field,
+    check_settings,
+    described,
+    interval,
+    one_of,
+    positive_int,
+    setting,
+)
 
 
 def random_piecewise_constant(
@@ -145,6 +156,13 @@ SIGNALS = {
 MAX_SAMPLES = 10**8
 
 
+def _record_length(n_samples, name, _) -> None:
+    positive_int(n_samples, name)
+    if n_samples > MAX_SAMPLES:
+        raise ValueError(f"{name} = {n_samples} is more than {MAX_SAMPLES:,} samples "
+                         f"(the record and its windows would not fit in memory)")
+
+
 @dataclasses.dataclass(frozen=True)
 class Excitation:
     """The open-loop learning experiment (``[excitation]``).
@@ -153,50 +171,32 @@ class Excitation:
         kind: ``"segments"`` (the paper's: random piecewise-constant values over the whole
             box, segments of ``min_duration..max_duration`` samples) or ``"pulses"`` (gaps of
             ``min_duration..max_duration`` samples alternating with pulses of
-            ``pulse_min_width..pulse_max_width``). Constraint: a name in :data:`SIGNALS`.
-        n_samples: length of the record, in samples. Constraint: >= 2N + 1.
-        min_duration: shortest segment (or gap), in samples. Constraint: >= 1.
-        max_duration: longest segment (or gap), in samples. Constraint: >= min_duration.
+            ``pulse_min_width..pulse_max_width``).
+        n_samples: length of the record, in samples.
+        min_duration: shortest segment (or gap), in samples.
+        max_duration: longest segment (or gap), in samples.
         bound_probability: share of levels at a bound of the box (0 keeps the paper's
-            signal bit for bit). Constraint: in [0, 1].
-        pulse_min_width: shortest pulse of ``kind = "pulses"``, in samples. Constraint: >= 1.
-        pulse_max_width: longest pulse, in samples. Constraint: >= pulse_min_width.
-        seed: the signal's random key. Constraint: >= 0.
+            signal bit for bit).
+        pulse_min_width: shortest pulse of ``kind = "pulses"``, in samples.
+        pulse_max_width: longest pulse, in samples.
+        seed: the signal's random key.
         x0: the plant's state when the record starts; empty: the plant spec's
             ``excitation_x0``.
     """
 
-    kind: str = "segments"
-    n_samples: int = 50_000
-    min_duration: int = 1
-    max_duration: int = 100
-    bound_probability: float = 0.0
-    pulse_min_width: int = 5
-    pulse_max_width: int = 30
-    seed: int = 0
+    kind: str = setting("segments", one_of(SIGNALS, "a name in :data:`SIGNALS`"))
+    # The horizon's part of the bound (>= 2N + 1) is checked with the features.
+    n_samples: int = setting(50_000, described(">= 2N + 1", _record_length))
+    min_duration: int = setting(1, at_least(1))
+    max_duration: int = setting(100, at_least_field("min_duration"))
+    bound_probability: float = setting(0.0, interval(0, 1))
+    pulse_min_width: int = setting(5, at_least(1))
+    pulse_max_width: int = setting(30, at_least_field("pulse_min_width"))
+    seed: int = setting(0, SEED)
     x0: tuple[float, ...] = ()
 
     def __post_init__(self):
-        if self.kind not in SIGNALS:
-            raise ValueError(f"kind must be one of {sorted(SIGNALS)}; got {self.kind!r}")
-        positive_int(self.n_samples, "n_samples")
-        if self.n_samples > MAX_SAMPLES:
-            raise ValueError(f"n_samples = {self.n_samples} is more than {MAX_SAMPLES:,} samples "
-                             f"(the record and its windows would not fit in memory)")
-        positive_int(self.min_duration, "min_duration")
-        positive_int(self.max_duration, "max_duration")
-        if self.max_duration < self.min_duration:
-            raise ValueError(f"max_duration ({self.max_duration}) must be >= min_duration "
-                             f"({self.min_duration})")
-        if not 0.0 <= self.bound_probability <= 1.0:
-            raise ValueError(f"bound_probability must be in [0, 1]; "
-                             f"got {self.bound_probability!r}")
-        positive_int(self.pulse_min_width, "pulse_min_width")
-        positive_int(self.pulse_max_width, "pulse_max_width")
-        if self.pulse_max_width < self.pulse_min_width:
-            raise ValueError(f"pulse_max_width ({self.pulse_max_width}) must be >= "
-                             f"pulse_min_width ({self.pulse_min_width})")
-        positive_int(self.seed, "seed", minimum=0)
+        check_settings(self)
 
     def signal(self, u_lo, u_hi):
         """The input record ``u: (n_samples, n_u)`` over the box ``[u_lo, u_hi]``."""

@@ -26,12 +26,13 @@ from jaxmpc.pipeline import (
 )
 from jaxmpc.records import run_metrics, write_run
 from jaxmpc.report import sweep_table
+from jaxmpc.results import RunMetrics
 
 
 def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
                    progress: bool = True, plots: bool = True, data: LearningData | None = None,
                    fitted: FittedSurrogate | None = None, force: bool = False,
-                   trained: Trained | None = None) -> dict:
+                   trained: Trained | None = None) -> RunMetrics:
     """Run the whole pipeline for ``config`` (:func:`~jaxmpc.pipeline.train`, then
     :func:`~jaxmpc.pipeline.evaluate` on ``[closed_loop]``) and write ``metrics.json``,
     ``closed_loop.npz``, ``controller.npz`` (the trained controller, for
@@ -40,8 +41,8 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
     learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings.
     ``force``: replace an ``out_dir`` that already holds files (otherwise a ``ValueError``,
     before any work). ``trained``: the controller already trained from this config (a
-    sweep's), evaluated and written as it is, its phase timings recorded. Returns the
-    metrics dict."""
+    sweep's), evaluated and written as it is, its phase timings recorded. Returns the run's
+    :class:`~jaxmpc.results.RunMetrics`."""
     inputs = (config.config if isinstance(config, Setup) else config).input_files()
     out = check_output_folder(out_dir, inputs, replace=force)  # before any work
     setup = config if isinstance(config, Setup) else prepare(config)
@@ -59,7 +60,8 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
         return _evaluate_and_write(trained, out, plots, log, progress)
 
 
-def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress: bool) -> dict:
+def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log,
+                        progress: bool) -> RunMetrics:
     config, data, fitted = trained.setup.config, trained.data, trained.fitted
     split = data.split
     gaps = split.n_rows - split.train.size - split.test.size
@@ -86,7 +88,7 @@ def _evaluate_and_write(trained: Trained, out: Path, plots: bool, log, progress:
     return metrics
 
 
-def headline_lines(metrics: dict) -> list[str]:
+def headline_lines(metrics: RunMetrics) -> list[str]:
     """What a run measured, in words, one line per report window, the last one the longest
     run: the scenarios' average (of the output, or of the cost's value) over the window,
     against each reference value of the plant spec."""
@@ -106,7 +108,7 @@ DATA_SECTIONS = ("plant", "cost", "excitation", "features", "learning")
 
 
 def run_sweep(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
-              plots: bool = True, force: bool = False) -> list[dict]:
+              plots: bool = True, force: bool = False) -> list[RunMetrics]:
     """Run ``config`` once per value of its ``[sweep]`` (each a batched closed loop in
     ``out_dir/<name>_<key>=<value>/``), reusing the learning data and the fitted surrogate
     where the swept parameter does not change them; write ``sweep.json`` and ``sweep.md``.

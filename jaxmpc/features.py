@@ -22,7 +22,15 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-from jaxmpc._checks import MAX_RUN_SAMPLES, capped_int, positive_int
+from jaxmpc._checks import (
+    MAX_RUN_SAMPLES,
+    at_least,
+    capped_int,
+    check_settings,
+    described,
+    positive_int,
+    setting,
+)
 
 
 def check_moment_settings(horizon: int, n_moments: int, smoothing: int,
@@ -106,25 +114,28 @@ class MomentFeatures:
     Attributes:
         horizon: ``N``, the window length in samples (static): the past window, the
             future horizon of the learned cost and of the controller's profile.
-            Constraint: >= 1 and <= 1,000,000.
-        n_moments: ``m``, moments per (sub-)window. Constraint: >= 1, and a (sub-)window of
-            ``N / S`` samples keeps at least ``m`` after the smoothing.
-        smoothing: moving-average width before differencing (1 = none). Constraint: >= 1.
-        n_subwindows: ``S``, equal sub-windows the moments are taken on. Constraint: >= 1,
-            divides ``N``.
+        n_moments: ``m``, moments per (sub-)window.
+        smoothing: moving-average width before differencing (1 = none).
+        n_subwindows: ``S``, equal sub-windows the moments are taken on.
 
     Raises:
         ValueError: see :func:`check_moment_settings`.
     """
 
-    horizon: int = 100
-    n_moments: int = 3
-    smoothing: int = 1
-    n_subwindows: int = 1
+    horizon: int = setting(100, described(
+        ">= 1 and <= 1,000,000",
+        lambda value, name, _: capped_int(value, name, MAX_RUN_SAMPLES, minimum=1)))
+    n_moments: int = setting(3, described(
+        ">= 1, and a (sub-)window of ``N / S`` samples keeps at least ``m`` after the smoothing",
+        lambda value, name, _: positive_int(value, "n_moments (m)")))
+    smoothing: int = setting(1, at_least(1))
+    # The relations of the four (S divides N; a sub-window keeps m samples) are checked last.
+    n_subwindows: int = setting(1, described(
+        ">= 1, divides ``N``", lambda value, name, settings: check_moment_settings(
+            settings.horizon, settings.n_moments, settings.smoothing, value)))
 
     def __post_init__(self):
-        capped_int(self.horizon, "horizon", MAX_RUN_SAMPLES, minimum=1)
-        check_moment_settings(self.horizon, self.n_moments, self.smoothing, self.n_subwindows)
+        check_settings(self)
 
     def __call__(self, s):
         """Features ``(n S m,)`` of one window ``s: (N, n)``."""

@@ -4,7 +4,7 @@ keeps a refit only when it does not do worse, and starts from the best of severa
 
 The check states are apart from the evaluation's states. They are held out from the
 learning set unless ``learn_from_checks``, which trains on them: the records then call them
-what they are, check states (:attr:`jaxmpc.iterate.RoundRecord.check_states_held_out`).
+what they are, check states (:attr:`jaxmpc.results.RoundRecord.check_states_held_out`).
 """
 
 from __future__ import annotations

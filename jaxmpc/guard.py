@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import INFINITE_OK
+from jaxmpc._checks import INFINITE_OK, described, setting
 from jaxmpc.consistency import Consistency, ConsistencySettings
 
 
@@ -59,6 +59,11 @@ class Guard(NamedTuple):
                      jnp.asarray(float(threshold)), jnp.asarray(fb), consistency)
 
 
+def _above_zero_or_off(value, name, _) -> None:
+    if not value > 0:  # inf: off
+        raise ValueError(f"{name} must be > 0; got {value!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class GuardSettings(ConsistencySettings):
     """The guard of an experiment (``[guard]``): a fallback input where the controller is
@@ -68,25 +73,22 @@ class GuardSettings(ConsistencySettings):
     Attributes:
         consistency_threshold: shrink the search while the averaged gap between realised and
             predicted horizon cost exceeds this (cost units; ``inf``: off).
-        consistency_shrink: radius factor per sample over the threshold. Constraint: in
-            (0, 1).
-        consistency_min_radius: smallest trust radius, in box widths. Constraint: in (0, 1].
-        consistency_smoothing: weight of the newest gap in the average. Constraint: in
-            (0, 1].
+        consistency_shrink: radius factor per sample over the threshold.
+        consistency_min_radius: smallest trust radius, in box widths.
+        consistency_smoothing: weight of the newest gap in the average.
         drift_threshold: how far outside the training data (in units of each feature's
             training range) a decision may be before the fallback is applied (``inf``: only
-            non-finite or failed decisions are overridden). Constraint: > 0.
+            non-finite or failed decisions are overridden).
         fallback: the input applied instead, ``(n_u,)`` inside the box; empty: the last
             trusted input.
     """
 
-    drift_threshold: float = dataclasses.field(default=float("inf"), metadata=INFINITE_OK)
+    drift_threshold: float = setting(float("inf"), described("> 0", _above_zero_or_off),
+                                     metadata=INFINITE_OK)
     fallback: tuple[float, ...] = ()
 
     def __post_init__(self):
-        super().__post_init__()
-        if not self.drift_threshold > 0:
-            raise ValueError(f"drift_threshold must be > 0; got {self.drift_threshold!r}")
+        super().__post_init__()  # every constrained field, the base's and these
         if not all(np.isfinite(v) for v in self.fallback):
             raise ValueError(f"fallback must be finite; got {self.fallback!r}")
 

@@ -4,7 +4,7 @@ the profiles its own optimiser picks, where an open-loop excitation rarely goes.
 
 With ``[iterate.check]`` (:class:`~jaxmpc.settings.CheckSettings`) every refit is judged by check
 runs on the plant and kept only when it does not do worse. Each round leaves a
-:class:`RoundRecord`. The test rows of every refit are the open-loop record's
+:class:`~jaxmpc.results.RoundRecord`. The test rows of every refit are the open-loop record's
 (:class:`~jaxmpc.learning_set.Split`): appended windows train, so no refit is scored on rows
 that it or its starting weights saw.
 """
@@ -18,6 +18,7 @@ import time
 import numpy as np
 
 from jaxmpc.diagnostics import window_means
+from jaxmpc.results import RoundRecord
 from jaxmpc.gate import CheckRun, checked_quality, deploy_fit, run_checks, select_candidate
 from jaxmpc.scenarios import run_closed_loop
 from jaxmpc.steps import (
@@ -29,52 +30,6 @@ from jaxmpc.steps import (
     concatenated,
     fit_surrogate,
 )
-
-
-@dataclasses.dataclass(frozen=True)
-class RoundRecord:
-    """What one round of iterative learning ran, added and decided (``round`` 0: the choice
-    among ``[iterate.check] candidates``, each ``{"seed", "check", "test_mae",
-    "plant_samples"}``). ``check_before`` / ``check_after``: the check runs' quality of the
-    kept fit and of the refit; ``check_failed``: the refit's check runs gave NaN (dropped).
-    ``check_states_held_out`` is false where the check runs' windows are trained on."""
-
-    round: int
-    kept: bool
-    plant_samples: int
-    test_mae: float | None = None
-    collection_mean_y: dict | None = None
-    windows_added: int = 0
-    check_windows_added: int = 0
-    windows_pooled: int = 0
-    closed_loop_s: float = 0.0
-    refit_s: float = 0.0
-    check_s: float = 0.0
-    check_before: float | None = None
-    check_after: float | None = None
-    check_failed: bool = False
-    check_states_held_out: bool | None = None
-    candidates: tuple = ()
-    chosen: int | None = None
-    deployed: str | None = None
-    check_scored: float | None = None
-    check_all_rows: float | None = None
-
-    def to_dict(self) -> dict:
-        return {**dataclasses.asdict(self), "candidates": [dict(c) for c in self.candidates]}
-
-    #: The names of records written before the check states were named for what they are.
-    LEGACY = {"held_out_before": "check_before", "held_out_after": "check_after"}
-
-    @classmethod
-    def from_dict(cls, record: dict) -> "RoundRecord":
-        """A record as written by :meth:`to_dict`, or by earlier versions (``held_out_*``)."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        values = {cls.LEGACY.get(k, k): v for k, v in record.items()}
-        values["candidates"] = tuple({("check" if k == "held_out" else k): v
-                                      for k, v in c.items()}
-                                     for c in values.get("candidates", ()))
-        return cls(**{k: v for k, v in values.items() if k in known})
 
 
 def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,

@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import positive_int, positive_number
+from jaxmpc._checks import POSITIVE, at_least, check_settings, positive_int, setting
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.learning_set import LearningSet
 from jaxmpc.planner import PlannedController, ProfilePlanner, make_planner
@@ -43,34 +43,29 @@ class NarxSettings:
     """``[controller.learned_dynamics]``: the NARX model and how it is fitted.
 
     Attributes:
-        y_lags: past outputs in the regressor (``y[k-p+1..k]``). Constraint: >= 1.
-        u_lags: inputs in the regressor, the current one included. Constraint: >= 1.
+        y_lags: past outputs in the regressor (``y[k-p+1..k]``).
+        u_lags: inputs in the regressor, the current one included.
         loss: ``"one_step"`` (differences only) or ``"multi_step"`` (then fine-tuned on the
             simulation error over ``rollout`` steps).
-        rollout: steps of the multi-step loss. Constraint: >= 2.
+        rollout: steps of the multi-step loss.
         rollout_epochs: passes of the multi-step fine-tuning over the training rows.
-            Constraint: >= 1.
-        rollout_learning_rate: Adam's step of the fine-tuning. Constraint: > 0.
+        rollout_learning_rate: Adam's step of the fine-tuning.
         mlp: the ensemble of each output channel (``[controller.learned_dynamics.mlp]``).
     """
 
-    y_lags: int = 4
-    u_lags: int = 4
+    y_lags: int = setting(4, at_least(1))
+    u_lags: int = setting(4, at_least(1))
     loss: str = "one_step"
-    rollout: int = 20
-    rollout_epochs: int = 20
-    rollout_learning_rate: float = 1e-3
+    rollout: int = setting(20, at_least(2))
+    rollout_epochs: int = setting(20, at_least(1))
+    rollout_learning_rate: float = setting(1e-3, POSITIVE)
     mlp: MLPTrainSettings = MLPTrainSettings(widths=(32, 32), max_epochs=100, patience=15,
                                              n_members=4, spread_weight=0.0)
 
     def __post_init__(self):
-        positive_int(self.y_lags, "y_lags")
-        positive_int(self.u_lags, "u_lags")
+        check_settings(self)
         if self.loss not in LOSSES:
             raise ValueError(f"loss must be one of {LOSSES}; got {self.loss!r}")
-        positive_int(self.rollout, "rollout", minimum=2)
-        positive_int(self.rollout_epochs, "rollout_epochs")
-        positive_number(self.rollout_learning_rate, "rollout_learning_rate")
         if not isinstance(self.mlp, MLPTrainSettings):
             raise ValueError(f"mlp must be MLPTrainSettings; got {self.mlp!r}")
 

@@ -21,7 +21,17 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import MAX_BLOCKS, as_signal, capped_int, positive_int
+from jaxmpc._checks import (
+    MAX_BLOCKS,
+    SEED,
+    as_signal,
+    at_least,
+    check_settings,
+    interval,
+    one_of,
+    positive_int,
+    setting,
+)
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.features import MomentFeatures, check_moment_settings, moment_features
 
@@ -165,39 +175,30 @@ class LearningSettings:
     """How the learning set is cut and split (``[learning]``).
 
     Attributes:
-        stride: a window every ``stride`` samples. Constraint: >= 1.
+        stride: a window every ``stride`` samples.
         test_fraction: share of the windows held out for the fit diagnostics (test MAE, R2).
-            Constraint: in (0, 1).
-        split_seed: seeds the draw of the test windows. Constraint: >= 0.
+        split_seed: seeds the draw of the test windows.
         split: ``"time_blocks"`` (contiguous test blocks with a gap of ``N`` samples to every
             training window, :func:`time_block_split`) or ``"shuffled_windows"`` (the paper's
             random permutation of overlapping windows, :func:`shuffled_window_split`, which
-            leaks: kept to reproduce the paper). Constraint: a name in ``SPLITS``.
-        n_blocks: blocks the record is cut into for ``"time_blocks"``. Constraint: >= 2.
+            leaks: kept to reproduce the paper).
+        n_blocks: blocks the record is cut into for ``"time_blocks"``.
         deploy: the fit the controller uses: ``"scored"`` (the fit on the training rows,
             whose test rows are scored) or ``"all_rows"`` (then refit on every row, the test
             blocks included, with the choices the held-out rows made, such as the MLP's
             epochs; under ``[iterate.check]`` kept only when its check runs do not lose to
-            the scored fit's). Constraint: one of these.
+            the scored fit's).
     """
 
-    stride: int = 1
-    test_fraction: float = 0.33
-    split_seed: int = 0
-    split: str = "time_blocks"
-    n_blocks: int = 6
-    deploy: str = "scored"
+    stride: int = setting(1, at_least(1))
+    test_fraction: float = setting(0.33, interval(0, 1, "()"))
+    split_seed: int = setting(0, SEED)
+    split: str = setting("time_blocks", one_of(SPLITS, "a name in ``SPLITS``"))
+    n_blocks: int = setting(6, at_least(2, cap=MAX_BLOCKS))
+    deploy: str = setting("scored", one_of(DEPLOYS, "one of these"))
 
     def __post_init__(self):
-        positive_int(self.stride, "stride")
-        if not 0.0 < self.test_fraction < 1.0:
-            raise ValueError(f"test_fraction must be in (0, 1); got {self.test_fraction!r}")
-        positive_int(self.split_seed, "split_seed", minimum=0)
-        if self.split not in SPLITS:
-            raise ValueError(f"split must be one of {sorted(SPLITS)}; got {self.split!r}")
-        capped_int(self.n_blocks, "n_blocks", MAX_BLOCKS, minimum=2)
-        if self.deploy not in DEPLOYS:
-            raise ValueError(f"deploy must be one of {DEPLOYS}; got {self.deploy!r}")
+        check_settings(self)
 
     def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
         """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""

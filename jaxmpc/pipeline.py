@@ -19,7 +19,8 @@ from jaxmpc.closed_loop import ClosedLoopResult
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.guard import Guard
-from jaxmpc.iterate import RoundRecord, iterate_learning, learn_surrogate
+from jaxmpc.iterate import iterate_learning, learn_surrogate
+from jaxmpc.results import RoundRecord
 from jaxmpc.scenarios import (
     ClosedLoopConfig,
     Scenarios,

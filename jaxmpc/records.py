@@ -16,10 +16,11 @@ from jaxmpc.closed_loop import failed_scenarios
 from jaxmpc.diagnostics import window_means
 from jaxmpc.persistence import atomic_folder, save_controller
 from jaxmpc.pipeline import Evaluation, Trained
+from jaxmpc.results import RunMetrics
 from jaxmpc.scenarios import window_values
 
 
-def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
+def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> RunMetrics:
     """The metrics of a run (``metrics.json``): per scenario and averaged over scenarios
     (failed ones left out), with fractions of every reference value the plant spec names,
     the fit's test scores, the data's size, the timings and the settings as resolved."""
@@ -65,7 +66,8 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
                if fitted.kind is not None else
                {"method": {"name": config.method.name,
                            **(dataclasses.asdict(method_settings) if method_settings is not None else {})}})
-    return {
+    # Through JSON, so that the record equals what metrics.json says.
+    return RunMetrics.from_json(json.loads(json.dumps({
         "name": config.name,
         "plant": setup.plant.name,
         "integrator": setup.plant.integrator,
@@ -102,13 +104,11 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> dict:
         "config": config.to_dict(),
         "code": code_version(),  # which code measured it (a study reuses a run only if same)
         # The settings as resolved (defaults filled in), beside the config as written.
-        # (through JSON, so that the returned dict equals what metrics.json says)
-        "settings": json.loads(json.dumps({
-            "controller": dataclasses.asdict(config.controller), **learned})),
+        "settings": {"controller": dataclasses.asdict(config.controller), **learned},
         # The search in words, as its solver counts it (what a report shows of it).
         "search": f"{config.controller.search.solver}, {config.controller.search.n_starts} "
                   f"start(s) x {config.controller.search.budget}",
-    }
+    })))
 
 
 def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
@@ -176,7 +176,7 @@ def save_trained(path: Path, trained: Trained) -> None:
                     base_dir=config.base_dir)
 
 
-def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict,
+def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: RunMetrics,
               plots: bool = True) -> None:
     """Write ``closed_loop.npz``, ``controller.npz`` (for :func:`jaxmpc.load_controller`),
     the figures, ``README.txt`` (what each file is) and, last, ``metrics.json`` into
@@ -190,4 +190,4 @@ def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: dict
         written = {p.name for p in folder.iterdir()} | {"metrics.json"}
         (folder / "README.txt").write_text(run_readme(metrics["name"], written))
         # Last: a folder with metrics.json in it is a complete run.
-        (folder / "metrics.json").write_text(json.dumps(metrics, indent=2))
+        (folder / "metrics.json").write_text(json.dumps(metrics.to_json(), indent=2))

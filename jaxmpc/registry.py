@@ -19,7 +19,14 @@ import sys
 from pathlib import Path
 from typing import Callable
 
-from jaxmpc._checks import INFINITE_OK
+from jaxmpc._checks import (
+    INFINITE_OK,
+    NON_NEGATIVE,
+    Constraint,
+    check_settings,
+    described,
+    setting,
+)
 from jaxmpc.costs import BUILTIN_COSTS, Cost, check_cost, with_output_bounds
 from jaxmpc.plant import PlantSpec
 from jaxmpc.plants import BUILTIN_PLANTS, PLANT_FAMILIES
@@ -97,15 +104,15 @@ class PlantRef:
     """``[plant]``: the plant, a built-in ``name`` or a user ``factory``, and its options.
 
     Attributes:
-        name: a registered plant (``cstr``, ``chemostat``; :data:`PLANTS`). Constraint:
-            exactly one of ``name`` and ``factory``.
+        name: a registered plant (``cstr``, ``chemostat``; :data:`PLANTS`).
         factory: ``"file.py:function"`` (relative to the config's folder) or
             ``"module:function"`` returning a :class:`~jaxmpc.plant.PlantSpec`. A factory
             string runs that code, as an import does: load configs you trust.
         options: keyword arguments of the factory (``integrator``, plant parameters).
     """
 
-    name: str = ""
+    # Checked when the plant is built (an unset reference means "the config's plant").
+    name: str = setting("", Constraint("exactly one of ``name`` and ``factory``"))
     factory: str = ""
     options: dict = dataclasses.field(default_factory=dict)
 
@@ -123,6 +130,18 @@ class PlantRef:
                             else where)
 
 
+def _output_bounds(hi, name, settings) -> None:
+    """The soft output bounds together (both fields: checked once, with ``output_hi``)."""
+    lo = settings.output_lo
+    if any(v == float("inf") for v in lo) or any(v == -float("inf") for v in hi):
+        raise ValueError(f"output_lo may not be +inf nor output_hi -inf (an infinite "
+                         f"bound is no bound on its side); got output_lo={list(lo)!r}, "
+                         f"output_hi={list(hi)!r}")
+    if lo and hi and (len(lo) != len(hi) or any(a > b for a, b in zip(lo, hi))):
+        raise ValueError(f"output_lo and output_hi must have one value per output with "
+                         f"lo <= hi; got {list(lo)!r}, {list(hi)!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class CostRef:
     """``[cost]``: the economic cost, a built-in ``name`` or a user ``factory``, and its
@@ -132,35 +151,29 @@ class CostRef:
     Attributes:
         name: a registered cost: ``economic`` (the default; options ``alpha``,
             ``output_index``) or ``tracking`` (``reference``, ``input_weight``,
-            ``input_reference``). Constraint: at most one of ``name`` and ``factory``.
+            ``input_reference``).
         factory: ``"file.py:function"`` or ``"module:function"`` returning a cost
             ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar`` (lower is better).
             It runs that code, as an import does.
         options: keyword arguments of the cost's factory.
         output_lo: soft lower bound per output (empty: none; ``-inf``: none on that
-            output). Constraint: one value per output, with ``output_hi``; not ``+inf``.
+            output).
         output_hi: soft upper bound per output (empty: none; ``inf``: none on that output).
-            Constraint: ``>= output_lo``; not ``-inf``.
-        bound_weight: weight of the squared bound violation added to the cost. Constraint:
-            >= 0.
+        bound_weight: weight of the squared bound violation added to the cost.
     """
 
-    name: str = ""
+    # Checked when the cost is built (no name and no factory: the economic cost).
+    name: str = setting("", Constraint("at most one of ``name`` and ``factory``"))
     factory: str = ""
     options: dict = dataclasses.field(default_factory=dict)
-    output_lo: tuple[float, ...] = dataclasses.field(default=(), metadata=INFINITE_OK)
-    output_hi: tuple[float, ...] = dataclasses.field(default=(), metadata=INFINITE_OK)
-    bound_weight: float = 100.0
+    output_lo: tuple[float, ...] = setting((), Constraint(
+        "one value per output, with ``output_hi``; not ``+inf``"), metadata=INFINITE_OK)
+    output_hi: tuple[float, ...] = setting((), described(
+        "``>= output_lo``; not ``-inf``", _output_bounds), metadata=INFINITE_OK)
+    bound_weight: float = setting(100.0, NON_NEGATIVE)
 
     def __post_init__(self):
-        lo, hi = self.output_lo, self.output_hi
-        if any(v == float("inf") for v in lo) or any(v == -float("inf") for v in hi):
-            raise ValueError(f"output_lo may not be +inf nor output_hi -inf (an infinite "
-                             f"bound is no bound on its side); got output_lo={list(lo)!r}, "
-                             f"output_hi={list(hi)!r}")
-        if lo and hi and (len(lo) != len(hi) or any(a > b for a, b in zip(lo, hi))):
-            raise ValueError(f"output_lo and output_hi must have one value per output with "
-                             f"lo <= hi; got {list(lo)!r}, {list(hi)!r}")
+        check_settings(self)
 
     def build(self, horizon: int, n_y: int, n_u: int,
               base_dir: str | Path | None = None) -> Cost:

@@ -20,10 +20,15 @@ import numpy as np
 from jaxmpc._checks import (
     MAX_CPU_DEVICES,
     MAX_SCENARIOS,
-    capped_int,
+    SEED,
+    at_least,
+    check_settings,
+    described,
+    each,
     finite_box,
     finite_positive,
-    positive_int,
+    optional,
+    setting,
 )
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
@@ -37,6 +42,13 @@ from jaxmpc.guard import Guard
 from jaxmpc.plant import check_rk4_stability
 
 
+def _windows(windows, name, _) -> None:
+    for window in windows:
+        if len(window) != 2 or not window[0] < window[1]:
+            raise ValueError(f"{name} must be [start, end] pairs with start < end; "
+                             f"got {window!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class ClosedLoopConfig:
     """Closed-loop scenarios (``[closed_loop]``): ``t_final`` time units from each initial
@@ -46,74 +58,60 @@ class ClosedLoopConfig:
     box ``[state_lo, state_hi]``, plus ``n_random_states`` uniform draws from that box.
 
     Attributes:
-        t_final: length of each closed loop, in time units. Constraint: finite, longer than
-            the horizon's warm-up.
+        t_final: length of each closed loop, in time units.
         seed: draws the warm-up input and the search keys (and the random states unless
-            ``state_seed``). Constraint: >= 0.
+            ``state_seed``).
         initial_states: listed initial states ``(S, n_x)``; empty: the plant spec's (when no
             grid or random states are asked for).
-        state_grid: points per state coordinate of a grid over the box. Constraint: one
-            count >= 1 per coordinate.
-        n_random_states: uniform draws from the box. Constraint: >= 0.
-        state_lo: the box's lower corner (empty: the plant spec's). Constraint: finite,
-            <= state_hi.
-        state_hi: the box's upper corner (empty: the plant spec's). Constraint: finite.
+        state_grid: points per state coordinate of a grid over the box.
+        n_random_states: uniform draws from the box.
+        state_lo: the box's lower corner (empty: the plant spec's).
+        state_hi: the box's upper corner (empty: the plant spec's).
         seeds: run every state once per seed (empty: ``seed`` alone).
         chunk_size: run the scenarios this many at a time (memory); 0: all at once.
-            Constraint: >= 0.
         windows: the ``[start, end]`` time windows the report averages over (empty: the
-            spec's, else the second half of the run). Constraint: start < end.
+            spec's, else the second half of the run).
         state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
-            its states while the run's seeds change. Constraint: >= 0.
+            its states while the run's seeds change.
         cpu_devices: JAX CPU devices the scenarios are dealt to (0: one per core;
             :func:`jaxmpc.closed_loop.use_cpu_cores`), set by ``jaxmpc run`` and ``jaxmpc
             study`` before the process's first JAX computation (a library caller does it the
-            same way). The decisions do not depend on it. Constraint: >= 0.
+            same way). The decisions do not depend on it.
         device_batch: scenarios per wave, the shape each device computes at a time (0: the
             scenarios split in one wave per CPU core,
             :func:`jaxmpc.closed_loop.default_device_batch`). The decisions depend on it,
-            not on ``cpu_devices`` or ``chunk_size``. Constraint: >= 0.
+            not on ``cpu_devices`` or ``chunk_size``.
     """
 
-    t_final: float = 10.0
-    seed: int = 1
+    # The warm-up part of t_final's constraint is checked with the horizon (closed_loop_checks).
+    t_final: float = setting(10.0, described(
+        "finite, longer than the horizon's warm-up",
+        lambda value, name, _: finite_positive(value, name)))
+    seed: int = setting(1, SEED)
     initial_states: tuple[tuple[float, ...], ...] = ()
-    state_grid: tuple[int, ...] = ()
-    n_random_states: int = 0
-    state_lo: tuple[float, ...] = ()
-    state_hi: tuple[float, ...] = ()
-    seeds: tuple[int, ...] = ()
-    chunk_size: int = 0
-    windows: tuple[tuple[float, ...], ...] = ()
-    state_seed: int | None = None
-    cpu_devices: int = 0
-    device_batch: int = 0
+    state_grid: tuple[int, ...] = setting((), each(at_least(1, cap=MAX_SCENARIOS),
+                                                   "one count >= 1 per coordinate"))
+    n_random_states: int = setting(0, at_least(0, cap=MAX_SCENARIOS))
+    # The box's order (lo <= hi) is checked with the plant's coordinates (scenario_states).
+    state_lo: tuple[float, ...] = setting((), described(
+        "finite, <= state_hi", lambda value, name, _: finite_box(value, name)))
+    state_hi: tuple[float, ...] = setting((), described(
+        "finite", lambda value, name, _: finite_box(value, name)))
+    seeds: tuple[int, ...] = setting((), each(SEED))
+    chunk_size: int = setting(0, SEED)
+    windows: tuple[tuple[float, ...], ...] = setting((), described("start < end", _windows))
+    state_seed: int | None = setting(None, optional(SEED))
+    cpu_devices: int = setting(0, at_least(0, cap=MAX_CPU_DEVICES))
+    device_batch: int = setting(0, SEED)
 
     def __post_init__(self):
-        finite_positive(self.t_final, "t_final")
-        positive_int(self.seed, "seed", minimum=0)
-        for i, seed in enumerate(self.seeds):
-            positive_int(seed, f"seeds[{i}]", minimum=0)
-        finite_box(self.state_lo, "state_lo")
-        finite_box(self.state_hi, "state_hi")
-        capped_int(self.cpu_devices, "cpu_devices", MAX_CPU_DEVICES)
-        positive_int(self.device_batch, "device_batch", minimum=0)
-        capped_int(self.n_random_states, "n_random_states", MAX_SCENARIOS)
-        if self.state_seed is not None:
-            positive_int(self.state_seed, "state_seed", minimum=0)
-        positive_int(self.chunk_size, "chunk_size", minimum=0)
-        for i, n in enumerate(self.state_grid):
-            capped_int(n, f"state_grid[{i}]", MAX_SCENARIOS, minimum=1)
+        check_settings(self)
         n_states = (len(self.initial_states) + math.prod(self.state_grid or (0,))
                     + self.n_random_states)
         if n_states * len(self.scenario_seeds()) > MAX_SCENARIOS:
             raise ValueError(f"{n_states:,} initial states x {len(self.scenario_seeds())} "
                              f"seed(s) is more than the cap of {MAX_SCENARIOS:,} scenarios "
                              f"(initial_states, state_grid, n_random_states, seeds)")
-        for window in self.windows:
-            if len(window) != 2 or not window[0] < window[1]:
-                raise ValueError(f"windows must be [start, end] pairs with start < end; "
-                                 f"got {window!r}")
 
     def scenario_states(self, spec) -> np.ndarray:
         """All initial states ``(S, n_x)`` for the plant ``spec``: the listed ones (or the

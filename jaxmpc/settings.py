@@ -11,7 +11,18 @@ import dataclasses
 import json
 import typing
 
-from jaxmpc._checks import finite_box, finite_positive, positive_int
+from jaxmpc._checks import (
+    FINITE_POSITIVE,
+    SEED,
+    Constraint,
+    at_least,
+    check_settings,
+    described,
+    finite_box,
+    interval,
+    positive_int,
+    setting,
+)
 from jaxmpc.scenarios import ClosedLoopConfig
 
 
@@ -25,12 +36,11 @@ class CheckSettings:
 
     Attributes:
         n_states: check runs per judged fit, from random states in ``[iterate]``'s box.
-            Constraint: >= 1.
-        seed: seeds the check runs' states and keys. Constraint: >= 0.
-        t_final: length of each check run, in time units. Constraint: finite, > 0.
+        seed: seeds the check runs' states and keys.
+        t_final: length of each check run, in time units.
         candidates: fit this many surrogates on the open-loop set (seeds ``seed + 1000 j``
             of the surrogate's own) and start from the one whose check runs are best (1: the
-            config's one fit). Constraint: >= 1; > 1 needs a surrogate with a ``seed``.
+            config's one fit).
         pool_dropped_windows: a dropped round drops its fit but not its windows: they stay in
             the pool that later refits learn from.
         learn_from_checks: every fit's check runs (already paid for) are windows of the
@@ -43,19 +53,19 @@ class CheckSettings:
             fit, as the scored fit would be (no more samples).
     """
 
-    n_states: int = 9
-    seed: int = 500
-    t_final: float = 30.0
-    candidates: int = 1
+    n_states: int = setting(9, at_least(1))
+    seed: int = setting(500, SEED)
+    t_final: float = setting(30.0, FINITE_POSITIVE)
+    # A surrogate with a seed: checked with the surrogate (jaxmpc.gate.select_candidate).
+    candidates: int = setting(1, described(
+        ">= 1; > 1 needs a surrogate with a ``seed``",
+        lambda value, name, _: positive_int(value, name)))
     pool_dropped_windows: bool = False
     learn_from_checks: bool = False
     judge_deployed: bool = True
 
     def __post_init__(self):
-        positive_int(self.n_states, "n_states")
-        positive_int(self.seed, "seed", minimum=0)
-        finite_positive(self.t_final, "t_final")
-        positive_int(self.candidates, "candidates")
+        check_settings(self)
         for flag in ("pool_dropped_windows", "learn_from_checks"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(f"{flag} must be true or false; got {getattr(self, flag)!r}")
@@ -67,6 +77,16 @@ class CheckSettings:
                                 state_lo=state_lo, state_hi=state_hi, windows=((t / 3, t),))
 
 
+def _collection_states(n_states, name, settings) -> None:
+    """Without collection loops a round learns from the check runs alone."""
+    from_checks = settings.check is not None and settings.check.learn_from_checks
+    positive_int(n_states, name, minimum=0 if from_checks else 1)
+
+
+#: A box corner whose every value is finite (empty: the plant spec's).
+FINITE_BOX = Constraint("finite", lambda value, name, _: finite_box(value, name))
+
+
 @dataclasses.dataclass(frozen=True)
 class IterateConfig:
     """Iterative learning (``[iterate]``): ``rounds`` times, collect closed-loop data with the
@@ -74,14 +94,13 @@ class IterateConfig:
     ``seed + r``.
 
     Attributes:
-        rounds: rounds of collect-and-refit (0: off). Constraint: >= 0.
+        rounds: rounds of collect-and-refit (0: off).
         n_states: random initial states of each round's collection loops (0 with
             ``check.learn_from_checks``: no collection, learn from the check runs alone).
-            Constraint: >= 1, or >= 0 when learning from the check runs.
         state_lo: the box of the rounds' and check runs' states (empty: the plant spec's).
         state_hi: its upper corner (empty: the plant spec's).
-        t_final: length of each collection loop, in time units. Constraint: finite, > 0.
-        seed: the first round's seed. Constraint: >= 0.
+        t_final: length of each collection loop, in time units.
+        seed: the first round's seed.
         warm_start: each refit continues from the kept fit's parameters (the kind's
             ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
             fresh initialisation.
@@ -89,26 +108,20 @@ class IterateConfig:
             (:class:`CheckSettings`); absent: every refit is kept.
     """
 
-    rounds: int = 0
-    n_states: int = 9
-    state_lo: tuple[float, ...] = ()
-    state_hi: tuple[float, ...] = ()
-    t_final: float = 10.0
-    seed: int = 100
+    rounds: int = setting(0, SEED)
+    n_states: int = setting(9, described(">= 1, or >= 0 when learning from the check runs",
+                                         _collection_states))
+    state_lo: tuple[float, ...] = setting((), FINITE_BOX)
+    state_hi: tuple[float, ...] = setting((), FINITE_BOX)
+    t_final: float = setting(10.0, FINITE_POSITIVE)
+    seed: int = setting(100, SEED)
     warm_start: bool = False
     check: CheckSettings | None = None
 
     def __post_init__(self):
-        positive_int(self.rounds, "rounds", minimum=0)
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"warm_start must be true or false; got {self.warm_start!r}")
-        from_checks = self.check is not None and self.check.learn_from_checks
-        # Without collection loops a round learns from the check runs alone.
-        positive_int(self.n_states, "n_states", minimum=0 if from_checks else 1)
-        finite_positive(self.t_final, "t_final")
-        positive_int(self.seed, "seed", minimum=0)
-        finite_box(self.state_lo, "state_lo")
-        finite_box(self.state_hi, "state_hi")
+        check_settings(self)
 
     def check_scenarios(self) -> ClosedLoopConfig:
         """The check runs of ``[iterate.check]`` (the same for every judged fit)."""
@@ -121,6 +134,16 @@ class IterateConfig:
                                 state_hi=self.state_hi)
 
 
+def _sweep_parameter(parameter, name, settings) -> None:
+    if bool(parameter) != bool(settings.values):
+        raise ValueError(f"sweep needs both parameter and values; got "
+                         f"parameter={parameter!r}, values={settings.values!r}")
+    if parameter:
+        section, _, key = parameter.partition(".")
+        if not key or section in ("sweep", "name"):
+            raise ValueError(f"{name} must be 'section.key'; got {parameter!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
     """A sweep (``[sweep]``): run the experiment once per value of ``parameter``. Runs that
@@ -129,27 +152,28 @@ class SweepConfig:
 
     Attributes:
         parameter: a dotted config path, e.g. ``"cost.options.alpha"`` or
-            ``"controller.profile.knots"``; empty: no sweep. Constraint: ``section.key``,
-            given with ``values``.
+            ``"controller.profile.knots"``; empty: no sweep.
         values: the values, one run each.
     """
 
-    parameter: str = ""
+    parameter: str = setting("", described("``section.key``, given with ``values``",
+                                           _sweep_parameter))
     values: tuple[typing.Any, ...] = ()
 
     def __post_init__(self):
-        if bool(self.parameter) != bool(self.values):
-            raise ValueError(f"sweep needs both parameter and values; got "
-                             f"parameter={self.parameter!r}, values={self.values!r}")
+        check_settings(self)
         labels = [json.dumps(v, sort_keys=True, default=repr) for v in self.values]
         doubled = sorted({label for label in labels if labels.count(label) > 1})
         if doubled:
             raise ValueError(f"values has {', '.join(doubled)} more than once: each value "
                              f"is one run")
-        if self.parameter:
-            section, _, key = self.parameter.partition(".")
-            if not key or section in ("sweep", "name"):
-                raise ValueError(f"parameter must be 'section.key'; got {self.parameter!r}")
+
+
+def _registered_family(kind, name, _) -> None:
+    from jaxmpc.registry import PLANT_FAMILIES
+
+    if kind not in PLANT_FAMILIES:
+        raise ValueError(f"family.{name} must be one of {sorted(PLANT_FAMILIES)}; got {kind!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -161,29 +185,52 @@ class FamilySettings:
 
     Attributes:
         kind: a registered family (:data:`jaxmpc.plants.PLANT_FAMILIES`), named after the
-            built-in plant it draws members of. Constraint: registered.
-        n_members: members drawn. Constraint: >= 1.
-        seed: seeds the draw. Constraint: >= 0.
+            built-in plant it draws members of.
+        n_members: members drawn.
+        seed: seeds the draw.
     """
 
-    kind: str = ""
-    n_members: int = 10
-    seed: int = 0
+    kind: str = setting("", described("registered", _registered_family))
+    n_members: int = setting(10, at_least(1))
+    seed: int = setting(0, SEED)
 
     def __post_init__(self):
-        from jaxmpc.registry import PLANT_FAMILIES
-
-        if self.kind not in PLANT_FAMILIES:
-            raise ValueError(f"family.kind must be one of {sorted(PLANT_FAMILIES)}; got "
-                             f"{self.kind!r}")
-        positive_int(self.n_members, "n_members")
-        positive_int(self.seed, "seed", minimum=0)
+        check_settings(self)
 
     def members(self) -> dict[str, dict]:
         """``{member name: [plant.options] table}``."""
         from jaxmpc.registry import PLANT_FAMILIES
 
         return PLANT_FAMILIES[self.kind](self.n_members, self.seed)
+
+
+def _data_seeds(seeds, name, _) -> None:
+    for seed in seeds:
+        positive_int(seed, f"{name}[i]", minimum=0)
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"{name} must be distinct; got {list(seeds)!r}")
+
+
+def _study_windows(windows, name, settings) -> None:
+    if not windows:
+        raise ValueError(f"{name} must name at least one [start, end] window")
+    for window in windows:
+        if len(window) != 2 or not 0 <= window[0] < window[1] <= settings.t_final:
+            raise ValueError(f"{name} must be [start, end] pairs with 0 <= start < end "
+                             f"<= t_final = {settings.t_final:g}; got {list(window)!r}")
+
+
+def _variants(variants, name, _) -> None:
+    if not variants:
+        raise ValueError(f"{name} must name at least one variant ({{}} for the config)")
+    for variant, overrides in variants.items():
+        if not isinstance(overrides, dict):
+            raise ValueError(f"{name}.{variant} must be a table of dotted overrides; got "
+                             f"{overrides!r}")
+        for parameter in overrides:
+            if "." not in parameter or parameter.split(".")[0] in ("study", "name"):
+                raise ValueError(f"{name}.{variant}: {parameter!r} must be a dotted "
+                                 f"'section.key' path outside [study]")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -194,66 +241,44 @@ class StudyConfig:
     iterative rounds' seeds.
 
     Attributes:
-        data_seeds: the data seeds (empty: no study). Constraint: distinct, >= 0.
-        n_random_states: states drawn from the plant spec's box. Constraint: >= 0.
-        state_seed: seeds those states. Constraint: >= 0.
+        data_seeds: the data seeds (empty: no study).
+        n_random_states: states drawn from the plant spec's box.
+        state_seed: seeds those states.
         spec_states: include the plant spec's initial states.
-        t_final: length of each closed loop, in time units. Constraint: finite, > 0.
+        t_final: length of each closed loop, in time units.
         windows: the ``[start, end]`` windows reported; the last one is the headline.
-            Constraint: 0 <= start < end <= t_final.
         reference: the spec's reference value a collapse is judged against (empty: its
             first).
         collapse_fraction: a scenario *collapses* when its headline is below this fraction
-            of the reference. Constraint: in [0, 1).
+            of the reference.
         metric: ``"mean_y"`` (the mean of output 0 over a window) or ``"value"`` (``-cost``
             of the window's record, for plants whose objective is not an output's mean).
         variants: name -> dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``:
-            the config as it is). Constraint: at least one; keys outside ``[study]``.
+            the config as it is).
         family: ``[study.family]``, a family of plants every variant runs on
             (:class:`FamilySettings`); absent: the config's own plant.
     """
 
-    data_seeds: tuple[int, ...] = ()
-    n_random_states: int = 20
-    state_seed: int = 2026
+    data_seeds: tuple[int, ...] = setting((), described("distinct, >= 0", _data_seeds))
+    n_random_states: int = setting(20, SEED)
+    state_seed: int = setting(2026, SEED)
     spec_states: bool = True
-    t_final: float = 30.0
-    windows: tuple[tuple[float, ...], ...] = ((2.0, 10.0), (6.0, 10.0), (10.0, 30.0))
+    t_final: float = setting(30.0, FINITE_POSITIVE)
+    windows: tuple[tuple[float, ...], ...] = setting(
+        ((2.0, 10.0), (6.0, 10.0), (10.0, 30.0)),
+        described("0 <= start < end <= t_final", _study_windows))
     reference: str = ""
-    collapse_fraction: float = 0.5
+    collapse_fraction: float = setting(0.5, interval(0, 1, "[)"))
     metric: str = "mean_y"
-    variants: dict = dataclasses.field(default_factory=lambda: {"as configured": {}})
+    variants: dict = dataclasses.field(
+        default_factory=lambda: {"as configured": {}},
+        metadata={"constraint": described("at least one; keys outside ``[study]``", _variants)})
     family: FamilySettings | None = None
 
     def __post_init__(self):
-        for seed in self.data_seeds:
-            positive_int(seed, "data_seeds[i]", minimum=0)
-        if len(set(self.data_seeds)) != len(self.data_seeds):
-            raise ValueError(f"data_seeds must be distinct; got {list(self.data_seeds)!r}")
-        positive_int(self.n_random_states, "n_random_states", minimum=0)
-        positive_int(self.state_seed, "state_seed", minimum=0)
+        check_settings(self)
         if not self.spec_states and not self.n_random_states:
             raise ValueError("spec_states = false and n_random_states = 0 leave no initial "
                              "states: set n_random_states > 0 or spec_states = true")
-        finite_positive(self.t_final, "t_final")
-        if not self.windows:
-            raise ValueError("windows must name at least one [start, end] window")
-        for window in self.windows:
-            if len(window) != 2 or not 0 <= window[0] < window[1] <= self.t_final:
-                raise ValueError(f"windows must be [start, end] pairs with 0 <= start < end "
-                                 f"<= t_final = {self.t_final:g}; got {list(window)!r}")
-        if not 0 <= self.collapse_fraction < 1:
-            raise ValueError(f"collapse_fraction must be in [0, 1); got "
-                             f"{self.collapse_fraction!r}")
         if self.metric not in ("mean_y", "value"):
             raise ValueError(f"metric must be 'mean_y' or 'value'; got {self.metric!r}")
-        if not self.variants:
-            raise ValueError("variants must name at least one variant ({} for the config)")
-        for name, overrides in self.variants.items():
-            if not isinstance(overrides, dict):
-                raise ValueError(f"variants.{name} must be a table of dotted overrides; got "
-                                 f"{overrides!r}")
-            for parameter in overrides:
-                if "." not in parameter or parameter.split(".")[0] in ("study", "name"):
-                    raise ValueError(f"variants.{name}: {parameter!r} must be a dotted "
-                                     f"'section.key' path outside [study]")

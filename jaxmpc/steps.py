@@ -169,7 +169,7 @@ class LearningData(NamedTuple):
     split: Split
     simulate_s: float
     features_s: float
-    rounds: tuple = ()  # one jaxmpc.iterate.RoundRecord per round of iterative learning
+    rounds: tuple = ()  # one jaxmpc.results.RoundRecord per round of iterative learning
 
     def info(self) -> dict:
         return {"n_samples": int(self.y.shape[0]), "n_segments": n_segments_used(self.u),
@@ -178,7 +178,7 @@ class LearningData(NamedTuple):
                 "n_windows": int(self.learning_set.features.shape[0]),
                 "n_train_windows": int(self.split.train.size),
                 "n_test_windows": int(self.split.test.size),
-                "iterate_rounds": [r.to_dict() for r in self.rounds]}
+                "iterate_rounds": [r.to_json() for r in self.rounds]}
 
 
 def windows_of(setup: Setup, y, u) -> LearningSet:

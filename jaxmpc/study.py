@@ -36,9 +36,10 @@ from jaxmpc.outputs import (
 from jaxmpc.atomic import write_bytes_atomic, write_text_atomic
 from jaxmpc.study_cluster import RunProgress, check_scheduler, check_workers, study_client
 from jaxmpc.report import family_table, study_table
+from jaxmpc.results import RunMetrics, StudySummary
 from jaxmpc.study_family import family_config, family_summary
+from jaxmpc.migrations import STUDY_FORMAT
 from jaxmpc.study_report import (
-    STUDY_FORMAT,
     plot_study,
     summarise_study,
     with_yardstick,
@@ -113,7 +114,7 @@ def _run_path(out: Path, variant: str, seed: int) -> Path:
     return path
 
 
-def _reuse(path: Path, setup: Setup) -> dict | None:
+def _reuse(path: Path, setup: Setup) -> RunMetrics | None:
     """The metrics of a complete earlier run at ``path`` of the same config by the same code
     (:func:`jaxmpc._version.code_version`), if any."""
     try:
@@ -122,7 +123,7 @@ def _reuse(path: Path, setup: Setup) -> dict | None:
         return None
     same = (metrics.get("config") == json.loads(json.dumps(setup.config.to_dict()))
             and metrics.get("code") == code_version())
-    return metrics if same else None
+    return RunMetrics.from_json(metrics) if same else None
 
 
 def _shared(table: dict) -> dict:
@@ -161,7 +162,7 @@ def complete_variants(config: ExperimentConfig, out_dir: str | Path,
                    for seed in config.study.data_seeds)]
 
 
-def run_task(table: dict, base_dir: str, path: str) -> dict:
+def run_task(table: dict, base_dir: str, path: str) -> RunMetrics:
     """One ``(variant, data seed)`` run of a study, as a task (a worker process of a cluster,
     or this one): the run's config table, its folder; returns its metrics. In a fresh worker
     process the CPU is first split into the config's devices (a scenario's numbers do not
@@ -175,7 +176,7 @@ def run_task(table: dict, base_dir: str, path: str) -> dict:
 
 def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = True,
               resume: bool = True, plots: bool = True, client=None,
-              setups: dict | None = None) -> dict:
+              setups: dict | None = None) -> StudySummary:
     """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
     write ``study.json`` / ``study.md`` / ``study.png`` to ``out_dir``. Returns the summary
     (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config and
@@ -194,7 +195,8 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
         return _run_study(config, family, setups, out, progress, resume, plots, client)
 
 
-def _run_study(config, family, setups, out: Path, progress, resume, plots, client) -> dict:
+def _run_study(config, family, setups, out: Path, progress, resume, plots,
+               client) -> StudySummary:
     out.mkdir(parents=True, exist_ok=True)
     runs, todo = {}, {}
     for (name, seed), setup in setups.items():
@@ -235,15 +237,15 @@ def _run_study(config, family, setups, out: Path, progress, resume, plots, clien
     return summary
 
 
-def with_family(summary: dict, family: dict | None) -> dict:
+def with_family(summary: StudySummary, family: dict | None) -> StudySummary:
     """``summary`` with its family's record and per-member results (``None``: as it is)."""
     if family is None:
         return summary
-    return {**summary, "family": {**family, "summary": family_summary(summary, family)}}
+    return summary.replace(family={**family, "summary": family_summary(summary, family)})
 
 
-def _write_summary(out: Path, summary: dict) -> None:
-    write_text_atomic(out / "study.json", json.dumps(summary, indent=2))
+def _write_summary(out: Path, summary: StudySummary) -> None:
+    write_text_atomic(out / "study.json", json.dumps(summary.to_json(), indent=2))
     table = study_table(summary)
     if "family" in summary:
         table = family_table(summary) + "\n" + table
@@ -259,7 +261,7 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
           keep_from: dict | None = None, reference_from: dict | None = None,
           reference_run=None, artifact: str | Path | None = None, resume: bool = True,
           plots: bool = True, progress: bool = True, workers: int | None = None,
-          scheduler: str | None = None, command: str | None = None) -> dict:
+          scheduler: str | None = None, command: str | None = None) -> StudySummary:
     """The study of ``config`` as ``jaxmpc study`` runs it; returns its summary, also
     written to ``out_dir/study.json`` (``study.md``, ``study.png``) and, with ``artifact``,
     copied there (and its figure beside it, ``.png``), with ``command`` (the command line
@@ -299,7 +301,7 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
 
 def _study_in(config, family, setups, out, variants, keep_from, reference_from,
               reference_run, artifact, resume, plots, progress, workers, scheduler,
-              command) -> dict:
+              command) -> StudySummary:
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
@@ -326,13 +328,15 @@ def _study_in(config, family, setups, out, variants, keep_from, reference_from,
                 if client.cluster is not None:  # a local cluster of this study's own
                     client.cluster.close()
     else:  # everything reported from keep_from: the summary's frame from it
-        summary = {k: v for k, v in keep_from.items() if k not in ("perfect_model",)}
-    summary["variants"] = {name: kept.get(name) or summary["variants"][name]
-                           for name in config.study.variants}
-    summary["study"]["variants"] = json.loads(json.dumps(config.study.variants))
-    # Each variant's folder under out_dir, beside its name (jaxmpc.outputs.folder_name).
-    summary["study"]["folders"] = folder_names(config.study.variants, "study.variants")
-    summary["config"] = config.to_dict()
+        summary = StudySummary.from_json({k: v for k, v in keep_from.items()
+                                          if k not in ("perfect_model", "command")})
+    summary = summary.replace(
+        variants={name: kept.get(name) or summary.variants[name]
+                  for name in config.study.variants},
+        # Each variant's folder under out_dir, beside its name (jaxmpc.outputs.folder_name).
+        study={**summary.study, "variants": json.loads(json.dumps(config.study.variants)),
+               "folders": folder_names(config.study.variants, "study.variants")},
+        config=config.to_dict())
     earlier = (reference_from or {}).get("perfect_model")
     if earlier and _same_scenarios(reference_from, summary):
         summary = with_yardstick(summary, earlier)
@@ -346,8 +350,8 @@ def _study_in(config, family, setups, out, variants, keep_from, reference_from,
         plot_study(summary, out / "study.png", extra_lines=extra)
     if artifact is not None:
         artifact = Path(artifact)
-        recorded = summary if command is None else {**summary, "command": command}
-        write_text_atomic(artifact, json.dumps(recorded, indent=2))
+        recorded = summary if command is None else summary.replace(command=command)
+        write_text_atomic(artifact, json.dumps(recorded.to_json(), indent=2))
         if plots:
             write_bytes_atomic(artifact.with_suffix(".png"), (out / "study.png").read_bytes())
     return summary

@@ -13,11 +13,9 @@ import numpy as np
 
 from jaxmpc.config import ExperimentConfig
 from jaxmpc.diagnostics import window_key, window_label
-from jaxmpc.iterate import RoundRecord
+from jaxmpc.migrations import STUDY_FORMAT
+from jaxmpc.results import RoundRecord, StudySummary
 from jaxmpc.atomic import save_figure
-
-#: 2: configs of format 2 (``[iterate.check]``, ``[learning] split``), check-run names.
-STUDY_FORMAT = 2
 
 #: The packages a study's numbers depend on, whose versions its summary records.
 PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn")
@@ -51,13 +49,13 @@ _ROUND_KEYS = ("round", "kept", "check_before", "check_after", "check_states_hel
 
 
 def _round_summary(record: dict) -> dict:
-    full = RoundRecord.from_dict(record).to_dict()
+    full = RoundRecord.from_json(record).to_json()
     return {k: full[k] for k in _ROUND_KEYS}
 
 
-def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
+def summarise_study(config: ExperimentConfig, runs: dict) -> StudySummary:
     """Per variant: per data seed and over the seeds, from the runs' metrics
-    ``{(variant, seed): metrics}``. The headline is the last window."""
+    ``{(variant, seed): RunMetrics}``. The headline is the last window."""
     study = config.study
     first = next(iter(runs.values()))
     windows = [window_key(study.metric, w) for w in study.windows]
@@ -108,23 +106,23 @@ def summarise_study(config: ExperimentConfig, runs: dict) -> dict:
             # The variant's search in words (runs of metrics before it have none).
             "search": runs[name, study.data_seeds[0]].get("search"),
         }
-    return {
-        "format": STUDY_FORMAT,
-        "name": config.name,
-        "plant": first["plant"],
-        "study": json.loads(json.dumps(dataclasses.asdict(study))),
-        "n_states": len(first["per_state"]),
-        "initial_states": first["initial_states"],
-        "windows": [list(w) for w in study.windows],
-        "headline": headline,
-        "references": references,
-        "reference": reference,
-        "collapse_threshold": (study.collapse_fraction * references[reference]
-                               if reference else None),
-        "config": config.to_dict(),
-        "packages": package_versions(),
-        "variants": variants,
-    }
+    return StudySummary(
+        format=STUDY_FORMAT,
+        name=config.name,
+        plant=first["plant"],
+        study=json.loads(json.dumps(dataclasses.asdict(study))),
+        n_states=len(first["per_state"]),
+        initial_states=first["initial_states"],
+        windows=[list(w) for w in study.windows],
+        headline=headline,
+        references=references,
+        reference=reference,
+        collapse_threshold=(study.collapse_fraction * references[reference]
+                            if reference else None),
+        config=config.to_dict(),
+        packages=package_versions(),
+        variants=variants,
+    )
 
 
 def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None) -> None:
@@ -161,13 +159,12 @@ def plot_study(summary: dict, path: str | Path, extra_lines: dict | None = None)
     plt.close(fig)
 
 
-def with_yardstick(summary: dict, yardstick: dict) -> dict:
+def with_yardstick(summary: StudySummary, yardstick: dict) -> StudySummary:
     """``summary`` with ``yardstick`` (``{"name", "average", "per_state", "run_s"}`` on the
     study's states and windows) as its ``perfect_model``, and each seed's fraction of it."""
-    headline = summary["headline"]
-    summary = {**summary, "perfect_model": yardstick}
-    for variant in summary["variants"].values():
-        for seed in variant["seeds"]:
-            seed["fraction_of_perfect_model"] = (seed["mean"][headline]
-                                                 / yardstick["average"][headline])
-    return summary
+    headline = summary.headline
+    variants = {name: {**variant, "seeds": [
+        {**seed, "fraction_of_perfect_model": seed["mean"][headline]
+         / yardstick["average"][headline]} for seed in variant["seeds"]]}
+        for name, variant in summary.variants.items()}
+    return summary.replace(perfect_model=yardstick, variants=variants)

@@ -15,6 +15,7 @@ import math
 import re
 import typing
 
+from jaxmpc._checks import constraint_of
 from jaxmpc.config import SECTIONS as CONFIG_SECTIONS
 from jaxmpc.tables import strip_optional
 from jaxmpc.controller import ControllerSettings
@@ -151,8 +152,8 @@ def config_reference() -> str:
                   f"(`{cls.__module__}.{cls.__qualname__}`)", "",
                   "| key | type | default | constraint | meaning |", "|---|---|---|---|---|"]
         for field in _fields(cls):
-            text = docs.get(field.name, "")
-            meaning, _, constraint = text.partition("Constraint:")
+            meaning, declared = docs.get(field.name, ""), constraint_of(field)
+            constraint = declared.text + "." if declared is not None else ""
             lines.append(f"| `{field.name}` | {_type(hints[field.name])} | "
                          f"`{_default(field)}` | {_cell(constraint.strip()) or '-'} | "
                          f"{_cell(meaning.strip())} |")

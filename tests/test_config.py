@@ -3,7 +3,8 @@ from pathlib import Path
 
 import pytest
 
-from jaxmpc.config import config_from_dict, load_config, upgrade_recorded
+from jaxmpc.config import config_from_dict, load_config
+from jaxmpc.migrations import upgrade_config
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.pipeline import prepare
 from jaxmpc.features import MomentFeatures
@@ -167,7 +168,7 @@ def test_each_study_artifact_records_its_resolved_override_file(artifact):
     summary = json.loads(artifact.read_text())
     table = summary["config"]
     if summary["format"] < 2:  # study format 1 recorded configs of format 1
-        table = upgrade_recorded(table)
+        table = upgrade_config(table)
     assert same_settings(load_config(override), config_from_dict(table))
 
 

@@ -25,20 +25,29 @@ def test_every_config_field_is_documented():
 
 
 def test_an_undocumented_field_fails(monkeypatch):
+    from jaxmpc._checks import at_least, setting
+
     @dataclasses.dataclass(frozen=True)
     class Extra:
         """A section.
 
         Attributes:
-            documented: it is. Constraint: > 0.
+            documented: it is.
         """
 
-        documented: int = 1
+        documented: int = setting(1, at_least(1))
         forgotten: int = 2
 
     monkeypatch.setitem(reference_docs.CONFIG_SECTIONS, "extra", Extra)
     assert reference_docs.undocumented() == ["extra.forgotten"]
-    assert "| `documented` | integer | `1` | > 0. | it is. |" in reference_docs.config_reference()
+    # The constraint column is the field's declared constraint.
+    assert "| `documented` | integer | `1` | >= 1. | it is. |" in reference_docs.config_reference()
+
+
+def test_constraints_are_declared_in_field_metadata_not_in_docstrings():
+    """A constraint is declared once, where the field is, and checked from there."""
+    for path in sorted((ROOT / "jaxmpc").rglob("*.py")):
+        assert not re.search(r"^\s+(\w+:.*)?Constraint: ", path.read_text(), re.M), path.name
 
 
 def test_every_page_is_in_the_navigation():

@@ -5,6 +5,8 @@ import jax
 import numpy as np
 import pytest
 
+from jaxmpc.results import RunMetrics
+
 from jaxmpc.cli import main
 from jaxmpc.config import config_from_dict, load_config
 from jaxmpc.experiment import prepare, run_experiment
@@ -68,9 +70,9 @@ def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path, capsys)
     # Same config, same numbers (timings aside), and the file says the same.
     again = run_experiment(config_from_dict(TINY), tmp_path / "again", progress=False,
                            plots=False)
-    for m in (metrics, again, on_disk):
-        m.pop("timing")
-    assert again == metrics == on_disk
+    untimed = [{k: v for k, v in m.items() if k != "timing"} for m in (metrics, again, on_disk)]
+    assert untimed[0] == untimed[1] == untimed[2]
+    assert RunMetrics.from_json(on_disk).to_json() == metrics.to_json()  # the record, typed
     # examples/regimes.py reads the run back: a row per initial state, the run's own means.
     import importlib.util
     spec = importlib.util.spec_from_file_location("regimes", ROOT / "examples" / "regimes.py")

@@ -8,7 +8,9 @@ import pytest
 import jaxmpc.gate as gate
 from jaxmpc.settings import CheckSettings
 import jaxmpc.iterate as iterate
-from jaxmpc.config import config_from_dict, upgrade_recorded
+from jaxmpc.results import RoundRecord
+from jaxmpc.config import config_from_dict
+from jaxmpc.migrations import upgrade_config
 from jaxmpc.pipeline import (
     build_controller,
     collect_data,
@@ -162,14 +164,14 @@ def test_format_1_records_upgrade_to_the_check_table_and_the_shuffled_split():
                 "study": {"variants": {"a": {"iterate.keep_if_not_worse": True,
                                              "iterate.check_states": 5,
                                              "iterate.candidates": 3}}}}
-    upgraded = upgrade_recorded(recorded)
+    upgraded = upgrade_config(recorded)
     assert upgraded["iterate"] == {"rounds": 2, "check": {"n_states": 6, "t_final": 20.0,
                                                           "learn_from_checks": True}}
     assert upgraded["learning"] == {"split": "shuffled_windows"}
     assert upgraded["study"]["variants"]["a"] == {"iterate.check.n_states": 5,
                                                   "iterate.check.candidates": 3}
     # keep_if_not_worse = false: the check keys did nothing, and go.
-    off = upgrade_recorded({"iterate": {"keep_if_not_worse": False, "check_states": 9}})
+    off = upgrade_config({"iterate": {"keep_if_not_worse": False, "check_states": 9}})
     assert off["iterate"] == {}
     assert recorded["iterate"]["keep_if_not_worse"]  # the record itself is not changed
 
@@ -177,10 +179,10 @@ def test_format_1_records_upgrade_to_the_check_table_and_the_shuffled_split():
 def test_round_records_read_the_names_of_earlier_versions():
     old = {"round": 1, "kept": False, "held_out_before": 0.09, "held_out_after": 0.05,
            "plant_samples": 300, "candidates": [{"seed": 0, "held_out": 0.1}]}
-    record = iterate.RoundRecord.from_dict(old)
+    record = RoundRecord.from_json(old)
     assert (record.check_before, record.check_after) == (0.09, 0.05)
     assert record.candidates == ({"seed": 0, "check": 0.1},)
-    assert iterate.RoundRecord.from_dict(record.to_dict()) == record
+    assert RoundRecord.from_json(record.to_json()) == record
 
 
 @pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min

@@ -20,7 +20,14 @@ import math
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import finite_positive, positive_int
+from jaxmpc._checks import (
+    POSITIVE,
+    check_settings,
+    described,
+    finite_positive,
+    positive_int,
+    setting,
+)
 from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 CHEMOSTAT_MU_MAX = 1.0
@@ -44,31 +51,35 @@ CHEMOSTAT_INITIAL_STATES = (
 )
 
 
+def _dilution_bound(value, name, settings) -> None:
+    finite_positive(value, name)
+    if name == "d_hi" and not settings.d_lo < value:
+        raise ValueError(f"d_lo must be < d_hi; got d_lo={settings.d_lo!r}, d_hi={value!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class ChemostatParameters:
     """One chemostat: its Monod kinetics, feed and dilution-rate box (the defaults are the
     built-in plant's).
 
     Attributes:
-        mu_max: the largest specific growth rate (1/time). Constraint: > 0.
-        k_s: the half-saturation constant. Constraint: > 0.
-        yield_: biomass formed per substrate consumed. Constraint: > 0.
-        feed: the feed's substrate concentration ``S_f``. Constraint: > 0.
-        d_lo, d_hi: the dilution-rate box. Constraint: 0 < d_lo < d_hi.
+        mu_max: the largest specific growth rate (1/time).
+        k_s: the half-saturation constant.
+        yield_: biomass formed per substrate consumed.
+        feed: the feed's substrate concentration ``S_f``.
+        d_lo: the dilution-rate box's lower bound.
+        d_hi: the dilution-rate box's upper bound.
     """
 
-    mu_max: float = CHEMOSTAT_MU_MAX
-    k_s: float = CHEMOSTAT_KS
-    yield_: float = CHEMOSTAT_YIELD
-    feed: float = CHEMOSTAT_FEED
-    d_lo: float = CHEMOSTAT_D_BOX[0]
-    d_hi: float = CHEMOSTAT_D_BOX[1]
+    mu_max: float = setting(CHEMOSTAT_MU_MAX, POSITIVE)
+    k_s: float = setting(CHEMOSTAT_KS, POSITIVE)
+    yield_: float = setting(CHEMOSTAT_YIELD, POSITIVE)
+    feed: float = setting(CHEMOSTAT_FEED, POSITIVE)
+    d_lo: float = setting(CHEMOSTAT_D_BOX[0], described("0 < d_lo < d_hi", _dilution_bound))
+    d_hi: float = setting(CHEMOSTAT_D_BOX[1], described("0 < d_lo < d_hi", _dilution_bound))
 
     def __post_init__(self):
-        for name in ("mu_max", "k_s", "yield_", "feed", "d_lo", "d_hi"):
-            finite_positive(getattr(self, name), name)
-        if not self.d_lo < self.d_hi:
-            raise ValueError(f"d_lo must be < d_hi; got d_lo={self.d_lo!r}, d_hi={self.d_hi!r}")
+        check_settings(self)
 
     @property
     def washout_dilution(self) -> float:

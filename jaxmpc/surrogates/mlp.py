@@ -29,8 +29,19 @@ import optax
 from flax import struct
 from tqdm.auto import tqdm
 
-from jaxmpc._checks import (check_spread_weight, finite_array, non_negative_number, positive_int,
-                            positive_number)
+from jaxmpc._checks import (
+    NON_NEGATIVE,
+    POSITIVE,
+    SEED,
+    at_least,
+    check_settings,
+    described,
+    finite_array,
+    interval,
+    one_of,
+    positive_int,
+    setting,
+)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 from jaxmpc.learning_set import validation_blocks
 
@@ -137,100 +148,81 @@ def check_mlp_params(params: MLPParams, n_features: int) -> None:
         raise ValueError("MLP standardisation must have finite, positive scales (x_std, y_std)")
 
 
+#: How the early-stopping rows are held out (:attr:`MLPTrainSettings.validation`).
+VALIDATIONS = ("random_rows", "time_blocks", "none")
+
+
+def _widths(widths, name, _) -> None:
+    if len(widths) == 0:
+        raise ValueError(f"{name} must not be empty; got {widths!r}")
+    for w in widths:
+        positive_int(w, f"{name}[i]")
+
+
 @dataclasses.dataclass(frozen=True)
 class MLPTrainSettings:
     """Training settings of the MLP ensemble (``[surrogate.mlp]``, static).
 
     Attributes:
-        widths: hidden layer widths. Constraint: each >= 1.
+        widths: hidden layer widths.
         activation: hidden activation (``swish``, ``relu``, ``tanh``, ``gelu``).
-        learning_rate: Adam's peak learning rate (cosine schedule). Constraint: > 0.
-        batch_size: rows per step. Constraint: >= 1.
-        max_epochs: epoch budget of a fresh fit. Constraint: >= 1.
+        learning_rate: Adam's peak learning rate (cosine schedule).
+        batch_size: rows per step.
+        max_epochs: epoch budget of a fresh fit.
         patience: epochs without a better validation loss before early stopping.
-            Constraint: >= 1.
         validation_fraction: share of the training rows held out for early stopping.
-            Constraint: in (0, 1).
         validation: how they are held out: ``"random_rows"`` (drawn at random: rows next to
             training rows, which overlapping windows make near-duplicates, so the
             validation loss reads low), ``"time_blocks"`` (a contiguous block of the
             record, with the learning split's gap of ``3 N`` samples to every training row;
             :func:`jaxmpc.learning_set.validation_blocks`) or ``"none"`` (no early stopping:
             every row trains for ``max_epochs`` and the last weights are kept, as a fit on
-            every row that reuses a scored fit's epochs does). Constraint: one of these.
-        weight_decay: AdamW's decoupled weight decay. Constraint: >= 0.
-        n_members: networks in the deep ensemble. Constraint: >= 1.
+            every row that reuses a scored fit's epochs does).
+        weight_decay: AdamW's decoupled weight decay.
+        n_members: networks in the deep ensemble.
         spread_weight: predict ``mean + spread_weight * std`` over the members (pessimism
-            where they disagree). Constraint: >= 0.
+            where they disagree).
         dtype: parameter dtype, ``float32`` or ``float64``.
-        seed: seeds the initialisation, the batches and the bootstrap. Constraint: >= 0.
+        seed: seeds the initialisation, the batches and the bootstrap.
         bootstrap: train each member on a bootstrap resample of the rows.
         support_weight: weight of the distance-to-data penalty added to the prediction
-            (0: off). Constraint: >= 0.
+            (0: off).
         support_centres: KMeans centres that summarise the training features for that
-            penalty. Constraint: >= 1.
+            penalty.
         support_quantile: the quantile of training distances under which no penalty applies.
-            Constraint: in (0, 1].
         refit_learning_rate: peak learning rate of a warm-started refit (:func:`refit_mlp`,
             ``[iterate] warm_start``), which continues from fitted weights and so needs
-            smaller steps. Constraint: > 0.
-        refit_epochs: epoch budget of a warm-started refit. Constraint: >= 1.
+            smaller steps.
+        refit_epochs: epoch budget of a warm-started refit.
     """
 
-    widths: tuple[int, ...] = (64, 64)
+    widths: tuple[int, ...] = setting((64, 64), described("each >= 1", _widths))
     activation: str = "swish"
-    learning_rate: float = 3e-3
-    batch_size: int = 256
-    max_epochs: int = 300
-    patience: int = 25
-    validation_fraction: float = 0.15
-    validation: str = "random_rows"
-    weight_decay: float = 1e-5
-    n_members: int = 5
-    spread_weight: float = 0.0
+    learning_rate: float = setting(3e-3, POSITIVE)
+    batch_size: int = setting(256, at_least(1))
+    max_epochs: int = setting(300, at_least(1))
+    patience: int = setting(25, at_least(1))
+    validation_fraction: float = setting(0.15, interval(0, 1, "()"))
+    validation: str = setting("random_rows", one_of(VALIDATIONS, "one of these"))
+    weight_decay: float = setting(1e-5, NON_NEGATIVE)
+    n_members: int = setting(5, at_least(1))
+    spread_weight: float = setting(0.0, NON_NEGATIVE)
     dtype: str = "float32"
-    seed: int = 0
+    seed: int = setting(0, SEED)
     bootstrap: bool = False
-    support_weight: float = 0.0
-    support_centres: int = 256
-    support_quantile: float = 0.99
-    refit_learning_rate: float = 1e-3
-    refit_epochs: int = 50
+    support_weight: float = setting(0.0, NON_NEGATIVE)
+    support_centres: int = setting(256, at_least(1))
+    support_quantile: float = setting(0.99, interval(0, 1, "(]"))
+    refit_learning_rate: float = setting(1e-3, POSITIVE)
+    refit_epochs: int = setting(50, at_least(1))
 
     def __post_init__(self):
-        positive_int(self.n_members, "n_members")
-        positive_int(self.refit_epochs, "refit_epochs")
-        positive_number(self.refit_learning_rate, "refit_learning_rate")
-        check_spread_weight(self.spread_weight)
-        non_negative_number(self.support_weight, "support_weight")
-        positive_int(self.support_centres, "support_centres")
-        if not 0.0 < self.support_quantile <= 1.0:
-            raise ValueError(f"support_quantile must be in (0, 1]; got "
-                             f"{self.support_quantile!r}")
+        check_settings(self)
         if self.dtype not in ("float32", "float64"):
             raise ValueError(f"dtype must be float32 or float64; got {self.dtype!r}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}; "
                              f"got {self.activation!r}")
-        if len(self.widths) == 0:
-            raise ValueError(f"widths must not be empty; got {self.widths!r}")
-        for w in self.widths:
-            positive_int(w, "widths[i]")
-        positive_int(self.batch_size, "batch_size")
-        positive_int(self.max_epochs, "max_epochs")
-        positive_int(self.patience, "patience")
-        if self.validation not in VALIDATIONS:
-            raise ValueError(f"validation must be one of {VALIDATIONS}; got "
-                             f"{self.validation!r}")
-        if not 0.0 < self.validation_fraction < 1.0:
-            raise ValueError(f"validation_fraction must be in (0, 1); "
-                             f"got {self.validation_fraction!r}")
-        if not self.learning_rate > 0:
-            raise ValueError(f"learning_rate must be > 0; got {self.learning_rate!r}")
-
-
-#: How the early-stopping rows are held out (:attr:`MLPTrainSettings.validation`).
-VALIDATIONS = ("random_rows", "time_blocks", "none")
 
 
 class MLPFit(NamedTuple):
