@@ -54,7 +54,7 @@ def row_jobs(quick: bool, sizes) -> list[tuple[str, str, int | None, ExperimentC
             jobs.append((setting, f"forest, {trees} trees", trees, config,
                          f"paper's stack (scikit-learn predict, {trees} trees)"))
     mlp = load_config(ROOT / "configs" / "mlp_dof2.toml")
-    mlp = mlp.with_values({**extra, **(mlp.surrogate.surrogate.smoke_overrides() if quick
+    mlp = mlp.with_values({**extra, **(mlp.surrogate.registered_kind.smoke_overrides() if quick
                                        else {})})
     jobs.append(("A", "MLP (mlp_dof2)", None, mlp, "NumPy MLP, one row, in PyPI torczon"))
     return jobs
@@ -82,7 +82,7 @@ def measure(job, data_cache: dict, rounds: int, states: int, steps: dict, log) -
     compiled = run.compile(fitted.params, scenarios.x0s, scenarios.warmup, scenarios.keys, None)
     # The other stack's one-row evaluation of the same model (the kind's registry entry),
     # checked against the JAX surrogate on a few rows.
-    evaluate = fitted.kind.host_predict(fitted.params, fitted.reference)
+    evaluate = fitted.kind.host_predict(fitted.params, fitted.host_model)
     probe = np.asarray(trained.data.learning_set.features[:5])
     here = np.asarray(jax.vmap(lambda f: fitted.kind.predict(fitted.params, f))(probe))
     np.testing.assert_allclose([evaluate(r) for r in probe], here, rtol=1e-4, atol=1e-6)

@@ -36,7 +36,7 @@ def trained_path(name: str, n_samples: int, states: int, quick: bool):
     changes = {"excitation.n_samples": n_samples, "closed_loop.n_random_states": states,
                "closed_loop.initial_states": [], "closed_loop.chunk_size": 0}
     if quick:  # a tiny fit of the config's own surrogate kind
-        changes.update(config.surrogate.surrogate.smoke_overrides())
+        changes.update(config.surrogate.registered_kind.smoke_overrides())
     return train(config.with_values(changes))
 
 

@@ -75,7 +75,7 @@ def sized(config, quick: bool, n_states: int):
         overrides.update({"excitation.n_samples": 3000, "excitation.max_duration": 20,
                           "features.horizon": 20, "controller.profile.knots": [0, 2],
                           "closed_loop.t_final": 1.0})
-        overrides.update(config.surrogate.surrogate.smoke_overrides())
+        overrides.update(config.surrogate.registered_kind.smoke_overrides())
     return config.with_values(overrides)
 
 

@@ -109,7 +109,7 @@ def main(argv=None) -> dict:
             config = load_config(ROOT / "configs" / f"{name}.toml")
             if args.quick:
                 config = config.with_values({"excitation.n_samples": 3000, **loop,
-                                             **config.surrogate.surrogate.smoke_overrides()})
+                                             **config.surrogate.registered_kind.smoke_overrides()})
             trained = train(config)
             saved = os.path.join(tmp, f"{name}.npz")
             save_controller(saved, trained.controller, trained.params)

@@ -60,7 +60,7 @@ def bench_evaluation(b: Bench) -> list[dict]:
     batch = features[rng.choice(len(features), 512 if b.quick else 4096)]
     one = jnp.asarray(batch[0])
     rows = []
-    sk = b.forest.reference.forests[0]
+    sk = b.forest.host_model.forests[0]
     sk.n_jobs = 1
     t_one = median_time(lambda: sk.predict(batch[:1]), 5 if b.quick else 50)
     t_batch = median_time(lambda: sk.predict(batch), 3)
@@ -140,7 +140,7 @@ def paper_stack_per_step(b: Bench) -> dict:
     for setting, config in b.configs.items():
         scenarios = build_scenarios(prepare(config))
         n_steps = 2 if b.quick else (8 if setting == "A" else 2)
-        sk = b.forest.reference.forests[0]
+        sk = b.forest.host_model.forests[0]
         sk.n_jobs = 1
         per_step = [paper_stack_steps(sk, config, np.asarray(scenarios.x0s[i]),
                                       np.asarray(scenarios.warmup[i, :, 0]), n_steps, seed=i)

@@ -10,7 +10,7 @@ on the true model), run on the study's states and windows when no earlier summar
 
     python examples/beyond_steady.py [CONFIG] [--out runs/beyond_steady_study]
         [--no-reference] [--artifact PATH] [--variants NAME ...] [--keep-from PATH]
-        [--reference-from PATH] [--data-seeds SEED ...]
+        [--yardstick-from PATH] [--data-seeds SEED ...]
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import reference_controller  # noqa: E402  (the yardstick, a sibling example)
 
 
-def reference_run(config, states, out: Path, settings=None) -> dict:
+def yardstick_run(config, states, out: Path, settings=None) -> dict:
     """The perfect-model yardstick on ``states`` over the study's windows and length."""
     settings = settings or {"free": reference_controller.SETTINGS["free"]}
     ref = reference_controller.run(list(settings), out, config.study.t_final,
@@ -43,9 +43,9 @@ def main(argv=None, reference_settings=None) -> int:
         argv = ["beyond_steady", *argv]
     out = Path(argv[argv.index("--out") + 1]) if "--out" in argv else Path(
         "runs/beyond_steady_study")
-    yardstick = None if no_reference else (lambda config, states: reference_run(
+    yardstick = None if no_reference else (lambda config, states: yardstick_run(
         config, states, out / "reference", reference_settings))
-    return jaxmpc_main(["study", *argv, "--out", str(out)], reference_run=yardstick)
+    return jaxmpc_main(["study", *argv, "--out", str(out)], yardstick_run=yardstick)
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 #: Field metadata of a float setting for which ``inf`` means "off" (a threshold): the config
-#: builder (:func:`jaxmpc.tables.coerce_value`) refuses NaN in every float setting, and inf
+#: builder (:func:`jaxmpc.table_builder.coerce_value`) refuses NaN in every float setting, and inf
 #: in every one without this.
 INFINITE_OK = {"infinite_ok": True}
 
@@ -111,7 +111,7 @@ def finite_box(values, name: str) -> None:
 
 def path_name(name: str, what: str = "name") -> str:
     """A name that is also a folder name: no path separator, not empty, not starting with a
-    dot (no ``..``, no hidden folders), so that outputs named by it stay inside ``--out``."""
+    dot (no ``..``, no hidden folders), so that outputs named by it stay inside the output folder."""
     if not isinstance(name, str) or not name or name.startswith(".") or "/" in name \
             or "\\" in name or "\0" in name:
         raise ValueError(f"{what} must be a plain folder name (no '/', no leading '.'); "

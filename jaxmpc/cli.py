@@ -112,10 +112,11 @@ COMMAND_ARGUMENTS = {
         (("--keep-from",), dict(type=Path, metavar="PATH",
                                 help="report the variants of this earlier study JSON that the "
                                      "config would run exactly, instead of running them")),
-        (("--reference-from",), dict(type=Path, metavar="PATH",
-                                     help="report the perfect-model yardstick of this earlier "
-                                          "study JSON, when it was run on the same states and "
-                                          "windows")),
+        # --reference-from: its earlier name, which recorded commands use.
+        (("--yardstick-from", "--reference-from"), dict(
+            type=Path, metavar="PATH", help="report the perfect-model yardstick of this earlier "
+                                            "study JSON, when it was run on the same states "
+                                            "and windows")),
         (("--artifact",), dict(type=Path, metavar="PATH",
                                help="also write the study JSON here (and its figure beside "
                                     "it)")),
@@ -174,16 +175,19 @@ def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.Argum
 
 
 #: The library's argument names that lead an error message, as this command's flags.
-FLAGS = {"out_dir": "--out", "workers": "--workers", "scheduler": "--scheduler",
-         "artifact": "--artifact"}
+FLAGS = {"workers / scheduler": "--workers / --scheduler", "out_dir": "--out",
+         "workers": "--workers", "scheduler": "--scheduler", "artifact": "--artifact",
+         "data_seeds": "--data-seeds", "variants": "--variants",
+         "yardstick_from": "--yardstick-from", "keep_from": "--keep-from"}
 
 
 def _as_flags(message: str) -> str:
     """An error message of the library with its argument names said as this command's
     flags (only the command line speaks of flags)."""
     for name, flag in FLAGS.items():
-        if message.startswith(name + " "):
+        if message.startswith(name) and message[len(name):len(name) + 1] in (" ", ":"):
             message = flag + message[len(name):]
+            break
     return message.replace("replace it (force)", "pass --force to replace it")
 
 
@@ -251,17 +255,17 @@ def _run(args) -> int:
     return 0
 
 
-def _study(args, reference_run=None) -> int:
+def _study(args, yardstick_run=None) -> int:
     out = _precheck(args, "{name}_study")
     keep_from = _summary(args.keep_from, "--keep-from", ("format", "config", "variants"))
-    reference_from = _summary(args.reference_from, "--reference-from",
+    yardstick_from = _summary(args.yardstick_from, "--yardstick-from",
                               ("perfect_model", "initial_states", "windows"))
     from jaxmpc.study import study
 
     config = _load(args)
     study(config, out, variants=args.variants, data_seeds=args.data_seeds,
-          keep_from=keep_from, reference_from=reference_from,
-          reference_run=reference_run, artifact=args.artifact, resume=not args.fresh,
+          keep_from=keep_from, yardstick_from=yardstick_from,
+          yardstick_run=yardstick_run, artifact=args.artifact, resume=not args.fresh,
           plots=not args.no_plots, workers=args.workers, scheduler=args.scheduler,
           command=args.command_line)
     return 0
@@ -316,9 +320,9 @@ def _describe_setting_in_help(argv: list[str], commands: dict) -> None:
     command.epilog = f"{named[0]}: {summary or '(no summary)'}\n\n{command.epilog}"
 
 
-def main(argv: list[str] | None = None, reference_run=None) -> int:
+def main(argv: list[str] | None = None, yardstick_run=None) -> int:
     """The command line (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit
-    status. ``reference_run``: a perfect-model yardstick for ``study`` (see
+    status. ``yardstick_run``: a perfect-model yardstick for ``study`` (see
     :func:`jaxmpc.study.study`), for scripts that bring one."""
     argv = sys.argv[1:] if argv is None else list(argv)
     top, commands = command_parsers()
@@ -327,7 +331,7 @@ def main(argv: list[str] | None = None, reference_run=None) -> int:
     args.command_line = shlex.join(["jaxmpc", *argv])  # what an artifact records of its run
     try:
         if args.command == "study":
-            return _study(args, reference_run)
+            return _study(args, yardstick_run)
         return COMMANDS[args.command](args)
     except BrokenPipeError:  # the reader went away (`jaxmpc list | head`): nothing to say
         sys.stderr.close()

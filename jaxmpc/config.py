@@ -63,7 +63,7 @@ from jaxmpc.parameterisation import InputProfile
 from jaxmpc.registry import CostRef, PlantRef
 from jaxmpc.settings import IterateConfig, StudyConfig, SweepConfig
 from jaxmpc.scenarios import ClosedLoopConfig
-from jaxmpc.tables import build_from_table
+from jaxmpc.table_builder import build_from_table
 from jaxmpc.surrogates import SURROGATES, get_surrogate
 
 
@@ -84,7 +84,8 @@ class SurrogateChoice:
                              f"got {self.settings!r}")
 
     @property
-    def surrogate(self):
+    def registered_kind(self):
+        """The registered :class:`~jaxmpc.surrogates.SurrogateKind` named by ``kind``."""
         return get_surrogate(self.kind)
 
 

@@ -19,9 +19,9 @@ import numpy as np
 
 from jaxmpc.diagnostics import window_means
 from jaxmpc.results import RoundRecord
-from jaxmpc.gate import CheckRun, checked_quality, deploy_fit, run_checks, select_candidate
+from jaxmpc.check_runs import CheckRun, checked_quality, deploy_fit, run_checks, select_candidate
 from jaxmpc.scenarios import run_closed_loop
-from jaxmpc.steps import (
+from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,
     Setup,
@@ -42,7 +42,7 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     its fit is dropped, and its windows too unless ``pool_dropped_windows``. With
     ``learn_from_checks`` every fit's check runs are windows of the later rounds too (a
     dropped fit's as well). ``check``: the check of ``fitted`` when already run (by
-    :func:`~jaxmpc.gate.select_candidate`, whose record counts those samples). Returns
+    :func:`~jaxmpc.check_runs.select_candidate`, whose record counts those samples). Returns
     ``(data, fitted)``: the learning set (``data.rounds`` gains a :class:`RoundRecord` per
     round) and the kept fit."""
     iterate = setup.config.iterate

@@ -126,7 +126,7 @@ def shuffled_window_split(decision_index, horizon: int, test_fraction: float, se
 def record_ids(decision_index) -> np.ndarray:
     """Which record each row of a learning set comes from, ``(n_rows,)``: rows are appended
     record by record, each in increasing decision order, so a drop of the decision index
-    starts the next record (:func:`jaxmpc.steps.concatenated`)."""
+    starts the next record (:func:`jaxmpc.pipeline_steps.concatenated`)."""
     k = np.asarray(decision_index)
     return np.concatenate([[0], np.cumsum(np.diff(k) < 0)]).astype(int) if k.size else k
 

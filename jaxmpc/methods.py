@@ -39,7 +39,7 @@ from jaxmpc.registry import PlantRef
 @dataclasses.dataclass(frozen=True, eq=False)
 class Method:
     """A control method, as values (every callable takes the prepared setup first:
-    :class:`jaxmpc.steps.Setup`, with its ``config``, ``plant`` and ``cost``).
+    :class:`jaxmpc.pipeline_steps.Setup`, with its ``config``, ``plant`` and ``cost``).
 
     Attributes:
         name: the registry name (``[controller] method``).
@@ -47,7 +47,7 @@ class Method:
         rows: ``rows(setup, y: (T, n_y), u: (T, n_u)) -> LearningSet``: what it learns from
             in one record (``decision_index`` the sample of each row, for the split).
         fit: ``fit(setup, rows, train: (n,), init, progress, choices=None) -> (params,
-            reference, choices)`` on the training rows ``train`` (``init``: parameters to
+            host_model, choices)`` on the training rows ``train`` (``init``: parameters to
             continue from, or ``None``). A scored fit returns the ``choices`` its held-out
             rows made (e.g. the epochs); given ``choices``, it is a fit on every row that
             reuses them (``[learning] deploy = "all_rows"``). ``None``: the method learns
@@ -159,7 +159,7 @@ def _fit_surrogate(setup, rows: LearningSet, train, init, progress, choices=None
     data = (rows.features[train], rows.labels[train], settings, progress)
     extra = time_of(setup, rows, train) if kind.time_aware else {}
     fitted = kind.fit(*data, **extra) if init is None else kind.refit(init, *data, **extra)
-    return fitted.params, fitted.reference, dict(fitted.choices)
+    return fitted.params, fitted.host_model, dict(fitted.choices)
 
 
 def _predict_costs(setup, params, features):
@@ -185,8 +185,8 @@ def _surrogate_seed(config):
 COST_IDENTIFICATION = register_method(Method(
     name="cost_identification", settings=None, rows=_windows, fit=_fit_surrogate,
     predict_rows=_predict_costs, controller=_cost_controller, seed_parameter=_surrogate_seed,
-    can_refit=lambda config: config.surrogate.surrogate.refit is not None,
-    differentiable=lambda config: config.surrogate.surrogate.differentiable))
+    can_refit=lambda config: config.surrogate.registered_kind.refit is not None,
+    differentiable=lambda config: config.surrogate.registered_kind.differentiable))
 
 
 # ---- learned dynamics: a NARX ensemble rolled out over the horizon ----

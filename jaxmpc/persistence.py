@@ -52,7 +52,7 @@ from jaxmpc.parameterisation import InputProfile
 from jaxmpc.planner import make_planner
 from jaxmpc.registry import CostRef, PlantRef
 from jaxmpc.surrogates import get_surrogate, kind_of
-from jaxmpc.tables import build_from_table
+from jaxmpc.table_builder import build_from_table
 
 FORMAT = "jaxmpc-controller"
 # 3: settings as features / profile / search; surrogate kinds by name.
@@ -125,7 +125,7 @@ def save_controller(path: str | Path, controller, params, cost: CostRef | None =
 
 def _settings_from(header: dict, where: str) -> ControllerSettings:
     """The header's controller settings, built and checked as a config's ``[controller]``
-    is (:func:`jaxmpc.tables.build_from_table`)."""
+    is (:func:`jaxmpc.table_builder.build_from_table`)."""
     settings = header.get("settings")
     try:
         return build_from_table(ControllerSettings, settings, "controller")

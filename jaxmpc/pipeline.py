@@ -28,7 +28,7 @@ from jaxmpc.scenarios import (
     run_closed_loop,
     window_values,
 )
-from jaxmpc.steps import (
+from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,
     Setup,

@@ -51,7 +51,7 @@ class Plant:
         tau: sampling period.
         n_x, n_u, n_y: dimensions (static).
         name: label used in reports.
-        reference_step: an accurate step of the same plant, kept where ``step`` is a cheap
+        accurate_step: an accurate step of the same plant, kept where ``step`` is a cheap
             discretisation (the paper's single RK4 step) so that :func:`check_rk4_stability`
             can tell where that discretisation is trustworthy; ``None`` otherwise.
         integrator: the integrator ``step`` uses (``"auto"`` resolved), ``""`` for a discrete
@@ -69,7 +69,7 @@ class Plant:
     n_u: int
     n_y: int
     name: str = "plant"
-    reference_step: Callable[[Any, Any], tuple[Any, Any]] | None = None
+    accurate_step: Callable[[Any, Any], tuple[Any, Any]] | None = None
     integrator: str = ""
     integrator_errors: dict | None = None
 
@@ -196,7 +196,7 @@ def vector_field_plant(
     n_x, n_y = positive_int(n_x, "n_x"), positive_int(n_y, "n_y")
     _check_shapes(vector_field, "vector_field", output, n_x, lo.shape[0], n_y)
     post = post_step if post_step is not None else (lambda x: x)
-    reference_step = None
+    accurate_step = None
 
     if fixed_steps is not None:
         fixed_steps = positive_int(fixed_steps, "fixed_steps")
@@ -216,7 +216,7 @@ def vector_field_plant(
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
         # Kept to check, at the Python edge, where the single step is trustworthy.
-        reference_step = vector_field_plant(
+        accurate_step = vector_field_plant(
             vector_field, output, lo, hi, tau, n_x, n_y, "kvaerno5", rtol, atol, max_steps,
             post_step, name).step
 
@@ -250,7 +250,7 @@ def vector_field_plant(
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
     return Plant(step, output, lo, hi, float(tau), int(n_x), lo.shape[0], int(n_y), name,
-                 reference_step, integrator)
+                 accurate_step, integrator)
 
 
 def select_integrator(build: Callable[..., Plant], probe_states, rtol: float = AUTO_RTOL,
@@ -365,15 +365,15 @@ def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
     step; returns the indices whose relative difference exceeds ``rtol`` and issues a
     ``UserWarning`` naming them. Other plants return ``[]``.
     """
-    reference = plant.reference_step
-    if reference is None:
+    accurate_step = plant.accurate_step
+    if accurate_step is None:
         return []
     x0s = plant.check_state(x0s, "x0s")
     bad = []
     for i, x0 in enumerate(x0s):
         for u in (plant.u_lo, 0.5 * (plant.u_lo + plant.u_hi), plant.u_hi):
             fast = np.asarray(plant.step(jnp.asarray(x0), jnp.asarray(u))[0])
-            accurate = np.asarray(reference(jnp.asarray(x0), jnp.asarray(u))[0])
+            accurate = np.asarray(accurate_step(jnp.asarray(x0), jnp.asarray(u))[0])
             scale = np.maximum(np.abs(accurate), 1e-3)
             if not np.all(np.abs(fast - accurate) <= rtol * scale):
                 bad.append(i)

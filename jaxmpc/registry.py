@@ -32,22 +32,22 @@ from jaxmpc.plant import PlantSpec
 from jaxmpc.plants import BUILTIN_PLANTS, PLANT_FAMILIES
 
 
-def resolve_factory(reference: str, where: str, base_dir: str | Path | None = None) -> Callable:
-    """The callable named by ``reference`` (``"package.module:function"`` or
+def resolve_factory(name: str, where: str, base_dir: str | Path | None = None) -> Callable:
+    """The callable ``name`` names (``"package.module:function"`` or
     ``"path/to/file.py:function"``); ``ValueError`` naming ``where`` if it cannot be found."""
-    if not isinstance(reference, str) or reference.count(":") != 1:
+    if not isinstance(name, str) or name.count(":") != 1:
         raise ValueError(f"{where} must be 'package.module:function' or "
-                         f"'path/to/file.py:function'; got {reference!r}")
-    module_name, _, attribute = reference.partition(":")
+                         f"'path/to/file.py:function'; got {name!r}")
+    module_name, _, attribute = name.partition(":")
     if not module_name or not attribute.isidentifier():
         raise ValueError(f"{where} must be 'package.module:function' or "
-                         f"'path/to/file.py:function'; got {reference!r}")
+                         f"'path/to/file.py:function'; got {name!r}")
     if module_name.endswith(".py"):
         path = Path(module_name)
         if not path.is_absolute():
             path = Path(base_dir or ".") / path
         if not path.is_file():
-            raise ValueError(f"{where}: file not found: {str(path)!r} (from {reference!r})")
+            raise ValueError(f"{where}: file not found: {str(path)!r} (from {name!r})")
         unique = f"_jaxmpc_user_{abs(hash(str(path.resolve())))}"
         spec = importlib.util.spec_from_file_location(unique, path)
         module = importlib.util.module_from_spec(spec)
@@ -55,13 +55,13 @@ def resolve_factory(reference: str, where: str, base_dir: str | Path | None = No
         try:
             spec.loader.exec_module(module)
         except (Exception, SystemExit) as err:  # a user's file: any failure, an exit too
-            raise ValueError(f"{where} {reference!r}: importing {str(path)!r} failed: "
+            raise ValueError(f"{where} {name!r}: importing {str(path)!r} failed: "
                              f"{err!r}") from err
     else:
         try:
             module = importlib.import_module(module_name)
         except (Exception, SystemExit) as err:
-            raise ValueError(f"{where} {reference!r}: cannot import module {module_name!r} "
+            raise ValueError(f"{where} {name!r}: cannot import module {module_name!r} "
                              f"({err!r})") from err
     function = getattr(module, attribute, None)
     if not callable(function):

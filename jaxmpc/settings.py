@@ -1,6 +1,6 @@
 """The settings of the experiment layer, below the code that uses them: ``[iterate]`` and
 ``[iterate.check]`` (iterative learning judged by check runs, :mod:`jaxmpc.iterate`,
-:mod:`jaxmpc.gate`), ``[sweep]`` (one run per value of a parameter,
+:mod:`jaxmpc.check_runs`), ``[sweep]`` (one run per value of a parameter,
 :func:`jaxmpc.experiment.run_sweep`) and ``[study]`` with ``[study.family]`` (data seeds x
 initial states x plants, :mod:`jaxmpc.study`). The config (:mod:`jaxmpc.config`) builds its
 sections from them; nothing here imports the code that runs them."""
@@ -56,7 +56,7 @@ class CheckSettings:
     n_states: int = setting(9, at_least(1))
     seed: int = setting(500, SEED)
     t_final: float = setting(30.0, FINITE_POSITIVE)
-    # A surrogate with a seed: checked with the surrogate (jaxmpc.gate.select_candidate).
+    # A surrogate with a seed: checked with the surrogate (jaxmpc.check_runs.select_candidate).
     candidates: int = setting(1, described(
         ">= 1; > 1 needs a surrogate with a ``seed``",
         lambda value, name, _: positive_int(value, name)))

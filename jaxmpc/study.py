@@ -258,8 +258,8 @@ def _same_scenarios(earlier: dict, summary: dict) -> bool:
 
 
 def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_seeds=None,
-          keep_from: dict | None = None, reference_from: dict | None = None,
-          reference_run=None, artifact: str | Path | None = None, resume: bool = True,
+          keep_from: dict | None = None, yardstick_from: dict | None = None,
+          yardstick_run=None, artifact: str | Path | None = None, resume: bool = True,
           plots: bool = True, progress: bool = True, workers: int | None = None,
           scheduler: str | None = None, command: str | None = None) -> StudySummary:
     """The study of ``config`` as ``jaxmpc study`` runs it; returns its summary, also
@@ -274,8 +274,8 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
       config would run exactly (:func:`earlier_variants`) are reported instead of run.
     * ``workers`` / ``scheduler``: run the runs as tasks on that many local worker processes
       or on a running Dask cluster (:func:`study_client`), started after every check.
-    * ``reference_from``: an earlier summary whose ``perfect_model`` yardstick is reported
-      when it was run on the same states and windows; ``reference_run(config, states)``
+    * ``yardstick_from``: an earlier summary whose ``perfect_model`` yardstick is reported
+      when it was run on the same states and windows; ``yardstick_run(config, states)``
       computes one otherwise (``None``: no yardstick). Both add each seed's
       ``fraction_of_perfect_model``.
 
@@ -286,7 +286,7 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
         try:
             config = config.with_value("study.data_seeds", list(data_seeds))
         except ValueError as err:
-            raise ValueError(f"--data-seeds: {err}") from err
+            raise ValueError(f"data_seeds: {err}") from err
     config, family = family_config(config)  # a family: its members are variants
     out = check_output_folder(out_dir, config.input_files(), resume=True)
     if artifact is not None:
@@ -294,19 +294,19 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
             check_output_file(written, config.input_files(), "artifact")
     setups = study_setups(config)  # every run checked before the first, once
     with output_lock(out):  # a second study on this folder is refused while this runs
-        return _study_in(config, family, setups, out, variants, keep_from, reference_from,
-                         reference_run, artifact, resume, plots, progress, workers, scheduler,
+        return _study_in(config, family, setups, out, variants, keep_from, yardstick_from,
+                         yardstick_run, artifact, resume, plots, progress, workers, scheduler,
                          command)
 
 
-def _study_in(config, family, setups, out, variants, keep_from, reference_from,
-              reference_run, artifact, resume, plots, progress, workers, scheduler,
+def _study_in(config, family, setups, out, variants, keep_from, yardstick_from,
+              yardstick_run, artifact, resume, plots, progress, workers, scheduler,
               command) -> StudySummary:
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
         unknown = sorted(set(variants) - set(config.study.variants))
         if unknown:
-            raise ValueError(f"--variants: no such variant(s) in [study]: {unknown}")
+            raise ValueError(f"variants: no such variant(s) in [study]: {unknown}")
         done = set(complete_variants(config, out, setups)) | set(kept)
         config = config.with_value("study.variants", {
             name: overrides for name, overrides in config.study.variants.items()
@@ -337,11 +337,11 @@ def _study_in(config, family, setups, out, variants, keep_from, reference_from,
         study={**summary.study, "variants": json.loads(json.dumps(config.study.variants)),
                "folders": folder_names(config.study.variants, "study.variants")},
         config=config.to_dict())
-    earlier = (reference_from or {}).get("perfect_model")
-    if earlier and _same_scenarios(reference_from, summary):
+    earlier = (yardstick_from or {}).get("perfect_model")
+    if earlier and _same_scenarios(yardstick_from, summary):
         summary = with_yardstick(summary, earlier)
-    elif reference_run is not None:
-        summary = with_yardstick(summary, reference_run(config, summary["initial_states"]))
+    elif yardstick_run is not None:
+        summary = with_yardstick(summary, yardstick_run(config, summary["initial_states"]))
     summary = with_family(summary, family)
     _write_summary(out, summary)
     if plots:

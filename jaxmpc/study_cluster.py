@@ -71,7 +71,7 @@ def study_client(workers: int | None = None, scheduler: str | None = None):
     try:
         from distributed import Client, LocalCluster
     except ImportError as err:
-        raise ValueError("--workers / --scheduler need Dask's distributed scheduler: "
+        raise ValueError("workers / scheduler need Dask's distributed scheduler: "
                          "pip install 'jaxmpc[cluster]'") from err
     if scheduler is not None:
         check_scheduler(scheduler)

@@ -17,7 +17,7 @@ import typing
 
 from jaxmpc._checks import constraint_of
 from jaxmpc.config import SECTIONS as CONFIG_SECTIONS
-from jaxmpc.tables import strip_optional
+from jaxmpc.table_builder import strip_optional
 from jaxmpc.controller import ControllerSettings
 from jaxmpc.parameterisation import InputProfile
 from jaxmpc.methods import METHODS

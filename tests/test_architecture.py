@@ -1,6 +1,7 @@
 """Dependencies point one way, and no plant is special-cased below the experiment layer."""
 
 import ast
+import re
 from pathlib import Path
 
 import pytest
@@ -14,7 +15,7 @@ PLANT_FREE = sorted(str(path.relative_to(PACKAGE)) for path in PACKAGE.rglob("*.
                     if str(path.relative_to(PACKAGE)).split("/")[0] not in NAMES_PLANTS)
 ROOT = PACKAGE.parent
 #: Where benchmarks and examples come in: the public pipeline and the layer's public modules.
-PIPELINE_INTERNALS = ("jaxmpc.steps", "jaxmpc.gate", "jaxmpc.iterate", "jaxmpc.scenarios",
+PIPELINE_INTERNALS = ("jaxmpc.pipeline_steps", "jaxmpc.check_runs", "jaxmpc.iterate", "jaxmpc.scenarios",
                       "jaxmpc.records")
 #: NamedTuple's public API (its names start with an underscore so as not to clash).
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
@@ -166,6 +167,29 @@ def test_benchmarks_and_examples_use_the_public_pipeline():
 
 def test_the_internal_import_check_finds_one(tmp_path):
     bad = tmp_path / "bad.py"
-    bad.write_text("from jaxmpc.steps import prepare\nimport jaxmpc.iterate\n"
+    bad.write_text("from jaxmpc.pipeline_steps import prepare\nimport jaxmpc.iterate\n"
                    "from jaxmpc.pipeline import train\n")
-    assert internal_imports(bad) == ["from jaxmpc.steps import ...", "jaxmpc.iterate"]
+    assert internal_imports(bad) == ["from jaxmpc.pipeline_steps import ...", "jaxmpc.iterate"]
+
+
+def flag_mentions(path: Path) -> list[str]:
+    """Non-docstring string constants of a module that name a command-line flag."""
+    tree = ast.parse(path.read_text())
+    docstrings = {id(node.value) for node in ast.walk(tree)
+                  if isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant)}
+    return [node.value for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and isinstance(node.value, str)
+            and id(node) not in docstrings and re.search(r"(^|\s)--[a-z]", node.value)]
+
+
+def test_only_the_command_line_speaks_of_flags():
+    """The library's errors name its arguments; the command line says them as its flags."""
+    found = {str(path.relative_to(ROOT)): flag_mentions(path)
+             for path in python_files("jaxmpc") if path.name not in ("cli.py", "__main__.py")}
+    assert {k: v for k, v in found.items() if v} == {}
+
+
+def test_the_flag_check_finds_one(tmp_path):
+    bad = tmp_path / "bad.py"
+    bad.write_text('"""Run with --out."""\nraise ValueError("pass --force to replace it")\n')
+    assert flag_mentions(bad) == ["pass --force to replace it"]

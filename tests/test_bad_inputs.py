@@ -163,7 +163,7 @@ def test_cli_bad_closed_loop_and_guard_sections_fail_before_any_data(case, tmp_p
     extra, name = CLI_CASES[case]
     path = tmp_path / "c.toml"
     path.write_text(CLI_TINY + extra)
-    import jaxmpc.steps as steps
+    import jaxmpc.pipeline_steps as steps
 
     monkeypatch.setattr(steps, "simulate_excitation",
                         lambda *a, **k: pytest.fail("data generated before the check"))
@@ -228,7 +228,7 @@ def test_unsafe_inputs_are_errors_naming_the_field_before_any_data(case, tmp_pat
         text = text.replace("[excitation]\nn_samples = 2500\n", "")
     path = tmp_path / "c.toml"
     path.write_text(extra + text if extra.startswith("name") else text + extra)
-    import jaxmpc.steps as steps
+    import jaxmpc.pipeline_steps as steps
 
     monkeypatch.setattr(steps, "simulate_excitation",
                         lambda *a, **k: pytest.fail("data generated before the check"))

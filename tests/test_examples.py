@@ -129,9 +129,9 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
     from jaxmpc.study import study
 
     def yardstick(config, states):
-        return example.reference_run(config, states, tmp_path / "reference", reference)
+        return example.yardstick_run(config, states, tmp_path / "reference", reference)
 
-    summary = study(config, tmp_path, reference_run=yardstick, progress=False)
+    summary = study(config, tmp_path, yardstick_run=yardstick, progress=False)
     on_disk = json.loads((tmp_path / "study.json").read_text())
     assert on_disk == summary
     ref = summary["perfect_model"]["average"]["mean_y_0.8_1.6"]
@@ -142,13 +142,13 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
                 seed["mean"]["mean_y_0.8_1.6"] / ref, rel=1e-12)
     assert (tmp_path / "study.png").stat().st_size > 1000
     # A rerun reuses the study's runs, and the yardstick of the earlier summary.
-    again = study(config, tmp_path, reference_from=summary, progress=False)
+    again = study(config, tmp_path, yardstick_from=summary, progress=False)
     assert again == summary
     # Grown by a variant in a new folder, given the earlier summary for its variants and its
     # yardstick: both are reported as they were, and only the new variant runs.
     grown = config.with_value("study.variants", {**config.study.variants,
                                                  "wider": {"surrogate.mlp.widths": [10]}})
-    more = study(grown, tmp_path / "grown", keep_from=summary, reference_from=summary,
+    more = study(grown, tmp_path / "grown", keep_from=summary, yardstick_from=summary,
                  progress=False)
     assert list(more["variants"]) == ["as is", "support", "wider"]
     assert all(more["variants"][name] == summary["variants"][name]

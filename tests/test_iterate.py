@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-import jaxmpc.gate as gate
+import jaxmpc.check_runs as gate
 from jaxmpc.settings import CheckSettings
 import jaxmpc.iterate as iterate
 from jaxmpc.results import RoundRecord
@@ -64,7 +64,7 @@ def recording_fit(monkeypatch):
 def test_iterative_learning_adds_the_closed_loop_windows_and_refits():
     from jaxmpc.costs import economic_cost
     from jaxmpc.learning_set import build_learning_set
-    from jaxmpc.steps import closed_loop_windows
+    from jaxmpc.pipeline_steps import closed_loop_windows
 
     table = dict(TINY, iterate={"rounds": 1, "n_states": 3, "t_final": 1.0})
     setup, data, fitted = fitted_tiny(table)

@@ -61,7 +61,7 @@ def toml(table: dict, prefix: str = "") -> str:
 @pytest.fixture
 def no_data(monkeypatch):
     """Fail the test if any excitation is simulated (every check comes before the data)."""
-    import jaxmpc.steps as steps
+    import jaxmpc.pipeline_steps as steps
 
     monkeypatch.setattr(steps, "simulate_excitation",
                         lambda *a, **k: pytest.fail("data generated before the check"))
@@ -393,7 +393,7 @@ def test_study_json_files_are_checked_before_any_run(tmp_path, capsys, no_data):
     other.write_text('{"format": 2}')
     err = run_cli(["study", str(config), "--reference-from", str(other), "--out",
                    str(tmp_path / "o")], capsys)
-    assert "--reference-from" in err and "has no 'perfect_model'" in err
+    assert "--yardstick-from" in err and "has no 'perfect_model'" in err
     latin = tmp_path / "latin.toml"
     latin.write_bytes("name = '\xe9'\n".encode("latin1"))
     err = run_cli(["run", str(latin), "--out", str(tmp_path / "o")], capsys)

@@ -16,14 +16,14 @@ from typing import Any, Callable, NamedTuple
 
 
 class Fitted(NamedTuple):
-    """What a kind's ``fit`` returns: JAX ``params`` for ``predict``, the ``reference``
-    model it came from (e.g. the scikit-learn forest; ``None`` if there is none), and the
+    """What a kind's ``fit`` returns: JAX ``params`` for ``predict``, the ``host_model``
+    it came from (e.g. the scikit-learn forest; ``None`` if there is none), and the
     ``choices`` a held-out score made (settings overrides, e.g. the MLP's early-stopping
     epoch as ``{"max_epochs": ...}``), which a fit on every row reuses
     (``[learning] deploy = "all_rows"``)."""
 
     params: Any
-    reference: Any
+    host_model: Any
     choices: dict = {}
 
 
@@ -48,7 +48,7 @@ class SurrogateKind:
             can only be fitted afresh.
         smoke_settings: overrides of ``settings`` for a tiny, fast fit (smoke tests and
             quick benchmarks), e.g. ``{"n_estimators": 5}``.
-        host_predict: ``host_predict(params, reference) -> (row: (n_features,) ndarray ->
+        host_predict: ``host_predict(params, host_model) -> (row: (n_features,) ndarray ->
             float)``, one row on the host without JAX, as a Python stack would evaluate it
             (scikit-learn's predict, NumPy): the baseline of the speed benchmarks;
             ``None``: none.

@@ -289,9 +289,9 @@ class ForestSettings:
 
 
 def _fit(features, labels, settings: ForestSettings, progress: bool = False) -> Fitted:
-    reference = fit_forest(features, labels, settings.n_estimators, settings.max_leaf_nodes,
+    host_model = fit_forest(features, labels, settings.n_estimators, settings.max_leaf_nodes,
                            settings.n_clusters, settings.seed)
-    return Fitted(forest_to_jax(reference, settings.spread_weight), reference)
+    return Fitted(forest_to_jax(host_model, settings.spread_weight), host_model)
 
 
 _ARRAYS = ("centers", "nodes", "roots", "value", "spread_weight")
@@ -357,12 +357,12 @@ def check_node_table(arrays, depth: int) -> None:
                          f"{levels} levels deep")
 
 
-def host_predict(params, reference: ClusteredForest):
+def host_predict(params, host_model: ClusteredForest):
     """One row through the fitted scikit-learn model (the paper's stack's way), single
     threaded: joblib's threads only add overhead to a one-row predict. ``params`` unused."""
-    for forest in reference.forests:
+    for forest in host_model.forests:
         forest.n_jobs = 1
-    model = reference.forests[0] if reference.kmeans is None else reference
+    model = host_model.forests[0] if host_model.kmeans is None else host_model
     return lambda row: float(model.predict(np.asarray(row)[None, :])[0])
 
 

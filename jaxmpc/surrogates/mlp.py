@@ -555,10 +555,10 @@ def _mean_params(params: MLPParams) -> MLPParams:
     return params
 
 
-def numpy_predict(params, reference=None):
+def numpy_predict(params, host_model=None):
     """The MLP ensemble ``params`` as a NumPy function of one feature row ``(n_features,)``
     (the speed benchmarks' host baseline): the members' mean plus ``spread_weight`` times
-    their standard deviation, as :func:`mlp_predict` computes it. ``reference`` is unused."""
+    their standard deviation, as :func:`mlp_predict` computes it. ``host_model`` is unused."""
     activations = {"swish": lambda x: x / (1.0 + np.exp(-x)), "tanh": np.tanh,
                    "softplus": lambda x: np.logaddexp(x, 0.0),
                    "gelu": lambda x: 0.5 * x * (1 + np.tanh(0.7978845608 * (x + 0.044715 * x**3)))}

@@ -19,7 +19,7 @@ from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
 from jaxmpc.scenarios import run_closed_loop
-from jaxmpc.steps import (
+from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,
     Setup,
@@ -95,7 +95,7 @@ def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
 def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
                controller, scored_check: CheckRun | None, progress: bool = False, init=None):
     """``[learning] deploy = "all_rows"``: refit on every row of ``learning_set`` with the
-    choices ``scored``'s held-out rows made (:func:`~jaxmpc.steps.fit_all_rows`; ``init``:
+    choices ``scored``'s held-out rows made (:func:`~jaxmpc.pipeline_steps.fit_all_rows`; ``init``:
     to continue from). Under ``[iterate.check]`` it is one more candidate: its check runs
     against the scored fit's (``scored_check``, run here when ``None``), kept when it does
     not lose. Returns ``(fitted, check, judged)``: the fit to use, its check (``None``

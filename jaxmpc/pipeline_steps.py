@@ -97,7 +97,7 @@ def prepare(config: ExperimentConfig) -> Setup:
     if candidates > 1 and method.seed_parameter(config) is None:
         raise ValueError(f"iterate.check.candidates = {candidates} varies the fit's seed, "
                          f"but {what} has none")
-    return Setup(config, spec, cost, config.surrogate.surrogate, method)
+    return Setup(config, spec, cost, config.surrogate.registered_kind, method)
 
 
 def check_training_windows(config: ExperimentConfig) -> None:
@@ -230,7 +230,7 @@ class FittedSurrogate(NamedTuple):
 
     kind: SurrogateKind | None
     params: Any
-    reference: Any
+    host_model: Any
     test_true: np.ndarray
     test_predicted: np.ndarray  # by the JAX surrogate's plain mean
     metrics: dict
@@ -263,14 +263,14 @@ def fit_surrogate(learning_set: LearningSet, setup: Setup, split: Split,
                                0.0)
     split = split.extended(len(learning_set.labels))
     start = time.perf_counter()
-    params, reference, choices = method.fit(setup, learning_set, split.train, init, progress)
+    params, host_model, choices = method.fit(setup, learning_set, split.train, init, progress)
     fit_s = time.perf_counter() - start
     if method.predict_rows is None:  # no labels to score (DeePC)
-        return FittedSurrogate(kind, params, reference, np.zeros(0), np.zeros(0),
+        return FittedSurrogate(kind, params, host_model, np.zeros(0), np.zeros(0),
                                dict(NO_METRICS), fit_s, choices=choices)
     predicted = method.predict_rows(setup, params, learning_set.features[split.test])
     true = np.asarray(learning_set.labels)[split.test]
-    return FittedSurrogate(kind, params, reference, true, predicted,
+    return FittedSurrogate(kind, params, host_model, true, predicted,
                            fit_metrics(true.ravel(), np.asarray(predicted).ravel()), fit_s,
                            choices=choices)
 
@@ -283,9 +283,9 @@ def fit_all_rows(learning_set: LearningSet, setup: Setup, scored: FittedSurrogat
     ``scored``'s, the honest score; ``deployed`` says which fit it is."""
     start = time.perf_counter()
     every_row = np.arange(len(learning_set.labels))
-    params, reference, _ = setup.method.fit(setup, learning_set, every_row, init, progress,
+    params, host_model, _ = setup.method.fit(setup, learning_set, every_row, init, progress,
                                             choices=scored.choices)
-    return scored._replace(params=params, reference=reference, deployed="all_rows",
+    return scored._replace(params=params, host_model=host_model, deployed="all_rows",
                            fit_s=time.perf_counter() - start)
 
 
