@@ -18,6 +18,7 @@ from reports import (
     family,
     headline,
     honest_fit,
+    layout,
     peers,
     reference,
     results,
@@ -27,7 +28,7 @@ from reports import (
 from reports.artifacts import ROOT
 
 TOPICS = (headline, reference, results, beyond_steady, honest_fit, family, peers, speed,
-          timings)
+          timings, layout)
 
 
 def _gathered() -> dict:

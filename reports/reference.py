@@ -119,7 +119,7 @@ def _default(field) -> str:
     return repr(value)
 
 
-def _cell(text: str) -> str:
+def markdown_cell(text: str) -> str:
     """Docstring text as a Markdown table cell: Sphinx roles and literals as code."""
     text = re.sub(r":\w+:`~?([^`]+)`", lambda m: f"`{m[1].rsplit('.', 1)[-1]}`"
                   if m[0].split("`")[1].startswith("~") else f"`{m[1]}`", text)
@@ -148,27 +148,27 @@ def config_reference() -> str:
                         + ", ".join(f"`{k}`" for k in METHODS)
                         + "); a method's own settings are the table `[controller.<method>]`.")
         lines += ["", f"### `[{table}]`", "",
-                  f"{_cell(' '.join(summary.split()))} "
+                  f"{markdown_cell(' '.join(summary.split()))} "
                   f"(`{cls.__module__}.{cls.__qualname__}`)", "",
                   "| key | type | default | constraint | meaning |", "|---|---|---|---|---|"]
         for field in _fields(cls):
             meaning, declared = docs.get(field.name, ""), constraint_of(field)
             constraint = declared.text + "." if declared is not None else ""
             lines.append(f"| `{field.name}` | {_type(hints[field.name])} | "
-                         f"`{_default(field)}` | {_cell(constraint.strip()) or '-'} | "
-                         f"{_cell(meaning.strip())} |")
+                         f"`{_default(field)}` | {markdown_cell(constraint.strip()) or '-'} | "
+                         f"{markdown_cell(meaning.strip())} |")
     return "\n".join(lines) + "\n"
 
 
 def _argument_row(flags, options) -> str:
     """A table row of one argument: how it is written, what it means."""
     if not flags[0].startswith("-"):
-        return f"| `{flags[0]}` | {_cell(options['help'])} |"
+        return f"| `{flags[0]}` | {markdown_cell(options['help'])} |"
     takes_value = options.get("action") not in ("store_true", "version")
     metavar = options.get("metavar") or flags[-1].lstrip("-").upper()
     shown = ", ".join(flags) + (f" {metavar}" if takes_value else "")
     shown += " ..." if options.get("nargs") == "+" else ""
-    return f"| `{shown}` | {_cell(options['help'])} |"
+    return f"| `{shown}` | {markdown_cell(options['help'])} |"
 
 
 def cli_reference() -> str:
