@@ -7,21 +7,30 @@ earlier format and returns it in today's keys, describing what ran.
   were named for what they are (``held_out_*``);
 * :func:`upgrade_run` - a run's ``metrics.json`` (config format 1; no ``reference_metric``
   before metrics by value; no ``search`` in words);
-* :func:`upgrade_study` - a study summary of study format 1 (format-1 configs and rounds).
+* :func:`upgrade_study` - a study summary of study format 1 (format-1 configs and rounds);
+* :func:`upgrade_controller_header` - a saved controller's header (``controller.npz``) of
+  format version 3 (cost identification, before the method was named).
 
-The saved controllers' formats (``controller.npz``) are read by :mod:`jaxmpc.persistence`,
-next to their arrays. Standard library only.
+Standard library only.
 """
 
 from __future__ import annotations
 
 import copy
 
-__all__ = ["STUDY_FORMAT", "upgrade_config", "upgrade_round", "upgrade_run", "upgrade_study"]
+__all__ = ["CONTROLLER_FORMAT_VERSION", "CONTROLLER_READS", "STUDY_FORMAT",
+           "upgrade_config", "upgrade_controller_header", "upgrade_round", "upgrade_run",
+           "upgrade_study"]
 
 #: The study summary's format. 2: configs of format 2 (``[iterate.check]``, ``[learning]
 #: split``), check-run names.
 STUDY_FORMAT = 2
+
+#: A saved controller's header. 3: settings as features / profile / search; surrogate kinds
+#: by name. 4: the method named (``"method"``); learned-dynamics and model controllers.
+CONTROLLER_FORMAT_VERSION = 4
+#: The versions :func:`upgrade_controller_header` reads.
+CONTROLLER_READS = (3, 4)
 
 #: Config format 1: its ``[iterate]`` keys of the check runs -> their ``[iterate.check]`` keys.
 _FORMAT_1_CHECK_KEYS = {"check_states": "n_states", "check_seed": "seed",
@@ -90,3 +99,14 @@ def upgrade_study(summary: dict) -> dict:
         summary["variants"] = variants
         summary["format"] = STUDY_FORMAT
     return summary
+
+
+def upgrade_controller_header(header: dict) -> dict:
+    """A saved controller's header in today's version: a version-3 file is a
+    cost-identification controller. Another version is left as it is (the reader refuses
+    it, naming the versions it reads)."""
+    header = dict(header)
+    if header.get("format_version") == 3:
+        header.setdefault("method", "cost_identification")
+        header["format_version"] = CONTROLLER_FORMAT_VERSION
+    return header

@@ -52,13 +52,15 @@ from jaxmpc.parameterisation import InputProfile
 from jaxmpc.planner import make_planner
 from jaxmpc.registry import CostRef, PlantRef
 from jaxmpc.surrogates import get_surrogate, kind_of
+from jaxmpc.migrations import (
+    CONTROLLER_FORMAT_VERSION,
+    CONTROLLER_READS,
+    upgrade_controller_header,
+)
 from jaxmpc.table_builder import build_from_table
 
 FORMAT = "jaxmpc-controller"
-# 3: settings as features / profile / search; surrogate kinds by name.
-# 4: the method named ("method"); learned-dynamics and model controllers.
-FORMAT_VERSION = 4
-READS = (3, 4)  # a version-3 file is a cost-identification controller
+FORMAT_VERSION = CONTROLLER_FORMAT_VERSION
 
 
 def _planning(controller) -> dict:
@@ -153,9 +155,10 @@ def load_controller(path: str | Path) -> tuple[Controller, object]:
     if not isinstance(header, dict) or header.get("format") != FORMAT:
         raise ValueError(f"{path.name} is not a jaxmpc controller file (format "
                          f"{header.get('format') if isinstance(header, dict) else header!r})")
-    if header.get("format_version") not in READS:
+    if header.get("format_version") not in CONTROLLER_READS:
         raise ValueError(f"{path.name} has format version {header.get('format_version')!r}; "
-                         f"this jaxmpc reads versions {list(READS)}")
+                         f"this jaxmpc reads versions {list(CONTROLLER_READS)}")
+    header = upgrade_controller_header(header)
     shapes, dtypes = header.get("shapes"), header.get("dtypes")
     if not (isinstance(shapes, dict) and isinstance(dtypes, dict) and set(shapes) == set(dtypes)):
         raise ValueError(f"{path.name}: header 'shapes' and 'dtypes' must be tables of the "
@@ -167,7 +170,7 @@ def load_controller(path: str | Path) -> tuple[Controller, object]:
             raise ValueError(f"{path.name}: array {name!r} has shape {arrays[name].shape} "
                              f"and dtype {arrays[name].dtype}; the header says {shape}, "
                              f"{dtypes[name]}")
-    method = header.get("method", "cost_identification")
+    method = header.get("method")
     loaders = {"cost_identification": _cost_identification, "learned_dynamics": _narx,
                "model": _model}
     if method not in loaders:
