@@ -80,6 +80,13 @@ def test_truncated_foreign_and_mismatched_files_are_clear_errors(saved, tmp_path
 
     with pytest.raises(ValueError, match="format version 99"):
         load_controller(rewrite("version.npz", {**header, "format_version": 99}))
+    # Format version 3 (before the method was named): a cost-identification controller.
+    version_3 = {k: v for k, v in header.items() if k != "method"}
+    old, old_params = load_controller(rewrite("v3.npz", {**version_3, "format_version": 3}))
+    new, new_params = load_controller(path)
+    assert old.settings == new.settings
+    assert jax.tree_util.tree_all(jax.tree_util.tree_map(
+        lambda a, b: bool(np.array_equal(a, b)), old_params, new_params))
     with pytest.raises(ValueError, match="array 'centers' has shape"):
         load_controller(rewrite("shape.npz", header, centers=np.zeros((2, 9))))
     with pytest.raises(ValueError, match="not found"):
