@@ -193,3 +193,14 @@ def test_the_flag_check_finds_one(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text('"""Run with --out."""\nraise ValueError("pass --force to replace it")\n')
     assert flag_mentions(bad) == ["pass --force to replace it"]
+
+
+def test_the_front_door_is_small_and_every_name_resolves():
+    """``jaxmpc`` exports the front door (at most 40 names); the rest lives in namespaces."""
+    import jaxmpc
+
+    assert len(jaxmpc.__all__) <= 40
+    for name in jaxmpc.__all__:
+        assert getattr(jaxmpc, name) is not None, name
+    for namespace in ("plants", "search", "surrogates", "controllers"):
+        assert getattr(jaxmpc, namespace).__name__ == f"jaxmpc.{namespace}"
