@@ -86,32 +86,30 @@ def distribution_table(summary: dict) -> str:
     def of(value):
         return f" ({value / reference:.3f})" if reference else ""
 
-    def row(cells) -> str:
-        return "| " + " | ".join(cells) + " |"
-
     header = (["variant", f"{name} {window_label(headline)} over seeds"
                + (f" (of {reference:g})" if reference else ""), "worst seed", "best seed",
                "spread", "range over states", "worst scenario", "collapsed"]
               + [f"{name} {window_label(w)}" for w in others]
               + ["cost gap", "plant samples / seed"])
-    lines = [row(header), "|---" * len(header) + "|"]
+    rows = []
     for variant, v in summary["variants"].items():
         o = v["over_seeds"][headline]
         gaps = [s["mean_cost_gap"] for s in v["seeds"] if s["mean_cost_gap"] is not None]
-        lines.append(row(
+        rows.append(
             [variant, f"**{o['mean']:.4f}**{of(o['mean'])}", f"{o['worst']:.4f}",
              f"{o['best']:.4f}", f"{o['spread']:.4f}", f"{_state_range(v, summary):.4f}",
              f"{v['worst_scenario']:.4f}{of(v['worst_scenario'])}", f"{v['n_collapsed']}"]
             + [f"{v['over_seeds'][w]['mean']:.4f}" for w in others]
-            + [f"{sum(gaps) / len(gaps):+.4f}" if gaps else "", f"{v['max_plant_samples']:,}"]))
+            + [f"{sum(gaps) / len(gaps):+.4f}" if gaps else "", f"{v['max_plant_samples']:,}"])
     perfect = summary.get("perfect_model")
     if perfect:
         p = perfect["average"]
-        lines.append(row(
+        rows.append(
             [f"{perfect['name']} (no data; the yardstick)", f"**{p[headline]:.4f}**"
              f"{of(p[headline])}", "", "", "", "",
              f"{min(r[headline] for r in perfect['per_state']):.4f}", ""]
-            + [f"{p[w]:.4f}" for w in others] + ["", ""]))
+            + [f"{p[w]:.4f}" for w in others] + ["", ""])
+    lines = markdown_table(header, rows)
     n_seeds = len(summary["study"]["data_seeds"])
     threshold = summary["collapse_threshold"]
     return ("\n".join(lines)
@@ -129,17 +127,14 @@ def per_seed_table(summary: dict) -> str:
     (with the collapsed scenarios and the fraction of the perfect model where known)."""
     headline = summary["headline"]
     seeds = summary["study"]["data_seeds"]
-    lines = ["| variant | " + " | ".join(f"seed {s}: mean / worst {window_label(headline)}"
-                                         for s in seeds) + " |",
-             "|---" * (len(seeds) + 1) + "|"]
-    for name, v in summary["variants"].items():
-        lines.append(f"| {name} | " + " | ".join(
-            f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
-            + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
-            + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
-               if "fraction_of_perfect_model" in s else "")
-            for s in v["seeds"]) + " |")
-    return "\n".join(lines)
+    rows = [[name, *(f"{s['mean'][headline]:.4f} / {s['worst'][headline]:.4f}"
+                     + (f" ({s['n_collapsed']} coll.)" if s["n_collapsed"] else "")
+                     + (f", {s['fraction_of_perfect_model']:.3f} of the perfect model"
+                        if "fraction_of_perfect_model" in s else "")
+                     for s in v["seeds"])]
+            for name, v in summary["variants"].items()]
+    return "\n".join(markdown_table(
+        ["variant", *(f"seed {s}: mean / worst {window_label(headline)}" for s in seeds)], rows))
 
 
 def study_table(summary: dict) -> str:
@@ -162,16 +157,16 @@ def family_table(summary: dict) -> str:
              f"fractions of each member's `{summary['reference']}` over "
              f"`{summary['headline']}`.", ""]
     for variant, result in family["summary"].items():
-        lines += [f"**{variant}**", "",
-                  "| member | reference | mean over seeds | worst seed | worst scenario |",
-                  "|---|---|---|---|---|"]
-        for member, row in result["members"].items():
-            lines.append(f"| {member} | {row['reference']:.4g} | {row['mean']:.3f} | "
-                         f"{row['worst_seed']:.3f} | {row['worst_scenario']:.3f} |")
         over = result["over_family"]
-        lines += [f"| **over the family** | | {over['mean']:.3f} (worst member "
-                  f"{over['worst_member_mean']:.3f}, {over['worst_member']}) | "
-                  f"{over['worst_run']:.3f} | {over['worst_scenario']:.3f} |", "",
+        rows = [[member, f"{row['reference']:.4g}", f"{row['mean']:.3f}",
+                 f"{row['worst_seed']:.3f}", f"{row['worst_scenario']:.3f}"]
+                for member, row in result["members"].items()]
+        rows.append(["**over the family**", "", f"{over['mean']:.3f} (worst member "
+                     f"{over['worst_member_mean']:.3f}, {over['worst_member']})",
+                     f"{over['worst_run']:.3f}", f"{over['worst_scenario']:.3f}"])
+        lines += [f"**{variant}**", "", *markdown_table(
+            ["member", "reference", "mean over seeds", "worst seed", "worst scenario"], rows),
+                  "",
                   f"Members at >= 0.98: {over['members_at_least_0.98']} of "
                   f"{over['n_members']}; runs below 0.95: {over['runs_below_0.95']}.", ""]
     return "\n".join(lines)
