@@ -18,7 +18,7 @@ import numpy as np
 from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
-from jaxmpc.scenarios import run_closed_loop
+from jaxmpc.scenario_runs import run_closed_loop
 from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,

@@ -20,7 +20,7 @@ import numpy as np
 from jaxmpc.diagnostics import window_means
 from jaxmpc.results import RoundRecord
 from jaxmpc.check_runs import CheckRun, checked_quality, deploy_fit, run_checks, select_candidate
-from jaxmpc.scenarios import run_closed_loop
+from jaxmpc.scenario_runs import run_closed_loop
 from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,

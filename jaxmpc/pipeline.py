@@ -21,13 +21,8 @@ from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.guard import Guard
 from jaxmpc.iterate import iterate_learning, learn_surrogate
 from jaxmpc.results import RoundRecord
-from jaxmpc.scenarios import (
-    ClosedLoopConfig,
-    Scenarios,
-    build_scenarios,
-    run_closed_loop,
-    window_values,
-)
+from jaxmpc.scenario_runs import build_scenarios, run_closed_loop, window_values
+from jaxmpc.scenarios import ClosedLoopConfig, Scenarios
 from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,

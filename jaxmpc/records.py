@@ -17,7 +17,7 @@ from jaxmpc.diagnostics import window_means
 from jaxmpc.persistence import atomic_folder, save_controller
 from jaxmpc.pipeline import Evaluation, Trained
 from jaxmpc.results import RunMetrics
-from jaxmpc.scenarios import window_values
+from jaxmpc.scenario_runs import window_values
 
 
 def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> RunMetrics:

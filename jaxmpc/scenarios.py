@@ -1,20 +1,16 @@
-"""Closed-loop scenarios: which initial states, seeds and windows a run is judged on, and
-the batched closed loop over them (compiled once per shape, run in waves).
-
-``[closed_loop]`` is :class:`ClosedLoopConfig`; :func:`build_scenarios` turns it into the
-arrays the batched loop takes, and :func:`run_closed_loop` runs them for a prepared
-:class:`~jaxmpc.pipeline.Setup` (anything with ``config``, ``spec``, ``plant`` and ``cost``).
+"""Closed-loop scenarios: which initial states, seeds and windows a run is judged on
+(``[closed_loop]``, :class:`ClosedLoopConfig`), and the arrays they become
+(:class:`Scenarios`). :mod:`jaxmpc.scenario_runs` builds and runs them for a prepared
+:class:`~jaxmpc.pipeline_steps.Setup`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from typing import NamedTuple
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 
 from jaxmpc._checks import (
@@ -30,16 +26,6 @@ from jaxmpc._checks import (
     optional,
     setting,
 )
-from jaxmpc.closed_loop import (
-    ClosedLoopResult,
-    batched_closed_loop,
-    default_device_batch,
-    run_in_chunks,
-)
-from jaxmpc.diagnostics import window_key
-from jaxmpc.excitation import random_piecewise_constant
-from jaxmpc.guard import Guard
-from jaxmpc.plant import check_rk4_stability
 
 
 def _windows(windows, name, _) -> None:
@@ -166,115 +152,3 @@ class Scenarios(NamedTuple):
     @property
     def initial_states(self) -> list[list[float]]:
         return np.asarray(self.x0s).tolist()
-
-
-def build_scenarios(setup, scenarios: ClosedLoopConfig | None = None) -> Scenarios:
-    """Initial states ``(B, n_x)``, warm-up inputs ``(B, N, n_u)`` and search keys ``(B,)``:
-    every initial state once per seed (one seed: the states in order)."""
-    config, plant = setup.config, setup.plant
-    scenarios = scenarios or config.closed_loop
-    states = scenarios.scenario_states(setup.spec)
-    ex, n, horizon = config.excitation, states.shape[0], config.features.horizon
-    draw = jax.jit(jax.vmap(lambda k: random_piecewise_constant(
-        k, horizon, plant.u_lo, plant.u_hi, ex.min_duration, ex.max_duration)))
-    x0s, warmups, search, seeds = [], [], [], []
-    for seed in scenarios.scenario_seeds():
-        keys = jax.random.split(jax.random.PRNGKey(seed), 2 * n)
-        x0s.append(states)
-        warmups.append(draw(keys[:n]))
-        search.append(keys[n:])
-        seeds.append(np.full(n, seed))
-    return Scenarios(jnp.asarray(np.concatenate(x0s)), jnp.concatenate(warmups),
-                     jnp.concatenate(search), np.concatenate(seeds))
-
-
-#: Compiled closed loops of this process, newest last: the check runs of every round of
-#: iterative learning are the same computation on other parameter values (a refit changes the
-#: numbers, not the shapes), so one compilation serves them all. The key holds the objects
-#: themselves (compared by identity) and the shapes of every argument.
-_COMPILED: list = []
-_COMPILED_KEEP = 8
-
-
-def _shapes(tree) -> tuple:
-    leaves, treedef = jax.tree_util.tree_flatten(tree)
-    return (treedef, tuple((np.shape(a), str(np.asarray(a).dtype) if not hasattr(a, "dtype")
-                            else str(a.dtype)) for a in leaves))
-
-
-def compiled_loops() -> int:
-    """How many compiled closed loops this process keeps (at most 8, newest last)."""
-    return len(_COMPILED)
-
-
-def clear_compiled_loops() -> None:
-    """Forget every compiled closed loop: the next run compiles afresh."""
-    _COMPILED.clear()
-
-
-def _compiled_loop(setup, controller, params, n_steps: int, wave: int,
-                   inputs, guard):
-    """The compiled batched closed loop for these objects and shapes, compiled once."""
-    objects = (setup.plant, controller, setup.cost)
-    shapes = (n_steps, wave, _shapes(params), _shapes(inputs), _shapes(guard),
-              tuple(jax.devices()))
-    for cached_objects, cached_shapes, compiled in _COMPILED:
-        if all(a is b for a, b in zip(cached_objects, objects)) and cached_shapes == shapes:
-            return compiled
-    run = batched_closed_loop(setup.plant, controller, n_steps, cost=setup.cost,
-                              device_batch=wave)
-    compiled = run.compile(params, *inputs, guard)
-    _COMPILED.append((objects, shapes, compiled))
-    del _COMPILED[:-_COMPILED_KEEP]
-    return compiled
-
-
-def run_closed_loop(setup, controller, params, guard: Guard | None = None,
-                    progress: bool = False, scenarios: Scenarios | None = None,
-                    scenario_config: ClosedLoopConfig | None = None):
-    """Compile and run the batched closed loop over all scenarios, in waves of
-    ``device_batch`` scenarios (default: :func:`~jaxmpc.closed_loop.default_device_batch` of
-    all of them) dealt to the JAX devices, ``chunk_size`` (rounded up to whole waves) at a
-    time if set; returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
-    numbers depend on the wave size only: not on the device count, nor on the chunks."""
-    scenario_config = scenario_config or setup.config.closed_loop
-    n_steps = int(round(scenario_config.t_final / setup.plant.tau))
-    if scenarios is None:
-        scenarios = build_scenarios(setup, scenario_config)
-    x0s, warmup, keys = scenarios.x0s, scenarios.warmup, scenarios.keys
-    check_rk4_stability(setup.plant, x0s)  # warns only for the paper's RK4 discretisation
-    n = x0s.shape[0]
-    if getattr(controller, "host", False):  # a host-side method (DeePC): no jit, no waves
-        from jaxmpc.deepc import host_closed_loop
-
-        start = time.perf_counter()
-        result = host_closed_loop(setup.plant, params, x0s, warmup, n_steps, setup.cost)
-        return result, 0.0, time.perf_counter() - start
-    # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
-    wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
-            or default_device_batch(n))
-    waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
-    chunk = min(waves_per_chunk * wave, -(-n // wave) * wave)
-    start = time.perf_counter()
-    compiled = _compiled_loop(setup, controller, params, n_steps, wave,
-                              (x0s[:chunk], warmup[:chunk], keys[:chunk]), guard)
-    compile_s = time.perf_counter() - start
-    start = time.perf_counter()
-    result = run_in_chunks(compiled, params, x0s, warmup, keys, guard, chunk, progress)
-    return result, compile_s, time.perf_counter() - start
-
-
-def window_values(result: ClosedLoopResult, setup, windows) -> list[dict]:
-    """Per scenario, the economic value ``-cost(y, u)`` of each window's whole record
-    (``{"value_<a>_<b>": float}``): the plant-independent score of a window, for any cost
-    (for a mean-type cost, the mean rate over the window; a terminal term of the cost then
-    weighs the window's last sample)."""
-    tau, out = setup.plant.tau, [dict() for _ in range(result.y.shape[0])]
-    times = np.arange(result.y.shape[1]) * tau
-    score = jax.jit(jax.vmap(lambda y, u: -setup.cost(y, u)))
-    for a, b in windows:
-        mask = (times >= a - 1e-9) & (times < b - 1e-9)
-        values = np.asarray(score(jnp.asarray(result.y[:, mask]), jnp.asarray(result.u[:, mask])))
-        for row, value in zip(out, values):
-            row[window_key("value", (a, b))] = float(value)
-    return out

@@ -15,8 +15,8 @@ PLANT_FREE = sorted(str(path.relative_to(PACKAGE)) for path in PACKAGE.rglob("*.
                     if str(path.relative_to(PACKAGE)).split("/")[0] not in NAMES_PLANTS)
 ROOT = PACKAGE.parent
 #: Where benchmarks and examples come in: the public pipeline and the layer's public modules.
-PIPELINE_INTERNALS = ("jaxmpc.pipeline_steps", "jaxmpc.check_runs", "jaxmpc.iterate", "jaxmpc.scenarios",
-                      "jaxmpc.records")
+PIPELINE_INTERNALS = ("jaxmpc.pipeline_steps", "jaxmpc.check_runs", "jaxmpc.iterate",
+                      "jaxmpc.scenarios", "jaxmpc.scenario_runs", "jaxmpc.records")
 #: NamedTuple's public API (its names start with an underscore so as not to clash).
 NAMEDTUPLE_API = {"_replace", "_asdict", "_fields", "_make", "_field_defaults"}
 

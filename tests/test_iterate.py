@@ -314,7 +314,7 @@ def test_warm_start_needs_a_surrogate_that_can_be_refitted():
 
 def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numbers():
     # The check runs of iterative learning: the same controller on refitted parameters.
-    from jaxmpc.scenarios import clear_compiled_loops, compiled_loops
+    from jaxmpc.scenario_runs import clear_compiled_loops, compiled_loops
 
     # An MLP: a refit changes its numbers, not its shapes (a forest's trees change shape).
     setup, data, first = fitted_tiny(TINY_MLP)
