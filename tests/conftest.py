@@ -28,20 +28,23 @@ def rng():
     return np.random.default_rng(0)
 
 
-#: (check, figure) lines recorded by the headline checks, printed at the end of the run.
-HEADLINES: list[tuple[str, str]] = []
-
-
 @pytest.fixture
 def headline(request):
-    """``headline("text")`` records a measured figure of this test for the run's summary."""
+    """``headline("text")`` records a measured figure of this test for the run's summary.
+    The figure travels with the test's report (its ``user_properties``), so the summary
+    gathers it on pytest-xdist's controller as in one process."""
     def record(text: str) -> None:
-        HEADLINES.append((request.node.name, text))
+        request.node.user_properties.append(("headline", text))
     return record
 
 
 def pytest_terminal_summary(terminalreporter):
-    if HEADLINES:
+    lines = [(report.nodeid.rpartition("::")[2], value)
+             for outcome in ("passed", "failed")
+             for report in terminalreporter.stats.get(outcome, [])
+             if getattr(report, "when", None) == "call"
+             for key, value in getattr(report, "user_properties", ()) if key == "headline"]
+    if lines:
         terminalreporter.section("headline figures")
-        for name, text in HEADLINES:
+        for name, text in sorted(lines):
             terminalreporter.write_line(f"{name}: {text}")
