@@ -9,6 +9,8 @@ theme:
     - content.code.copy
 markdown_extensions:
   - admonition
+  - attr_list
+  - md_in_html
   - tables
   - toc:
       permalink: true
@@ -43,7 +45,13 @@ nav:
       - Configs: reference/config.md
       - Configs and outputs: configs-and-outputs.md
       - Command line: reference/cli.md
-      - API: reference/api.md
+      - API:
+          - reference/api/index.md
+          - reference/api/foundations.md
+          - reference/api/plants-and-data.md
+          - reference/api/learning-and-search.md
+          - reference/api/controllers.md
+          - reference/api/experiment.md
       - Layout: layout.md
   - Results: results.md
   - Studies:

@@ -23,9 +23,9 @@ from jaxmpc._version import __version__
 #: ``{module: names}`` of the front door, each imported from its module on first use: a
 #: config and the pipeline, a plant and a cost, a controller and how it runs, the settings a
 #: library user builds by hand, and the registries. The rest lives in namespaces:
-#: :mod:`jaxmpc.controllers` (the control layer), :mod:`jaxmpc.search` (the searches),
-#: :mod:`jaxmpc.surrogates`, :mod:`jaxmpc.plants` (the example plants), and the modules
-#: themselves (:mod:`jaxmpc.learning_set`, :mod:`jaxmpc.features`, ...).
+#: [`jaxmpc.controllers`][jaxmpc.controllers] (the control layer), [`jaxmpc.search`][jaxmpc.search] (the searches),
+#: [`jaxmpc.surrogates`][jaxmpc.surrogates], [`jaxmpc.plants`][jaxmpc.plants] (the example plants), and the modules
+#: themselves ([`jaxmpc.learning_set`][jaxmpc.learning_set], [`jaxmpc.features`][jaxmpc.features], ...).
 _EXPORTS = {
     "jaxmpc.config": ("ExperimentConfig", "config_from_dict", "load_config"),
     "jaxmpc.pipeline": ("Evaluation", "Trained", "evaluate", "train"),

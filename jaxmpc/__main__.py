@@ -1,4 +1,4 @@
-"""``python -m jaxmpc``: the command line, as the ``jaxmpc`` script (:mod:`jaxmpc.cli`)."""
+"""``python -m jaxmpc``: the command line, as the ``jaxmpc`` script ([`jaxmpc.cli`][jaxmpc.cli])."""
 
 import sys
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 #: Field metadata of a float setting for which ``inf`` means "off" (a threshold): the config
-#: builder (:func:`jaxmpc.table_builder.coerce_value`) refuses NaN in every float setting, and inf
+#: builder ([`jaxmpc.table_builder.coerce_value`][jaxmpc.table_builder.coerce_value]) refuses NaN in every float setting, and inf
 #: in every one without this.
 INFINITE_OK = {"infinite_ok": True}
 

@@ -99,9 +99,9 @@ def replace_folder(temporary: Path, final: Path) -> None:
 @contextlib.contextmanager
 def atomic_folder(final: str | Path):
     """Write a folder atomically: yields a fresh temporary folder beside ``final``; when the
-    block completes it replaces ``final`` whole (:func:`replace_folder`), when it fails it
+    block completes it replaces ``final`` whole ([`replace_folder`][jaxmpc.atomic.replace_folder]), when it fails it
     is removed. A killed writer leaves ``final`` as it was; its temporary is swept by the
-    next write (:func:`sweep_stale`)."""
+    next write ([`sweep_stale`][jaxmpc.atomic.sweep_stale])."""
     final = Path(final)
     final.resolve().parent.mkdir(parents=True, exist_ok=True)
     sweep_stale(final)
@@ -138,12 +138,12 @@ def write_atomic(path: str | Path, write) -> None:
 
 
 def write_bytes_atomic(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (:func:`write_atomic`)."""
+    """Write ``data`` to ``path`` atomically ([`write_atomic`][jaxmpc.atomic.write_atomic])."""
     write_atomic(path, lambda out: out.write(data))
 
 
 def save_figure(figure, path: str | Path, dpi: int = 110) -> None:
-    """Save a matplotlib ``figure`` as a PNG at ``path`` atomically (:func:`write_atomic`)."""
+    """Save a matplotlib ``figure`` as a PNG at ``path`` atomically ([`write_atomic`][jaxmpc.atomic.write_atomic])."""
     import io
 
     image = io.BytesIO()
@@ -152,5 +152,5 @@ def save_figure(figure, path: str | Path, dpi: int = 110) -> None:
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (:func:`write_atomic`)."""
+    """Write ``text`` to ``path`` atomically ([`write_atomic`][jaxmpc.atomic.write_atomic])."""
     write_bytes_atomic(path, text.encode())

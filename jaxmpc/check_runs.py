@@ -4,7 +4,7 @@ keeps a refit only when it does not do worse, and starts from the best of severa
 
 The check states are apart from the evaluation's states. They are held out from the
 learning set unless ``learn_from_checks``, which trains on them: the records then call them
-what they are, check states (:attr:`jaxmpc.results.RoundRecord.check_states_held_out`).
+what they are, check states (`jaxmpc.results.RoundRecord.check_states_held_out`).
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ from jaxmpc.pipeline_steps import (
 class CheckRun(NamedTuple):
     """What the check runs of one fit gave: ``quality`` (the mean of output 0 over their
     long-run window), the ``plant_samples`` they used, and, when asked for, the ``windows``
-    of their records (a :class:`LearningSet`; ``None`` otherwise)."""
+    of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise)."""
 
     quality: float
     plant_samples: int
@@ -65,10 +65,10 @@ def checked_quality(check: CheckRun, what: str) -> float:
 
 def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
     """``[iterate.check] candidates`` fits on ``data``'s learning set, their fit seeds
-    ``seed + 1000 j`` (the method's ``seed_parameter``), each judged by the check runs on the plant (:func:`run_checks`);
+    ``seed + 1000 j`` (the method's ``seed_parameter``), each judged by the check runs on the plant ([`run_checks`][jaxmpc.check_runs.run_checks]);
     returns ``(candidates, fitted, check)``: one ``{"seed", "check", "test_mae"}`` per
     candidate, and the best fit (the first on a tie; a fit whose check is NaN never wins)
-    with its :class:`CheckRun`."""
+    with its [`CheckRun`][jaxmpc.check_runs.CheckRun]."""
     config = setup.config
     log = print if progress else (lambda *a, **k: None)
     seed_path, base_seed = setup.method.seed_parameter(config)
@@ -95,7 +95,7 @@ def select_candidate(setup: Setup, data: LearningData, progress: bool = True):
 def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
                controller, scored_check: CheckRun | None, progress: bool = False, init=None):
     """``[learning] deploy = "all_rows"``: refit on every row of ``learning_set`` with the
-    choices ``scored``'s held-out rows made (:func:`~jaxmpc.pipeline_steps.fit_all_rows`; ``init``:
+    choices ``scored``'s held-out rows made ([`fit_all_rows`][jaxmpc.pipeline_steps.fit_all_rows]; ``init``:
     to continue from). Under ``[iterate.check]`` it is one more candidate: its check runs
     against the scored fit's (``scored_check``, run here when ``None``), kept when it does
     not lose. Returns ``(fitted, check, judged)``: the fit to use, its check (``None``

@@ -1,8 +1,8 @@
 """The ``jaxmpc`` command: run a setting, judge it in a study, list the built-in settings,
-start a new plant. What it does and promises is :data:`DESCRIPTION`, its ``--help``; its
-arguments are declared once (:data:`COMMON`, :data:`CONFIGURED`, :data:`COMMAND_ARGUMENTS`).
+start a new plant. What it does and promises is [`DESCRIPTION`][jaxmpc.cli.DESCRIPTION], its ``--help``; its
+arguments are declared once ([`COMMON`][jaxmpc.cli.COMMON], [`CONFIGURED`][jaxmpc.cli.CONFIGURED], [`COMMAND_ARGUMENTS`][jaxmpc.cli.COMMAND_ARGUMENTS]).
 Only this module speaks of flags: the library's errors name its arguments, said here as
-flags (:data:`FLAGS`)."""
+flags ([`FLAGS`][jaxmpc.cli.FLAGS])."""
 
 from __future__ import annotations
 
@@ -150,8 +150,8 @@ def _add(parser, arguments) -> None:
 
 
 def command_parsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
-    """The ``jaxmpc`` parser and ``{command: its parser}``, built from :data:`COMMON`,
-    :data:`CONFIGURED` and :data:`COMMAND_ARGUMENTS`."""
+    """The ``jaxmpc`` parser and ``{command: its parser}``, built from [`COMMON`][jaxmpc.cli.COMMON],
+    [`CONFIGURED`][jaxmpc.cli.CONFIGURED] and [`COMMAND_ARGUMENTS`][jaxmpc.cli.COMMAND_ARGUMENTS]."""
     # --debug before or after the command (SUPPRESS: a command's default must not undo the
     # top level's).
     common = _Parser(add_help=False)
@@ -323,7 +323,7 @@ def _describe_setting_in_help(argv: list[str], commands: dict) -> None:
 def main(argv: list[str] | None = None, yardstick_run=None) -> int:
     """The command line (``argv``: its arguments, default ``sys.argv[1:]``); returns the exit
     status. ``yardstick_run``: a perfect-model yardstick for ``study`` (see
-    :func:`jaxmpc.study.study`), for scripts that bring one."""
+    [`jaxmpc.study.study`][jaxmpc.study.study]), for scripts that bring one."""
     argv = sys.argv[1:] if argv is None else list(argv)
     top, commands = command_parsers()
     _describe_setting_in_help(argv, commands)

@@ -32,7 +32,7 @@ class ClosedLoopResult(NamedTuple):
     ``realised_cost: (T,)`` the cost actually incurred over the next ``N`` samples (NaN where
     those samples are not in the run, or no cost was given), ``trust_radius: (T,)`` the
     consistency guard's trust radius each decision searched in (1: the whole box; 1 during
-    warm-up; see :mod:`jaxmpc.consistency`).
+    warm-up; see [`jaxmpc.consistency`][jaxmpc.consistency]).
     """
 
     x: jax.Array
@@ -111,7 +111,7 @@ def check_loop_inputs(plant: Plant, controller: RecedingHorizon, x0s, warmup_u, 
 
 def closed_loop(plant: Plant, controller: RecedingHorizon, params, x0, warmup_u, key, n_steps: int,
                 guard: Guard | None = None, cost: Callable | None = None):
-    """One closed-loop run (write for one instance; see :func:`batched_closed_loop`).
+    """One closed-loop run (write for one instance; see [`batched_closed_loop`][jaxmpc.closed_loop.batched_closed_loop]).
 
     Args:
         params: surrogate parameters.
@@ -119,7 +119,7 @@ def closed_loop(plant: Plant, controller: RecedingHorizon, params, x0, warmup_u,
         warmup_u: ``(N, n_u)`` inputs applied while the buffer fills.
         key: randomness of the multi-start search.
         n_steps: ``T >= N`` total samples (static).
-        guard: drift limit and fallback (:class:`~jaxmpc.guard.Guard`); default: no drift
+        guard: drift limit and fallback ([`Guard`][jaxmpc.guard.Guard]); default: no drift
             limit.
         cost: the horizon cost, to record the realised cost next to the predicted one and to
             score each decision online for the consistency guard (``guard.consistency``).
@@ -227,7 +227,7 @@ def default_device_batch(n_scenarios: int, devices=None) -> int:
 
 
 class Placed(NamedTuple):
-    """A batch laid out for :class:`BatchedClosedLoop`: ``waves`` of ``device_batch``
+    """A batch laid out for [`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop]: ``waves`` of ``device_batch``
     scenarios each (the last padded by repeating the last scenario), ``(device, (x0s,
     warmup_u, keys))`` per wave (over several processes: one wave over the global mesh, its
     ``device`` ``None``), and ``n`` the real scenarios."""
@@ -240,16 +240,16 @@ class BatchedClosedLoop:
     """Closed loops from many initial states as one jit-compiled, ``vmap``-ed computation.
 
     Call it as ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,), guard=None)``
-    -> :class:`ClosedLoopResult` with a leading ``B`` axis. ``guard`` (one :class:`Guard`
+    -> [`ClosedLoopResult`][jaxmpc.closed_loop.ClosedLoopResult] with a leading ``B`` axis. ``guard`` (one [`Guard`][jaxmpc.guard.Guard]
     shared by all scenarios) and the surrogate are traced, so changing their numbers does not
     recompile; shapes (``B``, horizon, knots, ...) are static.
 
     The batch runs in *waves* of ``device_batch`` scenarios (default
-    :func:`default_device_batch` of ``B``), dealt round-robin to the JAX devices (GPUs, TPU
-    cores, or CPU devices: :func:`use_cpu_cores`), each wave its own single-device
+    [`default_device_batch`][jaxmpc.closed_loop.default_device_batch] of ``B``), dealt round-robin to the JAX devices (GPUs, TPU
+    cores, or CPU devices: [`use_cpu_cores`][jaxmpc.closed_loop.use_cpu_cores]), each wave its own single-device
     computation of one compiled shape, dispatched asynchronously so that the devices run side
     by side. A scenario's numbers depend on the wave shape only, never on the device count
-    or on how a caller chunks the batch (:func:`run_in_chunks`): the same ``device_batch``
+    or on how a caller chunks the batch ([`run_in_chunks`][jaxmpc.closed_loop.run_in_chunks]): the same ``device_batch``
     gives bit-for-bit the same decisions on one device or several. (One program partitioned
     over the devices would not: XLA's partitioned program rounds differently in the last
     bits, which a searched closed loop amplifies.) Over several processes
@@ -288,7 +288,7 @@ class BatchedClosedLoop:
         return self.device_batch or default_device_batch(n_scenarios, self.devices)
 
     def place(self, x0s, warmup_u, keys) -> Placed:
-        """Check the inputs and lay them out in waves on the devices (:class:`Placed`)."""
+        """Check the inputs and lay them out in waves on the devices ([`Placed`][jaxmpc.closed_loop.Placed])."""
         if np.ndim(x0s) != 2:
             raise ValueError(f"x0s must have shape (B, n_x={self.plant.n_x}); got "
                              f"{np.shape(x0s)}")
@@ -331,7 +331,7 @@ class BatchedClosedLoop:
 
     def compile(self, params, x0s, warmup_u, keys, guard=None) -> "CompiledClosedLoop":
         """Compile ahead of time for the wave shape of this batch, once per device used;
-        returns a :class:`CompiledClosedLoop`, called with the same arguments as the run
+        returns a [`CompiledClosedLoop`][jaxmpc.closed_loop.CompiledClosedLoop], called with the same arguments as the run
         itself (a batch with the same wave size), which does not recompile."""
         self.controller.check_params(params)
         placed = self.place(x0s, warmup_u, keys)
@@ -354,7 +354,7 @@ class BatchedClosedLoop:
 
 
 class CompiledClosedLoop:
-    """A :class:`BatchedClosedLoop` compiled for one wave shape (``executables``: one per
+    """A [`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop] compiled for one wave shape (``executables``: one per
     device); ``memory_bytes`` is XLA's own account of one wave's arguments, outputs and
     temporaries (``None`` where the backend does not report it)."""
 
@@ -402,7 +402,7 @@ def _gathered(results: list, n: int) -> ClosedLoopResult:
 
 def run_in_chunks(run: Callable, params, x0s, warmup_u, keys, guard=None,
                   chunk_size: int | None = None, progress: bool = False) -> ClosedLoopResult:
-    """Call ``run`` (a :class:`BatchedClosedLoop` or its ``compile``-d form) on ``chunk_size``
+    """Call ``run`` (a [`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop] or its ``compile``-d form) on ``chunk_size``
     scenarios at a time, the last chunk padded so that one compilation serves all chunks, and
     concatenate the results on the host (NumPy arrays)."""
     n = x0s.shape[0]
@@ -427,18 +427,18 @@ def batched_closed_loop(plant: Plant, controller: RecedingHorizon, n_steps: int,
                         device_batch: int | None = None) -> BatchedClosedLoop:
     """A jit-compiled ``run(params, x0s: (B, n_x), warmup_u: (B, N, n_u), keys: (B,),
     guard=None)`` over all scenarios, in waves of ``device_batch`` scenarios dealt to
-    ``devices`` (default: all JAX devices); see :class:`BatchedClosedLoop`. ``cost`` records
+    ``devices`` (default: all JAX devices); see [`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop]. ``cost`` records
     the realised horizon cost."""
     return BatchedClosedLoop(plant, controller, n_steps, cost, devices, device_batch)
 
 
 def use_cpu_cores(n_devices: int | None = None) -> int:
     """Split the CPU into ``n_devices`` JAX devices (default: one per core this process may
-    use), so that :class:`BatchedClosedLoop` shards its scenarios over every core.
+    use), so that [`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop] shards its scenarios over every core.
 
     XLA runs one small closed-loop step (a few hundred rows of MLP evaluations) on one thread;
     with one device per core the waves of a batch run side by side. The decisions are those
-    of one device, bit for bit (:class:`BatchedClosedLoop`: the wave shape does not depend on
+    of one device, bit for bit ([`BatchedClosedLoop`][jaxmpc.closed_loop.BatchedClosedLoop]: the wave shape does not depend on
     the device count). Must be called before the first JAX computation of the process
     (``jaxmpc run`` does);
     afterwards it changes nothing and returns the device count already in use. Returns the

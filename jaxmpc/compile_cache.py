@@ -3,8 +3,8 @@
 A data seed of a setting compiles a few hundred programs (the excitation, the features, each
 fit, the check runs and the closed loop); a second run of the same setting, or of a study's
 next seed, compiles the same programs again. JAX can keep compiled programs on disk
-(``jax_compilation_cache_dir``): :func:`use_compilation_cache`, called by
-:func:`jaxmpc.pipeline.prepare`, points it at the user's cache folder,
+(``jax_compilation_cache_dir``): [`use_compilation_cache`][jaxmpc.compile_cache.use_compilation_cache], called by
+`jaxmpc.pipeline.prepare`, points it at the user's cache folder,
 ``$XDG_CACHE_HOME/jaxmpc/xla`` (``~/.cache/jaxmpc/xla``).
 
 JAX keys each entry by the program itself (its HLO), the compile options, the backend and
@@ -32,7 +32,7 @@ MIN_COMPILE_S = 0.2
 
 
 def cache_folder() -> Path | None:
-    """Where the cache lives: :data:`ENVIRONMENT`'s folder, else the user's cache folder;
+    """Where the cache lives: `ENVIRONMENT`'s folder, else the user's cache folder;
     ``None`` when it is switched off."""
     setting = os.environ.get(ENVIRONMENT, "").strip()
     if setting.lower() in ("off", "0", "false", "no"):
@@ -44,7 +44,7 @@ def cache_folder() -> Path | None:
 
 
 def use_compilation_cache() -> Path | None:
-    """Turn on JAX's persistent compilation cache in :func:`cache_folder` (once per
+    """Turn on JAX's persistent compilation cache in [`cache_folder`][jaxmpc.compile_cache.cache_folder] (once per
     process; a folder already set for JAX wins). Returns the folder in use, ``None`` when
     the cache is off or its folder cannot be made (the run then compiles as without it)."""
     import jax

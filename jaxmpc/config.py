@@ -4,33 +4,33 @@ Every section is built straight from the dataclass that the library uses, so eac
 declared, defaulted and checked in exactly one place:
 
 =====================  ======================================================
-``[plant]``            :class:`jaxmpc.registry.PlantRef` (``[plant.options]``)
-``[cost]``             :class:`jaxmpc.registry.CostRef` (``[cost.options]``)
-``[excitation]``       :class:`jaxmpc.excitation.Excitation`
-``[features]``         :class:`jaxmpc.features.MomentFeatures` (learning set and controller)
-``[learning]``         :class:`jaxmpc.learning_set.LearningSettings`
+``[plant]``            [`jaxmpc.registry.PlantRef`][jaxmpc.registry.PlantRef] (``[plant.options]``)
+``[cost]``             [`jaxmpc.registry.CostRef`][jaxmpc.registry.CostRef] (``[cost.options]``)
+``[excitation]``       [`jaxmpc.excitation.Excitation`][jaxmpc.excitation.Excitation]
+``[features]``         [`jaxmpc.features.MomentFeatures`][jaxmpc.features.MomentFeatures] (learning set and controller)
+``[learning]``         [`jaxmpc.learning_set.LearningSettings`][jaxmpc.learning_set.LearningSettings]
 ``[surrogate]``        ``kind`` and one table ``[surrogate.<kind>]``: the registered kind's
-                       settings (:class:`~jaxmpc.surrogates.ForestSettings`,
-                       :class:`~jaxmpc.surrogates.MLPTrainSettings`, or a user's)
-``[controller]``       ``method`` (:mod:`jaxmpc.methods`; default ``cost_identification``) and
+                       settings (`ForestSettings`,
+                       `MLPTrainSettings`, or a user's)
+``[controller]``       ``method`` ([`jaxmpc.methods`][jaxmpc.methods]; default ``cost_identification``) and
                        its table ``[controller.<method>]``, beside the planning settings
-                       :class:`jaxmpc.controller.ControllerSettings` with
-                       ``[controller.profile]`` (:class:`~jaxmpc.parameterisation.InputProfile`)
-                       and ``[controller.search]`` (:class:`~jaxmpc.optimisers.search.Search`)
-``[guard]``            :class:`jaxmpc.guard.GuardSettings`
-``[closed_loop]``      :class:`jaxmpc.scenarios.ClosedLoopConfig` (the scenarios)
-``[iterate]``          :class:`jaxmpc.settings.IterateConfig` with ``[iterate.check]``
-                       (:class:`~jaxmpc.settings.CheckSettings`; its presence is the switch)
-``[sweep]``            :class:`~jaxmpc.settings.SweepConfig`
-``[study]``            :class:`~jaxmpc.settings.StudyConfig` (a setting as a distribution,
-                       :mod:`jaxmpc.study`)
+                       [`jaxmpc.controller.ControllerSettings`][jaxmpc.controller.ControllerSettings] with
+                       ``[controller.profile]`` ([`InputProfile`][jaxmpc.parameterisation.InputProfile])
+                       and ``[controller.search]`` ([`Search`][jaxmpc.optimisers.search.Search])
+``[guard]``            [`jaxmpc.guard.GuardSettings`][jaxmpc.guard.GuardSettings]
+``[closed_loop]``      [`jaxmpc.scenarios.ClosedLoopConfig`][jaxmpc.scenarios.ClosedLoopConfig] (the scenarios)
+``[iterate]``          [`jaxmpc.settings.IterateConfig`][jaxmpc.settings.IterateConfig] with ``[iterate.check]``
+                       ([`CheckSettings`][jaxmpc.settings.CheckSettings]; its presence is the switch)
+``[sweep]``            [`SweepConfig`][jaxmpc.settings.SweepConfig]
+``[study]``            [`StudyConfig`][jaxmpc.settings.StudyConfig] (a setting as a distribution,
+                       [`jaxmpc.study`][jaxmpc.study])
 =====================  ======================================================
 
 The horizon is ``[features] horizon``, shared by the learning set, the profile and the
 controller. A config is validated when it is built, before anything is traced; an unknown
 section or key, or a bad value, raises ``ValueError`` naming ``section.key``. What needs the
 plant (initial states' length, a cost's shapes, the guard's fallback) is checked by
-:func:`jaxmpc.pipeline.prepare`, still before any data are generated.
+`jaxmpc.pipeline.prepare`, still before any data are generated.
 """
 
 from __future__ import annotations
@@ -85,7 +85,7 @@ class SurrogateChoice:
 
     @property
     def registered_kind(self):
-        """The registered :class:`~jaxmpc.surrogates.SurrogateKind` named by ``kind``."""
+        """The registered `SurrogateKind` named by ``kind``."""
         return get_surrogate(self.kind)
 
 
@@ -104,7 +104,7 @@ class ExperimentConfig:
     module docstring). ``source`` is the table it was read from, ``base_dir`` the config
     file's folder (relative factory paths of a table built in Python start there) and
     ``files`` the config files read (the file and its ``base`` chain). Build with
-    :func:`config_from_dict` or :func:`load_config`."""
+    [`config_from_dict`][jaxmpc.config.config_from_dict] or [`load_config`][jaxmpc.config.load_config]."""
 
     name: str
     plant: PlantRef
@@ -134,7 +134,7 @@ class ExperimentConfig:
 
     def input_files(self) -> list[Path]:
         """Every file this config reads: its config files and its factory files (absolute);
-        an output folder may not be or contain any of them (:mod:`jaxmpc.outputs`)."""
+        an output folder may not be or contain any of them ([`jaxmpc.outputs`][jaxmpc.outputs])."""
         return ([Path(f).resolve() for f in self.files]
                 + factory_files(self.source, Path(self.base_dir)))
 
@@ -236,7 +236,7 @@ def _controller(table, inject) -> tuple[ControllerSettings, MethodChoice]:
 
 def config_from_dict(data: dict, base_dir: str | Path = ".",
                      files=()) -> ExperimentConfig:
-    """Validate a nested dict (as read from TOML) into an :class:`ExperimentConfig`
+    """Validate a nested dict (as read from TOML) into an [`ExperimentConfig`][jaxmpc.config.ExperimentConfig]
     (``files``: the config files it was read from, if any).
 
     Raises:
@@ -263,8 +263,8 @@ def config_from_dict(data: dict, base_dir: str | Path = ".",
 
 def load_config(path: str | Path) -> ExperimentConfig:
     """Read and validate a TOML config file, or a built-in setting by name
-    (:func:`~jaxmpc.config_files.builtin_settings`), with its ``base`` chain
-    (:func:`~jaxmpc.config_files.config_chain`). A relative factory path starts at the folder
+    ([`builtin_settings`][jaxmpc.config_files.builtin_settings]), with its ``base`` chain
+    ([`config_chain`][jaxmpc.config_files.config_chain]). A relative factory path starts at the folder
     of the file that names it. ``ValueError`` naming the file and ``section.key`` for a bad
     config."""
     path = config_path(path)

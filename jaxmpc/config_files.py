@@ -5,7 +5,7 @@ command line answer before any numerical library loads.
 
 A config file may start from another, ``base = "other.toml"`` (a file beside it) or
 ``base = "NAME"`` (a built-in setting): the base is read first and the file's keys are laid
-over it (:func:`merge`). A relative path a file names (``plant.factory = "plant.py:make"``,
+over it ([`merge`][jaxmpc.config_files.merge]). A relative path a file names (``plant.factory = "plant.py:make"``,
 ``cost.factory``, the same keys in ``[study.variants]``) is taken from **that** file's
 folder, not from the folder of the file that named it as a base, and the table read holds
 the absolute path it used.
@@ -78,7 +78,7 @@ def config_path(name_or_path: str | Path) -> Path:
 
 def merge(base: dict, override: dict, path: tuple = ()) -> dict:
     """``override`` laid over ``base``: tables merge key by key (except
-    :data:`REPLACED_TABLES`), any other value replaces the base's."""
+    `REPLACED_TABLES`), any other value replaces the base's."""
     merged = copy.deepcopy(base)
     for key, value in override.items():
         here = path + (key,)
@@ -161,7 +161,7 @@ def _base_of(path: Path, data: dict) -> Path | None:
 def config_chain(path: str | Path) -> tuple[dict, list[Path]]:
     """The table of ``path`` with its ``base`` chain resolved, and the files read (``path``
     first). ``ValueError`` naming the file for an unreadable file, invalid TOML, an unknown
-    base, a cycle or a chain longer than :data:`MAX_BASE_CHAIN`."""
+    base, a cycle or a chain longer than `MAX_BASE_CHAIN`."""
     tables, files = [], []
     current: Path | None = Path(path).resolve()
     while current is not None:
@@ -183,5 +183,5 @@ def config_chain(path: str | Path) -> tuple[dict, list[Path]]:
 
 
 def read_config_table(path: str | Path) -> dict:
-    """The TOML table of ``path`` with its ``base`` chain resolved (:func:`config_chain`)."""
+    """The TOML table of ``path`` with its ``base`` chain resolved ([`config_chain`][jaxmpc.config_files.config_chain])."""
     return config_chain(path)[0]

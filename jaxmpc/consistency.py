@@ -11,9 +11,9 @@ exceeds a threshold it shrinks the *trust radius*: the next searches run inside 
 input box. While the gap stays under the threshold the radius grows back to the whole box.
 Every radius is recorded per step (``ClosedLoopResult.trust_radius``).
 
-The numbers are traced (:class:`Consistency`), the state is carried by the receding-horizon
-step (:class:`TrustState`), and the trust box is applied by every controller's decision
-(:func:`trust_box`), so the guard works for any surrogate and any search. With the threshold
+The numbers are traced ([`Consistency`][jaxmpc.consistency.Consistency]), the state is carried by the receding-horizon
+step ([`TrustState`][jaxmpc.consistency.TrustState]), and the trust box is applied by every controller's decision
+([`trust_box`][jaxmpc.consistency.trust_box]), so the guard works for any surrogate and any search. With the threshold
 at ``inf`` (the default) the radius stays 1 and the decisions are bit-for-bit those without
 the guard.
 """

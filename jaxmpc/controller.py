@@ -4,7 +4,7 @@ At decision sample ``k`` the controller sees the last ``N`` measurements ``y_pas
 (``y[k-N+1 .. k]``) and the last ``N`` applied inputs ``u_past: (N, n_u)`` (``u[k-N .. k-1]``),
 builds the regressor ``[phi(y_past), phi(u_past), phi(U(p))]`` exactly as the learning set does,
 and minimises ``predict(params, regressor)`` over ``p: (n_knots, n_u)`` in the input box with
-its :class:`~jaxmpc.optimisers.search.Search`. It applies ``U(p*)[0] = p*[0]``.
+its [`Search`][jaxmpc.optimisers.search.Search]. It applies ``U(p*)[0] = p*[0]``.
 
 The profile features are linear in ``p`` (``phi(U(p)) = W A p``), so the search never builds a
 length-``N`` profile; the past features are computed once per decision.
@@ -37,9 +37,9 @@ class ControllerSettings:
         features: the feature map (horizon ``N``, moments, smoothing, sub-windows); must be
             the learning set's.
         profile: the input parameterisation (knots and kind) over the same horizon; default
-            :class:`~jaxmpc.parameterisation.InputProfile` of ``features.horizon`` (the ramp
+            [`InputProfile`][jaxmpc.parameterisation.InputProfile] of ``features.horizon`` (the ramp
             ``(0, N - 1)``).
-        search: the solver and its budget (:class:`~jaxmpc.optimisers.search.Search`; the
+        search: the solver and its budget ([`Search`][jaxmpc.optimisers.search.Search]; the
             first start is the warm start).
         move_penalty: weight of ``mean(((p - p_warm) / box width)^2)`` added to the predicted
             cost (move suppression). Moment features see only a few combinations of the knot
@@ -76,11 +76,11 @@ class ControllerSettings:
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class Controller(PlannedController):
-    """Cost identification: features + surrogate over a :class:`~jaxmpc.planner.ProfilePlanner`.
-    Build with :func:`make_controller`.
+    """Cost identification: features + surrogate over a [`ProfilePlanner`][jaxmpc.planner.ProfilePlanner].
+    Build with [`make_controller`][jaxmpc.controller.make_controller].
 
     Its observation is ``(y_past: (N, n_y), u_past: (N, n_u))`` (a
-    :class:`~jaxmpc.protocol.Observation`; the state is not read), its ``params`` the
+    [`Observation`][jaxmpc.protocol.Observation]; the state is not read), its ``params`` the
     surrogate's, its objective the predicted cost of the regressor
     ``[phi(y_past), phi(u_past), phi(U(p))]`` and its decision's row that regressor."""
 
@@ -133,7 +133,7 @@ class Controller(PlannedController):
         return self.regressor_of(x, args[1], args[2])
 
     def decide(self, params, y_past, u_past, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """:meth:`decide_on` on ``(y_past: (N, n_y), u_past: (N, n_u))`` (pure, jit-able,
+        """`decide_on` on ``(y_past: (N, n_y), u_past: (N, n_u))`` (pure, jit-able,
         vmap-able): the plan in the trust box of ``radius`` box widths around
         ``warm_p: (n_knots, n_u)`` at ``phase`` (``()`` int in ``[0, n_phases)``).
 

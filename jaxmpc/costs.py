@@ -1,7 +1,7 @@
 """Horizon costs ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar`` (lower is better).
 
 ``y_future = y[k+1 .. k+N]`` and ``u_future = u[k .. k+N-1]`` for a decision at sample ``k``.
-Any jit-able function with this signature is a cost; :func:`economic_cost` is the paper's.
+Any jit-able function with this signature is a cost; [`economic_cost`][jaxmpc.costs.economic_cost] is the paper's.
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 
 It is host-side: each decision is a convex QP that cvxpy compiles once and a maintained
 solver solves, so it runs outside jit, one scenario and one decision at a time, in the same
-scenarios, warm-up and scoring as the JAX methods (:func:`host_closed_loop`), and says so
+scenarios, warm-up and scoring as the JAX methods ([`host_closed_loop`][jaxmpc.deepc.host_closed_loop]), and says so
 (``ClosedLoopResult.n_evals`` counts QP solves).
 
 DeePC (Coulson, Lygeros and Doerfler, "Data-enabled predictive control: in the shallows of
@@ -16,7 +16,7 @@ builds block-Hankel matrices of depth ``T_ini + N``, split into past rows ``U_p,
     s.t. U_p g = u_ini,  Y_p g = y_ini + sigma_y,  U_f g = u = A p,  lo <= p <= hi
 
 where ``u = A p`` is the same input parameterisation as ours
-(:class:`~jaxmpc.parameterisation.InputProfile`, one problem per phase of aligned blocks)
+([`InputProfile`][jaxmpc.parameterisation.InputProfile], one problem per phase of aligned blocks)
 and ``c_y, c_u`` is the project's cost, linearised at the previous plan by ``jax.grad``
 (exact for the CSTR's economic cost, which is linear in ``y``; a bilinear cost such as the
 chemostat's productivity is linearised again around each solution, ``n_linearisations``
@@ -54,13 +54,14 @@ class DeePCSettings:
     Attributes:
         t_ini: past samples that fix the initial condition (``>= 1``).
         n_columns: Hankel columns kept, evenly spaced over the record (``>= 1``).
-        lambda_g, lambda_y: the regularisation weights of ``|g|^2`` and ``|sigma_y|^2``
-            (``lambda_y = inf``: no slack, ``Y_p g = y_ini`` exactly).
+        lambda_g: the regularisation weight of ``|g|^2``.
+        lambda_y: the weight of the output slack ``|sigma_y|^2`` (``inf``: no slack,
+            ``Y_p g = y_ini`` exactly).
         input_weight: ``|u - u_ref|^2`` weight around the box centre (0 by default; it makes
             the known-answer test's optimum unique).
         n_linearisations: cost linearisations a decision (1 for a cost linear in ``y, u``).
         solver: a cvxpy solver name.
-        condensed: solve the decision over the plan alone (:class:`CondensedQP`: the same
+        condensed: solve the decision over the plan alone ([`CondensedQP`][jaxmpc.deepc.CondensedQP]: the same
             optimum, a QP of ``n_knots n_u`` variables instead of ``n_columns``); needs
             ``lambda_g > 0`` and a finite ``lambda_y``.
     """
@@ -111,7 +112,7 @@ def block_hankel(w, depth: int):
 
 
 class DeePC:
-    """A DeePC controller on one record (module docstring); :meth:`decide` is one decision."""
+    """A DeePC controller on one record (module docstring); `decide` is one decision."""
 
     def __init__(self, settings: DeePCSettings, y, u, profile: InputProfile, cost: Cost,
                  u_lo, u_hi):
@@ -230,7 +231,7 @@ class FullQP:
 
 
 class CondensedKKT(NamedTuple):
-    """What the condensed decision of every phase shares (:func:`condensed_kkt`): the best
+    """What the condensed decision of every phase shares ([`condensed_kkt`][jaxmpc.deepc.condensed_kkt]): the best
     ``g`` is ``gain_u u_ini + gain_plan u + e_c c_y + e_y y_ini`` for the input ``u`` over
     the horizon, and ``hessian`` is ``H``."""
 
@@ -243,7 +244,7 @@ class CondensedKKT(NamedTuple):
 
 def condensed_kkt(s: DeePCSettings, u_p, y_p, u_f, y_f) -> CondensedKKT:
     """The KKT solution of the inner QP over ``g`` for a given input, once for all phases
-    (:class:`CondensedQP`): ``H`` is solved against every right-hand side together."""
+    ([`CondensedQP`][jaxmpc.deepc.CondensedQP]): ``H`` is solved against every right-hand side together."""
     n_cols, n_ini = u_p.shape[1], u_p.shape[0]
     hessian = 2 * (s.lambda_g * np.eye(n_cols) + s.lambda_y * y_p.T @ y_p)
     constraint = np.concatenate([u_p, u_f])  # A g = [u_ini; u]
@@ -264,10 +265,10 @@ class CondensedQP:
     For a plan ``p``, the best ``g`` solves an equality-constrained QP (``U_p g = u_ini``,
     ``U_f g = A p``) with the Hessian ``H = 2 (lambda_g I + lambda_y Y_p' Y_p)``, positive
     definite for ``lambda_g > 0``: its KKT solution is affine in ``(u_ini, y_ini, c_y, p)``
-    (:func:`condensed_kkt`, shared by the phases), so the objective is a quadratic in ``p``
+    ([`condensed_kkt`][jaxmpc.deepc.condensed_kkt], shared by the phases), so the objective is a quadratic in ``p``
     whose Hessian depends on the data only. Everything but the linear term is computed once;
     a decision is then a QP of ``n_knots n_u`` variables (``tests/test_peers.py`` checks it
-    against :class:`FullQP`)."""
+    against [`FullQP`][jaxmpc.deepc.FullQP])."""
 
     def __init__(self, s: DeePCSettings, kkt: CondensedKKT, y_p, y_f, lift, lo, hi, centre):
         cp = cvxpy()
@@ -349,9 +350,9 @@ def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):
 
 class DeePCController:
     """DeePC as a controller of the library: the receding-horizon attributes of
-    :class:`~jaxmpc.protocol.RecedingHorizon` beside a host-side decision (``host = True``:
-    it runs in :func:`host_closed_loop`, not in the jitted loop). Its ``params`` are the
-    :class:`DeePC` built from the data."""
+    [`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon] beside a host-side decision (``host = True``:
+    it runs in [`host_closed_loop`][jaxmpc.deepc.host_closed_loop], not in the jitted loop). Its ``params`` are the
+    [`DeePC`][jaxmpc.deepc.DeePC] built from the data."""
 
     host = True
 
@@ -370,7 +371,7 @@ class DeePCController:
 
 
 def host_closed_loop(plant, params: DeePC, x0s, warmup_u, n_steps: int, cost=None):
-    """:func:`deepc_closed_loop` as a :class:`~jaxmpc.closed_loop.ClosedLoopResult` (NumPy
+    """[`deepc_closed_loop`][jaxmpc.deepc.deepc_closed_loop] as a [`ClosedLoopResult`][jaxmpc.closed_loop.ClosedLoopResult] (NumPy
     arrays, a leading ``B`` axis): the states are not recorded (NaN), ``n_evals`` counts
     the QP solves of each decision, ``solver_status`` is 1 where a solve failed (the last
     input was kept), and the realised cost is scored as the jitted loop scores it."""

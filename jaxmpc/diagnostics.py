@@ -30,7 +30,7 @@ def window_key(metric: str, window) -> str:
 
 
 def window_label(key: str) -> str:
-    """``"mean_y_10_30"`` -> ``"[10, 30]"``: the window of a :func:`window_key`."""
+    """``"mean_y_10_30"`` -> ``"[10, 30]"``: the window of a [`window_key`][jaxmpc.diagnostics.window_key]."""
     return "[" + ", ".join(key.split("_")[-2:]) + "]"
 
 
@@ -62,8 +62,12 @@ def regimes(y, u, predicted_cost, realised_cost, tau: float, window) -> list[dic
     constant input), in time units and in samples.
 
     Args:
-        y, u: ``(B, T, n_y)`` and ``(B, T, n_u)`` closed-loop outputs and inputs.
-        predicted_cost, realised_cost: ``(B, T)`` per step (``nan`` where not known).
+        y: ``(B, T, n_y)`` closed-loop outputs.
+        u: ``(B, T, n_u)`` closed-loop inputs.
+        predicted_cost: ``(B, T)`` the horizon cost predicted at each step (``nan`` where not
+            known).
+        realised_cost: ``(B, T)`` the horizon cost realised after each step (``nan`` where
+            not known yet).
 
     Returns:
         one dict per scenario with keys ``mean_y``, ``predicted_cost``, ``realised_cost``,

@@ -1,7 +1,7 @@
 """Random excitation signals: the paper's piecewise-constant input and a pulse train.
 
-:class:`Excitation` is the open-loop learning experiment as one value (``[excitation]`` in a
-config); its ``kind`` names a signal in :data:`SIGNALS`.
+[`Excitation`][jaxmpc.excitation.Excitation] is the open-loop learning experiment as one value (``[excitation]`` in a
+config); its ``kind`` names a signal in `SIGNALS`.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ def random_piecewise_constant(
         key: ``jax.random`` key.
         n_samples: length ``T`` of the returned signal (static); the number of segments follows,
             about ``2 T / (min_duration + max_duration)``.
-        u_lo, u_hi: input box, shape ``(n_u,)``.
+        u_lo: the input box's lower bounds, shape ``(n_u,)``.
+        u_hi: the input box's upper bounds, shape ``(n_u,)``.
 
     Returns:
         ``u: (T, n_u)``.
@@ -184,7 +185,7 @@ class Excitation:
             ``excitation_x0``.
     """
 
-    kind: str = setting("segments", one_of(SIGNALS, "a name in :data:`SIGNALS`"))
+    kind: str = setting("segments", one_of(SIGNALS, "a name in `SIGNALS`"))
     # The horizon's part of the bound (>= 2N + 1) is checked with the features.
     n_samples: int = setting(50_000, described(">= 2N + 1", _record_length))
     min_duration: int = setting(1, at_least(1))

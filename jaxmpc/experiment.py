@@ -1,8 +1,8 @@
 """The experiment end to end, with files: train, evaluate, write the run folder; sweeps.
 
-This is the top of the experiment layer: :mod:`jaxmpc.pipeline` trains and evaluates,
-:mod:`jaxmpc.records` writes; here progress is shown, phases are timed and runs are
-composed into sweeps (studies: :mod:`jaxmpc.study`).
+This is the top of the experiment layer: [`jaxmpc.pipeline`][jaxmpc.pipeline] trains and evaluates,
+[`jaxmpc.records`][jaxmpc.records] writes; here progress is shown, phases are timed and runs are
+composed into sweeps (studies: [`jaxmpc.study`][jaxmpc.study]).
 """
 
 from __future__ import annotations
@@ -33,16 +33,16 @@ def run_experiment(config: ExperimentConfig | Setup, out_dir: str | Path,
                    progress: bool = True, plots: bool = True, data: LearningData | None = None,
                    fitted: FittedSurrogate | None = None, force: bool = False,
                    trained: Trained | None = None) -> RunMetrics:
-    """Run the whole pipeline for ``config`` (:func:`~jaxmpc.pipeline.train`, then
-    :func:`~jaxmpc.pipeline.evaluate` on ``[closed_loop]``) and write ``metrics.json``,
+    """Run the whole pipeline for ``config`` ([`train`][jaxmpc.pipeline.train], then
+    [`evaluate`][jaxmpc.pipeline.evaluate] on ``[closed_loop]``) and write ``metrics.json``,
     ``closed_loop.npz``, ``controller.npz`` (the trained controller, for
-    :func:`jaxmpc.load_controller`) and the figures to ``out_dir``, atomically. ``data``
+    `jaxmpc.load_controller`) and the figures to ``out_dir``, atomically. ``data``
     reuses a learning record made for the same plant, cost, excitation, features and
     learning settings, ``fitted`` a surrogate fitted on it with the same surrogate settings.
     ``force``: replace an ``out_dir`` that already holds files (otherwise a ``ValueError``,
     before any work). ``trained``: the controller already trained from this config (a
     sweep's), evaluated and written as it is, its phase timings recorded. Returns the run's
-    :class:`~jaxmpc.results.RunMetrics`."""
+    [`RunMetrics`][jaxmpc.results.RunMetrics]."""
     inputs = (config.config if isinstance(config, Setup) else config).input_files()
     out = check_output_folder(out_dir, inputs, replace=force)  # before any work
     setup = config if isinstance(config, Setup) else prepare(config)

@@ -10,7 +10,7 @@ With ``n_subwindows = S > 1`` the window is cut into ``S`` equal consecutive par
 rising, which the whole-window moments cannot (a pulse early and a pulse late in the horizon
 have the same mean). ``S = 1`` is the paper's feature map.
 
-Every feature is a linear function of the window, so :func:`moment_matrix` gives the
+Every feature is a linear function of the window, so [`moment_matrix`][jaxmpc.features.moment_matrix] gives the
 ``(m, N)`` matrix ``W`` with ``features = (W @ s).T.ravel()``; the controller uses it to map
 knot values straight to profile features. Both come from the same code path.
 """
@@ -119,7 +119,7 @@ class MomentFeatures:
         n_subwindows: ``S``, equal sub-windows the moments are taken on.
 
     Raises:
-        ValueError: see :func:`check_moment_settings`.
+        ValueError: see [`check_moment_settings`][jaxmpc.features.check_moment_settings].
     """
 
     horizon: int = setting(100, described(

@@ -26,7 +26,7 @@ class Guard(NamedTuple):
     ``feature_lo, feature_hi: (n_features,)`` the training range, ``threshold: ()``,
     ``fallback: (n_u,)``; NaN entries of the fallback mean "the last input that was not
     overridden". ``consistency``: the closed-loop consistency guard's numbers
-    (:class:`~jaxmpc.consistency.Consistency`; off by default).
+    ([`Consistency`][jaxmpc.consistency.Consistency]; off by default).
     """
 
     feature_lo: jax.Array
@@ -68,7 +68,7 @@ def _above_zero_or_off(value, name, _) -> None:
 class GuardSettings(ConsistencySettings):
     """The guard of an experiment (``[guard]``): a fallback input where the controller is
     outside its data, and the consistency guard's ``consistency_*`` settings
-    (:class:`~jaxmpc.consistency.ConsistencySettings`).
+    ([`ConsistencySettings`][jaxmpc.consistency.ConsistencySettings]).
 
     Attributes:
         consistency_threshold: shrink the search while the averaged gap between realised and
@@ -105,7 +105,7 @@ class GuardSettings(ConsistencySettings):
                                  f"[{np.asarray(u_lo).tolist()}, {np.asarray(u_hi).tolist()}]")
 
     def build(self, training_features, n_u: int, n_features: int | None = None) -> Guard:
-        """The :class:`Guard` over the range of ``training_features: (n_rows, n_features)``;
+        """The [`Guard`][jaxmpc.guard.Guard] over the range of ``training_features: (n_rows, n_features)``;
         ``None`` (a method that learns nothing): no drift range over ``n_features``."""
         self.check(n_u)
         fallback = np.asarray(self.fallback) if self.fallback else None
@@ -137,7 +137,7 @@ class GuardedInput(NamedTuple):
 
 
 def guard_decision(guard: Guard, decision, last_good_u) -> GuardedInput:
-    """Apply ``guard`` to a :class:`~jaxmpc.controller.Decision` (pure, jit-able)."""
+    """Apply ``guard`` to a `Decision` (pure, jit-able)."""
     feature_drift = drift_score(guard, decision.features)
     drift = jnp.max(feature_drift)
     distrusted = ((drift > guard.threshold) | ~jnp.isfinite(decision.predicted_cost)

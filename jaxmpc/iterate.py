@@ -2,10 +2,10 @@
 windows of its recorded ``(y, u)`` to the learning set and refit, so that the surrogate sees
 the profiles its own optimiser picks, where an open-loop excitation rarely goes.
 
-With ``[iterate.check]`` (:class:`~jaxmpc.settings.CheckSettings`) every refit is judged by check
+With ``[iterate.check]`` ([`CheckSettings`][jaxmpc.settings.CheckSettings]) every refit is judged by check
 runs on the plant and kept only when it does not do worse. Each round leaves a
-:class:`~jaxmpc.results.RoundRecord`. The test rows of every refit are the open-loop record's
-(:class:`~jaxmpc.learning_set.Split`): appended windows train, so no refit is scored on rows
+[`RoundRecord`][jaxmpc.results.RoundRecord]. The test rows of every refit are the open-loop record's
+([`Split`][jaxmpc.learning_set.Split]): appended windows train, so no refit is scored on rows
 that it or its starting weights saw.
 """
 
@@ -42,8 +42,8 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     its fit is dropped, and its windows too unless ``pool_dropped_windows``. With
     ``learn_from_checks`` every fit's check runs are windows of the later rounds too (a
     dropped fit's as well). ``check``: the check of ``fitted`` when already run (by
-    :func:`~jaxmpc.check_runs.select_candidate`, whose record counts those samples). Returns
-    ``(data, fitted)``: the learning set (``data.rounds`` gains a :class:`RoundRecord` per
+    [`select_candidate`][jaxmpc.check_runs.select_candidate], whose record counts those samples). Returns
+    ``(data, fitted)``: the learning set (``data.rounds`` gains a [`RoundRecord`][jaxmpc.results.RoundRecord] per
     round) and the kept fit."""
     iterate = setup.config.iterate
     gate = iterate.check

@@ -6,7 +6,7 @@ identification. Only ``y`` is measured, so the model is a NARX map
 
     y[k+1] - y[k] = f(y[k-p+1..k], u[k-q+1..k])
 
-fitted with the library's MLP ensemble (:func:`jaxmpc.surrogates.fit_mlp`, one ensemble per
+fitted with the library's MLP ensemble (`jaxmpc.surrogates.fit_mlp`, one ensemble per
 output channel, the members' mean as the prediction):
 
 * ``loss = "one_step"``: on one-step differences only;
@@ -15,9 +15,9 @@ output channel, the members' mean as the prediction):
   inputs): the known remedy for rollouts that run away when only one step was ever fitted.
 
 A decision rolls the model out over the horizon under each candidate plan (the same
-:class:`~jaxmpc.parameterisation.InputProfile`), scores the rollout with the same cost and
-searches with the controller's :class:`~jaxmpc.optimisers.search.Search` inside the same box
-(:class:`~jaxmpc.planner.ProfilePlanner`). The rollout is differentiable, so the gradient
+[`InputProfile`][jaxmpc.parameterisation.InputProfile]), scores the rollout with the same cost and
+searches with the controller's [`Search`][jaxmpc.optimisers.search.Search] inside the same box
+([`ProfilePlanner`][jaxmpc.planner.ProfilePlanner]). The rollout is differentiable, so the gradient
 searches serve as well as ``Search("mppi")``. One cost evaluation is one rollout.
 """
 
@@ -193,7 +193,7 @@ def multi_step_fit(params: tuple, rows: LearningSet, train: np.ndarray,
 def fit_narx(rows: LearningSet, train: np.ndarray, settings: NarxSettings, n_y: int, n_u: int,
              progress: bool = False) -> tuple:
     """The NARX model on the training rows ``train`` of ``rows``: one MLP ensemble per output
-    channel (a tuple of :class:`~jaxmpc.surrogates.mlp.MLPParams`, the controller's
+    channel (a tuple of [`MLPParams`][jaxmpc.surrogates.mlp.MLPParams], the controller's
     ``params``), fine-tuned on the multi-step loss when ``settings.loss`` asks."""
     features, labels = rows.features[train], np.asarray(rows.labels)[train].reshape(
         len(train), -1)
@@ -211,7 +211,7 @@ def fit_narx(rows: LearningSet, train: np.ndarray, settings: NarxSettings, n_y: 
 
 def fit_narx_record(y, u, settings: NarxSettings = NarxSettings(),
                     progress: bool = False) -> tuple:
-    """:func:`fit_narx` on every row of one record ``y: (T, n_y)``, ``u: (T, n_u)``."""
+    """[`fit_narx`][jaxmpc.learned_dynamics.fit_narx] on every row of one record ``y: (T, n_y)``, ``u: (T, n_u)``."""
     rows = narx_learning_set(y, u, settings.y_lags, settings.u_lags)
     y, u = np.asarray(y), np.asarray(u)
     return fit_narx(rows, np.arange(len(rows.labels)), settings, y.shape[1], u.shape[1],
@@ -229,9 +229,9 @@ class LearnedDynamicsController(PlannedController):
     """Receding-horizon economic control on a learned NARX model (module docstring).
 
     Its observation is ``(y_past: (N, n_y), u_past: (N, n_u))``, its ``params`` the tuple of
-    fitted ensembles (:func:`fit_narx`), its objective the cost of the model's rollout, and
+    fitted ensembles ([`fit_narx`][jaxmpc.learned_dynamics.fit_narx]), its objective the cost of the model's rollout, and
     its decision's row the NARX regressor of the decision (a row of its learning set).
-    Build with :func:`make_learned_dynamics_controller`."""
+    Build with [`make_learned_dynamics_controller`][jaxmpc.learned_dynamics.make_learned_dynamics_controller]."""
 
     narx: NarxSettings
     cost: Cost

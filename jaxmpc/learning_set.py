@@ -1,6 +1,6 @@
 """The learning set: rolling windows over recorded ``(y, u)`` reduced to moment features.
 
-For a decision at sample ``k`` (see :mod:`jaxmpc.plant` for the index convention):
+For a decision at sample ``k`` (see [`jaxmpc.plant`][jaxmpc.plant] for the index convention):
 
 * past outputs   ``y[k-N+1 .. k]``   (the last ``N`` measurements, ``y[k]`` included),
 * past inputs    ``u[k-N .. k-1]``,
@@ -8,7 +8,7 @@ For a decision at sample ``k`` (see :mod:`jaxmpc.plant` for the index convention
 * future outputs ``y[k+1 .. k+N]``   (enter the label only).
 
 Valid ``k`` run over ``[N, T-N-1]``, i.e. ``T - 2N`` windows (paper: ``n_r = T - 2N``).
-The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` (:func:`regressor`), the label
+The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` ([`regressor`][jaxmpc.learning_set.regressor]), the label
 ``cost(y_future, u_future)``. The controller builds its regressor with the same function.
 """
 
@@ -86,7 +86,7 @@ def time_block_split(decision_index, horizon: int, test_fraction: float, seed: i
     from every test decision: no sample of a test window lies within ``N`` samples of a
     sample of a training window.
 
-    ``decision_index: (n_rows,)`` increasing (a :class:`LearningSet`'s). ``ValueError`` when
+    ``decision_index: (n_rows,)`` increasing (a [`LearningSet`][jaxmpc.learning_set.LearningSet]'s). ``ValueError`` when
     the record is too short for the blocks and gaps to leave training and test rows."""
     k = np.asarray(decision_index)
     n_rows = k.size
@@ -126,19 +126,19 @@ def shuffled_window_split(decision_index, horizon: int, test_fraction: float, se
 def record_ids(decision_index) -> np.ndarray:
     """Which record each row of a learning set comes from, ``(n_rows,)``: rows are appended
     record by record, each in increasing decision order, so a drop of the decision index
-    starts the next record (:func:`jaxmpc.pipeline_steps.concatenated`)."""
+    starts the next record ([`jaxmpc.pipeline_steps.concatenated`][jaxmpc.pipeline_steps.concatenated])."""
     k = np.asarray(decision_index)
     return np.concatenate([[0], np.cumsum(np.diff(k) < 0)]).astype(int) if k.size else k
 
 
 def validation_blocks(decision_index, gap: int, fraction: float, seed: int):
     """Early-stopping rows by time: ``(train, validation)`` row indices among rows whose
-    decision indices are ``decision_index: (n,)`` (in record order, :func:`record_ids`).
+    decision indices are ``decision_index: (n,)`` (in record order, [`record_ids`][jaxmpc.learning_set.record_ids]).
 
     The rows are cut into ``round(1 / fraction)`` (at least 2) contiguous blocks; one, drawn
     with ``seed``, validates; and every other row of the same record whose decision lies
     within ``gap`` samples of a validation row's is left out of both (the gap rule of
-    :func:`time_block_split`: overlapping windows are near-duplicates of their neighbours,
+    [`time_block_split`][jaxmpc.learning_set.time_block_split]: overlapping windows are near-duplicates of their neighbours,
     so a validation row next to a training row would read low). ``ValueError`` when the
     gap leaves no training rows."""
     k = np.asarray(decision_index)
@@ -179,8 +179,8 @@ class LearningSettings:
         test_fraction: share of the windows held out for the fit diagnostics (test MAE, R2).
         split_seed: seeds the draw of the test windows.
         split: ``"time_blocks"`` (contiguous test blocks with a gap of ``N`` samples to every
-            training window, :func:`time_block_split`) or ``"shuffled_windows"`` (the paper's
-            random permutation of overlapping windows, :func:`shuffled_window_split`, which
+            training window, [`time_block_split`][jaxmpc.learning_set.time_block_split]) or ``"shuffled_windows"`` (the paper's
+            random permutation of overlapping windows, [`shuffled_window_split`][jaxmpc.learning_set.shuffled_window_split], which
             leaks: kept to reproduce the paper).
         n_blocks: blocks the record is cut into for ``"time_blocks"``.
         deploy: the fit the controller uses: ``"scored"`` (the fit on the training rows,
@@ -201,12 +201,12 @@ class LearningSettings:
         check_settings(self)
 
     def split_rows(self, learning_set: "LearningSet", horizon: int) -> Split:
-        """The :class:`Split` of ``learning_set``'s rows (windows of ``horizon`` N)."""
+        """The [`Split`][jaxmpc.learning_set.Split] of ``learning_set``'s rows (windows of ``horizon`` N)."""
         return self.split_indices(learning_set.decision_index, horizon)
 
     def split_indices(self, decision_index, horizon: int) -> Split:
-        """The :class:`Split` of the windows at ``decision_index: (n_rows,)`` (increasing),
-        before any data exist (:func:`decision_indices` gives a record's)."""
+        """The [`Split`][jaxmpc.learning_set.Split] of the windows at ``decision_index: (n_rows,)`` (increasing),
+        before any data exist ([`decision_indices`][jaxmpc.learning_set.decision_indices] gives a record's)."""
         return SPLITS[self.split](decision_index, horizon, self.test_fraction,
                                   self.split_seed, self.n_blocks)
 
@@ -230,7 +230,7 @@ def build_learning_set(
 ) -> LearningSet:
     """Features and labels from recorded ``y: (T, n_y)`` and ``u: (T, n_u)``.
 
-    ``horizon`` is ``N``, or a :class:`~jaxmpc.features.MomentFeatures` (the controller's
+    ``horizon`` is ``N``, or a [`MomentFeatures`][jaxmpc.features.MomentFeatures] (the controller's
     feature map: its horizon, moments, smoothing and sub-windows replace the arguments).
 
     Raises:

@@ -1,10 +1,10 @@
 """Controllers for a plant that runs outside Python's loop, learned from recorded data.
 
-:func:`load_recording` reads ``y`` and ``u`` columns from a CSV or NPZ file;
-:class:`LiveController` is called once per sample with the latest measurements,
+[`load_recording`][jaxmpc.live.load_recording] reads ``y`` and ``u`` columns from a CSV or NPZ file;
+[`LiveController`][jaxmpc.live.LiveController] is called once per sample with the latest measurements,
 ``u = controller(y_past, u_past)``, and keeps its own warm start and random key between
 calls. It runs the same jitted decision (and guard) as the batched closed loop, so a plant
-driven step by step gets the same inputs as :func:`jaxmpc.closed_loop.closed_loop`.
+driven step by step gets the same inputs as [`jaxmpc.closed_loop.closed_loop`][jaxmpc.closed_loop.closed_loop].
 
 Latency: one decision is a small computation, and on a multi-core CPU XLA splits it over its
 thread pool, whose hand-offs then cost more than the work (and vary with the other cores'
@@ -76,14 +76,14 @@ class LiveController:
     """Step-by-step controller: ``u = controller(y_past, u_past)``.
 
     Args:
-        controller: any :class:`~jaxmpc.protocol.RecedingHorizon` (a cost-identification,
+        controller: any [`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon] (a cost-identification,
             learned-dynamics or model controller, e.g. from
-            :func:`~jaxmpc.persistence.load_controller`).
+            [`load_controller`][jaxmpc.persistence.load_controller]).
         params: the controller's parameters (the surrogate's, the NARX model's, ``None``).
         key: ``jax.random`` key for the multi-start search (split once per call, as the
             batched closed loop does).
-        guard: optional :class:`~jaxmpc.closed_loop.Guard` (with its consistency guard,
-            :mod:`jaxmpc.consistency`).
+        guard: optional `Guard` (with its consistency guard,
+            [`jaxmpc.consistency`][jaxmpc.consistency]).
         cost: optional horizon cost ``cost(y_future, u_future)``: each call then scores the
             decision made ``N`` calls earlier on ``(y_past, u_past)``, its realised horizon,
             for the consistency guard, as the batched closed loop does.
@@ -93,7 +93,7 @@ class LiveController:
             over XLA's thread pool pays more in hand-offs than it saves, and waits on the
             other cores' load (module docstring). The caller's process is not pinned; each
             call costs one round trip through a pipe. Start-up takes a few seconds (the worker
-            imports JAX and compiles the decision); :meth:`close` (or ``with``) stops it.
+            imports JAX and compiles the decision); `close` (or ``with``) stops it.
         core: the core of the isolated worker.
         spin_s: with ``isolate``, how long (seconds) each side of the pipe busy-polls for the
             other's message before it sleeps in a blocking read. A process that sleeps pays
@@ -101,13 +101,13 @@ class LiveController:
             0.1 ms a round trip here); polling skips it while calls come within ``spin_s``
             of each other, at the price of the worker's core being busy for ``spin_s`` after
             each decision. ``0`` never polls, nor does a process that may use one core only
-            (its poll would take the core from the other side). :attr:`spin_s` is the value
+            (its poll would take the core from the other side). `spin_s` is the value
             in use.
 
     Call with ``y_past: (N, n_y)`` = the last ``N`` measurements including the current one,
     ``u_past: (N, n_u)`` = the last ``N`` applied inputs, and ``x: (n_x,)`` the plant state
     for a controller that decides on it (the model method; not with ``isolate``). Returns
-    ``u: (n_u,)`` (NumPy). The latest decision's diagnostics are in :attr:`last`.
+    ``u: (n_u,)`` (NumPy). The latest decision's diagnostics are in `last`.
 
     Raises:
         ValueError: parameters of another feature width, a cost of the wrong shape, a core
@@ -228,7 +228,7 @@ def _raw_key(key):
 
 
 class _DecisionWorker:
-    """A process that runs one in-process :class:`LiveController`, pinned to one core.
+    """A process that runs one in-process [`LiveController`][jaxmpc.live.LiveController], pinned to one core.
 
     A plain ``python -c`` subprocess over a socket pair (not ``multiprocessing``'s spawn,
     which would re-import the caller's main script)."""
@@ -324,7 +324,7 @@ def _pack_request(y_past, u_past, key, use_key: bool, realised: float) -> bytes:
 
 
 def _unpack_request(message: bytes, key_size: int, y_shape, u_shape):
-    """``(y_past, u_past, key or None, realised)`` from :func:`_pack_request`'s bytes."""
+    """``(y_past, u_past, key or None, realised)`` from `_pack_request`'s bytes."""
     realised = float(np.frombuffer(message, np.float64, 1, offset=1)[0])
     key = np.frombuffer(message, np.uint32, key_size, offset=9)
     values = np.frombuffer(message, np.float64, offset=9 + 4 * key_size)

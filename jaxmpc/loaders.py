@@ -47,7 +47,7 @@ def read_toml(path: str | Path, what: str = "config") -> dict:
 def _member_headers(archive: zipfile.ZipFile, path: Path, what: str) -> dict:
     """``{array name: (shape, dtype)}`` from the ``.npy`` headers of an open NPZ archive,
     refusing object arrays and sizes that disagree with the archive or exceed
-    :data:`MAX_ARRAY_BYTES`."""
+    `MAX_ARRAY_BYTES`."""
     import numpy as np
 
     headers, total = {}, 0
@@ -84,7 +84,7 @@ def read_npz(path: str | Path, what: str) -> dict:
     """``{name: array}`` of the NPZ file ``path``; ``ValueError`` naming ``what`` and the file
     for a missing file, a file that is not an NPZ archive (a ``.npy``, a pickle, text), an
     array of objects, a header that claims more than the archive holds or more than
-    :data:`MAX_ARRAY_BYTES`, or a truncated member."""
+    `MAX_ARRAY_BYTES`, or a truncated member."""
     import numpy as np
 
     path = _existing(path, what)
@@ -108,7 +108,7 @@ def read_npz(path: str | Path, what: str) -> dict:
 def read_csv_columns(path: str | Path, names, what: str) -> dict:
     """``{name: (T,) float array}`` of the named columns of the CSV file ``path`` (a header
     row, then one row per sample); ``ValueError`` naming ``what``, the file and, for a bad
-    cell, its row and column: a file over :data:`MAX_ARRAY_BYTES` (from its size, before
+    cell, its row and column: a file over `MAX_ARRAY_BYTES` (from its size, before
     reading), not UTF-8, without data rows, with a doubled or missing column, or a cell that
     is not a number."""
     import numpy as np

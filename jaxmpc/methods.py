@@ -1,15 +1,15 @@
 """The methods a config can choose (``[controller] method``), as values in one registry.
 
-A :class:`Method` says what differs between cost identification, learned-dynamics MPC, a
+A [`Method`][jaxmpc.methods.Method] says what differs between cost identification, learned-dynamics MPC, a
 known model and DeePC, and nothing else: the rows it learns from in a record, how it fits
 its parameters on training rows, how its test rows are predicted (for the fit diagnostics)
-and the controller it builds. The pipeline (:mod:`jaxmpc.pipeline`) gives every method the
+and the controller it builds. The pipeline ([`jaxmpc.pipeline`][jaxmpc.pipeline]) gives every method the
 same excitation, the same iterative rounds judged by check runs on the plant, the same
 scenarios and the same closed loop; a method's learning step is its ``fit``.
 
 Each method's own settings are the table ``[controller.<name>]`` (its ``settings``
 dataclass); the planning settings (``[controller.profile]``, ``[controller.search]``,
-``move_penalty``) are shared. A user's method, once registered (:func:`register_method`),
+``move_penalty``) are shared. A user's method, once registered ([`register_method`][jaxmpc.methods.register_method]),
 is chosen, trained, evaluated and studied as the built-in ones are.
 """
 
@@ -39,7 +39,7 @@ from jaxmpc.registry import PlantRef
 @dataclasses.dataclass(frozen=True, eq=False)
 class Method:
     """A control method, as values (every callable takes the prepared setup first:
-    :class:`jaxmpc.pipeline_steps.Setup`, with its ``config``, ``plant`` and ``cost``).
+    [`jaxmpc.pipeline_steps.Setup`][jaxmpc.pipeline_steps.Setup], with its ``config``, ``plant`` and ``cost``).
 
     Attributes:
         name: the registry name (``[controller] method``).
@@ -82,7 +82,7 @@ class Method:
         return self.fit is not None
 
 
-#: The methods by name; add one with :func:`register_method`.
+#: The methods by name; add one with [`register_method`][jaxmpc.methods.register_method].
 METHODS: dict[str, Method] = {}
 
 

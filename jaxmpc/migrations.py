@@ -1,14 +1,14 @@
 """Every format migration of what jaxmpc writes, in one place: each reads a record of an
 earlier format and returns it in today's keys, describing what ran.
 
-* :func:`upgrade_config` - a config table of config format 1 (runs and studies before
+* [`upgrade_config`][jaxmpc.migrations.upgrade_config] - a config table of config format 1 (runs and studies before
   ``[iterate.check]`` and ``[learning] split``);
-* :func:`upgrade_round` - a round of iterative learning recorded before the check states
+* [`upgrade_round`][jaxmpc.migrations.upgrade_round] - a round of iterative learning recorded before the check states
   were named for what they are (``held_out_*``);
-* :func:`upgrade_run` - a run's ``metrics.json`` (config format 1; no ``reference_metric``
+* [`upgrade_run`][jaxmpc.migrations.upgrade_run] - a run's ``metrics.json`` (config format 1; no ``reference_metric``
   before metrics by value; no ``search`` in words);
-* :func:`upgrade_study` - a study summary of study format 1 (format-1 configs and rounds);
-* :func:`upgrade_controller_header` - a saved controller's header (``controller.npz``) of
+* [`upgrade_study`][jaxmpc.migrations.upgrade_study] - a study summary of study format 1 (format-1 configs and rounds);
+* [`upgrade_controller_header`][jaxmpc.migrations.upgrade_controller_header] - a saved controller's header (``controller.npz``) of
   format version 3 (cost identification, before the method was named).
 
 Standard library only.
@@ -29,7 +29,7 @@ STUDY_FORMAT = 2
 #: A saved controller's header. 3: settings as features / profile / search; surrogate kinds
 #: by name. 4: the method named (``"method"``); learned-dynamics and model controllers.
 CONTROLLER_FORMAT_VERSION = 4
-#: The versions :func:`upgrade_controller_header` reads.
+#: The versions [`upgrade_controller_header`][jaxmpc.migrations.upgrade_controller_header] reads.
 CONTROLLER_READS = (3, 4)
 
 #: Config format 1: its ``[iterate]`` keys of the check runs -> their ``[iterate.check]`` keys.
@@ -67,7 +67,7 @@ def upgrade_config(data: dict) -> dict:
 
 
 def upgrade_round(record: dict) -> dict:
-    """A round's record (:class:`jaxmpc.results.RoundRecord`) in today's keys."""
+    """A round's record ([`jaxmpc.results.RoundRecord`][jaxmpc.results.RoundRecord]) in today's keys."""
     record = {_FORMAT_1_ROUND_KEYS.get(k, k): v for k, v in record.items()}
     record["candidates"] = [{("check" if k == "held_out" else k): v for k, v in c.items()}
                             for c in record.get("candidates", ())]
@@ -75,7 +75,7 @@ def upgrade_round(record: dict) -> dict:
 
 
 def upgrade_run(metrics: dict) -> dict:
-    """A run's metrics (:class:`jaxmpc.results.RunMetrics`) in today's keys."""
+    """A run's metrics ([`jaxmpc.results.RunMetrics`][jaxmpc.results.RunMetrics]) in today's keys."""
     metrics = dict(metrics)
     metrics.setdefault("reference_metric", "mean_y")  # before metrics by value
     metrics.setdefault("search", None)
@@ -86,7 +86,7 @@ def upgrade_run(metrics: dict) -> dict:
 
 
 def upgrade_study(summary: dict) -> dict:
-    """A study summary (:class:`jaxmpc.results.StudySummary`) in today's format: a format-1
+    """A study summary ([`jaxmpc.results.StudySummary`][jaxmpc.results.StudySummary]) in today's format: a format-1
     summary's config in format-2 keys and its rounds in today's names."""
     summary = dict(summary)
     if summary.get("format", 1) < 2:

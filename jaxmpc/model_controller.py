@@ -2,13 +2,13 @@
 
 At every sample the controller knows the plant *state* ``x[k]`` and its model, and minimises
 ``cost(y[k+1..k+N], U)`` over the same input profile ``U = A p`` (an
-:class:`~jaxmpc.parameterisation.InputProfile`; all ``N`` inputs free is ``knots = range(N)``) inside the same box, by multi-start projected
+[`InputProfile`][jaxmpc.parameterisation.InputProfile]; all ``N`` inputs free is ``knots = range(N)``) inside the same box, by multi-start projected
 gradient with gradients through the diffrax plant solve. It applies ``U[0]``. It is the
 yardstick of how much of the attainable economic performance a data-driven controller
 recovers, and a model-based economic NMPC on its own for users who have a model.
 
-It runs in the one closed loop (:func:`jaxmpc.closed_loop.closed_loop`), which hands every
-controller the plant state in its :class:`~jaxmpc.protocol.Observation`: the same scenarios,
+It runs in the one closed loop ([`jaxmpc.closed_loop.closed_loop`][jaxmpc.closed_loop.closed_loop]), which hands every
+controller the plant state in its [`Observation`][jaxmpc.protocol.Observation]: the same scenarios,
 warm-up and guard as the data-driven methods.
 """
 
@@ -32,9 +32,9 @@ class ModelControllerSettings:
 
     Attributes:
         profile: the input parameterisation (the data-driven controller's
-            :class:`~jaxmpc.parameterisation.InputProfile`; all ``N`` inputs free is
+            [`InputProfile`][jaxmpc.parameterisation.InputProfile]; all ``N`` inputs free is
             ``knots = tuple(range(N))``).
-        search: a :class:`~jaxmpc.optimisers.search.Search`, usually a gradient search
+        search: a [`Search`][jaxmpc.optimisers.search.Search], usually a gradient search
             through the model (the reference); ``Search("mppi")`` is the sampling planner of
             learned-dynamics MPC on the true model. The first start is the shifted previous
             plan, the others uniform in the box.
@@ -42,7 +42,7 @@ class ModelControllerSettings:
             decision (a cold restart: the search does not only follow the previous plan's
             basin). Needs ``search.n_starts >= 2``.
         move_penalty: weight of the planner's move penalty
-            (:meth:`jaxmpc.planner.ProfilePlanner.penalised`); 0: none.
+            ([`jaxmpc.planner.ProfilePlanner.penalised`][jaxmpc.planner.ProfilePlanner.penalised]); 0: none.
     """
 
     profile: InputProfile = InputProfile(100, (0, 10))
@@ -108,14 +108,14 @@ class ModelController(PlannedController):
         return x_state, phase
 
     def objective(self, x, args):
-        """:meth:`horizon_cost` as the planner's objective, ``args = (x_state, phase)``."""
+        """`horizon_cost` as the planner's objective, ``args = (x_state, phase)``."""
         return self.horizon_cost(x, *args)
 
     def row(self, x, args):
         return args[0]
 
     def decide(self, x_state, warm_p, key, radius=1.0, phase=0) -> Decision:
-        """:meth:`decide_on` from the state ``x_state: (n_x,)`` alone (pure, jit-able,
+        """`decide_on` from the state ``x_state: (n_x,)`` alone (pure, jit-able,
         vmap-able)."""
         n, dtype = self.horizon, x_state.dtype
         observation = Observation(jnp.zeros((n, self.n_y), dtype),

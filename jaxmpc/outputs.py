@@ -2,18 +2,18 @@
 
 Every folder the project writes is checked here, before any work:
 
-* :func:`folder_name` is the one function that makes a name (a variant, a sweep value, a
+* [`folder_name`][jaxmpc.outputs.folder_name] is the one function that makes a name (a variant, a sweep value, a
   family member) into a folder name: it cannot be ``.`` or ``..``, holds no separator, and
-  :func:`folder_names` refuses two names that would share a folder, naming both.
-* :func:`check_inside` resolves a path and refuses one that leaves its root (a symlink or a
+  [`folder_names`][jaxmpc.outputs.folder_names] refuses two names that would share a folder, naming both.
+* [`check_inside`][jaxmpc.outputs.check_inside] resolves a path and refuses one that leaves its root (a symlink or a
   ``..`` included).
-* :func:`check_output_folder` refuses an output folder that is a file, holds files (unless
+* [`check_output_folder`][jaxmpc.outputs.check_output_folder] refuses an output folder that is a file, holds files (unless
   replacing is asked for), or is or contains the folder of any input the run reads: replacing
   it whole would delete the user's config, plant or recording.
-* :func:`output_lock` holds a lock beside an output folder while it is written; a second
+* [`output_lock`][jaxmpc.outputs.output_lock] holds a lock beside an output folder while it is written; a second
   writer is refused with the holder's pid.
 
-The messages name the argument (``out_dir``) and the value; :mod:`jaxmpc.cli` speaks of
+The messages name the argument (``out_dir``) and the value; `jaxmpc.cli` speaks of
 flags.
 """
 
@@ -35,7 +35,7 @@ def folder_name(name: str) -> str:
     """``name`` as a folder name: runs of characters other than letters, digits and
     ``_.=-`` become ``_``, leading dots become ``_`` (no ``.``, ``..`` or hidden folder),
     at most 120 characters, never empty. Two names can give one folder:
-    :func:`folder_names` checks a set of them."""
+    [`folder_names`][jaxmpc.outputs.folder_names] checks a set of them."""
     if not isinstance(name, str):
         raise ValueError(f"a name must be a string; got {name!r}")
     slug = _UNSAFE.sub("_", name).strip("_")

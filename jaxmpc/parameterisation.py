@@ -50,7 +50,7 @@ PROFILE_KINDS = ("linear", "constant")
 
 
 def check_profile_kind(kind: str) -> str:
-    """Raise ``ValueError`` unless ``kind`` is one of :data:`PROFILE_KINDS`."""
+    """Raise ``ValueError`` unless ``kind`` is one of `PROFILE_KINDS`."""
     if kind not in PROFILE_KINDS:
         raise ValueError(f"profile must be one of {PROFILE_KINDS}; got {kind!r}")
     return kind
@@ -62,7 +62,7 @@ def interpolation_matrix(knots, horizon: int, offset: int = 0,
 
     ``offset = 1`` gives the shifted profile used to warm-start the next decision. ``phase``
     moves the knots ``phase`` samples earlier (knot ``j`` at ``max(0, knots[j] - phase)``):
-    the blocks of an aligned profile (:class:`InputProfile`) at that phase.
+    the blocks of an aligned profile ([`InputProfile`][jaxmpc.parameterisation.InputProfile]) at that phase.
     """
     check_profile_kind(kind)
     positive_int(horizon, "horizon (N)")
@@ -92,8 +92,8 @@ def piecewise_linear_profile(p, knots, horizon: int, kind: str = "linear"):
 @dataclasses.dataclass(frozen=True)
 class InputProfile:
     """The parameterisation of the future input, shared by the data-driven
-    :class:`~jaxmpc.controller.Controller` and the perfect-model
-    :class:`~jaxmpc.model_controller.ModelController`.
+    [`Controller`][jaxmpc.controller.Controller] and the perfect-model
+    [`ModelController`][jaxmpc.model_controller.ModelController].
 
     Attributes:
         horizon: ``N``.
@@ -106,8 +106,8 @@ class InputProfile:
             until the next knot).
         aligned: anchor the blocks in time (see the module docstring): needs
             ``kind="constant"`` and knots ``0, b, 2b, ...`` of one width ``b >= 2``. The
-            decision then depends on the phase ``k mod b`` (:attr:`n_phases` of them), which
-            the receding-horizon loop carries (:class:`~jaxmpc.receding_horizon.PlanState`).
+            decision then depends on the phase ``k mod b`` (`n_phases` of them), which
+            the receding-horizon loop carries ([`PlanState`][jaxmpc.receding_horizon.PlanState]).
 
     Raises:
         ValueError: bad knots (named), an unknown kind, or ``aligned`` without equal blocks.
@@ -150,7 +150,7 @@ class InputProfile:
                                     self.check_phase(phase))
 
     def matrices(self) -> np.ndarray:
-        """``(n_phases, N, n_knots)``: :meth:`matrix` at every phase."""
+        """``(n_phases, N, n_knots)``: `matrix` at every phase."""
         return np.stack([self.matrix(phase=phase) for phase in range(self.n_phases)])
 
     def shift(self, phase: int = 0) -> np.ndarray:
@@ -161,7 +161,7 @@ class InputProfile:
         return later[starts]
 
     def shifts(self) -> np.ndarray:
-        """``(n_phases, n_knots, n_knots)``: :meth:`shift` at every phase."""
+        """``(n_phases, n_knots, n_knots)``: `shift` at every phase."""
         return np.stack([self.shift(phase) for phase in range(self.n_phases)])
 
     def check_phase(self, phase) -> int:

@@ -4,15 +4,15 @@ The file holds a JSON header (format name and version, library version, the meth
 settings, the box, ``n_y``) and the learned arrays:
 
 * cost identification: the surrogate kind and its arrays, as its registered
-  :class:`~jaxmpc.surrogates.base.SurrogateKind` names them (a user's own surrogate, once
+  [`SurrogateKind`][jaxmpc.surrogates.base.SurrogateKind] names them (a user's own surrogate, once
   registered, saves and loads the same way);
 * learned dynamics: the NARX settings and one MLP ensemble per output channel
   (``channel<i>/...``), with the cost as its reference (``[cost]``);
 * a known model: its settings, the model's plant reference and the cost's.
 
 A controller that holds a cost or a model function is saved with their references
-(``cost=``, ``model=``: the config's :class:`~jaxmpc.registry.CostRef` and
-:class:`~jaxmpc.registry.PlantRef`), from which loading rebuilds them. Loading checks the
+(``cost=``, ``model=``: the config's [`CostRef`][jaxmpc.registry.CostRef] and
+[`PlantRef`][jaxmpc.registry.PlantRef]), from which loading rebuilds them. Loading checks the
 format, the version, every header field and every array's shape against the header, and
 rebuilds a controller whose decisions are bit-for-bit those of the saved one.
 """
@@ -127,7 +127,7 @@ def save_controller(path: str | Path, controller, params, cost: CostRef | None =
 
 def _settings_from(header: dict, where: str) -> ControllerSettings:
     """The header's controller settings, built and checked as a config's ``[controller]``
-    is (:func:`jaxmpc.table_builder.build_from_table`)."""
+    is ([`jaxmpc.table_builder.build_from_table`][jaxmpc.table_builder.build_from_table])."""
     settings = header.get("settings")
     try:
         return build_from_table(ControllerSettings, settings, "controller")
@@ -137,7 +137,7 @@ def _settings_from(header: dict, where: str) -> ControllerSettings:
 
 
 def load_controller(path: str | Path) -> tuple[Controller, object]:
-    """Read a file written by :func:`save_controller`; returns ``(controller, params)``.
+    """Read a file written by [`save_controller`][jaxmpc.persistence.save_controller]; returns ``(controller, params)``.
 
     Raises:
         ValueError: a missing, truncated or foreign file, another format version, a malformed

@@ -4,10 +4,10 @@
     evaluation = jaxmpc.evaluate(trained)          # the config's [closed_loop] scenarios
     evaluation.result.y                            # (B, T, n_y)
 
-:func:`train` is prepare -> collect data -> fit (and iterative learning) -> controller;
-:func:`evaluate` builds the scenarios and runs the batched closed loop. Each step is exported
+[`train`][jaxmpc.pipeline.train] is prepare -> collect data -> fit (and iterative learning) -> controller;
+[`evaluate`][jaxmpc.pipeline.evaluate] builds the scenarios and runs the batched closed loop. Each step is exported
 here too, as a function of typed values, for a caller who replaces one (their own recording:
-:func:`learning_data`; their own scenarios: :func:`build_scenarios`).
+[`learning_data`][jaxmpc.pipeline_steps.learning_data]; their own scenarios: [`build_scenarios`][jaxmpc.scenario_runs.build_scenarios]).
 """
 
 from __future__ import annotations
@@ -76,10 +76,10 @@ def train(config: ExperimentConfig | Setup, *, data: LearningData | None = None,
     """Train the controller that ``config`` describes.
 
     Args:
-        config: an :class:`~jaxmpc.config.ExperimentConfig` (or its :func:`prepare`-d
+        config: an [`ExperimentConfig`][jaxmpc.config.ExperimentConfig] (or its [`prepare`][jaxmpc.pipeline_steps.prepare]-d
             ``Setup``); checked against its plant before any data are generated.
         data: a learning record made for the same plant, cost, excitation, features and
-            learning settings (for instance by :func:`learning_data` from a recording);
+            learning settings (for instance by [`learning_data`][jaxmpc.pipeline_steps.learning_data] from a recording);
             default: excite the plant (``[excitation]``).
         fitted: a surrogate already fitted on ``data`` with the same surrogate settings;
             default: fit it (and run ``[iterate]``'s rounds).
@@ -120,8 +120,8 @@ def evaluate(trained: Trained, scenarios: Scenarios | ClosedLoopConfig | None = 
              progress: bool = False) -> Evaluation:
     """Run ``trained``'s controller (with its guard) in closed loop on the plant.
 
-    ``scenarios``: built :class:`~jaxmpc.scenarios.Scenarios` (``x0s: (B, n_x)``, ...), or a
-    :class:`~jaxmpc.scenarios.ClosedLoopConfig` to build them from; default: the config's
+    ``scenarios``: built [`Scenarios`][jaxmpc.scenarios.Scenarios] (``x0s: (B, n_x)``, ...), or a
+    [`ClosedLoopConfig`][jaxmpc.scenarios.ClosedLoopConfig] to build them from; default: the config's
     ``[closed_loop]``. Batched in waves of ``device_batch`` scenarios; a scenario's numbers
     do not depend on the device count or the chunks."""
     setup = trained.setup

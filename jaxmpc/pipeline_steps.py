@@ -1,10 +1,10 @@
 """The pipeline's steps, each a function of typed values: prepare a config against its plant,
 collect the learning data, fit the surrogate, build the controller.
 
-:mod:`jaxmpc.pipeline` composes them into :func:`~jaxmpc.pipeline.train` and
-:func:`~jaxmpc.pipeline.evaluate` and exports them; :mod:`jaxmpc.iterate` refines a fit with
+[`jaxmpc.pipeline`][jaxmpc.pipeline] composes them into [`train`][jaxmpc.pipeline.train] and
+[`evaluate`][jaxmpc.pipeline.evaluate] and exports them; [`jaxmpc.iterate`][jaxmpc.iterate] refines a fit with
 closed-loop data. This module knows no plant, cost or surrogate by name: the config names
-them, :func:`prepare` resolves them (through :mod:`jaxmpc.registry` and the surrogate
+them, [`prepare`][jaxmpc.pipeline_steps.prepare] resolves them (through [`jaxmpc.registry`][jaxmpc.registry] and the surrogate
 registry) and checks everything that needs the plant before any data are generated.
 """
 
@@ -59,7 +59,7 @@ def prepare(config: ExperimentConfig) -> Setup:
     cost's shapes, the initial states (length, finiteness), ``t_final`` against the horizon,
     the excitation's start state and length, the guard's fallback, the iterative-learning
     box. Cheap: no data are generated. Raises ``ValueError`` naming ``section.key``. Turns
-    on the persistent compilation cache (:mod:`jaxmpc.compile_cache`)."""
+    on the persistent compilation cache ([`jaxmpc.compile_cache`][jaxmpc.compile_cache])."""
     enable_x64()
     use_compilation_cache()
     spec = config.plant.build(config.base_dir)
@@ -189,7 +189,7 @@ def windows_of(setup: Setup, y, u) -> LearningSet:
 
 
 def learning_data(setup: Setup, y, u, simulate_s: float = 0.0) -> LearningData:
-    """The :class:`LearningData` of a record ``y: (T, n_y)``, ``u: (T, n_u)`` (simulated or
+    """The [`LearningData`][jaxmpc.pipeline_steps.LearningData] of a record ``y: (T, n_y)``, ``u: (T, n_u)`` (simulated or
     measured): its windows and their split (``[learning]``)."""
     start = time.perf_counter()
     learning_set = windows_of(setup, y, u)
@@ -291,5 +291,5 @@ def fit_all_rows(learning_set: LearningSet, setup: Setup, scored: FittedSurrogat
 
 def build_controller(setup: Setup, fitted: FittedSurrogate):
     """The receding-horizon controller of the setup's method over ``fitted``'s parameters
-    (a :class:`~jaxmpc.protocol.RecedingHorizon`)."""
+    (a [`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon])."""
     return setup.method.controller(setup, fitted.params)

@@ -3,19 +3,19 @@ values of an input profile, inside the input box and the trust box, from the pre
 
 A method (cost identification, learned dynamics, a known model) says only *what a plan
 costs*: ``objective(x, args)`` for the flat knot values ``x: (n_knots * n_u,)``, and how it
-prepares ``args`` from an observation. :class:`ProfilePlanner` does the rest:
+prepares ``args`` from an observation. [`ProfilePlanner`][jaxmpc.planner.ProfilePlanner] does the rest:
 
-* the input profile ``U = A p`` (:class:`~jaxmpc.parameterisation.InputProfile`) and its
+* the input profile ``U = A p`` ([`InputProfile`][jaxmpc.parameterisation.InputProfile]) and its
   phases;
 * the box of the knot values, narrowed to the trust box of the consistency guard
-  (:func:`jaxmpc.consistency.trust_box`);
+  ([`jaxmpc.consistency.trust_box`][jaxmpc.consistency.trust_box]);
 * the initial guess (the box centre) and the warm start (the previous plan one sample later);
 * the move penalty (``mean(((x - x_warm) / box width)^2)``, added to any objective) and the
   optional cold start (the box centre as a second start);
-* the search (:class:`~jaxmpc.optimisers.search.Search`) and the :class:`Decision` it gives.
+* the search ([`Search`][jaxmpc.optimisers.search.Search]) and the [`Decision`][jaxmpc.planner.Decision] it gives.
 
-:class:`PlannedController` is the base of the library's JAX controllers: it holds a planner
-and implements the receding-horizon protocol (:class:`jaxmpc.protocol.RecedingHorizon`)
+[`PlannedController`][jaxmpc.planner.PlannedController] is the base of the library's JAX controllers: it holds a planner
+and implements the receding-horizon protocol ([`jaxmpc.protocol.RecedingHorizon`][jaxmpc.protocol.RecedingHorizon])
 from three methods of the subclass: ``prepare``, ``objective`` and ``row``.
 """
 
@@ -56,7 +56,7 @@ class Decision(NamedTuple):
 class ProfilePlanner:
     """The profile, box, search and warm start of a receding-horizon decision.
 
-    Build with :func:`make_planner`. ``interpolation: (n_phases, N, n_knots)`` gives the
+    Build with [`make_planner`][jaxmpc.planner.make_planner]. ``interpolation: (n_phases, N, n_knots)`` gives the
     profile of one channel's knot values per phase; ``shift: (n_phases, n_knots, n_knots)``
     the plan delayed by one sample."""
 
@@ -83,7 +83,7 @@ class ProfilePlanner:
 
     @property
     def n_phases(self) -> int:
-        """Phases of the decision (:attr:`~jaxmpc.parameterisation.InputProfile.n_phases`)."""
+        """Phases of the decision ([`n_phases`][jaxmpc.parameterisation.InputProfile.n_phases])."""
         return self.profile.n_phases
 
     def initial_guess(self):
@@ -164,13 +164,13 @@ class _FromPlanner:
 
 
 class PlannedController:
-    """A receding-horizon controller over a :class:`ProfilePlanner` (the protocol's one
-    implementation, :class:`jaxmpc.protocol.RecedingHorizon`).
+    """A receding-horizon controller over a [`ProfilePlanner`][jaxmpc.planner.ProfilePlanner] (the protocol's one
+    implementation, [`jaxmpc.protocol.RecedingHorizon`][jaxmpc.protocol.RecedingHorizon]).
 
     A subclass is a frozen dataclass with a ``planner`` field and ``n_y``, and supplies:
 
     * ``prepare(params, observation, phase) -> args``: what a decision needs from the
-      observation (:class:`jaxmpc.protocol.Observation`) and the parameters;
+      observation ([`jaxmpc.protocol.Observation`][jaxmpc.protocol.Observation]) and the parameters;
     * ``objective(x, args) -> ()``: the cost of the flat plan ``x``;
     * ``row(x, args) -> (n_features,)``: the decision as a row of its learning data;
     * ``check_params(params)`` and the property ``n_features``.

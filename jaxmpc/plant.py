@@ -5,11 +5,11 @@ Sample-index convention (used everywhere in jaxmpc, training windows and control
 ``u[k]`` is then held constant (zero-order hold) on ``[k tau, (k+1) tau)``. A recorded data set
 is therefore two arrays of equal length, ``y: (T, n_y)`` and ``u: (T, n_u)``.
 
-A :class:`Plant` is built either from a continuous vector field (integrated over one sample by
-diffrax, see :func:`vector_field_plant`) or from a discrete step function
-(:func:`step_plant`). Everything downstream (excitation, closed loop) only calls
+A [`Plant`][jaxmpc.plant.Plant] is built either from a continuous vector field (integrated over one sample by
+diffrax, see [`vector_field_plant`][jaxmpc.plant.vector_field_plant]) or from a discrete step function
+([`step_plant`][jaxmpc.plant.step_plant]). Everything downstream (excitation, closed loop) only calls
 ``plant.step`` and ``plant.output``, so the Bailey CSTR is just one instance
-(:func:`jaxmpc.plants.bailey_cstr`).
+(`jaxmpc.plants.bailey_cstr`).
 """
 
 from __future__ import annotations
@@ -45,14 +45,17 @@ class Plant:
 
     Attributes:
         step: ``step(x: (n_x,), u: (n_u,)) -> (x_next: (n_x,), status: int32 scalar)``;
-            status is :data:`PLANT_OK` or :data:`PLANT_SOLVE_FAILED` (failure is data in jit).
+            status is `PLANT_OK` or `PLANT_SOLVE_FAILED` (failure is data in jit).
         output: ``output(x: (n_x,)) -> y: (n_y,)``.
-        u_lo, u_hi: input box, NumPy arrays of shape ``(n_u,)``.
+        u_lo: the input box's lower bounds, a NumPy array of shape ``(n_u,)``.
+        u_hi: the input box's upper bounds, a NumPy array of shape ``(n_u,)``.
         tau: sampling period.
-        n_x, n_u, n_y: dimensions (static).
+        n_x: state dimension (static).
+        n_u: input dimension (static).
+        n_y: output dimension (static).
         name: label used in reports.
         accurate_step: an accurate step of the same plant, kept where ``step`` is a cheap
-            discretisation (the paper's single RK4 step) so that :func:`check_rk4_stability`
+            discretisation (the paper's single RK4 step) so that [`check_rk4_stability`][jaxmpc.plant.check_rk4_stability]
             can tell where that discretisation is trustworthy; ``None`` otherwise.
         integrator: the integrator ``step`` uses (``"auto"`` resolved), ``""`` for a discrete
             step.
@@ -138,15 +141,17 @@ def vector_field_plant(
     Args:
         vector_field: ``(x: (n_x,), u: (n_u,)) -> (n_x,)``, jit-able.
         output: ``(x: (n_x,)) -> (n_y,)``.
-        u_lo, u_hi: input box, shape ``(n_u,)`` (scalars accepted for one input).
+        u_lo: the input box's lower bounds, shape ``(n_u,)`` (a scalar for one input).
+        u_hi: the input box's upper bounds, shape ``(n_u,)`` (a scalar for one input).
         tau: sampling period (> 0).
         integrator: ``"kvaerno5"`` (default; adaptive, L-stable implicit, for stiff plants),
             ``"tsit5"`` (adaptive explicit, cheaper for non-stiff plants), ``"rk4"`` (one
             classical RK4 step per sample, the paper's discretisation; can be unstable) or
-            ``"auto"``: the cheapest of :data:`AUTO_CANDIDATES` whose solve from every
-            ``probe_states`` under a random input stays within :data:`AUTO_RTOL` of a
-            reference solve (Kvaerno5 at ``rtol = 1e-10``), see :func:`select_integrator`.
-        rtol, atol: tolerances of the adaptive step-size controller.
+            ``"auto"``: the cheapest of `AUTO_CANDIDATES` whose solve from every
+            ``probe_states`` under a random input stays within `AUTO_RTOL` of a
+            reference solve (Kvaerno5 at ``rtol = 1e-10``), see [`select_integrator`][jaxmpc.plant.select_integrator].
+        rtol: relative tolerance of the adaptive step-size controller.
+        atol: absolute tolerance of the adaptive step-size controller.
         max_steps: maximum internal steps per sample; exceeding it is a failed solve.
         fixed_steps: ``None`` (default) adapts the step size to ``rtol``/``atol`` (``"rk4"``:
             one step per sample). An integer takes that many equal steps per sample of
@@ -319,7 +324,7 @@ def step_plant(
 ) -> Plant:
     """A plant from a discrete step function ``x_next = step(x, u)`` (no integrator involved).
 
-    A non-finite next state is reported as :data:`PLANT_SOLVE_FAILED` for that scenario.
+    A non-finite next state is reported as `PLANT_SOLVE_FAILED` for that scenario.
     """
     if not tau > 0:
         raise ValueError(f"tau must be > 0; got {tau!r}")
@@ -394,10 +399,12 @@ class PlantSpec:
     """A plant with the defaults an experiment needs (what ``[plant]`` in a config builds).
 
     Attributes:
-        plant: the :class:`Plant`.
+        plant: the [`Plant`][jaxmpc.plant.Plant].
         initial_states: ``(S, n_x)`` default closed-loop initial states.
         excitation_x0: ``(n_x,)`` the state the learning record starts from.
-        state_lo, state_hi: ``(n_x,)`` the box random or grid initial states are drawn from.
+        state_lo: ``(n_x,)`` the lower corner of the box random or grid initial states are
+            drawn from.
+        state_hi: ``(n_x,)`` that box's upper corner.
         references: named reference values (e.g. a known optimum) of ``reference_metric``,
             which reports and figures compare against; none: no comparison.
         reference_metric: what the references measure: ``"mean_y"``, the mean of output 0
@@ -447,7 +454,7 @@ class PlantSpec:
 
     @staticmethod
     def of(value, where: str = "plant factory") -> "PlantSpec":
-        """``value`` as a spec: a :class:`PlantSpec` as it is, a bare :class:`Plant` with no
+        """``value`` as a spec: a [`PlantSpec`][jaxmpc.plant.PlantSpec] as it is, a bare [`Plant`][jaxmpc.plant.Plant] with no
         defaults; ``ValueError`` naming ``where`` for anything else."""
         if isinstance(value, PlantSpec):
             return value

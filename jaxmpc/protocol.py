@@ -1,14 +1,14 @@
 """What the drivers need from a controller, written down: the receding-horizon protocol.
 
-The batched closed loop (:func:`jaxmpc.closed_loop.closed_loop`), the step-by-step
-:class:`~jaxmpc.live.LiveController` and the receding-horizon step
-(:func:`jaxmpc.receding_horizon.receding_horizon_step`) use a controller through
-:class:`RecedingHorizon` only, and hand every controller the same :class:`Observation`:
+The batched closed loop ([`jaxmpc.closed_loop.closed_loop`][jaxmpc.closed_loop.closed_loop]), the step-by-step
+[`LiveController`][jaxmpc.live.LiveController] and the receding-horizon step
+([`jaxmpc.receding_horizon.receding_horizon_step`][jaxmpc.receding_horizon.receding_horizon_step]) use a controller through
+[`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon] only, and hand every controller the same [`Observation`][jaxmpc.protocol.Observation]:
 the last ``N`` measurements and inputs, and the plant state where the driver knows it (the
 simulated closed loop does; a model-based controller reads it, the others ignore it).
 
 The library's JAX controllers implement it once, in
-:class:`~jaxmpc.planner.PlannedController`; :func:`check_controller` is the conformance
+[`PlannedController`][jaxmpc.planner.PlannedController]; [`check_controller`][jaxmpc.protocol.check_controller] is the conformance
 check every method passes in the tests (as scikit-learn's ``check_estimator``).
 """
 
@@ -37,10 +37,13 @@ class RecedingHorizon(Protocol):
 
     Attributes:
         horizon: ``N``, the length of the observation's windows and of the plan.
-        n_y, n_u: outputs and inputs; ``u_lo, u_hi: (n_u,)`` the input box.
+        n_y: outputs.
+        n_u: inputs.
+        u_lo: ``(n_u,)`` the input box's lower bounds.
+        u_hi: ``(n_u,)`` the input box's upper bounds.
         n_knots: knots of the plan ``p: (n_knots, n_u)``; ``n_phases``: phases of an
             aligned profile (1 otherwise).
-        n_features: width of :attr:`jaxmpc.planner.Decision.features` (what the drift guard
+        n_features: width of `jaxmpc.planner.Decision.features` (what the drift guard
             compares).
     """
 
@@ -60,7 +63,7 @@ class RecedingHorizon(Protocol):
         """The plan before the first decision, ``(n_knots, n_u)``."""
 
     def decide_on(self, params, observation: Observation, warm_p, key, radius=1.0, phase=0):
-        """One decision (a :class:`~jaxmpc.planner.Decision`), pure and jit-able."""
+        """One decision (a [`Decision`][jaxmpc.planner.Decision]), pure and jit-able."""
 
     def warm_start(self, p, phase=0) -> jax.Array:
         """The plan ``p`` decided at ``phase``, one sample later."""
@@ -68,7 +71,7 @@ class RecedingHorizon(Protocol):
 
 def check_controller(controller, params, observation: Observation, key) -> None:
     """The conformance check of a controller (``AssertionError`` naming what fails): it is a
-    :class:`RecedingHorizon`, accepts ``params``, decides on ``observation`` inside the box
+    [`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon], accepts ``params``, decides on ``observation`` inside the box
     with finite outputs of the documented shapes, the same under ``jit`` as eagerly, and its
     warm start keeps the plan's shape."""
     import jax.numpy as jnp

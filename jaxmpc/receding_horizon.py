@@ -2,9 +2,9 @@
 
 Decide on the latest observation, let the guard look at the decision, and shift the plan by
 one sample to warm-start the next decision. The batched closed loop
-(:func:`jaxmpc.closed_loop.closed_loop`) and the step-by-step
-:class:`~jaxmpc.live.LiveController` both call :func:`receding_horizon_step`, for every
-method; what it needs of a controller is the protocol :class:`jaxmpc.protocol.RecedingHorizon`
+([`jaxmpc.closed_loop.closed_loop`][jaxmpc.closed_loop.closed_loop]) and the step-by-step
+[`LiveController`][jaxmpc.live.LiveController] both call [`receding_horizon_step`][jaxmpc.receding_horizon.receding_horizon_step], for every
+method; what it needs of a controller is the protocol [`jaxmpc.protocol.RecedingHorizon`][jaxmpc.protocol.RecedingHorizon]
 (``decide_on``, ``warm_start``, ``initial_guess``, ``n_phases`` and ``horizon``).
 """
 
@@ -40,19 +40,19 @@ def receding_horizon_step(controller, params, guard: Guard, state: PlanState, ob
     """One decision, guarded, and the next plan state (pure, jit-able, vmap-able).
 
     Args:
-        controller: a :class:`~jaxmpc.protocol.RecedingHorizon`.
+        controller: a [`RecedingHorizon`][jaxmpc.protocol.RecedingHorizon].
         params: the controller's parameters (the surrogate's, the learned model's; ``None``
             for a known model).
-        observation: a :class:`~jaxmpc.protocol.Observation`.
-        guard: :class:`~jaxmpc.guard.Guard`.
-        state: :class:`PlanState`.
+        observation: a [`Observation`][jaxmpc.protocol.Observation].
+        guard: [`Guard`][jaxmpc.guard.Guard].
+        state: [`PlanState`][jaxmpc.receding_horizon.PlanState].
         key: randomness of the search.
         realised: ``()`` the cost the decision made ``N`` samples ago actually incurred (what
             the consistency guard scores; ``None``/NaN: unknown).
 
     Returns:
-        ``(next_state, decision, guarded)``: the :class:`PlanState` for the next sample, the
-        :class:`~jaxmpc.planner.Decision` and the :class:`~jaxmpc.guard.GuardedInput`
+        ``(next_state, decision, guarded)``: the [`PlanState`][jaxmpc.receding_horizon.PlanState] for the next sample, the
+        [`Decision`][jaxmpc.planner.Decision] and the [`GuardedInput`][jaxmpc.guard.GuardedInput]
         (``guarded.u`` is the input to apply).
     """
     realised = jnp.nan if realised is None else realised

@@ -1,5 +1,5 @@
 """What a run leaves: its metrics, its figures and its output folder, written atomically
-(:func:`jaxmpc.persistence.atomic_folder`: a folder with ``metrics.json`` in it is complete).
+(`jaxmpc.persistence.atomic_folder`: a folder with ``metrics.json`` in it is complete).
 """
 
 from __future__ import annotations
@@ -165,7 +165,7 @@ def run_readme(name: str, files) -> str:
 
 
 def save_trained(path: Path, trained: Trained) -> None:
-    """:func:`~jaxmpc.persistence.save_controller` of a trained controller, with the
+    """[`save_controller`][jaxmpc.persistence.save_controller] of a trained controller, with the
     config's cost and model references (the model: ``[controller.model] plant``, or the
     config's plant)."""
     config = trained.setup.config
@@ -178,7 +178,7 @@ def save_trained(path: Path, trained: Trained) -> None:
 
 def write_run(out: Path, trained: Trained, evaluation: Evaluation, metrics: RunMetrics,
               plots: bool = True) -> None:
-    """Write ``closed_loop.npz``, ``controller.npz`` (for :func:`jaxmpc.load_controller`),
+    """Write ``closed_loop.npz``, ``controller.npz`` (for `jaxmpc.load_controller`),
     the figures, ``README.txt`` (what each file is) and, last, ``metrics.json`` into
     ``out``, as one atomic folder."""
     with atomic_folder(out) as folder:

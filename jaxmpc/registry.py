@@ -1,11 +1,11 @@
 """Plants and costs by reference: a built-in name or a user factory ``"module:function"``.
 
-``[plant]`` and ``[cost]`` in a config are :class:`PlantRef` and :class:`CostRef`: either the
-``name`` of a built-in (:data:`jaxmpc.plants.BUILTIN_PLANTS`,
-:data:`jaxmpc.costs.BUILTIN_COSTS`) or a ``factory``, ``"package.module:function"`` or
+``[plant]`` and ``[cost]`` in a config are [`PlantRef`][jaxmpc.registry.PlantRef] and [`CostRef`][jaxmpc.registry.CostRef]: either the
+``name`` of a built-in (`jaxmpc.plants.BUILTIN_PLANTS`,
+`jaxmpc.costs.BUILTIN_COSTS`) or a ``factory``, ``"package.module:function"`` or
 ``"path/to/file.py:function"`` (a relative path is taken from the config file's folder),
 called with the keyword arguments of ``options``. A plant factory returns a
-:class:`~jaxmpc.plant.Plant` or a :class:`~jaxmpc.plant.PlantSpec`; a cost factory returns a
+[`Plant`][jaxmpc.plant.Plant] or a [`PlantSpec`][jaxmpc.plant.PlantSpec]; a cost factory returns a
 cost ``cost(y_future: (N, n_y), u_future: (N, n_u)) -> scalar``.
 """
 
@@ -104,9 +104,9 @@ class PlantRef:
     """``[plant]``: the plant, a built-in ``name`` or a user ``factory``, and its options.
 
     Attributes:
-        name: a registered plant (``cstr``, ``chemostat``; :data:`PLANTS`).
+        name: a registered plant (``cstr``, ``chemostat``; `PLANTS`).
         factory: ``"file.py:function"`` (relative to the config's folder) or
-            ``"module:function"`` returning a :class:`~jaxmpc.plant.PlantSpec`. A factory
+            ``"module:function"`` returning a [`PlantSpec`][jaxmpc.plant.PlantSpec]. A factory
             string runs that code, as an import does: load configs you trust.
         options: keyword arguments of the factory (``integrator``, plant parameters).
     """
@@ -117,7 +117,7 @@ class PlantRef:
     options: dict = dataclasses.field(default_factory=dict)
 
     def build(self, base_dir: str | Path | None = None) -> PlantSpec:
-        """Call the factory: a :class:`~jaxmpc.plant.PlantSpec` (a bare plant gets no
+        """Call the factory: a [`PlantSpec`][jaxmpc.plant.PlantSpec] (a bare plant gets no
         defaults); ``ValueError`` naming ``plant.*`` for a bad reference, bad options or a
         factory that returns something else."""
         factory = _pick(self.name, self.factory, BUILTIN_PLANTS, "plant", base_dir)
@@ -146,7 +146,7 @@ def _output_bounds(hi, name, settings) -> None:
 class CostRef:
     """``[cost]``: the economic cost, a built-in ``name`` or a user ``factory``, and its
     options; ``output_lo`` / ``output_hi`` add the soft output bounds of
-    :func:`~jaxmpc.costs.with_output_bounds`.
+    [`with_output_bounds`][jaxmpc.costs.with_output_bounds].
 
     Attributes:
         name: a registered cost: ``economic`` (the default; options ``alpha``,

@@ -7,8 +7,8 @@ A document's generated parts sit between two markers::
     ...
     <!-- /report:NAME -->
 
-:func:`render` replaces each with what ``sections[NAME]()`` returns, and
-:func:`differing_sections` names those whose text differs (the docs' sections are declared
+[`render`][jaxmpc.report.render] replaces each with what ``sections[NAME]()`` returns, and
+[`differing_sections`][jaxmpc.report.differing_sections] names those whose text differs (the docs' sections are declared
 by the ``reports`` package of the checkout: ``python -m reports``). Standard library only.
 """
 
@@ -138,8 +138,8 @@ def per_seed_table(summary: dict) -> str:
 
 
 def study_table(summary: dict) -> str:
-    """``study.md``: the study's name and states, :func:`distribution_table` and
-    :func:`per_seed_table`."""
+    """``study.md``: the study's name and states, [`distribution_table`][jaxmpc.report.distribution_table] and
+    [`per_seed_table`][jaxmpc.report.per_seed_table]."""
     return (f"{summary['name']}: {summary['n_states']} initial states per seed, headline "
             f"{window_label(summary['headline'])}\n\n" + distribution_table(summary)
             + "\n\n" + per_seed_table(summary) + "\n")

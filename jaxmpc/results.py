@@ -1,13 +1,13 @@
 """What a run, a round of iterative learning and a study leave, as typed records.
 
 Each is a frozen dataclass with ``to_json()`` (plain JSON types, what the files hold) and
-``from_json(data)`` (which reads every earlier format through :mod:`jaxmpc.migrations`). A
+``from_json(data)`` (which reads every earlier format through [`jaxmpc.migrations`][jaxmpc.migrations]). A
 record also reads as a read-only mapping of its JSON keys (``metrics["average"]``), so that
 code written against the files reads the record the same way.
 
-* :class:`RunMetrics` - a run's ``metrics.json`` (:func:`jaxmpc.records.run_metrics`);
-* :class:`RoundRecord` - one round of iterative learning (:mod:`jaxmpc.iterate`);
-* :class:`StudySummary` - a study's ``study.json`` (:func:`jaxmpc.study_report.summarise_study`).
+* [`RunMetrics`][jaxmpc.results.RunMetrics] - a run's ``metrics.json`` ([`jaxmpc.records.run_metrics`][jaxmpc.records.run_metrics]);
+* [`RoundRecord`][jaxmpc.results.RoundRecord] - one round of iterative learning ([`jaxmpc.iterate`][jaxmpc.iterate]);
+* [`StudySummary`][jaxmpc.results.StudySummary] - a study's ``study.json`` ([`jaxmpc.study_report.summarise_study`][jaxmpc.study_report.summarise_study]).
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _as_json(value):
 
 
 class _Record(Mapping):
-    """A typed record: fields by attribute, JSON by :meth:`to_json` / :meth:`from_json`, and
+    """A typed record: fields by attribute, JSON by `to_json` / `from_json`, and
     a read-only mapping of its JSON keys."""
 
     def _keys(self) -> list[str]:

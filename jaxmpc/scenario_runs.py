@@ -1,7 +1,7 @@
-"""The batched closed loop over a prepared setup's scenarios: :func:`build_scenarios` turns
-``[closed_loop]`` (:class:`~jaxmpc.scenarios.ClosedLoopConfig`) into the arrays the batched
-loop takes, :func:`run_closed_loop` compiles it once per shape and runs it in waves, and
-:func:`window_values` scores a run's records by the setup's cost.
+"""The batched closed loop over a prepared setup's scenarios: [`build_scenarios`][jaxmpc.scenario_runs.build_scenarios] turns
+``[closed_loop]`` ([`ClosedLoopConfig`][jaxmpc.scenarios.ClosedLoopConfig]) into the arrays the batched
+loop takes, [`run_closed_loop`][jaxmpc.scenario_runs.run_closed_loop] compiles it once per shape and runs it in waves, and
+[`window_values`][jaxmpc.scenario_runs.window_values] scores a run's records by the setup's cost.
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ def run_closed_loop(setup: Setup, controller, params, guard: Guard | None = None
                     progress: bool = False, scenarios: Scenarios | None = None,
                     scenario_config: ClosedLoopConfig | None = None):
     """Compile and run the batched closed loop over all scenarios, in waves of
-    ``device_batch`` scenarios (default: :func:`~jaxmpc.closed_loop.default_device_batch` of
+    ``device_batch`` scenarios (default: [`default_device_batch`][jaxmpc.closed_loop.default_device_batch] of
     all of them) dealt to the JAX devices, ``chunk_size`` (rounded up to whole waves) at a
     time if set; returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
     numbers depend on the wave size only: not on the device count, nor on the chunks."""

@@ -1,7 +1,7 @@
 """Closed-loop scenarios: which initial states, seeds and windows a run is judged on
-(``[closed_loop]``, :class:`ClosedLoopConfig`), and the arrays they become
-(:class:`Scenarios`). :mod:`jaxmpc.scenario_runs` builds and runs them for a prepared
-:class:`~jaxmpc.pipeline_steps.Setup`.
+(``[closed_loop]``, [`ClosedLoopConfig`][jaxmpc.scenarios.ClosedLoopConfig]), and the arrays they become
+([`Scenarios`][jaxmpc.scenarios.Scenarios]). [`jaxmpc.scenario_runs`][jaxmpc.scenario_runs] builds and runs them for a prepared
+[`Setup`][jaxmpc.pipeline_steps.Setup].
 """
 
 from __future__ import annotations
@@ -60,12 +60,12 @@ class ClosedLoopConfig:
         state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
             its states while the run's seeds change.
         cpu_devices: JAX CPU devices the scenarios are dealt to (0: one per core;
-            :func:`jaxmpc.closed_loop.use_cpu_cores`), set by ``jaxmpc run`` and ``jaxmpc
+            [`jaxmpc.closed_loop.use_cpu_cores`][jaxmpc.closed_loop.use_cpu_cores]), set by ``jaxmpc run`` and ``jaxmpc
             study`` before the process's first JAX computation (a library caller does it the
             same way). The decisions do not depend on it.
         device_batch: scenarios per wave, the shape each device computes at a time (0: the
             scenarios split in one wave per CPU core,
-            :func:`jaxmpc.closed_loop.default_device_batch`). The decisions depend on it,
+            [`jaxmpc.closed_loop.default_device_batch`][jaxmpc.closed_loop.default_device_batch]). The decisions depend on it,
             not on ``cpu_devices`` or ``chunk_size``.
     """
 

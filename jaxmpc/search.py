@@ -1,4 +1,4 @@
-"""The searches in one namespace: a :class:`Search` value (the solver by name, its budget)
+"""The searches in one namespace: a `Search` value (the solver by name, its budget)
 and the registry of solvers, and each solver's pure ``init``/``step`` pieces, written for one
 instance and ``vmap``-ed from outside.
 

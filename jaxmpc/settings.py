@@ -1,8 +1,8 @@
 """The settings of the experiment layer, below the code that uses them: ``[iterate]`` and
-``[iterate.check]`` (iterative learning judged by check runs, :mod:`jaxmpc.iterate`,
-:mod:`jaxmpc.check_runs`), ``[sweep]`` (one run per value of a parameter,
-:func:`jaxmpc.experiment.run_sweep`) and ``[study]`` with ``[study.family]`` (data seeds x
-initial states x plants, :mod:`jaxmpc.study`). The config (:mod:`jaxmpc.config`) builds its
+``[iterate.check]`` (iterative learning judged by check runs, [`jaxmpc.iterate`][jaxmpc.iterate],
+[`jaxmpc.check_runs`][jaxmpc.check_runs]), ``[sweep]`` (one run per value of a parameter,
+[`jaxmpc.experiment.run_sweep`][jaxmpc.experiment.run_sweep]) and ``[study]`` with ``[study.family]`` (data seeds x
+initial states x plants, [`jaxmpc.study`][jaxmpc.study]). The config ([`jaxmpc.config`][jaxmpc.config]) builds its
 sections from them; nothing here imports the code that runs them."""
 
 from __future__ import annotations
@@ -105,7 +105,7 @@ class IterateConfig:
             ``refit``; for the MLP ``refit_learning_rate`` and ``refit_epochs``) instead of a
             fresh initialisation.
         check: ``[iterate.check]``, the check runs that judge each fit
-            (:class:`CheckSettings`); absent: every refit is kept.
+            ([`CheckSettings`][jaxmpc.settings.CheckSettings]); absent: every refit is kept.
     """
 
     rounds: int = setting(0, SEED)
@@ -180,11 +180,11 @@ def _registered_family(kind, name, _) -> None:
 class FamilySettings:
     """A family of plants as one more axis of a study (``[study.family]``): every variant
     runs on every member, each member a table of ``[plant.options]`` drawn by the family's
-    generator (:data:`jaxmpc.plants.PLANT_FAMILIES`) from ``seed``. Members drawn from
+    generator (`jaxmpc.plants.PLANT_FAMILIES`) from ``seed``. Members drawn from
     another seed are held out from those of this one.
 
     Attributes:
-        kind: a registered family (:data:`jaxmpc.plants.PLANT_FAMILIES`), named after the
+        kind: a registered family (`jaxmpc.plants.PLANT_FAMILIES`), named after the
             built-in plant it draws members of.
         n_members: members drawn.
         seed: seeds the draw.
@@ -235,7 +235,7 @@ def _variants(variants, name, _) -> None:
 
 @dataclasses.dataclass(frozen=True)
 class StudyConfig:
-    """A study (``[study]``, :func:`jaxmpc.study.run_study`): the config judged as a
+    """A study (``[study]``, [`jaxmpc.study.run_study`][jaxmpc.study.run_study]): the config judged as a
     distribution over data seeds x initial states, every variant on the same seeds and
     states. Each data seed sets the excitation's, the data split's, the surrogate's and the
     iterative rounds' seeds.
@@ -256,7 +256,7 @@ class StudyConfig:
         variants: name -> dotted overrides (``{"excitation.n_samples" = 100000}``; ``{}``:
             the config as it is).
         family: ``[study.family]``, a family of plants every variant runs on
-            (:class:`FamilySettings`); absent: the config's own plant.
+            ([`FamilySettings`][jaxmpc.settings.FamilySettings]); absent: the config's own plant.
     """
 
     data_seeds: tuple[int, ...] = setting((), described("distinct, >= 0", _data_seeds))

@@ -2,9 +2,9 @@
 
 One run of the pipeline is one draw: one excitation record, one surrogate initialisation,
 one data split, a handful of initial states. A lever that helps on that draw can hurt on the
-next (the winner's curse of tuning on one seed). :func:`run_study` runs every variant of a
+next (the winner's curse of tuning on one seed). [`run_study`][jaxmpc.study.run_study] runs every variant of a
 config (``[study] variants``) on the same ``data_seeds`` x initial states, each run a full
-:func:`jaxmpc.experiment.run_experiment`, and reports per seed (mean over the states, the
+[`jaxmpc.experiment.run_experiment`][jaxmpc.experiment.run_experiment], and reports per seed (mean over the states, the
 worst state, the collapsed scenarios, the signed cost gap, the plant samples used for
 learning) and over the seeds (mean, worst seed, spread)::
 
@@ -108,7 +108,7 @@ def study_setups(config: ExperimentConfig) -> dict[tuple[str, int], Setup]:
 
 def _run_path(out: Path, variant: str, seed: int) -> Path:
     """Where the run of ``variant`` on ``seed`` lands in a study's folder
-    (:func:`jaxmpc.outputs.folder_name` of the variant; checked to lie inside ``out``)."""
+    ([`jaxmpc.outputs.folder_name`][jaxmpc.outputs.folder_name] of the variant; checked to lie inside ``out``)."""
     path = out / folder_names([variant], "study.variants")[variant] / f"seed_{seed}"
     check_inside(path, out, f"the run of variant {variant!r}, data seed {seed},")
     return path
@@ -116,7 +116,7 @@ def _run_path(out: Path, variant: str, seed: int) -> Path:
 
 def _reuse(path: Path, setup: Setup) -> RunMetrics | None:
     """The metrics of a complete earlier run at ``path`` of the same config by the same code
-    (:func:`jaxmpc._version.code_version`), if any."""
+    ([`jaxmpc._version.code_version`][jaxmpc._version.code_version]), if any."""
     try:
         metrics = json.loads((path / "metrics.json").read_text())
     except (OSError, ValueError):
@@ -135,7 +135,7 @@ def _shared(table: dict) -> dict:
 
 
 def earlier_variants(config: ExperimentConfig, earlier: dict) -> dict[str, dict]:
-    """The variants of an earlier study summary ``earlier`` (what :func:`summarise_study`
+    """The variants of an earlier study summary ``earlier`` (what [`summarise_study`][jaxmpc.study_report.summarise_study]
     returned, e.g. a committed artifact) that ``config.study`` would run exactly: the same
     summary format, the same config in every section (the study's seeds, states and windows
     included) but the list of variants, and the same overrides. ``{name: variant summary}``;
@@ -153,8 +153,8 @@ def earlier_variants(config: ExperimentConfig, earlier: dict) -> dict[str, dict]
 def complete_variants(config: ExperimentConfig, out_dir: str | Path,
                       setups: dict | None = None) -> list[str]:
     """The variants of ``config.study`` whose every data seed has a complete run of the same
-    config in ``out_dir`` (what :func:`run_study` would reuse). ``setups``: the study's
-    :func:`study_setups`, when already made."""
+    config in ``out_dir`` (what [`run_study`][jaxmpc.study.run_study] would reuse). ``setups``: the study's
+    [`study_setups`][jaxmpc.study.study_setups], when already made."""
     setups = study_setups(config) if setups is None else setups
     out = Path(out_dir)
     return [name for name in config.study.variants
@@ -179,10 +179,10 @@ def run_study(config: ExperimentConfig, out_dir: str | Path, progress: bool = Tr
               setups: dict | None = None) -> StudySummary:
     """Run every ``(variant, data seed)`` of ``config.study`` (a full pipeline run each) and
     write ``study.json`` / ``study.md`` / ``study.png`` to ``out_dir``. Returns the summary
-    (:func:`summarise_study`). ``resume``: reuse a complete earlier run of the same config and
+    ([`summarise_study`][jaxmpc.study_report.summarise_study]). ``resume``: reuse a complete earlier run of the same config and
     code. ``client``: a ``distributed.Client`` whose workers run the runs as tasks (a
     killed worker's task is run again elsewhere); ``None``: one after another here. The
-    numbers are the same either way. ``setups``: :func:`study_setups` of a study with these
+    numbers are the same either way. ``setups``: [`study_setups`][jaxmpc.study.study_setups] of a study with these
     variants or more, when already made (each setup checks a run against its plant, which
     for an ``auto`` integrator means solving the plant)."""
     config, family = family_config(config)
@@ -271,9 +271,9 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
     * ``variants``: run only these (names of ``[study] variants``); the summary also reports
       every other variant already complete in ``out_dir`` or in ``keep_from``.
     * ``keep_from``: an earlier summary (e.g. a committed artifact) whose variants that the
-      config would run exactly (:func:`earlier_variants`) are reported instead of run.
+      config would run exactly ([`earlier_variants`][jaxmpc.study.earlier_variants]) are reported instead of run.
     * ``workers`` / ``scheduler``: run the runs as tasks on that many local worker processes
-      or on a running Dask cluster (:func:`study_client`), started after every check.
+      or on a running Dask cluster ([`study_client`][jaxmpc.study_cluster.study_client]), started after every check.
     * ``yardstick_from``: an earlier summary whose ``perfect_model`` yardstick is reported
       when it was run on the same states and windows; ``yardstick_run(config, states)``
       computes one otherwise (``None``: no yardstick). Both add each seed's

@@ -1,7 +1,7 @@
 """Where a study's runs run: Dask's distributed scheduler, on local worker processes or on a
 running cluster (``jaxmpc study --workers N`` / ``--scheduler ADDRESS``). Each run is a task;
 a task whose worker dies is run again on another (``tests/test_study_cluster.py``). Each run
-is said as it completes (:class:`RunProgress`), here as in one process."""
+is said as it completes ([`RunProgress`][jaxmpc.study_cluster.RunProgress]), here as in one process."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ CONNECT_TIMEOUT_S = 5
 
 
 def max_workers() -> int:
-    """The cap on local workers: :data:`WORKERS_PER_CORE` per core this process may use."""
+    """The cap on local workers: `WORKERS_PER_CORE` per core this process may use."""
     return WORKERS_PER_CORE * len(os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity")
                                   else range(os.cpu_count() or 1))
 

@@ -1,6 +1,6 @@
 """A study's summary: per variant, per data seed and over the seeds
-(:func:`summarise_study`), and its strip plot (:func:`plot_study`). Its Markdown tables
-(``study.md``, and the docs' study pages) are rendered by :mod:`jaxmpc.report`.
+([`summarise_study`][jaxmpc.study_report.summarise_study]), and its strip plot ([`plot_study`][jaxmpc.study_report.plot_study]). Its Markdown tables
+(``study.md``, and the docs' study pages) are rendered by [`jaxmpc.report`][jaxmpc.report].
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ PACKAGES = ("jax", "jaxlib", "flax", "optax", "diffrax", "numpy", "scikit-learn"
 
 
 def package_versions() -> dict[str, str | None]:
-    """The installed version of each of :data:`PACKAGES` (``None``: not installed). The
+    """The installed version of each of `PACKAGES` (``None``: not installed). The
     project pins lower bounds only, so two installs can differ, and so can the numbers of
     a long closed loop: the summary says which install measured them."""
     from importlib import metadata
@@ -43,7 +43,7 @@ def _spread(values) -> dict:
             "std": float(values.std(ddof=1)) if values.size > 1 else 0.0}
 
 
-#: What a study keeps of each :class:`~jaxmpc.iterate.RoundRecord`.
+#: What a study keeps of each `RoundRecord`.
 _ROUND_KEYS = ("round", "kept", "check_before", "check_after", "check_states_held_out",
                "plant_samples", "test_mae", "candidates", "chosen")
 

@@ -1,7 +1,7 @@
 """Settings dataclasses from TOML-shaped tables: one builder for config sections and for the
 settings a saved controller's header holds, so that both are checked the same way.
 
-:func:`build_from_table` builds a frozen dataclass from a table, checking every value against
+[`build_from_table`][jaxmpc.table_builder.build_from_table] builds a frozen dataclass from a table, checking every value against
 the field's annotation, building a dataclass-typed field from a sub-table, and naming
 ``where.key`` in every error.
 """
@@ -26,7 +26,7 @@ def strip_optional(annotation):
 def coerce_value(value, annotation, where: str, infinite_ok: bool = False):
     """Check / convert one TOML value against a dataclass field annotation. A float is
     refused when it is NaN, or infinite unless ``infinite_ok`` (a threshold whose ``inf``
-    means off, :data:`jaxmpc._checks.INFINITE_OK`)."""
+    means off, `jaxmpc._checks.INFINITE_OK`)."""
     annotation = strip_optional(annotation)
     origin = typing.get_origin(annotation)
     if annotation is dict:

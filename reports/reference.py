@@ -120,9 +120,9 @@ def _default(field) -> str:
 
 
 def markdown_cell(text: str) -> str:
-    """Docstring text as a Markdown table cell: Sphinx roles and literals as code."""
-    text = re.sub(r":\w+:`~?([^`]+)`", lambda m: f"`{m[1].rsplit('.', 1)[-1]}`"
-                  if m[0].split("`")[1].startswith("~") else f"`{m[1]}`", text)
+    """Docstring text as a Markdown table cell: cross-references (``[`name`][jaxmpc.x.name]``)
+    and literals as code."""
+    text = re.sub(r"\[(`[^`]+`)\]\[[\w.]+\]", r"\1", text)
     text = text.replace("|", "\\|").replace("``", "`")
     # A placeholder such as <name> outside code would read as an HTML tag: shown as code.
     return re.sub(r"(?<!`)<(\w+)>(?!`)", r"`<\1>`", text)

@@ -115,7 +115,7 @@ def split_leak() -> str:
 def chemostat_table() -> str:
     lines = ["| case | mean value over the window, closed loop (data) | worst state | best "
              "constant input (grid search, true plant) | its value | ratio | ratio under the "
-             "shuffled split (before 2026-12-18) | mean bound violation (loop / constant) |",
+             "shuffled split (config format 1) | mean bound violation (loop / constant) |",
              "|---|---|---|---|---|---|---|---|"]
     for case in ("siso", "mimo"):
         s = load(f"docs/results/chemostat_{case}.json")

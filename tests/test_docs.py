@@ -63,7 +63,16 @@ def test_the_site_builds_in_strict_mode(tmp_path):
                           env={**os.environ, "NO_MKDOCS_2_WARNING": "1"},
                           timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    assert (tmp_path / "site" / "reference" / "config" / "index.html").is_file()
+    site = tmp_path / "site"
+    assert (site / "reference" / "config" / "index.html").is_file()
+    # Docstrings cross-reference in Markdown ([`name`][jaxmpc.module.name], which the strict
+    # build resolves): no Sphinx role reaches a page as raw text.
+    raw = {str(page.relative_to(site)): re.findall(r":(?:class|func|data|mod|meth|attr):",
+                                                   page.read_text())
+           for page in site.rglob("*.html")}
+    assert {page: found for page, found in raw.items() if found} == {}
+    api = (site / "reference" / "api" / "controllers" / "index.html").read_text()
+    assert 'class="autorefs' in api or "autorefs-internal" in api  # links, not text
 
 
 def test_no_page_config_or_module_cites_a_file_outside_the_repository():
@@ -90,3 +99,32 @@ def test_every_table_has_a_separator_like_its_header_and_no_line_glued_under_it(
             if above.startswith("|") and line and not line.startswith(("|", "<!--")):
                 bad.append(f"{path.name}:{i + 1}: a line glued under a table: {line[:40]}")
     assert bad == []
+
+
+def test_every_figure_under_docs_is_shown_by_a_page_with_a_caption_or_alt_text():
+    pages = "\n".join(p.read_text() for p in [*(ROOT / "docs").rglob("*.md"), ROOT / "README.md"])
+    shown = set(re.findall(r"!\[[^\]]+\]\(([^)]+\.png)\)", pages))
+    figures = sorted(p for p in (ROOT / "docs").rglob("*.png"))
+    assert figures
+    unshown = [str(f.relative_to(ROOT)) for f in figures
+               if not any(s.endswith(f.name) for s in shown)]
+    assert unshown == []
+
+
+def test_no_reference_tutorial_or_first_steps_page_holds_a_date_or_a_commit_hash():
+    """History belongs to the studies' pages and to git: the pages a user works from hold
+    what is true now."""
+    pages = [*(ROOT / "docs" / "reference").rglob("*.md"), *(ROOT / "docs" / "tutorials").glob("*.md"),
+             ROOT / "docs" / "getting-started.md", ROOT / "docs" / "index.md"]
+    found = {str(p.relative_to(ROOT)): re.findall(r"\b20\d\d-\d\d-\d\d\b|\b[0-9a-f]{7,40}\b(?![^`]*`)",
+                                                  p.read_text()) for p in pages}
+    assert {page: hits for page, hits in found.items() if hits} == {}
+
+
+def test_every_attribute_or_argument_has_an_entry_of_its_own():
+    """``u_lo, u_hi: ...`` parses as one attribute named ``u_lo,`` of type ``u_hi``: each
+    name gets its own line."""
+    grouped = [f"{path.name}:{i + 1}" for path in sorted((ROOT / "jaxmpc").rglob("*.py"))
+               for i, line in enumerate(path.read_text().splitlines())
+               if re.match(r"^ {8}[a-z_]\w*(, [a-z_]\w*)+: ", line)]
+    assert grouped == []

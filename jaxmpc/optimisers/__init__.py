@@ -1,6 +1,6 @@
 """Box-constrained searches: Torczon (derivative-free), projected gradient, refinement.
 
-Importing the package registers the built-in solvers of :class:`~jaxmpc.optimisers.search.Search`.
+Importing the package registers the built-in solvers of [`Search`][jaxmpc.optimisers.search.Search].
 """
 
 from jaxmpc.optimisers import gradient, mppi, torczon  # noqa: F401  (register the built-in solvers)

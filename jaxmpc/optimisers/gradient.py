@@ -91,7 +91,7 @@ def multistart_gradient(fn: Objective, key, warm_start, args, lo, hi, n_starts: 
                         fixed_starts=None, switch_margin: float = 0.0) -> GradientResult:
     """Projected gradient from the warm start, the ``fixed_starts: (k, n)`` (e.g. a cold
     start at the box centre; none by default) and ``n_starts - 1 - k`` uniform starts, all
-    vmapped; ``switch_margin``: see :func:`~jaxmpc.optimisers.search.multistart`."""
+    vmapped; ``switch_margin``: see [`multistart`][jaxmpc.optimisers.search.multistart]."""
     return multistart(
         lambda x0: projected_gradient(fn, x0, args, lo, hi, n_steps, learning_rate),
         key, warm_start, lo, hi, n_starts, fixed_starts, switch_margin)

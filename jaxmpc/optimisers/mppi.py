@@ -11,8 +11,8 @@ learned-dynamics MPC). One iteration from the mean ``m: (n,)`` with noise ``sigm
 
 The best point ever evaluated is returned, the start included, so the result is never worse
 than the start; an iteration costs ``n_samples`` evaluations. Non-finite values count as
-``+inf`` (weight 0). Write for one instance; ``vmap`` from outside (:func:`mppi_search` over
-the starts of :func:`~jaxmpc.optimisers.search.multistart`). The objective is
+``+inf`` (weight 0). Write for one instance; ``vmap`` from outside ([`mppi_search`][jaxmpc.optimisers.mppi.mppi_search] over
+the starts of [`multistart`][jaxmpc.optimisers.search.multistart]). The objective is
 ``fn(x: (n,), args) -> scalar``.
 """
 

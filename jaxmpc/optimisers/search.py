@@ -1,10 +1,10 @@
 """Searches over a box: one result type, one multi-start helper, one settings value.
 
-A *local search* maps a start ``x0: (n,)`` to a :class:`SearchResult`; :func:`multistart`
+A *local search* maps a start ``x0: (n,)`` to a [`SearchResult`][jaxmpc.optimisers.search.SearchResult]; [`multistart`][jaxmpc.optimisers.search.multistart]
 runs it from the warm start, optional fixed starts and uniform random starts (vmapped) and
-keeps the best. A :class:`Search` is the value a controller holds: the solver, by its
-registered name, and its budget. Solvers are registered in :data:`SOLVERS`
-(:func:`register_solver`), so configs name them and no caller branches on the name.
+keeps the best. A [`Search`][jaxmpc.optimisers.search.Search] is the value a controller holds: the solver, by its
+registered name, and its budget. Solvers are registered in `SOLVERS`
+([`register_solver`][jaxmpc.optimisers.search.register_solver]), so configs name them and no caller branches on the name.
 
 Every solver sees only ``fn(x: (n,), args) -> scalar`` and the box ``lo, hi: (n,)``.
 """
@@ -29,7 +29,7 @@ SEARCH_NONFINITE = 1  # no finite value was ever found
 
 class SearchResult(NamedTuple):
     """``x: (n,)`` best point, ``f`` its value, ``n_evals`` (objective evaluations, all starts
-    together), ``status`` (:data:`SEARCH_OK` or :data:`SEARCH_NONFINITE`)."""
+    together), ``status`` (`SEARCH_OK` or `SEARCH_NONFINITE`)."""
 
     x: jax.Array
     f: jax.Array
@@ -88,7 +88,7 @@ class SolverEntry(NamedTuple):
     budget: Callable[["Search"], str]
 
 
-#: Solvers by name; add one with :func:`register_solver`.
+#: Solvers by name; add one with [`register_solver`][jaxmpc.optimisers.search.register_solver].
 SOLVERS: dict[str, SolverEntry] = {}
 
 
@@ -110,19 +110,20 @@ class Search:
     """A search and its budget (static: they fix loop lengths and the number of starts).
 
     Attributes:
-        solver: a name in :data:`SOLVERS`: ``"torczon"`` (the paper's derivative-free
+        solver: a name in `SOLVERS`: ``"torczon"`` (the paper's derivative-free
             search, any surrogate), ``"gradient"`` (multi-start projected Adam; needs a
             differentiable objective), ``"torczon+gradient"`` (Torczon, then gradient
             refinement of its best point, kept only if better) or ``"mppi"`` (sampling, the
             planner of learned-dynamics MPC).
         n_starts: starts per decision (the first is the warm start).
         switch_margin: how much lower (in the objective's units) another start's value must
-            be to replace the warm start's plan (:func:`multistart`; 0: the lowest wins).
+            be to replace the warm start's plan ([`multistart`][jaxmpc.optimisers.search.multistart]; 0: the lowest wins).
         n_iterations: Torczon iterations per start.
         initial_step: Torczon's initial simplex edge as a fraction of the box width.
-        gradient_steps, gradient_learning_rate: the gradient phase, in box-normalised units.
-        n_samples, temperature: ``"mppi"``'s candidates per iteration and its temperature,
-            relative to the spread of their values (:mod:`jaxmpc.optimisers.mppi`; it runs
+        gradient_steps: steps of the gradient phase (``"torczon+gradient"``, ``"gradient"``).
+        gradient_learning_rate: the gradient phase's step, in box-normalised units.
+        n_samples: ``"mppi"``'s candidates per iteration.
+        temperature: ``"mppi"``'s temperature, relative to the spread of the candidates' values ([`jaxmpc.optimisers.mppi`][jaxmpc.optimisers.mppi]; it runs
             ``n_iterations`` iterations from an initial noise of ``initial_step`` box
             widths).
     """

@@ -14,7 +14,7 @@ returned point is projected too. Unlike the reference, vertex values are carried
 re-evaluated and the best point ever seen is returned, so an iteration costs ``2 n``
 evaluations (reflection, then expansion *or* contraction) and the result never gets worse.
 
-Write for one instance; ``vmap`` from outside (:func:`multistart_torczon`). The objective is
+Write for one instance; ``vmap`` from outside ([`multistart_torczon`][jaxmpc.optimisers.torczon.multistart_torczon]). The objective is
 ``fn(x: (n,), args) -> scalar``; NaN values are treated as ``+inf``.
 """
 
@@ -185,7 +185,7 @@ def multistart_torczon(
 
 
 def torczon_search(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
-    """The ``"torczon"`` solver: :func:`multistart` Torczon under ``search``'s budget."""
+    """The ``"torczon"`` solver: [`multistart`][jaxmpc.optimisers.search.multistart] Torczon under ``search``'s budget."""
     return multistart(
         lambda x0: torczon(fn, x0, args, lo, hi, search.n_iterations,
                            search.initial_step * (hi - lo)),

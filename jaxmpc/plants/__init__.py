@@ -1,4 +1,4 @@
-"""Example plants. Each is an instance of :class:`jaxmpc.plant.Plant`; none is special-cased."""
+"""Example plants. Each is an instance of [`jaxmpc.plant.Plant`][jaxmpc.plant.Plant]; none is special-cased."""
 
 from jaxmpc.plants.cstr import (
     CSTR_INITIAL_STATES,
@@ -28,7 +28,7 @@ from jaxmpc.plants.van_de_vusse import (
 )
 
 #: Built-in plants by name (``[plant] name`` in a config): factories of a
-#: :class:`~jaxmpc.plant.PlantSpec`, whose keyword arguments are ``[plant.options]``.
+#: [`PlantSpec`][jaxmpc.plant.PlantSpec], whose keyword arguments are ``[plant.options]``.
 BUILTIN_PLANTS = {"cstr": cstr_spec, "chemostat": chemostat_spec,
                   "van_de_vusse": van_de_vusse_spec}
 

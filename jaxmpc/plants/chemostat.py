@@ -8,7 +8,7 @@ Inputs: the dilution rate ``D`` (and, in the two-input variant, the feed concent
 Its economic objective is the biomass productivity ``D X``: washing the culture out faster
 produces more until the growth can no longer keep up (at ``D`` close to ``mu(S_f)``), so the
 best steady dilution rate sits close to a cliff. Nothing in the library knows this plant: it
-is built with :func:`jaxmpc.plant.vector_field_plant` like any user plant.
+is built with [`jaxmpc.plant.vector_field_plant`][jaxmpc.plant.vector_field_plant] like any user plant.
 """
 
 from __future__ import annotations
@@ -102,7 +102,7 @@ class ChemostatParameters:
         return min(max(d_star, self.d_lo), self.d_hi)
 
     def best_constant_productivity(self) -> float:
-        """The productivity of :meth:`best_constant_dilution`: the family's yardstick."""
+        """The productivity of `best_constant_dilution`: the family's yardstick."""
         return self.steady_productivity(self.best_constant_dilution())
 
 
@@ -123,7 +123,7 @@ def chemostat_vector_field(x, u, parameters: ChemostatParameters = ChemostatPara
 
 def chemostat(feed_input: bool = False, integrator: str = "tsit5", rtol: float = 1e-7,
               atol: float = 1e-9, parameters: ChemostatParameters | None = None) -> Plant:
-    """The chemostat as a :class:`~jaxmpc.plant.Plant`, sampled every 0.1 time units.
+    """The chemostat as a [`Plant`][jaxmpc.plant.Plant], sampled every 0.1 time units.
 
     Args:
         feed_input: ``False``: one input ``D``, one output ``X``. ``True``: inputs
@@ -168,11 +168,11 @@ def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: fl
                    feed: float = CHEMOSTAT_FEED, d_lo: float = CHEMOSTAT_D_BOX[0],
                    d_hi: float = CHEMOSTAT_D_BOX[1]) -> PlantSpec:
     """The chemostat with its experiment defaults (``[plant] name = "chemostat"``; the
-    arguments are :func:`chemostat`'s and :class:`ChemostatParameters`', all of them
+    arguments are `chemostat`'s and [`ChemostatParameters`][jaxmpc.plants.chemostat.ChemostatParameters]', all of them
     ``[plant.options]``). Its states and state box scale with the feed and yield.
 
     The one-input chemostat's reference ``best_constant`` is the steady productivity ``D X``
-    at the best constant dilution rate (:meth:`ChemostatParameters.best_constant_dilution`):
+    at the best constant dilution rate ([`ChemostatParameters.best_constant_dilution`][jaxmpc.plants.chemostat.ChemostatParameters.best_constant_dilution]):
     the yardstick of a study with ``metric = "value"`` and the productivity cost. The
     two-input variant has none (its profit depends on the cost's feed price)."""
     parameters = ChemostatParameters(mu_max, k_s, yield_, feed, d_lo, d_hi)
@@ -216,8 +216,8 @@ CHEMOSTAT_FAMILY_BOX = {"mu_max": (0.6, 1.6), "k_s": (0.1, 2.0), "yield_": (0.3,
 
 def chemostat_family(n_members: int, seed: int, box: dict | None = None) -> dict[str, dict]:
     """``n_members`` chemostats drawn at random over ``box`` (default
-    :data:`CHEMOSTAT_FAMILY_BOX`) from ``seed``: ``{name: [plant.options] table}``, each a
-    valid :func:`chemostat_spec`, names ``chemostat_<seed>_<i>``. Families drawn from
+    `CHEMOSTAT_FAMILY_BOX`) from ``seed``: ``{name: [plant.options] table}``, each a
+    valid [`chemostat_spec`][jaxmpc.plants.chemostat.chemostat_spec], names ``chemostat_<seed>_<i>``. Families drawn from
     different seeds share no member (a held-out family: another seed)."""
     positive_int(n_members, "n_members")
     positive_int(seed, "seed", minimum=0)

@@ -54,14 +54,14 @@ def _clamp_reactant(x):
 
 def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e-9,
                 max_steps: int = 4096, fixed_steps: int | None = None) -> Plant:
-    """The CSTR as a :class:`~jaxmpc.plant.Plant`.
+    """The CSTR as a [`Plant`][jaxmpc.plant.Plant].
 
     ``max_steps`` bounds the solver's internal steps per sample (more is a failed solve); a
     small bound (e.g. 64: one sample needs some 20 steps at the default tolerances) makes gradients
     through the solve much cheaper, as the perfect-model reference controller needs.
 
     ``fixed_steps`` replaces the adaptive step by that many equal solver steps per sample (see
-    :func:`~jaxmpc.plant.vector_field_plant`): ``bailey_cstr("rk4", fixed_steps=8)`` (RK4 of
+    [`vector_field_plant`][jaxmpc.plant.vector_field_plant]): ``bailey_cstr("rk4", fixed_steps=8)`` (RK4 of
     tau / 8) is stable over the box and is the cheap model the perfect-model reference
     controller differentiates through (tests/test_plant.py checks it against the adaptive
     solve).
@@ -69,7 +69,7 @@ def bailey_cstr(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 
     ``integrator="rk4"`` reproduces the paper's discretisation (one RK4 step of ``tau`` then
     ``x1 = max(x1, 0)``); it is unstable for hot, reactant-rich states such as (0.5, 0, 0.3).
     ``integrator="auto"`` takes the cheapest adaptive integrator that passes the accuracy check
-    from the nine reference states (:func:`~jaxmpc.plant.select_integrator`; on this plant
+    from the nine reference states ([`select_integrator`][jaxmpc.plant.select_integrator]; on this plant
     Tsit5, some 40x cheaper per sample than Kvaerno5).
     """
     return vector_field_plant(
@@ -104,7 +104,7 @@ def cstr_spec(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e
               max_steps: int = 4096, fixed_steps: int | None = None) -> PlantSpec:
     """The CSTR with its experiment defaults: the nine reference initial states, the state
     box, the excitation start and the steady and periodic optima (``[plant] name = "cstr"``;
-    the arguments are :func:`bailey_cstr`'s, ``[plant.options]`` in a config)."""
+    the arguments are [`bailey_cstr`][jaxmpc.plants.cstr.bailey_cstr]'s, ``[plant.options]`` in a config)."""
     return PlantSpec(
         bailey_cstr(integrator, rtol, atol, max_steps, fixed_steps),
         initial_states=CSTR_INITIAL_STATES,

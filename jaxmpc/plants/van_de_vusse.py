@@ -14,7 +14,7 @@ Unlike the Bailey CSTR its best operation is steady and unlike the chemostat it 
 cliff: the steady ``C_B`` rises with the dilution rate (more A reaches the reactor), peaks,
 then falls (B is washed out before it forms): the steady-state gain changes sign at the
 optimum, the classic difficulty of this benchmark for a linear controller. The steady
-optimum has a closed form (:func:`van_de_vusse_steady_optimum`).
+optimum has a closed form ([`van_de_vusse_steady_optimum`][jaxmpc.plants.van_de_vusse.van_de_vusse_steady_optimum]).
 """
 
 from __future__ import annotations
@@ -90,7 +90,7 @@ VDV_U_STEADY_OPT, VDV_Y_STEADY_OPT = van_de_vusse_steady_optimum()
 
 
 def van_de_vusse(integrator: str = "tsit5", rtol: float = 1e-7, atol: float = 1e-9) -> Plant:
-    """The Van de Vusse reactor as a :class:`~jaxmpc.plant.Plant`: one input ``F / V`` in
+    """The Van de Vusse reactor as a [`Plant`][jaxmpc.plant.Plant]: one input ``F / V`` in
     ``[0.2, 3.0]`` 1/min, one output ``C_B``, sampled every 0.05 min. Not stiff at these
     rates (the fastest eigenvalue is some -6 1/min), so the explicit adaptive Tsit5 is the
     default."""
@@ -102,7 +102,7 @@ def van_de_vusse(integrator: str = "tsit5", rtol: float = 1e-7, atol: float = 1e
 def van_de_vusse_spec(integrator: str = "tsit5", rtol: float = 1e-7,
                       atol: float = 1e-9) -> PlantSpec:
     """The Van de Vusse reactor with its experiment defaults (``[plant] name =
-    "van_de_vusse"``; the arguments are :func:`van_de_vusse`'s): the six initial states,
+    "van_de_vusse"``; the arguments are `van_de_vusse`'s): the six initial states,
     the state box, the excitation start (the published operating point) and its best steady
     ``C_B`` as the reference ``steady_opt``."""
     return PlantSpec(van_de_vusse(integrator, rtol, atol), initial_states=VDV_INITIAL_STATES,

@@ -1,6 +1,6 @@
 """Cost surrogates. Each is a pytree of parameters and a pure ``predict(params, features)``
 returning the predicted horizon cost (scalar) for one regressor ``features: (n_features,)``,
-registered as a :class:`~jaxmpc.surrogates.base.SurrogateKind` (importing this package
+registered as a [`SurrogateKind`][jaxmpc.surrogates.base.SurrogateKind] (importing this package
 registers the forest and the MLP)."""
 
 from jaxmpc.surrogates.base import (

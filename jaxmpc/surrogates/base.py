@@ -1,9 +1,9 @@
 """The surrogate protocol and its registry.
 
-A surrogate kind is a value (:class:`SurrogateKind`): how to fit it from a learning set, how
+A surrogate kind is a value ([`SurrogateKind`][jaxmpc.surrogates.base.SurrogateKind]): how to fit it from a learning set, how
 to predict one cost, and how to turn its parameters into named arrays and back (for
-:mod:`jaxmpc.persistence`). Kinds are registered by name in :data:`SURROGATES`
-(:func:`register_surrogate`); a config names one (``[surrogate] kind``) and its settings
+[`jaxmpc.persistence`][jaxmpc.persistence]). Kinds are registered by name in `SURROGATES`
+([`register_surrogate`][jaxmpc.surrogates.base.register_surrogate]); a config names one (``[surrogate] kind``) and its settings
 table (``[surrogate.<kind>]``) builds the kind's own settings dataclass. Nothing above this
 module branches on a kind's name: a user's own surrogate, once registered, is fitted,
 searched, saved and loaded like the built-in forest and MLP.
@@ -79,7 +79,7 @@ class SurrogateKind:
         return {f"surrogate.{self.name}.{k}": v for k, v in self.smoke_settings.items()}
 
 
-#: Surrogate kinds by name; add one with :func:`register_surrogate`.
+#: Surrogate kinds by name; add one with [`register_surrogate`][jaxmpc.surrogates.base.register_surrogate].
 SURROGATES: dict[str, SurrogateKind] = {}
 
 

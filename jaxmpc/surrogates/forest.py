@@ -1,8 +1,8 @@
 """Random Forest cost surrogate: fitted by scikit-learn, evaluated by pure JAX.
 
-:func:`fit_forest` fits a ``RandomForestRegressor`` (optionally one per KMeans cluster, the
-paper's piecewise variant). :func:`forest_to_jax` converts it once into arrays
-(:class:`ForestParams`), and :func:`forest_predict` walks every tree for a fixed number of
+[`fit_forest`][jaxmpc.surrogates.forest.fit_forest] fits a ``RandomForestRegressor`` (optionally one per KMeans cluster, the
+paper's piecewise variant). [`forest_to_jax`][jaxmpc.surrogates.forest.forest_to_jax] converts it once into arrays
+([`ForestParams`][jaxmpc.surrogates.forest.ForestParams]), and [`forest_predict`][jaxmpc.surrogates.forest.forest_predict] walks every tree for a fixed number of
 levels (the deepest tree's depth) with gathers only, so it is jit-able and vmap-able.
 
 Exactness: scikit-learn casts inputs to float32 and compares ``x <= threshold`` with a float64
@@ -144,7 +144,7 @@ def _threshold_float32_down(threshold: np.ndarray) -> np.ndarray:
 
 def _node_table(trees) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One cluster's trees as a level-major node table ``(records (M, 2), roots (E,), values)``
-    with siblings adjacent (see :class:`ForestParams`)."""
+    with siblings adjacent (see [`ForestParams`][jaxmpc.surrogates.forest.ForestParams])."""
     # Breadth-first over all trees at once: level d holds every tree's depth-d nodes, in tree
     # order, and each internal node's children are appended as an adjacent (left, right) pair.
     level = [(e, 0) for e in range(len(trees))]
@@ -176,7 +176,7 @@ def _node_table(trees) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def forest_to_jax(model: ClusteredForest, spread_weight: float = 0.0) -> ForestParams:
-    """Convert a fitted :class:`ClusteredForest` into :class:`ForestParams` (done once).
+    """Convert a fitted [`ClusteredForest`][jaxmpc.surrogates.forest.ClusteredForest] into [`ForestParams`][jaxmpc.surrogates.forest.ForestParams] (done once).
 
     Args:
         spread_weight: ``kappa`` in ``predict = mean + kappa * std`` over the trees. 0 (default)
@@ -267,11 +267,12 @@ class ForestSettings:
     """Fit settings of the forest surrogate (``[surrogate.forest]``).
 
     Attributes:
-        n_estimators, max_leaf_nodes: scikit-learn's ``RandomForestRegressor`` size.
+        n_estimators: trees of scikit-learn's ``RandomForestRegressor``.
+        max_leaf_nodes: leaves per tree of scikit-learn's ``RandomForestRegressor``.
         n_clusters: 1 for one forest; ``K > 1`` is the paper's piecewise KMeans variant.
         seed: seeds KMeans and the forests.
         spread_weight: predict ``mean + spread_weight * std`` over the trees (see
-            :func:`forest_to_jax`).
+            [`forest_to_jax`][jaxmpc.surrogates.forest.forest_to_jax]).
     """
 
     n_estimators: int = 100

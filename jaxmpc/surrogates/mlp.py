@@ -2,10 +2,10 @@
 
 A forest is piecewise constant, so only a derivative-free search can use it. An MLP with a
 smooth activation gives a differentiable cost of the regressor, hence of the knot values, so a
-wide multi-start search can be polished with gradients (:mod:`jaxmpc.optimisers.gradient`).
+wide multi-start search can be polished with gradients ([`jaxmpc.optimisers.gradient`][jaxmpc.optimisers.gradient]).
 
 Inputs and labels are standardised with statistics of the training rows; the statistics live
-in :class:`MLPParams` with the network weights, so prediction needs nothing else.
+in [`MLPParams`][jaxmpc.surrogates.mlp.MLPParams] with the network weights, so prediction needs nothing else.
 
 The surrogate is a small *deep ensemble*: ``n_members`` networks trained together (one
 ``vmap``), differing by initialisation and minibatch order. The prediction is the members'
@@ -148,7 +148,7 @@ def check_mlp_params(params: MLPParams, n_features: int) -> None:
         raise ValueError("MLP standardisation must have finite, positive scales (x_std, y_std)")
 
 
-#: How the early-stopping rows are held out (:attr:`MLPTrainSettings.validation`).
+#: How the early-stopping rows are held out ([`MLPTrainSettings.validation`][jaxmpc.surrogates.mlp.MLPTrainSettings.validation]).
 VALIDATIONS = ("random_rows", "time_blocks", "none")
 
 
@@ -175,7 +175,7 @@ class MLPTrainSettings:
             training rows, which overlapping windows make near-duplicates, so the
             validation loss reads low), ``"time_blocks"`` (a contiguous block of the
             record, with the learning split's gap of ``3 N`` samples to every training row;
-            :func:`jaxmpc.learning_set.validation_blocks`) or ``"none"`` (no early stopping:
+            [`jaxmpc.learning_set.validation_blocks`][jaxmpc.learning_set.validation_blocks]) or ``"none"`` (no early stopping:
             every row trains for ``max_epochs`` and the last weights are kept, as a fit on
             every row that reuses a scored fit's epochs does).
         weight_decay: AdamW's decoupled weight decay.
@@ -190,7 +190,7 @@ class MLPTrainSettings:
         support_centres: KMeans centres that summarise the training features for that
             penalty.
         support_quantile: the quantile of training distances under which no penalty applies.
-        refit_learning_rate: peak learning rate of a warm-started refit (:func:`refit_mlp`,
+        refit_learning_rate: peak learning rate of a warm-started refit ([`refit_mlp`][jaxmpc.surrogates.mlp.refit_mlp],
             ``[iterate] warm_start``), which continues from fitted weights and so needs
             smaller steps.
         refit_epochs: epoch budget of a warm-started refit.
@@ -246,7 +246,7 @@ def member_devices(n_members: int, devices=None) -> tuple:
     """The device each of an ensemble's ``n_members`` members trains on: dealt round-robin to
     ``devices`` (``None``: every device of the default backend). A small network's training
     step runs on about one thread: with one CPU device per core
-    (:func:`jaxmpc.closed_loop.use_cpu_cores`) the members train side by side, 1.5x faster on
+    ([`jaxmpc.closed_loop.use_cpu_cores`][jaxmpc.closed_loop.use_cpu_cores]) the members train side by side, 1.5x faster on
     2 cores (``benchmarks/seed.py``). Every member runs the same one-member program, whichever
     device it is on and however many members share that device, so the fit is the one-device
     fit to the last bit (``tests/test_mlp.py``)."""
@@ -270,7 +270,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             which the weights are tied to) instead of a fresh initialisation; ``settings``
             must have their widths, activation and number of members. ``None``: a fresh fit.
         devices: the devices the members are trained on, side by side
-            (:func:`member_devices`); ``None``: every device of the default backend.
+            ([`member_devices`][jaxmpc.surrogates.mlp.member_devices]); ``None``: every device of the default backend.
         decision_index: ``(n,)`` the rows' decision indices in record order, and ``gap``
             the samples kept between validation and training rows (``validation =
             "time_blocks"``).
@@ -449,7 +449,7 @@ def refit_mlp(params: MLPParams, features, labels,
               settings: MLPTrainSettings = MLPTrainSettings(), progress: bool = True,
               decision_index=None, gap: int = 0) -> MLPFit:
     """Continue training ``params`` on ``features: (n, n_features)``, ``labels: (n,)`` (for
-    iterative learning: the old rows plus new closed-loop ones): :func:`fit_mlp` from
+    iterative learning: the old rows plus new closed-loop ones): [`fit_mlp`][jaxmpc.surrogates.mlp.fit_mlp] from
     ``params``, with ``settings.refit_learning_rate`` and ``settings.refit_epochs``. A fresh
     initialisation moves the fit more than a few thousand new rows do; continuing from the
     fitted weights lets the new rows, not the initialisation, decide what changes."""
@@ -558,7 +558,7 @@ def _mean_params(params: MLPParams) -> MLPParams:
 def numpy_predict(params, host_model=None):
     """The MLP ensemble ``params`` as a NumPy function of one feature row ``(n_features,)``
     (the speed benchmarks' host baseline): the members' mean plus ``spread_weight`` times
-    their standard deviation, as :func:`mlp_predict` computes it. ``host_model`` is unused."""
+    their standard deviation, as [`mlp_predict`][jaxmpc.surrogates.mlp.mlp_predict] computes it. ``host_model`` is unused."""
     activations = {"swish": lambda x: x / (1.0 + np.exp(-x)), "tanh": np.tanh,
                    "softplus": lambda x: np.logaddexp(x, 0.0),
                    "gelu": lambda x: 0.5 * x * (1 + np.tanh(0.7978845608 * (x + 0.044715 * x**3)))}
