@@ -41,8 +41,9 @@ if changes:
     config = config.with_values(changes)
 use_cpu_cores(config.closed_loop.cpu_devices or None)
 from jaxmpc.experiment import run_experiment
-metrics = run_experiment(seeded_config(config, int(sys.argv[4])), sys.argv[1], progress=False,
-                         plots=False)
+# A plain dict of the run's metrics (a RunMetrics record today, a dict in earlier code).
+metrics = dict(run_experiment(seeded_config(config, int(sys.argv[4])), sys.argv[1],
+                              progress=False, plots=False))
 t = metrics["timing"]
 metrics["clock"] = {"excitation_s": t["simulate_s"] + t["features_s"],
                     "first_fit_s": t["first_fit_s"], "refits_s": t["refits_s"],

@@ -77,9 +77,9 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
         config = setup.config
         if config.surrogate not in fits:  # configs differing only in the search share a fit
             fits[config.surrogate] = train(setup, data=data, progress=progress).fitted
-        metrics = run_experiment(setup, out / config.name, progress=progress, plots=False,
-                                 data=data, fitted=fits[config.surrogate])
-        metrics["trajectory"] = np.load(out / config.name / "closed_loop.npz")["y"][:, :, 0]
+        metrics = {**run_experiment(setup, out / config.name, progress=progress, plots=False,
+                                    data=data, fitted=fits[config.surrogate]),
+                   "trajectory": np.load(out / config.name / "closed_loop.npz")["y"][:, :, 0]}
         results.append(metrics)
 
     window_keys = [k for k in results[0]["per_state"][0] if k.startswith("mean_y_")]

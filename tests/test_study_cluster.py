@@ -25,7 +25,7 @@ TIMING = ("closed_loop_s", "fit_s")
 
 def numbers(summary: dict) -> dict:
     """A study summary without the wall times (``packages`` and the rest stay)."""
-    summary = json.loads(json.dumps(summary))
+    summary = summary.to_json()
     for variant in summary["variants"].values():
         for seed in variant["seeds"]:
             for key in TIMING:
