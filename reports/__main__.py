@@ -9,6 +9,7 @@ from pathlib import Path
 from jaxmpc.atomic import write_text_atomic
 from jaxmpc.report import differing_sections, render
 from reports import DOCUMENTS, SECTIONS
+from reports.long_description import LONG_DESCRIPTION, render_long_description
 
 
 def main(argv=None) -> int:
@@ -33,6 +34,15 @@ def main(argv=None) -> int:
                 status = 1
         else:
             write_text_atomic(path, render(text, SECTIONS))
+    if not args.readme:  # the wheel's long description follows the README as rendered
+        if args.check:
+            if not LONG_DESCRIPTION.exists() or \
+                    LONG_DESCRIPTION.read_text() != render_long_description():
+                print(f"{LONG_DESCRIPTION.name} differs from the README; run python -m "
+                      f"reports", file=sys.stderr)
+                status = 1
+        else:
+            write_text_atomic(LONG_DESCRIPTION, render_long_description())
     return status
 
 

@@ -172,3 +172,19 @@ def test_no_module_of_benchmarks_renders_a_document_or_is_over_300_lines():
         assert len(text.splitlines()) <= 300, path.name
         assert "jaxmpc.report" not in text and "reports" not in text.split('"""', 2)[-1] \
             .replace("python -m reports", ""), path.name
+
+
+def test_the_wheels_long_description_is_the_readme_with_no_link_that_needs_the_checkout():
+    from reports.long_description import LONG_DESCRIPTION, long_description, render_long_description
+
+    text = LONG_DESCRIPTION.read_text()
+    assert text == render_long_description(), "run python -m reports"
+    assert re.findall(r"\]\((?!https?://|#)[^)]+\)", text) == []
+    assert long_description("see [the API](docs/api.md) and [PyPI](https://pypi.org) "
+                            "![a figure](docs/f.png)") == (
+        "see the API (`docs/api.md`) and [PyPI](https://pypi.org) "
+        "*(Figure: a figure; `docs/f.png` in the source distribution.)*")
+    import tomllib
+
+    readme = tomllib.loads((README.parent / "pyproject.toml").read_text())["project"]["readme"]
+    assert readme == LONG_DESCRIPTION.name
