@@ -199,8 +199,18 @@ def _grid_text(plant: dict, grid: dict) -> str:
 
 def _commands(plant: dict) -> str:
     bench = plant["bench"]
-    return (f"\n\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; `"
-            + "`, then `".join(bench["commands"]) + "`.)\n")
+    return (f"\n\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; the commands "
+            f"that made it: the Reproduce section.)\n")
+
+
+def reproduce(name: str) -> str:
+    """The commands that made the side by side's artifact on ``name``, one per line, in the
+    order they ran (each a run of ``benchmarks/peers/side_by_side.py``, which the study route
+    replaced: ``git show ecd2c1c^:benchmarks/peers/side_by_side.py``)."""
+    path = PLANTS[name][0]
+    bench = load(path)
+    return (f"`{path}` ({bench['date']}):\n\n```bash\n" + "\n".join(bench["commands"])
+            + "\n```\n")
 
 
 def budgets_table(name: str) -> str:
@@ -304,5 +314,7 @@ SECTIONS = {
     "peers-budgets-chemostat": lambda: budgets_table("chemostat"),
     "peers-methods-chemostat": lambda: methods_rematch("chemostat"),
     "peers-prediction-cstr": lambda: prediction_table("cstr"),
+    "peers-reproduce-cstr": lambda: reproduce("cstr"),
+    "peers-reproduce-chemostat": lambda: reproduce("chemostat"),
     "peers-methods-chemostat-distribution": lambda: study_distribution(REMATCH["chemostat"][0]),
 }
