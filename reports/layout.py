@@ -1,5 +1,6 @@
-"""The layout page (docs/layout.md): the floors of jaxmpc, top to bottom, as declared in
-``pyproject.toml``'s import contract, each module with the first sentence of its docstring."""
+"""The code's own facts on the docs' pages: the floors of jaxmpc, top to bottom, as declared in
+``pyproject.toml``'s import contract, each module with the first sentence of its docstring
+(docs/layout.md), and what each file of a run folder is (docs/getting-started.md)."""
 
 from __future__ import annotations
 
@@ -43,4 +44,15 @@ def floors_table() -> str:
         "`lint-imports` checks it.)\n")
 
 
-SECTIONS = {"floors": floors_table}
+def run_files() -> str:
+    """What each file of a run folder is: the run's own ``README.txt``
+    (:data:`jaxmpc.records.RUN_FILES`)."""
+    from jaxmpc.records import RUN_FILES
+
+    lines = ["| file | what it is |", "|---|---|"]
+    lines += [f"| `{name}` | {markdown_cell(text)} |" for name, text in RUN_FILES.items()]
+    return "\n".join(lines) + ("\n\n(From `jaxmpc.records.RUN_FILES`; each run folder's "
+                               "`README.txt` lists the same.)\n")
+
+
+SECTIONS = {"floors": floors_table, "run-files": run_files}
