@@ -37,14 +37,20 @@ def test_every_table_section_is_in_a_document_and_rendered_from_its_artifacts():
 
 
 @pytest.mark.parametrize("name", sorted(SECTIONS))
-def test_a_number_edited_by_hand_is_caught(name):
+def test_a_number_or_word_edited_by_hand_is_caught(name):
     text = _document_of(name).read_text()
     match = next(m for m in MARKER.finditer(text) if m["name"] == name)
     body = match["body"]
     rows = body.find("|---")  # the first digit of the table's first data row (or of a line)
-    digit = re.compile(r"\d").search(body, body.index("\n", rows) if rows >= 0 else 0)
-    position = match.start("body") + digit.start()
-    edited = text[:position] + str((int(text[position]) + 1) % 10) + text[position + 1:]
+    start = body.index("\n", rows) if rows >= 0 else 0
+    digit = re.compile(r"\d").search(body, start)
+    if digit is None:  # a table of words: its first letter edited instead
+        letter = re.compile(r"[a-z]").search(body, start)
+        position = match.start("body") + letter.start()
+        edited = text[:position] + text[position].upper() + text[position + 1:]
+    else:
+        position = match.start("body") + digit.start()
+        edited = text[:position] + str((int(text[position]) + 1) % 10) + text[position + 1:]
     assert differing_sections(edited) == [name]
 
 
