@@ -225,3 +225,5 @@ NON_NEGATIVE = Constraint(">= 0", lambda value, name, _: non_negative_number(val
 FINITE_POSITIVE = Constraint("finite, > 0", lambda value, name, _: finite_positive(value, name))
 #: A seed or a count that may be zero: an integer >= 0.
 SEED = at_least(0)
+#: A box corner whose every value is finite (empty: the plant spec's).
+FINITE_BOX = Constraint("finite", lambda value, name, _: finite_box(value, name))

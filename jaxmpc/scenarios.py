@@ -14,6 +14,7 @@ import jax
 import numpy as np
 
 from jaxmpc._checks import (
+    FINITE_BOX,
     MAX_CPU_DEVICES,
     MAX_SCENARIOS,
     SEED,
@@ -21,7 +22,6 @@ from jaxmpc._checks import (
     check_settings,
     described,
     each,
-    finite_box,
     finite_positive,
     optional,
     setting,
@@ -79,10 +79,9 @@ class ClosedLoopConfig:
                                                    "one count >= 1 per coordinate"))
     n_random_states: int = setting(0, at_least(0, cap=MAX_SCENARIOS))
     # The box's order (lo <= hi) is checked with the plant's coordinates (scenario_states).
-    state_lo: tuple[float, ...] = setting((), described(
-        "finite, <= state_hi", lambda value, name, _: finite_box(value, name)))
-    state_hi: tuple[float, ...] = setting((), described(
-        "finite", lambda value, name, _: finite_box(value, name)))
+    state_lo: tuple[float, ...] = setting((), described("finite, <= state_hi",
+                                                         FINITE_BOX.check))
+    state_hi: tuple[float, ...] = setting((), FINITE_BOX)
     seeds: tuple[int, ...] = setting((), each(SEED))
     chunk_size: int = setting(0, SEED)
     windows: tuple[tuple[float, ...], ...] = setting((), described("start < end", _windows))

@@ -12,13 +12,12 @@ import json
 import typing
 
 from jaxmpc._checks import (
+    FINITE_BOX,
     FINITE_POSITIVE,
     SEED,
-    Constraint,
     at_least,
     check_settings,
     described,
-    finite_box,
     interval,
     positive_int,
     setting,
@@ -81,10 +80,6 @@ def _collection_states(n_states, name, settings) -> None:
     """Without collection loops a round learns from the check runs alone."""
     from_checks = settings.check is not None and settings.check.learn_from_checks
     positive_int(n_states, name, minimum=0 if from_checks else 1)
-
-
-#: A box corner whose every value is finite (empty: the plant spec's).
-FINITE_BOX = Constraint("finite", lambda value, name, _: finite_box(value, name))
 
 
 @dataclasses.dataclass(frozen=True)

@@ -9,20 +9,14 @@ no floor."""
 import shutil
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
 
+from reports.layout import floors
+
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = ROOT / "pyproject.toml"
-
-
-def floors() -> list[list[str]]:
-    """The contract's floors, top to bottom, each a list of module names under ``jaxmpc``."""
-    contracts = tomllib.loads(PYPROJECT.read_text())["tool"]["importlinter"]["contracts"]
-    (layers,) = [c for c in contracts if c["type"] == "layers"]
-    return [[name.strip() for name in floor.split(":")] for floor in layers["layers"]]
 
 
 def lint_imports(checkout: Path) -> subprocess.CompletedProcess:
