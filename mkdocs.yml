@@ -2,11 +2,16 @@ site_name: jaxmpc
 site_description: Data-driven economic NMPC by cost-function identification, in JAX
 docs_dir: docs
 strict: true
+# Screenshots of the site itself (python -m reports.screenshots), not pages' figures.
+exclude_docs: |
+  screenshots/
 theme:
   name: material
   features:
     - navigation.sections
     - content.code.copy
+extra_css:
+  - stylesheets/extra.css
 markdown_extensions:
   - admonition
   - attr_list

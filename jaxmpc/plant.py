@@ -412,6 +412,12 @@ class PlantSpec:
             (for a plant whose objective is not an output's mean, e.g. a productivity).
         windows: ``((t_start, t_end), ...)`` the time windows reports average the output over
             (clipped to the run); none: the second half of the run.
+        output_labels: ``(n_y,)`` what each output is, with its unit, for figures' axes
+            (e.g. ``"C_B (mol/L)"``); none: ``"output y[i]"``.
+        input_labels: ``(n_u,)`` what each input is, with its unit (e.g.
+            ``"dilution rate F/V (1/min)"``); none: ``"input u[j]"``.
+        time_unit: the unit of the plant's time (``tau``, ``t_final``, the windows), e.g.
+            ``"min"``; none: ``"time units"``.
 
     Raises:
         ValueError: a state of the wrong length or a non-finite value (named).
@@ -425,6 +431,9 @@ class PlantSpec:
     references: dict = dataclasses.field(default_factory=dict)
     windows: tuple[tuple[float, float], ...] = ()
     reference_metric: str = "mean_y"
+    output_labels: tuple[str, ...] = ()
+    input_labels: tuple[str, ...] = ()
+    time_unit: str = ""
 
     def __post_init__(self):
         if not isinstance(self.plant, Plant):
@@ -451,6 +460,26 @@ class PlantSpec:
             if len(window) != 2 or not window[0] < window[1]:
                 raise ValueError(f"windows must be (start, end) pairs with start < end; "
                                  f"got {window!r}")
+        for name, count in (("output_labels", self.plant.n_y), ("input_labels", self.plant.n_u)):
+            labels = getattr(self, name)
+            if labels and (len(labels) != count
+                           or not all(isinstance(label, str) and label for label in labels)):
+                raise ValueError(f"{name} must be {count} non-empty strings; got {labels!r}")
+        if not isinstance(self.time_unit, str):
+            raise ValueError(f"time_unit must be a string; got {self.time_unit!r}")
+
+    def output_label(self, i: int) -> str:
+        """Output ``i``'s axis label: its declared label, else ``"output y[i]"``."""
+        return self.output_labels[i] if self.output_labels else f"output y[{i}]"
+
+    def input_label(self, j: int) -> str:
+        """Input ``j``'s axis label: its declared label, else ``"input u[j]"``."""
+        return self.input_labels[j] if self.input_labels else f"input u[{j}]"
+
+    @property
+    def time_label(self) -> str:
+        """The time axis' label, with its unit: ``"time (min)"``, ``"time (time units)"``."""
+        return f"time ({self.time_unit or 'time units'})"
 
     @staticmethod
     def of(value, where: str = "plant factory") -> "PlantSpec":

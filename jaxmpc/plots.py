@@ -13,17 +13,20 @@ import numpy as np  # noqa: E402
 from jaxmpc.atomic import save_figure
 
 
-def plot_learning_data(y, u, tau: float, path: Path, max_samples: int = 10_000) -> None:
-    """Output and input of the open-loop experiment over time (first ``max_samples``)."""
+def plot_learning_data(y, u, tau: float, path: Path, spec, max_samples: int = 10_000) -> None:
+    """Every output and input of the open-loop experiment over time (first ``max_samples``),
+    labelled by ``spec`` (a [`PlantSpec`][jaxmpc.plant.PlantSpec]: its axis labels and time unit)."""
     n = min(max_samples, y.shape[0])
     t = np.arange(n) * tau
-    fig, axes = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
-    axes[0].plot(t, y[:n, 0], lw=0.6)
-    axes[0].set_ylabel("y")
-    axes[1].plot(t, u[:n, 0], lw=0.6, color="tab:orange")
-    axes[1].set_ylabel("u")
-    axes[1].set_xlabel("time")
-    axes[0].set_title(f"Learning data (first {n} of {y.shape[0]} samples)")
+    rows = [(y[:n, i], spec.output_label(i), "tab:blue") for i in range(y.shape[1])]
+    rows += [(u[:n, j], spec.input_label(j), "tab:orange") for j in range(u.shape[1])]
+    fig, axes = plt.subplots(len(rows), 1, figsize=(10, 1.2 + 1.9 * len(rows)), sharex=True,
+                             squeeze=False)
+    for ax, (signal, label, colour) in zip(axes[:, 0], rows):
+        ax.plot(t, signal, lw=0.6, color=colour)
+        ax.set_ylabel(label, fontsize=8)
+    axes[-1, 0].set_xlabel(spec.time_label)
+    axes[0, 0].set_title(f"Learning data (first {n} of {y.shape[0]} samples)")
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -53,10 +56,11 @@ def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> Non
     plt.close(fig)
 
 
-def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Path,
+def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Path, spec,
                           title: str = "") -> None:
     """One panel per scenario (3 columns): output 0 with the plant's named reference levels
-    (none: no line), input 0 on a second axis."""
+    (none: no line), input 0 on a second axis, labelled by ``spec`` (a
+    [`PlantSpec`][jaxmpc.plant.PlantSpec])."""
     n = y.shape[0]
     cols = 3
     rows = -(-n // cols)
@@ -67,18 +71,19 @@ def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Pat
         if i >= n:
             ax.axis("off")
             continue
-        ax.plot(t, y[i, :, 0], lw=1.0, label="output y[0]")
+        ax.plot(t, y[i, :, 0], lw=1.0, label=spec.output_label(0))
         for (name, value), style in zip(references.items(), ("--", ":", "-.", "-")):
             ax.axhline(value, color="k", ls=style, lw=0.8, label=f"{name} {value:.4g}")
         ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
         twin = ax.twinx()
-        twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7, label="input u[0]")
+        twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7,
+                  label=spec.input_label(0))
         if i % cols == 0:
-            ax.set_ylabel("output y[0]", fontsize=8)
+            ax.set_ylabel(spec.output_label(0), fontsize=8)
         if i % cols == cols - 1 or i == n - 1:
-            twin.set_ylabel("input u[0]", fontsize=8, color="tab:orange")
+            twin.set_ylabel(spec.input_label(0), fontsize=8, color="tab:orange")
         if i >= n - cols:
-            ax.set_xlabel("time (plant time units)", fontsize=8)
+            ax.set_xlabel(spec.time_label, fontsize=8)
         if i == 0:
             lines = ax.get_legend_handles_labels()
             extra = twin.get_legend_handles_labels()
@@ -89,30 +94,41 @@ def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Pat
     plt.close(fig)
 
 
-def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path) -> None:
-    """Per scenario: predicted vs realised horizon cost over time (top) and the drift score
-    with guarded steps marked (bottom)."""
+def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path, spec) -> None:
+    """One panel per scenario (3 columns, so the figure reads at page width): the predicted
+    and realised horizon cost over time, and the drift score on a second axis with the
+    guarded steps marked and the guard's threshold dashed."""
     n = result.y.shape[0]
+    cols = min(3, n)
+    rows = -(-n // cols)
     t = np.arange(result.y.shape[1]) * tau
-    fig, axes = plt.subplots(2, n, figsize=(2.6 * n, 5), squeeze=False, sharex=True)
-    for i in range(n):
-        ax = axes[0][i]
-        ax.plot(t, result.predicted_cost[i], lw=0.8, label="predicted")
-        ax.plot(t, result.realised_cost[i], lw=0.8, label="realised")
-        ax.set_title(f"{tuple(round(v, 2) for v in initial_states[i])}", fontsize=8)
-        if i == 0:
-            ax.set_ylabel("horizon cost")
-            ax.legend(fontsize=7)
-        ax2 = axes[1][i]
-        ax2.plot(t, result.drift[i], lw=0.8, color="tab:red")
+    fig, axes = plt.subplots(rows, cols, figsize=(13, 3.2 * rows), squeeze=False)
+    for i in range(rows * cols):
+        ax = axes[i // cols][i % cols]
+        if i >= n:
+            ax.axis("off")
+            continue
+        ax.plot(t, result.predicted_cost[i], lw=0.8, label="predicted horizon cost")
+        ax.plot(t, result.realised_cost[i], lw=0.8, label="realised horizon cost")
+        ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
+        drift = ax.twinx()
+        drift.plot(t, result.drift[i], lw=0.6, color="tab:red", alpha=0.7, label="drift score")
         guarded = np.asarray(result.guarded[i], bool)
         if guarded.any():
-            ax2.plot(t[guarded], result.drift[i][guarded], "k.", ms=2, label="guarded")
+            drift.plot(t[guarded], result.drift[i][guarded], "k.", ms=2, label="guarded step")
         if np.isfinite(drift_threshold):
-            ax2.axhline(drift_threshold, color="k", ls="--", lw=0.7)
-        ax2.set_xlabel("time")
+            drift.axhline(drift_threshold, color="k", ls="--", lw=0.7, label="drift threshold")
+        if i % cols == 0:
+            ax.set_ylabel("horizon cost", fontsize=8)
+        if i % cols == cols - 1 or i == n - 1:
+            drift.set_ylabel("drift score (ranges outside the data)", fontsize=8,
+                             color="tab:red")
+        if i >= n - cols:
+            ax.set_xlabel(spec.time_label, fontsize=8)
         if i == 0:
-            ax2.set_ylabel("drift score")
+            lines = ax.get_legend_handles_labels()
+            extra = drift.get_legend_handles_labels()
+            ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, loc="upper right")
     fig.tight_layout()
-    save_figure(fig, path, dpi=90)
+    save_figure(fig, path, dpi=100)
     plt.close(fig)

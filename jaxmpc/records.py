@@ -120,7 +120,7 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
     result, scenarios = evaluation.result, evaluation.scenarios
     config, plant = setup.config, setup.plant
     search = config.controller.search
-    figures.plot_learning_data(data.y, data.u, plant.tau, out / "learning_data.png")
+    figures.plot_learning_data(data.y, data.u, plant.tau, out / "learning_data.png", setup.spec)
     if fitted.test_true.size and np.all(np.isfinite(fitted.test_predicted)):
         figures.plot_fit(np.ravel(fitted.test_true), np.ravel(fitted.test_predicted),
                          fitted.metrics, out / "fit.png", title=trained.learner)
@@ -131,12 +131,12 @@ def write_figures(out: Path, trained: Trained, evaluation: Evaluation) -> None:
     figures.plot_closed_loop_grid(
         shown_result.y, shown_result.u, plant.tau, shown_states,
         setup.spec.references if setup.spec.reference_metric == "mean_y" else {},
-        out / "closed_loop.png",
+        out / "closed_loop.png", setup.spec,
         title=f"{config.name}: {trained.learner}, {search.solver}, knots "
               f"{tuple(config.controller.profile.knots)}, {search.n_starts} start(s), {search.budget}",
     )
     figures.plot_diagnostics(shown_result, plant.tau, shown_states,
-                             config.guard.drift_threshold, out / "diagnostics.png")
+                             config.guard.drift_threshold, out / "diagnostics.png", setup.spec)
 
 
 #: What each file of a run folder is (its ``README.txt``).

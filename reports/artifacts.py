@@ -41,9 +41,16 @@ def note(*paths: str, command: str | None = None, commands_of: tuple = ()) -> st
 
 
 def measured(bench: dict, path: str) -> str:
-    """A speed table's last lines: when, on what machine, under what load (the 1-minute load
+    """A speed table's last lines: on what machine, under what load (the 1-minute load
     average; older artifacts store it alone), from which artifact and command."""
     start, end = (v[0] if isinstance(v, list) else v
                   for v in (bench["load_average"]["start"], bench["load_average"]["end"]))
-    return (f"{bench['date']}, {bench['machine']}; load average {start:.2f} at the start, "
+    return (f"{bench['machine']}; load average {start:.2f} at the start, "
             f"{end:.2f} at the end." + note(path))
+
+
+def reproduce(*paths: str, extra: tuple[str, ...] = ()) -> str:
+    """A page's Reproduce block: the commands that made ``paths`` (each once, in order), then
+    ``extra`` commands of artifacts that record none (a set of files named by a pattern)."""
+    commands = dict.fromkeys([*(command_of(p) for p in paths), *extra])
+    return "```bash\n" + "\n".join(commands) + "\n```\n"

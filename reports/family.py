@@ -4,7 +4,7 @@ nobody tuned them for."""
 from __future__ import annotations
 
 from jaxmpc.report import family_table
-from reports.artifacts import load, note
+from reports.artifacts import load, note, reproduce
 
 #: The family's study artifacts: the members that informed the settings, and those held out.
 FAMILY_STUDIES = {
@@ -20,6 +20,9 @@ def family_study(which: str) -> str:
 
 
 SECTIONS = {
+    "reproduce-plant-family": lambda: reproduce("docs/results/chemostat_family_choosing.json",
+                                                "docs/results/chemostat_family_held_out.json",
+                                                "docs/results/van_de_vusse_study.json"),
     "family-choosing": lambda: family_study("choosing"),
     "family-held-out": lambda: family_study("held-out"),
 }

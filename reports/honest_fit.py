@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from jaxmpc.diagnostics import window_label
 from jaxmpc.report import distribution_table, per_seed_table
-from reports.artifacts import load, note
+from reports.artifacts import load, note, reproduce
 from reports.beyond_steady import FAST_SEED_STUDY, comparable
 
 #: mlp_wide as shipped against deploy = "all_rows" with early stopping by time.
@@ -48,6 +48,8 @@ def both_tables(path: str) -> str:
 
 
 SECTIONS = {
+    "reproduce-honest-fit": lambda: reproduce(MLP_WIDE_DEPLOY, DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
+                                              DEPLOY_CONFIRM, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
                                                               "fast seed"),
     "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped(

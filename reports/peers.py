@@ -107,8 +107,7 @@ def methods_rematch(name: str) -> str:
             then = before[method][str(seed["data_seed"])]["mean"]
             lines.append(f"| {variant} | {seed['data_seed']} | {now:.4f} ({now / yardstick:.3f}) "
                          f"| {then:.4f} ({then / yardstick:.3f}) | {now - then:+.4f} |")
-    return "\n".join(lines) + (f"\n\n(From `{path}` (`{command_of(path)}`) and `{plant['path']}`, "
-                               f"{plant['bench']['date']}.)")
+    return "\n".join(lines) + f"\n\n(From `{path}` (`{command_of(path)}`) and `{plant['path']}`.)"
 
 
 def _search_budget(method: str, plant: str) -> str:
@@ -140,7 +139,7 @@ def _timing_text(plant: dict) -> str:
             f"{timing['states']} states x {timing['decisions_per_round'] // timing['states']} "
             f"decisions, data seed {timing['data_seed']}), the closed loop's wall time over "
             f"its decisions, plant steps included and compilation not, median (range); "
-            f"DeePC's QP alone {qp:.2f} ms ({timing['date']}, {timing['machine']}; "
+            f"DeePC's QP alone {qp:.2f} ms ({timing['machine']}; "
             f"`{plant['timing_path']}`, `{timing['command']}`).")
 
 
@@ -199,7 +198,7 @@ def _grid_text(plant: dict, grid: dict) -> str:
 
 def _commands(plant: dict) -> str:
     bench = plant["bench"]
-    return (f"\n\n(From `{plant['path']}`, {bench['date']}, {bench['machine']}; the commands "
+    return (f"\n\n(From `{plant['path']}`, {bench['machine']}; the commands "
             f"that made it: the Reproduce section.)\n")
 
 
@@ -209,7 +208,7 @@ def reproduce(name: str) -> str:
     replaced: ``git show ecd2c1c^:benchmarks/peers/side_by_side.py``)."""
     path = PLANTS[name][0]
     bench = load(path)
-    return (f"`{path}` ({bench['date']}):\n\n```bash\n" + "\n".join(bench["commands"])
+    return (f"`{path}`:\n\n```bash\n" + "\n".join(bench["commands"])
             + "\n```\n")
 
 
@@ -303,7 +302,7 @@ def prediction_table(name: str) -> str:
         f"horizon under the window's recorded input, scored with the same cost. The MAE and "
         f"R² count every window, so a few rollouts that run away dominate them; the median "
         f"and the share of windows off by more than the true cost's spread do not. "
-        f"{bench['date']}, {bench['machine']}."
+        f"{bench['machine']}."
         f"\n\n(From `{PREDICTION[name]}`; `{bench['command']}`.)\n")
 
 

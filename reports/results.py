@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from jaxmpc.diagnostics import window_label
 from benchmarks.configs import RESULT_CONFIGS
-from reports.artifacts import load, measured, note
+from reports.artifacts import load, measured, note, reproduce
 from reports.beyond_steady import MARGIN_STUDY, TIME_BLOCKS_STUDY
 
 
@@ -169,6 +169,10 @@ def suite_durations() -> str:
 
 
 SECTIONS = {
+    "reproduce-results": lambda: reproduce(extra=(
+        "python -m benchmarks.configs", "jaxmpc run paper_dof2 --out runs/paper_dof2",
+        "jaxmpc run paper_dof4 --out runs/paper_dof4",
+        "python examples/compare_surrogates.py --setting both --out runs/compare")),
     "results": results_table,
     "split-before-after": split_before_after,
     "split-leak": split_leak,

@@ -11,7 +11,7 @@ from reports.artifacts import load
 def _results_tables(*sections: str, command: str) -> str:
     bench = load("benchmarks/results.json")
     lines = [line for section in sections for line in TABLES[section][1](bench)]
-    return "\n".join(lines).rstrip() + (f"\n\n({bench['date']}, {bench['machine']}; "
+    return "\n".join(lines).rstrip() + (f"\n\n({bench['machine']}; "
                                          f"`benchmarks/results.json`, `{command}`.)\n")
 
 

@@ -4,7 +4,7 @@ the forest's walk, each from its own artifact under benchmarks/."""
 
 from __future__ import annotations
 
-from reports.artifacts import load, measured, note
+from reports.artifacts import load, measured, note, reproduce
 
 
 def _num(value: float) -> str:
@@ -37,7 +37,7 @@ def speed_baseline() -> str:
                 f"{_median_range(r['wall_s_per_decision'], 1e6 / r['evals_per_decision'])} | "
                 f"{r['study_s_median']:,.1f} | {speed} |")
     return ("\n".join(lines)
-            + f"\n\n{base['date']}, {base['machine']}; {base['rounds']} alternated rounds; "
+            + f"\n\n{base['machine']}; {base['rounds']} alternated rounds; "
               f"load average {base['load_start'][0]:.2f} at the start, "
               f"{base['load_end'][0]:.2f} at the end."
             + note("benchmarks/baseline.json"))
@@ -201,6 +201,40 @@ def speed_walk() -> str:
 
 
 
+
+def speed_cli_startup() -> str:
+    """What the command line costs before it answers, before and after its lazy imports."""
+    bench = load("benchmarks/cli_startup.json")
+    median, ranges = bench["median_s"], bench["range_s"]
+    lines = ["| command | before: s, median (range) | after: s, median (range) |", "|---|---|---|"]
+    for command in median["before"]:
+        cells = [f"{_num(median[side][command])} ({_num(ranges[side][command][0])}–"
+                 f"{_num(ranges[side][command][1])})" for side in ("before", "after")]
+        lines.append(f"| `jaxmpc {command}` | {cells[0]} | {cells[1]} |")
+    rounds = len(bench["seconds"]["before"]["--version"])
+    return "\n".join(lines) + (
+        f"\n\nEach a fresh process, before and after alternated, {rounds} rounds. "
+        + measured(bench, "benchmarks/cli_startup.json"))
+
+
+def speed_compile_cache() -> str:
+    """One data seed with the persistent compilation cache off, cold (empty) and warm."""
+    bench = load("benchmarks/compile_cache.json")
+    names = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s", "final_closed_loop_s",
+             "whole_process_s"]
+    lines = ["| cache | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
+                                     for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+    for mode in ("off", "cold", "warm"):
+        phases = bench["phases"][mode]
+        lines.append(f"| {mode} | " + " | ".join(
+            _median_range([p[n] for p in phases]) if len(phases) > 1 else f"{phases[0][n]:.0f}"
+            for n in names) + " |")
+    return "\n".join(lines) + (
+        f"\n\nOne data seed ({bench['seed']}) of `{bench['config']}`, each mode a fresh process; "
+        f"{bench['cache_entries_per_round'][0]} programs written to the cache; the largest "
+        f"change of a state's long-run mean between the modes is "
+        f"{bench['largest_change_of_a_state']:.4f}. " + measured(bench, "benchmarks/compile_cache.json"))
+
 SECTIONS = {
     "speed-baseline": speed_baseline,
     "speed-profile": speed_profile,
@@ -210,4 +244,9 @@ SECTIONS = {
     "speed-seed": speed_seed,
     "speed-study-workers": speed_study_workers,
     "speed-walk": speed_walk,
+    "speed-cli-startup": speed_cli_startup,
+    "speed-compile-cache": speed_compile_cache,
+    "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
+        "baseline", "profile", "defaults", "seed", "compile_cache",
+        "study_workers", "scale", "latency", "cli_startup", "results"))),
 }

@@ -71,6 +71,18 @@ def test_the_site_builds_in_strict_mode(tmp_path):
                                                    page.read_text())
            for page in site.rglob("*.html")}
     assert {page: found for page, found in raw.items() if found} == {}
+    # Every Markdown table rendered as a table: no pipe row left as a paragraph (a separator
+    # unlike its header), and no source line swallowed as a row.
+    pages = {str(page.relative_to(site)): page.read_text() for page in site.rglob("*.html")}
+    unrendered = {page: re.findall(r"<p>\|[^<]*\|\s*-{3,}", html) for page, html in pages.items()}
+    assert {page: found for page, found in unrendered.items() if found} == {}
+    swallowed = {page: re.findall(r"<td>\(From ", html) for page, html in pages.items()}
+    assert {page: found for page, found in swallowed.items() if found} == {}
+    assert not (site / "screenshots").exists()
+    if shutil.which("chromium"):  # a real browser renders the pages it is given
+        from reports import screenshots
+        shots = screenshots.shoot(site, tmp_path / "shots", {"index.html": "home.png"})
+        assert shots[0].read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     api = (site / "reference" / "api" / "controllers" / "index.html").read_text()
     assert 'class="autorefs' in api or "autorefs-internal" in api  # links, not text
 
@@ -104,7 +116,9 @@ def test_every_table_has_a_separator_like_its_header_and_no_line_glued_under_it(
 def test_every_figure_under_docs_is_shown_by_a_page_with_a_caption_or_alt_text():
     pages = "\n".join(p.read_text() for p in [*(ROOT / "docs").rglob("*.md"), ROOT / "README.md"])
     shown = set(re.findall(r"!\[[^\]]+\]\(([^)]+\.png)\)", pages))
-    figures = sorted(p for p in (ROOT / "docs").rglob("*.png"))
+    # The site's own screenshots (reports.screenshots) are left out of the site: not figures.
+    figures = sorted(p for p in (ROOT / "docs").rglob("*.png")
+                     if "screenshots" not in p.relative_to(ROOT / "docs").parts)
     assert figures
     unshown = [str(f.relative_to(ROOT)) for f in figures
                if not any(s.endswith(f.name) for s in shown)]
@@ -128,3 +142,47 @@ def test_every_attribute_or_argument_has_an_entry_of_its_own():
                for i, line in enumerate(path.read_text().splitlines())
                if re.match(r"^ {8}[a-z_]\w*(, [a-z_]\w*)+: ", line)]
     assert grouped == []
+
+
+#: The pages that report a measurement: the studies, the results, the benchmarks.
+REPORT_PAGES = [*sorted((ROOT / "docs" / "studies").glob("*.md")), ROOT / "docs" / "results.md",
+                ROOT / "docs" / "benchmarks.md"]
+#: A report's sections, in this order; a "History" may follow them, and nothing else may.
+REPORT_SECTIONS = ("Question", "Protocol", "Result", "Who wins where", "Reproduce")
+DATE_OR_HASH = re.compile(r"\b20\d\d-\d\d-\d\d\b|\b(?=[0-9a-f]*[a-f])(?=[0-9a-f]*\d)[0-9a-f]{7,40}\b"
+                          r"(?![^`]*`)")
+
+
+def _report_parts(text: str) -> tuple[list[str], str, str]:
+    """A report page's top-level section titles, its text before the History and the
+    History itself (``""`` when it has none)."""
+    before, _, history = text.partition("\n## History")
+    titles = re.findall(r"^## (.+)$", before, flags=re.M)
+    return titles, before, history
+
+
+@pytest.mark.parametrize("page", REPORT_PAGES, ids=lambda p: p.name)
+def test_every_study_and_benchmark_page_reads_as_a_report(page):
+    """The question, the protocol, the result with a captioned figure, who wins where and a
+    Reproduce block, in that order; dates, hashes and superseded runs only in a collapsed
+    History at the page's end."""
+    titles, before, history = _report_parts(page.read_text())
+    assert tuple(titles) == REPORT_SECTIONS, titles
+    result = before[before.index("\n## Result"):before.index("\n## Who wins where")]
+    assert re.search(r"<figcaption>[^<]{20,}</figcaption>", result), "no captioned figure"
+    reproduce = before[before.index("\n## Reproduce"):]
+    assert "```bash" in reproduce
+    assert DATE_OR_HASH.findall(before) == []
+    if history:
+        assert history.split("\n", 1)[1].lstrip().startswith("<details")
+        assert "\n## " not in history.split("</details>")[-1]
+
+
+def test_a_page_with_a_date_outside_its_history_or_a_missing_section_is_no_report():
+    text = (ROOT / "docs" / "studies" / "honest-fit.md").read_text()
+    titles, before, _ = _report_parts(text.replace("## Protocol", "## Setup"))
+    assert tuple(titles) != REPORT_SECTIONS
+    _, before, _ = _report_parts(text.replace("## Result", "## Result\n\nRun on 2026-12-18."))
+    assert DATE_OR_HASH.findall(before) == ["2026-12-18"]
+    assert DATE_OR_HASH.findall("the seed 0003062 and `git show 87a1b0e`") == []
+    assert DATE_OR_HASH.findall("as committed at 6a77978") == ["6a77978"]

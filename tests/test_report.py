@@ -194,3 +194,22 @@ def test_the_wheels_long_description_is_the_readme_with_no_link_that_needs_the_c
 
     readme = tomllib.loads((README.parent / "pyproject.toml").read_text())["project"]["readme"]
     assert readme == LONG_DESCRIPTION.name
+
+
+def test_the_seed_figure_draws_each_phase_from_its_artifact(tmp_path):
+    """The benchmarks page's figure: one bar per measured side, its phases the medians the
+    artifacts hold (the seed benchmark's rounds, the cache's modes)."""
+    from statistics import median
+
+    from reports import speed_figure
+    from reports.artifacts import load
+
+    rows = dict(speed_figure.rows())
+    seed = load("benchmarks/seed.json")
+    after = rows["after"]
+    assert after["refits_s"] == median(p["refits_s"] for p in seed["after"]["phases"])
+    assert list(rows)[-1].startswith("cache warm")
+    for seconds in rows.values():
+        assert sum(seconds[p] for p in speed_figure.PHASES) <= seconds["whole_process_s"]
+    speed_figure.plot(str(tmp_path / "seed.png"))
+    assert (tmp_path / "seed.png").read_bytes()[:4] == b"\x89PNG"

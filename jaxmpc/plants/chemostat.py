@@ -184,7 +184,11 @@ def chemostat_spec(feed_input: bool = False, integrator: str = "tsit5", rtol: fl
                      initial_states=_scaled(CHEMOSTAT_INITIAL_STATES, parameters),
                      excitation_x0=x0, state_lo=box[0], state_hi=box[1],
                      references=references, reference_metric="value",
-                     windows=CHEMOSTAT_WINDOWS)
+                     windows=CHEMOSTAT_WINDOWS,
+                     output_labels=(("biomass X", "substrate S") if feed_input
+                                    else ("biomass X",)),
+                     input_labels=(("dilution rate D (1/time unit)", "feed concentration S_f")
+                                   if feed_input else ("dilution rate D (1/time unit)",)))
 
 
 def productivity_cost():

@@ -113,4 +113,8 @@ def cstr_spec(integrator: str = "kvaerno5", rtol: float = 1e-6, atol: float = 1e
         state_hi=CSTR_STATE_HI,
         references={"steady_opt": CSTR_Y_STEADY_OPT, "periodic_opt": CSTR_Y_PERIODIC_OPT},
         windows=CSTR_WINDOWS,
+        # The model is dimensionless: x2 a concentration, x3 a temperature that follows u.
+        output_labels=("product concentration y = x2 (-)",),
+        input_labels=("temperature input u (-)",),
+        time_unit="dimensionless",
     )

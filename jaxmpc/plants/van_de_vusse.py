@@ -108,4 +108,5 @@ def van_de_vusse_spec(integrator: str = "tsit5", rtol: float = 1e-7,
     return PlantSpec(van_de_vusse(integrator, rtol, atol), initial_states=VDV_INITIAL_STATES,
                      excitation_x0=VDV_EXCITATION_X0, state_lo=VDV_STATE_LO,
                      state_hi=VDV_STATE_HI, references={"steady_opt": VDV_Y_STEADY_OPT},
-                     windows=VDV_WINDOWS)
+                     windows=VDV_WINDOWS, output_labels=("product C_B (mol/L)",),
+                     input_labels=("dilution rate F/V (1/min)",), time_unit="min")
