@@ -27,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import INFINITE_OK, check_settings, interval, setting
+from jaxmpc._checks import INFINITE_OK, check_settings, described, interval, setting
 
 
 class Consistency(NamedTuple):
@@ -53,6 +53,12 @@ class TrustState(NamedTuple):
     radius: jax.Array  # () trust radius in box widths (1: the whole box)
 
 
+def _threshold(value, name, _):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) \
+            or np.isnan(value):
+        raise ValueError(f"{name} must be a number or inf; got {value!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class ConsistencySettings:
     """The consistency guard of an experiment (``[guard]``'s ``consistency_*`` keys).
@@ -65,16 +71,13 @@ class ConsistencySettings:
         consistency_smoothing: weight of the newest gap in the average.
     """
 
-    consistency_threshold: float = dataclasses.field(default=float("inf"),
-                                                     metadata=INFINITE_OK)
+    consistency_threshold: float = setting(float("inf"), described("a number or inf", _threshold),
+                                           INFINITE_OK)
     consistency_shrink: float = setting(0.5, interval(0, 1, "()"))
     consistency_min_radius: float = setting(0.05, interval(0, 1, "(]"))
     consistency_smoothing: float = setting(0.1, interval(0, 1, "(]"))
 
     def __post_init__(self):
-        if np.isnan(self.consistency_threshold):
-            raise ValueError(f"consistency_threshold must be a number or inf; got "
-                             f"{self.consistency_threshold!r}")
         check_settings(self)
 
     def consistency(self) -> Consistency:

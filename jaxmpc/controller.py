@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import as_box, non_negative_number, positive_int
+from jaxmpc._checks import NON_NEGATIVE, as_box, check_settings, positive_int, setting
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile
@@ -54,7 +54,7 @@ class ControllerSettings:
     features: MomentFeatures = MomentFeatures()
     profile: InputProfile | None = None
     search: Search = Search()
-    move_penalty: float = 0.0
+    move_penalty: float = setting(0.0, NON_NEGATIVE)
 
     def __post_init__(self):
         for name, cls in (("features", MomentFeatures), ("search", Search)):
@@ -67,7 +67,7 @@ class ControllerSettings:
         if self.profile.horizon != self.features.horizon:
             raise ValueError(f"profile.horizon ({self.profile.horizon}) must equal the "
                              f"features' horizon ({self.features.horizon})")
-        non_negative_number(self.move_penalty, "move_penalty")
+        check_settings(self)
 
     @property
     def horizon(self) -> int:

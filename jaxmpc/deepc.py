@@ -42,9 +42,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import non_negative_number, positive_int
+from jaxmpc._checks import (INFINITE_OK, NON_NEGATIVE, at_least, check_settings, described,
+                            positive_int, setting)
 from jaxmpc.costs import Cost
 from jaxmpc.parameterisation import InputProfile
+
+
+def _slack_weight(value, name, _):
+    if not (value > 0):
+        raise ValueError(f"{name} must be > 0 (inf: no slack); got {value!r}")
+
+
+def _cvxpy_solver(value, name, _):
+    solvers = cvxpy().installed_solvers()
+    if value not in solvers:
+        raise ValueError(f"{name} must be one of {solvers}; got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,29 +78,21 @@ class DeePCSettings:
             ``lambda_g > 0`` and a finite ``lambda_y``.
     """
 
-    t_ini: int = 10
-    n_columns: int = 2000
-    lambda_g: float = 1.0
-    lambda_y: float = 1e3
-    input_weight: float = 0.0
-    n_linearisations: int = 1
-    solver: str = "CLARABEL"
+    t_ini: int = setting(10, at_least(1))
+    n_columns: int = setting(2000, at_least(1))
+    lambda_g: float = setting(1.0, NON_NEGATIVE)
+    lambda_y: float = setting(1e3, described("> 0 (inf: no slack)", _slack_weight),
+                              INFINITE_OK)
+    input_weight: float = setting(0.0, NON_NEGATIVE)
+    n_linearisations: int = setting(1, at_least(1))
+    solver: str = setting("CLARABEL", described("a solver cvxpy has installed", _cvxpy_solver))
     condensed: bool = False
 
     def __post_init__(self):
-        positive_int(self.t_ini, "t_ini")
-        positive_int(self.n_columns, "n_columns")
-        non_negative_number(self.lambda_g, "lambda_g")
-        if not (self.lambda_y > 0):
-            raise ValueError(f"lambda_y must be > 0 (inf: no slack); got {self.lambda_y!r}")
-        non_negative_number(self.input_weight, "input_weight")
-        positive_int(self.n_linearisations, "n_linearisations")
+        check_settings(self)
         if self.condensed and not (self.lambda_g > 0 and np.isfinite(self.lambda_y)):
             raise ValueError(f"condensed needs lambda_g > 0 and a finite lambda_y; got "
                              f"lambda_g={self.lambda_g!r}, lambda_y={self.lambda_y!r}")
-        solvers = cvxpy().installed_solvers()
-        if self.solver not in solvers:
-            raise ValueError(f"solver must be one of {solvers}; got {self.solver!r}")
 
 
 def cvxpy():

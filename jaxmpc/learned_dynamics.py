@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import POSITIVE, at_least, check_settings, positive_int, setting
+from jaxmpc._checks import POSITIVE, at_least, check_settings, one_of, positive_int, setting
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.learning_set import LearningSet
 from jaxmpc.planner import PlannedController, ProfilePlanner, make_planner
@@ -55,7 +55,7 @@ class NarxSettings:
 
     y_lags: int = setting(4, at_least(1))
     u_lags: int = setting(4, at_least(1))
-    loss: str = "one_step"
+    loss: str = setting("one_step", one_of(LOSSES, "one of these"))
     rollout: int = setting(20, at_least(2))
     rollout_epochs: int = setting(20, at_least(1))
     rollout_learning_rate: float = setting(1e-3, POSITIVE)
@@ -64,8 +64,6 @@ class NarxSettings:
 
     def __post_init__(self):
         check_settings(self)
-        if self.loss not in LOSSES:
-            raise ValueError(f"loss must be one of {LOSSES}; got {self.loss!r}")
         if not isinstance(self.mlp, MLPTrainSettings):
             raise ValueError(f"mlp must be MLPTrainSettings; got {self.mlp!r}")
 

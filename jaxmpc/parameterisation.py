@@ -24,7 +24,7 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import positive_int
+from jaxmpc._checks import described, positive_int, setting
 
 
 def check_knots(knots, horizon: int) -> tuple[int, ...]:
@@ -115,7 +115,8 @@ class InputProfile:
 
     horizon: int = 100
     knots: tuple[int, ...] | None = None
-    kind: str = "linear"
+    kind: str = setting("linear", described("one of `PROFILE_KINDS`",
+                                             lambda value, _name, _: check_profile_kind(value)))
     aligned: bool = False
 
     def __post_init__(self):

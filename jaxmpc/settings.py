@@ -19,6 +19,7 @@ from jaxmpc._checks import (
     check_settings,
     described,
     interval,
+    one_of,
     positive_int,
     setting,
 )
@@ -264,7 +265,7 @@ class StudyConfig:
         described("0 <= start < end <= t_final", _study_windows))
     reference: str = ""
     collapse_fraction: float = setting(0.5, interval(0, 1, "[)"))
-    metric: str = "mean_y"
+    metric: str = setting("mean_y", one_of(("mean_y", "value"), "`mean_y` or `value`"))
     variants: dict = dataclasses.field(
         default_factory=lambda: {"as configured": {}},
         metadata={"constraint": described("at least one; keys outside ``[study]``", _variants)})
@@ -275,5 +276,3 @@ class StudyConfig:
         if not self.spec_states and not self.n_random_states:
             raise ValueError("spec_states = false and n_random_states = 0 leave no initial "
                              "states: set n_random_states > 0 or spec_states = true")
-        if self.metric not in ("mean_y", "value"):
-            raise ValueError(f"metric must be 'mean_y' or 'value'; got {self.metric!r}")

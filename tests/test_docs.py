@@ -24,6 +24,71 @@ def test_every_config_field_is_documented():
     assert "| `switch_margin` | number | `0.0` |" in text
 
 
+def _bad_values(default):
+    """Values a validated field of this default's type refuses: a negative or huge count, a
+    NaN or negative number, a name nobody registers."""
+    if isinstance(default, bool):
+        return []
+    if isinstance(default, int):
+        return [-1, 10**12]
+    if isinstance(default, float):
+        return [float("nan"), -1.0]
+    if isinstance(default, str):
+        return ["\0no such name"]
+    return []
+
+
+def undeclared_but_validated() -> list[str]:
+    """``section.key`` of every config field without a declared constraint that refuses a
+    bad value anyway (its constraint would then be missing from the reference)."""
+    from jaxmpc._checks import constraint_of
+
+    found = []
+    for table, cls in reference_docs._sections():
+        try:
+            base = cls()
+        except ValueError:  # a section without defaults (a plant family names its kind)
+            continue
+        for field in reference_docs._fields(cls):
+            if constraint_of(field) is not None:
+                continue
+            for value in _bad_values(getattr(base, field.name)):
+                try:
+                    dataclasses.replace(base, **{field.name: value})
+                except ValueError:
+                    found.append(f"{table}.{field.name}")
+                    break
+    return found
+
+
+def test_every_validated_field_shows_its_constraint():
+    """A field its dataclass validates declares that constraint, so the reference shows it
+    (before, every [controller.search] key and move_penalty showed "-")."""
+    assert undeclared_but_validated() == []
+    text = reference_docs.config_reference()
+    assert "| `n_starts` | integer | `1` | >= 1. |" in text
+    assert "| `initial_step` | number | `0.25` | in (0, 1]. |" in text
+
+
+def test_a_validated_field_without_its_constraint_is_found(monkeypatch):
+    @dataclasses.dataclass(frozen=True)
+    class Hidden:
+        """A section.
+
+        Attributes:
+            count: checked by hand.
+        """
+
+        count: int = 1
+
+        def __post_init__(self):
+            if self.count < 1:
+                raise ValueError(f"count must be >= 1; got {self.count}")
+
+    monkeypatch.setattr(reference_docs, "_sections", lambda: [("hidden", Hidden)])
+    assert undeclared_but_validated() == ["hidden.count"]
+
+
 def test_an_undocumented_field_fails(monkeypatch):
     from jaxmpc._checks import at_least, setting
 

@@ -18,7 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmpc._checks import non_negative_number, positive_int, positive_number
+from jaxmpc._checks import (NON_NEGATIVE, POSITIVE, SEED, at_least, check_settings, interval,
+                            non_negative_number, one_of, positive_int, setting)
 
 Objective = Callable[[jax.Array, Any], jax.Array]
 
@@ -128,28 +129,18 @@ class Search:
             widths).
     """
 
-    solver: str = "torczon"
-    n_starts: int = 1
-    n_iterations: int = 30
-    initial_step: float = 0.25
-    gradient_steps: int = 30
-    gradient_learning_rate: float = 0.02
-    switch_margin: float = 0.0
-    n_samples: int = 32
-    temperature: float = 0.1
+    solver: str = setting("torczon", one_of(SOLVERS, "a registered solver (`SOLVERS`)"))
+    n_starts: int = setting(1, at_least(1))
+    n_iterations: int = setting(30, SEED)
+    initial_step: float = setting(0.25, interval(0.0, 1.0, "(]"))
+    gradient_steps: int = setting(30, SEED)
+    gradient_learning_rate: float = setting(0.02, POSITIVE)
+    switch_margin: float = setting(0.0, NON_NEGATIVE)
+    n_samples: int = setting(32, at_least(1))
+    temperature: float = setting(0.1, POSITIVE)
 
     def __post_init__(self):
-        if self.solver not in SOLVERS:
-            raise ValueError(f"solver must be one of {sorted(SOLVERS)}; got {self.solver!r}")
-        positive_int(self.n_starts, "n_starts")
-        positive_int(self.n_iterations, "n_iterations", minimum=0)
-        if not 0.0 < self.initial_step <= 1.0:
-            raise ValueError(f"initial_step must be in (0, 1]; got {self.initial_step!r}")
-        positive_int(self.gradient_steps, "gradient_steps", minimum=0)
-        positive_number(self.gradient_learning_rate, "gradient_learning_rate")
-        non_negative_number(self.switch_margin, "switch_margin")
-        positive_int(self.n_samples, "n_samples")
-        positive_number(self.temperature, "temperature")
+        check_settings(self)
 
     @property
     def needs_gradient(self) -> bool:

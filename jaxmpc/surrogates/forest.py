@@ -21,7 +21,8 @@ from flax import struct
 from sklearn.cluster import KMeans
 from sklearn.ensemble import RandomForestRegressor
 
-from jaxmpc._checks import check_spread_weight, finite_array, positive_int
+from jaxmpc._checks import (NON_NEGATIVE, SEED, at_least, check_settings, check_spread_weight,
+                            finite_array, positive_int, setting)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 
 
@@ -275,18 +276,14 @@ class ForestSettings:
             [`forest_to_jax`][jaxmpc.surrogates.forest.forest_to_jax]).
     """
 
-    n_estimators: int = 100
-    max_leaf_nodes: int = 1200
-    n_clusters: int = 1
-    seed: int = 0
-    spread_weight: float = 0.0
+    n_estimators: int = setting(100, at_least(1))
+    max_leaf_nodes: int = setting(1200, at_least(2))
+    n_clusters: int = setting(1, at_least(1))
+    seed: int = setting(0, SEED)
+    spread_weight: float = setting(0.0, NON_NEGATIVE)
 
     def __post_init__(self):
-        positive_int(self.n_estimators, "n_estimators")
-        positive_int(self.max_leaf_nodes, "max_leaf_nodes", minimum=2)
-        positive_int(self.n_clusters, "n_clusters")
-        positive_int(self.seed, "seed", minimum=0)
-        check_spread_weight(self.spread_weight)
+        check_settings(self)
 
 
 def _fit(features, labels, settings: ForestSettings, progress: bool = False) -> Fitted:

@@ -159,6 +159,11 @@ def _widths(widths, name, _) -> None:
         positive_int(w, f"{name}[i]")
 
 
+def _dtype(value, name, _):
+    if value not in ("float32", "float64"):
+        raise ValueError(f"{name} must be float32 or float64; got {value!r}")
+
+
 @dataclasses.dataclass(frozen=True)
 class MLPTrainSettings:
     """Training settings of the MLP ensemble (``[surrogate.mlp]``, static).
@@ -197,7 +202,7 @@ class MLPTrainSettings:
     """
 
     widths: tuple[int, ...] = setting((64, 64), described("each >= 1", _widths))
-    activation: str = "swish"
+    activation: str = setting("swish", one_of(ACTIVATIONS, "one of `ACTIVATIONS`"))
     learning_rate: float = setting(3e-3, POSITIVE)
     batch_size: int = setting(256, at_least(1))
     max_epochs: int = setting(300, at_least(1))
@@ -207,7 +212,7 @@ class MLPTrainSettings:
     weight_decay: float = setting(1e-5, NON_NEGATIVE)
     n_members: int = setting(5, at_least(1))
     spread_weight: float = setting(0.0, NON_NEGATIVE)
-    dtype: str = "float32"
+    dtype: str = setting("float32", described("float32 or float64", _dtype))
     seed: int = setting(0, SEED)
     bootstrap: bool = False
     support_weight: float = setting(0.0, NON_NEGATIVE)
@@ -218,11 +223,6 @@ class MLPTrainSettings:
 
     def __post_init__(self):
         check_settings(self)
-        if self.dtype not in ("float32", "float64"):
-            raise ValueError(f"dtype must be float32 or float64; got {self.dtype!r}")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"activation must be one of {sorted(ACTIVATIONS)}; "
-                             f"got {self.activation!r}")
 
 
 class MLPFit(NamedTuple):
