@@ -216,14 +216,33 @@ def cores() -> int:
         os.cpu_count() or 1)
 
 
+#: The largest default wave on CPU devices. A wave this size already keeps a core's vector
+#: units busy (1,000 states of mlp_dof2 run as fast in waves of 125 as in waves of 500,
+#: benchmarks/waves.json), and a bounded wave lets a chunk chosen for memory still hold one
+#: wave per core, so that no core idles while the other computes.
+MAX_CPU_WAVE = 128
+
+
 def default_device_batch(n_scenarios: int, devices=None) -> int:
     """Scenarios per device per call when none is asked for: on CPU devices
-    ``ceil(B / cores)``, the same whatever the number of CPU devices the cores are split
-    into, so that a scenario's decisions do not depend on it; on accelerators
-    ``ceil(B / n_devices)``."""
+    ``min(ceil(B / cores), MAX_CPU_WAVE)``, the same whatever the number of CPU devices the
+    cores are split into and however the batch is chunked, so that a scenario's decisions
+    depend on neither; on accelerators ``ceil(B / n_devices)``."""
     devices = list(jax.devices() if devices is None else devices)
-    split = cores() if devices[0].platform == "cpu" else len(devices)
-    return max(1, -(-int(n_scenarios) // max(1, split)))
+    if devices[0].platform != "cpu":
+        return max(1, -(-int(n_scenarios) // len(devices)))
+    return max(1, min(-(-int(n_scenarios) // cores()), MAX_CPU_WAVE))
+
+
+def chunk_of_waves(chunk_size: int, n_scenarios: int, wave: int, n_devices: int) -> int:
+    """The scenarios one chunk of a batch holds: ``chunk_size`` (0: all of them) rounded up
+    to whole rounds of ``wave`` scenarios on each of ``n_devices`` devices, so that every
+    device computes in every chunk, and at most the whole batch in whole waves."""
+    whole = -(-int(n_scenarios) // wave) * wave
+    if not chunk_size:
+        return whole
+    per_round = wave * max(1, n_devices)
+    return min(-(-int(chunk_size) // per_round) * per_round, whole)
 
 
 class Placed(NamedTuple):

@@ -15,6 +15,7 @@ import numpy as np
 from jaxmpc.closed_loop import (
     ClosedLoopResult,
     batched_closed_loop,
+    chunk_of_waves,
     default_device_batch,
     run_in_chunks,
 )
@@ -91,8 +92,8 @@ def run_closed_loop(setup: Setup, controller, params, guard: Guard | None = None
                     scenario_config: ClosedLoopConfig | None = None):
     """Compile and run the batched closed loop over all scenarios, in waves of
     ``device_batch`` scenarios (default: [`default_device_batch`][jaxmpc.closed_loop.default_device_batch] of
-    all of them) dealt to the JAX devices, ``chunk_size`` (rounded up to whole waves) at a
-    time if set; returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
+    all of them) dealt to the JAX devices, ``chunk_size`` at a time if set (rounded up to
+    one wave per device: [`chunk_of_waves`][jaxmpc.closed_loop.chunk_of_waves]); returns ``(result, compile_s, run_s)`` with NumPy arrays. A scenario's
     numbers depend on the wave size only: not on the device count, nor on the chunks."""
     scenario_config = scenario_config or setup.config.closed_loop
     n_steps = int(round(scenario_config.t_final / setup.plant.tau))
@@ -110,8 +111,7 @@ def run_closed_loop(setup: Setup, controller, params, guard: Guard | None = None
     # The check and collection runs of [iterate] take [closed_loop]'s device_batch too.
     wave = (scenario_config.device_batch or setup.config.closed_loop.device_batch
             or default_device_batch(n))
-    waves_per_chunk = -(-(scenario_config.chunk_size or n) // wave)
-    chunk = min(waves_per_chunk * wave, -(-n // wave) * wave)
+    chunk = chunk_of_waves(scenario_config.chunk_size, n, wave, len(jax.local_devices()))
     start = time.perf_counter()
     compiled = _compiled_loop(setup, controller, params, n_steps, wave,
                               (x0s[:chunk], warmup[:chunk], keys[:chunk]), guard)

@@ -54,7 +54,9 @@ class ClosedLoopConfig:
         state_lo: the box's lower corner (empty: the plant spec's).
         state_hi: the box's upper corner (empty: the plant spec's).
         seeds: run every state once per seed (empty: ``seed`` alone).
-        chunk_size: run the scenarios this many at a time (memory); 0: all at once.
+        chunk_size: run the scenarios this many at a time (memory); 0: all at once. It is
+            rounded up to one wave per device, so that every core computes in every chunk
+            ([`jaxmpc.closed_loop.chunk_of_waves`][jaxmpc.closed_loop.chunk_of_waves]); the decisions do not depend on it.
         windows: the ``[start, end]`` time windows the report averages over (empty: the
             spec's, else the second half of the run).
         state_seed: seeds the random states alone (``None``: ``seed``), so that a study keeps
@@ -64,7 +66,7 @@ class ClosedLoopConfig:
             study`` before the process's first JAX computation (a library caller does it the
             same way). The decisions do not depend on it.
         device_batch: scenarios per wave, the shape each device computes at a time (0: the
-            scenarios split in one wave per CPU core,
+            scenarios split in one wave per CPU core, of at most 128 scenarios each,
             [`jaxmpc.closed_loop.default_device_batch`][jaxmpc.closed_loop.default_device_batch]). The decisions depend on it,
             not on ``cpu_devices`` or ``chunk_size``.
     """

@@ -1,5 +1,6 @@
 """Scale: sharding over devices, chunks, scenario grids / draws / seeds, parameter sweeps."""
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -12,7 +13,7 @@ import pytest
 
 from jaxmpc.config import config_from_dict
 from jaxmpc.experiment import run_sweep
-from jaxmpc.pipeline import build_scenarios, prepare
+from jaxmpc.pipeline import build_scenarios, prepare, run_closed_loop
 
 from test_experiment import TINY
 
@@ -170,3 +171,39 @@ def test_sweep_in_chunks_writes_per_scenario_metrics_and_a_table(tmp_path):
     with pytest.raises(ValueError, match="features.*horizon"):
         config_from_dict(dict(TINY, sweep={"parameter": "features.horizon",
                                            "values": [0]})).sweep_configs()
+
+
+def test_a_chunk_for_memory_holds_a_wave_per_device_and_the_default_wave_is_bounded(monkeypatch):
+    """A chunk smaller than one wave per device would leave a core idle (a chunk of 100 of
+    1,000 states was one wave of 500 on one device): it is rounded up to a whole round of
+    waves instead, and the default CPU wave is bounded so that such a round stays small."""
+    import importlib
+
+    from jaxmpc.closed_loop import MAX_CPU_WAVE, chunk_of_waves, default_device_batch
+
+    # The module (the package's name `closed_loop` is the function of the same name).
+    monkeypatch.setattr(importlib.import_module("jaxmpc.closed_loop"), "cores", lambda: 2)
+    cpu = jax.devices("cpu")[:1]
+    assert default_device_batch(1000, cpu) == MAX_CPU_WAVE == 128
+    assert default_device_batch(29, cpu) == 15  # small batches: one wave per core, as before
+    assert chunk_of_waves(100, 1000, 128, 2) == 256  # two waves, one on each core
+    assert chunk_of_waves(300, 1000, 128, 2) == 512
+    assert chunk_of_waves(0, 1000, 128, 2) == 1024  # all at once, in whole waves
+    assert chunk_of_waves(5000, 1000, 128, 2) == 1024
+    assert chunk_of_waves(1, 7, 2, 1) == 2
+
+
+def test_the_closed_loop_of_a_setup_decides_the_same_in_chunks_and_at_once():
+    """The decisions depend on the wave, never on the chunks (the chunk is rounded up to a
+    round of waves, and the wave comes from the whole batch)."""
+    cl = {"t_final": 2.5, "n_random_states": 5, "device_batch": 2}
+    setup = prepare(config_from_dict(dict(TINY, closed_loop=cl)))
+    from jaxmpc.pipeline import train
+    trained = train(setup.config)
+    runs = {chunk: run_closed_loop(trained.setup, trained.controller, trained.params,
+                                   scenario_config=dataclasses.replace(
+                                       setup.config.closed_loop, chunk_size=chunk))[0]
+            for chunk in (0, 1, 3)}
+    for chunk in (1, 3):
+        for name in ("u", "y", "predicted_cost"):
+            np.testing.assert_array_equal(getattr(runs[chunk], name), getattr(runs[0], name))
