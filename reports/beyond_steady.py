@@ -63,6 +63,9 @@ VAN_DE_VUSSE_STUDY = "docs/results/van_de_vusse_study.json"
 
 #: The shipped setting since the faster seed (Tsit5, 20-epoch refits, members side by side).
 FAST_SEED_STUDY = "docs/results/beyond_steady_fast_seed_study.json"
+#: The shipped setting on data seeds 22-29, never run before (issue 39's re-judging).
+REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
+DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
 
 
 def study_distribution(path=BEYOND_STEADY_STUDY) -> str:
@@ -110,10 +113,12 @@ def studies_pooled(*artifacts) -> str:
             + note(*artifacts))
 
 
-def targets_by_seed_set(settings: dict, seed_sets) -> str:
+def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
+                        max_samples: int = MAX_SAMPLES) -> str:
     """Each setting on each set of data seeds against every target of the issue: each seed's
     mean at or above :data:`TARGET`, no scenario below :data:`FLOOR` x the steady optimum,
-    none collapsed, at most :data:`MAX_SAMPLES` plant samples per seed.
+    none collapsed, at most :data:`MAX_SAMPLES` plant samples per seed (``floor`` and
+    ``max_samples`` change the last two: a later issue's stricter targets).
 
     ``settings``: ``{label: [(artifact, variant name), ...]}``, the studies that hold the
     setting's seeds (the same states and headline in all); ``seed_sets``: tuples of data
@@ -123,7 +128,7 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
     first = next(iter(studies.values()))
     headline, steady = comparable(list(studies.values()), "targets_by_seed_set")
     lines = [f"| setting | data seeds | mean y {window_label(headline)} per seed | seeds at or "
-             f"above {TARGET} | worst scenario (of {steady:g}) | scenarios below {FLOOR} x "
+             f"above {TARGET} | worst scenario (of {steady:g}) | scenarios below {floor:g} x "
              f"steady | collapsed | plant samples / seed | every target |",
              "|---" * 9 + "|"]
     for label, runs in settings.items():
@@ -142,11 +147,11 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
             chosen = [by_seed[seed] for seed in seeds]
             means = [run["mean"][headline] for run in chosen]
             scenarios = [x for run in chosen for x in run["per_state"]]
-            below = sum(x < FLOOR * steady for x in scenarios)
+            below = sum(x < floor * steady for x in scenarios)
             collapsed = sum(run["n_collapsed"] for run in chosen)
             samples = max(run["plant_samples"] for run in chosen)
             met = (all(m >= TARGET for m in means) and not below and not collapsed
-                   and samples <= MAX_SAMPLES)
+                   and samples <= max_samples)
             lines.append(
                 f"| {label} | {seeds[0]}–{seeds[-1]} | {', '.join(f'{m:.4f}' for m in means)} "
                 f"| {sum(m >= TARGET for m in means)} of {len(means)} | "
@@ -155,8 +160,8 @@ def targets_by_seed_set(settings: dict, seed_sets) -> str:
     artifacts = list(dict.fromkeys(path for runs in settings.values() for path, _ in runs))
     return ("\n".join(lines)
             + f"\n\n{first['n_states']} initial states per seed; every target: every seed at "
-              f"or above {TARGET}, no scenario below {FLOOR} x the steady optimum, none "
-              f"collapsed, at most {MAX_SAMPLES:,} plant samples per seed."
+              f"or above {TARGET}, no scenario below {floor:g} x the steady optimum, none "
+              f"collapsed, at most {max_samples:,} plant samples per seed."
             + note(*artifacts))
 
 
@@ -238,6 +243,14 @@ SECTIONS = {
     "time-blocks-distribution": lambda: study_distribution(TIME_BLOCKS_STUDY),
     "fast-seed-distribution": lambda: study_distribution(FAST_SEED_STUDY),
     "fast-seed-per-seed": lambda: study_per_seed(FAST_SEED_STUDY),
+    "rejudge-per-seed": lambda: study_per_seed(REJUDGE_STUDY),
+    # Issue 39's targets for the shipped setting: every seed >= 0.093, no scenario below the
+    # steady optimum itself, at most 98,000 plant samples.
+    "rejudge-targets": lambda: targets_by_seed_set(
+        {"as shipped": [(FAST_SEED_STUDY, "fast seed"), (DEPLOY_CONFIRM_STUDY, "as shipped"),
+                        (REJUDGE_STUDY, "as shipped")]},
+        [(9, 10, 11, 12, 13), (20, 21), (22, 23, 24, 25, 26, 27, 28, 29)],
+        floor=1.0, max_samples=98_000),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }

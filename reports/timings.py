@@ -235,6 +235,33 @@ def speed_compile_cache() -> str:
         f"change of a state's long-run mean between the modes is "
         f"{bench['largest_change_of_a_state']:.4f}. " + measured(bench, "benchmarks/compile_cache.json"))
 
+
+def speed_waves() -> str:
+    """1,000 closed loops all at once and in chunks of 100, before and after the bounded
+    CPU wave (``benchmarks/waves.json``)."""
+    bench = load("benchmarks/waves.json")
+    lines = ["| path | chunk_size | before: run (s), median (range) | after: run (s), median "
+             "(range) | speed-up (medians) | mean y [6, 10], before / after |",
+             "|---|---|---|---|---|---|"]
+    notes = []
+    for path, row in bench["paths"].items():
+        for chunk in (0, 100):
+            before, after = (row["run_s"][f"{side}, chunk {chunk}"] for side in ("before", "after"))
+            ratio = sorted(before)[len(before) // 2] / sorted(after)[len(after) // 2]
+            means = [row["mean_y_6_10"][f"{side}, chunk {chunk}"] for side in ("before", "after")]
+            lines.append(f"| {path} ({row['config']}) | {chunk or 'all at once'} | "
+                         f"{_median_range(before)} | {_median_range(after)} | {ratio:.2f}x | "
+                         f"{means[0]:.4f} / {means[1]:.4f} |")
+        notes.append(f"{path}: the after side's chunked decisions "
+                     f"{'equal' if row['after_chunked_equals_whole'] else 'differ from'} its "
+                     f"unchunked ones; the largest change of a state's mean y from before to "
+                     f"after is {row['largest_change_of_a_state']:.1e}")
+    return "\n".join(lines) + (
+        f"\n\n{bench['states']:,} initial states x 500 samples of one fitted controller per "
+        f"path, each case a fresh process, before and after alternated, {bench['rounds']} "
+        f"rounds (median, range); {'; '.join(notes)}. "
+        + measured(bench, "benchmarks/waves.json"))
+
 SECTIONS = {
     "speed-baseline": speed_baseline,
     "speed-profile": speed_profile,
@@ -246,7 +273,8 @@ SECTIONS = {
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
     "speed-compile-cache": speed_compile_cache,
+    "speed-waves": speed_waves,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
-        "baseline", "profile", "defaults", "seed", "compile_cache",
+        "baseline", "profile", "defaults", "seed", "compile_cache", "waves",
         "study_workers", "scale", "latency", "cli_startup", "results"))),
 }
