@@ -5,9 +5,9 @@
 
 from __future__ import annotations
 
-import os
 import sys
 
+from jaxmpc.atomic import save_figure
 from reports.artifacts import ROOT
 from reports.peers import PLANTS, metric_label, over_seeds, plant_runs
 
@@ -53,12 +53,8 @@ def plot(path: str = FIGURE) -> None:
         ax.set_title(f"{name}: mean over data seeds (range shaded)")
         ax.legend(fontsize=8)
     fig.tight_layout()
-    target = ROOT / path
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(f".{target.name}.partial.png")  # a failed write leaves no figure
-    fig.savefig(partial, dpi=110)
+    save_figure(fig, ROOT / path)  # atomically: a failed write leaves no figure
     plt.close(fig)
-    os.replace(partial, target)
 
 
 if __name__ == "__main__":

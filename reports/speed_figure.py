@@ -5,10 +5,10 @@
 
 from __future__ import annotations
 
-import os
 import sys
 from statistics import median
 
+from jaxmpc.atomic import save_figure
 from reports.artifacts import ROOT, load
 
 FIGURE = "docs/figures/seed_phases.png"
@@ -53,12 +53,8 @@ def plot(path: str = FIGURE) -> None:
     ax.set_title("One data seed of a study, by phase")
     ax.legend(fontsize=8, ncol=6, loc="upper center", bbox_to_anchor=(0.5, -0.2))
     fig.tight_layout()
-    target = ROOT / path
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(f".{target.name}.partial.png")  # a failed write leaves no figure
-    fig.savefig(partial, dpi=110)
+    save_figure(fig, ROOT / path)  # atomically: a failed write leaves no figure
     plt.close(fig)
-    os.replace(partial, target)
 
 
 if __name__ == "__main__":

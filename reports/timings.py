@@ -126,13 +126,22 @@ def speed_defaults() -> str:
         + measured(bench, "benchmarks/defaults.json"))
 
 
+#: A data seed's phases as its benchmarks record them, in the order they run.
+SEED_PHASES = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s",
+               "final_closed_loop_s", "whole_process_s"]
+
+
+def _phase_header(first: str, extra: tuple[str, ...] = ()) -> list[str]:
+    """A table of a seed's phases: ``first`` column, one per phase (seconds), ``extra``."""
+    columns = [first, *(n.removesuffix("_s").replace("_", " ") + " (s)" for n in SEED_PHASES),
+               *extra]
+    return ["| " + " | ".join(columns) + " |", "|---" * len(columns) + "|"]
+
+
 def speed_seed() -> str:
     bench = load("benchmarks/seed.json")
-    names = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s", "final_closed_loop_s",
-             "whole_process_s"]
-    lines = ["| side | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
-                                    for n in names) + " | seed's mean y [10, 30] |",
-             "|---" * (len(names) + 2) + "|"]
+    names = SEED_PHASES
+    lines = _phase_header("side", ("seed's mean y [10, 30]",))
     changes = ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())
     labels = {side: f"{side}: the code and `{bench['config']}` of "
                     f"`{bench.get(side + '_commit', 'unknown')[:8]}`"
@@ -220,10 +229,8 @@ def speed_cli_startup() -> str:
 def speed_compile_cache() -> str:
     """One data seed with the persistent compilation cache off, cold (empty) and warm."""
     bench = load("benchmarks/compile_cache.json")
-    names = ["excitation_s", "first_fit_s", "refits_s", "check_runs_s", "final_closed_loop_s",
-             "whole_process_s"]
-    lines = ["| cache | " + " | ".join(n.removesuffix("_s").replace("_", " ") + " (s)"
-                                     for n in names) + " |", "|---" * (len(names) + 1) + "|"]
+    names = SEED_PHASES
+    lines = _phase_header("cache")
     for mode in ("off", "cold", "warm"):
         phases = bench["phases"][mode]
         lines.append(f"| {mode} | " + " | ".join(
@@ -261,6 +268,7 @@ def speed_waves() -> str:
         f"path, each case a fresh process, before and after alternated, {bench['rounds']} "
         f"rounds (median, range); {'; '.join(notes)}. "
         + measured(bench, "benchmarks/waves.json"))
+
 
 SECTIONS = {
     "speed-baseline": speed_baseline,
