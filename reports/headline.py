@@ -8,7 +8,7 @@ from pathlib import Path
 from jaxmpc.diagnostics import window_label
 from reports import peers
 from reports.artifacts import ROOT, load
-from reports.beyond_steady import FAST_SEED_STUDY
+from reports.beyond_steady import FAST_SEED_STUDY, REJUDGE_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
 
 def family_headline() -> tuple[str, str, str]:
@@ -25,6 +25,21 @@ def family_headline() -> tuple[str, str, str]:
             f"worst run {min(choosing['worst_run'], held_out['worst_run']):.3f}, "
             f"{choosing['runs_below_0.95'] + held_out['runs_below_0.95']} runs below 0.95)",
             "docs/studies/plant-family.md")
+
+
+def held_out_headline(steady: float) -> tuple[str, str, str]:
+    """The shipped beyond-steady setting on the data seeds no run had used before it."""
+    study = load(REJUDGE_STUDY)
+    variant = next(iter(study["variants"].values()))
+    means = [s["mean"][study["headline"]] for s in variant["seeds"]]
+    seeds = [s["data_seed"] for s in variant["seeds"]]
+    return (f"The same setting on {len(seeds)} data seeds never run before ({seeds[0]}-"
+            f"{seeds[-1]}) x {study['n_states']} initial states",
+            f"{sum(means) / len(means):.4f} over the seeds (worst seed {min(means):.4f}; "
+            f"{sum(m >= TARGET for m in means)} of {len(means)} seeds at or above {TARGET}); "
+            f"worst scenario {variant['worst_scenario']:.4f} "
+            f"({variant['worst_scenario'] / steady:.2f} x steady); "
+            f"{variant['n_collapsed']} collapsed", "docs/studies/beyond-steady.md")
 
 
 def headline_table(pages: str = "docs/") -> str:
@@ -60,6 +75,7 @@ def headline_table(pages: str = "docs/") -> str:
          f"steady); {variant['n_collapsed']} collapsed; "
          f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
          f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
+        held_out_headline(steady),
         family_headline(),
         *(peers.headline(plant) for plant in peers.PLANTS
           if (ROOT / peers.PLANTS[plant][0]).exists()),
