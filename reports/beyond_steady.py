@@ -65,6 +65,8 @@ VAN_DE_VUSSE_STUDY = "docs/results/van_de_vusse_study.json"
 FAST_SEED_STUDY = "docs/results/beyond_steady_fast_seed_study.json"
 #: The shipped setting on data seeds 22-29, never run before (issue 39's re-judging).
 REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
+#: The shipped setting on its lineage's choosing seeds 14-19, not run with it before.
+REJUDGE_CHOOSING_STUDY = "docs/results/beyond_steady_rejudge_14_19_study.json"
 DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
 
 
@@ -247,9 +249,10 @@ SECTIONS = {
     # Issue 39's targets for the shipped setting: every seed >= 0.093, no scenario below the
     # steady optimum itself, at most 98,000 plant samples.
     "rejudge-targets": lambda: targets_by_seed_set(
-        {"as shipped": [(FAST_SEED_STUDY, "fast seed"), (DEPLOY_CONFIRM_STUDY, "as shipped"),
-                        (REJUDGE_STUDY, "as shipped")]},
-        [(9, 10, 11, 12, 13), (20, 21), (22, 23, 24, 25, 26, 27, 28, 29)],
+        {"as shipped": [(FAST_SEED_STUDY, "fast seed"), (REJUDGE_CHOOSING_STUDY, "as shipped"),
+                        (DEPLOY_CONFIRM_STUDY, "as shipped"), (REJUDGE_STUDY, "as shipped")]},
+        [(9, 10, 11, 12, 13), (14, 15, 16, 17, 18, 19), (20, 21),
+         (22, 23, 24, 25, 26, 27, 28, 29)],
         floor=1.0, max_samples=98_000),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
