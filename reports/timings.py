@@ -12,11 +12,16 @@ def _num(value: float) -> str:
     return f"{value:,.0f}" if abs(value) >= 100 else f"{value:.3g}"
 
 
+def _median(values) -> float:
+    """The median (of an even count, the mean of the two middle values)."""
+    values = sorted(values)
+    return values[len(values) // 2] if len(values) % 2 else 0.5 * (
+        values[len(values) // 2 - 1] + values[len(values) // 2])
+
+
 def _median_range(values, scale=1.0) -> str:
     values = sorted(v * scale for v in values)
-    mid = values[len(values) // 2] if len(values) % 2 else 0.5 * (
-        values[len(values) // 2 - 1] + values[len(values) // 2])
-    return f"{_num(mid)} ({_num(values[0])}–{_num(values[-1])})"
+    return f"{_num(_median(values))} ({_num(values[0])}–{_num(values[-1])})"
 
 
 def speed_baseline() -> str:
@@ -254,7 +259,7 @@ def speed_waves() -> str:
     for path, row in bench["paths"].items():
         for chunk in (0, 100):
             before, after = (row["run_s"][f"{side}, chunk {chunk}"] for side in ("before", "after"))
-            ratio = sorted(before)[len(before) // 2] / sorted(after)[len(after) // 2]
+            ratio = _median(before) / _median(after)  # the medians the table shows
             means = [row["mean_y_6_10"][f"{side}, chunk {chunk}"] for side in ("before", "after")]
             lines.append(f"| {path} ({row['config']}) | {chunk or 'all at once'} | "
                          f"{_median_range(before)} | {_median_range(after)} | {ratio:.2f}x | "
