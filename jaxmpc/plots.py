@@ -56,38 +56,53 @@ def plot_fit(true, predicted, metrics: dict, path: Path, title: str = "") -> Non
     plt.close(fig)
 
 
+def _scenario_panels(initial_states, cols: int):
+    """A figure of one panel per scenario, ``cols`` to a row (the unused ones hidden), each
+    titled by its initial state: ``(fig, axes)``, ``axes`` the scenarios' panels in order."""
+    n = len(initial_states)
+    rows = -(-n // cols)
+    fig, grid = plt.subplots(rows, cols, figsize=(13, 3.2 * rows), squeeze=False)
+    for ax in grid.flat[n:]:
+        ax.axis("off")
+    for ax, state in zip(grid.flat, initial_states):
+        ax.set_title(f"x0 = {tuple(round(v, 3) for v in state)}", fontsize=9)
+    return fig, list(grid.flat[:n])
+
+
+def _label_panel(ax, twin, i: int, n: int, cols: int, left: str, right: str, right_colour: str,
+                 time_label: str) -> None:
+    """Panel ``i`` of ``n`` in a grid of ``cols`` columns: the left axis named in the first
+    column, the right (``twin``) axis in the last column and on the last panel, time on the
+    bottom row, and one legend of both axes on the first panel."""
+    if i % cols == 0:
+        ax.set_ylabel(left, fontsize=8)
+    if i % cols == cols - 1 or i == n - 1:
+        twin.set_ylabel(right, fontsize=8, color=right_colour)
+    if i >= n - cols:
+        ax.set_xlabel(time_label, fontsize=8)
+    if i == 0:
+        lines = ax.get_legend_handles_labels()
+        extra = twin.get_legend_handles_labels()
+        ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, loc="upper right")
+
+
 def plot_closed_loop_grid(y, u, tau, initial_states, references: dict, path: Path, spec,
                           title: str = "") -> None:
     """One panel per scenario (3 columns): output 0 with the plant's named reference levels
     (none: no line), input 0 on a second axis, labelled by ``spec`` (a
     [`PlantSpec`][jaxmpc.plant.PlantSpec])."""
-    n = y.shape[0]
-    cols = 3
-    rows = -(-n // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(13, 3.2 * rows), squeeze=False)
+    n, cols = y.shape[0], 3
     t = np.arange(y.shape[1]) * tau
-    for i in range(rows * cols):
-        ax = axes[i // cols][i % cols]
-        if i >= n:
-            ax.axis("off")
-            continue
+    fig, axes = _scenario_panels(initial_states[:n], cols)
+    for i, ax in enumerate(axes):
         ax.plot(t, y[i, :, 0], lw=1.0, label=spec.output_label(0))
         for (name, value), style in zip(references.items(), ("--", ":", "-.", "-")):
             ax.axhline(value, color="k", ls=style, lw=0.8, label=f"{name} {value:.4g}")
-        ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
         twin = ax.twinx()
         twin.plot(t, u[i, :, 0], color="tab:orange", lw=0.6, alpha=0.7,
                   label=spec.input_label(0))
-        if i % cols == 0:
-            ax.set_ylabel(spec.output_label(0), fontsize=8)
-        if i % cols == cols - 1 or i == n - 1:
-            twin.set_ylabel(spec.input_label(0), fontsize=8, color="tab:orange")
-        if i >= n - cols:
-            ax.set_xlabel(spec.time_label, fontsize=8)
-        if i == 0:
-            lines = ax.get_legend_handles_labels()
-            extra = twin.get_legend_handles_labels()
-            ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, loc="upper right")
+        _label_panel(ax, twin, i, n, cols, spec.output_label(0), spec.input_label(0),
+                     "tab:orange", spec.time_label)
     fig.suptitle(title)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
@@ -100,17 +115,11 @@ def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path, s
     guarded steps marked and the guard's threshold dashed."""
     n = result.y.shape[0]
     cols = min(3, n)
-    rows = -(-n // cols)
     t = np.arange(result.y.shape[1]) * tau
-    fig, axes = plt.subplots(rows, cols, figsize=(13, 3.2 * rows), squeeze=False)
-    for i in range(rows * cols):
-        ax = axes[i // cols][i % cols]
-        if i >= n:
-            ax.axis("off")
-            continue
+    fig, axes = _scenario_panels(initial_states[:n], cols)
+    for i, ax in enumerate(axes):
         ax.plot(t, result.predicted_cost[i], lw=0.8, label="predicted horizon cost")
         ax.plot(t, result.realised_cost[i], lw=0.8, label="realised horizon cost")
-        ax.set_title(f"x0 = {tuple(round(v, 3) for v in initial_states[i])}", fontsize=9)
         drift = ax.twinx()
         drift.plot(t, result.drift[i], lw=0.6, color="tab:red", alpha=0.7, label="drift score")
         guarded = np.asarray(result.guarded[i], bool)
@@ -118,17 +127,8 @@ def plot_diagnostics(result, tau, initial_states, drift_threshold, path: Path, s
             drift.plot(t[guarded], result.drift[i][guarded], "k.", ms=2, label="guarded step")
         if np.isfinite(drift_threshold):
             drift.axhline(drift_threshold, color="k", ls="--", lw=0.7, label="drift threshold")
-        if i % cols == 0:
-            ax.set_ylabel("horizon cost", fontsize=8)
-        if i % cols == cols - 1 or i == n - 1:
-            drift.set_ylabel("drift score (ranges outside the data)", fontsize=8,
-                             color="tab:red")
-        if i >= n - cols:
-            ax.set_xlabel(spec.time_label, fontsize=8)
-        if i == 0:
-            lines = ax.get_legend_handles_labels()
-            extra = drift.get_legend_handles_labels()
-            ax.legend(lines[0] + extra[0], lines[1] + extra[1], fontsize=7, loc="upper right")
+        _label_panel(ax, drift, i, n, cols, "horizon cost",
+                     "drift score (ranges outside the data)", "tab:red", spec.time_label)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
     plt.close(fig)
