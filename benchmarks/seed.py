@@ -1,7 +1,10 @@
 """One data seed of the beyond-steady setting, profiled by phase, before and after: the
 excitation, the first fit, each round's refit and check runs, the final closed loop; each
 side a fresh process on its own checkout, alternated, with the study figures of the seed
-(its 29 states' long-run mean y over [10, 30]).
+(its 29 states' long-run mean y over [10, 30]) and its compiled programs (by name, with the
+persistent-cache hits). Each side has its own compilation cache, empty before its first
+round: round 0 is a cold seed, the later rounds warm ones, as every seed of a study after
+the first.
 
     python -m benchmarks.seed --before-src /tmp/old [--after-src .] [--seed 7] [--rounds 1]
         [--set KEY=VALUE ...] [--out benchmarks/seed.json]
@@ -23,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxmpc.compile_cache import ENVIRONMENT
 from jaxmpc.persistence import write_text_atomic
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,8 +34,20 @@ ROOT = Path(__file__).resolve().parent.parent
 #: Runs in the side's own checkout (one with jaxmpc.pipeline): one seed of the beyond-steady
 #: study through jaxmpc.run_experiment, its metrics (with the phases' clock) to argv[2].
 ONE_SEED = """
-import json, sys, time
+import collections, json, sys, time
 start = time.perf_counter()
+import jax.monitoring
+# The compiled-program counter: every backend compilation (a persistent-cache hit too) by
+# program name, and the hits.
+programs, cache_hits = collections.Counter(), [0]
+def on_duration(event, seconds, fun_name=None, **_):
+    if event == "/jax/core/compile/backend_compile_duration":
+        programs[fun_name] += 1
+def on_event(event, **_):
+    if event == "/jax/compilation_cache/cache_hits":
+        cache_hits[0] += 1
+jax.monitoring.register_event_duration_secs_listener(on_duration)
+jax.monitoring.register_event_listener(on_event)
 from jaxmpc.closed_loop import use_cpu_cores
 from jaxmpc.config import load_config
 from jaxmpc.study import seeded_config
@@ -50,6 +66,8 @@ metrics["clock"] = {"excitation_s": t["simulate_s"] + t["features_s"],
                     "check_runs_s": t["check_runs_s"] + t["collection_s"],
                     "final_closed_loop_s": t["compile_s"] + t["closed_loop_s"],
                     "whole_process_s": time.perf_counter() - start}
+metrics["programs"] = {"compiled": sum(programs.values()), "cache_hits": cache_hits[0],
+                       "by_name": dict(programs.most_common())}
 open(sys.argv[2], "w").write(json.dumps(metrics))
 """
 
@@ -108,11 +126,17 @@ def main(argv=None) -> dict:
     with tempfile.TemporaryDirectory() as work:
         for r in range(args.rounds):
             for side, (source, side_changes) in sides.items():
+                # Each side its own compilation cache, empty at its first round: round 0
+                # is the cold figure, the later rounds the warm one.
+                cache = {ENVIRONMENT: str(Path(work) / f"xla_cache_{side}")}
                 metrics = run_side(source, args.config, args.seed, side_changes, Path(work),
-                                   f"{side}_{r}")
+                                   f"{side}_{r}", cache)
                 runs[side].append(metrics)
                 print(side, r, metrics["clock"], figures(metrics)["mean"], flush=True)
-    result = {side: {"phases": [m["clock"] for m in rows], "figures": figures(rows[0])}
+    result = {side: {"phases": [m["clock"] for m in rows], "figures": figures(rows[0]),
+                     "programs": [m.get("programs") for m in rows],
+                     "cold_s": rows[0]["clock"]["whole_process_s"],
+                     "warm_s": [m["clock"]["whole_process_s"] for m in rows[1:]]}
               for side, rows in runs.items()}
     before, after = (np.asarray(result[s]["figures"]["per_state"]) for s in ("before", "after"))
     bench = {"date": time.strftime("%Y-%m-%d"),

@@ -15,6 +15,7 @@ The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` ([`regressor`][ja
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import NamedTuple
 
 import jax
@@ -211,6 +212,23 @@ class LearningSettings:
                                   self.split_seed, self.n_blocks)
 
 
+@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6, 7))
+def _window_rows(y, u, ks, cost, horizon, n_moments, smoothing, n_subwindows):
+    """The features and labels of the windows at decisions ``ks: (chunk,)`` of the record
+    ``y: (T, n_y)``, ``u: (T, n_u)``. The record is an argument, not a constant of the
+    program: every record of one length (the check runs of a study's rounds) shares one
+    compiled program, which the persistent cache also keeps across processes."""
+    def one(k):
+        y_past = jax.lax.dynamic_slice_in_dim(y, k - horizon + 1, horizon)
+        u_past = jax.lax.dynamic_slice_in_dim(u, k - horizon, horizon)
+        u_future = jax.lax.dynamic_slice_in_dim(u, k, horizon)
+        y_future = jax.lax.dynamic_slice_in_dim(y, k + 1, horizon)
+        return (regressor(y_past, u_past, u_future, n_moments, smoothing, n_subwindows),
+                cost(y_future, u_future))
+
+    return jax.vmap(one)(ks)
+
+
 def decision_indices(n_samples: int, horizon: int, stride: int = 1) -> np.ndarray:
     """The decisions ``k`` of a record of ``n_samples`` whose windows of ``horizon`` N
     (``k - N .. k + N``) fit in it, every ``stride`` samples: ``(n_rows,)``."""
@@ -255,27 +273,13 @@ def build_learning_set(
 
     decision_index = decision_indices(y.shape[0], horizon, stride)
     y_j, u_j = jnp.asarray(y), jnp.asarray(u)
-
-    @jax.jit
-    def window_rows(ks):
-        def one(k):
-            y_past = jax.lax.dynamic_slice_in_dim(y_j, k - horizon + 1, horizon)
-            u_past = jax.lax.dynamic_slice_in_dim(u_j, k - horizon, horizon)
-            u_future = jax.lax.dynamic_slice_in_dim(u_j, k, horizon)
-            y_future = jax.lax.dynamic_slice_in_dim(y_j, k + 1, horizon)
-            return (
-                regressor(y_past, u_past, u_future, n_moments, smoothing, n_subwindows),
-                cost(y_future, u_future),
-            )
-
-        return jax.vmap(one)(ks)
-
+    shape = (horizon, n_moments, smoothing, n_subwindows)
     features, labels = [], []
     for start in range(0, decision_index.size, chunk):
         ks = decision_index[start : start + chunk]
         # Pad the last chunk to a fixed size so window_rows compiles once.
         padded = np.pad(ks, (0, chunk - ks.size), mode="edge")
-        f, lab = window_rows(jnp.asarray(padded))
+        f, lab = _window_rows(y_j, u_j, jnp.asarray(padded), cost, *shape)
         features.append(np.asarray(f)[: ks.size])
         labels.append(np.asarray(lab)[: ks.size])
     features = np.concatenate(features)

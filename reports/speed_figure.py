@@ -19,10 +19,14 @@ PHASES = {"excitation_s": "excitation", "first_fit_s": "first fit", "refits_s": 
 
 def rows() -> list[tuple[str, dict]]:
     """Each measured side of a seed (label, median seconds per phase): the seed benchmark's
-    before and after, then the compilation cache's off, cold and warm runs."""
+    before and after, cold and warm, then the compilation cache's off, cold and warm runs
+    (an earlier measurement of its own)."""
     seed, cache = load("benchmarks/seed.json"), load("benchmarks/compile_cache.json")
-    sides = [(f"before ({seed['config']}, seed {seed['seed']})", seed["before"]["phases"]),
-             ("after", seed["after"]["phases"])]
+    # Round 0 of each side ran on an empty compilation cache (cold), the later ones warm.
+    sides = [(f"{side} ({seed['config']}, seed {seed['seed']}), {temperature}", runs)
+             for side in ("before", "after")
+             for temperature, runs in (("cold", seed[side]["phases"][:1]),
+                                       ("warm", seed[side]["phases"][1:]))]
     sides += [(f"cache {mode} (seed {cache['seed']})", cache["phases"][mode])
               for mode in ("off", "cold", "warm")]
     return [(label, {p: median(run[p] for run in runs) for p in [*PHASES, "whole_process_s"]})

@@ -146,7 +146,7 @@ def _phase_header(first: str, extra: tuple[str, ...] = ()) -> list[str]:
 def speed_seed() -> str:
     bench = load("benchmarks/seed.json")
     names = SEED_PHASES
-    lines = _phase_header("side", ("seed's mean y [10, 30]",))
+    lines = _phase_header("side", ("programs compiled (cache hits)", "seed's mean y [10, 30]"))
     changes = ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())
     labels = {side: f"{side}: the code and `{bench['config']}` of "
                     f"`{bench.get(side + '_commit', 'unknown')[:8]}`"
@@ -157,18 +157,34 @@ def speed_seed() -> str:
 
     def cell(phases, name):  # the median over the rounds, with the range when several
         values = [p[name] for p in phases]
-        return f"{values[0]:.0f}" if rounds == 1 else _median_range(values)
+        return f"{values[0]:.0f}" if len(values) == 1 else _median_range(values)
+
+    def programs(runs):
+        compiled = [r["compiled"] for r in runs]
+        hits = [r["cache_hits"] for r in runs]
+        return (f"{compiled[0]} ({hits[0]})" if len(set(compiled)) == 1 and len(set(hits)) == 1
+                else f"{_median_range(compiled)} ({_median_range(hits)})")
 
     for side in ("before", "after"):
-        lines.append(f"| {labels[side]} | "
-                     + " | ".join(cell(bench[side]["phases"], n) for n in names)
-                     + f" | {bench[side]['figures']['mean']:.4f} |")
+        # Round 0 ran on an empty compilation cache (cold), the later rounds on a warm one.
+        phases, counts = bench[side]["phases"], bench[side]["programs"]
+        for label, part in (("cold", slice(0, 1)), ("warm", slice(1, None))):
+            if phases[part]:
+                lines.append(f"| {labels[side]}, {label} | "
+                             + " | ".join(cell(phases[part], n) for n in names)
+                             + f" | {programs(counts[part])}"
+                             + f" | {bench[side]['figures']['mean']:.4f} |")
+    warm = {side: _median(bench[side]["warm_s"]) for side in ("before", "after")}
     return "\n".join(lines) + (
         f"\n\nOne data seed ({bench['seed']}) of `{bench['config']}`: 29 states x 30 time "
-        f"units, 7 guarded rounds; each side a fresh process, alternated, {rounds} round(s) "
-        f"(medians, ranges in brackets; the figures are the same in every round). "
-        f"{bench['speedup_median']:.2f}x faster; the largest change of a state's long-run "
-        f"mean y is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
+        f"units, 7 guarded rounds; each side a fresh process, alternated, {rounds} rounds: "
+        f"the first on an empty compilation cache of its own (cold), the later ones on the "
+        f"cache it left (warm, as every seed of a study after the first; medians, ranges in "
+        f"brackets; the figures are the same in every round). Warm, "
+        f"{warm['before'] / warm['after']:.2f}x faster ({warm['before']:.0f} s -> "
+        f"{warm['after']:.0f} s); cold, {bench['before']['cold_s']:.0f} s -> "
+        f"{bench['after']['cold_s']:.0f} s. The largest change of a state's long-run mean y "
+        f"is {bench['largest_change_of_a_state']:.4f}, the seed's mean moves by "
         f"{bench['change_of_the_seed_mean']:+.4f}. "
         + measured(bench, "benchmarks/seed.json"))
 

@@ -32,8 +32,9 @@ def test_jax_forest_equals_sklearn_on_every_test_row(rng, n_clusters):
         # forest, not against the library's cluster_of.
         routed = model.kmeans.predict(x[2000:])
         assert len(set(routed)) == n_clusters
-        direct = np.array([model.forests[c].predict(row[None])[0]
-                           for c, row in zip(routed, x[2000:])])
+        direct = np.empty(routed.size)
+        for c in range(n_clusters):  # each cluster's rows through its own forest, at once
+            direct[routed == c] = model.forests[c].predict(x[2000:][routed == c])
         np.testing.assert_allclose(predict_rows(params, x[2000:]), direct, rtol=1e-12)
 
 

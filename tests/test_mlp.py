@@ -194,6 +194,42 @@ def test_a_refit_continues_from_the_fitted_weights(fitted):
     assert r2 > 0.95
 
 
+def test_one_compiled_epoch_program_serves_a_fit_and_refits_on_growing_rows(fitted):
+    # A data seed's first fit and its rounds' refits, on learning sets that grow each round
+    # (rows 1,100 -> 1,900 of training, 1,300 -> 2,200 in all): one compiled epoch program,
+    # counted by the program's compiled-program counter.
+    from jaxmpc.surrogates.mlp import _member_epoch
+
+    x, y, _ = fitted
+    budget = dataclasses.replace(SETTINGS, max_epochs=2, refit_epochs=2)
+    _member_epoch.clear_cache()
+    fit = fit_mlp(x[:1300], y[:1300], budget, progress=False)
+    for n_rows in (1600, 1900, 2200):
+        fit = refit_mlp(fit.params, x[:n_rows], y[:n_rows], budget, progress=False)
+    assert _member_epoch._cache_size() == 1
+    # A validation-free fit on every row (a deployed fit) is a program of its own, once.
+    fit_mlp(x[:2500], y[:2500], dataclasses.replace(budget, validation="none"), progress=False)
+    fit_mlp(x[:2700], y[:2700], dataclasses.replace(budget, validation="none"), progress=False)
+    assert _member_epoch._cache_size() == 2
+
+
+@pytest.mark.parametrize("bootstrap", [False, True])
+def test_padding_the_rows_does_not_change_a_fit(fitted, monkeypatch, bootstrap):
+    # Padded rows are not rows: padded twice as far, every batch and so every weight is the
+    # same, and the validation losses agree to rounding.
+    import jaxmpc.surrogates.mlp as mlp
+
+    x, y, _ = fitted
+    budget = dataclasses.replace(SETTINGS, max_epochs=4, bootstrap=bootstrap)
+    near = fit_mlp(x[:1500], y[:1500], budget, progress=False)
+    # 1,275 training and 225 validation rows: padded to 2,048 and 1,024, then to 4,096.
+    monkeypatch.setattr(mlp, "padded_rows", lambda n_rows: 4096)
+    far = fit_mlp(x[:1500], y[:1500], budget, progress=False)
+    for a, b in zip(jax.tree_util.tree_leaves(near.params), jax.tree_util.tree_leaves(far.params)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(near.history, far.history, rtol=1e-6)
+
+
 def test_a_refit_needs_parameters_its_settings_can_continue(fitted):
     x, y, fit = fitted
     with pytest.raises(ValueError, match="widths"):
@@ -248,8 +284,8 @@ for n_members in (2, 3):  # one member per device, and members that do not divid
             jax.tree_util.tree_leaves(fits[1].params.weights),
             jax.tree_util.tree_leaves(fits[2].params.weights))),
         "history": {n: fit.history for n, fit in fits.items()},
-        "predictions": {n: [float(mlp_predict(fit.params, row)) for row in x[2000:2050]]
-                        for n, fit in fits.items()}}
+        "predictions": {n: jax.jit(jax.vmap(lambda row, p=fit.params: mlp_predict(p, row)))(
+                            x[2000:2050]).tolist() for n, fit in fits.items()}}
 print(json.dumps(out))
 """
 

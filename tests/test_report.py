@@ -206,8 +206,10 @@ def test_the_seed_figure_draws_each_phase_from_its_artifact(tmp_path):
 
     rows = dict(speed_figure.rows())
     seed = load("benchmarks/seed.json")
-    after = rows["after"]
-    assert after["refits_s"] == median(p["refits_s"] for p in seed["after"]["phases"])
+    warm = rows[f"after ({seed['config']}, seed {seed['seed']}), warm"]
+    assert warm["refits_s"] == median(p["refits_s"] for p in seed["after"]["phases"][1:])
+    cold = rows[f"after ({seed['config']}, seed {seed['seed']}), cold"]
+    assert cold["whole_process_s"] == seed["after"]["cold_s"]
     assert list(rows)[-1].startswith("cache warm")
     for seconds in rows.values():
         assert sum(seconds[p] for p in speed_figure.PHASES) <= seconds["whole_process_s"]

@@ -18,6 +18,7 @@ from profiles whose cost is only optimistically guessed (the same role as the fo
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import NamedTuple
 
@@ -256,6 +257,90 @@ def member_devices(n_members: int, devices=None) -> tuple:
     return tuple(devices[m % len(devices)] for m in range(n_members))
 
 
+def padded_rows(n_rows: int) -> int:
+    """The rows an epoch program is compiled for: ``n_rows`` rounded up to a power of two
+    (at least 1,024). A data seed's refits train on learning sets that grow every round;
+    padded to these sizes they share one compiled epoch program (the rows past ``n_rows`` are
+    never drawn into a batch nor scored), where each size of its own compiled one anew."""
+    return max(1024, 1 << max(0, int(n_rows) - 1).bit_length())
+
+
+def _warmup_cosine(count, peak, warmup_steps, decay_steps, end_value):
+    """optax's ``warmup_cosine_decay_schedule(0, peak, warmup_steps, decay_steps,
+    end_value)`` with traced step counts, so one compiled epoch program serves every number
+    of rows (optax's own checks its arguments in Python)."""
+    count = count.astype(peak.dtype)
+    warmup = peak * jnp.clip(count, 0, warmup_steps) / warmup_steps
+    since = jnp.clip(count - warmup_steps, 0, decay_steps - warmup_steps)
+    alpha = end_value / peak
+    cosine = 0.5 * (1 + jnp.cos(jnp.pi * since / (decay_steps - warmup_steps)))
+    return jnp.where(count < warmup_steps, warmup, peak * ((1 - alpha) * cosine + alpha))
+
+
+def _optimiser(hyper):
+    """AdamW on the warm-up + cosine schedule of ``hyper = (peak, warmup_steps,
+    decay_steps, end_value, weight_decay)``; its state has the same structure whatever
+    ``hyper`` holds, so the state built outside the program is the one updated inside."""
+    peak, warmup_steps, decay_steps, end_value, weight_decay = hyper
+    return optax.adamw(lambda count: _warmup_cosine(count, peak, warmup_steps, decay_steps,
+                                                    end_value), weight_decay=weight_decay)
+
+
+@functools.partial(jax.jit, static_argnames=("widths", "activation", "batch_size",
+                                             "validates"))
+def _member_epoch(w, opt_state, best_w, best_val, key, rows, n_train, rows_data, n_val,
+                  hyper, *, widths, activation, batch_size, validates):
+    """One member's epoch on ``n_train`` of the padded training rows: a random order of them,
+    ``n_train // batch_size`` minibatch steps, then the validation loss on the first
+    ``n_val`` padded validation rows (each member keeps its best-validation weights).
+
+    Every member of every fit of a data seed runs this one program on its own device, so its
+    numbers do not depend on how many devices there are or how many members share one (a
+    loop or vmap over the members would compile differently for each count), nor on the
+    padding: padded rows are never drawn, and a padded validation row weighs 0. The data, the
+    row counts and the schedule are arguments, not constants of the program."""
+    network = _Network(widths, activation)
+    optimiser = _optimiser(hyper)
+    x_train, y_train, x_val, y_val = rows_data
+
+    def loss_fn(w, x, y):
+        return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
+
+    # A uniform order of the first n_train positions, the padding after them. Position i's
+    # random draw depends on the key and i only, so the order of the real rows, and with it
+    # every batch, is the same however far the rows are padded.
+    positions = jnp.arange(rows.shape[0])
+    draws = jax.vmap(lambda i: jax.random.bits(jax.random.fold_in(key, i), (), jnp.uint32))(
+        positions)
+    order = jnp.lexsort((draws, positions >= n_train))
+    n_steps = n_train // batch_size
+
+    def step(i, carry):
+        w, opt_state, loss_sum = carry
+        idx = rows[jax.lax.dynamic_slice_in_dim(order, i * batch_size, batch_size)]
+        loss, grads = jax.value_and_grad(loss_fn)(w, x_train[idx], y_train[idx])
+        updates, opt_state = optimiser.update(grads, opt_state, w)
+        return optax.apply_updates(w, updates), opt_state, loss_sum + loss
+
+    w, opt_state, loss_sum = jax.lax.fori_loop(0, n_steps, step,
+                                               (w, opt_state, jnp.zeros((), x_train.dtype)))
+    train_loss = loss_sum / n_steps
+    if validates:
+        scored = jnp.arange(x_val.shape[0]) < n_val
+        error = jnp.where(scored, network.apply({"params": w}, x_val) - y_val, 0.0)
+        val_loss = jnp.sum(error ** 2) / n_val
+        better = val_loss < best_val  # each member keeps its best-validation weights
+    else:  # no validation rows: the last weights are kept
+        val_loss, better = train_loss, jnp.asarray(True)
+    best_w = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), w, best_w)
+    return w, opt_state, best_w, jnp.minimum(best_val, val_loss), train_loss, val_loss
+
+
+def _padded(array, n_rows: int):
+    """``array`` with zero rows appended up to ``n_rows``."""
+    return jnp.pad(array, [(0, n_rows - array.shape[0])] + [(0, 0)] * (array.ndim - 1))
+
+
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
             progress: bool = True, init: MLPParams | None = None, devices=None,
             decision_index=None, gap: int = 0) -> MLPFit:
@@ -331,46 +416,27 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
     devices_of = member_devices(s.n_members, devices)
     steps_per_epoch = x_train.shape[0] // s.batch_size
-    schedule = optax.warmup_cosine_decay_schedule(
-        0.0, s.learning_rate, warmup_steps=steps_per_epoch,
-        decay_steps=steps_per_epoch * s.max_epochs, end_value=s.learning_rate * 1e-2)
-    optimiser = optax.adamw(schedule, weight_decay=s.weight_decay)
+    hyper = tuple(jnp.asarray(v, dtype) for v in (
+        s.learning_rate, steps_per_epoch, steps_per_epoch * s.max_epochs,
+        s.learning_rate * 1e-2, s.weight_decay))
+    optimiser = _optimiser(hyper)
 
-    def loss_fn(w, x, y):
-        return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
-
-    # Each member's training rows: all of them, or (bootstrap) its own resample of them.
-    n_train = x_train.shape[0]
+    # Each member's training rows: all of them, or (bootstrap) its own resample of them;
+    # padded, with the rows and the validation rows, to the sizes of one compiled program.
+    n_train, n_val = x_train.shape[0], x_val.shape[0]
+    n_train_padded, n_val_padded = padded_rows(n_train), padded_rows(n_val)
     member_rows = (rng.integers(0, n_train, size=(s.n_members, n_train)) if s.bootstrap
                    else np.broadcast_to(np.arange(n_train), (s.n_members, n_train)))
-
-    @jax.jit
-    def member_epoch(w, opt_state, best_w, best_val, key, rows, rows_data):
-        # One member's epoch. Every member runs this same program on its own device, so its
-        # numbers do not depend on how many devices there are or how many members share one
-        # (a loop or vmap over the members would compile differently for each count). The
-        # data are passed in, not baked into the program.
-        x_train, y_train, x_val, y_val = rows_data
-        perm = jax.random.permutation(key, n_train)[: steps_per_epoch * s.batch_size]
-        batches = rows[perm].reshape(steps_per_epoch, s.batch_size)
-
-        def step(carry, idx):
-            w, opt_state = carry
-            loss, grads = jax.value_and_grad(loss_fn)(w, x_train[idx], y_train[idx])
-            updates, opt_state = optimiser.update(grads, opt_state, w)
-            return (optax.apply_updates(w, updates), opt_state), loss
-
-        (w, opt_state), losses = jax.lax.scan(step, (w, opt_state), batches)
-        if validates:
-            val_loss = loss_fn(w, x_val, y_val)
-            better = val_loss < best_val  # each member keeps its best-validation weights
-        else:  # no validation rows: the last weights are kept
-            val_loss, better = jnp.mean(losses), jnp.asarray(True)
-        best_w = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), w, best_w)
-        return w, opt_state, best_w, jnp.minimum(best_val, val_loss), jnp.mean(losses), val_loss
+    member_rows = np.pad(member_rows, [(0, 0), (0, n_train_padded - n_train)])
+    rows_data = (_padded(x_train, n_train_padded), _padded(y_train, n_train_padded),
+                 _padded(x_val, n_val_padded), _padded(y_val, n_val_padded))
+    program = functools.partial(_member_epoch, widths=tuple(s.widths),
+                                activation=s.activation, batch_size=s.batch_size,
+                                validates=validates)
+    counts = (np.int32(n_train), np.asarray(max(n_val, 1), dtype))
 
     # Each member's state lives on its device; the data once on every device used.
-    data_on = {d: jax.device_put((x_train, y_train, x_val, y_val), d) for d in set(devices_of)}
+    data_on = {d: jax.device_put(rows_data, d) for d in set(devices_of)}
 
     def member_state(m, device):
         w = jax.device_put(jax.tree_util.tree_map(lambda a: a[m], weights), device)
@@ -379,6 +445,7 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                             jax.device_put(jnp.asarray(member_rows[m], jnp.int32), device))
 
     states = [member_state(m, d) for m, d in enumerate(devices_of)]
+    hyper_on = {d: jax.device_put(hyper, d) for d in set(devices_of)}
 
     start = time.perf_counter()
     key = jax.random.PRNGKey(s.seed + 1)
@@ -392,9 +459,10 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         losses = []
         for m, d in enumerate(devices_of):  # dispatched without waiting: side by side
             state = states[m]
-            *trained, train_loss, val_loss = member_epoch(
+            *trained, train_loss, val_loss = program(
                 state.weights, state.opt_state, state.best_weights, state.best_val,
-                jax.device_put(member_keys[m], d), state.rows, data_on[d])
+                jax.device_put(member_keys[m], d), state.rows, counts[0], data_on[d],
+                counts[1], hyper_on[d])
             states[m] = _MemberState(*trained, state.rows)
             losses.append((train_loss, val_loss))
         train_loss = np.array([float(t) for t, _ in losses])
