@@ -189,6 +189,28 @@ def speed_seed() -> str:
         + measured(bench, "benchmarks/seed.json"))
 
 
+def speed_epoch() -> str:
+    bench = load("benchmarks/epoch.json")
+    lines = ["| side | one epoch (s), median [range] | GFLOP/s per device | final validation "
+             "loss |", "|---|---|---|---|"]
+    for side in ("before", "after"):
+        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
+                     f"{_median_range(bench['seconds_per_epoch'][side])} | "
+                     f"{bench['gflops_per_s_per_device'][side]:.1f} | "
+                     f"{bench['final_validation_loss'][side]:.3g} |")
+    settings = bench["settings"]
+    return "\n".join(lines) + (
+        f"\n\nOne fit of {settings['n_members']} members of "
+        f"{' x '.join(map(str, settings['widths']))} on {bench['training_rows']:,} training rows "
+        f"({bench['steps_per_epoch']} steps of {settings['batch_size']} rows an epoch) on "
+        f"{bench['devices']} CPU device(s), {bench['epochs']} epochs a fit after one fit that "
+        f"compiles; each side a fresh process, alternated. The arithmetic counts the layers' "
+        f"multiply-adds of the forward and backward passes "
+        f"({bench['flops_per_epoch'] / 1e9:.1f} GFLOP an epoch); "
+        f"{bench['median_s_per_epoch']['before'] / bench['median_s_per_epoch']['after']:.2f}x "
+        f"faster an epoch. " + measured(bench, "benchmarks/epoch.json"))
+
+
 def speed_study_workers() -> str:
     bench = load("benchmarks/study_workers.json")
     lines = ["| workers | study wall time (s) | per run (s) |", "|---|---|---|"]
@@ -298,12 +320,13 @@ SECTIONS = {
     "speed-latency": speed_latency,
     "speed-defaults": speed_defaults,
     "speed-seed": speed_seed,
+    "speed-epoch": speed_epoch,
     "speed-study-workers": speed_study_workers,
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
     "speed-compile-cache": speed_compile_cache,
     "speed-waves": speed_waves,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
-        "baseline", "profile", "defaults", "seed", "compile_cache", "waves",
+        "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
         "study_workers", "scale", "latency", "cli_startup", "results"))),
 }

@@ -196,7 +196,7 @@ def test_a_refit_continues_from_the_fitted_weights(fitted):
 
 def test_one_compiled_epoch_program_serves_a_fit_and_refits_on_growing_rows(fitted):
     # A data seed's first fit and its rounds' refits, on learning sets that grow each round
-    # (rows 1,100 -> 1,900 of training, 1,300 -> 2,200 in all): one compiled epoch program,
+    # (1,300 -> 2,200 rows, 1,105 -> 1,870 of them training): one compiled epoch program,
     # counted by the program's compiled-program counter.
     from jaxmpc.surrogates.mlp import _member_epoch
 
@@ -206,11 +206,9 @@ def test_one_compiled_epoch_program_serves_a_fit_and_refits_on_growing_rows(fitt
     fit = fit_mlp(x[:1300], y[:1300], budget, progress=False)
     for n_rows in (1600, 1900, 2200):
         fit = refit_mlp(fit.params, x[:n_rows], y[:n_rows], budget, progress=False)
-    assert _member_epoch._cache_size() == 1
-    # A validation-free fit on every row (a deployed fit) is a program of its own, once.
+    # A fit on every row without validation rows (a deployed fit) runs the same program.
     fit_mlp(x[:2500], y[:2500], dataclasses.replace(budget, validation="none"), progress=False)
-    fit_mlp(x[:2700], y[:2700], dataclasses.replace(budget, validation="none"), progress=False)
-    assert _member_epoch._cache_size() == 2
+    assert _member_epoch._cache_size() == 1
 
 
 @pytest.mark.parametrize("bootstrap", [False, True])
@@ -222,8 +220,8 @@ def test_padding_the_rows_does_not_change_a_fit(fitted, monkeypatch, bootstrap):
     x, y, _ = fitted
     budget = dataclasses.replace(SETTINGS, max_epochs=4, bootstrap=bootstrap)
     near = fit_mlp(x[:1500], y[:1500], budget, progress=False)
-    # 1,275 training and 225 validation rows: padded to 2,048 and 1,024, then to 4,096.
-    monkeypatch.setattr(mlp, "padded_rows", lambda n_rows: 4096)
+    # 1,275 training and 225 validation rows: padded to 4,096 and 1,024, then to 16,384.
+    monkeypatch.setattr(mlp, "padded_rows", lambda n_rows: 16384)
     far = fit_mlp(x[:1500], y[:1500], budget, progress=False)
     for a, b in zip(jax.tree_util.tree_leaves(near.params), jax.tree_util.tree_leaves(far.params)):
         np.testing.assert_array_equal(a, b)

@@ -27,9 +27,10 @@ from helpers import flat_settings
 
 def reference_solve(x0, u, tau, vector_field=cstr_vector_field):
     """High-accuracy scipy Radau solve, sample by sample (zero-order hold)."""
+    field = jax.jit(vector_field)  # one compiled call per evaluation, not one per op
     xs = [np.asarray(x0, float)]
     for u_k in u:
-        sol = solve_ivp(lambda t, x: np.asarray(vector_field(x, u_k)), (0, tau), xs[-1],
+        sol = solve_ivp(lambda t, x: np.asarray(field(x, u_k)), (0, tau), xs[-1],
                         method="Radau", rtol=1e-11, atol=1e-13)
         xs.append(sol.y[:, -1])
     return np.stack(xs)
@@ -43,6 +44,18 @@ def numpy_cstr(x, u):
     return np.array([1.0 - r1 - r2 - x[0], r1 - x[1], u - x[2]])
 
 
+def numpy_cstr_jacobian(x):
+    """The Jacobian of [`numpy_cstr`] in ``x`` (it does not depend on ``u``), so that Radau
+    does not estimate it by finite differences."""
+    e1, e2 = np.exp(-1.0 / x[2]), np.exp(-0.55 / x[2])
+    r1, r2 = 1e4 * x[0] ** 2 * e1, 400.0 * x[0] * e2
+    dr1 = np.array([2e4 * x[0] * e1, 0.0, r1 / x[2] ** 2])
+    dr2 = np.array([400.0 * e2, 0.0, 0.55 * r2 / x[2] ** 2])
+    return np.array([-dr1 - dr2 - np.array([1.0, 0.0, 0.0]),
+                     dr1 - np.array([0.0, 1.0, 0.0]),
+                     [0.0, 0.0, -1.0]])
+
+
 def radau_segments(x0, u, tau):
     """scipy Radau (rtol 1e-11) over each constant segment of ``u: (T, 1)``, sampled every
     ``tau``: states ``(T + 1, 3)``."""
@@ -52,7 +65,8 @@ def radau_segments(x0, u, tau):
     for a, b in zip(starts, np.r_[starts[1:], len(u)]):
         t_eval = tau * np.arange(1, b - a + 1)
         sol = solve_ivp(lambda t, x, v=u[a]: numpy_cstr(x, v), (0.0, t_eval[-1]), xs[-1],
-                        method="Radau", rtol=1e-11, atol=1e-13, t_eval=t_eval)
+                        method="Radau", rtol=1e-11, atol=1e-13, t_eval=t_eval,
+                        jac=lambda t, x: numpy_cstr_jacobian(x))
         xs.extend(sol.y.T)
     return np.stack(xs)
 

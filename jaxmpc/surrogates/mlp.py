@@ -257,12 +257,21 @@ def member_devices(n_members: int, devices=None) -> tuple:
     return tuple(devices[m % len(devices)] for m in range(n_members))
 
 
+#: Validation rows are scored in chunks of this many, as many chunks as hold rows: padding
+#: costs no arithmetic.
+VALIDATION_CHUNK = 1024
+
+
 def padded_rows(n_rows: int) -> int:
-    """The rows an epoch program is compiled for: ``n_rows`` rounded up to a power of two
-    (at least 1,024). A data seed's refits train on learning sets that grow every round;
-    padded to these sizes they share one compiled epoch program (the rows past ``n_rows`` are
-    never drawn into a batch nor scored), where each size of its own compiled one anew."""
-    return max(1024, 1 << max(0, int(n_rows) - 1).bit_length())
+    """The rows an epoch program is compiled for: ``n_rows`` rounded up to a power of four
+    (at least [`VALIDATION_CHUNK`][jaxmpc.surrogates.mlp.VALIDATION_CHUNK]). A data seed's refits train on learning sets that
+    grow every round; padded to these sizes they share one compiled epoch program (the rows
+    past ``n_rows`` are never drawn into a batch nor scored, so padding costs memory, not
+    arithmetic), where each size compiled one of its own."""
+    size = VALIDATION_CHUNK
+    while size < n_rows:
+        size *= 4
+    return size
 
 
 def _warmup_cosine(count, peak, warmup_steps, decay_steps, end_value):
@@ -286,34 +295,25 @@ def _optimiser(hyper):
                                                     end_value), weight_decay=weight_decay)
 
 
-@functools.partial(jax.jit, static_argnames=("widths", "activation", "batch_size",
-                                             "validates"))
-def _member_epoch(w, opt_state, best_w, best_val, key, rows, n_train, rows_data, n_val,
-                  hyper, *, widths, activation, batch_size, validates):
-    """One member's epoch on ``n_train`` of the padded training rows: a random order of them,
-    ``n_train // batch_size`` minibatch steps, then the validation loss on the first
-    ``n_val`` padded validation rows (each member keeps its best-validation weights).
+@functools.partial(jax.jit, static_argnames=("widths", "activation", "batch_size"))
+def _member_epoch(w, opt_state, best_w, best_val, order, rows, n_train, rows_data, n_val,
+                  hyper, *, widths, activation, batch_size):
+    """One member's epoch: ``n_train // batch_size`` minibatch steps through the training
+    rows in the random ``order`` (its first ``n_train`` positions), then the validation loss
+    on the first ``n_val`` validation rows (each member keeps its best-validation weights;
+    ``n_val = 0``: no validation, the last weights are kept).
 
     Every member of every fit of a data seed runs this one program on its own device, so its
     numbers do not depend on how many devices there are or how many members share one (a
     loop or vmap over the members would compile differently for each count), nor on the
-    padding: padded rows are never drawn, and a padded validation row weighs 0. The data, the
-    row counts and the schedule are arguments, not constants of the program."""
+    padding: padded rows are never drawn, and padded validation rows are never scored. The
+    data, the row counts and the schedule are arguments, not constants of the program."""
     network = _Network(widths, activation)
     optimiser = _optimiser(hyper)
     x_train, y_train, x_val, y_val = rows_data
 
     def loss_fn(w, x, y):
         return jnp.mean((network.apply({"params": w}, x) - y) ** 2)
-
-    # A uniform order of the first n_train positions, the padding after them. Position i's
-    # random draw depends on the key and i only, so the order of the real rows, and with it
-    # every batch, is the same however far the rows are padded.
-    positions = jnp.arange(rows.shape[0])
-    draws = jax.vmap(lambda i: jax.random.bits(jax.random.fold_in(key, i), (), jnp.uint32))(
-        positions)
-    order = jnp.lexsort((draws, positions >= n_train))
-    n_steps = n_train // batch_size
 
     def step(i, carry):
         w, opt_state, loss_sum = carry
@@ -322,16 +322,25 @@ def _member_epoch(w, opt_state, best_w, best_val, key, rows, n_train, rows_data,
         updates, opt_state = optimiser.update(grads, opt_state, w)
         return optax.apply_updates(w, updates), opt_state, loss_sum + loss
 
+    n_steps = n_train // batch_size
     w, opt_state, loss_sum = jax.lax.fori_loop(0, n_steps, step,
                                                (w, opt_state, jnp.zeros((), x_train.dtype)))
     train_loss = loss_sum / n_steps
-    if validates:
-        scored = jnp.arange(x_val.shape[0]) < n_val
-        error = jnp.where(scored, network.apply({"params": w}, x_val) - y_val, 0.0)
-        val_loss = jnp.sum(error ** 2) / n_val
-        better = val_loss < best_val  # each member keeps its best-validation weights
-    else:  # no validation rows: the last weights are kept
-        val_loss, better = train_loss, jnp.asarray(True)
+
+    def score(c, total):  # the squared errors of one chunk of validation rows
+        start = c * VALIDATION_CHUNK
+        x = jax.lax.dynamic_slice_in_dim(x_val, start, VALIDATION_CHUNK)
+        y = jax.lax.dynamic_slice_in_dim(y_val, start, VALIDATION_CHUNK)
+        error = network.apply({"params": w}, x) - y
+        held = start + jnp.arange(VALIDATION_CHUNK) < n_val
+        return total + jnp.sum(jnp.where(held, error, 0.0) ** 2)
+
+    n_chunks = (n_val + VALIDATION_CHUNK - 1) // VALIDATION_CHUNK
+    squared = jax.lax.fori_loop(0, n_chunks, score, jnp.zeros((), x_val.dtype))
+    validates = n_val > 0
+    val_loss = jnp.where(validates, squared / jnp.maximum(n_val, 1), train_loss)
+    # Each member keeps its best-validation weights; without validation, the last ones.
+    better = jnp.logical_or(val_loss < best_val, jnp.logical_not(validates))
     best_w = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), w, best_w)
     return w, opt_state, best_w, jnp.minimum(best_val, val_loss), train_loss, val_loss
 
@@ -431,9 +440,8 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     rows_data = (_padded(x_train, n_train_padded), _padded(y_train, n_train_padded),
                  _padded(x_val, n_val_padded), _padded(y_val, n_val_padded))
     program = functools.partial(_member_epoch, widths=tuple(s.widths),
-                                activation=s.activation, batch_size=s.batch_size,
-                                validates=validates)
-    counts = (np.int32(n_train), np.asarray(max(n_val, 1), dtype))
+                                activation=s.activation, batch_size=s.batch_size)
+    counts = (np.int32(n_train), np.int32(n_val))
 
     # Each member's state lives on its device; the data once on every device used.
     data_on = {d: jax.device_put(rows_data, d) for d in set(devices_of)}
@@ -448,20 +456,20 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     hyper_on = {d: jax.device_put(hyper, d) for d in set(devices_of)}
 
     start = time.perf_counter()
-    key = jax.random.PRNGKey(s.seed + 1)
+    # The minibatch order of each member and epoch, drawn on the host from the fit's seed:
+    # the same orders whatever the padding and whichever device a member trains on.
+    orders = np.random.default_rng([s.seed, 1])
     best_mean, best_epoch, history = np.inf, 0, []
     bar = tqdm(range(s.max_epochs), desc="fit mlp", disable=not progress, mininterval=1.0)
     for i in bar:
-        key, sub = jax.random.split(key)
-        # On the host: an op on the first device would queue behind its member's epoch and
-        # hold back the members dealt to the others.
-        member_keys = np.asarray(jax.random.split(sub, s.n_members))
         losses = []
         for m, d in enumerate(devices_of):  # dispatched without waiting: side by side
+            order = np.zeros(n_train_padded, np.int32)
+            order[:n_train] = orders.permutation(n_train)
             state = states[m]
             *trained, train_loss, val_loss = program(
                 state.weights, state.opt_state, state.best_weights, state.best_val,
-                jax.device_put(member_keys[m], d), state.rows, counts[0], data_on[d],
+                jax.device_put(order, d), state.rows, counts[0], data_on[d],
                 counts[1], hyper_on[d])
             states[m] = _MemberState(*trained, state.rows)
             losses.append((train_loss, val_loss))
