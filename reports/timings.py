@@ -146,7 +146,8 @@ def _phase_header(first: str, extra: tuple[str, ...] = ()) -> list[str]:
 def speed_seed() -> str:
     bench = load("benchmarks/seed.json")
     names = SEED_PHASES
-    lines = _phase_header("side", ("programs compiled (cache hits)", "seed's mean y [10, 30]"))
+    lines = _phase_header("side", ("programs compiled (of them read from the cache)",
+                                   "seed's mean y [10, 30]"))
     changes = ", ".join(f"`{k} = {v}`" for k, v in bench["after_changes"].items())
     labels = {side: f"{side}: the code and `{bench['config']}` of "
                     f"`{bench.get(side + '_commit', 'unknown')[:8]}`"
@@ -159,11 +160,10 @@ def speed_seed() -> str:
         values = [p[name] for p in phases]
         return f"{values[0]:.0f}" if len(values) == 1 else _median_range(values)
 
-    def programs(runs):
+    def programs(runs):  # compile requests of the process, and how many the cache served
         compiled = [r["compiled"] for r in runs]
         hits = [r["cache_hits"] for r in runs]
-        return (f"{compiled[0]} ({hits[0]})" if len(set(compiled)) == 1 and len(set(hits)) == 1
-                else f"{_median_range(compiled)} ({_median_range(hits)})")
+        return f"{_median(compiled):.0f} ({_median(hits):.0f})"
 
     for side in ("before", "after"):
         # Round 0 ran on an empty compilation cache (cold), the later rounds on a warm one.
@@ -191,7 +191,7 @@ def speed_seed() -> str:
 
 def speed_epoch() -> str:
     bench = load("benchmarks/epoch.json")
-    lines = ["| side | one epoch (s), median [range] | GFLOP/s per device | final validation "
+    lines = ["| side | one epoch (s), median (range) | GFLOP/s per device | final validation "
              "loss |", "|---|---|---|---|"]
     for side in ("before", "after"):
         lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
