@@ -150,3 +150,22 @@ def test_the_cli_startup_benchmark_times_every_command_on_both_sides(tmp_path):
     bench = main(["--before-src", str(root), "--rounds", "1", "--out", str(tmp_path / "b.json")])
     assert set(bench["median_s"]["before"]) == set(bench["median_s"]["after"]) == set(COMMANDS)
     assert json.loads((tmp_path / "b.json").read_text())["seconds"] == bench["seconds"]
+
+
+def test_the_epoch_benchmark_times_one_fit_on_both_sides_and_counts_its_arithmetic(tmp_path):
+    from benchmarks.epoch import main, training_flops
+
+    # One step of one member of a 2 -> 3 -> 1 network on 4 rows: (2*3 + 3*1) multiply-adds a
+    # row, a multiply and an add each, once forward and twice backward.
+    assert training_flops(2, [3], 4) == 3 * 2 * 4 * (2 * 3 + 3 * 1)
+    root = Path(__file__).resolve().parent.parent
+    bench = main(["--before-src", str(root), "--rows", "3000", "--epochs", "1", "--rounds", "1",
+                  "--fits", "1", "--out", str(tmp_path / "e.json")])
+    assert bench["training_rows"] == 3000 - 450 and bench["steps_per_epoch"] == 2550 // 256
+    for side in ("before", "after"):
+        assert len(bench["seconds_per_epoch"][side]) == 1
+        assert bench["gflops_per_s_per_device"][side] > 0
+    # The same code on both sides fits the same numbers.
+    assert bench["final_validation_loss"]["before"] == bench["final_validation_loss"]["after"]
+    assert json.loads((tmp_path / "e.json").read_text())["seconds_per_epoch"] == bench[
+        "seconds_per_epoch"]
