@@ -345,9 +345,9 @@ def _member_epoch(w, opt_state, best_w, best_val, order, rows, n_train, rows_dat
     return w, opt_state, best_w, jnp.minimum(best_val, val_loss), train_loss, val_loss
 
 
-def _padded(array, n_rows: int):
+def _padded(array: np.ndarray, n_rows: int) -> np.ndarray:
     """``array`` with zero rows appended up to ``n_rows``."""
-    return jnp.pad(array, [(0, n_rows - array.shape[0])] + [(0, 0)] * (array.ndim - 1))
+    return np.pad(array, [(0, n_rows - array.shape[0])] + [(0, 0)] * (array.ndim - 1))
 
 
 def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
@@ -414,8 +414,10 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
         raise ValueError("feature or label standardisation is not finite (values too large "
                          "to standardise); rescale the cost or the data")
     dtype = jnp.dtype(s.dtype) if jax.config.jax_enable_x64 else jnp.float32
-    xs = jnp.asarray((features - x_mean) / x_std, dtype)
-    ys = jnp.asarray((labels - y_mean) / y_std, dtype)
+    # Standardised, split and padded on the host, then put on each device once: on the
+    # device, each of these steps would compile a small program for each fit's shapes.
+    xs = np.asarray((features - x_mean) / x_std).astype(dtype)
+    ys = np.asarray((labels - y_mean) / y_std).astype(dtype)
     x_train, y_train, x_val, y_val = xs[train_idx], ys[train_idx], xs[val_idx], ys[val_idx]
 
     network = _Network(tuple(s.widths), s.activation)
