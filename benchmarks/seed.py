@@ -134,7 +134,7 @@ def main(argv=None) -> dict:
                 runs[side].append(metrics)
                 print(side, r, metrics["clock"], figures(metrics)["mean"], flush=True)
     result = {side: {"phases": [m["clock"] for m in rows], "figures": figures(rows[0]),
-                     "programs": [m.get("programs") for m in rows],
+                     "programs": [m["programs"] for m in rows],
                      "cold_s": rows[0]["clock"]["whole_process_s"],
                      "warm_s": [m["clock"]["whole_process_s"] for m in rows[1:]]}
               for side, rows in runs.items()}

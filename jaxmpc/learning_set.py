@@ -273,13 +273,13 @@ def build_learning_set(
 
     decision_index = decision_indices(y.shape[0], horizon, stride)
     y_j, u_j = jnp.asarray(y), jnp.asarray(u)
-    shape = (horizon, n_moments, smoothing, n_subwindows)
+    window_settings = (horizon, n_moments, smoothing, n_subwindows)
     features, labels = [], []
     for start in range(0, decision_index.size, chunk):
         ks = decision_index[start : start + chunk]
-        # Pad the last chunk to a fixed size so window_rows compiles once.
+        # Pad the last chunk to a fixed size so _window_rows compiles once.
         padded = np.pad(ks, (0, chunk - ks.size), mode="edge")
-        f, lab = _window_rows(y_j, u_j, jnp.asarray(padded), cost, *shape)
+        f, lab = _window_rows(y_j, u_j, jnp.asarray(padded), cost, *window_settings)
         features.append(np.asarray(f)[: ks.size])
         labels.append(np.asarray(lab)[: ks.size])
     features = np.concatenate(features)

@@ -213,8 +213,8 @@ def test_one_compiled_epoch_program_serves_a_fit_and_refits_on_growing_rows(fitt
 
 @pytest.mark.parametrize("bootstrap", [False, True])
 def test_padding_the_rows_does_not_change_a_fit(fitted, monkeypatch, bootstrap):
-    # Padded rows are not rows: padded twice as far, every batch and so every weight is the
-    # same, and the validation losses agree to rounding.
+    # Padded rows are not rows: padded four times further, every batch and so every weight
+    # is the same, and the validation losses agree to rounding.
     import jaxmpc.surrogates.mlp as mlp
 
     x, y, _ = fitted

@@ -443,7 +443,6 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
                  _padded(x_val, n_val_padded), _padded(y_val, n_val_padded))
     program = functools.partial(_member_epoch, widths=tuple(s.widths),
                                 activation=s.activation, batch_size=s.batch_size)
-    counts = (np.int32(n_train), np.int32(n_val))
 
     # Each member's state lives on its device; the data once on every device used.
     data_on = {d: jax.device_put(rows_data, d) for d in set(devices_of)}
@@ -466,13 +465,12 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     for i in bar:
         losses = []
         for m, d in enumerate(devices_of):  # dispatched without waiting: side by side
-            order = np.zeros(n_train_padded, np.int32)
-            order[:n_train] = orders.permutation(n_train)
+            order = _padded(orders.permutation(n_train).astype(np.int32), n_train_padded)
             state = states[m]
             *trained, train_loss, val_loss = program(
                 state.weights, state.opt_state, state.best_weights, state.best_val,
-                jax.device_put(order, d), state.rows, counts[0], data_on[d],
-                counts[1], hyper_on[d])
+                jax.device_put(order, d), state.rows, np.int32(n_train), data_on[d],
+                np.int32(n_val), hyper_on[d])
             states[m] = _MemberState(*trained, state.rows)
             losses.append((train_loss, val_loss))
         train_loss = np.array([float(t) for t, _ in losses])
