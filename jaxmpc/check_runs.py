@@ -1,6 +1,8 @@
 """The check runs that judge a fit on the plant (``[iterate.check]``): closed loops from
-their own random states, scored on their long-run mean output, so that iterative learning
-keeps a refit only when it does not do worse, and starts from the best of several fits.
+their own random states, scored over their long-run window by what the plant's references
+measure (the mean of output 0, or the economic value ``-cost``: `PlantSpec.reference_metric`),
+so that iterative learning keeps a refit only when it does not do worse, and starts from the
+best of several fits.
 
 The check states are apart from the evaluation's states. They are held out from the
 learning set unless ``learn_from_checks``, which trains on them: the records then call them
@@ -18,7 +20,7 @@ import numpy as np
 from jaxmpc.protocol import RecedingHorizon
 from jaxmpc.diagnostics import window_means
 from jaxmpc.learning_set import LearningSet
-from jaxmpc.scenario_runs import run_closed_loop
+from jaxmpc.scenario_runs import run_closed_loop, window_values
 from jaxmpc.pipeline_steps import (
     FittedSurrogate,
     LearningData,
@@ -31,8 +33,8 @@ from jaxmpc.pipeline_steps import (
 
 
 class CheckRun(NamedTuple):
-    """What the check runs of one fit gave: ``quality`` (the mean of output 0 over their
-    long-run window), the ``plant_samples`` they used, and, when asked for, the ``windows``
+    """What the check runs of one fit gave: ``quality`` (over their long-run window, the
+    mean of output 0 or the economic value, as the plant spec's ``reference_metric``), the ``plant_samples`` they used, and, when asked for, the ``windows``
     of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise)."""
 
     quality: float
@@ -46,7 +48,11 @@ def run_checks(setup: Setup, controller: RecedingHorizon, params,
     quality and plant samples, and with ``keep_windows`` their learning-set windows."""
     check = setup.config.iterate.check_scenarios()
     result, _, _ = run_closed_loop(setup, controller, params, scenario_config=check)
-    rows = window_means(result.y, setup.plant.tau, check.report_windows(setup.spec)[-1:])
+    window = check.report_windows(setup.spec)[-1:]
+    # Scored as the study scores the plant: a chemostat's biomass alone would reward a
+    # dilution rate too low to produce (its references measure the productivity, -cost).
+    rows = (window_values(result, setup, window) if setup.spec.reference_metric == "value"
+            else window_means(result.y, setup.plant.tau, window))
     key = next(iter(rows[0]))
     return CheckRun(float(np.mean([row[key] for row in rows])),
                     int(result.y.shape[0] * result.y.shape[1]),

@@ -30,9 +30,10 @@ from jaxmpc.scenarios import ClosedLoopConfig
 class CheckSettings:
     """``[iterate.check]``: the check runs on the plant that judge every fit. The table's
     presence is the switch: with it, a round of iterative learning is kept only when its
-    refit does not lower the check runs' quality, the long-run mean of output 0 over the
-    last two thirds of ``t_final`` (so that a transient cannot pass for a gain). Their
-    samples count in the data's ``plant_samples``.
+    refit does not lower the check runs' quality over the last two thirds of ``t_final`` (so
+    that a transient cannot pass for a gain): the mean of output 0, or the economic value
+    ``-cost`` where the plant spec's references measure value (``reference_metric =
+    "value"``, the chemostat's). Their samples count in the data's ``plant_samples``.
 
     Attributes:
         n_states: check runs per judged fit, from random states in ``[iterate]``'s box.

@@ -329,3 +329,41 @@ def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numb
     fresh, _, _ = run_closed_loop(setup, controller, other.params)
     for name in ("u", "y", "predicted_cost"):
         np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name))
+
+
+#: A tiny chemostat, whose references measure the productivity ``D X`` (``-cost``).
+TINY_CHEMOSTAT = {
+    "name": "tiny_chemostat",
+    "plant": {"name": "chemostat"},
+    "cost": {"factory": "jaxmpc.plants.chemostat:productivity_cost"},
+    "excitation": {"n_samples": 2000, "max_duration": 30},
+    "features": {"horizon": 12},
+    "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 100}},
+    "controller": {"profile": {"knots": [0, 11]}, "search": {"n_iterations": 5}},
+    "closed_loop": {"t_final": 2.0},
+    "iterate": {"rounds": 1, "n_states": 0,
+                "check": {"n_states": 2, "t_final": 3.0, "learn_from_checks": True}},
+}
+
+
+def test_the_check_runs_score_what_the_plants_references_measure():
+    """The chemostat's check runs are judged by their productivity over the long-run window
+    (its references' ``value``), not by the biomass (output 0), which a dilution rate too low
+    to produce anything maximises."""
+    from jaxmpc.diagnostics import window_means
+    from jaxmpc.scenario_runs import run_closed_loop as run_scenarios, window_values
+
+    setup, _, fitted = fitted_tiny(TINY_CHEMOSTAT)
+    assert setup.spec.reference_metric == "value"
+    controller = build_controller(setup, fitted)
+    check = gate.run_checks(setup, controller, fitted.params)
+    scenarios = setup.config.iterate.check_scenarios()
+    result, _, _ = run_scenarios(setup, controller, fitted.params, scenario_config=scenarios)
+    window = [(1.0, 3.0)]  # the last two thirds of t_final
+    productivity = np.mean([row["value_1_3"] for row in window_values(result, setup, window)])
+    biomass = np.mean([row["mean_y_1_3"] for row in window_means(result.y, 0.1, window)])
+    assert check.quality == pytest.approx(productivity, rel=1e-6)
+    assert abs(productivity - biomass) > 0.1 * abs(biomass)
+    # The CSTR's references measure the mean output: its checks score output 0 (the shipped
+    # figures unchanged), as test_guarded_iterative_learning_... checks end to end.
+    assert prepare(config_from_dict(TINY)).spec.reference_metric == "mean_y"
