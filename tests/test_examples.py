@@ -157,3 +157,30 @@ def test_beyond_steady_example_runs_a_tiny_study_with_its_perfect_model_yardstic
     assert sorted(p.name for p in (tmp_path / "grown").iterdir() if p.is_dir()) == ["wider"]
 
 
+
+
+def test_chemostat_operating_points_classify_a_loop_by_its_long_run_dilution_rate():
+    """A loop held at the best constant dilution rate from its steady state is the best
+    constant input itself; held below or above it, it falls short and says which way."""
+    from jaxmpc.plants.chemostat import ChemostatParameters
+
+    points = load_example("chemostat_operating_points")
+    parameters = ChemostatParameters(mu_max=1.0, k_s=0.5, yield_=0.5, feed=10.0, d_lo=0.05,
+                                     d_hi=0.95)
+    best = parameters.best_constant_dilution()
+
+    def held(d):  # the steady biomass at dilution rate d, held for 100 samples
+        x = parameters.yield_ * (parameters.feed - parameters.steady_substrate(d))
+        return np.full(100, d), np.full(100, x)
+
+    at_best = points.operating_point(*held(best), parameters, 20, 100)
+    assert at_best["fraction"] == pytest.approx(1.0, abs=1e-12)
+    assert at_best["regime"] == "within 0.98" and at_best["at_upper_edge"] == 0.0
+    low = points.operating_point(*held(0.6 * best), parameters, 20, 100)
+    assert low["regime"] == "under-diluted" and low["fraction"] < 0.98
+    assert low["dilution_of_best"] == pytest.approx(0.6)
+    high = points.operating_point(*held(parameters.d_hi), parameters, 20, 100)
+    assert high["regime"] == "over-diluted" and high["at_upper_edge"] == 1.0
+    # At D* but with too little biomass: the loss is the approach, not the operating point.
+    u, y = held(best)
+    assert points.operating_point(u, 0.9 * y, parameters, 20, 100)["regime"] == "at D*"
