@@ -3,13 +3,22 @@ nobody tuned them for."""
 
 from __future__ import annotations
 
-from jaxmpc.report import family_table
+from jaxmpc.report import family_table, markdown_table
 from reports.artifacts import load, note, reproduce
 
 #: The family's study artifacts: the members that informed the settings, and those held out.
 FAMILY_STUDIES = {
     "choosing": "docs/results/chemostat_family_choosing.json",
     "held-out": "docs/results/chemostat_family_held_out.json",
+    "held-out-20": "docs/results/chemostat_family_held_out_20.json",
+    "choosing-levers": "docs/results/chemostat_family_choosing_levers.json",
+}
+
+#: Side by side on one family: (artifact, variant) columns, the shipped setting first.
+COMPARISONS = {
+    "choosing-levers": [("choosing", "chemostat defaults"),
+                        ("choosing-levers", "deploy all rows"),
+                        ("choosing-levers", "deploy all rows, 3 rounds on check runs")],
 }
 
 
@@ -19,10 +28,68 @@ def family_study(which: str) -> str:
     return family_table(load(artifact)) + note(artifact)
 
 
+def family_comparison(which: str) -> str:
+    """Variants of one family side by side: a row per member (its mean over the seeds / its
+    worst seed, as fractions of its reference), then the family's mean, worst member, worst
+    run and worst scenario, and the targets' counts."""
+    columns = COMPARISONS[which]
+    summaries = [load(FAMILY_STUDIES[artifact])["family"]["summary"][variant]
+                 for artifact, variant in columns]
+    members = list(summaries[0]["members"])
+    rows = [[member, *(f"{s['members'][member]['mean']:.3f} / "
+                       f"{s['members'][member]['worst_seed']:.3f}" for s in summaries)]
+            for member in members]
+    over = [s["over_family"] for s in summaries]
+    rows += [["**mean over the family**", *(f"**{o['mean']:.3f}**" for o in over)],
+             ["worst member (its mean)", *(f"{o['worst_member_mean']:.3f} ({o['worst_member']})"
+                                           for o in over)],
+             ["worst run / worst scenario", *(f"{o['worst_run']:.3f} / {o['worst_scenario']:.3f}"
+                                              for o in over)],
+             ["members at >= 0.98; runs below 0.95",
+              *(f"{o['members_at_least_0.98']} of {o['n_members']}; {o['runs_below_0.95']}"
+                for o in over)]]
+    header = ["member: mean over seeds / worst seed", *(variant for _, variant in columns)]
+    paths = list(dict.fromkeys(FAMILY_STUDIES[artifact] for artifact, _ in columns))
+    return "\n".join(markdown_table(header, rows)) + "\n" + note(*paths)
+
+
+#: Operating-point read-backs (examples/chemostat_operating_points.py) of family studies.
+OPERATING_POINTS = ("docs/results/chemostat_family_held_out_20_operating_points.json",
+                    "docs/results/chemostat_family_choosing_levers_operating_points.json")
+
+
+def operating_points_table() -> str:
+    """Per study and variant: how many scenarios fall short of 0.98 of the best constant
+    input, by their long-run dilution rate against D*, and the five worst."""
+    rows, worst = [], []
+    for path in OPERATING_POINTS:
+        points = load(path)
+        for variant, tally in points["counts"].items():
+            total = sum(tally.values())
+            rows.append([points["artifact"], variant, str(total),
+                         *(str(tally.get(k, 0)) for k in ("under-diluted", "at D*",
+                                                           "over-diluted"))])
+        worst += [(row["fraction"], points["artifact"], row) for row in points["scenarios"]]
+    worst_rows = [[f"{fraction:.3f}", f"{row['member']}, data seed {row['data_seed']}, state "
+                   f"{row['state']}", f"{row['dilution_of_best']:.3f}",
+                   f"{row['at_upper_edge']:.0%}", f"{row['d_hi_of_washout']:.3f}"]
+                  for fraction, _, row in sorted(worst, key=lambda item: item[0])[:5]]
+    return "\n".join([
+        *markdown_table(["study", "variant", "scenarios", "short of 0.98: under-diluted "
+                         "(D < 0.99 D*)", "at D*", "over-diluted (D > 1.01 D*)"], rows), "",
+        "The five worst scenarios:", "",
+        *markdown_table(["of the best constant input", "scenario", "mean D over the window "
+                         "(of D*)", "at the box's upper edge", "upper edge (of washout)"],
+                        worst_rows)]) + "\n" + note(*OPERATING_POINTS)
+
+
 SECTIONS = {
     "reproduce-plant-family": lambda: reproduce("docs/results/chemostat_family_choosing.json",
                                                 "docs/results/chemostat_family_held_out.json",
                                                 "docs/results/van_de_vusse_study.json"),
     "family-choosing": lambda: family_study("choosing"),
     "family-held-out": lambda: family_study("held-out"),
+    "family-held-out-20": lambda: family_study("held-out-20"),
+    "family-choosing-levers": lambda: family_comparison("choosing-levers"),
+    "family-operating-points": operating_points_table,
 }

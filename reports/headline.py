@@ -12,18 +12,21 @@ from reports.beyond_steady import FAST_SEED_STUDY, REJUDGE_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
 
 def family_headline() -> tuple[str, str, str]:
-    """The front page's row of the plant family: choosing and held-out members."""
-    overs = {which: next(iter(load(artifact)["family"]["summary"].values()))["over_family"]
-             for which, artifact in FAMILY_STUDIES.items()}
-    choosing, held_out = overs["choosing"], overs["held-out"]
+    """The front page's row of the plant family: the choosing members and both held-out
+    draws, as shipped."""
+    overs = {which: next(iter(load(FAMILY_STUDIES[which])["family"]["summary"].values()))[
+        "over_family"] for which in ("choosing", "held-out", "held-out-20")}
+    choosing, held_out = overs["choosing"], [overs["held-out"], overs["held-out-20"]]
+    everyone = [choosing, *held_out]
+    means = " / ".join(f"{o['mean']:.3f}" for o in everyone)
     return (f"The chemostat's shipped settings on chemostats nobody tuned: "
-            f"{choosing['n_members']} choosing + {held_out['n_members']} held-out members "
+            f"{choosing['n_members']} choosing + "
+            f"{' + '.join(str(o['n_members']) for o in held_out)} held-out members "
             f"x 3 data seeds",
-            f"{choosing['mean']:.3f} / {held_out['mean']:.3f} of each member's best constant "
-            f"input (worst member "
-            f"{min(choosing['worst_member_mean'], held_out['worst_member_mean']):.3f}, "
-            f"worst run {min(choosing['worst_run'], held_out['worst_run']):.3f}, "
-            f"{choosing['runs_below_0.95'] + held_out['runs_below_0.95']} runs below 0.95)",
+            f"{means} of each member's best constant input (worst member "
+            f"{min(o['worst_member_mean'] for o in everyone):.3f}, "
+            f"worst run {min(o['worst_run'] for o in everyone):.3f}, "
+            f"{sum(o['runs_below_0.95'] for o in everyone)} runs below 0.95)",
             "docs/studies/plant-family.md")
 
 
