@@ -12,6 +12,8 @@ FAMILY_STUDIES = {
     "held-out": "docs/results/chemostat_family_held_out.json",
     "held-out-20": "docs/results/chemostat_family_held_out_20.json",
     "choosing-levers": "docs/results/chemostat_family_choosing_levers.json",
+    "held-out-20-rounds": "docs/results/chemostat_family_held_out_20_rounds.json",
+    "held-out-20-perfect-model": "docs/results/chemostat_family_held_out_20_perfect_model.json",
 }
 
 #: Side by side on one family: (artifact, variant) columns, the shipped setting first.
@@ -26,6 +28,76 @@ def family_study(which: str) -> str:
     """The per-member and over-the-family table of one plant-family study artifact."""
     artifact = FAMILY_STUDIES[which]
     return family_table(load(artifact)) + note(artifact)
+
+
+#: One data seed side by side: (artifact, variant) columns, the shipped setting first.
+SEED_COMPARISONS = {
+    "held-out-20-rounds": (0, [("held-out-20", "chemostat defaults"),
+                               ("held-out-20-rounds", "deploy all rows, 3 rounds on check runs"),
+                               ("held-out-20-perfect-model",
+                                "perfect model, same horizon, ramp and search")]),
+}
+
+
+def family_seed_comparison(which: str) -> str:
+    """Variants of one family on one data seed: a row per member (the run's mean over its
+    states / its worst state, as fractions of the member's reference), then the mean over
+    the members, the worst run and scenario, and the runs short of 0.98 and 0.95."""
+    seed, columns = SEED_COMPARISONS[which]
+    per_column = []
+    for artifact, variant in columns:
+        study = load(FAMILY_STUDIES[artifact])
+        headline = study["headline"]
+        runs = {}
+        for name, result in study["variants"].items():
+            own, member = study["family"]["runs"][name]
+            if own != variant:
+                continue
+            reference = result["references"][study["reference"]]
+            (run,) = [s for s in result["seeds"] if s["data_seed"] == seed]
+            runs[member] = (run["mean"][headline] / reference,
+                            min(run["per_state"]) / reference)
+        per_column.append(runs)
+    members = list(per_column[0])
+    rows = [[member, *(f"{c[member][0]:.3f} / {c[member][1]:.3f}" for c in per_column)]
+            for member in members]
+    means = [[c[m][0] for m in members] for c in per_column]
+    rows += [["**mean over the members**", *(f"**{sum(v) / len(v):.3f}**" for v in means)],
+             ["worst run / worst scenario", *(f"{min(v):.3f} / "
+                                              f"{min(c[m][1] for m in members):.3f}"
+                                              for v, c in zip(means, per_column))],
+             ["runs short of 0.98; of 0.95", *(f"{sum(x < 0.98 for x in v)}; "
+                                               f"{sum(x < 0.95 for x in v)}" for v in means)]]
+    header = [f"member, data seed {seed}: run mean / worst state",
+              *(variant for _, variant in columns)]
+    paths = list(dict.fromkeys(FAMILY_STUDIES[artifact] for artifact, _ in columns))
+    return "\n".join(markdown_table(header, rows)) + "\n" + note(*paths)
+
+
+def rounds_effect(which: str, without: str, with_rounds: str) -> str:
+    """What the rounds did, run by run, in a study with a variant ``without`` rounds and the
+    same ``with_rounds``: the runs where no round was kept (their largest difference from the
+    variant without: the same first fit), and where one was, both variants' mean and worst
+    run."""
+    study = load(FAMILY_STUDIES[which])
+    runs = {}
+    for name, result in study["variants"].items():
+        variant, member = study["family"]["runs"][name]
+        reference = result["references"][study["reference"]]
+        for run in result["seeds"]:
+            kept = any(r["kept"] for r in run["rounds"] if r["round"] > 0)
+            runs.setdefault((member, run["data_seed"]), {})[variant] = (
+                run["mean"][study["headline"]] / reference, kept)
+    none = [r for r in runs.values() if not r[with_rounds][1]]
+    some = [r for r in runs.values() if r[with_rounds][1]]
+    before = [r[without][0] for r in some]
+    after = [r[with_rounds][0] for r in some]
+    gap = max((abs(r[without][0] - r[with_rounds][0]) for r in none), default=0.0)
+    return (f"Of the {len(runs)} runs with rounds, {len(none)} kept no round: they end where "
+            f"the run without rounds ends (largest difference {gap:.4f}). The {len(some)} "
+            f"that kept one went from {sum(before) / len(before):.4f} (worst run "
+            f"{min(before):.3f}) without rounds to {sum(after) / len(after):.4f} (worst run "
+            f"{min(after):.3f}) with them." + note(FAMILY_STUDIES[which]))
 
 
 def family_comparison(which: str) -> str:
@@ -55,7 +127,8 @@ def family_comparison(which: str) -> str:
 
 #: Operating-point read-backs (examples/chemostat_operating_points.py) of family studies.
 OPERATING_POINTS = ("docs/results/chemostat_family_held_out_20_operating_points.json",
-                    "docs/results/chemostat_family_choosing_levers_operating_points.json")
+                    "docs/results/chemostat_family_choosing_levers_operating_points.json",
+                    "docs/results/chemostat_family_held_out_20_rounds_operating_points.json")
 
 
 def operating_points_table() -> str:
@@ -84,12 +157,20 @@ def operating_points_table() -> str:
 
 
 SECTIONS = {
-    "reproduce-plant-family": lambda: reproduce("docs/results/chemostat_family_choosing.json",
-                                                "docs/results/chemostat_family_held_out.json",
-                                                "docs/results/van_de_vusse_study.json"),
+    "reproduce-plant-family": lambda: reproduce(
+        "docs/results/chemostat_family_choosing.json",
+        "docs/results/chemostat_family_held_out.json",
+        "docs/results/chemostat_family_held_out_20.json",
+        "docs/results/chemostat_family_choosing_levers.json",
+        "docs/results/chemostat_family_held_out_20_rounds.json",
+        "docs/results/chemostat_family_held_out_20_perfect_model.json", *OPERATING_POINTS,
+        "docs/results/van_de_vusse_study.json"),
     "family-choosing": lambda: family_study("choosing"),
     "family-held-out": lambda: family_study("held-out"),
     "family-held-out-20": lambda: family_study("held-out-20"),
     "family-choosing-levers": lambda: family_comparison("choosing-levers"),
     "family-operating-points": operating_points_table,
+    "family-held-out-20-rounds": lambda: family_seed_comparison("held-out-20-rounds"),
+    "family-rounds-effect": lambda: rounds_effect(
+        "choosing-levers", "deploy all rows", "deploy all rows, 3 rounds on check runs"),
 }
