@@ -21,6 +21,7 @@ from jaxmpc.pipeline import (
     run_closed_loop,
 )
 from test_experiment import TINY, TINY_MLP
+from test_plant_family import TINY_FAMILY_STUDY
 
 CHECK = {"n_states": 2, "t_final": 1.5}
 
@@ -331,14 +332,12 @@ def test_a_closed_loop_of_the_same_shapes_compiles_once_and_gives_the_fresh_numb
         np.testing.assert_array_equal(getattr(cached, name), getattr(fresh, name))
 
 
-#: A tiny chemostat, whose references measure the productivity ``D X`` (``-cost``).
+#: A tiny chemostat, whose references measure the productivity ``D X`` (``-cost``): the tiny
+#: family study's plant, data and forest, with rounds that learn from their check runs.
 TINY_CHEMOSTAT = {
+    **{k: TINY_FAMILY_STUDY[k] for k in ("plant", "cost", "excitation", "surrogate")},
     "name": "tiny_chemostat",
-    "plant": {"name": "chemostat"},
-    "cost": {"factory": "jaxmpc.plants.chemostat:productivity_cost"},
-    "excitation": {"n_samples": 2000, "max_duration": 30},
     "features": {"horizon": 12},
-    "surrogate": {"kind": "forest", "forest": {"n_estimators": 4, "max_leaf_nodes": 100}},
     "controller": {"profile": {"knots": [0, 11]}, "search": {"n_iterations": 5}},
     "closed_loop": {"t_final": 2.0},
     "iterate": {"rounds": 1, "n_states": 0,

@@ -95,7 +95,8 @@ TINY_FAMILY_STUDY = {
     "study": {"data_seeds": [0, 1], "n_random_states": 0, "t_final": 6.0,
               "windows": [[3.0, 6.0]], "metric": "value", "reference": "best_constant",
               "variants": {"defaults": {}},
-              "family": {"kind": "chemostat", "n_members": 2, "seed": 3}},
+              # The choosing members' seed: family seeds above 2 are for outside checks.
+              "family": {"kind": "chemostat", "n_members": 2, "seed": 0}},
 }
 
 
@@ -106,7 +107,7 @@ def test_a_study_over_a_family_reports_each_member_against_its_own_reference(tmp
 
     config = config_from_dict(TINY_FAMILY_STUDY)
     summary = study(config, tmp_path / "family", plots=False, progress=False)
-    members = chemostat_family(2, 3)
+    members = chemostat_family(2, 0)
     family = summary["family"]
     assert family["members"] == members
     result = family["summary"]["defaults"]
