@@ -284,16 +284,19 @@ def test_an_override_that_changes_the_surrogate_kind_drops_the_bases_kind_table(
     assert (forest.n_estimators, forest.max_leaf_nodes) == (7, 1200)
 
 
-def test_the_chemostat_rounds_setting_is_the_lever_chosen_on_the_choosing_members():
-    # configs/chemostat_rounds.toml is exactly configs/chemostat.toml with the variant
-    # "deploy all rows, 3 rounds on check runs" of the family study that chose it
-    # (docs/results/chemostat_family_choosing_levers.json) and of its confirmation on the
-    # held-out draw (chemostat_held_out_20_rounds.toml).
-    setting = load_config("chemostat_rounds")
+def test_the_chemostat_lever_confirmed_on_the_held_out_draw_is_the_one_chosen():
+    # The variant "deploy all rows, 3 rounds on check runs" that the choosing members chose
+    # (docs/results/chemostat_family_choosing_levers.json) is the one its confirmation on the
+    # held-out draw ran (chemostat_held_out_20_rounds.toml), on the shipped chemostat.
     shipped = load_config("chemostat")
-    for study in ("chemostat_choosing_levers", "chemostat_held_out_20_rounds"):
-        levers = load_config(ROOT / "studies" / "plant_family" / f"{study}.toml")
-        variant = levers.study.variants["deploy all rows, 3 rounds on check runs"]
-        assert setting.same(shipped.with_values(variant), SETTING_SECTIONS)
-    assert not setting.same(shipped, ("learning", "iterate"))
-    assert setting.iterate.check.learn_from_checks and setting.iterate.rounds == 3
+    name = "deploy all rows, 3 rounds on check runs"
+    chosen, confirmed = (load_config(ROOT / "studies" / "plant_family" / f"{study}.toml")
+                         .study.variants[name]
+                         for study in ("chemostat_choosing_levers",
+                                       "chemostat_held_out_20_rounds"))
+    assert chosen == confirmed
+    lever = shipped.with_values(chosen)
+    assert not lever.same(shipped, ("learning", "iterate"))
+    assert lever.same(shipped, tuple(s for s in SETTING_SECTIONS
+                                     if s not in ("learning", "iterate")))
+    assert lever.iterate.check.learn_from_checks and lever.iterate.rounds == 3
