@@ -34,8 +34,8 @@ from jaxmpc.pipeline_steps import (
 
 class CheckRun(NamedTuple):
     """What the check runs of one fit gave: ``quality`` (over their long-run window, the
-    mean of output 0 or the economic value, as the plant spec's ``reference_metric``), the ``plant_samples`` they used, and, when asked for, the ``windows``
-    of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise)."""
+    mean of output 0 or the economic value, as the plant spec's ``reference_metric``), the
+    ``plant_samples`` they used, and, when asked for, the ``windows`` of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise)."""
 
     quality: float
     plant_samples: int

@@ -39,6 +39,21 @@ SEED_COMPARISONS = {
 }
 
 
+def member_runs(study: dict) -> dict:
+    """Every run of a family study artifact as ``{(variant, member, data_seed): run}``, each
+    run its seed record with ``"fraction"`` (its headline mean over the member's reference)
+    and ``"worst_fraction"`` (its worst state's) added."""
+    runs = {}
+    for name, result in study["variants"].items():
+        variant, member = study["family"]["runs"][name]
+        reference = result["references"][study["reference"]]
+        for run in result["seeds"]:
+            runs[variant, member, run["data_seed"]] = {
+                **run, "fraction": run["mean"][study["headline"]] / reference,
+                "worst_fraction": min(run["per_state"]) / reference}
+    return runs
+
+
 def family_seed_comparison(which: str) -> str:
     """Variants of one family on one data seed: a row per member (the run's mean over its
     states / its worst state, as fractions of the member's reference), then the mean over
@@ -46,18 +61,10 @@ def family_seed_comparison(which: str) -> str:
     seed, columns = SEED_COMPARISONS[which]
     per_column = []
     for artifact, variant in columns:
-        study = load(FAMILY_STUDIES[artifact])
-        headline = study["headline"]
-        runs = {}
-        for name, result in study["variants"].items():
-            own, member = study["family"]["runs"][name]
-            if own != variant:
-                continue
-            reference = result["references"][study["reference"]]
-            (run,) = [s for s in result["seeds"] if s["data_seed"] == seed]
-            runs[member] = (run["mean"][headline] / reference,
-                            min(run["per_state"]) / reference)
-        per_column.append(runs)
+        runs = member_runs(load(FAMILY_STUDIES[artifact]))
+        per_column.append({member: (run["fraction"], run["worst_fraction"])
+                           for (own, member, data_seed), run in runs.items()
+                           if own == variant and data_seed == seed})
     members = list(per_column[0])
     rows = [[member, *(f"{c[member][0]:.3f} / {c[member][1]:.3f}" for c in per_column)]
             for member in members]
@@ -79,15 +86,10 @@ def rounds_effect(which: str, without: str, with_rounds: str) -> str:
     same ``with_rounds``: the runs where no round was kept (their largest difference from the
     variant without: the same first fit), and where one was, both variants' mean and worst
     run."""
-    study = load(FAMILY_STUDIES[which])
     runs = {}
-    for name, result in study["variants"].items():
-        variant, member = study["family"]["runs"][name]
-        reference = result["references"][study["reference"]]
-        for run in result["seeds"]:
-            kept = any(r["kept"] for r in run["rounds"] if r["round"] > 0)
-            runs.setdefault((member, run["data_seed"]), {})[variant] = (
-                run["mean"][study["headline"]] / reference, kept)
+    for (variant, member, data_seed), run in member_runs(load(FAMILY_STUDIES[which])).items():
+        kept = any(r["kept"] for r in run["rounds"] if r["round"] > 0)
+        runs.setdefault((member, data_seed), {})[variant] = (run["fraction"], kept)
     none = [r for r in runs.values() if not r[with_rounds][1]]
     some = [r for r in runs.values() if r[with_rounds][1]]
     before = [r[without][0] for r in some]
