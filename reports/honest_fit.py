@@ -16,6 +16,12 @@ DEPLOY_JUDGED = "docs/results/beyond_steady_deploy_study.json"
 DEPLOY_WITHIN_BUDGET = "docs/results/beyond_steady_deploy_unjudged_study.json"
 #: The confirmation of deploy = "all_rows" within the plant budget on unchosen seeds.
 DEPLOY_CONFIRM = "docs/results/beyond_steady_deploy_confirm_study.json"
+#: The MLP path's levers under the honest fit, chosen on data seeds 4-6: the support penalty
+#: and rounds on check runs (mlp_wide), how to spend more check runs (mlp_wide), and the
+#: rounds on mlp_dof4.
+MLP_WIDE_LEVERS = "docs/results/mlp_wide_levers_study.json"
+MLP_WIDE_ROUNDS_LEVERS = "docs/results/mlp_wide_rounds_levers_study.json"
+MLP_DOF4_LEVERS = "docs/results/mlp_dof4_levers_study.json"
 
 
 def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
@@ -48,7 +54,9 @@ def both_tables(path: str) -> str:
 
 
 SECTIONS = {
-    "reproduce-honest-fit": lambda: reproduce(MLP_WIDE_DEPLOY, DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
+    "reproduce-honest-fit": lambda: reproduce(MLP_WIDE_DEPLOY, MLP_WIDE_LEVERS,
+                                              MLP_WIDE_ROUNDS_LEVERS, MLP_DOF4_LEVERS,
+                                              DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
                                                               "fast seed"),
@@ -56,4 +64,7 @@ SECTIONS = {
         DEPLOY_WITHIN_BUDGET, FAST_SEED_STUDY, "fast seed"),
     "honest-fit-confirm": lambda: both_tables(DEPLOY_CONFIRM),
     "honest-fit-mlp-wide": lambda: both_tables(MLP_WIDE_DEPLOY),
+    "honest-fit-mlp-wide-levers": lambda: both_tables(MLP_WIDE_LEVERS),
+    "honest-fit-mlp-wide-rounds-levers": lambda: both_tables(MLP_WIDE_ROUNDS_LEVERS),
+    "honest-fit-mlp-dof4-levers": lambda: both_tables(MLP_DOF4_LEVERS),
 }
