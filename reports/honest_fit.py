@@ -22,6 +22,7 @@ DEPLOY_CONFIRM = "docs/results/beyond_steady_deploy_confirm_study.json"
 MLP_WIDE_LEVERS = "docs/results/mlp_wide_levers_study.json"
 MLP_WIDE_ROUNDS_LEVERS = "docs/results/mlp_wide_rounds_levers_study.json"
 MLP_DOF4_LEVERS = "docs/results/mlp_dof4_levers_study.json"
+MLP_DOF4_ROUNDS_LEVERS = "docs/results/mlp_dof4_rounds_levers_study.json"
 
 
 def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
@@ -56,6 +57,7 @@ def both_tables(path: str) -> str:
 SECTIONS = {
     "reproduce-honest-fit": lambda: reproduce(MLP_WIDE_DEPLOY, MLP_WIDE_LEVERS,
                                               MLP_WIDE_ROUNDS_LEVERS, MLP_DOF4_LEVERS,
+                                              MLP_DOF4_ROUNDS_LEVERS,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
@@ -67,4 +69,5 @@ SECTIONS = {
     "honest-fit-mlp-wide-levers": lambda: both_tables(MLP_WIDE_LEVERS),
     "honest-fit-mlp-wide-rounds-levers": lambda: both_tables(MLP_WIDE_ROUNDS_LEVERS),
     "honest-fit-mlp-dof4-levers": lambda: both_tables(MLP_DOF4_LEVERS),
+    "honest-fit-mlp-dof4-rounds-levers": lambda: both_tables(MLP_DOF4_ROUNDS_LEVERS),
 }
