@@ -44,7 +44,8 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     Args:
         configs: configs differing only in surrogate / controller (the first one's plant,
             cost, excitation, features and learning sections are used for the shared data;
-            its ``[learning]``, the split included, replaces the others').
+            its ``[learning]``, the split included, and its ``[iterate]`` replace the
+            others').
         overrides: ``{section: {key: value}}`` (nested tables merged) applied to every config
             (tiny runs in tests).
 
@@ -57,11 +58,13 @@ def run(configs: list[ExperimentConfig], out_dir: str | Path, overrides: dict | 
     import matplotlib.pyplot as plt
 
     configs = [_override(c, overrides) for c in configs]
-    # One split for all, the first config's: the paths learn from the same windows (the
-    # paper's forest settings keep the paper's shuffled split, the MLP's default is time
-    # blocks).
-    learning = configs[0].to_dict().get("learning", {})
-    configs = configs[:1] + [config_from_dict({**c.to_dict(), "learning": learning}, c.base_dir)
+    # One split for all, the first config's, and its rounds (none for the paper's settings):
+    # the paths learn from the same windows (the paper's forest settings keep the paper's
+    # shuffled split, the MLP's default is time blocks; mlp_wide's own rounds learn from its
+    # check runs, which would be other windows).
+    first = configs[0].to_dict()
+    shared = {section: first.get(section, {}) for section in ("learning", "iterate")}
+    configs = configs[:1] + [config_from_dict({**c.to_dict(), **shared}, c.base_dir)
                              for c in configs[1:]]
     for c in configs[1:]:
         for section in DATA_SECTIONS:

@@ -300,3 +300,21 @@ def test_the_chemostat_lever_confirmed_on_the_held_out_draw_is_the_one_chosen():
     assert lever.same(shipped, tuple(s for s in SETTING_SECTIONS
                                      if s not in ("learning", "iterate")))
     assert lever.iterate.check.learn_from_checks and lever.iterate.rounds == 3
+
+
+@pytest.mark.parametrize("name, chosen_in, variant", [
+    ("mlp_wide", "mlp_wide_rounds_levers", "honest fit, 3 rounds on 9 check runs"),
+])
+def test_the_mlp_paths_shipped_lever_is_the_one_chosen_and_confirmed(name, chosen_in, variant):
+    # The surrogate comparison's MLP setting ships the variant its choosing seeds (4-6)
+    # chose, the one its confirmation (studies/honest_fit/<name>_confirm.toml) ran.
+    studies = ROOT / "studies" / "honest_fit"
+    chosen, confirmed = (load_config(studies / f"{study}.toml").study.variants[variant]
+                         for study in (chosen_in, f"{name}_confirm"))
+    assert chosen == confirmed
+    shipped = load_config(ROOT / "studies" / "surrogates" / f"{name}.toml")
+    base = load_config(studies / f"{name}_confirm.toml")
+    lever = base.with_values(chosen)
+    assert lever.same(shipped, SETTING_SECTIONS)
+    assert shipped.iterate.check.learn_from_checks and shipped.learning.deploy == "all_rows"
+    assert shipped.surrogate.settings.validation == "time_blocks"
