@@ -10,6 +10,7 @@ from reports import peers
 from reports.artifacts import ROOT, load
 from reports.beyond_steady import FAST_SEED_STUDY, REJUDGE_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
+from reports.honest_fit import MLP_WIDE_CONFIRM
 
 def family_headline() -> tuple[str, str, str]:
     """The front page's row of the plant family: the choosing members and both held-out
@@ -45,10 +46,26 @@ def held_out_headline(steady: float) -> tuple[str, str, str]:
             f"{variant['n_collapsed']} collapsed", "docs/studies/beyond-steady.md")
 
 
+def smooth_path_headline(steady: float) -> tuple[str, str, str]:
+    """The shipped mlp_wide (the confirmation's variant that it ships) on the data seeds and
+    states its confirmation named before the runs."""
+    study = load(MLP_WIDE_CONFIRM)
+    *_, (name, shipped) = study["variants"].items()  # the honest fit alone comes first
+    over = shipped["over_seeds"][study["headline"]]
+    seeds = [s["data_seed"] for s in shipped["seeds"]]
+    return (f"The smooth path (`mlp_wide`): an MLP ensemble, many vmapped starts + gradient, "
+            f"the paper's two knots, rounds on its own check runs; {len(seeds)} data seeds x "
+            f"{study['n_states']} initial states nobody chose on",
+            f"mean y {window_label(study['headline'])} at {over['mean'] / steady:.3f} of the "
+            f"steady optimum over the seeds (worst seed {over['worst'] / steady:.3f}, worst "
+            f"scenario {shipped['worst_scenario'] / steady:.3f}); {shipped['n_collapsed']} "
+            f"collapsed; {shipped['max_plant_samples']:,} plant samples",
+            "docs/studies/honest-fit.md")
+
+
 def headline_table(pages: str = "docs/") -> str:
     """The front page's table; ``pages``: the path from the document to the docs' pages."""
     paper = {n: load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
-    wide = load("docs/results/configs/mlp_wide.json")
     late = list(paper["paper_dof2"]["average"])[1]
     steady = paper["paper_dof2"]["references"]["steady_opt"]
     margin = load(FAST_SEED_STUDY)  # the shipped setting, as it now learns
@@ -66,9 +83,7 @@ def headline_table(pages: str = "docs/") -> str:
         ("Paper parity: the paper's forest + Torczon, its settings A / B",
          f"mean y {window_label(late)} at {fraction} of the steady optimum {steady:.4f}",
          "docs/results.md"),
-        ("The smooth path: an MLP ensemble, many vmapped starts + gradient",
-         f"{wide['fraction_of']['steady_opt'][late]:.3f} of the steady optimum with the "
-         f"paper's two knots", "docs/results.md"),
+        smooth_path_headline(steady),
         (f"Beyond the steady optimum (`configs/beyond_steady.toml`), "
          f"{len(variant['seeds'])} data seeds ({variant['seeds'][0]['data_seed']}-"
          f"{variant['seeds'][-1]['data_seed']}) x {margin['n_states']} initial states",

@@ -23,6 +23,10 @@ MLP_WIDE_LEVERS = "docs/results/mlp_wide_levers_study.json"
 MLP_WIDE_ROUNDS_LEVERS = "docs/results/mlp_wide_rounds_levers_study.json"
 MLP_DOF4_LEVERS = "docs/results/mlp_dof4_levers_study.json"
 MLP_DOF4_ROUNDS_LEVERS = "docs/results/mlp_dof4_rounds_levers_study.json"
+MLP_DOF4_MORE_ROUNDS = "docs/results/mlp_dof4_more_rounds_study.json"
+#: Their confirmations, on data seeds 1-3 and 20-22 and states nobody chose on.
+MLP_WIDE_CONFIRM = "docs/results/mlp_wide_confirm_study.json"
+MLP_DOF4_CONFIRM = "docs/results/mlp_dof4_confirm_study.json"
 
 
 def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
@@ -57,7 +61,8 @@ def both_tables(path: str) -> str:
 SECTIONS = {
     "reproduce-honest-fit": lambda: reproduce(MLP_WIDE_DEPLOY, MLP_WIDE_LEVERS,
                                               MLP_WIDE_ROUNDS_LEVERS, MLP_DOF4_LEVERS,
-                                              MLP_DOF4_ROUNDS_LEVERS,
+                                              MLP_DOF4_ROUNDS_LEVERS, MLP_DOF4_MORE_ROUNDS,
+                                              MLP_WIDE_CONFIRM, MLP_DOF4_CONFIRM,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
@@ -70,4 +75,7 @@ SECTIONS = {
     "honest-fit-mlp-wide-rounds-levers": lambda: both_tables(MLP_WIDE_ROUNDS_LEVERS),
     "honest-fit-mlp-dof4-levers": lambda: both_tables(MLP_DOF4_LEVERS),
     "honest-fit-mlp-dof4-rounds-levers": lambda: both_tables(MLP_DOF4_ROUNDS_LEVERS),
+    "honest-fit-mlp-dof4-more-rounds": lambda: both_tables(MLP_DOF4_MORE_ROUNDS),
+    "honest-fit-mlp-wide-confirm": lambda: both_tables(MLP_WIDE_CONFIRM),
+    "honest-fit-mlp-dof4-confirm": lambda: both_tables(MLP_DOF4_CONFIRM),
 }
