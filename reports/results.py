@@ -42,6 +42,9 @@ def results_table() -> str:
         for m in runs.values()) + " |")
     lines.append("| mean abs. cost gap (predicted vs realised) | " + " | ".join(
         f"{m['mean_abs_cost_gap']:.4f}" for m in runs.values()) + " |")
+    # A setting with rounds learns from its check runs too: not the same data as the others.
+    lines.append("| plant samples (excitation, then rounds) | " + " | ".join(
+        f"{m['data']['plant_samples']:,}" for m in runs.values()) + " |")
     return "\n".join(lines) + note("docs/results/configs/*.json",
                                    command="python -m benchmarks.configs")
 
@@ -77,9 +80,11 @@ def split_before_after() -> str:
 
 def split_configs() -> str:
     """The MLP settings before (the shuffled split, as measured up to 2026-12-18:
-    ``docs/results/configs_format1/``) and after (the time-block split)."""
+    ``docs/results/configs_format1/``) and now, as shipped (the time-block split; mlp_wide
+    since 2026-12-24 also with its rounds on check runs, hence its plant samples)."""
     lines = ["| setting | before: mean y [6, 10] / worst (of steady) | before: test MAE / R2 | "
-             "after: mean y [6, 10] / worst | after: test MAE / R2 |", "|---|---|---|---|---|"]
+             "now, as shipped: mean y [6, 10] / worst | now: test MAE / R2 | now: plant "
+             "samples |", "|---|---|---|---|---|---|"]
     for name in ("mlp_dof2", "mlp_wide", "mlp_dof4"):
         cells = []
         for folder in ("configs_format1", "configs"):
@@ -88,6 +93,7 @@ def split_configs() -> str:
             cells += [f"{m['average'][key]:.4f} ({m['average'][key] / ref:.3f}) / "
                       f"{m['worst'][key]:.4f} ({m['worst'][key] / ref:.3f})",
                       f"{m['surrogate']['test_mae']:.2e} / {m['surrogate']['test_r2']:.3f}"]
+        cells.append(f"{m['data']['plant_samples']:,}")  # m: now's (rounds add samples)
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     return "\n".join(lines) + note("docs/results/configs_format1/*.json",
                                    "docs/results/configs/*.json",

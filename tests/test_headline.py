@@ -63,13 +63,16 @@ def test_mlp_dof4_stays_near_the_steady_optimum(tmp_path, headline):
 
 
 def test_mlp_wide_stays_near_the_steady_optimum(tmp_path, headline):
-    # Measured 0.0821 / worst 0.0777 under the time-block split (0.0838 / 0.0822 under the
-    # shuffled split it was tuned with, 2026-12-18): thresholds just under.
+    # Measured 0.0846 / worst 0.0830 with the honest fit and its three rounds on 9 check
+    # runs (docs/results/configs/mlp_wide.json, 2026-12-24; one fit under the time-block
+    # split: 0.0821 / 0.0777): thresholds just under. Its distribution over six data seeds is
+    # docs/results/mlp_wide_confirm_study.json.
     metrics = run_config("mlp_wide", tmp_path)
     mean, worst = window(metrics, "mean_y_6_10")
     headline(f"mean y [6,10] {mean:.4f} ({mean / STEADY:.3f}), worst {worst:.4f} "
-             f"({worst / STEADY:.3f})")
-    assert mean >= 0.96 * STEADY and worst >= 0.91 * STEADY
+             f"({worst / STEADY:.3f}); {metrics['data']['plant_samples']:,} plant samples")
+    assert metrics["data"]["plant_samples"] == 68_000
+    assert mean >= 0.99 * STEADY and worst >= 0.97 * STEADY
 
 
 FIRST_STEP = ROOT / "studies" / "beyond_steady" / "beyond_steady.toml"  # the study's first setting
