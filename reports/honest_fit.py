@@ -24,6 +24,9 @@ MLP_WIDE_ROUNDS_LEVERS = "docs/results/mlp_wide_rounds_levers_study.json"
 MLP_DOF4_LEVERS = "docs/results/mlp_dof4_levers_study.json"
 MLP_DOF4_ROUNDS_LEVERS = "docs/results/mlp_dof4_rounds_levers_study.json"
 MLP_DOF4_MORE_ROUNDS = "docs/results/mlp_dof4_more_rounds_study.json"
+#: Check runs from start-up states, on the choosing seeds 4-6.
+MLP_WIDE_STARTUP = "docs/results/mlp_wide_startup_checks_study.json"
+MLP_DOF4_STARTUP = "docs/results/mlp_dof4_startup_checks_study.json"
 #: Their confirmations, on data seeds 1-3 and 20-22 and states nobody chose on.
 MLP_WIDE_CONFIRM = "docs/results/mlp_wide_confirm_study.json"
 MLP_DOF4_CONFIRM = "docs/results/mlp_dof4_confirm_study.json"
@@ -63,6 +66,7 @@ SECTIONS = {
                                               MLP_WIDE_ROUNDS_LEVERS, MLP_DOF4_LEVERS,
                                               MLP_DOF4_ROUNDS_LEVERS, MLP_DOF4_MORE_ROUNDS,
                                               MLP_WIDE_CONFIRM, MLP_DOF4_CONFIRM,
+                                              MLP_WIDE_STARTUP, MLP_DOF4_STARTUP,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
@@ -78,4 +82,6 @@ SECTIONS = {
     "honest-fit-mlp-dof4-more-rounds": lambda: both_tables(MLP_DOF4_MORE_ROUNDS),
     "honest-fit-mlp-wide-confirm": lambda: both_tables(MLP_WIDE_CONFIRM),
     "honest-fit-mlp-dof4-confirm": lambda: both_tables(MLP_DOF4_CONFIRM),
+    "honest-fit-mlp-startup": lambda: both_tables(MLP_WIDE_STARTUP) + "\n\n" + both_tables(
+        MLP_DOF4_STARTUP),
 }
