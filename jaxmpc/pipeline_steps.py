@@ -240,6 +240,10 @@ class FittedSurrogate(NamedTuple):
     #: the scored fit's: it has no held-out rows).
     deployed: str = "scored"
     choices: dict = {}
+    #: The deployed fit of ``"all_rows"``: its mean absolute error on the rows it was fitted
+    #: on, every row (its training error, beside the scored fit's honest test MAE); ``None``
+    #: for the scored fit.
+    train_mae: float | None = None
 
     @property
     def predict(self) -> Callable:
@@ -285,8 +289,14 @@ def fit_all_rows(learning_set: LearningSet, setup: Setup, scored: FittedSurrogat
     every_row = np.arange(len(learning_set.labels))
     params, host_model, _ = setup.method.fit(setup, learning_set, every_row, init, progress,
                                             choices=scored.choices)
+    fit_s = time.perf_counter() - start
+    train_mae = None
+    if setup.method.predict_rows is not None:
+        predicted = setup.method.predict_rows(setup, params, learning_set.features)
+        train_mae = float(np.mean(np.abs(np.asarray(predicted).ravel()
+                                         - np.asarray(learning_set.labels).ravel())))
     return scored._replace(params=params, host_model=host_model, deployed="all_rows",
-                           fit_s=time.perf_counter() - start)
+                           fit_s=fit_s, train_mae=train_mae)
 
 
 def build_controller(setup: Setup, fitted: FittedSurrogate):

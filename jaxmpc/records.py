@@ -92,6 +92,8 @@ def run_metrics(trained: Trained, evaluation: Evaluation, timing: dict) -> RunMe
             "kind": trained.learner,
             # Which fit the controller uses; the test scores are always the scored fit's.
             "deployed": fitted.deployed,
+            # The deployed fit's own error on every row it learned from (all_rows only).
+            "deployed_train_mae": fitted.train_mae,
             "test_mae": fitted.metrics["mae"],
             "test_r2": fitted.metrics["r2"],
             **{f"test_{k}": v for k, v in fitted.metrics.items() if k not in ("mae", "r2")},

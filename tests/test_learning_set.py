@@ -227,3 +227,14 @@ def test_the_deployed_fit_sees_every_row_and_the_scored_fit_no_test_row_over_thr
                 assert np.min(np.abs(t[:, None] - v[None, :])) > gap
     assert blocks and all(r.deployed in ("scored", "all_rows") for r in data.rounds)
     assert trained.fitted.metrics["mae"] is not None
+    # The deployed fit's training error: its own predictions on every row it learned from
+    # (the scored fit has none; the check may have kept either).
+    from jaxmpc.pipeline_steps import fit_all_rows
+
+    assert (trained.fitted.train_mae is None) == (trained.fitted.deployed == "scored")
+    deployed = fit_all_rows(data.learning_set, trained.setup, trained.fitted)
+    predicted = trained.setup.method.predict_rows(trained.setup, deployed.params,
+                                                  data.learning_set.features)
+    assert deployed.deployed == "all_rows" and deployed.metrics == trained.fitted.metrics
+    assert deployed.train_mae == pytest.approx(float(np.mean(np.abs(
+        np.ravel(predicted) - np.ravel(data.learning_set.labels)))), rel=1e-6)
