@@ -16,6 +16,8 @@ DEPLOY_JUDGED = "docs/results/beyond_steady_deploy_study.json"
 DEPLOY_WITHIN_BUDGET = "docs/results/beyond_steady_deploy_unjudged_study.json"
 #: The confirmation of deploy = "all_rows" within the plant budget on unchosen seeds.
 DEPLOY_CONFIRM = "docs/results/beyond_steady_deploy_confirm_study.json"
+#: The same pair on five more seeds that no choice looked at, run side by side.
+DEPLOY_22_26 = "docs/results/beyond_steady_deploy_22_26_study.json"
 #: The MLP path's levers under the honest fit, chosen on data seeds 4-6: the support penalty
 #: and rounds on check runs (mlp_wide), how to spend more check runs (mlp_wide), and the
 #: rounds on mlp_dof4.
@@ -68,12 +70,13 @@ SECTIONS = {
                                               MLP_WIDE_CONFIRM, MLP_DOF4_CONFIRM,
                                               MLP_WIDE_STARTUP, MLP_DOF4_STARTUP,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
-                                              DEPLOY_CONFIRM, FAST_SEED_STUDY),
+                                              DEPLOY_CONFIRM, DEPLOY_22_26, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
                                                               "fast seed"),
     "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped(
         DEPLOY_WITHIN_BUDGET, FAST_SEED_STUDY, "fast seed"),
     "honest-fit-confirm": lambda: both_tables(DEPLOY_CONFIRM),
+    "honest-fit-confirm-22-26": lambda: both_tables(DEPLOY_22_26),
     "honest-fit-mlp-wide": lambda: both_tables(MLP_WIDE_DEPLOY),
     "honest-fit-mlp-wide-levers": lambda: both_tables(MLP_WIDE_LEVERS),
     "honest-fit-mlp-wide-rounds-levers": lambda: both_tables(MLP_WIDE_ROUNDS_LEVERS),
