@@ -10,7 +10,7 @@ from reports import peers
 from reports.artifacts import ROOT, load
 from reports.beyond_steady import FAST_SEED_STUDY, REJUDGE_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
-from reports.honest_fit import MLP_WIDE_CONFIRM
+from reports.honest_fit import MLP_WIDE_CONFIRM, MLP_WIDE_SHIPPED
 
 def family_headline() -> tuple[str, str, str]:
     """The front page's row of the plant family: the choosing members and both held-out
@@ -50,7 +50,7 @@ def smooth_path_headline(steady: float) -> tuple[str, str, str]:
     """The shipped mlp_wide (the confirmation's variant that it ships) on the data seeds and
     states its confirmation named before the runs."""
     study = load(MLP_WIDE_CONFIRM)
-    *_, (name, shipped) = study["variants"].items()  # the honest fit alone comes first
+    shipped = study["variants"][MLP_WIDE_SHIPPED]
     over = shipped["over_seeds"][study["headline"]]
     seeds = [s["data_seed"] for s in shipped["seeds"]]
     return (f"The smooth path (`mlp_wide`): an MLP ensemble, many vmapped starts + gradient, "

@@ -31,6 +31,8 @@ MLP_WIDE_STARTUP = "docs/results/mlp_wide_startup_checks_study.json"
 MLP_DOF4_STARTUP = "docs/results/mlp_dof4_startup_checks_study.json"
 #: Their confirmations, on data seeds 1-3 and 20-22 and states nobody chose on.
 MLP_WIDE_CONFIRM = "docs/results/mlp_wide_confirm_study.json"
+#: The variant of mlp_wide's confirmation that studies/surrogates/mlp_wide.toml ships.
+MLP_WIDE_SHIPPED = "honest fit, 3 rounds on 9 check runs"
 MLP_DOF4_CONFIRM = "docs/results/mlp_dof4_confirm_study.json"
 
 
