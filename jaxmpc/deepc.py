@@ -14,6 +14,7 @@ builds block-Hankel matrices of depth ``T_ini + N``, split into past rows ``U_p,
 
     min  c_y . Y_f g + c_u . u + lambda_g |g|^2 + lambda_y |sigma_y|^2
     s.t. U_p g = u_ini,  Y_p g = y_ini + sigma_y,  U_f g = u = A p,  lo <= p <= hi
+         (and 1' g = 1 with ``affine``: the affine variant for a nonzero operating point)
 
 where ``u = A p`` is the same input parameterisation as ours
 ([`InputProfile`][jaxmpc.parameterisation.InputProfile], one problem per phase of aligned blocks)
@@ -29,7 +30,10 @@ written above, compiles it once with parameters (DPP) and hands it to a maintain
 (Clarabel by default; OSQP works too). ``deepctools`` (CasADi) has tracking objectives only.
 
 Size: a record of 50,000 samples gives about 50,000 columns. ``n_columns`` of them, evenly
-spaced over the record, are kept: a decision is then a QP of ``n_columns`` variables.
+spaced over the record, are kept: a decision of the full QP is then a QP of ``n_columns``
+variables. The condensed form (``condensed = true``) eliminates ``g`` once, by the Woodbury
+identity, at a cost linear in the columns, so it can keep every column of the record and
+let the predictor grow with the data.
 """
 
 from __future__ import annotations
@@ -75,7 +79,12 @@ class DeePCSettings:
         solver: a cvxpy solver name.
         condensed: solve the decision over the plan alone ([`CondensedQP`][jaxmpc.deepc.CondensedQP]: the same
             optimum, a QP of ``n_knots n_u`` variables instead of ``n_columns``); needs
-            ``lambda_g > 0`` and a finite ``lambda_y``.
+            ``lambda_g > 0`` and a finite ``lambda_y``. Its set-up costs
+            ``O(n_columns (T_ini + N)^2)``, so every column of a long record can be kept.
+        affine: add ``1' g = 1``, the affine constraint that is standard around a nonzero
+            operating point of a nonlinear plant (Berberich et al., "Linear tracking MPC for
+            nonlinear systems"): the prediction is then an affine, not a linear,
+            combination of the recorded trajectories, so a constant offset needs no columns.
     """
 
     t_ini: int = setting(10, at_least(1))
@@ -87,6 +96,7 @@ class DeePCSettings:
     n_linearisations: int = setting(1, at_least(1))
     solver: str = setting("CLARABEL", described("a solver cvxpy has installed", _cvxpy_solver))
     condensed: bool = False
+    affine: bool = False
 
     def __post_init__(self):
         check_settings(self)
@@ -212,6 +222,8 @@ class FullQP:
         # u = A p, time-major like the Hankel rows: row (k, i) is sum_j A[k, j] p[j, i].
         g, u, params = self.g, lift @ self.p, self.params
         constraints = [u_p @ g == params["u_ini"], u_f @ g == u, self.p >= lo, self.p <= hi]
+        if s.affine:
+            constraints.append(cp.sum(g) == 1)
         objective = params["c_y"] @ (y_f @ g) + params["c_u"] @ u
         if np.isinf(s.lambda_y):
             constraints.append(y_p @ g == params["y_ini"])
@@ -236,31 +248,51 @@ class FullQP:
 
 class CondensedKKT(NamedTuple):
     """What the condensed decision of every phase shares ([`condensed_kkt`][jaxmpc.deepc.condensed_kkt]): the best
-    ``g`` is ``gain_u u_ini + gain_plan u + e_c c_y + e_y y_ini`` for the input ``u`` over
-    the horizon, and ``hessian`` is ``H``."""
+    ``g`` is ``gain_u u_ini + gain_plan u + g_one + e_c c_y + e_y y_ini`` for the input ``u``
+    over the horizon (``g_one``: the affine constraint's share, zero without it), and
+    ``hessian(X)`` is ``H X``, ``H = 2 (lambda_g I + lambda_y Y_p' Y_p)``."""
 
-    hessian: np.ndarray
+    lambda_g: float
+    lambda_y: float
+    y_p: np.ndarray
     gain_u: np.ndarray
     gain_plan: np.ndarray
+    g_one: np.ndarray
     e_c: np.ndarray
     e_y: np.ndarray
+
+    def hessian(self, x):
+        """``H x`` for ``x: (n_columns, k)``, without forming the ``(n_columns, n_columns)``
+        matrix."""
+        return 2 * (self.lambda_g * x + self.lambda_y * self.y_p.T @ (self.y_p @ x))
+
+
+def _solve_hessian(s: DeePCSettings, y_p, rhs):
+    """``H^-1 rhs`` by the Woodbury identity: ``H`` is ``2 lambda_g I`` plus the rank-``T_ini
+    n_y`` term ``2 lambda_y Y_p' Y_p``, so only a ``(T_ini n_y)``-square system is solved:
+    ``H^-1 = (I - Y_p' (lambda_g / lambda_y I + Y_p Y_p')^-1 Y_p) / (2 lambda_g)``."""
+    inner = s.lambda_g / s.lambda_y * np.eye(y_p.shape[0]) + y_p @ y_p.T
+    return (rhs - y_p.T @ np.linalg.solve(inner, y_p @ rhs)) / (2 * s.lambda_g)
 
 
 def condensed_kkt(s: DeePCSettings, u_p, y_p, u_f, y_f) -> CondensedKKT:
     """The KKT solution of the inner QP over ``g`` for a given input, once for all phases
     ([`CondensedQP`][jaxmpc.deepc.CondensedQP]): ``H`` is solved against every right-hand side together."""
-    n_cols, n_ini = u_p.shape[1], u_p.shape[0]
-    hessian = 2 * (s.lambda_g * np.eye(n_cols) + s.lambda_y * y_p.T @ y_p)
-    constraint = np.concatenate([u_p, u_f])  # A g = [u_ini; u]
+    n_ini = u_p.shape[0]
+    rows = [u_p, u_f] + ([np.ones((1, u_p.shape[1]))] if s.affine else [])
+    constraint = np.concatenate(rows)  # A g = [u_ini; u (; 1)]
     n_a, n_yf = constraint.shape[0], y_f.shape[0]
-    solved = np.linalg.solve(hessian, np.concatenate([constraint.T, y_f.T, y_p.T], axis=1))
+    solved = _solve_hessian(s, y_p, np.concatenate([constraint.T, y_f.T, y_p.T], axis=1))
     h_inv_at, h_inv_yf, h_inv_yp = (solved[:, :n_a], solved[:, n_a:n_a + n_yf],
                                     solved[:, n_a + n_yf:])
     gain = h_inv_at @ np.linalg.pinv(constraint @ h_inv_at)  # g = gain b + E f
     # E = (gain A - I) H^-1 and f = Y_f' c_y - 2 lambda_y Y_p' y_ini.
     e_c = gain @ (constraint @ h_inv_yf) - h_inv_yf
     e_y = -2 * s.lambda_y * (gain @ (constraint @ h_inv_yp) - h_inv_yp)
-    return CondensedKKT(hessian, gain[:, :n_ini], gain[:, n_ini:], e_c, e_y)
+    n_plan = u_f.shape[0]
+    g_one = gain[:, n_ini + n_plan] if s.affine else np.zeros(gain.shape[0])
+    return CondensedKKT(s.lambda_g, s.lambda_y, y_p, gain[:, :n_ini],
+                        gain[:, n_ini:n_ini + n_plan], g_one, e_c, e_y)
 
 
 class CondensedQP:
@@ -276,19 +308,20 @@ class CondensedQP:
 
     def __init__(self, s: DeePCSettings, kkt: CondensedKKT, y_p, y_f, lift, lo, hi, centre):
         cp = cvxpy()
-        self.solver, hessian = s.solver, kkt.hessian
+        self.solver = s.solver
         gain_p = kkt.gain_plan @ lift
-        self.g_of = (kkt.gain_u, gain_p, kkt.e_c, kkt.e_y)
-        # 1/2 g'Hg + f'g + c_u' lift p with g = g0 + gain_p p.
-        q = gain_p.T @ hessian @ gain_p
-        lin_u = gain_p.T @ hessian @ kkt.gain_u
-        lin_c = gain_p.T @ hessian @ kkt.e_c + gain_p.T @ y_f.T
-        lin_y = gain_p.T @ hessian @ kkt.e_y - 2 * s.lambda_y * gain_p.T @ y_p.T
+        self.g_of = (kkt.gain_u, gain_p, kkt.g_one, kkt.e_c, kkt.e_y)
+        # 1/2 g'Hg + f'g + c_u' lift p with g = g0 + gain_p p (H gain_p once: (n_columns, n)).
+        h_gain_p = kkt.hessian(gain_p)
+        q = gain_p.T @ h_gain_p
+        lin_u = h_gain_p.T @ kkt.gain_u
+        lin_c = h_gain_p.T @ kkt.e_c + gain_p.T @ y_f.T
+        lin_y = h_gain_p.T @ kkt.e_y - 2 * s.lambda_y * gain_p.T @ y_p.T
         self.linear = (lin_u, lin_c, lin_y, lift.T)
-        self.offset = np.zeros(q.shape[0])
+        self.offset = h_gain_p.T @ kkt.g_one
         if s.input_weight > 0:
             q = q + 2 * s.input_weight * lift.T @ lift
-            self.offset = -2 * s.input_weight * lift.T @ centre
+            self.offset = self.offset - 2 * s.input_weight * lift.T @ centre
         self.y_f = y_f
         self.p = cp.Variable(q.shape[0])
         self.r = cp.Parameter(q.shape[0])
@@ -302,8 +335,8 @@ class CondensedQP:
         if not _solved(self.problem, self.solver):
             return None, None
         p = self.p.value
-        gain_u, gain_p, e_c, e_y = self.g_of
-        return p, self.y_f @ (gain_u @ u_ini + gain_p @ p + e_c @ c_y + e_y @ y_ini)
+        gain_u, gain_p, g_one, e_c, e_y = self.g_of
+        return p, self.y_f @ (gain_u @ u_ini + gain_p @ p + g_one + e_c @ c_y + e_y @ y_ini)
 
 
 def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):

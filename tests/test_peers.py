@@ -85,8 +85,8 @@ def test_deepc_on_a_linear_plant_decides_as_the_linear_mpc(knots, kind):
         np.testing.assert_allclose(u, profile.matrices()[0][0] @ expected, atol=2e-6)
 
 
-@pytest.mark.parametrize("input_weight", [0.0, 0.3])
-def test_the_condensed_deepc_decides_as_the_full_qp(input_weight):
+@pytest.mark.parametrize("input_weight, affine", [(0.0, False), (0.3, False), (0.0, True)])
+def test_the_condensed_deepc_decides_as_the_full_qp(input_weight, affine):
     # A record of the CSTR (nonlinear: the regularised, inexact case) with an aligned profile.
     jax.config.update("jax_enable_x64", True)
     plant, rng = bailey_cstr(integrator="rk4"), np.random.default_rng(4)
@@ -96,7 +96,8 @@ def test_the_condensed_deepc_decides_as_the_full_qp(input_weight):
     decisions = {}
     for condensed in (False, True):
         settings = DeePCSettings(t_ini=5, n_columns=300, lambda_g=0.1, lambda_y=100.0,
-                                 input_weight=input_weight, condensed=condensed)
+                                 input_weight=input_weight, condensed=condensed,
+                                 affine=affine)
         deepc = DeePC(settings, np.asarray(y_record), u_record, profile, economic_cost(0.3),
                       plant.u_lo, plant.u_hi)
         decisions[condensed] = [deepc.decide(np.asarray(y_record[:k + 1]), u_record[:k],
@@ -107,6 +108,89 @@ def test_the_condensed_deepc_decides_as_the_full_qp(input_weight):
         np.testing.assert_allclose(p_fast, p_full, atol=1e-5 * float(plant.u_hi[0]))
     with pytest.raises(ValueError, match="condensed needs lambda_g > 0"):
         DeePCSettings(lambda_g=0.0, condensed=True)
+
+
+OFFSET = np.array([0.05, -0.1])
+
+
+def affine_plant():
+    """The linear plant with a constant drift and an output offset: x+ = A x + B u + c."""
+    return step_plant(lambda x, u: jnp.asarray(A) @ x + jnp.asarray(B) * u[0]
+                      + jnp.asarray(OFFSET),
+                      lambda x: jnp.atleast_1d(jnp.asarray(C) @ x + 0.2), [0.0], [1.0], 1.0,
+                      2, 1)
+
+
+def affine_mpc(x_k, profile, input_weight):
+    """The model-based MPC of the affine plant (cvxpy), cost -mean(y) + input weight."""
+    matrix = profile.matrices()[0]
+    p = cp.Variable(matrix.shape[1])
+    u = matrix @ p
+    x, ys = x_k, []
+    for j in range(profile.horizon):
+        x = A @ x + B * u[j] + OFFSET
+        ys.append(C @ x + 0.2)
+    objective = -cp.sum(cp.hstack(ys)) / profile.horizon
+    objective = objective + input_weight * cp.sum_squares(u - 0.5)
+    cp.Problem(cp.Minimize(objective), [p >= 0, p <= 1]).solve(solver="CLARABEL")
+    return np.asarray(p.value)
+
+
+def test_affine_deepc_on_an_affine_plant_decides_as_its_mpc_with_weights_summing_to_one():
+    # The fundamental lemma for affine systems: with 1'g = 1 the recorded trajectories span
+    # every trajectory of x+ = A x + B u + c exactly (exact data, no regularisation).
+    jax.config.update("jax_enable_x64", True)
+    plant, rng = affine_plant(), np.random.default_rng(2)
+    u_record = rng.uniform(0, 1, (400, 1))
+    _, y_record, _ = simulate(plant, jnp.array([0.3, -0.2]), jnp.asarray(u_record))
+    profile = InputProfile(8, (0, 3, 7))
+    u_run = rng.uniform(0, 1, (30, 1))
+    xs, ys, _ = simulate(plant, jnp.array([1.0, 0.5]), jnp.asarray(u_run))
+    sums = {}
+    for affine in (True, False):
+        settings = DeePCSettings(t_ini=4, n_columns=10**6, lambda_g=0.0,
+                                 lambda_y=float("inf"), input_weight=0.5, affine=affine)
+        deepc = DeePC(settings, np.asarray(y_record), u_record, profile, economic_cost(0.0),
+                      plant.u_lo, plant.u_hi)
+        for k in (10, 20, 29):
+            _, p, ok, _ = deepc.decide(np.asarray(ys[:k + 1]), u_run[:k],
+                                       profile.initial_guess(plant.u_lo, plant.u_hi))
+            assert ok
+            np.testing.assert_allclose(p.reshape(-1), affine_mpc(np.asarray(xs[k]), profile,
+                                                                 0.5), atol=2e-6)
+        # Regularised, the ridge on g shrinks the weights; the constraint holds their sum.
+        ridge = DeePC(DeePCSettings(t_ini=4, n_columns=10**6, lambda_g=1.0, lambda_y=1e3,
+                                    affine=affine), np.asarray(y_record), u_record, profile,
+                      economic_cost(0.0), plant.u_lo, plant.u_hi)
+        assert ridge.decide(np.asarray(ys[:21]), u_run[:20],
+                            profile.initial_guess(plant.u_lo, plant.u_hi))[2]
+        sums[affine] = float(np.sum(ridge._problems[0].g.value))
+    assert sums[True] == pytest.approx(1.0, abs=1e-6)
+    assert abs(sums[False] - 1.0) > 1e-3, sums  # the constraint is what holds it at one
+
+
+def test_the_condensed_kkt_by_woodbury_equals_the_dense_solve():
+    from jaxmpc.deepc import condensed_kkt
+
+    rng = np.random.default_rng(3)
+    u_p, y_p, u_f, y_f = (rng.normal(size=shape) for shape in
+                          ((4, 60), (4, 60), (6, 60), (6, 60)))
+    for affine in (False, True):
+        s = DeePCSettings(t_ini=4, lambda_g=0.3, lambda_y=50.0, condensed=True, affine=affine)
+        kkt = condensed_kkt(s, u_p, y_p, u_f, y_f)
+        hessian = 2 * (s.lambda_g * np.eye(60) + s.lambda_y * y_p.T @ y_p)
+        rows = [u_p, u_f] + ([np.ones((1, 60))] if affine else [])
+        a = np.concatenate(rows)
+        h_inv = np.linalg.inv(hessian)
+        gain = h_inv @ a.T @ np.linalg.inv(a @ h_inv @ a.T)
+        e = (gain @ a - np.eye(60)) @ h_inv
+        np.testing.assert_allclose(kkt.gain_u, gain[:, :4], atol=1e-10)
+        np.testing.assert_allclose(kkt.gain_plan, gain[:, 4:10], atol=1e-10)
+        np.testing.assert_allclose(kkt.g_one, gain[:, 10] if affine else 0.0, atol=1e-10)
+        np.testing.assert_allclose(kkt.e_c, e @ y_f.T, atol=1e-10)
+        np.testing.assert_allclose(kkt.e_y, -2 * s.lambda_y * e @ y_p.T, atol=1e-10)
+        x = rng.normal(size=(60, 3))
+        np.testing.assert_allclose(kkt.hessian(x), hessian @ x, atol=1e-10)
 
 
 def test_deepc_closed_loop_runs_from_the_warm_up_and_bad_settings_name_themselves():
@@ -128,25 +212,27 @@ def test_deepc_closed_loop_runs_from_the_warm_up_and_bad_settings_name_themselve
             DeePCSettings(**{field: value})
 
 
-def test_the_sampling_planner_on_the_true_model_reaches_the_perfect_model_reference():
+def test_the_sampling_planners_on_the_true_model_reach_the_perfect_model_reference():
     jax.config.update("jax_enable_x64", True)
     plant = bailey_cstr(integrator="rk4")
     profile = InputProfile(15, (0, 5))
     cost = economic_cost(0.3)
     gradient = make_model_controller(ModelControllerSettings(profile, Search(
         "gradient", n_starts=3, gradient_steps=15, gradient_learning_rate=0.1)), plant, cost)
-    mppi = make_model_controller(ModelControllerSettings(profile, Search(
-        "mppi", n_starts=1, n_iterations=6, n_samples=16)), plant, cost)
+    samplers = {name: make_model_controller(ModelControllerSettings(profile, Search(
+        name, n_starts=1, n_iterations=6, n_samples=16)), plant, cost)
+        for name in ("mppi", "cem")}
     x0s = jnp.array([[0.1, 0.08, 0.2], [0.05, 0.05, 0.1]])
     warmup = jnp.full((2, 15, 1), 0.25)
     keys = jax.random.split(jax.random.PRNGKey(0), 2)
     means = {}
-    for name, controller in (("gradient", gradient), ("mppi", mppi)):
+    for name, controller in (("gradient", gradient), *samplers.items()):
         result = batched_closed_loop(plant, controller, 75)(None, x0s, warmup, keys)
         assert np.all(np.asarray(result.plant_status) == 0)
         means[name] = np.asarray(result.y)[:, 45:, 0].mean(axis=1)
     # Within its sampling noise of the reference, state by state.
-    np.testing.assert_allclose(means["mppi"], means["gradient"], rtol=0.01)
+    for name in samplers:
+        np.testing.assert_allclose(means[name], means["gradient"], rtol=0.01, err_msg=name)
 
 
 @pytest.mark.slow  # a fit and a closed loop: keeps the default suite under 10 min

@@ -114,8 +114,9 @@ class Search:
         solver: a name in `SOLVERS`: ``"torczon"`` (the paper's derivative-free
             search, any surrogate), ``"gradient"`` (multi-start projected Adam; needs a
             differentiable objective), ``"torczon+gradient"`` (Torczon, then gradient
-            refinement of its best point, kept only if better) or ``"mppi"`` (sampling, the
-            planner of learned-dynamics MPC).
+            refinement of its best point, kept only if better), ``"mppi"`` (sampling, the
+            planner of learned-dynamics MPC) or ``"cem"`` (the cross-entropy method, PETS'
+            planner).
         n_starts: starts per decision (the first is the warm start).
         switch_margin: how much lower (in the objective's units) another start's value must
             be to replace the warm start's plan ([`multistart`][jaxmpc.optimisers.search.multistart]; 0: the lowest wins).
@@ -123,10 +124,13 @@ class Search:
         initial_step: Torczon's initial simplex edge as a fraction of the box width.
         gradient_steps: steps of the gradient phase (``"torczon+gradient"``, ``"gradient"``).
         gradient_learning_rate: the gradient phase's step, in box-normalised units.
-        n_samples: ``"mppi"``'s candidates per iteration.
+        n_samples: ``"mppi"``'s and ``"cem"``'s candidates per iteration.
         temperature: ``"mppi"``'s temperature, relative to the spread of the candidates' values ([`jaxmpc.optimisers.mppi`][jaxmpc.optimisers.mppi]; it runs
             ``n_iterations`` iterations from an initial noise of ``initial_step`` box
             widths).
+        n_elites: ``"cem"``'s elites per iteration (``<= n_samples``;
+            [`jaxmpc.optimisers.cem`][jaxmpc.optimisers.cem]: ``n_iterations`` iterations from
+            a standard deviation of ``initial_step`` box widths).
     """
 
     solver: str = setting("torczon", one_of(SOLVERS, "a registered solver (`SOLVERS`)"))
@@ -138,9 +142,13 @@ class Search:
     switch_margin: float = setting(0.0, NON_NEGATIVE)
     n_samples: int = setting(32, at_least(1))
     temperature: float = setting(0.1, POSITIVE)
+    n_elites: int = setting(4, at_least(1))
 
     def __post_init__(self):
         check_settings(self)
+        if self.solver == "cem" and self.n_elites > self.n_samples:
+            raise ValueError(f"n_elites must be <= n_samples={self.n_samples} for the cem "
+                             f"solver; got {self.n_elites}")
 
     @property
     def needs_gradient(self) -> bool:
