@@ -14,6 +14,14 @@ output channel, the members' mean as the prediction):
   (the model rolled out on its own predictions from each training row, under the recorded
   inputs): the known remedy for rollouts that run away when only one step was ever fitted.
 
+A plan is scored on one of two propagations of the ensemble:
+
+* ``propagation = "mean"``: one rollout on the members' mean at every step;
+* ``propagation = "members"``: PETS' trajectory sampling with one particle per member (TS-inf:
+  each particle keeps its member for the whole horizon), the plan's cost the mean of the
+  members' rollout costs. The members' disagreement then shapes the cost as it grows along
+  the horizon, instead of being averaged away at each step; the arithmetic is the same.
+
 A decision rolls the model out over the horizon under each candidate plan (the same
 [`InputProfile`][jaxmpc.parameterisation.InputProfile]), scores the rollout with the same cost and
 searches with the controller's [`Search`][jaxmpc.optimisers.search.Search] inside the same box
@@ -36,6 +44,7 @@ from jaxmpc.planner import PlannedController, ProfilePlanner, make_planner
 from jaxmpc.surrogates.mlp import MLPParams, MLPTrainSettings, fit_mlp, mlp_predict
 
 LOSSES = ("one_step", "multi_step")
+PROPAGATIONS = ("mean", "members")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,6 +59,9 @@ class NarxSettings:
         rollout: steps of the multi-step loss.
         rollout_epochs: passes of the multi-step fine-tuning over the training rows.
         rollout_learning_rate: Adam's step of the fine-tuning.
+        propagation: how a plan is scored: ``"mean"`` (one rollout on the members' mean) or
+            ``"members"`` (one rollout per member, the mean of their costs: PETS' trajectory
+            sampling, module docstring).
         mlp: the ensemble of each output channel (``[controller.learned_dynamics.mlp]``).
     """
 
@@ -59,6 +71,7 @@ class NarxSettings:
     rollout: int = setting(20, at_least(2))
     rollout_epochs: int = setting(20, at_least(1))
     rollout_learning_rate: float = setting(1e-3, POSITIVE)
+    propagation: str = setting("mean", one_of(PROPAGATIONS, "one of these"))
     mlp: MLPTrainSettings = MLPTrainSettings(widths=(32, 32), max_epochs=100, patience=15,
                                              n_members=4, spread_weight=0.0)
 
@@ -112,6 +125,23 @@ def narx_rollout(params: tuple, y_hist, u_hist, u_future):
 
     _, y_future = jax.lax.scan(step, (y_hist, u_hist), u_future)
     return y_future
+
+
+def member_rollouts(params: tuple, y_hist, u_hist, u_future):
+    """Each member's own rollout, ``(n_members, N, n_y)``: the rollout of
+    [`narx_rollout`][jaxmpc.learned_dynamics.narx_rollout] on member ``m`` of every channel's
+    ensemble alone (PETS' TS-inf trajectory sampling, one particle per member)."""
+    weights = tuple(p.weights for p in params)
+    counts = {p.n_members for p in params}
+    if len(counts) != 1:
+        raise ValueError(f"member propagation needs ensembles of one size; got {counts}")
+
+    def one(member_weights):
+        member = tuple(p.replace(weights=jax.tree_util.tree_map(lambda a: a[None], w))
+                       for p, w in zip(params, member_weights))
+        return narx_rollout(member, y_hist, u_hist, u_future)
+
+    return jax.vmap(one)(weights)
 
 
 def split_regressor(rows, settings: NarxSettings, n_y: int, n_u: int):
@@ -260,9 +290,13 @@ class LearnedDynamicsController(PlannedController):
         return params, y_hist, u_hist, phase
 
     def objective(self, x, args):
-        """The cost of the model's rollout under the flat plan ``x``."""
+        """The cost of the model's rollout under the flat plan ``x`` (``"members"``
+        propagation: the mean of the members' rollout costs)."""
         params, y_hist, u_hist, phase = args
         u = self.planner.inputs(x, phase)
+        if self.narx.propagation == "members":
+            rollouts = member_rollouts(params, y_hist, u_hist, u)
+            return jnp.mean(jax.vmap(lambda y: self.cost(y, u))(rollouts))
         return self.cost(narx_rollout(params, y_hist, u_hist, u), u)
 
     def row(self, x, args):
@@ -288,6 +322,6 @@ def make_learned_dynamics_controller(narx: NarxSettings, planner: ProfilePlanner
     return LearnedDynamicsController(narx, cost, planner, int(n_y))
 
 
-__all__ = ["LOSSES", "LearnedDynamicsController", "NarxSettings", "fit_narx",
-           "fit_narx_record", "make_learned_dynamics_controller",
+__all__ = ["LOSSES", "PROPAGATIONS", "LearnedDynamicsController", "NarxSettings", "fit_narx",
+           "fit_narx_record", "make_learned_dynamics_controller", "member_rollouts",
            "narx_learning_set", "narx_rollout"]

@@ -345,6 +345,42 @@ def test_the_narx_cost_of_each_window_is_its_rollout_scored_looped_or_vmapped():
     np.testing.assert_allclose(vmapped, looped, rtol=1e-5)
 
 
+def test_member_propagation_scores_each_members_rollout_and_the_mean_of_their_costs():
+    from jaxmpc.learned_dynamics import member_rollouts
+
+    jax.config.update("jax_enable_x64", True)
+    rng = np.random.default_rng(5)
+    y, u = rng.uniform(size=(200, 2)), rng.uniform(size=(200, 1))
+    mlp = MLPTrainSettings(widths=(8,), max_epochs=3, n_members=3, batch_size=16)
+    params = fit_narx_record(y, u, NarxSettings(3, 2, mlp=mlp))
+    y_hist, u_hist, u_future = (jnp.asarray(a) for a in (y[7:10], u[9:10], u[10:20]))
+    rollouts = member_rollouts(params, y_hist, u_hist, u_future)
+    assert rollouts.shape == (3, 10, 2)
+    for m in range(3):  # looped: each member's ensemble of one, rolled out alone
+        alone = tuple(p.replace(weights=jax.tree_util.tree_map(lambda a: a[m:m + 1],
+                                                               p.weights)) for p in params)
+        np.testing.assert_allclose(rollouts[m], narx_rollout(alone, y_hist, u_hist, u_future),
+                                   rtol=1e-6, atol=1e-9)
+    assert not np.allclose(rollouts[0], rollouts[1])  # the members differ
+    profile = InputProfile(10, (0, 9))
+    cost = lambda y, u: -jnp.mean(y[:, 0] * y[:, 1])  # noqa: E731 (nonlinear in y)
+    controllers = {propagation: make_learned_dynamics_controller(
+        NarxSettings(3, 2, propagation=propagation, mlp=mlp),
+        make_planner(profile, Search("cem", n_samples=8, n_elites=2), [0.0], [1.0]), cost, 2)
+        for propagation in ("mean", "members")}
+    args = (params, y_hist, u_hist, 0)
+    x = jnp.array([0.3, 0.7])
+    u_plan = controllers["members"].planner.inputs(x, 0)
+    expected = np.mean([float(cost(r, u_plan)) for r in member_rollouts(params, y_hist, u_hist,
+                                                                       u_plan)])
+    assert float(controllers["members"].objective(x, args)) == pytest.approx(expected, rel=1e-9)
+    mean_cost = float(cost(narx_rollout(params, y_hist, u_hist, u_plan), u_plan))
+    assert float(controllers["mean"].objective(x, args)) == pytest.approx(mean_cost, rel=1e-9)
+    assert mean_cost != pytest.approx(expected, rel=1e-6)
+    with pytest.raises(ValueError, match="propagation"):
+        NarxSettings(propagation="particles")
+
+
 def test_prediction_errors_are_not_dominated_by_a_runaway_rollout():
     from benchmarks.peers.prediction import prediction_errors
 
