@@ -1,0 +1,129 @@
+"""The fair rematch's protocol (issue 43, studies/rematch/protocol.toml) is what its study
+files run, and its evaluation cases are disjoint from every case an artifact records."""
+
+import glob
+import json
+import tomllib
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxmpc.config import load_config
+from jaxmpc.pipeline_steps import prepare
+
+ROOT = Path(__file__).resolve().parent.parent
+REMATCH = ROOT / "studies" / "rematch"
+PROTOCOL = tomllib.loads((REMATCH / "protocol.toml").read_text())
+RESERVED_DATA_SEEDS = set(range(30, 100))  # kept for outside checks (DEVELOPERS.md)
+SEED_KEYS = ("data_seeds", "data_seed", "validation_seed")
+
+
+def study_files(kind: str) -> dict[tuple[str, str], list[Path]]:
+    """``{(plant, method): [files]}`` of the ``<plant>_<kind>_<method>[_<part>].toml``
+    files."""
+    found = defaultdict(list)
+    for path in sorted(REMATCH.glob(f"*_{kind}_*.toml")):
+        plant, rest = path.stem.split(f"_{kind}_", 1)
+        method = next((m for m in PROTOCOL["methods"]["names"] if rest.startswith(m)), None)
+        assert method is not None, f"{path.name}: no method of the protocol in its name"
+        found[(plant, method)].append(path)
+    return found
+
+
+def plant_samples(config) -> int:
+    """Every plant sample of one run: the excitation, then one batch of check runs for the
+    first fit and one for each round."""
+    tau = prepare(config).plant.tau
+    checks = config.iterate.check
+    per_batch = checks.n_states * int(round(checks.t_final / tau)) if config.iterate.rounds else 0
+    return config.excitation.n_samples + (1 + config.iterate.rounds) * per_batch
+
+
+def recorded_cases():
+    """Every data seed and state seed any artifact of the project records, and the
+    initial states it lists, by file."""
+    seeds, state_seeds, states = defaultdict(set), defaultdict(set), defaultdict(list)
+
+    def walk(node, path):
+        if isinstance(node, dict):
+            for key, value in node.items():
+                if key in SEED_KEYS:
+                    for seed in (value if isinstance(value, list) else [value]):
+                        if isinstance(seed, int):
+                            seeds[path].add(seed)
+                if key == "state_seed" and isinstance(value, int):
+                    state_seeds[path].add(value)
+                if key == "initial_states" and isinstance(value, list):
+                    states[path].extend(v for v in value if isinstance(v, list))
+                walk(value, path)
+        elif isinstance(node, list):
+            for value in node:
+                walk(value, path)
+
+    files = [Path(f) for pattern in ("docs/results/**/*.json", "benchmarks/**/*.json",
+                                     "tests/data/*.json")
+             for f in glob.glob(str(ROOT / pattern), recursive=True)]
+    assert len(files) > 50  # the artifacts are there to be checked
+    for path in files:
+        walk(json.loads(path.read_text()), path.relative_to(ROOT).as_posix())
+    return seeds, state_seeds, states
+
+
+def test_the_validation_and_evaluation_cases_are_apart_and_not_reserved():
+    validation, evaluation = PROTOCOL["validation"], PROTOCOL["evaluation"]
+    assert not set(validation["data_seeds"]) & set(evaluation["data_seeds"])
+    assert validation["state_seed"] != evaluation["state_seed"]
+    for cases in (validation, evaluation):
+        assert not set(cases["data_seeds"]) & RESERVED_DATA_SEEDS
+
+
+@pytest.mark.parametrize("plant", sorted(PROTOCOL["plants"]))
+def test_every_method_has_a_grid_of_one_size_on_the_validation_cases_only(plant):
+    grids = {method: files for (name, method), files in study_files("validation").items()
+             if name == plant}
+    if not grids:
+        pytest.skip(f"no validation grid written for {plant} yet")
+    assert sorted(grids) == sorted(PROTOCOL["methods"]["names"]), (
+        f"{plant}: every method of the protocol needs a validation grid")
+    spec = PROTOCOL["plants"][plant]
+    for method, files in grids.items():
+        n_variants = 0
+        for path in files:
+            config = load_config(path)
+            study = config.study
+            assert list(study.data_seeds) == PROTOCOL["validation"]["data_seeds"], path.name
+            assert study.state_seed == PROTOCOL["validation"]["state_seed"], path.name
+            assert not study.spec_states and study.n_random_states == spec["n_states"]
+            n_variants += len(study.variants)
+            for overrides in study.variants.values():
+                variant = config.with_values(overrides)
+                assert variant.method.name == method, (path.name, overrides)
+                assert plant_samples(variant) == spec["main_budget"], (path.name, overrides)
+                assert not any(key.startswith(("iterate", "excitation.n_samples"))
+                               for key in overrides), "the rounds and the budget are shared"
+        assert n_variants == PROTOCOL["methods"]["grid_size"], (plant, method, n_variants)
+
+
+def test_the_evaluation_cases_are_disjoint_from_every_recorded_case():
+    evaluation = PROTOCOL["evaluation"]
+    seeds, state_seeds, states = recorded_cases()
+    evaluation_files = {f"docs/results/{p.stem}_study.json"
+                        for p in REMATCH.glob("*_evaluation_*.toml")}
+    for path, used in seeds.items():
+        if path not in evaluation_files:
+            assert not used & set(evaluation["data_seeds"]), (path, sorted(used))
+    for path, used in state_seeds.items():
+        if path not in evaluation_files:
+            assert evaluation["state_seed"] not in used, path
+    # The states themselves, drawn as a study draws them, are none that any artifact lists.
+    for plant, spec in PROTOCOL["plants"].items():
+        box = prepare(load_config(ROOT / "configs" / f"{spec['base']}.toml")).spec
+        drawn = np.random.default_rng(evaluation["state_seed"]).uniform(
+            box.state_lo, box.state_hi, size=(spec["n_states"], len(box.state_lo)))
+        for path, listed in states.items():
+            listed = [s for s in listed if len(s) == drawn.shape[1]]
+            if listed and path not in evaluation_files:
+                distance = np.abs(np.asarray(listed, float)[:, None] - drawn[None]).max(-1)
+                assert distance.min() > 1e-9, (plant, path)
