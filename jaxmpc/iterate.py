@@ -127,8 +127,10 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
             unlearned = concatenated(unlearned, new_check.windows)
         record["windows_pooled"] = int(pool.labels.size)
         rounds.append(RoundRecord(**record))
+        mae = refit.metrics.get("mae")  # None for a method that predicts no labels (DeePC)
         log(f"iterate round {r + 1}: collection mean y {mean_y}, "
-            f"+{added.labels.size} windows, refit test MAE {refit.metrics['mae']:.3e}"
+            f"+{added.labels.size} windows"
+            + (f", refit test MAE {mae:.3e}" if mae is not None else "")
             + (f", check {record['check_before']:.4f} -> {record['check_after']:.4f}"
                f" ({'kept' if record['kept'] else 'dropped'})" if gate is not None else ""))
     return data._replace(learning_set=learning_set, rounds=tuple(rounds)), fitted

@@ -146,12 +146,18 @@ def test_the_multi_step_loss_lowers_the_simulation_error_of_a_one_step_fit():
 def test_deepc_is_a_method_of_the_pipeline_run_on_the_host():
     jax.config.update("jax_enable_x64", True)
     # Hankel columns are cut from runs of consecutive training samples: the time blocks.
+    # One round that learns from its check runs, as every method of the rematch gets; the
+    # affine constraint, as the rematch runs it.
     config = config_from_dict(dict(TINY, name="tiny_deepc", learning={"n_blocks": 3},
+                                   iterate={"rounds": 1, "n_states": 0, "check": {
+                                       "n_states": 2, "t_final": 1.0,
+                                       "learn_from_checks": True}},
                                    controller={
         "method": "deepc", "profile": {"knots": [0, 4]},
         "deepc": {"t_ini": 5, "n_columns": 200, "condensed": True, "lambda_g": 10.0,
-                  "lambda_y": 1e4}}))
+                  "lambda_y": 1e4, "affine": True}}))
     trained = train(config)
+    assert len(trained.data.rounds) == 1 and trained.data.rounds[0].check_after is not None
     evaluation = evaluate(trained)
     result = evaluation.result
     assert result.u.shape == (2, 60, 1) and np.all(np.isfinite(result.y))
