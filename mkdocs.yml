@@ -63,5 +63,6 @@ nav:
       - Beyond the steady optimum: studies/beyond-steady.md
       - Plants nobody tuned: studies/plant-family.md
       - Against the peers: studies/peers.md
+      - A fair rematch: studies/rematch.md
       - Scored on held-out time, deployed on all rows: studies/honest-fit.md
   - Benchmarks: benchmarks.md

@@ -21,14 +21,15 @@ from reports import (
     layout,
     peers,
     reference,
+    rematch,
     results,
     speed,
     timings,
 )
 from reports.artifacts import ROOT
 
-TOPICS = (headline, reference, results, beyond_steady, honest_fit, family, peers, speed,
-          timings, layout)
+TOPICS = (headline, reference, results, beyond_steady, honest_fit, family, peers, rematch,
+          speed, timings, layout)
 
 
 def _gathered() -> dict:

@@ -68,6 +68,10 @@ REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
 #: The shipped setting on its lineage's choosing seeds 14-19, not run with it before.
 REJUDGE_CHOOSING_STUDY = "docs/results/beyond_steady_rejudge_14_19_study.json"
 DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
+#: The shipped setting over data seeds 5-29 on one version of the code: seeds 5-21 and 27-29
+#: here, 22-26 in the paired study of issue 39 (same code, same states).
+REJUDGE_5_29_STUDY = "docs/results/beyond_steady_rejudge_5_29_study.json"
+DEPLOY_22_26_STUDY = "docs/results/beyond_steady_deploy_22_26_study.json"
 
 
 def study_distribution(path=BEYOND_STEADY_STUDY) -> str:
@@ -254,6 +258,13 @@ SECTIONS = {
         [(9, 10, 11, 12, 13), (14, 15, 16, 17, 18, 19), (20, 21),
          (22, 23, 24, 25, 26, 27, 28, 29)],
         floor=1.0, max_samples=98_000),
+    # The same targets over seeds 5-29 on one version of the code.
+    "rejudge-5-29-targets": lambda: targets_by_seed_set(
+        {"as shipped": [(REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped")]},
+        [(5, 6, 7, 8), (9, 10, 11, 12, 13), (14, 15, 16, 17, 18, 19), (20, 21),
+         (22, 23, 24, 25, 26, 27, 28, 29), tuple(range(5, 30))],
+        floor=1.0, max_samples=98_000),
+    "rejudge-5-29-distribution": lambda: study_distribution(REJUDGE_5_29_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }

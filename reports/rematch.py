@@ -1,0 +1,83 @@
+"""The fair rematch (docs/studies/rematch.md): its protocol (studies/rematch/protocol.toml),
+each method's validation grid and the setting the protocol's rule chooses from it, rendered
+from the validation studies' artifacts."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+from jaxmpc.diagnostics import window_label
+from reports.artifacts import ROOT, load, note
+
+REMATCH = ROOT / "studies" / "rematch"
+PROTOCOL = tomllib.loads((REMATCH / "protocol.toml").read_text())
+#: A tie on the validation mean within this fraction goes to the better worst seed.
+TIE = 1e-3
+
+
+def artifact_of(study_file: Path) -> str:
+    """The artifact path a rematch study file's header names."""
+    return f"docs/results/rematch_{study_file.stem}_study.json"
+
+
+def validation_files(plant: str, method: str) -> list[Path]:
+    """The validation study files of ``method`` on ``plant`` (one grid, one or more files)."""
+    return sorted(REMATCH.glob(f"{plant}_validation_{method}*.toml"))
+
+
+def grid_runs(plant: str, method: str) -> dict[str, dict]:
+    """``{variant: its over-seeds summary of the headline}`` over the method's validation
+    artifacts (``{}`` while one is missing)."""
+    runs = {}
+    for path in validation_files(plant, method):
+        artifact = ROOT / artifact_of(path)
+        if not artifact.exists():
+            return {}
+        study = load(artifact_of(path))
+        headline = study["headline"]
+        for name, variant in study["variants"].items():
+            runs[name] = variant["over_seeds"][headline] | {"headline": headline}
+    return runs
+
+
+def validation_winner(runs: dict[str, dict]) -> str:
+    """The protocol's rule: the best mean over the validation runs; a mean within
+    :data:`TIE` of the best goes to the better worst seed."""
+    best = max(r["mean"] for r in runs.values())
+    close = [name for name, r in runs.items() if r["mean"] >= best - TIE * abs(best)]
+    return max(close, key=lambda name: runs[name]["worst"])
+
+
+def validation_table(plant: str) -> str:
+    """Every method's grid on ``plant``'s validation cases: mean, worst and best seed, and
+    the variant the rule chooses."""
+    spec, cases = PROTOCOL["plants"][plant], PROTOCOL["validation"]
+    lines, sources = [], []
+    for method in PROTOCOL["methods"]["names"]:
+        runs = grid_runs(plant, method)
+        if not runs:
+            lines.append(f"| {method} | (not run yet) | | | | |")
+            continue
+        sources += [artifact_of(p) for p in validation_files(plant, method)]
+        winner = validation_winner(runs)
+        for name, r in runs.items():
+            mark = "**chosen**" if name == winner else ""
+            lines.append(f"| {method} | {name} | {r['mean']:.4f} | {r['worst']:.4f} | "
+                         f"{r['best']:.4f} | {mark} |")
+    headline = next((r["headline"] for m in PROTOCOL["methods"]["names"]
+                     for r in grid_runs(plant, m).values()), None)
+    label = window_label(headline) if headline else spec["headline"]
+    header = [f"| method | variant | {label} over the validation seeds | worst seed | "
+              f"best seed | |", "|---|---|---|---|---|---|"]
+    text = "\n".join(header + lines) + (
+        f"\n\nValidation cases: data seeds {', '.join(map(str, cases['data_seeds']))} x "
+        f"{spec['n_states']} states drawn with state seed {cases['state_seed']}, at "
+        f"{spec['main_budget']:,} plant samples with the same rounds for every method.")
+    return text + (note(*sources) if sources else "")
+
+
+SECTIONS = {
+    "rematch-chemostat-validation": lambda: validation_table("chemostat"),
+    "rematch-cstr-validation": lambda: validation_table("cstr"),
+}
