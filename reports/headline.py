@@ -8,7 +8,7 @@ from pathlib import Path
 from jaxmpc.diagnostics import window_label
 from reports import peers
 from reports.artifacts import ROOT, load
-from reports.beyond_steady import FAST_SEED_STUDY, REJUDGE_STUDY, TARGET
+from reports.beyond_steady import DEPLOY_22_26_STUDY, REJUDGE_5_29_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
 from reports.honest_fit import MLP_WIDE_CONFIRM, MLP_WIDE_SHIPPED
 
@@ -31,19 +31,27 @@ def family_headline() -> tuple[str, str, str]:
             "docs/studies/plant-family.md")
 
 
-def held_out_headline(steady: float) -> tuple[str, str, str]:
-    """The shipped beyond-steady setting on the data seeds no run had used before it."""
-    study = load(REJUDGE_STUDY)
-    variant = next(iter(study["variants"].values()))
-    means = [s["mean"][study["headline"]] for s in variant["seeds"]]
-    seeds = [s["data_seed"] for s in variant["seeds"]]
-    return (f"The same setting on {len(seeds)} data seeds never run before ({seeds[0]}-"
-            f"{seeds[-1]}) x {study['n_states']} initial states",
-            f"{sum(means) / len(means):.4f} over the seeds (worst seed {min(means):.4f}; "
-            f"{sum(m >= TARGET for m in means)} of {len(means)} seeds at or above {TARGET}); "
-            f"worst scenario {variant['worst_scenario']:.4f} "
-            f"({variant['worst_scenario'] / steady:.2f} x steady); "
-            f"{variant['n_collapsed']} collapsed", "docs/studies/beyond-steady.md")
+def beyond_steady_headline(steady: float) -> tuple[str, str, str]:
+    """The shipped beyond-steady setting over data seeds 5-29 on one version of the code:
+    the re-judging study and the paired study's shipped variant, pooled."""
+    studies = [(load(REJUDGE_5_29_STUDY), "as shipped"), (load(DEPLOY_22_26_STUDY), "as shipped")]
+    headline = studies[0][0]["headline"]
+    runs = sorted((run for study, name in studies for run in study["variants"][name]["seeds"]),
+                  key=lambda run: run["data_seed"])
+    means = [run["mean"][headline] for run in runs]
+    scenarios = [x for run in runs for x in run["per_state"]]
+    seeds = [run["data_seed"] for run in runs]
+    return (f"Beyond the steady optimum (`configs/beyond_steady.toml`), {len(seeds)} data "
+            f"seeds ({seeds[0]}-{seeds[-1]}) x {studies[0][0]['n_states']} initial states, "
+            f"one version of the code",
+            f"long-run mean y {window_label(headline)} {sum(means) / len(means):.4f} over the "
+            f"seeds (worst seed {min(means):.4f}, best {max(means):.4f}; "
+            f"{sum(m >= TARGET for m in means)} of {len(means)} at or above {TARGET}); worst "
+            f"scenario {min(scenarios):.4f} ({min(scenarios) / steady:.2f} x steady), "
+            f"{sum(x < steady for x in scenarios)} of {len(scenarios)} below steady; "
+            f"{sum(run['n_collapsed'] for run in runs)} collapsed; "
+            f"{max(run['plant_samples'] for run in runs):,} plant samples",
+            "docs/studies/beyond-steady.md")
 
 
 def smooth_path_headline(steady: float) -> tuple[str, str, str]:
@@ -68,11 +76,6 @@ def headline_table(pages: str = "docs/") -> str:
     paper = {n: load(f"docs/results/configs/{n}.json") for n in ("paper_dof2", "paper_dof4")}
     late = list(paper["paper_dof2"]["average"])[1]
     steady = paper["paper_dof2"]["references"]["steady_opt"]
-    margin = load(FAST_SEED_STUDY)  # the shipped setting, as it now learns
-    variant = next(iter(margin["variants"].values()))
-    headline = margin["headline"]
-    over = variant["over_seeds"][headline]
-    of_perfect = [s["fraction_of_perfect_model"] for s in variant["seeds"]]
     speed = [r["speedup_wall"] for r in load("benchmarks/baseline.json")["rows"]
              if r["surrogate"].startswith("forest")]
     latency = {r["mode"]: r for r in load("benchmarks/latency.json")["rows"]}["isolated"]
@@ -84,16 +87,7 @@ def headline_table(pages: str = "docs/") -> str:
          f"mean y {window_label(late)} at {fraction} of the steady optimum {steady:.4f}",
          "docs/results.md"),
         smooth_path_headline(steady),
-        (f"Beyond the steady optimum (`configs/beyond_steady.toml`), "
-         f"{len(variant['seeds'])} data seeds ({variant['seeds'][0]['data_seed']}-"
-         f"{variant['seeds'][-1]['data_seed']}) x {margin['n_states']} initial states",
-         f"long-run mean y {window_label(headline)} {over['mean']:.4f} over the seeds (worst "
-         f"seed {over['worst']:.4f}, spread {over['spread']:.4f}); worst scenario "
-         f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / steady:.2f} x "
-         f"steady); {variant['n_collapsed']} collapsed; "
-         f"{min(of_perfect):.3f}-{max(of_perfect):.3f} of the perfect-model controller; "
-         f"{variant['max_plant_samples']:,} plant samples", "docs/studies/beyond-steady.md"),
-        held_out_headline(steady),
+        beyond_steady_headline(steady),
         family_headline(),
         *(peers.headline(plant) for plant in peers.PLANTS
           if (ROOT / peers.PLANTS[plant][0]).exists()),

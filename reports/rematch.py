@@ -1,4 +1,4 @@
-"""The fair rematch (docs/studies/rematch.md): its protocol (studies/rematch/protocol.toml),
+"""The fair rematch (docs/studies/rematch.md): its protocol (studies/rematch_protocol.toml),
 each method's validation grid and the setting the protocol's rule chooses from it, rendered
 from the validation studies' artifacts."""
 
@@ -7,23 +7,22 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from jaxmpc.diagnostics import window_label
-from reports.artifacts import ROOT, load, note
+from reports.artifacts import ROOT, command_of, load, note
 
 REMATCH = ROOT / "studies" / "rematch"
-PROTOCOL = tomllib.loads((REMATCH / "protocol.toml").read_text())
+PROTOCOL = tomllib.loads((ROOT / "studies" / "rematch_protocol.toml").read_text())
 #: A tie on the validation mean within this fraction goes to the better worst seed.
 TIE = 1e-3
 
 
 def artifact_of(study_file: Path) -> str:
-    """The artifact path a rematch study file's header names."""
-    return f"docs/results/rematch_{study_file.stem}_study.json"
+    """The artifact of a study file (``docs/results/<stem>_study.json``, as every study's)."""
+    return f"docs/results/{study_file.stem}_study.json"
 
 
 def validation_files(plant: str, method: str) -> list[Path]:
     """The validation study files of ``method`` on ``plant`` (one grid, one or more files)."""
-    return sorted(REMATCH.glob(f"{plant}_validation_{method}*.toml"))
+    return sorted(REMATCH.glob(f"rematch_{plant}_validation_{method}*.toml"))
 
 
 def grid_runs(plant: str, method: str) -> dict[str, dict]:
@@ -36,8 +35,11 @@ def grid_runs(plant: str, method: str) -> dict[str, dict]:
             return {}
         study = load(artifact_of(path))
         headline = study["headline"]
+        reference = study["references"][study["reference"]]
         for name, variant in study["variants"].items():
-            runs[name] = variant["over_seeds"][headline] | {"headline": headline}
+            runs[name] = variant["over_seeds"][headline] | {
+                "headline": headline, "reference": reference, "reference_name": study["reference"],
+                "worst_scenario": variant["worst_scenario"]}
     return runs
 
 
@@ -57,27 +59,50 @@ def validation_table(plant: str) -> str:
     for method in PROTOCOL["methods"]["names"]:
         runs = grid_runs(plant, method)
         if not runs:
-            lines.append(f"| {method} | (not run yet) | | | | |")
+            lines.append(f"| {method} | (not run yet) | | | | | |")
             continue
         sources += [artifact_of(p) for p in validation_files(plant, method)]
         winner = validation_winner(runs)
         for name, r in runs.items():
             mark = "**chosen**" if name == winner else ""
-            lines.append(f"| {method} | {name} | {r['mean']:.4f} | {r['worst']:.4f} | "
-                         f"{r['best']:.4f} | {mark} |")
-    headline = next((r["headline"] for m in PROTOCOL["methods"]["names"]
-                     for r in grid_runs(plant, m).values()), None)
-    label = window_label(headline) if headline else spec["headline"]
-    header = [f"| method | variant | {label} over the validation seeds | worst seed | "
-              f"best seed | |", "|---|---|---|---|---|---|"]
+            lines.append(f"| {method} | {name} | {r['mean']:.4f} ({r['mean'] / r['reference']:.3f}) "
+                         f"| {r['worst']:.4f} ({r['worst'] / r['reference']:.3f}) | "
+                         f"{r['best']:.4f} | {r['worst_scenario']:.4f} | {mark} |")
+    header = [f"| method | variant | {spec['headline']} over the validation seeds (of the "
+              f"reference) | worst seed | best seed | worst scenario | |",
+              "|---|---|---|---|---|---|---|"]
+    reference = next((r for m in PROTOCOL["methods"]["names"]
+                      for r in grid_runs(plant, m).values()), None)
+    brackets = ("" if reference is None else
+                f" In brackets: the fraction of the reference ({reference['reference_name']}, "
+                f"{reference['reference']:.4f}).")
     text = "\n".join(header + lines) + (
         f"\n\nValidation cases: data seeds {', '.join(map(str, cases['data_seeds']))} x "
         f"{spec['n_states']} states drawn with state seed {cases['state_seed']}, at "
-        f"{spec['main_budget']:,} plant samples with the same rounds for every method.")
+        f"{spec['main_budget']:,} plant samples with the same rounds for every method."
+        + brackets)
     return text + (note(*sources) if sources else "")
 
 
+def reproduce_rematch() -> str:
+    """The commands of every rematch study that has run (each artifact's own), and the study
+    files still to run."""
+    done, waiting = [], []
+    for path in sorted(REMATCH.glob("rematch_*.toml")):
+        artifact = artifact_of(path)
+        if (ROOT / artifact).exists():
+            done.append(command_of(artifact))
+        else:
+            waiting.append(path.relative_to(ROOT).as_posix())
+    text = "```bash\n" + "\n".join(done) + "\n```\n"
+    if waiting:
+        text += ("\nNot run yet (each file's header names its command): "
+                 + ", ".join(f"`{w}`" for w in waiting) + ".\n")
+    return text
+
+
 SECTIONS = {
+    "rematch-reproduce": reproduce_rematch,
     "rematch-chemostat-validation": lambda: validation_table("chemostat"),
     "rematch-cstr-validation": lambda: validation_table("cstr"),
 }

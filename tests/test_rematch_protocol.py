@@ -1,4 +1,4 @@
-"""The fair rematch's protocol (issue 43, studies/rematch/protocol.toml) is what its study
+"""The fair rematch's protocol (issue 43, studies/rematch_protocol.toml) is what its study
 files run, and its evaluation cases are disjoint from every case an artifact records."""
 
 import glob
@@ -15,17 +15,17 @@ from jaxmpc.pipeline_steps import prepare
 
 ROOT = Path(__file__).resolve().parent.parent
 REMATCH = ROOT / "studies" / "rematch"
-PROTOCOL = tomllib.loads((REMATCH / "protocol.toml").read_text())
+PROTOCOL = tomllib.loads((ROOT / "studies" / "rematch_protocol.toml").read_text())
 RESERVED_DATA_SEEDS = set(range(30, 100))  # kept for outside checks (DEVELOPERS.md)
 SEED_KEYS = ("data_seeds", "data_seed", "validation_seed")
 
 
 def study_files(kind: str) -> dict[tuple[str, str], list[Path]]:
-    """``{(plant, method): [files]}`` of the ``<plant>_<kind>_<method>[_<part>].toml``
+    """``{(plant, method): [files]}`` of the ``rematch_<plant>_<kind>_<method>[_<part>].toml``
     files."""
     found = defaultdict(list)
-    for path in sorted(REMATCH.glob(f"*_{kind}_*.toml")):
-        plant, rest = path.stem.split(f"_{kind}_", 1)
+    for path in sorted(REMATCH.glob(f"rematch_*_{kind}_*.toml")):
+        plant, rest = path.stem.removeprefix("rematch_").split(f"_{kind}_", 1)
         method = next((m for m in PROTOCOL["methods"]["names"] if rest.startswith(m)), None)
         assert method is not None, f"{path.name}: no method of the protocol in its name"
         found[(plant, method)].append(path)
@@ -110,7 +110,7 @@ def test_the_evaluation_cases_are_disjoint_from_every_recorded_case():
     evaluation = PROTOCOL["evaluation"]
     seeds, state_seeds, states = recorded_cases()
     evaluation_files = {f"docs/results/{p.stem}_study.json"
-                        for p in REMATCH.glob("*_evaluation_*.toml")}
+                        for p in REMATCH.glob("rematch_*_evaluation_*.toml")}
     for path, used in seeds.items():
         if path not in evaluation_files:
             assert not used & set(evaluation["data_seeds"]), (path, sorted(used))
