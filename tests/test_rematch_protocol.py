@@ -127,3 +127,31 @@ def test_the_evaluation_cases_are_disjoint_from_every_recorded_case():
             if listed and path not in evaluation_files:
                 distance = np.abs(np.asarray(listed, float)[:, None] - drawn[None]).max(-1)
                 assert distance.min() > 1e-9, (plant, path)
+
+
+def test_each_evaluation_runs_the_setting_its_validation_chose_with_and_without_rounds():
+    from reports.rematch import grid_runs, validation_winner
+
+    evaluations = study_files("evaluation")
+    for (plant, method), files in evaluations.items():
+        spec = PROTOCOL["plants"][plant]
+        (path,) = files
+        config = load_config(path)
+        study = config.study
+        assert list(study.data_seeds) == PROTOCOL["evaluation"]["data_seeds"], path.name
+        assert study.state_seed == PROTOCOL["evaluation"]["state_seed"], path.name
+        assert not study.spec_states and study.n_random_states == spec["n_states"]
+        winner = validation_winner(grid_runs(plant, method))
+        chosen, without = study.variants
+        assert chosen == winner and without == f"{winner}, without rounds", path.name
+        grid = {name: (load_config(f), overrides) for f in study_files("validation")[
+            (plant, method)] for name, overrides in load_config(f).study.variants.items()}
+        base, overrides = grid[winner]
+        same = base.with_values(overrides)
+        ran = config.with_values(study.variants[chosen])
+        assert ran.same(same, ("surrogate", "controller", "iterate", "excitation", "features",
+                               "learning")), path.name
+        alone = config.with_values(study.variants[without])
+        assert alone.iterate.rounds == 0
+        for variant in (ran, alone):
+            assert plant_samples(variant) == spec["main_budget"], path.name
