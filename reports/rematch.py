@@ -65,9 +65,10 @@ def validation_table(plant: str) -> str:
         winner = validation_winner(runs)
         for name, r in runs.items():
             mark = "**chosen**" if name == winner else ""
-            lines.append(f"| {method} | {name} | {r['mean']:.4f} ({r['mean'] / r['reference']:.3f}) "
-                         f"| {r['worst']:.4f} ({r['worst'] / r['reference']:.3f}) | "
-                         f"{r['best']:.4f} | {r['worst_scenario']:.4f} | {mark} |")
+            of = r["reference"]
+            lines.append(f"| {method} | {name} | {r['mean']:.4f} ({r['mean'] / of:.3f}) | "
+                         f"{r['worst']:.4f} ({r['worst'] / of:.3f}) | {r['best']:.4f} | "
+                         f"{r['worst_scenario']:.4f} | {mark} |")
     header = [f"| method | variant | {spec['headline']} over the validation seeds (of the "
               f"reference) | worst seed | best seed | worst scenario | |",
               "|---|---|---|---|---|---|---|"]

@@ -33,7 +33,8 @@ from jaxmpc.optimisers.search import (
     SEARCH_OK,
     Objective,
     SearchResult,
-    multistart,
+    finite_or_inf,
+    multistart_drawing,
     register_solver,
 )
 
@@ -53,10 +54,6 @@ class CEMState(NamedTuple):
     n_evals: jax.Array
 
 
-def _finite(value):
-    return jnp.where(jnp.isfinite(value), value, jnp.inf)
-
-
 def check_elites(n_samples: int, n_elites: int) -> None:
     """Raise ``ValueError`` unless ``1 <= n_elites <= n_samples``."""
     positive_int(n_samples, "n_samples")
@@ -69,7 +66,7 @@ def cem_init(fn: Objective, x0, args, lo, hi, key, initial_std: float = 0.25) ->
     """Start at ``x0: (n,)`` (projected onto the box) with a standard deviation of
     ``initial_std`` box widths; one evaluation."""
     x0 = jnp.clip(x0, lo, hi)
-    return CEMState(x0, initial_std * (hi - lo), x0, _finite(fn(x0, args)), key,
+    return CEMState(x0, initial_std * (hi - lo), x0, finite_or_inf(fn(x0, args)), key,
                     jnp.int32(1))
 
 
@@ -79,7 +76,7 @@ def cem_step(fn: Objective, state: CEMState, args, lo, hi, n_samples: int,
     key, draw = jax.random.split(state.key)
     eps = jax.random.normal(draw, (n_samples,) + state.mean.shape, state.mean.dtype)
     candidates = jnp.clip(state.mean + state.std * eps, lo, hi)
-    values = _finite(jax.vmap(lambda x: fn(x, args))(candidates))
+    values = finite_or_inf(jax.vmap(lambda x: fn(x, args))(candidates))
     order = jnp.argsort(values)
     elites = candidates[order[:n_elites]]
     any_finite = jnp.isfinite(values[order[0]])
@@ -113,13 +110,11 @@ def cem_search(fn: Objective, x0, args, lo, hi, key, n_iterations: int, n_sample
 
 
 def _cem_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
-    starts_key, draws_key = jax.random.split(key)
-    return multistart(
-        lambda x0, start_key: cem_search(fn, x0, args, lo, hi, start_key,
-                                         search.n_iterations, search.n_samples,
-                                         search.n_elites, search.initial_step),
-        starts_key, warm_x, lo, hi, search.n_starts, fixed_starts, search.switch_margin,
-        start_keys=draws_key)
+    def one(x0, start_key):
+        return cem_search(fn, x0, args, lo, hi, start_key, search.n_iterations, search.n_samples,
+                          search.n_elites, search.initial_step)
+
+    return multistart_drawing(search, one, key, warm_x, lo, hi, fixed_starts)
 
 
 register_solver("cem", _cem_solver, needs_gradient=False,

@@ -29,7 +29,8 @@ from jaxmpc.optimisers.search import (
     SEARCH_OK,
     Objective,
     SearchResult,
-    multistart,
+    finite_or_inf,
+    multistart_drawing,
     register_solver,
 )
 
@@ -49,15 +50,11 @@ class MPPIState(NamedTuple):
     n_evals: jax.Array
 
 
-def _finite(value):
-    return jnp.where(jnp.isfinite(value), value, jnp.inf)
-
-
 def mppi_init(fn: Objective, x0, args, lo, hi, key, initial_noise: float = 0.25) -> MPPIState:
     """Start at ``x0: (n,)`` (projected onto the box) with noise ``initial_noise`` box widths;
     one evaluation."""
     x0 = jnp.clip(x0, lo, hi)
-    return MPPIState(x0, initial_noise * (hi - lo), x0, _finite(fn(x0, args)), key,
+    return MPPIState(x0, initial_noise * (hi - lo), x0, finite_or_inf(fn(x0, args)), key,
                      jnp.int32(1))
 
 
@@ -67,7 +64,7 @@ def mppi_step(fn: Objective, state: MPPIState, args, lo, hi, n_samples: int,
     key, draw = jax.random.split(state.key)
     eps = jax.random.normal(draw, (n_samples,) + state.mean.shape, state.mean.dtype)
     candidates = jnp.clip(state.mean + state.sigma * eps, lo, hi)
-    values = _finite(jax.vmap(lambda x: fn(x, args))(candidates))
+    values = finite_or_inf(jax.vmap(lambda x: fn(x, args))(candidates))
     finite = jnp.isfinite(values)
     best = jnp.min(values)
     spread = jnp.std(jnp.where(finite, values, best))
@@ -99,13 +96,11 @@ def mppi_search(fn: Objective, x0, args, lo, hi, key, n_iterations: int, n_sampl
 
 
 def _mppi_solver(search, fn, key, warm_x, args, lo, hi, fixed_starts=None):
-    starts_key, draws_key = jax.random.split(key)
-    return multistart(
-        lambda x0, start_key: mppi_search(fn, x0, args, lo, hi, start_key,
-                                          search.n_iterations, search.n_samples,
-                                          search.initial_step, search.temperature),
-        starts_key, warm_x, lo, hi, search.n_starts, fixed_starts, search.switch_margin,
-        start_keys=draws_key)
+    def one(x0, start_key):
+        return mppi_search(fn, x0, args, lo, hi, start_key, search.n_iterations, search.n_samples,
+                           search.initial_step, search.temperature)
+
+    return multistart_drawing(search, one, key, warm_x, lo, hi, fixed_starts)
 
 
 register_solver("mppi", _mppi_solver, needs_gradient=False,

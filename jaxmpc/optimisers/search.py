@@ -76,6 +76,22 @@ def multistart(local: Callable[..., SearchResult], key, warm_start, lo, hi,
                         results.status[winner])
 
 
+def finite_or_inf(value):
+    """``value`` where it is finite, ``+inf`` elsewhere: a non-finite objective value never
+    wins a comparison (the sampling searches' rule)."""
+    return jnp.where(jnp.isfinite(value), value, jnp.inf)
+
+
+def multistart_drawing(search: "Search", local: Callable[..., SearchResult], key, warm_x, lo,
+                       hi, fixed_starts=None) -> SearchResult:
+    """[`multistart`][jaxmpc.optimisers.search.multistart] under ``search``'s starts and switch
+    margin, for a ``local(start, start_key)`` that draws random numbers of its own (the
+    sampling searches): ``key`` is split into the starts' key and the draws' key."""
+    starts_key, draws_key = jax.random.split(key)
+    return multistart(local, starts_key, warm_x, lo, hi, search.n_starts, fixed_starts,
+                      search.switch_margin, start_keys=draws_key)
+
+
 Solver = Callable[..., SearchResult]
 
 
