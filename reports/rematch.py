@@ -85,6 +85,44 @@ def validation_table(plant: str) -> str:
     return text + (note(*sources) if sources else "")
 
 
+def evaluation_table(plant: str) -> str:
+    """Every method's chosen setting on ``plant``'s evaluation cases, with and without the
+    rounds: mean over the seeds, worst and best seed, worst scenario, collapsed scenarios and
+    plant samples (methods whose evaluation has not run are named)."""
+    spec, cases = PROTOCOL["plants"][plant], PROTOCOL["evaluation"]
+    lines = [f"| method | setting | {spec['headline']} over the evaluation seeds (of the "
+             f"reference) | worst seed | best seed | worst scenario | collapsed | plant "
+             f"samples / seed |", "|---|---|---|---|---|---|---|---|"]
+    sources, waiting, reference = [], [], None
+    for method in PROTOCOL["methods"]["names"]:
+        path = REMATCH / f"rematch_{plant}_evaluation_{method}.toml"
+        artifact = artifact_of(path)
+        if not (ROOT / artifact).exists():
+            waiting.append(method)
+            continue
+        sources.append(artifact)
+        study = load(artifact)
+        headline = study["headline"]
+        reference = (study["reference"], study["references"][study["reference"]])
+        of = reference[1]
+        for name, variant in study["variants"].items():
+            over = variant["over_seeds"][headline]
+            lines.append(f"| {method} | {name} | {over['mean']:.4f} ({over['mean'] / of:.3f}) | "
+                         f"{over['worst']:.4f} ({over['worst'] / of:.3f}) | "
+                         f"{over['best']:.4f} | {variant['worst_scenario']:.4f} "
+                         f"({variant['worst_scenario'] / of:.3f}) | {variant['n_collapsed']} | "
+                         f"{variant['max_plant_samples']:,} |")
+    text = "\n".join(lines) + (
+        f"\n\nEvaluation cases: data seeds {', '.join(map(str, cases['data_seeds']))} x "
+        f"{spec['n_states']} states drawn with state seed {cases['state_seed']}, named before "
+        f"the runs.")
+    if reference:
+        text += f" In brackets: the fraction of the reference ({reference[0]}, {reference[1]:.4f})."
+    if waiting:
+        text += f" Not run yet: {', '.join(waiting)}."
+    return text + (note(*sources) if sources else "")
+
+
 def reproduce_rematch() -> str:
     """The commands of every rematch study that has run (each artifact's own), and the study
     files still to run."""
@@ -106,4 +144,5 @@ SECTIONS = {
     "rematch-reproduce": reproduce_rematch,
     "rematch-chemostat-validation": lambda: validation_table("chemostat"),
     "rematch-cstr-validation": lambda: validation_table("cstr"),
+    "rematch-chemostat-evaluation": lambda: evaluation_table("chemostat"),
 }
