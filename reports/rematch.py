@@ -90,9 +90,12 @@ def evaluation_table(plant: str) -> str:
     rounds: mean over the seeds, worst and best seed, worst scenario, collapsed scenarios and
     plant samples (methods whose evaluation has not run are named)."""
     spec, cases = PROTOCOL["plants"][plant], PROTOCOL["evaluation"]
+    timing_path = f"benchmarks/rematch_timing_{plant}.json"
+    timing = load(timing_path)["methods"] if (ROOT / timing_path).exists() else {}
     lines = [f"| method | setting | {spec['headline']} over the evaluation seeds (of the "
              f"reference) | worst seed | best seed | worst scenario | collapsed | plant "
-             f"samples / seed |", "|---|---|---|---|---|---|---|---|"]
+             f"samples / seed | evaluations / decision | ms / decision |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     sources, waiting, reference = [], [], None
     for method in PROTOCOL["methods"]["names"]:
         path = REMATCH / f"rematch_{plant}_evaluation_{method}.toml"
@@ -111,16 +114,60 @@ def evaluation_table(plant: str) -> str:
                          f"{over['worst']:.4f} ({over['worst'] / of:.3f}) | "
                          f"{over['best']:.4f} | {variant['worst_scenario']:.4f} "
                          f"({variant['worst_scenario'] / of:.3f}) | {variant['n_collapsed']} | "
-                         f"{variant['max_plant_samples']:,} |")
+                         f"{variant['max_plant_samples']:,} | {per_decision(timing, method)} |")
     text = "\n".join(lines) + (
         f"\n\nEvaluation cases: data seeds {', '.join(map(str, cases['data_seeds']))} x "
         f"{spec['n_states']} states drawn with state seed {cases['state_seed']}, named before "
         f"the runs.")
     if reference:
         text += f" In brackets: the fraction of the reference ({reference[0]}, {reference[1]:.4f})."
+    if timing:
+        text += (" Per decision: the chosen setting's mean evaluations of its learned model "
+                 "(DeePC: one QP) and its ms, as batched throughput (the closed loop's wall "
+                 "time over its decisions, all scenarios in one batch), the median of one "
+                 "alternated run with its range.")
+        sources.append(timing_path)
     if waiting:
         text += f" Not run yet: {', '.join(waiting)}."
     return text + (note(*sources) if sources else "")
+
+
+def per_decision(timing: dict, method: str) -> str:
+    """``evaluations | ms (range)`` of ``method``'s row in a timing artifact (blank cells
+    while it has none)."""
+    row = timing.get(method)
+    if row is None:
+        return " |"
+    evaluations = "one QP" if method == "deepc" else f"{row['evaluations_per_decision']:.0f}"
+    return (f"{evaluations} | {row['median_ms']:.2f} ({row['min_ms']:.2f}-"
+            f"{row['max_ms']:.2f})")
+
+
+def ceilings_table(plant: str) -> str:
+    """The controls on ``plant``'s evaluation states (``rematch_<plant>_ceilings.toml``):
+    every planner on the true plant, the perfect-model ceiling first, as the mean and worst
+    scenario of the headline and the fraction of the reference."""
+    path = REMATCH / f"rematch_{plant}_ceilings.toml"
+    artifact = artifact_of(path)
+    if not (ROOT / artifact).exists():
+        return f"Not run yet: `{path.relative_to(ROOT).as_posix()}`."
+    study = load(artifact)
+    headline, (name, of) = study["headline"], (study["reference"],
+                                               study["references"][study["reference"]])
+    lines = [f"| planned on the true plant | {PROTOCOL['plants'][plant]['headline']} (of the "
+             f"reference) | worst scenario | collapsed | search |", "|---|---|---|---|---|"]
+    for variant_name, variant in study["variants"].items():
+        over = variant["over_seeds"][headline]
+        lines.append(f"| {variant_name} | {over['mean']:.4f} ({over['mean'] / of:.3f}) | "
+                     f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / of:.3f}) | "
+                     f"{variant['n_collapsed']} | {variant['search']} |")
+    seeds = sorted({s["data_seed"] for v in study["variants"].values() for s in v["seeds"]})
+    text = "\n".join(lines) + (
+        f"\n\nOn the evaluation states ({study['n_states']} drawn with state seed "
+        f"{PROTOCOL['evaluation']['state_seed']}); nothing is learned, so data seed "
+        f"{', '.join(map(str, seeds))} stands for all. In brackets: the fraction of the "
+        f"reference ({name}, {of:.4f}).")
+    return text + note(artifact)
 
 
 def reproduce_rematch() -> str:
@@ -145,4 +192,5 @@ SECTIONS = {
     "rematch-chemostat-validation": lambda: validation_table("chemostat"),
     "rematch-cstr-validation": lambda: validation_table("cstr"),
     "rematch-chemostat-evaluation": lambda: evaluation_table("chemostat"),
+    "rematch-chemostat-ceilings": lambda: ceilings_table("chemostat"),
 }

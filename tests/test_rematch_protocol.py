@@ -109,8 +109,11 @@ def test_every_method_has_a_grid_of_one_size_on_the_validation_cases_only(plant)
 def test_the_evaluation_cases_are_disjoint_from_every_recorded_case():
     evaluation = PROTOCOL["evaluation"]
     seeds, state_seeds, states = recorded_cases()
+    # The evaluation runs themselves, and the controls on the evaluation states (they learn
+    # nothing, so they choose nothing: checked below).
     evaluation_files = {f"docs/results/{p.stem}_study.json"
-                        for p in REMATCH.glob("rematch_*_evaluation_*.toml")}
+                        for pattern in ("rematch_*_evaluation_*.toml", "rematch_*_ceilings.toml")
+                        for p in REMATCH.glob(pattern)}
     for path, used in seeds.items():
         if path not in evaluation_files:
             assert not used & set(evaluation["data_seeds"]), (path, sorted(used))
@@ -155,3 +158,46 @@ def test_each_evaluation_runs_the_setting_its_validation_chose_with_and_without_
         assert alone.iterate.rounds == 0
         for variant in (ran, alone):
             assert plant_samples(variant) == spec["main_budget"], path.name
+
+
+def planner(search) -> tuple:
+    """What a search does with its budget: the fields its solver reads (a setting another
+    solver reads, left over from a grid's base, is not a difference)."""
+    return (search.solver, search.n_starts, search.budget,
+            search.initial_step if "torczon" in search.solver else None,
+            search.gradient_learning_rate if search.needs_gradient else None,
+            search.temperature if search.solver == "mppi" else None)
+
+
+def test_the_ceilings_plan_on_the_true_plant_with_the_planners_of_the_grids():
+    """The controls (item 4) learn nothing, run on the evaluation states, share the grids'
+    horizon, profile and cost, and time each planner at a budget some grid gives it."""
+    ceilings = sorted(REMATCH.glob("rematch_*_ceilings.toml"))
+    assert ceilings, "the controls of the rematch have a study file"
+    for path in ceilings:
+        plant = path.stem.removeprefix("rematch_").removesuffix("_ceilings")
+        spec, config = PROTOCOL["plants"][plant], load_config(path)
+        study = config.study
+        assert set(study.data_seeds) <= set(PROTOCOL["evaluation"]["data_seeds"]), path.name
+        assert study.state_seed == PROTOCOL["evaluation"]["state_seed"], path.name
+        assert not study.spec_states and study.n_random_states == spec["n_states"]
+        grid = [load_config(f).with_values(overrides)
+                for (name, _), files in study_files("validation").items() if name == plant
+                for f in files for overrides in load_config(f).study.variants.values()]
+        assert grid, f"{plant}: the ceilings need the validation grids"
+        judged = ("t_final", "windows", "metric", "reference")
+        assert all(getattr(study, k) == getattr(g.study, k) for g in grid for k in judged)
+        planned = {(planner(g.controller.search), g.controller.profile) for g in grid}
+        reference, *planners = study.variants.values()
+        for overrides in (reference, *planners):
+            variant = config.with_values(overrides)
+            assert variant.method.name == "model", (path.name, overrides)
+            model = variant.method.settings.plant
+            assert not (model.name or model.factory), "the true plant: the config's own"
+            assert all(variant.same(g, ("features", "cost", "plant")) and
+                       variant.controller.profile.horizon == g.controller.profile.horizon
+                       for g in grid)
+        for overrides in planners:  # a search and a profile that some variant of a grid plans with
+            c = config.with_values(overrides).controller
+            assert (planner(c.search), c.profile) in planned, overrides
+        assert config.with_values(reference).controller.search.needs_gradient

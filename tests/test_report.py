@@ -215,3 +215,25 @@ def test_the_seed_figure_draws_each_phase_from_its_artifact(tmp_path):
         assert sum(seconds[p] for p in speed_figure.PHASES) <= seconds["whole_process_s"]
     speed_figure.plot(str(tmp_path / "seed.png"))
     assert (tmp_path / "seed.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_rematch_figure_draws_each_evaluation_and_control_from_its_artifact(tmp_path):
+    """The rematch page's figure: every scenario of every evaluated variant, its seeds'
+    means equal to the artifact's mean over seeds, as fractions of the reference."""
+    from statistics import fmean
+
+    from reports import rematch_figure
+    from reports.artifacts import load
+
+    rows = rematch_figure.evaluation_rows("chemostat")
+    study = load("docs/results/rematch_chemostat_evaluation_cost_identification_study.json")
+    of = study["references"][study["reference"]]
+    ours = {r["variant"]: r for r in rows if r["method"] == "cost_identification"}
+    assert sorted(ours) == sorted(study["variants"])
+    for name, variant in study["variants"].items():
+        over = variant["over_seeds"][study["headline"]]
+        assert abs(fmean(ours[name]["seed_means"]) - over["mean"] / of) < 1e-12
+        assert len(ours[name]["scenarios"]) == study["n_states"] * len(variant["seeds"])
+        assert min(ours[name]["scenarios"]) == variant["worst_scenario"] / of
+    rematch_figure.plot(str(tmp_path / "rematch.png"))
+    assert (tmp_path / "rematch.png").read_bytes()[:4] == b"\x89PNG"
