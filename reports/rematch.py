@@ -170,6 +170,46 @@ def ceilings_table(plant: str) -> str:
     return text + note(artifact)
 
 
+def budgets_table(plant: str) -> str:
+    """Every method's chosen setting at each budget of ``plant``: the lower budgets'
+    runs (``rematch_<plant>_budgets_<method>.toml``, the first evaluation seeds) and the
+    main budget's with rounds (its evaluation file, every evaluation seed)."""
+    spec = PROTOCOL["plants"][plant]
+    lines = [f"| method | setting | plant samples | data seeds | {spec['headline']} (of the "
+             f"reference) | worst seed | worst scenario | collapsed |",
+             "|---|---|---|---|---|---|---|---|"]
+    sources, waiting = [], []
+    for method in PROTOCOL["methods"]["names"]:
+        files = [REMATCH / f"rematch_{plant}_budgets_{method}.toml",
+                 REMATCH / f"rematch_{plant}_evaluation_{method}.toml"]
+        rows = []
+        for path in files:
+            if not (ROOT / artifact_of(path)).exists():
+                waiting.append(path.stem)
+                continue
+            sources.append(artifact_of(path))
+            study = load(artifact_of(path))
+            of, headline = study["references"][study["reference"]], study["headline"]
+            for name, variant in study["variants"].items():
+                if "without rounds" in name:
+                    continue  # the evaluation table shows it
+                over = variant["over_seeds"][headline]
+                rows.append((variant["max_plant_samples"],
+                             f"| {method} | {name} | {variant['max_plant_samples']:,} | "
+                             f"{len(variant['seeds'])} | {over['mean']:.4f} "
+                             f"({over['mean'] / of:.3f}) | {over['worst']:.4f} "
+                             f"({over['worst'] / of:.3f}) | {variant['worst_scenario']:.4f} | "
+                             f"{variant['n_collapsed']} |"))
+        lines += [row for _, row in sorted(rows, key=lambda r: r[0])]
+    text = "\n".join(lines) + (
+        f"\n\nBelow the main budget ({spec['main_budget']:,}) each method runs the setting "
+        f"validation chose, with the rounds the protocol's rule leaves it, on data seeds "
+        f"{', '.join(map(str, PROTOCOL['lower_budgets']['data_seeds']))}.")
+    if waiting:
+        text += f" Not run yet: {', '.join(waiting)}."
+    return text + (note(*sources) if sources else "")
+
+
 def reproduce_rematch() -> str:
     """The commands of every rematch study that has run (each artifact's own), and the study
     files still to run."""
@@ -193,4 +233,20 @@ SECTIONS = {
     "rematch-cstr-validation": lambda: validation_table("cstr"),
     "rematch-chemostat-evaluation": lambda: evaluation_table("chemostat"),
     "rematch-chemostat-ceilings": lambda: ceilings_table("chemostat"),
+    "rematch-chemostat-budgets": lambda: budgets_table("chemostat"),
 }
+
+
+def budget_overrides(plant: str, budget: int, rounds: int, batch: int) -> dict:
+    """The rounds and excitation of ``plant`` at ``budget`` plant samples by the protocol's
+    rule for lower budgets (``[lower_budgets]``), from the main budget's ``rounds`` and its
+    check runs' ``batch`` of samples: ``{"iterate.rounds": ..., "excitation.n_samples": ...}``."""
+    main = PROTOCOL["plants"][plant]["main_budget"]
+    if budget not in PROTOCOL["plants"][plant]["budgets"]:
+        raise ValueError(f"budget = {budget} is not a budget of {plant} "
+                         f"({PROTOCOL['plants'][plant]['budgets']})")
+    # floor(share x budget / batch), share = (1 + rounds) batch / main, in integers.
+    batches = (1 + rounds) * budget // main
+    kept = 0 if batches <= 1 else batches - 1
+    used = 0 if kept == 0 else (1 + kept) * batch
+    return {"iterate.rounds": kept, "excitation.n_samples": budget - used}

@@ -112,7 +112,8 @@ def test_the_evaluation_cases_are_disjoint_from_every_recorded_case():
     # The evaluation runs themselves, and the controls on the evaluation states (they learn
     # nothing, so they choose nothing: checked below).
     evaluation_files = {f"docs/results/{p.stem}_study.json"
-                        for pattern in ("rematch_*_evaluation_*.toml", "rematch_*_ceilings.toml")
+                        for pattern in ("rematch_*_evaluation_*.toml", "rematch_*_budgets_*.toml",
+                                        "rematch_*_ceilings.toml")
                         for p in REMATCH.glob(pattern)}
     for path, used in seeds.items():
         if path not in evaluation_files:
@@ -201,3 +202,56 @@ def test_the_ceilings_plan_on_the_true_plant_with_the_planners_of_the_grids():
             c = config.with_values(overrides).controller
             assert (planner(c.search), c.profile) in planned, overrides
         assert config.with_values(reference).controller.search.needs_gradient
+
+
+def test_below_the_main_budget_each_method_runs_its_chosen_setting_by_the_budgets_rule():
+    """Every ``rematch_<plant>_budgets_<method>.toml`` runs the validation winner at each
+    budget below the main one, once, with the rounds and excitation of the protocol's rule,
+    on the first evaluation seeds and the evaluation states."""
+    from reports.rematch import budget_overrides, grid_runs, validation_winner
+
+    lower = PROTOCOL["lower_budgets"]
+    assert set(lower["data_seeds"]) <= set(PROTOCOL["evaluation"]["data_seeds"])
+    for (plant, method), files in study_files("budgets").items():
+        spec = PROTOCOL["plants"][plant]
+        (path,) = files
+        config = load_config(path)
+        study = config.study
+        assert list(study.data_seeds) == lower["data_seeds"], path.name
+        assert study.state_seed == PROTOCOL["evaluation"]["state_seed"], path.name
+        assert not study.spec_states and study.n_random_states == spec["n_states"]
+        winner = validation_winner(grid_runs(plant, method))
+        grid = {name: (load_config(f), overrides) for f in study_files("validation")[
+            (plant, method)] for name, overrides in load_config(f).study.variants.items()}
+        base, overrides = grid[winner]
+        chosen = base.with_values(overrides)
+        batch = (chosen.iterate.check.n_states
+                 * int(round(chosen.iterate.check.t_final / prepare(chosen).plant.tau)))
+        budgets = []
+        for name, variant_overrides in study.variants.items():
+            ran = config.with_values(variant_overrides)
+            assert name.startswith(winner), (path.name, name)
+            assert ran.same(chosen, ("surrogate", "controller", "features", "learning")), name
+            budget = plant_samples(ran)
+            rule = budget_overrides(plant, budget, chosen.iterate.rounds, batch)
+            assert (ran.iterate.rounds, ran.excitation.n_samples) == (
+                rule["iterate.rounds"], rule["excitation.n_samples"]), name
+            budgets.append(budget)
+        assert sorted(budgets) == [b for b in spec["budgets"] if b != spec["main_budget"]]
+
+
+def test_the_budgets_rule_gives_the_main_budget_its_rounds_and_splits_the_lower_ones():
+    from reports.rematch import budget_overrides
+
+    assert budget_overrides("chemostat", 30000, 4, 1200) == {
+        "iterate.rounds": 4, "excitation.n_samples": 24000}
+    assert budget_overrides("chemostat", 15000, 4, 1200) == {
+        "iterate.rounds": 1, "excitation.n_samples": 12600}
+    assert budget_overrides("chemostat", 7500, 4, 1200) == {
+        "iterate.rounds": 0, "excitation.n_samples": 7500}
+    assert budget_overrides("cstr", 98000, 7, 6000) == {
+        "iterate.rounds": 7, "excitation.n_samples": 50000}
+    assert budget_overrides("cstr", 25000, 7, 6000) == {
+        "iterate.rounds": 1, "excitation.n_samples": 13000}
+    with pytest.raises(ValueError, match="budget = 20000"):
+        budget_overrides("chemostat", 20000, 4, 1200)
