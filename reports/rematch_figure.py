@@ -7,6 +7,7 @@ the controls on the true plant.
 from __future__ import annotations
 
 import sys
+import textwrap
 
 from jaxmpc.atomic import save_figure
 from reports.artifacts import ROOT, load
@@ -73,8 +74,8 @@ def plot(path: str = FIGURE) -> None:
         for j, (name, value) in enumerate(ceiling_rows(plant).items()):
             ax.axhline(value, color=f"C{3 + j}", linewidth=0.9, linestyle=":", label=name)
         ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
-        ax.set_xticks(range(len(rows)), [f"{r['method']}\n{r['variant']}" for r in rows],
-                      fontsize=7)
+        ax.set_xticks(range(len(rows)), [f"{r['method']}\n{textwrap.fill(r['variant'], 24)}"
+                                         for r in rows], fontsize=7)
         ax.set_ylabel(f"{PROTOCOL['plants'][plant]['headline']} / reference")
         ax.set_title(f"{plant}: evaluation cases (dots: scenarios; bars: seed means)")
         if ceiling_rows(plant):

@@ -169,3 +169,25 @@ def test_the_epoch_benchmark_times_one_fit_on_both_sides_and_counts_its_arithmet
     assert bench["final_validation_loss"]["before"] == bench["final_validation_loss"]["after"]
     assert json.loads((tmp_path / "e.json").read_text())["seconds_per_epoch"] == bench[
         "seconds_per_epoch"]
+
+
+def test_the_rematch_timing_times_each_methods_validation_winner_on_excitation_alone():
+    """The rematch's timing runs the setting the protocol's rule chose from each grid that
+    has run, at the main budget without rounds, and refuses a seed that is not a
+    validation seed before any training."""
+    from benchmarks import rematch_timing
+    from reports.rematch import PROTOCOL, grid_runs, validation_winner
+
+    chosen = rematch_timing.chosen_configs("chemostat")
+    assert chosen, "the chemostat's grids have run"
+    for method, (variant, config) in chosen.items():
+        assert variant == validation_winner(grid_runs("chemostat", method))
+        assert config.method.name == method
+        assert config.iterate.rounds == 0
+        assert config.excitation.n_samples == PROTOCOL["plants"]["chemostat"]["main_budget"]
+    with pytest.raises(SystemExit) as refused:
+        rematch_timing.main(["--seed", str(PROTOCOL["evaluation"]["data_seeds"][0])])
+    assert refused.value.code == 2
+    recorded = json.loads((ROOT / "benchmarks/rematch_timing_chemostat.json").read_text())
+    for method, row in recorded["methods"].items():  # the timed settings are the winners
+        assert row["variant"] == chosen[method][0], method
