@@ -3,11 +3,12 @@
     python -m benchmarks.rematch_timing --plant chemostat [--seed 1000] [--rounds 3]
         [--out benchmarks/rematch_timing_chemostat.json]
 
-Each method of the protocol (``studies/rematch_protocol.toml``) whose validation grid has run
-is timed at the setting the protocol's rule chose from it (``reports.rematch``), trained once
-on data seed ``--seed`` (a validation seed: a timing chooses nothing) at the main budget
-without rounds (the rounds change the fit's weights, not the work of a decision; a DeePC
-keeps every column of the record either way). Every method then runs the library's closed
+Each method of the protocol (``studies/rematch_protocol.toml``) whose evaluation file has been
+written is timed at the setting validation chose, as that file runs it without rounds (its
+``"..., without rounds"`` variant: the main budget of excitation alone; the rounds change the
+fit's weights, not the work of a decision, and a DeePC keeps every column of the record
+either way; tests/test_rematch_protocol.py checks that the file runs the winner). It is
+trained once on data seed ``--seed`` (a validation seed: a timing chooses nothing). Every method then runs the library's closed
 loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate]) from the same validation
 scenarios, in turn, ``--rounds`` times after one untimed run that compiles.
 
@@ -26,30 +27,29 @@ import platform
 import shlex
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def chosen_configs(plant: str) -> dict:
-    """``{method: (variant name, config)}``: the validation winner of every method whose
-    grid has run, at the main budget of excitation alone."""
-    from jaxmpc.config import load_config
-    from reports.rematch import PROTOCOL, grid_runs, validation_files, validation_winner
+PROTOCOL = tomllib.loads((ROOT / "studies" / "rematch_protocol.toml").read_text())
 
-    main_budget = PROTOCOL["plants"][plant]["main_budget"]
+
+def chosen_configs(plant: str) -> dict:
+    """``{method: (variant name, config)}``: the chosen setting of every method whose
+    evaluation file on ``plant`` exists, as it runs without rounds."""
+    from jaxmpc.config import load_config
+
     chosen = {}
     for method in PROTOCOL["methods"]["names"]:
-        runs = grid_runs(plant, method)
-        if not runs:
+        path = ROOT / "studies" / "rematch" / f"rematch_{plant}_evaluation_{method}.toml"
+        if not path.exists():
             continue
-        winner = validation_winner(runs)
-        for path in validation_files(plant, method):
-            config = load_config(path)
-            if winner in config.study.variants:
-                chosen[method] = (winner, config.with_values(
-                    {**config.study.variants[winner], "iterate.rounds": 0,
-                     "excitation.n_samples": main_budget}))
+        config = load_config(path)
+        (without,) = [name for name in config.study.variants if name.endswith(", without rounds")]
+        chosen[method] = (without.removesuffix(", without rounds"),
+                          config.with_values(config.study.variants[without]))
     return chosen
 
 
@@ -63,8 +63,6 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.rounds < 1:
         parser.error(f"--rounds must be >= 1; got {args.rounds}")
-    from reports.rematch import PROTOCOL
-
     if args.plant not in PROTOCOL["plants"]:
         parser.error(f"--plant must be one of {sorted(PROTOCOL['plants'])}; got {args.plant!r}")
     if args.seed not in PROTOCOL["validation"]["data_seeds"]:
@@ -83,7 +81,7 @@ def main(argv=None) -> int:
     use_cpu_cores()
     chosen = chosen_configs(args.plant)
     if not chosen:
-        parser.error(f"no validation grid of {args.plant} has run yet")
+        parser.error(f"no evaluation file of {args.plant} has been written yet")
     trained, fit_s = {}, {}
     for method, (variant, config) in chosen.items():
         start = time.perf_counter()

@@ -172,14 +172,14 @@ def test_the_epoch_benchmark_times_one_fit_on_both_sides_and_counts_its_arithmet
 
 
 def test_the_rematch_timing_times_each_methods_validation_winner_on_excitation_alone():
-    """The rematch's timing runs the setting the protocol's rule chose from each grid that
-    has run, at the main budget without rounds, and refuses a seed that is not a
-    validation seed before any training."""
+    """The rematch's timing runs the setting the protocol's rule chose from each grid whose
+    evaluation file is written, at the main budget without rounds, and refuses a seed that
+    is not a validation seed before any training."""
     from benchmarks import rematch_timing
     from reports.rematch import PROTOCOL, grid_runs, validation_winner
 
     chosen = rematch_timing.chosen_configs("chemostat")
-    assert chosen, "the chemostat's grids have run"
+    assert chosen, "the chemostat's evaluation files are written"
     for method, (variant, config) in chosen.items():
         assert variant == validation_winner(grid_runs("chemostat", method))
         assert config.method.name == method
