@@ -89,8 +89,8 @@ def main(argv=None) -> int:
         fit_s[method] = time.perf_counter() - start
         print(f"{method} ({variant}): trained in {fit_s[method]:.0f} s", flush=True)
     # One set of scenarios for all: the validation states, as the studies draw them.
-    scenarios = build_scenarios(next(iter(trained.values())).setup)
     first = next(iter(trained.values())).setup
+    scenarios = build_scenarios(first)
     horizon = first.config.features.horizon
 
     evals = {}

@@ -20,6 +20,16 @@ def artifact_of(study_file: Path) -> str:
     return f"docs/results/{study_file.stem}_study.json"
 
 
+def reference_of(study: dict) -> tuple[str, float]:
+    """A study artifact's reference: its name and its value."""
+    return study["reference"], study["references"][study["reference"]]
+
+
+def of_reference(value: float, of: float) -> str:
+    """A table cell: ``value`` and, in brackets, its fraction of the reference ``of``."""
+    return f"{value:.4f} ({value / of:.3f})"
+
+
 def validation_files(plant: str, method: str) -> list[Path]:
     """The validation study files of ``method`` on ``plant`` (one grid, one or more files)."""
     return sorted(REMATCH.glob(f"rematch_{plant}_validation_{method}*.toml"))
@@ -35,7 +45,7 @@ def grid_runs(plant: str, method: str) -> dict[str, dict]:
             return {}
         study = load(artifact_of(path))
         headline = study["headline"]
-        reference = study["references"][study["reference"]]
+        _, reference = reference_of(study)
         for name, variant in study["variants"].items():
             runs[name] = variant["over_seeds"][headline] | {
                 "headline": headline, "reference": reference, "reference_name": study["reference"],
@@ -66,8 +76,8 @@ def validation_table(plant: str) -> str:
         for name, r in runs.items():
             mark = "**chosen**" if name == winner else ""
             of = r["reference"]
-            lines.append(f"| {method} | {name} | {r['mean']:.4f} ({r['mean'] / of:.3f}) | "
-                         f"{r['worst']:.4f} ({r['worst'] / of:.3f}) | {r['best']:.4f} | "
+            lines.append(f"| {method} | {name} | {of_reference(r['mean'], of)} | "
+                         f"{of_reference(r['worst'], of)} | {r['best']:.4f} | "
                          f"{r['worst_scenario']:.4f} | {mark} |")
     header = [f"| method | variant | {spec['headline']} over the validation seeds (of the "
               f"reference) | worst seed | best seed | worst scenario | |",
@@ -106,14 +116,14 @@ def evaluation_table(plant: str) -> str:
         sources.append(artifact)
         study = load(artifact)
         headline = study["headline"]
-        reference = (study["reference"], study["references"][study["reference"]])
+        reference = reference_of(study)
         of = reference[1]
         for name, variant in study["variants"].items():
             over = variant["over_seeds"][headline]
-            lines.append(f"| {method} | {name} | {over['mean']:.4f} ({over['mean'] / of:.3f}) | "
-                         f"{over['worst']:.4f} ({over['worst'] / of:.3f}) | "
-                         f"{over['best']:.4f} | {variant['worst_scenario']:.4f} "
-                         f"({variant['worst_scenario'] / of:.3f}) | {variant['n_collapsed']} | "
+            lines.append(f"| {method} | {name} | {of_reference(over['mean'], of)} | "
+                         f"{of_reference(over['worst'], of)} | {over['best']:.4f} | "
+                         f"{of_reference(variant['worst_scenario'], of)} | "
+                         f"{variant['n_collapsed']} | "
                          f"{variant['max_plant_samples']:,} | {per_decision(timing, method)} |")
     text = "\n".join(lines) + (
         f"\n\nEvaluation cases: data seeds {', '.join(map(str, cases['data_seeds']))} x "
@@ -152,14 +162,13 @@ def ceilings_table(plant: str) -> str:
     if not (ROOT / artifact).exists():
         return f"Not run yet: `{path.relative_to(ROOT).as_posix()}`."
     study = load(artifact)
-    headline, (name, of) = study["headline"], (study["reference"],
-                                               study["references"][study["reference"]])
+    headline, (name, of) = study["headline"], reference_of(study)
     lines = [f"| planned on the true plant | {PROTOCOL['plants'][plant]['headline']} (of the "
              f"reference) | worst scenario | collapsed | search |", "|---|---|---|---|---|"]
     for variant_name, variant in study["variants"].items():
         over = variant["over_seeds"][headline]
-        lines.append(f"| {variant_name} | {over['mean']:.4f} ({over['mean'] / of:.3f}) | "
-                     f"{variant['worst_scenario']:.4f} ({variant['worst_scenario'] / of:.3f}) | "
+        lines.append(f"| {variant_name} | {of_reference(over['mean'], of)} | "
+                     f"{of_reference(variant['worst_scenario'], of)} | "
                      f"{variant['n_collapsed']} | {variant['search']} |")
     seeds = sorted({s["data_seed"] for v in study["variants"].values() for s in v["seeds"]})
     text = "\n".join(lines) + (
@@ -189,16 +198,16 @@ def budgets_table(plant: str) -> str:
                 continue
             sources.append(artifact_of(path))
             study = load(artifact_of(path))
-            of, headline = study["references"][study["reference"]], study["headline"]
+            (_, of), headline = reference_of(study), study["headline"]
             for name, variant in study["variants"].items():
                 if "without rounds" in name:
                     continue  # the evaluation table shows it
                 over = variant["over_seeds"][headline]
                 rows.append((variant["max_plant_samples"],
                              f"| {method} | {name} | {variant['max_plant_samples']:,} | "
-                             f"{len(variant['seeds'])} | {over['mean']:.4f} "
-                             f"({over['mean'] / of:.3f}) | {over['worst']:.4f} "
-                             f"({over['worst'] / of:.3f}) | {variant['worst_scenario']:.4f} | "
+                             f"{len(variant['seeds'])} | {of_reference(over['mean'], of)} | "
+                             f"{of_reference(over['worst'], of)} | "
+                             f"{variant['worst_scenario']:.4f} | "
                              f"{variant['n_collapsed']} |"))
         lines += [row for _, row in sorted(rows, key=lambda r: r[0])]
     text = "\n".join(lines) + (

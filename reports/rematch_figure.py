@@ -11,7 +11,7 @@ import textwrap
 
 from jaxmpc.atomic import save_figure
 from reports.artifacts import ROOT, load
-from reports.rematch import PROTOCOL, REMATCH, artifact_of
+from reports.rematch import PROTOCOL, REMATCH, artifact_of, reference_of
 
 FIGURE = "docs/figures/rematch.png"
 #: One colour per method, the same on every panel.
@@ -28,7 +28,7 @@ def evaluation_rows(plant: str) -> list[dict]:
         if not artifact.exists():
             continue
         study = load(artifact)
-        of = study["references"][study["reference"]]
+        _, of = reference_of(study)
         for name, variant in study["variants"].items():
             rows.append({"method": method, "variant": name,
                          "scenarios": [v / of for s in variant["seeds"] for v in s["per_state"]],
@@ -44,7 +44,7 @@ def ceiling_rows(plant: str) -> dict[str, float]:
     if not artifact.exists():
         return {}
     study = load(artifact)
-    of = study["references"][study["reference"]]
+    _, of = reference_of(study)
     return {name: v["over_seeds"][study["headline"]]["mean"] / of
             for name, v in study["variants"].items()}
 
@@ -71,14 +71,15 @@ def plot(path: str = FIGURE) -> None:
                        color=COLOURS.get(row["method"], "C7"))
             for mean in row["seed_means"]:
                 ax.hlines(mean, i - 0.25, i + 0.25, color="k", linewidth=1.2)
-        for j, (name, value) in enumerate(ceiling_rows(plant).items()):
+        ceilings = ceiling_rows(plant)
+        for j, (name, value) in enumerate(ceilings.items()):
             ax.axhline(value, color=f"C{3 + j}", linewidth=0.9, linestyle=":", label=name)
         ax.axhline(1.0, color="k", linewidth=0.8, linestyle="--")
         ax.set_xticks(range(len(rows)), [f"{r['method']}\n{textwrap.fill(r['variant'], 24)}"
                                          for r in rows], fontsize=7)
         ax.set_ylabel(f"{PROTOCOL['plants'][plant]['headline']} / reference")
         ax.set_title(f"{plant}: evaluation cases (dots: scenarios; bars: seed means)")
-        if ceiling_rows(plant):
+        if ceilings:
             ax.legend(fontsize=7, title="planned on the true plant", title_fontsize=7)
     fig.tight_layout()
     save_figure(fig, ROOT / path)  # atomically: a failed write leaves no figure

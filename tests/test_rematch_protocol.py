@@ -32,12 +32,16 @@ def study_files(kind: str) -> dict[tuple[str, str], list[Path]]:
     return found
 
 
+def check_batch(config) -> int:
+    """The plant samples of one batch of check runs (``[iterate.check]``)."""
+    checks = config.iterate.check
+    return checks.n_states * int(round(checks.t_final / prepare(config).plant.tau))
+
+
 def plant_samples(config) -> int:
     """Every plant sample of one run: the excitation, then one batch of check runs for the
     first fit and one for each round."""
-    tau = prepare(config).plant.tau
-    checks = config.iterate.check
-    per_batch = checks.n_states * int(round(checks.t_final / tau)) if config.iterate.rounds else 0
+    per_batch = check_batch(config) if config.iterate.rounds else 0
     return config.excitation.n_samples + (1 + config.iterate.rounds) * per_batch
 
 
@@ -225,8 +229,7 @@ def test_below_the_main_budget_each_method_runs_its_chosen_setting_by_the_budget
             (plant, method)] for name, overrides in load_config(f).study.variants.items()}
         base, overrides = grid[winner]
         chosen = base.with_values(overrides)
-        batch = (chosen.iterate.check.n_states
-                 * int(round(chosen.iterate.check.t_final / prepare(chosen).plant.tau)))
+        batch = check_batch(chosen)
         budgets = []
         for name, variant_overrides in study.variants.items():
             ran = config.with_values(variant_overrides)
