@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from jaxmpc.diagnostics import window_label
-from reports import peers
+from reports import peers, rematch
 from reports.artifacts import ROOT, load
 from reports.beyond_steady import DEPLOY_22_26_STUDY, REJUDGE_5_29_STUDY, TARGET
 from reports.family import FAMILY_STUDIES
@@ -89,7 +89,8 @@ def headline_table(pages: str = "docs/") -> str:
         smooth_path_headline(steady),
         beyond_steady_headline(steady),
         family_headline(),
-        *(peers.headline(plant) for plant in peers.PLANTS
+        # The rematch's row replaces the earlier side by side on a plant it has judged.
+        *(rematch.headline(plant) or peers.headline(plant) for plant in peers.PLANTS
           if (ROOT / peers.PLANTS[plant][0]).exists()),
         ("Speed-up over the paper's stack, same forest and decisions",
          f"{min(speed):,.0f}x-{max(speed):,.0f}x per decision (medians)", "docs/benchmarks.md"),

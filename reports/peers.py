@@ -269,7 +269,8 @@ def headline(name: str) -> tuple[str, str, str]:
              for m, r in plant["runs"][budget].items()}
     lead = leads(plant)
     n_seeds = over_seeds(plant["runs"][budget][plant["label"]])["n_seeds"]
-    return (f"Against the peers on the same plant samples ({name}, {n_seeds} data seeds x "
+    return (f"The earlier side by side, on the same plant samples but not the same protocol "
+            f"(ours tuned on its evaluation seeds, the peers weak; {name}, {n_seeds} data seeds x "
             f"{plant['study']['n_states']} states at {budget:,} samples; "
             f"{len(lead)} budgets)",
             "; ".join(f"{m.replace('_', '-')} {v:.3f}" for m, v in means.items())

@@ -179,37 +179,43 @@ def ceilings_table(plant: str) -> str:
     return text + note(artifact)
 
 
-def budgets_table(plant: str) -> str:
-    """Every method's chosen setting at each budget of ``plant``: the lower budgets'
-    runs (``rematch_<plant>_budgets_<method>.toml``, the first evaluation seeds) and the
-    main budget's with rounds (its evaluation file, every evaluation seed)."""
-    spec = PROTOCOL["plants"][plant]
-    lines = [f"| method | setting | plant samples | data seeds | {spec['headline']} (of the "
-             f"reference) | worst seed | worst scenario | collapsed |",
-             "|---|---|---|---|---|---|---|---|"]
-    sources, waiting = [], []
+def budget_runs(plant: str):
+    """Every method's chosen setting at each budget of ``plant``, with rounds: the lower
+    budgets' runs (``rematch_<plant>_budgets_<method>.toml``, the first evaluation seeds) and
+    the main budget's (its evaluation file, every evaluation seed). Returns
+    ``({method: [(plant samples, setting, variant, (reference name, value))]}, sources,
+    waiting)``, each method's runs by budget."""
+    runs, sources, waiting = {}, [], []
     for method in PROTOCOL["methods"]["names"]:
-        files = [REMATCH / f"rematch_{plant}_budgets_{method}.toml",
-                 REMATCH / f"rematch_{plant}_evaluation_{method}.toml"]
         rows = []
-        for path in files:
+        for kind in ("budgets", "evaluation"):
+            path = REMATCH / f"rematch_{plant}_{kind}_{method}.toml"
             if not (ROOT / artifact_of(path)).exists():
                 waiting.append(path.stem)
                 continue
             sources.append(artifact_of(path))
             study = load(artifact_of(path))
-            (_, of), headline = reference_of(study), study["headline"]
-            for name, variant in study["variants"].items():
-                if "without rounds" in name:
-                    continue  # the evaluation table shows it
-                over = variant["over_seeds"][headline]
-                rows.append((variant["max_plant_samples"],
-                             f"| {method} | {name} | {variant['max_plant_samples']:,} | "
-                             f"{len(variant['seeds'])} | {of_reference(over['mean'], of)} | "
-                             f"{of_reference(over['worst'], of)} | "
-                             f"{variant['worst_scenario']:.4f} | "
-                             f"{variant['n_collapsed']} |"))
-        lines += [row for _, row in sorted(rows, key=lambda r: r[0])]
+            rows += [(variant["max_plant_samples"], name,
+                      variant | {"over": variant["over_seeds"][study["headline"]]},
+                      reference_of(study))
+                     for name, variant in study["variants"].items()
+                     if "without rounds" not in name]  # the evaluation table shows it
+        runs[method] = sorted(rows, key=lambda row: row[0])
+    return runs, sources, waiting
+
+
+def budgets_table(plant: str) -> str:
+    """Every method's chosen setting at each budget of ``plant`` (:func:`budget_runs`)."""
+    spec = PROTOCOL["plants"][plant]
+    lines = [f"| method | setting | plant samples | data seeds | {spec['headline']} (of the "
+             f"reference) | worst seed | worst scenario | collapsed |",
+             "|---|---|---|---|---|---|---|---|"]
+    runs, sources, waiting = budget_runs(plant)
+    lines += [f"| {method} | {name} | {samples:,} | {len(variant['seeds'])} | "
+              f"{of_reference(variant['over']['mean'], of)} | "
+              f"{of_reference(variant['over']['worst'], of)} | "
+              f"{variant['worst_scenario']:.4f} | {variant['n_collapsed']} |"
+              for method, rows in runs.items() for samples, name, variant, (_, of) in rows]
     text = "\n".join(lines) + (
         f"\n\nBelow the main budget ({spec['main_budget']:,}) each method runs the setting "
         f"validation chose, with the rounds the protocol's rule leaves it, on data seeds "
@@ -217,6 +223,50 @@ def budgets_table(plant: str) -> str:
     if waiting:
         text += f" Not run yet: {', '.join(waiting)}."
     return text + (note(*sources) if sources else "")
+
+
+OURS = "cost_identification"
+
+
+def leads(plant: str) -> dict[int, bool] | None:
+    """Per budget of ``plant``: whether ours is ahead of the strongest peer on the mean and
+    on the worst seed (the issue's goal), or ``None`` while a method's budgets have not all
+    run."""
+    runs, _, waiting = budget_runs(plant)
+    if waiting:
+        return None
+    by_budget = {method: {samples: variant["over"] for samples, _, variant, _ in rows}
+                 for method, rows in runs.items()}
+    budgets = PROTOCOL["plants"][plant]["budgets"]
+    if any(sorted(b) != budgets for b in by_budget.values()):
+        return None
+    peers = [m for m in by_budget if m != OURS]
+    return {b: all(by_budget[OURS][b][k] > by_budget[m][b][k] for m in peers
+                   for k in ("mean", "worst")) for b in budgets}
+
+
+def headline(plant: str) -> tuple[str, str, str] | None:
+    """The front page's row of the rematch on ``plant``, once every method has run every
+    budget (``None`` before)."""
+    lead = leads(plant)
+    if lead is None:
+        return None
+    spec, cases = PROTOCOL["plants"][plant], PROTOCOL["evaluation"]
+    runs, _, _ = budget_runs(plant)
+    main = {method: next(v for s, _, v, _ in rows if s == spec["main_budget"])
+            for method, rows in runs.items()}
+    reference, of = next(ref for rows in runs.values() for _, _, _, ref in rows)
+    order = sorted(main, key=lambda m: -main[m]["over"]["mean"])
+    name = {OURS: "ours"}
+    cells = "; ".join(f"{name.get(m, m).replace('_', '-')} {main[m]['over']['mean'] / of:.3f} "
+                      f"(worst seed {main[m]['over']['worst'] / of:.3f})" for m in order)
+    return (f"The fair rematch ({plant}): every method tuned on validation cases only, judged "
+            f"on {len(cases['data_seeds'])} data seeds x {spec['n_states']} states no choice "
+            f"had seen, the same rounds for all; {len(lead)} budgets",
+            f"at {spec['main_budget']:,} samples {cells} of {reference} "
+            f"({spec['headline']}); ours ahead of the strongest peer on the mean and the "
+            f"worst seed at {sum(lead.values())} of {len(lead)} budgets",
+            "docs/studies/rematch.md")
 
 
 def reproduce_rematch() -> str:

@@ -258,3 +258,17 @@ def test_the_budgets_rule_gives_the_main_budget_its_rounds_and_splits_the_lower_
         "iterate.rounds": 1, "excitation.n_samples": 13000}
     with pytest.raises(ValueError, match="budget = 20000"):
         budget_overrides("chemostat", 20000, 4, 1200)
+
+
+def test_the_shipped_learned_dynamics_config_is_the_rematchs_choice_without_rounds():
+    """``jaxmpc run chemostat_learned_dynamics`` runs the setting the rematch chose on the
+    chemostat's validation cases, on the same excitation as ``configs/chemostat.toml``: the
+    evaluation's row without rounds."""
+    shipped = load_config("chemostat_learned_dynamics")
+    evaluation = load_config(REMATCH / "rematch_chemostat_evaluation_learned_dynamics.toml")
+    _, without = evaluation.study.variants
+    alone = evaluation.with_values(evaluation.study.variants[without])
+    assert shipped.iterate.rounds == alone.iterate.rounds == 0
+    assert shipped.same(alone, ("plant", "cost", "features", "controller", "excitation",
+                                "learning"))
+    assert shipped.same(load_config("chemostat"), ("plant", "cost", "excitation", "features"))

@@ -237,3 +237,33 @@ def test_the_rematch_figure_draws_each_evaluation_and_control_from_its_artifact(
         assert min(ours[name]["scenarios"]) == variant["worst_scenario"] / of
     rematch_figure.plot(str(tmp_path / "rematch.png"))
     assert (tmp_path / "rematch.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_rematchs_front_page_row_judges_the_goal_from_the_seeds_of_each_budget():
+    """The goal of issue 43 per budget (ours ahead of the strongest peer on the mean and the
+    worst seed), recomputed from each artifact's per-seed values, and the front page's row
+    that replaces the earlier side by side on a plant the rematch has judged."""
+    from statistics import fmean
+
+    from reports import rematch
+    from reports.artifacts import load
+
+    budgets = {}
+    for kind in ("budgets", "evaluation"):
+        for method in rematch.PROTOCOL["methods"]["names"]:
+            study = load(f"docs/results/rematch_chemostat_{kind}_{method}_study.json")
+            for name, variant in study["variants"].items():
+                if "without rounds" in name:
+                    continue
+                per_seed = [s["mean"][study["headline"]] for s in variant["seeds"]]
+                budgets.setdefault(variant["max_plant_samples"], {})[method] = (
+                    fmean(per_seed), min(per_seed))
+    assert sorted(budgets) == rematch.PROTOCOL["plants"]["chemostat"]["budgets"]
+    expected = {b: all(ours > peer for m, values in methods.items() if m != rematch.OURS
+                       for ours, peer in zip(methods[rematch.OURS], values))
+                for b, methods in budgets.items()}
+    assert rematch.leads("chemostat") == expected
+    what, value, page = rematch.headline("chemostat")
+    assert f"at {sum(expected.values())} of 3 budgets" in value and page.endswith("rematch.md")
+    assert all(m.replace("_", "-") in value for m in ("learned_dynamics", "deepc", "ours"))
+    assert what in README.read_text()
