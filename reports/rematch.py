@@ -139,7 +139,9 @@ def evaluation_table(plant: str) -> str:
         sources.append(timing_path)
     if waiting:
         text += f" Not run yet: {', '.join(waiting)}."
-    return text + (note(*sources) if sources else "")
+    if not sources:
+        return text.split("\n\n", 1)[1]  # no table before any run
+    return text + note(*sources)
 
 
 def per_decision(timing: dict, method: str) -> str:
@@ -222,7 +224,9 @@ def budgets_table(plant: str) -> str:
         f"{', '.join(map(str, PROTOCOL['lower_budgets']['data_seeds']))}.")
     if waiting:
         text += f" Not run yet: {', '.join(waiting)}."
-    return text + (note(*sources) if sources else "")
+    if not sources:
+        return text.split("\n\n", 1)[1]  # no table before any run
+    return text + note(*sources)
 
 
 OURS = "cost_identification"
@@ -293,6 +297,9 @@ SECTIONS = {
     "rematch-chemostat-evaluation": lambda: evaluation_table("chemostat"),
     "rematch-chemostat-ceilings": lambda: ceilings_table("chemostat"),
     "rematch-chemostat-budgets": lambda: budgets_table("chemostat"),
+    "rematch-cstr-evaluation": lambda: evaluation_table("cstr"),
+    "rematch-cstr-ceilings": lambda: ceilings_table("cstr"),
+    "rematch-cstr-budgets": lambda: budgets_table("cstr"),
 }
 
 
