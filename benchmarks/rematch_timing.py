@@ -8,15 +8,16 @@ written is timed at the setting validation chose, as that file runs it without r
 ``"..., without rounds"`` variant: the main budget of excitation alone; the rounds change the
 fit's weights, not the work of a decision, and a DeePC keeps every column of the record
 either way; tests/test_rematch_protocol.py checks that the file runs the winner). It is
-trained once on data seed ``--seed`` (a validation seed: a timing chooses nothing). Every method then runs the library's closed
-loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate]) from the same validation
+trained once on data seed ``--seed`` (a validation seed: a timing chooses nothing). Every
+method then runs the library's closed loop
+([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate]) from the same validation
 scenarios, in turn, ``--rounds`` times after one untimed run that compiles.
 
 The figure is **batched throughput**: the loop's wall time (plant steps included,
 compilation not) over its decisions, all scenarios of one batch at once, so every method
 counts the same work. It is not a single plant's latency (``benchmarks/latency.py``). The
 rounds' median and range are recorded, with the mean evaluations of the learned model per
-decision (``n_evals``; DeePC's decision is one QP).
+decision (``n_evals``; a DeePC decision solves one QP a cost linearisation).
 """
 
 from __future__ import annotations

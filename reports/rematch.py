@@ -133,7 +133,8 @@ def evaluation_table(plant: str) -> str:
         text += f" In brackets: the fraction of the reference ({reference[0]}, {reference[1]:.4f})."
     if timing:
         text += (" Per decision: the chosen setting's mean evaluations of its learned model "
-                 "(DeePC: one QP) and its ms, as batched throughput (the closed loop's wall "
+                 "(DeePC: its QPs, one a cost linearisation) and its ms, as batched throughput "
+                 "(the closed loop's wall "
                  "time over its decisions, all scenarios in one batch), the median of one "
                  "alternated run with its range.")
         sources.append(timing_path)
@@ -150,7 +151,8 @@ def per_decision(timing: dict, method: str) -> str:
     row = timing.get(method)
     if row is None:
         return " |"
-    evaluations = "one QP" if method == "deepc" else f"{row['evaluations_per_decision']:.0f}"
+    n = row["evaluations_per_decision"]
+    evaluations = (f"{n:.0f} QP{'s' if n != 1 else ''}" if method == "deepc" else f"{n:.0f}")
     return (f"{evaluations} | {row['median_ms']:.2f} ({row['min_ms']:.2f}-"
             f"{row['max_ms']:.2f})")
 
