@@ -275,6 +275,48 @@ def headline(plant: str) -> tuple[str, str, str] | None:
             "docs/studies/rematch.md")
 
 
+def cost_table() -> str:
+    """What each grid of the rematch costs in closed-loop time, as
+    ``benchmarks/rematch_sizing_<plant>.json`` measures and projects it, beside the closed
+    loop on the validation states that the grid's artifact records where it has run (its
+    first variant, the median over the seeds): the check of the projection."""
+    lines = ["| plant | method (first variant of its grid) | ms / decision | decisions of a run "
+             "(states + check runs) | closed loop on the states, projected (s) | the same, "
+             "measured in the grid (s) | closed loop / run (h) | closed loop / grid (h) |",
+             "|---|---|---|---|---|---|---|---|"]
+    sources = []
+    for plant in PROTOCOL["plants"]:
+        sizing_path = f"benchmarks/rematch_sizing_{plant}.json"
+        if not (ROOT / sizing_path).exists():
+            continue
+        sources.append(sizing_path)
+        for method, row in load(sizing_path)["methods"].items():
+            decisions = row["decisions_per_run"]
+            measured = ""
+            files = validation_files(plant, method)
+            if files and (ROOT / artifact_of(files[0])).exists():
+                study = load(artifact_of(files[0]))
+                seconds = sorted(s["closed_loop_s"] for s in study["variants"][row["variant"]][
+                    "seeds"])
+                measured = f"{seconds[len(seconds) // 2]:,.0f}"
+                sources.append(artifact_of(files[0]))
+            lines.append(
+                f"| {plant} | {method} ({row['variant']}) | {row['ms_per_decision']:.2f} | "
+                f"{decisions['states']:,} + {decisions['checks']:,} | "
+                f"{decisions['states'] * row['ms_per_decision'] / 1e3:,.0f} | {measured} | "
+                f"{row['closed_loop_hours_per_run']:.2f} | "
+                f"{row['closed_loop_hours_per_grid']:.1f} |")
+    if not sources:
+        return "Not measured yet: `python -m benchmarks.rematch_sizing --plant <plant>`."
+    text = "\n".join(lines) + (
+        "\n\nOne closed loop a method, timed after it compiles on the validation states "
+        "(all in one batch), times the decisions of a validation run; the grid runs every "
+        "variant on every validation seed. The fits are not timed and the check runs are "
+        "smaller batches, so a run's and a grid's figures are lower bounds of their wall "
+        "time on this machine.")
+    return text + note(*sources)
+
+
 def reproduce_rematch() -> str:
     """The commands of every rematch study that has run (each artifact's own), and the study
     files still to run."""
@@ -294,6 +336,7 @@ def reproduce_rematch() -> str:
 
 SECTIONS = {
     "rematch-reproduce": reproduce_rematch,
+    "rematch-cost": cost_table,
     "rematch-chemostat-validation": lambda: validation_table("chemostat"),
     "rematch-cstr-validation": lambda: validation_table("cstr"),
     "rematch-chemostat-evaluation": lambda: evaluation_table("chemostat"),

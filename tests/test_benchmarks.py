@@ -191,3 +191,32 @@ def test_the_rematch_timing_times_each_methods_validation_winner_on_excitation_a
     recorded = json.loads((ROOT / "benchmarks/rematch_timing_chemostat.json").read_text())
     for method, row in recorded["methods"].items():  # the timed settings are the winners
         assert row["variant"] == chosen[method][0], method
+
+
+def test_the_rematch_sizing_counts_the_decisions_of_a_validation_run():
+    """The sizing's decisions of one validation run: the validation states over the study's
+    time (as many as the timing's round on the same states) and the check runs of the first
+    fit and of each round (their samples are the budget's rounds share, less the warm-ups);
+    a seed that is not a validation seed is refused before any training."""
+    from benchmarks import rematch_sizing
+    from jaxmpc.pipeline import prepare
+    from jaxmpc.study import seeded_config
+
+    _, config, n_variants = rematch_sizing.grid_config("chemostat", "learned_dynamics")
+    assert n_variants == rematch_sizing.PROTOCOL["methods"]["grid_size"]
+    run = seeded_config(config, 1000)
+    tau, horizon = prepare(run).plant.tau, run.features.horizon
+    decisions = rematch_sizing.decisions_of_a_run(run, tau)
+    timing = json.loads((ROOT / "benchmarks/rematch_timing_chemostat.json").read_text())
+    assert decisions["states"] == timing["decisions_per_round"]
+    check = run.iterate.check
+    batches = 1 + run.iterate.rounds
+    spec = rematch_sizing.PROTOCOL["plants"]["chemostat"]
+    assert batches * check.n_states * round(check.t_final / tau) == (
+        spec["main_budget"] - run.excitation.n_samples)
+    assert decisions["checks"] == batches * check.n_states * (round(check.t_final / tau) - horizon)
+    assert rematch_sizing.decisions_of_a_run(run.with_values({"iterate.rounds": 0}), tau)[
+        "checks"] == 0
+    with pytest.raises(SystemExit) as refused:
+        rematch_sizing.main(["--seed", "100"])
+    assert refused.value.code == 2
