@@ -310,7 +310,12 @@ class CondensedQP:
         cp = cvxpy()
         self.solver = s.solver
         gain_p = kkt.gain_plan @ lift
-        self.g_of = (kkt.gain_u, gain_p, kkt.g_one, kkt.e_c, kkt.e_y)
+        # The predicted outputs Y_f g of the best g, affine in (u_ini, p, c_y, y_ini): Y_f
+        # times each of g's gains once, so that a decision reads (N n_y)-row matrices, not
+        # the (n_columns)-row gains (with every column of a long record, reading those was
+        # most of a decision's time).
+        self.predict = (y_f @ kkt.gain_u, y_f @ gain_p, y_f @ kkt.g_one, y_f @ kkt.e_c,
+                        y_f @ kkt.e_y)
         # 1/2 g'Hg + f'g + c_u' lift p with g = g0 + gain_p p (H gain_p once: (n_columns, n)).
         h_gain_p = kkt.hessian(gain_p)
         q = gain_p.T @ h_gain_p
@@ -322,7 +327,6 @@ class CondensedQP:
         if s.input_weight > 0:
             q = q + 2 * s.input_weight * lift.T @ lift
             self.offset = self.offset - 2 * s.input_weight * lift.T @ centre
-        self.y_f = y_f
         self.p = cp.Variable(q.shape[0])
         self.r = cp.Parameter(q.shape[0])
         objective = 0.5 * cp.quad_form(self.p, cp.psd_wrap(0.5 * (q + q.T))) + self.r @ self.p
@@ -335,8 +339,8 @@ class CondensedQP:
         if not _solved(self.problem, self.solver):
             return None, None
         p = self.p.value
-        gain_u, gain_p, g_one, e_c, e_y = self.g_of
-        return p, self.y_f @ (gain_u @ u_ini + gain_p @ p + g_one + e_c @ c_y + e_y @ y_ini)
+        y_u, y_p, y_one, y_c, y_y = self.predict
+        return p, y_u @ u_ini + y_p @ p + y_one + y_c @ c_y + y_y @ y_ini
 
 
 def deepc_closed_loop(plant, controller: DeePC, x0s, warmup_u, n_steps: int):

@@ -211,6 +211,25 @@ def speed_epoch() -> str:
         f"faster an epoch. " + measured(bench, "benchmarks/epoch.json"))
 
 
+def speed_deepc() -> str:
+    bench = load("benchmarks/deepc_decision.json")
+    lines = ["| side | ms / decision, median (range) |", "|---|---|"]
+    for side in ("before", "after"):
+        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
+                     f"{_num(bench['median_ms'][side])} ({_num(bench['min_ms'][side])}–"
+                     f"{_num(bench['max_ms'][side])}) |")
+    return "\n".join(lines) + (
+        f"\n\nThe CSTR's DeePC ({bench['variant']}, every column of a "
+        f"{bench['record_samples']:,}-sample record, the condensed QP), "
+        f"{bench['decisions_per_round']} decisions from windows of the record a side and a "
+        f"round, {bench['rounds']} rounds, each side a fresh process, alternated; "
+        f"{bench['median_ms']['before'] / bench['median_ms']['after']:.1f}x faster a decision, "
+        + ("the two sides decide the same plans to the last bit. "
+           if bench["max_plan_difference"] == 0 else
+           f"the plans of the two sides differ by at most {bench['max_plan_difference']:.1g}. ")
+        + measured(bench, "benchmarks/deepc_decision.json"))
+
+
 def speed_study_workers() -> str:
     bench = load("benchmarks/study_workers.json")
     lines = ["| workers | study wall time (s) | per run (s) |", "|---|---|---|"]
@@ -326,7 +345,8 @@ SECTIONS = {
     "speed-cli-startup": speed_cli_startup,
     "speed-compile-cache": speed_compile_cache,
     "speed-waves": speed_waves,
+    "speed-deepc": speed_deepc,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
-        "study_workers", "scale", "latency", "cli_startup", "results"))),
+        "study_workers", "scale", "latency", "cli_startup", "deepc_decision", "results"))),
 }

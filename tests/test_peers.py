@@ -93,7 +93,7 @@ def test_the_condensed_deepc_decides_as_the_full_qp(input_weight, affine):
     u_record = rng.uniform(plant.u_lo, plant.u_hi, (600, 1))
     _, y_record, _ = simulate(plant, jnp.array([0.1, 0.08, 0.2]), jnp.asarray(u_record))
     profile = InputProfile(10, (0, 5), "constant", aligned=True)
-    decisions = {}
+    decisions, predicted = {}, {}
     for condensed in (False, True):
         settings = DeePCSettings(t_ini=5, n_columns=300, lambda_g=0.1, lambda_y=100.0,
                                  input_weight=input_weight, condensed=condensed,
@@ -103,9 +103,16 @@ def test_the_condensed_deepc_decides_as_the_full_qp(input_weight, affine):
         decisions[condensed] = [deepc.decide(np.asarray(y_record[:k + 1]), u_record[:k],
                                              profile.initial_guess(plant.u_lo, plant.u_hi),
                                              phase)[:3] for k, phase in ((100, 0), (300, 3))]
+        # The predicted outputs Y_f g (the next linearisation's point): the condensed QP
+        # forms them from gains times Y_f, once; the full QP from its solution g.
+        phase, k = 3, 300
+        u_ini, y_ini = u_record[k - 5:k, 0], np.asarray(y_record[k - 4:k + 1, 0])
+        c_y, c_u = np.linspace(-1.0, -0.5, 10), np.linspace(0.1, 0.2, 10)
+        predicted[condensed] = deepc._problems[phase].solve(u_ini, y_ini, c_y, c_u)[1]
     for (u_full, p_full, ok_full), (u_fast, p_fast, ok_fast) in zip(*decisions.values()):
         assert ok_full and ok_fast
         np.testing.assert_allclose(p_fast, p_full, atol=1e-5 * float(plant.u_hi[0]))
+    np.testing.assert_allclose(predicted[True], predicted[False], rtol=1e-7, atol=1e-9)
     with pytest.raises(ValueError, match="condensed needs lambda_g > 0"):
         DeePCSettings(lambda_g=0.0, condensed=True)
 

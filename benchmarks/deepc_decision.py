@@ -1,0 +1,111 @@
+"""One DeePC decision on the CSTR, before and after: the same controller (the rematch's first
+DeePC variant on the CSTR, every column of a 50,000-sample record, the condensed QP) built
+on the same record, deciding from the same windows, each side a fresh process on its own
+checkout, alternated. It records the seconds a decision and the largest difference of the
+plans between the sides (the same decisions, or not).
+
+    python -m benchmarks.deepc_decision --before-src /tmp/old [--after-src .]
+        [--decisions 100] [--rounds 3] [--out benchmarks/deepc_decision.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from benchmarks.seed import ROOT, commit_of
+from jaxmpc.atomic import write_text_atomic
+
+#: One side (argv: study file, decisions): build the controller on validation seed 1000
+#: without rounds, decide from windows of the record (one untimed decision first), and print
+#: the seconds of each decision and the plans as JSON on stdout.
+ONE_SIDE = """
+import json, sys, time
+import numpy as np
+from jaxmpc.config import load_config
+from jaxmpc.pipeline import prepare, train
+from jaxmpc.study import seeded_config
+path, n = sys.argv[1], int(sys.argv[2])
+config = load_config(path)
+name, overrides = next(iter(config.study.variants.items()))
+config = seeded_config(config.with_values({**overrides, "iterate.rounds": 0}), 1000)
+trained = train(prepare(config))
+deepc, horizon = trained.params, config.features.horizon
+y, u = np.asarray(trained.data.y), np.asarray(trained.data.u)
+starts = np.random.default_rng(0).integers(horizon, y.shape[0] - horizon, n + 1)
+warm = np.full((deepc.matrices.shape[2], u.shape[1]), 0.5)
+seconds, plans = [], []
+for i, k in enumerate(starts):
+    _, p, ok, spent = deepc.decide(y[k - horizon:k], u[k - horizon:k], warm,
+                                   i % deepc.matrices.shape[0])
+    if i:
+        seconds.append(spent)
+        plans.append(np.asarray(p).tolist())
+print(json.dumps({"variant": name, "seconds": seconds, "plans": plans,
+                  "record_samples": int(y.shape[0])}))
+"""
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--before-src", type=Path, required=True)
+    parser.add_argument("--after-src", type=Path, default=ROOT)
+    parser.add_argument("--decisions", type=int, default=100)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "deepc_decision.json")
+    args = parser.parse_args(argv)
+    if args.decisions < 1 or args.rounds < 1:
+        parser.error(f"--decisions and --rounds must be >= 1; got {args.decisions}, "
+                     f"{args.rounds}")
+    study = ROOT / "studies" / "rematch" / "rematch_cstr_validation_deepc.toml"
+    sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
+    runs = {side: [] for side in sides}
+    load_start = os.getloadavg()
+    with tempfile.TemporaryDirectory() as work:
+        script = Path(work) / "one_side.py"
+        script.write_text(ONE_SIDE)
+        for _ in range(args.rounds):
+            for side, source in sides.items():
+                env = {**os.environ, "PYTHONPATH": str(source)}
+                done = subprocess.run([sys.executable, str(script), str(study),
+                                       str(args.decisions)], env=env, capture_output=True,
+                                      text=True, cwd=source)
+                if done.returncode:
+                    raise RuntimeError(f"{side}: {done.stderr[-3000:]}")
+                runs[side].append(json.loads(done.stdout.splitlines()[-1]))
+                print(side, f"{statistics.median(runs[side][-1]['seconds']) * 1e3:.2f} ms",
+                      flush=True)
+    ms = {side: [s * 1e3 for run in rows for s in run["seconds"]] for side, rows in runs.items()}
+    plans = {side: [p for run in rows[:1] for p in run["plans"]] for side, rows in runs.items()}
+    difference = max(abs(a - b) for pa, pb in zip(plans["before"], plans["after"])
+                     for ra, rb in zip(pa, pb) for a, b in zip(ra, rb))
+    bench = {
+        "date": time.strftime("%Y-%m-%d"),
+        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
+        "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
+        "command": f"python -m benchmarks.deepc_decision --before-src <checkout of "
+                   f"{commit_of(args.before_src)[:7]}> --decisions {args.decisions} "
+                   f"--rounds {args.rounds}",
+        "variant": runs["after"][0]["variant"],
+        "record_samples": runs["after"][0]["record_samples"],
+        "decisions_per_round": args.decisions, "rounds": args.rounds,
+        "load_average": {"start": load_start, "end": os.getloadavg()},
+        "median_ms": {side: statistics.median(v) for side, v in ms.items()},
+        "min_ms": {side: min(v) for side, v in ms.items()},
+        "max_ms": {side: max(v) for side, v in ms.items()},
+        "max_plan_difference": difference,
+    }
+    write_text_atomic(args.out, json.dumps(bench, indent=2))
+    return bench
+
+
+if __name__ == "__main__":
+    main()
