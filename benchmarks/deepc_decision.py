@@ -1,11 +1,13 @@
 """One DeePC decision on the CSTR, before and after: the same controller (the rematch's first
 DeePC variant on the CSTR, every column of a 50,000-sample record, the condensed QP) built
 on the same record, deciding from the same windows, each side a fresh process on its own
-checkout, alternated. It records the seconds a decision and the largest difference of the
-plans between the sides (the same decisions, or not).
+checkout and with its own QP solver (``--before-solver``, ``--after-solver``), alternated.
+It records the seconds a decision and the largest difference of the plans between the sides
+(the same decisions, or not).
 
     python -m benchmarks.deepc_decision --before-src /tmp/old [--after-src .]
-        [--decisions 100] [--rounds 3] [--out benchmarks/deepc_decision.json]
+        [--before-solver CLARABEL] [--after-solver BVLS] [--decisions 100] [--rounds 3]
+        [--out benchmarks/deepc_decision.json]
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ from pathlib import Path
 from benchmarks.seed import ROOT, commit_of
 from jaxmpc.atomic import write_text_atomic
 
-#: One side (argv: study file, decisions): build the controller on validation seed 1000
+#: One side (argv: study file, decisions, solver): build the controller on validation seed 1000
 #: without rounds, decide from windows of the record (one untimed decision first), and print
 #: the seconds of each decision and the plans as JSON on stdout.
 ONE_SIDE = """
@@ -33,10 +35,11 @@ import numpy as np
 from jaxmpc.config import load_config
 from jaxmpc.pipeline import prepare, train
 from jaxmpc.study import seeded_config
-path, n = sys.argv[1], int(sys.argv[2])
+path, n, solver = sys.argv[1], int(sys.argv[2]), sys.argv[3]
 config = load_config(path)
 name, overrides = next(iter(config.study.variants.items()))
-config = seeded_config(config.with_values({**overrides, "iterate.rounds": 0}), 1000)
+config = seeded_config(config.with_values({**overrides, "iterate.rounds": 0,
+                                           "controller.deepc.solver": solver}), 1000)
 trained = train(prepare(config))
 deepc, horizon = trained.params, config.features.horizon
 y, u = np.asarray(trained.data.y), np.asarray(trained.data.u)
@@ -58,6 +61,8 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before-src", type=Path, required=True)
     parser.add_argument("--after-src", type=Path, default=ROOT)
+    parser.add_argument("--before-solver", default="CLARABEL")
+    parser.add_argument("--after-solver", default="BVLS")
     parser.add_argument("--decisions", type=int, default=100)
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "deepc_decision.json")
@@ -67,6 +72,7 @@ def main(argv=None) -> dict:
                      f"{args.rounds}")
     study = ROOT / "studies" / "rematch" / "rematch_cstr_validation_deepc.toml"
     sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
+    solvers = {"before": args.before_solver, "after": args.after_solver}
     runs = {side: [] for side in sides}
     load_start = os.getloadavg()
     with tempfile.TemporaryDirectory() as work:
@@ -76,8 +82,8 @@ def main(argv=None) -> dict:
             for side, source in sides.items():
                 env = {**os.environ, "PYTHONPATH": str(source)}
                 done = subprocess.run([sys.executable, str(script), str(study),
-                                       str(args.decisions)], env=env, capture_output=True,
-                                      text=True, cwd=source)
+                                       str(args.decisions), solvers[side]], env=env,
+                                      capture_output=True, text=True, cwd=source)
                 if done.returncode:
                     raise RuntimeError(f"{side}: {done.stderr[-3000:]}")
                 runs[side].append(json.loads(done.stdout.splitlines()[-1]))
@@ -92,8 +98,10 @@ def main(argv=None) -> dict:
         "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
         "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
         "command": f"python -m benchmarks.deepc_decision --before-src <checkout of "
-                   f"{commit_of(args.before_src)[:7]}> --decisions {args.decisions} "
+                   f"{commit_of(args.before_src)[:7]}> --before-solver {args.before_solver} "
+                   f"--after-solver {args.after_solver} --decisions {args.decisions} "
                    f"--rounds {args.rounds}",
+        "solvers": solvers,
         "variant": runs["after"][0]["variant"],
         "record_samples": runs["after"][0]["record_samples"],
         "decisions_per_round": args.decisions, "rounds": args.rounds,

@@ -27,7 +27,9 @@ nonlinear plant it is an implicit linear model, regularised by ``lambda_g`` and 
 
 Why cvxpy: the decision is a convex QP once the cost is linearised, and cvxpy states it as
 written above, compiles it once with parameters (DPP) and hands it to a maintained solver
-(Clarabel by default; OSQP works too). ``deepctools`` (CasADi) has tracking objectives only.
+(Clarabel by default; OSQP works too). The condensed form's decision is a box QP in the
+plan alone, which ``solver = "BVLS"`` solves without cvxpy, by scipy's active-set bounded
+least squares. ``deepctools`` (CasADi) has tracking objectives only.
 
 Size: a record of 50,000 samples gives about 50,000 columns. ``n_columns`` of them, evenly
 spaced over the record, are kept: a decision of the full QP is then a QP of ``n_columns``
@@ -57,10 +59,16 @@ def _slack_weight(value, name, _):
         raise ValueError(f"{name} must be > 0 (inf: no slack); got {value!r}")
 
 
+#: The solver of the condensed box QP without cvxpy: scipy's bounded-variable least squares.
+BVLS = "BVLS"
+
+
 def _cvxpy_solver(value, name, _):
+    if value == BVLS:
+        return
     solvers = cvxpy().installed_solvers()
     if value not in solvers:
-        raise ValueError(f"{name} must be one of {solvers}; got {value!r}")
+        raise ValueError(f"{name} must be {BVLS!r} or one of {solvers}; got {value!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +84,10 @@ class DeePCSettings:
         input_weight: ``|u - u_ref|^2`` weight around the box centre (0 by default; it makes
             the known-answer test's optimum unique).
         n_linearisations: cost linearisations a decision (1 for a cost linear in ``y, u``).
-        solver: a cvxpy solver name.
+        solver: a cvxpy solver name, or ``"BVLS"`` with ``condensed``: the condensed box QP
+            solved as a bounded least-squares problem by scipy's active-set BVLS
+            (``scipy.optimize.lsq_linear``), exact at the active set and without cvxpy's
+            per-solve overhead (``tests/test_peers.py`` checks it against Clarabel).
         condensed: solve the decision over the plan alone ([`CondensedQP`][jaxmpc.deepc.CondensedQP]: the same
             optimum, a QP of ``n_knots n_u`` variables instead of ``n_columns``); needs
             ``lambda_g > 0`` and a finite ``lambda_y``. Its set-up costs
@@ -94,7 +105,8 @@ class DeePCSettings:
                               INFINITE_OK)
     input_weight: float = setting(0.0, NON_NEGATIVE)
     n_linearisations: int = setting(1, at_least(1))
-    solver: str = setting("CLARABEL", described("a solver cvxpy has installed", _cvxpy_solver))
+    solver: str = setting("CLARABEL", described("'BVLS' or a solver cvxpy has installed",
+                                                _cvxpy_solver))
     condensed: bool = False
     affine: bool = False
 
@@ -103,6 +115,9 @@ class DeePCSettings:
         if self.condensed and not (self.lambda_g > 0 and np.isfinite(self.lambda_y)):
             raise ValueError(f"condensed needs lambda_g > 0 and a finite lambda_y; got "
                              f"lambda_g={self.lambda_g!r}, lambda_y={self.lambda_y!r}")
+        if self.solver == BVLS and not self.condensed:
+            raise ValueError(f"solver = {BVLS!r} solves the condensed box QP; set condensed = "
+                             f"true or a cvxpy solver")
 
 
 def cvxpy():
@@ -307,7 +322,6 @@ class CondensedQP:
     against [`FullQP`][jaxmpc.deepc.FullQP])."""
 
     def __init__(self, s: DeePCSettings, kkt: CondensedKKT, y_p, y_f, lift, lo, hi, centre):
-        cp = cvxpy()
         self.solver = s.solver
         gain_p = kkt.gain_plan @ lift
         # The predicted outputs Y_f g of the best g, affine in (u_ini, p, c_y, y_ini): Y_f
@@ -327,18 +341,41 @@ class CondensedQP:
         if s.input_weight > 0:
             q = q + 2 * s.input_weight * lift.T @ lift
             self.offset = self.offset - 2 * s.input_weight * lift.T @ centre
+        q = 0.5 * (q + q.T)
+        if s.solver == BVLS:
+            # 1/2 p'Qp + r'p = 1/2 |L'p + L^-1 r|^2 - const for Q = L L': a least-squares
+            # problem in p over the box, one factorisation for every decision.
+            try:
+                self.chol = np.linalg.cholesky(q)
+            except np.linalg.LinAlgError as err:
+                raise ValueError("solver = 'BVLS' needs the condensed QP's Hessian to be "
+                                 "positive definite; use a cvxpy solver") from err
+            self.box = (np.asarray(lo, float), np.asarray(hi, float))
+            return
+        cp = cvxpy()
         self.p = cp.Variable(q.shape[0])
         self.r = cp.Parameter(q.shape[0])
-        objective = 0.5 * cp.quad_form(self.p, cp.psd_wrap(0.5 * (q + q.T))) + self.r @ self.p
+        objective = 0.5 * cp.quad_form(self.p, cp.psd_wrap(q)) + self.r @ self.p
         self.problem = cp.Problem(cp.Minimize(objective), [self.p >= lo, self.p <= hi])
 
     def solve(self, u_ini, y_ini, c_y, c_u):
         """The plan ``p`` (``None`` if the solve failed) and its predicted ``Y_f g``."""
         lin_u, lin_c, lin_y, lift_t = self.linear
-        self.r.value = lin_u @ u_ini + lin_c @ c_y + lin_y @ y_ini + lift_t @ c_u + self.offset
-        if not _solved(self.problem, self.solver):
-            return None, None
-        p = self.p.value
+        r = lin_u @ u_ini + lin_c @ c_y + lin_y @ y_ini + lift_t @ c_u + self.offset
+        if self.solver == BVLS:
+            from scipy.linalg import solve_triangular
+            from scipy.optimize import lsq_linear
+
+            fit = lsq_linear(self.chol.T, -solve_triangular(self.chol, r, lower=True),
+                             bounds=self.box, method="bvls")
+            if fit.status < 1:  # -1: failed, 0: out of iterations
+                return None, None
+            p = fit.x
+        else:
+            self.r.value = r
+            if not _solved(self.problem, self.solver):
+                return None, None
+            p = self.p.value
         y_u, y_p, y_one, y_c, y_y = self.predict
         return p, y_u @ u_ini + y_p @ p + y_one + y_c @ c_y + y_y @ y_ini
 

@@ -194,7 +194,7 @@ def speed_epoch() -> str:
     lines = ["| side | one epoch (s), median (range) | GFLOP/s per device | final validation "
              "loss |", "|---|---|---|---|"]
     for side in ("before", "after"):
-        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
+        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}`, {bench['solvers'][side]} | "
                      f"{_median_range(bench['seconds_per_epoch'][side])} | "
                      f"{bench['gflops_per_s_per_device'][side]:.1f} | "
                      f"{bench['final_validation_loss'][side]:.3g} |")
@@ -213,9 +213,9 @@ def speed_epoch() -> str:
 
 def speed_deepc() -> str:
     bench = load("benchmarks/deepc_decision.json")
-    lines = ["| side | ms / decision, median (range) |", "|---|---|"]
+    lines = ["| side, QP solver | ms / decision, median (range) |", "|---|---|"]
     for side in ("before", "after"):
-        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
+        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}`, {bench['solvers'][side]} | "
                      f"{_num(bench['median_ms'][side])} ({_num(bench['min_ms'][side])}–"
                      f"{_num(bench['max_ms'][side])}) |")
     return "\n".join(lines) + (

@@ -176,6 +176,45 @@ def test_affine_deepc_on_an_affine_plant_decides_as_its_mpc_with_weights_summing
     assert abs(sums[False] - 1.0) > 1e-3, sums  # the constraint is what holds it at one
 
 
+@pytest.mark.parametrize("affine", [False, True])
+def test_the_condensed_box_qp_by_bvls_decides_as_clarabel(affine):
+    """scipy's BVLS on the condensed box QP (an exact active-set method, no cvxpy) reaches the
+    interior-point solver's plan: decisions with three linearisations, inside the box, and
+    plans pushed onto its faces."""
+    jax.config.update("jax_enable_x64", True)
+    plant, rng = bailey_cstr(integrator="rk4"), np.random.default_rng(5)
+    u_record = rng.uniform(plant.u_lo, plant.u_hi, (600, 1))
+    _, y_record, _ = simulate(plant, jnp.array([0.1, 0.08, 0.2]), jnp.asarray(u_record))
+    profile = InputProfile(10, (0, 5), "constant", aligned=True)
+    plans, active = {}, []
+    for solver in ("CLARABEL", "BVLS"):
+        settings = DeePCSettings(t_ini=5, n_columns=300, lambda_g=0.1, lambda_y=100.0,
+                                 condensed=True, affine=affine, solver=solver,
+                                 n_linearisations=3, input_weight=0.005)
+        deepc = DeePC(settings, np.asarray(y_record), u_record, profile, economic_cost(0.3),
+                      plant.u_lo, plant.u_hi)
+        plans[solver] = []
+        for k, phase in ((100, 0), (300, 3), (450, 1)):
+            _, p, ok, _ = deepc.decide(np.asarray(y_record[:k + 1]), u_record[:k],
+                                       profile.initial_guess(plant.u_lo, plant.u_hi), phase)
+            assert ok
+            plans[solver].append(p)
+        # An input cost that pushes the first block to the upper bound, the second to the
+        # lower one, and leaves the rest to the prediction: a plan on the box's faces.
+        u_ini, y_ini = u_record[295:300, 0], np.asarray(y_record[296:301, 0])
+        for push in (-1.0, 1.0):
+            c_u = np.r_[np.full(5, push * 10.0), np.zeros(5)]
+            p, _ = deepc._problems[0].solve(u_ini, y_ini, np.full(10, -0.1), c_u)
+            plans[solver].append(p.reshape(-1, 1))
+    np.testing.assert_allclose(np.concatenate(plans["BVLS"]),
+                               np.concatenate(plans["CLARABEL"]), atol=1e-6)
+    at_bound = np.isclose(np.concatenate(plans["BVLS"]), plant.u_lo[0]) | np.isclose(
+        np.concatenate(plans["BVLS"]), plant.u_hi[0])
+    assert at_bound.sum() >= 2 and not at_bound.all()  # both kinds of knot are checked
+    with pytest.raises(ValueError, match="condensed box QP"):
+        DeePCSettings(solver="BVLS", condensed=False)
+
+
 def test_the_condensed_kkt_by_woodbury_equals_the_dense_solve():
     from jaxmpc.deepc import condensed_kkt
 
