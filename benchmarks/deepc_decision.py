@@ -70,7 +70,7 @@ def main(argv=None) -> dict:
     if args.decisions < 1 or args.rounds < 1:
         parser.error(f"--decisions and --rounds must be >= 1; got {args.decisions}, "
                      f"{args.rounds}")
-    study = ROOT / "studies" / "rematch" / "rematch_cstr_validation_deepc.toml"
+    study = Path("studies") / "rematch" / "rematch_cstr_validation_deepc.toml"  # each side's
     sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
     solvers = {"before": args.before_solver, "after": args.after_solver}
     runs = {side: [] for side in sides}
