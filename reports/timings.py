@@ -194,7 +194,7 @@ def speed_epoch() -> str:
     lines = ["| side | one epoch (s), median (range) | GFLOP/s per device | final validation "
              "loss |", "|---|---|---|---|"]
     for side in ("before", "after"):
-        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}`, {bench['solvers'][side]} | "
+        lines.append(f"| {side}: `{bench[side + '_commit'][:8]}` | "
                      f"{_median_range(bench['seconds_per_epoch'][side])} | "
                      f"{bench['gflops_per_s_per_device'][side]:.1f} | "
                      f"{bench['final_validation_loss'][side]:.3g} |")
