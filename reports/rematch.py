@@ -49,13 +49,17 @@ def grid_runs(plant: str, method: str) -> dict[str, dict]:
         for name, variant in study["variants"].items():
             runs[name] = variant["over_seeds"][headline] | {
                 "headline": headline, "reference": reference, "reference_name": study["reference"],
-                "worst_scenario": variant["worst_scenario"]}
+                "worst_scenario": variant["worst_scenario"],
+                "over_budget": variant["max_plant_samples"] > PROTOCOL["plants"][plant][
+                    "main_budget"]}
     return runs
 
 
 def validation_winner(runs: dict[str, dict]) -> str:
-    """The protocol's rule: the best mean over the validation runs; a mean within
-    :data:`TIE` of the best goes to the better worst seed."""
+    """The protocol's rule: among the variants within the budget (item 6), the best mean over
+    the validation runs; a mean within :data:`TIE` of the best goes to the better worst
+    seed."""
+    runs = {name: r for name, r in runs.items() if not r.get("over_budget")}
     best = max(r["mean"] for r in runs.values())
     close = [name for name, r in runs.items() if r["mean"] >= best - TIE * abs(best)]
     return max(close, key=lambda name: runs[name]["worst"])
@@ -74,7 +78,8 @@ def validation_table(plant: str) -> str:
         sources += [artifact_of(p) for p in validation_files(plant, method)]
         winner = validation_winner(runs)
         for name, r in runs.items():
-            mark = "**chosen**" if name == winner else ""
+            mark = ("**chosen**" if name == winner else
+                    "over the budget: out of the grid" if r["over_budget"] else "")
             of = r["reference"]
             lines.append(f"| {method} | {name} | {of_reference(r['mean'], of)} | "
                          f"{of_reference(r['worst'], of)} | {r['best']:.4f} | "

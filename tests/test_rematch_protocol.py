@@ -272,3 +272,31 @@ def test_the_shipped_learned_dynamics_config_is_the_rematchs_choice_without_roun
     assert shipped.same(alone, ("plant", "cost", "features", "controller", "excitation",
                                 "learning"))
     assert shipped.same(load_config("chemostat"), ("plant", "cost", "excitation", "features"))
+
+
+def test_every_rematch_run_used_its_budget_and_no_variant_over_it_is_chosen():
+    """Item 6 of the protocol, from what the artifacts record: every run of an evaluation
+    used the main budget and every run below it a lower budget of the protocol; a validation
+    variant over the main budget (ours' "deploy all rows" on the CSTR: its all-rows fit is
+    checked by a batch of check runs of its own every round) is out of the grid."""
+    from reports.rematch import artifact_of, grid_runs, validation_winner
+
+    checked = 0
+    for kind in ("validation", "evaluation", "budgets"):
+        for (plant, method), files in study_files(kind).items():
+            spec = PROTOCOL["plants"][plant]
+            runs = grid_runs(plant, method) if kind == "validation" else {}
+            for path in files:
+                artifact = ROOT / artifact_of(path)
+                if not artifact.exists():
+                    continue
+                for name, variant in json.loads(artifact.read_text())["variants"].items():
+                    samples = variant["max_plant_samples"]
+                    checked += 1
+                    if kind == "budgets":
+                        assert samples in spec["budgets"] and samples < spec["main_budget"]
+                    elif kind == "evaluation" or samples <= spec["main_budget"]:
+                        assert samples == spec["main_budget"], (path.name, name, samples)
+                    else:
+                        assert runs[name]["over_budget"] and validation_winner(runs) != name
+    assert checked > 30  # the chemostat's 30 runs and more
