@@ -17,13 +17,11 @@ import json
 import os
 import platform
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 from benchmarks.seed import ROOT, commit_of
+from benchmarks.sides import alternate
 from jaxmpc.atomic import write_text_atomic
 
 #: One side (argv: study file, decisions, solver): build the controller on validation seed 1000
@@ -73,22 +71,11 @@ def main(argv=None) -> dict:
     study = Path("studies") / "rematch" / "rematch_cstr_validation_deepc.toml"  # each side's
     sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
     solvers = {"before": args.before_solver, "after": args.after_solver}
-    runs = {side: [] for side in sides}
     load_start = os.getloadavg()
-    with tempfile.TemporaryDirectory() as work:
-        script = Path(work) / "one_side.py"
-        script.write_text(ONE_SIDE)
-        for _ in range(args.rounds):
-            for side, source in sides.items():
-                env = {**os.environ, "PYTHONPATH": str(source)}
-                done = subprocess.run([sys.executable, str(script), str(study),
-                                       str(args.decisions), solvers[side]], env=env,
-                                      capture_output=True, text=True, cwd=source)
-                if done.returncode:
-                    raise RuntimeError(f"{side}: {done.stderr[-3000:]}")
-                runs[side].append(json.loads(done.stdout.splitlines()[-1]))
-                print(side, f"{statistics.median(runs[side][-1]['seconds']) * 1e3:.2f} ms",
-                      flush=True)
+    runs = alternate(sides, args.rounds, ONE_SIDE,
+                     lambda side: [str(study), str(args.decisions), solvers[side]],
+                     cwd_of=lambda side: sides[side],
+                     show=lambda side, run: f"{statistics.median(run['seconds']) * 1e3:.2f} ms")
     ms = {side: [s * 1e3 for run in rows for s in run["seconds"]] for side, rows in runs.items()}
     plans = {side: [p for run in rows[:1] for p in run["plans"]] for side, rows in runs.items()}
     difference = max(abs(a - b) for pa, pb in zip(plans["before"], plans["after"])

@@ -17,13 +17,11 @@ import json
 import os
 import platform
 import statistics
-import subprocess
-import sys
-import tempfile
 import time
 from pathlib import Path
 
 from benchmarks.seed import ROOT, commit_of
+from benchmarks.sides import alternate
 from jaxmpc.atomic import write_text_atomic
 
 #: The fit of one side (argv: rows, epochs, fits): one untimed fit, then the timed ones; the
@@ -77,24 +75,14 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "epoch.json")
     args = parser.parse_args(argv)
     sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
-    runs = {side: [] for side in sides}
     load_start = os.getloadavg()
-    with tempfile.TemporaryDirectory() as work:
-        script = Path(work) / "one_side.py"
-        script.write_text(ONE_SIDE)
-        for _ in range(args.rounds):
-            for side, source in sides.items():
-                # Each side its own persistent cache, as a run's: the first fit compiles,
-                # a timed fit reads back what it does not keep in the process.
-                env = {**os.environ, "PYTHONPATH": str(source),
-                       "JAXMPC_COMPILATION_CACHE": str(Path(work) / f"xla_{side}")}
-                done = subprocess.run([sys.executable, str(script), str(args.rows),
-                                       str(args.epochs), str(args.fits)], env=env,
-                                      capture_output=True, text=True)
-                if done.returncode:
-                    raise RuntimeError(f"{side}: {done.stderr[-3000:]}")
-                runs[side].append(json.loads(done.stdout.splitlines()[-1]))
-                print(side, runs[side][-1]["seconds"], flush=True)
+    # Each side its own persistent cache, as a run's: the first fit compiles, a timed fit
+    # reads back what it does not keep in the process.
+    runs = alternate(sides, args.rounds, ONE_SIDE,
+                     lambda side: [str(args.rows), str(args.epochs), str(args.fits)],
+                     env_of=lambda side, work: {
+                         "JAXMPC_COMPILATION_CACHE": str(work / f"xla_{side}")},
+                     show=lambda side, run: str(run["seconds"]))
     first = runs["after"][0]
     n_train = args.rows - round(first["validation_fraction"] * args.rows)
     steps = n_train // first["batch_size"]

@@ -220,3 +220,20 @@ def test_the_rematch_sizing_counts_the_decisions_of_a_validation_run():
     with pytest.raises(SystemExit) as refused:
         rematch_sizing.main(["--seed", "100"])
     assert refused.value.code == 2
+
+
+def test_the_sides_of_a_before_and_after_benchmark_alternate_in_fresh_processes(tmp_path):
+    """``benchmarks.sides.alternate``: each side's run is a fresh process on its own checkout,
+    the sides alternate round by round, and a failed run is an error with its stderr."""
+    from benchmarks.sides import alternate
+
+    log = tmp_path / "order.txt"
+    script = ("import json, os, sys\nopen(sys.argv[1], 'a').write(sys.argv[2] + '\\n')\n"
+              "print(json.dumps({'path': os.environ['PYTHONPATH'], 'pid': os.getpid()}))")
+    sides = {"before": tmp_path / "old", "after": ROOT}
+    runs = alternate(sides, 2, script, lambda side: [str(log), side])
+    assert log.read_text().split() == ["before", "after", "before", "after"]
+    assert [r["path"] for r in runs["before"]] == [str(tmp_path / "old")] * 2
+    assert len({r["pid"] for rows in runs.values() for r in rows}) == 4
+    with pytest.raises(RuntimeError, match="before: .*boom"):
+        alternate(sides, 1, "raise SystemExit('boom')", lambda side: [])
