@@ -7,8 +7,9 @@ For every method of the protocol (``studies/rematch_protocol.toml``) the first v
 validation grid on ``--plant`` is trained once on validation seed ``--seed`` (its model as
 the grid builds it, trained for one epoch: an epoch does not change the work of a decision)
 and runs the library's closed loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate])
-on the validation states for ``--samples`` decisions after the horizon's warm-up, once to
-compile and once timed.
+on the validation states for ``--samples`` and for twice as many decisions after the
+horizon's warm-up, each once to compile and once timed: the difference is the marginal cost
+of ``--samples`` decisions, without the warm-up's plant steps and a loop's fixed costs.
 
 From the config it counts the decisions one validation run makes: every validation state
 over the study's time, and the check runs of the first fit and of each round. Their product
@@ -99,16 +100,22 @@ def main(argv=None) -> int:
         start = time.perf_counter()
         trained = train(prepare(timed))
         train_s = time.perf_counter() - start
-        short = timed.with_values({"closed_loop.t_final": (horizon + args.samples) * tau})
-        scenarios = build_scenarios(trained.setup, short.closed_loop)
-        evaluate(trained, scenarios)  # compiles
-        run_s = evaluate(trained, scenarios).run_s
+        # The marginal cost of a decision: a loop of 2K decisions less one of K, each timed
+        # after it compiles, so the warm-up's plant steps and a loop's fixed costs cancel.
+        seconds = {}
+        for k in (args.samples, 2 * args.samples):
+            loop = timed.with_values({"closed_loop.t_final": (horizon + k) * tau})
+            scenarios = build_scenarios(trained.setup, loop.closed_loop)
+            evaluate(trained, scenarios)  # compiles
+            seconds[k] = evaluate(trained, scenarios).run_s
+        run_s = seconds[2 * args.samples] - seconds[args.samples]
         timed_decisions = int(scenarios.x0s.shape[0]) * args.samples
         per_decision = run_s / timed_decisions
         run_hours = (decisions["states"] + decisions["checks"]) * per_decision / 3600
         rows[method] = {
             "variant": variant, "grid_variants": n_variants, "grid_runs": n_variants * n_seeds,
             "timed_decisions": timed_decisions, "timed_s": run_s,
+            "loop_s": {str(k): v for k, v in seconds.items()},
             "ms_per_decision": per_decision * 1e3, "one_epoch_train_s": train_s,
             "decisions_per_run": decisions,
             "closed_loop_hours_per_run": run_hours,
