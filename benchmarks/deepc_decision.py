@@ -15,13 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
-import time
 from pathlib import Path
 
-from benchmarks.seed import ROOT, commit_of
-from benchmarks.sides import alternate
+from benchmarks.seed import ROOT
+from benchmarks.sides import alternate, record_header
 from jaxmpc.atomic import write_text_atomic
 
 #: One side (argv: study file, decisions, solver): build the controller on validation seed 1000
@@ -81,13 +79,10 @@ def main(argv=None) -> dict:
     difference = max(abs(a - b) for pa, pb in zip(plans["before"], plans["after"])
                      for ra, rb in zip(pa, pb) for a, b in zip(ra, rb))
     bench = {
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-        "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
-        "command": f"python -m benchmarks.deepc_decision --before-src <checkout of "
-                   f"{commit_of(args.before_src)[:7]}> --before-solver {args.before_solver} "
-                   f"--after-solver {args.after_solver} --decisions {args.decisions} "
-                   f"--rounds {args.rounds}",
+        **record_header("deepc_decision", args.before_src, args.after_src,
+                        f"--before-solver {args.before_solver} --after-solver "
+                        f"{args.after_solver} --decisions {args.decisions} "
+                        f"--rounds {args.rounds}"),
         "solvers": solvers,
         "variant": runs["after"][0]["variant"],
         "record_samples": runs["after"][0]["record_samples"],

@@ -15,13 +15,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
-import time
 from pathlib import Path
 
-from benchmarks.seed import ROOT, commit_of
-from benchmarks.sides import alternate
+from benchmarks.seed import ROOT
+from benchmarks.sides import alternate, record_header
 from jaxmpc.atomic import write_text_atomic
 
 #: The fit of one side (argv: rows, epochs, fits): one untimed fit, then the timed ones; the
@@ -91,12 +89,8 @@ def main(argv=None) -> dict:
     per_epoch = {side: [s / args.epochs for run in rows for s in run["seconds"]]
                  for side, rows in runs.items()}
     bench = {
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-        "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
-        "command": f"python -m benchmarks.epoch --before-src <checkout of "
-                   f"{commit_of(args.before_src)[:7]}> --rows {args.rows} --epochs "
-                   f"{args.epochs} --rounds {args.rounds}",
+        **record_header("epoch", args.before_src, args.after_src,
+                        f"--rows {args.rows} --epochs {args.epochs} --rounds {args.rounds}"),
         "rows": args.rows, "training_rows": n_train, "epochs": args.epochs,
         "steps_per_epoch": steps, "devices": first["devices"],
         "settings": {k: first[k] for k in ("widths", "batch_size", "n_members")},

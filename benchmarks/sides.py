@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Callable
 
@@ -40,3 +42,16 @@ def alternate(sides: dict[str, Path], rounds: int, script: str,
                 if show:
                     print(side, show(side, runs[side][-1]), flush=True)
     return runs
+
+
+def record_header(module: str, before: Path, after: Path, options: str) -> dict:
+    """What every before-and-after artifact opens with: the date, the machine, both sides'
+    commits and the command (``python -m benchmarks.<module> --before-src <checkout of ...>``
+    and ``options``)."""
+    from benchmarks.seed import commit_of
+
+    return {"date": time.strftime("%Y-%m-%d"),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
+            "before_commit": commit_of(before), "after_commit": commit_of(after),
+            "command": f"python -m benchmarks.{module} --before-src <checkout of "
+                       f"{commit_of(before)[:7]}> {options}"}

@@ -239,11 +239,11 @@ def budgets_table(plant: str) -> str:
 OURS = "cost_identification"
 
 
-def leads(plant: str) -> dict[int, bool] | None:
+def leads(plant: str, budgets_run=None) -> dict[int, bool] | None:
     """Per budget of ``plant``: whether ours is ahead of the strongest peer on the mean and
     on the worst seed (the issue's goal), or ``None`` while a method's budgets have not all
-    run."""
-    runs, _, waiting = budget_runs(plant)
+    run. ``budgets_run``: :func:`budget_runs` of ``plant``, when the caller has read it."""
+    runs, _, waiting = budgets_run or budget_runs(plant)
     if waiting:
         return None
     by_budget = {method: {samples: variant["over"] for samples, _, variant, _ in rows}
@@ -259,11 +259,12 @@ def leads(plant: str) -> dict[int, bool] | None:
 def headline(plant: str) -> tuple[str, str, str] | None:
     """The front page's row of the rematch on ``plant``, once every method has run every
     budget (``None`` before)."""
-    lead = leads(plant)
+    budgets_run = budget_runs(plant)
+    lead = leads(plant, budgets_run)
     if lead is None:
         return None
     spec, cases = PROTOCOL["plants"][plant], PROTOCOL["evaluation"]
-    runs, _, _ = budget_runs(plant)
+    runs, _, _ = budgets_run
     main = {method: next(v for s, _, v, _ in rows if s == spec["main_budget"])
             for method, rows in runs.items()}
     reference, of = next(ref for rows in runs.values() for _, _, _, ref in rows)
