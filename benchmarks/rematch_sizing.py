@@ -83,7 +83,7 @@ def main(argv=None) -> int:
 
     from jaxmpc.atomic import write_text_atomic
     from jaxmpc.closed_loop import use_cpu_cores
-    from jaxmpc.pipeline import build_scenarios, evaluate, prepare, train
+    from jaxmpc.pipeline import prepare, train
     from jaxmpc.study import seeded_config
 
     use_cpu_cores()
@@ -104,12 +104,9 @@ def main(argv=None) -> int:
         # after it compiles, so the warm-up's plant steps and a loop's fixed costs cancel.
         seconds = {}
         for k in (args.samples, 2 * args.samples):
-            loop = timed.with_values({"closed_loop.t_final": (horizon + k) * tau})
-            scenarios = build_scenarios(trained.setup, loop.closed_loop)
-            evaluate(trained, scenarios)  # compiles
-            seconds[k] = evaluate(trained, scenarios).run_s
+            seconds[k], n_scenarios = timed_loop(trained, timed, horizon, k, tau)
         run_s = seconds[2 * args.samples] - seconds[args.samples]
-        timed_decisions = int(scenarios.x0s.shape[0]) * args.samples
+        timed_decisions = n_scenarios * args.samples
         per_decision = run_s / timed_decisions
         run_hours = (decisions["states"] + decisions["checks"]) * per_decision / 3600
         rows[method] = {
@@ -135,6 +132,27 @@ def main(argv=None) -> int:
     write_text_atomic(out, json.dumps(record, indent=1))
     print(f"wrote {out}")
     return 0
+
+
+def timed_loop(trained, config, horizon: int, k: int, tau: float) -> tuple[float, int]:
+    """``(seconds, scenarios)`` of ``trained``'s closed loop on ``config``'s validation
+    states for ``horizon`` warm-up samples then ``k`` decisions, timed after a first call
+    compiles it.
+
+    Raises:
+        RuntimeError: the loop did not make ``k`` decisions a scenario (a first version passed
+            built scenarios, and the loop ran the study's whole time on both lengths).
+    """
+    from jaxmpc.pipeline import evaluate
+
+    loop = config.with_values({"closed_loop.t_final": (horizon + k) * tau}).closed_loop
+    evaluate(trained, loop)  # compiles
+    evaluation = evaluate(trained, loop)
+    n_scenarios, n_samples = evaluation.result.u.shape[:2]
+    if n_samples - horizon != k:
+        raise RuntimeError(f"the timed loop made {n_samples - horizon} decisions a scenario, "
+                           f"not {k}")
+    return evaluation.run_s, int(n_scenarios)
 
 
 def _has(config, dotted: str) -> bool:

@@ -222,6 +222,24 @@ def test_the_rematch_sizing_counts_the_decisions_of_a_validation_run():
     assert refused.value.code == 2
 
 
+def test_the_rematch_sizings_timed_loop_makes_the_decisions_it_counts():
+    """Each timed loop of the sizing runs the horizon's warm-up and then exactly ``k``
+    decisions a scenario: a first version handed built scenarios to ``evaluate``, which then
+    ran the config's whole time on both loop lengths and gave a negative cost a decision."""
+    from benchmarks import rematch_sizing
+    from jaxmpc.config import config_from_dict
+    from jaxmpc.pipeline import train
+
+    from test_experiment import TINY
+
+    config = config_from_dict(TINY)
+    trained = train(config)
+    tau, horizon = trained.setup.plant.tau, config.features.horizon
+    for k in (3, 6):
+        seconds, scenarios = rematch_sizing.timed_loop(trained, config, horizon, k, tau)
+        assert seconds > 0 and scenarios == len(config.closed_loop.initial_states)
+
+
 def test_the_sides_of_a_before_and_after_benchmark_alternate_in_fresh_processes(tmp_path):
     """``benchmarks.sides.alternate``: each side's run is a fresh process on its own checkout,
     the sides alternate round by round, and a failed run is an error with its stderr."""
