@@ -288,8 +288,9 @@ def cost_table() -> str:
     first variant, the median over the seeds): the check of the projection."""
     lines = ["| plant | method (first variant of its grid) | ms / decision | decisions of a run "
              "(states + check runs) | closed loop on the states, projected (s) | the same, "
-             "measured in the grid (s) | closed loop / run (h) | closed loop / grid (h) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "measured in the grid (s) | closed loop / run (h) | s / epoch | fits / run (h) | "
+             "grid, closed loop + fits (h) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     sources = []
     for plant in PROTOCOL["plants"]:
         sizing_path = f"benchmarks/rematch_sizing_{plant}.json"
@@ -306,20 +307,24 @@ def cost_table() -> str:
                     "seeds"])
                 measured = f"{seconds[len(seconds) // 2]:,.0f}"
                 sources.append(artifact_of(files[0]))
+            fits = row["fit_hours_per_run"]
+            grid = [row["closed_loop_hours_per_grid"] + f * row["grid_runs"] for f in fits]
             lines.append(
                 f"| {plant} | {method} ({row['variant']}) | {row['ms_per_decision']:.2f} | "
                 f"{decisions['states']:,} + {decisions['checks']:,} | "
                 f"{decisions['states'] * row['ms_per_decision'] / 1e3:,.0f} | {measured} | "
-                f"{row['closed_loop_hours_per_run']:.2f} | "
-                f"{row['closed_loop_hours_per_grid']:.1f} |")
+                f"{row['closed_loop_hours_per_run']:.2f} | {row['epoch_s']:.2f} | "
+                f"{fits[0]:.2f}-{fits[1]:.2f} | {grid[0]:.1f}-{grid[1]:.1f} |")
     if not sources:
         return "Not measured yet: `python -m benchmarks.rematch_sizing --plant <plant>`."
     text = "\n".join(lines) + (
         "\n\nOne closed loop a method, timed after it compiles on the validation states "
         "(all in one batch), times the decisions of a validation run; the grid runs every "
-        "variant on every validation seed. The fits are not timed and the check runs are "
-        "smaller batches, so a run's and a grid's figures are lower bounds of their wall "
-        "time on this machine.")
+        "variant on every validation seed. The check runs are smaller batches, so the closed "
+        "loop's figures are lower bounds. A run's fits (the first and one a round) are its "
+        "marginal epoch times the epochs of a fit that stops early at its first chance "
+        "(patience + 1) and of one that runs to max_epochs, all on this machine's two "
+        "cores.")
     return text + note(*sources)
 
 
