@@ -5,9 +5,8 @@
 
 For every method of the protocol (``studies/rematch_protocol.toml``) the first variant of its
 validation grid on ``--plant`` is trained once on validation seed ``--seed`` (its model as
-the grid builds it, trained for one epoch and then for two: their difference is an epoch's
-cost, and an epoch does not change the work of a decision)
-and runs the library's closed loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate])
+the grid builds it and fitted as the grid's first fit is, after a fit of one epoch that
+compiles what a process keeps) and runs the library's closed loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate])
 on the validation states for ``--samples`` and for twice as many decisions after the
 horizon's warm-up, each once to compile and once timed: the difference is the marginal cost
 of ``--samples`` decisions, without the warm-up's plant steps and a loop's fixed costs.
@@ -17,9 +16,8 @@ over the study's time, and the check runs of the first fit and of each round. Th
 with the measured seconds a decision is the run's closed-loop time, and times the grid's
 variants and seeds its closed-loop time on this machine, all scenarios of a batch at once.
 The check runs are batches of fewer scenarios, which costs more a scenario: the closed loop's
-projection is a lower bound. A run's fits (the first and one a round) are projected from the
-marginal epoch at ``patience + 1`` epochs (early stopping at its first chance) and at
-``max_epochs``.
+projection is a lower bound. A run's fits (the first and one a round) are projected at the
+first fit's time each; a round's refit learns from more rows, so that is a lower bound too.
 """
 
 from __future__ import annotations
@@ -35,8 +33,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PROTOCOL = tomllib.loads((ROOT / "studies" / "rematch_protocol.toml").read_text())
-#: The epochs of each learned model (the architecture, so a decision's work, is the grid's).
-EPOCHS = ("surrogate.mlp.max_epochs", "controller.learned_dynamics.mlp.max_epochs")
+#: The epochs of each learned model, set to one in the fit that compiles.
+EPOCHS = ("surrogate.mlp.max_epochs", "controller.learned_dynamics.mlp.max_epochs",
+          "controller.learned_dynamics.rollout_epochs")
 
 
 def grid_config(plant: str, method: str):
@@ -98,19 +97,15 @@ def main(argv=None) -> int:
         setup = prepare(run)
         tau, horizon = setup.plant.tau, run.features.horizon
         decisions = decisions_of_a_run(run, tau)
-        # The marginal cost of an epoch: a fit of two epochs less one of one, the same record
-        # simulated and the same programs compiled in both.
-        epochs = [k for k in EPOCHS if _has(run, k)]
-        fit_s = {}
-        for n_epochs in (1, 2) if epochs else (1,):
-            timed = run.with_values({"iterate.rounds": 0, **{k: n_epochs for k in epochs}})
-            start = time.perf_counter()
-            trained = train(prepare(timed))
-            fit_s[n_epochs] = time.perf_counter() - start
-        epoch_s = fit_s[2] - fit_s[1] if epochs else 0.0
+        # A first fit of one epoch compiles the programs a process keeps (ours' epoch program
+        # is one for every fit), as the grid's later fits find them; then the run's own first
+        # fit, timed by its own clock (without the record's simulation).
+        train(prepare(run.with_values({"iterate.rounds": 0,
+                                       **{k: 1 for k in EPOCHS if _has(run, k.rsplit(".", 1)[0])}})))
+        timed = run.with_values({"iterate.rounds": 0})
+        trained = train(prepare(timed))
+        fit_s = trained.fitted.fit_s
         fits = 1 + (run.iterate.rounds if run.iterate.check is not None else 0)
-        bounds = [0, 0] if not epochs else [
-            _get(run, epochs[0].replace("max_epochs", "patience")) + 1, _get(run, epochs[0])]
         # The marginal cost of a decision: a loop of 2K decisions less one of K, each timed
         # after it compiles, so the warm-up's plant steps and a loop's fixed costs cancel.
         seconds = {}
@@ -124,15 +119,14 @@ def main(argv=None) -> int:
             "variant": variant, "grid_variants": n_variants, "grid_runs": n_variants * n_seeds,
             "timed_decisions": timed_decisions, "timed_s": run_s,
             "loop_s": {str(k): v for k, v in seconds.items()},
-            "ms_per_decision": per_decision * 1e3, "fit_s": {str(k): v for k, v in fit_s.items()},
-            "epoch_s": epoch_s, "fits_per_run": fits, "epochs_per_fit": bounds,
-            "fit_hours_per_run": [fits * e * epoch_s / 3600 for e in bounds],
+            "ms_per_decision": per_decision * 1e3, "first_fit_s": fit_s,
+            "fits_per_run": fits, "fit_hours_per_run": fits * fit_s / 3600,
             "decisions_per_run": decisions,
             "closed_loop_hours_per_run": run_hours,
             "closed_loop_hours_per_grid": run_hours * n_variants * n_seeds}
         print(f"{method} ({variant}): {per_decision * 1e3:.2f} ms a decision, "
               f"{run_hours:.2f} h a run, {rows[method]['closed_loop_hours_per_grid']:.1f} h "
-              f"the grid; {epoch_s:.2f} s an epoch, {fits} fits a run", flush=True)
+              f"the grid; its first fit {fit_s:.1f} s, {fits} fits a run", flush=True)
     record = {
         "date": time.strftime("%Y-%m-%d"),
         "machine": f"{platform.machine()}, {len(jax.devices())} CPU devices",
@@ -140,8 +134,8 @@ def main(argv=None) -> int:
                    + shlex.join(sys.argv[1:] if argv is None else argv),
         "plant": args.plant, "data_seed": args.seed, "samples": args.samples,
         "figure": "closed-loop time at the throughput of the validation states in one batch "
-                  "(a lower bound of a grid's closed loop), and the fits' time from the "
-                  "marginal epoch at patience + 1 and at max_epochs epochs a fit",
+                  "(a lower bound of a grid's closed loop), and a run's fits as its first "
+                  "fit's time for each (refits learn from more rows)",
         "methods": rows}
     write_text_atomic(out, json.dumps(record, indent=1))
     print(f"wrote {out}")
@@ -169,19 +163,15 @@ def timed_loop(trained, config, horizon: int, k: int, tau: float) -> tuple[float
     return evaluation.run_s, int(n_scenarios)
 
 
-def _get(config, dotted: str):
-    """The setting ``dotted`` (``section.sub.key``) of ``config``, or ``None``."""
+def _has(config, dotted: str) -> bool:
+    """Whether ``config`` has the setting ``dotted`` (``section.sub.key``): a method's table
+    exists only under its own method."""
     node = config.to_dict()
     for part in dotted.split("."):
         if not isinstance(node, dict) or part not in node:
-            return None
+            return False
         node = node[part]
-    return node
-
-
-def _has(config, dotted: str) -> bool:
-    """Whether ``config`` has the setting ``dotted`` (``section.sub.key``)."""
-    return _get(config, dotted) is not None
+    return True
 
 
 if __name__ == "__main__":

@@ -288,7 +288,7 @@ def cost_table() -> str:
     first variant, the median over the seeds): the check of the projection."""
     lines = ["| plant | method (first variant of its grid) | ms / decision | decisions of a run "
              "(states + check runs) | closed loop on the states, projected (s) | the same, "
-             "measured in the grid (s) | closed loop / run (h) | s / epoch | fits / run (h) | "
+             "measured in the grid (s) | closed loop / run (h) | first fit (s) | fits / run (h) | "
              "grid, closed loop + fits (h) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     sources = []
@@ -308,23 +308,22 @@ def cost_table() -> str:
                 measured = f"{seconds[len(seconds) // 2]:,.0f}"
                 sources.append(artifact_of(files[0]))
             fits = row["fit_hours_per_run"]
-            grid = [row["closed_loop_hours_per_grid"] + f * row["grid_runs"] for f in fits]
+            grid = row["closed_loop_hours_per_grid"] + fits * row["grid_runs"]
             lines.append(
                 f"| {plant} | {method} ({row['variant']}) | {row['ms_per_decision']:.2f} | "
                 f"{decisions['states']:,} + {decisions['checks']:,} | "
                 f"{decisions['states'] * row['ms_per_decision'] / 1e3:,.0f} | {measured} | "
-                f"{row['closed_loop_hours_per_run']:.2f} | {row['epoch_s']:.2f} | "
-                f"{fits[0]:.2f}-{fits[1]:.2f} | {grid[0]:.1f}-{grid[1]:.1f} |")
+                f"{row['closed_loop_hours_per_run']:.2f} | {row['first_fit_s']:,.0f} | "
+                f"{fits:.2f} | {grid:.1f} |")
     if not sources:
         return "Not measured yet: `python -m benchmarks.rematch_sizing --plant <plant>`."
     text = "\n".join(lines) + (
         "\n\nOne closed loop a method, timed after it compiles on the validation states "
         "(all in one batch), times the decisions of a validation run; the grid runs every "
         "variant on every validation seed. The check runs are smaller batches, so the closed "
-        "loop's figures are lower bounds. A run's fits (the first and one a round) are its "
-        "marginal epoch times the epochs of a fit that stops early at its first chance "
-        "(patience + 1) and of one that runs to max_epochs, all on this machine's two "
-        "cores.")
+        "loop's figures are lower bounds. A run's fits (the first and one a round) are "
+        "counted at its first fit's time each, a lower bound too: a round refits on more "
+        "rows. All on this machine's two cores.")
     return text + note(*sources)
 
 
