@@ -11,7 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -19,7 +18,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from benchmarks.seed import ROOT, commit_of
+from benchmarks.seed import ROOT
+from benchmarks.sides import record_header
 from jaxmpc.atomic import write_text_atomic
 
 #: What is timed: a name and the command's arguments.
@@ -51,11 +51,8 @@ def main(argv=None) -> dict:
                     if done.returncode not in (0, 2):
                         raise RuntimeError(f"{side} {name}: {done.stderr[-2000:]}")
     bench = {
-        "date": time.strftime("%Y-%m-%d"),
-        "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
-        "before_commit": commit_of(args.before_src), "after_commit": commit_of(args.after_src),
-        "command": f"python -m benchmarks.cli_startup --before-src <checkout of "
-                   f"{commit_of(args.before_src)[:7]}> --rounds {args.rounds}",
+        **record_header("cli_startup", args.before_src, args.after_src,
+                        f"--rounds {args.rounds}"),
         "load_average": {"start": load_start, "end": os.getloadavg()},
         "seconds": seconds,
         "median_s": {side: {name: statistics.median(v) for name, v in rows.items()}

@@ -6,10 +6,11 @@
 For every method of the protocol (``studies/rematch_protocol.toml``) the first variant of its
 validation grid on ``--plant`` is trained once on validation seed ``--seed`` (its model as
 the grid builds it and fitted as the grid's first fit is, after a fit of one epoch that
-compiles what a process keeps) and runs the library's closed loop ([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate])
-on the validation states for ``--samples`` and for twice as many decisions after the
-horizon's warm-up, each once to compile and once timed: the difference is the marginal cost
-of ``--samples`` decisions, without the warm-up's plant steps and a loop's fixed costs.
+compiles what a process keeps) and runs the library's closed loop
+([`jaxmpc.pipeline.evaluate`][jaxmpc.pipeline.evaluate]) on the validation states for
+``--samples`` and for twice as many decisions after the horizon's warm-up, each once to
+compile and once timed: the difference is the marginal cost of ``--samples`` decisions,
+without the warm-up's plant steps and a loop's fixed costs.
 
 From the config it counts the decisions one validation run makes: every validation state
 over the study's time, and the check runs of the first fit and of each round. Their product
@@ -100,12 +101,12 @@ def main(argv=None) -> int:
         # A first fit of one epoch compiles the programs a process keeps (ours' epoch program
         # is one for every fit), as the grid's later fits find them; then the run's own first
         # fit, timed by its own clock (without the record's simulation).
-        train(prepare(run.with_values({"iterate.rounds": 0,
-                                       **{k: 1 for k in EPOCHS if _has(run, k.rsplit(".", 1)[0])}})))
         timed = run.with_values({"iterate.rounds": 0})
+        one_epoch = {k: 1 for k in EPOCHS if _has(run, k.rsplit(".", 1)[0])}  # its tables'
+        train(prepare(timed.with_values(one_epoch)))
         trained = train(prepare(timed))
         fit_s = trained.fitted.fit_s
-        fits = 1 + (run.iterate.rounds if run.iterate.check is not None else 0)
+        fits = 1 + run.iterate.rounds  # every round refits, with check runs or without
         # The marginal cost of a decision: a loop of 2K decisions less one of K, each timed
         # after it compiles, so the warm-up's plant steps and a loop's fixed costs cancel.
         seconds = {}
