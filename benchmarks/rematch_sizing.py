@@ -61,7 +61,7 @@ def decisions_of_a_run(config, tau: float) -> dict[str, int]:
     states = n_states * (round(closed.t_final / tau) - horizon)
     check = config.iterate.check
     checks = 0 if not config.iterate.rounds or check is None else (
-        (1 + config.iterate.rounds) * check.n_states * (round(check.t_final / tau) - horizon))
+        (1 + config.iterate.rounds) * check.n_runs * (round(check.t_final / tau) - horizon))
     return {"states": states, "checks": checks}
 
 

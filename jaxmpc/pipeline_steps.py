@@ -83,6 +83,10 @@ def prepare(config: ExperimentConfig) -> Setup:
     if iterate.rounds and iterate.n_states:
         closed_loop_checks(iterate.collection(0), spec, horizon, "iterate")
     if iterate.check is not None:
+        startups = iterate.check.startup_lo
+        if iterate.check.startup_states and len(startups) != plant.n_x:
+            raise ValueError(f"iterate.check.startup_lo / startup_hi must be a box of the "
+                             f"plant's {plant.n_x} state coordinates; got {list(startups)!r}")
         closed_loop_checks(iterate.check_scenarios(), spec, horizon, "iterate.check")
     method = config.method.method
     what = (f"surrogate kind {config.surrogate.kind!r}" if method is COST_IDENTIFICATION

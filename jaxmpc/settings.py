@@ -11,6 +11,8 @@ import dataclasses
 import json
 import typing
 
+import numpy as np
+
 from jaxmpc._checks import (
     FINITE_BOX,
     FINITE_POSITIVE,
@@ -52,6 +54,13 @@ class CheckSettings:
             against the scored fit by check runs of its own (more plant samples); false:
             the fit on every row is the fit the round's one check judges, against the kept
             fit, as the scored fit would be (no more samples).
+        startup_states: check runs that start from the start-up box ``[startup_lo,
+            startup_hi]`` (an empty or cold plant), beside the ``n_states`` from the whole
+            box: uniform states of the whole box rarely start a plant up, so without them no
+            round learns from a start-up nor is judged on one. Drawn from their own stream
+            of ``seed``, so that the ``n_states`` others are the same with them or without.
+        startup_lo: the start-up box's lower corner (needed with ``startup_states``).
+        startup_hi: its upper corner.
     """
 
     n_states: int = setting(9, at_least(1))
@@ -64,6 +73,11 @@ class CheckSettings:
     pool_dropped_windows: bool = False
     learn_from_checks: bool = False
     judge_deployed: bool = True
+    startup_states: int = setting(0, described(
+        ">= 0; > 0 needs startup_lo and startup_hi",
+        lambda value, name, settings: _startup_box(value, name, settings)))
+    startup_lo: tuple[float, ...] = setting((), FINITE_BOX)
+    startup_hi: tuple[float, ...] = setting((), FINITE_BOX)
 
     def __post_init__(self):
         check_settings(self)
@@ -71,11 +85,37 @@ class CheckSettings:
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(f"{flag} must be true or false; got {getattr(self, flag)!r}")
 
+    @property
+    def n_runs(self) -> int:
+        """Check runs per judged fit: ``n_states`` from the whole box plus the start-ups."""
+        return self.n_states + self.startup_states
+
     def scenarios(self, state_lo=(), state_hi=()) -> ClosedLoopConfig:
-        """The check runs (the same for every judged fit)."""
+        """The check runs (the same for every judged fit): the start-up states first, then
+        ``n_states`` drawn from the box ``[state_lo, state_hi]`` (empty: the plant spec's)."""
         t = self.t_final
+        startups = ()
+        if self.startup_states:
+            # Their own stream: the whole box's draws (from ``seed``) do not move with them.
+            rng = np.random.default_rng((self.seed, 1))
+            startups = tuple(map(tuple, rng.uniform(self.startup_lo, self.startup_hi,
+                                                    size=(self.startup_states,
+                                                          len(self.startup_lo))).tolist()))
         return ClosedLoopConfig(t_final=t, seed=self.seed, n_random_states=self.n_states,
-                                state_lo=state_lo, state_hi=state_hi, windows=((t / 3, t),))
+                                initial_states=startups, state_lo=state_lo,
+                                state_hi=state_hi, windows=((t / 3, t),))
+
+
+def _startup_box(n_startups, name, settings) -> None:
+    """``startup_states`` of ``[iterate.check]`` needs a box of matching corners."""
+    positive_int(n_startups, name, minimum=0)
+    lo, hi = settings.startup_lo, settings.startup_hi
+    if not n_startups:
+        return
+    if not lo or len(lo) != len(hi) or any(a > b for a, b in zip(lo, hi)):
+        raise ValueError(f"{name} = {n_startups} needs startup_lo and startup_hi, corners of "
+                         f"one box (lo <= hi); got startup_lo={list(lo)!r}, "
+                         f"startup_hi={list(hi)!r}")
 
 
 def _collection_states(n_states, name, settings) -> None:

@@ -212,9 +212,9 @@ def test_the_rematch_sizing_counts_the_decisions_of_a_validation_run():
     check = run.iterate.check
     batches = 1 + run.iterate.rounds
     spec = rematch_sizing.PROTOCOL["plants"]["chemostat"]
-    assert batches * check.n_states * round(check.t_final / tau) == (
+    assert batches * check.n_runs * round(check.t_final / tau) == (
         spec["main_budget"] - run.excitation.n_samples)
-    assert decisions["checks"] == batches * check.n_states * (round(check.t_final / tau) - horizon)
+    assert decisions["checks"] == batches * check.n_runs * (round(check.t_final / tau) - horizon)
     assert rematch_sizing.decisions_of_a_run(run.with_values({"iterate.rounds": 0}), tau)[
         "checks"] == 0
     with pytest.raises(SystemExit) as refused:

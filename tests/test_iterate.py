@@ -140,6 +140,42 @@ def test_the_check_table_is_the_switch_and_holds_its_own_settings():
                                          "check": {"learn_from_checks": True}}))
 
 
+def test_start_up_check_runs_join_the_whole_boxs_and_leave_them_as_they_were():
+    """``[iterate.check] startup_states``: that many more check runs, drawn in the start-up
+    box, beside the same ``n_states`` draws of the whole box (their own random stream)."""
+    box = {"state_lo": [0.0, 0.0, 0.05], "state_hi": [0.5, 0.3, 0.4]}
+    plain = config_from_dict(dict(TINY, iterate={"rounds": 1, **box, "check": {
+        "n_states": 4}})).iterate
+    startup = {"n_states": 4, "startup_states": 3, "startup_lo": [0.0, 0.0, 0.05],
+               "startup_hi": [0.1, 0.1, 0.4]}
+    mixed = config_from_dict(dict(TINY, iterate={"rounds": 1, **box, "check": startup})).iterate
+    spec = prepare(config_from_dict(TINY)).spec
+    before = plain.check_scenarios().scenario_states(spec)
+    after = mixed.check_scenarios().scenario_states(spec)
+    assert mixed.check.n_runs == 7 and after.shape == (7, 3)
+    np.testing.assert_array_equal(after[3:], before)
+    starts = after[:3]
+    assert np.all(starts >= [0.0, 0.0, 0.05]) and np.all(starts <= [0.1, 0.1, 0.4])
+    assert len(np.unique(starts, axis=0)) == 3
+    # The whole box's uniform draws: x1, x2 < 0.1 together about 1 in 15.
+    assert not np.all(before[:, :2] < 0.1, axis=1).any()
+    # The start-ups are the same for every judged fit: drawn from the check's seed.
+    np.testing.assert_array_equal(mixed.check_scenarios().scenario_states(spec), after)
+
+
+@pytest.mark.parametrize("check, message", [
+    ({"startup_states": 2}, r"startup_states = 2 needs startup_lo and startup_hi"),
+    ({"startup_states": 2, "startup_lo": [0.1, 0, 0], "startup_hi": [0.0, 0.1, 0.1]},
+     r"startup_states = 2 needs .*lo <= hi.*startup_lo=\[0.1, 0.0, 0.0\]"),
+    ({"startup_states": -1}, r"startup_states must be an integer >= 0; got -1"),
+    ({"startup_states": 1, "startup_lo": [0.0, 0.0], "startup_hi": [0.1, 0.1]},
+     r"iterate.check.startup_lo / startup_hi must be a box of the plant's 3 state"),
+])
+def test_start_up_check_runs_refuse_a_box_that_is_not_one(check, message):
+    with pytest.raises(ValueError, match=message):
+        prepare(config_from_dict(dict(TINY, iterate={"rounds": 1, "check": check})))
+
+
 def test_candidates_need_a_seeded_surrogate(monkeypatch):
     import dataclasses
 
