@@ -72,6 +72,10 @@ DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
 #: here, 22-26 in the paired study of issue 39 (same code, same states).
 REJUDGE_5_29_STUDY = "docs/results/beyond_steady_rejudge_5_29_study.json"
 DEPLOY_22_26_STUDY = "docs/results/beyond_steady_deploy_22_26_study.json"
+#: Issue 39, item 3: 2 of the 6 check runs of every round start up ([iterate.check]
+#: startup_states), on the choosing seeds 5-9 beside the shipped setting.
+STARTUP_CHECKS_STUDY = "docs/results/beyond_steady_startup_checks_study.json"
+STARTUP_CHECKS = "4 + 2 start-up check runs"
 
 
 def study_distribution(path=BEYOND_STEADY_STUDY) -> str:
@@ -265,6 +269,12 @@ SECTIONS = {
          (22, 23, 24, 25, 26, 27, 28, 29), tuple(range(5, 30))],
         floor=1.0, max_samples=98_000),
     "rejudge-5-29-distribution": lambda: study_distribution(REJUDGE_5_29_STUDY),
+    "startup-checks-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(STARTUP_CHECKS_STUDY, "6 check runs")],
+         STARTUP_CHECKS: [(STARTUP_CHECKS_STUDY, STARTUP_CHECKS)]},
+        [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
+    "startup-checks-per-seed": lambda: study_per_seed(STARTUP_CHECKS_STUDY),
+    "startup-checks-distribution": lambda: study_distribution(STARTUP_CHECKS_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
