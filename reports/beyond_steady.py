@@ -76,6 +76,9 @@ DEPLOY_22_26_STUDY = "docs/results/beyond_steady_deploy_22_26_study.json"
 #: startup_states), on the choosing seeds 5-9 beside the shipped setting.
 STARTUP_CHECKS_STUDY = "docs/results/beyond_steady_startup_checks_study.json"
 STARTUP_CHECKS = "4 + 2 start-up check runs"
+#: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
+#: pairs on disjoint seeds, pooled by the front page's row.
+SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
 
 
 def study_distribution(path=BEYOND_STEADY_STUDY) -> str:

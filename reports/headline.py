@@ -8,7 +8,7 @@ from pathlib import Path
 from jaxmpc.diagnostics import window_label
 from reports import peers, rematch
 from reports.artifacts import ROOT, load
-from reports.beyond_steady import DEPLOY_22_26_STUDY, REJUDGE_5_29_STUDY, TARGET
+from reports.beyond_steady import SHIPPED_5_29, TARGET
 from reports.family import FAMILY_STUDIES
 from reports.honest_fit import MLP_WIDE_CONFIRM, MLP_WIDE_SHIPPED
 
@@ -33,8 +33,8 @@ def family_headline() -> tuple[str, str, str]:
 
 def beyond_steady_headline(steady: float) -> tuple[str, str, str]:
     """The shipped beyond-steady setting over data seeds 5-29 on one version of the code:
-    the re-judging study and the paired study's shipped variant, pooled."""
-    studies = [(load(REJUDGE_5_29_STUDY), "as shipped"), (load(DEPLOY_22_26_STUDY), "as shipped")]
+    its studies' variants that are the shipped setting, pooled."""
+    studies = [(load(path), variant) for path, variant in SHIPPED_5_29]
     headline = studies[0][0]["headline"]
     runs = sorted((run for study, name in studies for run in study["variants"][name]["seeds"]),
                   key=lambda run: run["data_seed"])
