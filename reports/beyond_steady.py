@@ -68,6 +68,7 @@ REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
 #: The shipped setting on its lineage's choosing seeds 14-19, not run with it before.
 REJUDGE_CHOOSING_STUDY = "docs/results/beyond_steady_rejudge_14_19_study.json"
 DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
+STARTUP_CONFIRM_STUDY = "docs/results/beyond_steady_startup_checks_confirm_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: seeds 5-21 and 27-29
 #: here, 22-26 in the paired study of issue 39 (same code, same states).
 REJUDGE_5_29_STUDY = "docs/results/beyond_steady_rejudge_5_29_study.json"
@@ -76,6 +77,7 @@ DEPLOY_22_26_STUDY = "docs/results/beyond_steady_deploy_22_26_study.json"
 #: startup_states), on the choosing seeds 5-9 beside the shipped setting.
 STARTUP_CHECKS_STUDY = "docs/results/beyond_steady_startup_checks_study.json"
 STARTUP_CHECKS = "4 + 2 start-up check runs"
+STARTUP_CONFIRM_STUDY = "docs/results/beyond_steady_startup_checks_confirm_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -278,6 +280,12 @@ SECTIONS = {
         [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
     "startup-checks-per-seed": lambda: study_per_seed(STARTUP_CHECKS_STUDY),
     "startup-checks-distribution": lambda: study_distribution(STARTUP_CHECKS_STUDY),
+    "startup-checks-confirm-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(REJUDGE_5_29_STUDY, "as shipped")],
+         STARTUP_CHECKS: [(STARTUP_CHECKS_STUDY, STARTUP_CHECKS),
+                          (STARTUP_CONFIRM_STUDY, STARTUP_CHECKS)]},
+        [(5, 6, 7, 8, 9), (10, 11, 12, 13), tuple(range(5, 14))],
+        floor=1.0, max_samples=98_000),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
