@@ -57,22 +57,24 @@ def numpy_cstr_jacobian(x):
 
 
 def radau_segments(x0, u, tau):
-    """scipy Radau (rtol 1e-11) over each constant segment of ``u: (T, 1)``, sampled every
-    ``tau``: states ``(T + 1, 3)``."""
+    """scipy Radau (rtol 1e-9) over each constant segment of ``u: (T, 1)``, sampled every
+    ``tau``: states ``(T + 1, 3)``. 1e-9 is four orders below the tolerance the plant is held
+    to (1e-5); it agrees with a solve at rtol 1e-11 to 1.4e-9 on the nine reference states, in
+    a third of the time (6.5 s against 22 s on one core, 2026-12-24)."""
     u = np.asarray(u)[:, 0]
     starts = np.flatnonzero(np.r_[True, u[1:] != u[:-1]])
     xs = [np.asarray(x0, float)]
     for a, b in zip(starts, np.r_[starts[1:], len(u)]):
         t_eval = tau * np.arange(1, b - a + 1)
         sol = solve_ivp(lambda t, x, v=u[a]: numpy_cstr(x, v), (0.0, t_eval[-1]), xs[-1],
-                        method="Radau", rtol=1e-11, atol=1e-13, t_eval=t_eval,
+                        method="Radau", rtol=1e-9, atol=1e-12, t_eval=t_eval,
                         jac=lambda t, x: numpy_cstr_jacobian(x))
         xs.extend(sol.y.T)
     return np.stack(xs)
 
 
 @pytest.fixture(scope="module")
-def radau_reference():
+def radau_reference():  # its tests share one pytest-xdist worker: one solve for all of them
     u = np.asarray(random_piecewise_constant(jax.random.PRNGKey(3), 300, [0.049], [0.449],
                                              1, 20))
     return u, np.stack([radau_segments(x0, u, 0.02) for x0 in CSTR_INITIAL_STATES])
@@ -83,6 +85,7 @@ def simulate_states(plant, u):
     return np.asarray(run(jnp.asarray(CSTR_INITIAL_STATES)))
 
 
+@pytest.mark.xdist_group("radau_reference")
 @pytest.mark.parametrize("integrator", ["kvaerno5", "tsit5"])
 def test_plant_matches_radau_on_all_nine_reference_states(integrator, radau_reference):
     # 300 samples from each of the 9 reference states at rtol 1e-5 (measured: 1e-7 to 3e-7
@@ -92,6 +95,7 @@ def test_plant_matches_radau_on_all_nine_reference_states(integrator, radau_refe
                                rtol=1e-5, atol=1e-9)
 
 
+@pytest.mark.xdist_group("radau_reference")
 def test_the_papers_rk4_step_fails_that_tolerance_from_every_reference_state(radau_reference):
     # So the test above can tell an accurate plant from the paper's discretisation (whose
     # error is ~1e-3 from the mild states and unbounded from the hot ones).
