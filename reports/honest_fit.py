@@ -32,6 +32,8 @@ MLP_DOF4_STARTUP = "docs/results/mlp_dof4_startup_checks_study.json"
 #: Check runs of the whole box and of the start-up box together ([iterate.check]
 #: startup_states), beside mlp_wide as shipped, on the choosing seeds 4-6.
 MLP_WIDE_MIXED = "docs/results/mlp_wide_mixed_checks_study.json"
+#: mlp_dof2 as shipped on the confirmations' data seeds and states (issue 39, item 5).
+MLP_DOF2_REJUDGE = "docs/results/mlp_dof2_rejudge_study.json"
 #: Their confirmations, on data seeds 1-3 and 20-22 and states nobody chose on.
 MLP_WIDE_CONFIRM = "docs/results/mlp_wide_confirm_study.json"
 #: The variant of mlp_wide's confirmation that studies/surrogates/mlp_wide.toml ships.
@@ -74,7 +76,7 @@ SECTIONS = {
                                               MLP_DOF4_ROUNDS_LEVERS, MLP_DOF4_MORE_ROUNDS,
                                               MLP_WIDE_CONFIRM, MLP_DOF4_CONFIRM,
                                               MLP_WIDE_STARTUP, MLP_DOF4_STARTUP,
-                                              MLP_WIDE_MIXED,
+                                              MLP_WIDE_MIXED, MLP_DOF2_REJUDGE,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, DEPLOY_22_26, FAST_SEED_STUDY),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
@@ -94,4 +96,5 @@ SECTIONS = {
     "honest-fit-mlp-startup": lambda: both_tables(MLP_WIDE_STARTUP) + "\n\n" + both_tables(
         MLP_DOF4_STARTUP),
     "honest-fit-mlp-mixed": lambda: both_tables(MLP_WIDE_MIXED),
+    "honest-fit-mlp-dof2-rejudge": lambda: both_tables(MLP_DOF2_REJUDGE),
 }
