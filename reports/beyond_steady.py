@@ -69,6 +69,8 @@ REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
 REJUDGE_CHOOSING_STUDY = "docs/results/beyond_steady_rejudge_14_19_study.json"
 DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
 STARTUP_CONFIRM_STUDY = "docs/results/beyond_steady_startup_checks_confirm_study.json"
+#: Issue 39, item 2 on the headline setting: early stopping on a time block, seeds 5-9.
+EARLY_STOPPING_STUDY = "docs/results/beyond_steady_early_stopping_by_time_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: seeds 5-21 and 27-29
 #: here, 22-26 in the paired study of issue 39 (same code, same states).
 REJUDGE_5_29_STUDY = "docs/results/beyond_steady_rejudge_5_29_study.json"
@@ -78,6 +80,8 @@ DEPLOY_22_26_STUDY = "docs/results/beyond_steady_deploy_22_26_study.json"
 STARTUP_CHECKS_STUDY = "docs/results/beyond_steady_startup_checks_study.json"
 STARTUP_CHECKS = "4 + 2 start-up check runs"
 STARTUP_CONFIRM_STUDY = "docs/results/beyond_steady_startup_checks_confirm_study.json"
+#: Issue 39, item 2 on the headline setting: early stopping on a time block, seeds 5-9.
+EARLY_STOPPING_STUDY = "docs/results/beyond_steady_early_stopping_by_time_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -280,6 +284,8 @@ SECTIONS = {
         [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
     "startup-checks-per-seed": lambda: study_per_seed(STARTUP_CHECKS_STUDY),
     "startup-checks-distribution": lambda: study_distribution(STARTUP_CHECKS_STUDY),
+    "early-stopping-distribution": lambda: study_distribution(EARLY_STOPPING_STUDY),
+    "early-stopping-per-seed": lambda: study_per_seed(EARLY_STOPPING_STUDY),
     "startup-checks-confirm-targets": lambda: targets_by_seed_set(
         {"6 check runs (as shipped)": [(REJUDGE_5_29_STUDY, "as shipped")],
          STARTUP_CHECKS: [(STARTUP_CHECKS_STUDY, STARTUP_CHECKS),
