@@ -68,9 +68,6 @@ REJUDGE_STUDY = "docs/results/beyond_steady_rejudge_study.json"
 #: The shipped setting on its lineage's choosing seeds 14-19, not run with it before.
 REJUDGE_CHOOSING_STUDY = "docs/results/beyond_steady_rejudge_14_19_study.json"
 DEPLOY_CONFIRM_STUDY = "docs/results/beyond_steady_deploy_confirm_study.json"
-STARTUP_CONFIRM_STUDY = "docs/results/beyond_steady_startup_checks_confirm_study.json"
-#: Issue 39, item 2 on the headline setting: early stopping on a time block, seeds 5-9.
-EARLY_STOPPING_STUDY = "docs/results/beyond_steady_early_stopping_by_time_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: seeds 5-21 and 27-29
 #: here, 22-26 in the paired study of issue 39 (same code, same states).
 REJUDGE_5_29_STUDY = "docs/results/beyond_steady_rejudge_5_29_study.json"
