@@ -35,11 +35,22 @@ from jaxmpc.pipeline_steps import (
 class CheckRun(NamedTuple):
     """What the check runs of one fit gave: ``quality`` (over their long-run window, the
     mean of output 0 or the economic value, as the plant spec's ``reference_metric``), the
-    ``plant_samples`` they used, and, when asked for, the ``windows`` of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise)."""
+    ``plant_samples`` they used, and, when asked for, the ``windows`` of their records (a [`LearningSet`][jaxmpc.learning_set.LearningSet]; ``None`` otherwise).
+    With ``[iterate.check] judge_startups_apart``, ``quality`` is the whole box's runs' mean
+    and ``startup_quality`` the start-up runs' (``None`` otherwise)."""
 
     quality: float
     plant_samples: int
     windows: LearningSet | None = None
+    startup_quality: float | None = None
+
+    def holds_against(self, kept: CheckRun) -> bool:
+        """Whether a fit with these check runs may replace the fit of ``kept``'s: no NaN,
+        and no quality lower than ``kept``'s (the start-ups' judged apart, when scored)."""
+        pairs = [(self.quality, kept.quality)]
+        if kept.startup_quality is not None:
+            pairs.append((self.startup_quality, kept.startup_quality))
+        return all(not math.isnan(new) and new >= old for new, old in pairs)
 
 
 def run_checks(setup: Setup, controller: RecedingHorizon, params,
@@ -54,16 +65,24 @@ def run_checks(setup: Setup, controller: RecedingHorizon, params,
     rows = (window_values(result, setup, window) if setup.spec.reference_metric == "value"
             else window_means(result.y, setup.plant.tau, window))
     key = next(iter(rows[0]))
-    return CheckRun(float(np.mean([row[key] for row in rows])),
-                    int(result.y.shape[0] * result.y.shape[1]),
-                    closed_loop_windows(result, setup) if keep_windows else None)
+    values = np.array([row[key] for row in rows])
+    samples = int(result.y.shape[0] * result.y.shape[1])
+    windows = closed_loop_windows(result, setup) if keep_windows else None
+    gate = setup.config.iterate.check
+    if not gate.judge_startups_apart:
+        return CheckRun(float(np.mean(values)), samples, windows)
+    # The start-up states come first (CheckSettings.scenarios).
+    startups = gate.startup_states
+    return CheckRun(float(np.mean(values[startups:])), samples, windows,
+                    float(np.mean(values[:startups])))
 
 
 def checked_quality(check: CheckRun, what: str) -> float:
     """``check.quality``; ``RuntimeError`` naming ``what`` when it is NaN (a check run's
     plant solve failed): a NaN starting quality would make every later round fail its
     comparison silently."""
-    if math.isnan(check.quality):
+    if math.isnan(check.quality) or (check.startup_quality is not None
+                                     and math.isnan(check.startup_quality)):
         raise RuntimeError(f"iterate.check: the check runs of {what} gave a NaN quality (a "
                            f"check run failed); no fit can be judged against it")
     return check.quality
@@ -124,6 +143,6 @@ def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
     samples += full_check.plant_samples
     judged = {"check_scored": scored_check.quality, "check_all_rows": full_check.quality,
               "plant_samples": samples}
-    keep = not math.isnan(full_check.quality) and (math.isnan(scored_check.quality)
-                                                   or full_check.quality >= scored_check.quality)
+    keep = full_check.holds_against(scored_check) or (
+        not math.isnan(full_check.quality) and math.isnan(scored_check.quality))
     return (full, full_check, judged) if keep else (scored, scored_check, judged)

@@ -63,7 +63,9 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
     if gate is not None and check is None:
         check = run_checks(setup, controller, fitted.params, keep_windows=learn_checks)
         first_check_samples = check.plant_samples
-    quality = checked_quality(check, "the first fit") if gate is not None else None
+    if gate is not None:
+        checked_quality(check, "the first fit")
+    kept_check = check  # the kept fit's check runs: what a refit is judged against
     # learn_from_checks: the windows of check runs not yet in the pool (those of the kept
     # fit and of the fits dropped since).
     unlearned = check.windows if gate is not None else None
@@ -106,9 +108,12 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                                        keep_windows=learn_checks)
             else:  # judged by deploy_fit: both fits' check runs are plant samples
                 record["plant_samples"] += judged["plant_samples"] - new_check.plant_samples
-            failed = math.isnan(new_check.quality)
-            record.update(check_before=quality, check_after=new_check.quality,
-                          check_failed=failed, kept=not failed and new_check.quality >= quality,
+            failed = math.isnan(new_check.quality) or (
+                new_check.startup_quality is not None and math.isnan(new_check.startup_quality))
+            record.update(check_before=kept_check.quality, check_after=new_check.quality,
+                          check_startup_before=kept_check.startup_quality,
+                          check_startup_after=new_check.startup_quality,
+                          check_failed=failed, kept=new_check.holds_against(kept_check),
                           check_s=time.perf_counter() - start + (deploy_s if judged else 0.0),
                           check_states_held_out=not learn_checks)
             record["plant_samples"] += new_check.plant_samples + (first_check_samples
@@ -116,7 +121,7 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
         if record["kept"]:
             learning_set, fitted, scored = candidate, refit, scored_refit
             if gate is not None:
-                quality = new_check.quality
+                kept_check = new_check
         if record["kept"] or (gate is not None and gate.pool_dropped_windows):
             pool = candidate
             if gate is not None:

@@ -83,7 +83,10 @@ class RoundRecord(_Record):
     kept fit and of the refit; ``check_failed``: the refit's check runs gave NaN (dropped).
     ``check_states_held_out`` is false where the check runs' windows are trained on.
     ``deployed``: which fit the round deployed (``"scored"`` or ``"all_rows"``), with the
-    check runs' quality of each (``check_scored``, ``check_all_rows``)."""
+    check runs' quality of each (``check_scored``, ``check_all_rows``). With ``[iterate.check]
+    judge_startups_apart``, ``check_startup_before`` / ``check_startup_after``: the start-up
+    check runs' quality of the kept fit and of the refit (``check_before`` / ``check_after``
+    are then the whole box's)."""
 
     round: int
     kept: bool
@@ -105,6 +108,8 @@ class RoundRecord(_Record):
     deployed: str | None = None
     check_scored: float | None = None
     check_all_rows: float | None = None
+    check_startup_before: float | None = dataclasses.field(default=None, metadata=OPTIONAL)
+    check_startup_after: float | None = dataclasses.field(default=None, metadata=OPTIONAL)
 
     def __post_init__(self):
         object.__setattr__(self, "candidates", tuple(dict(c) for c in self.candidates))

@@ -61,6 +61,10 @@ class CheckSettings:
             of ``seed``, so that the ``n_states`` others are the same with them or without.
         startup_lo: the start-up box's lower corner (needed with ``startup_states``).
         startup_hi: its upper corner.
+        judge_startups_apart: score the start-up check runs apart from the whole box's: a
+            fit is kept only when neither mean is lower (false: one mean over all check
+            runs, so that a fit better from a start-up can pass while it is worse in the
+            regime the whole box's runs settle into). Needs ``startup_states``.
     """
 
     n_states: int = setting(9, at_least(1))
@@ -78,12 +82,16 @@ class CheckSettings:
         lambda value, name, settings: _startup_box(value, name, settings)))
     startup_lo: tuple[float, ...] = setting((), FINITE_BOX)
     startup_hi: tuple[float, ...] = setting((), FINITE_BOX)
+    judge_startups_apart: bool = False
 
     def __post_init__(self):
         check_settings(self)
-        for flag in ("pool_dropped_windows", "learn_from_checks"):
+        for flag in ("pool_dropped_windows", "learn_from_checks", "judge_startups_apart"):
             if not isinstance(getattr(self, flag), bool):
                 raise ValueError(f"{flag} must be true or false; got {getattr(self, flag)!r}")
+        if self.judge_startups_apart and not self.startup_states:
+            raise ValueError("judge_startups_apart = true needs start-up check runs "
+                             "(startup_states > 0); got startup_states = 0")
 
     @property
     def n_runs(self) -> int:

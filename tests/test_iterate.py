@@ -176,6 +176,72 @@ def test_start_up_check_runs_refuse_a_box_that_is_not_one(check, message):
         prepare(config_from_dict(dict(TINY, iterate={"rounds": 1, "check": check})))
 
 
+def test_start_ups_judged_apart_score_each_group_of_check_runs_by_its_own_mean():
+    """``judge_startups_apart``: the same check runs, scored as two means (the whole box's,
+    the start-ups'), whose runs weigh into them as into the one pooled mean."""
+    check = {"n_states": 2, "t_final": 1.5, "startup_states": 1,
+             "startup_lo": [0.0, 0.0, 0.05], "startup_hi": [0.1, 0.1, 0.4]}
+    table = dict(TINY, iterate={"rounds": 1, "check": check})
+    setup, _, fitted = fitted_tiny(table)
+    controller = build_controller(setup, fitted)
+    pooled = gate.run_checks(setup, controller, fitted.params)
+    apart_setup = setup._replace(config=setup.config.with_value(
+        "iterate.check.judge_startups_apart", True))
+    apart = gate.run_checks(apart_setup, controller, fitted.params)
+    assert pooled.startup_quality is None and apart.plant_samples == pooled.plant_samples
+    np.testing.assert_allclose((2 * apart.quality + apart.startup_quality) / 3,
+                               pooled.quality, rtol=1e-12)
+    assert apart.quality != apart.startup_quality
+
+
+@pytest.mark.parametrize("new, kept, holds", [
+    ((0.09, None), (0.09, None), True),     # pooled: a tie keeps
+    ((0.08, None), (0.09, None), False),
+    ((0.10, 0.07), (0.09, 0.08), False),    # better in the regime, worse from a start-up
+    ((0.08, 0.10), (0.09, 0.08), False),    # better from a start-up, worse in the regime
+    ((0.09, 0.08), (0.09, 0.08), True),
+    ((0.10, float("nan")), (0.09, 0.08), False),
+    ((float("nan"), 0.09), (0.09, 0.08), False),
+])
+def test_a_refit_holds_only_when_no_judged_mean_is_lower(new, kept, holds):
+    new_run, kept_run = (gate.CheckRun(q, 100, None, s) for q, s in (new, kept))
+    assert new_run.holds_against(kept_run) is holds
+
+
+def test_a_round_judged_apart_is_kept_only_when_neither_mean_falls(monkeypatch):
+    check = dict(CHECK, startup_states=1, startup_lo=[0.0, 0.0, 0.05],
+                 startup_hi=[0.1, 0.1, 0.4], judge_startups_apart=True)
+    table = dict(TINY, iterate={"rounds": 3, "n_states": 1, "t_final": 1.0, "check": check})
+    setup, data, fitted = fitted_tiny(table)
+    # (whole box, start-ups): the start; a gain in the regime at a start-up's cost (dropped);
+    # a gain in both (kept); a start-up's gain at the regime's cost (dropped).
+    verdicts = iter([(0.5, 0.3), (0.6, 0.2), (0.6, 0.4), (0.55, 0.5)])
+
+    def check(*args, **kwargs):
+        whole_box, startups = next(verdicts)
+        return gate.CheckRun(whole_box, 150, None, startups)
+
+    monkeypatch.setattr(iterate, "run_checks", check)
+    new_data, _ = iterate_learning(setup, data, fitted, progress=False)
+    rounds = new_data.rounds
+    assert [r.kept for r in rounds] == [False, True, False]
+    assert [(r.check_before, r.check_startup_before) for r in rounds] == [
+        (0.5, 0.3), (0.5, 0.3), (0.6, 0.4)]
+    assert [(r.check_after, r.check_startup_after) for r in rounds] == [
+        (0.6, 0.2), (0.6, 0.4), (0.55, 0.5)]
+    assert "check_startup_before" in rounds[0].to_json()
+
+
+def test_start_ups_judged_apart_need_start_ups_and_a_flag():
+    with pytest.raises(ValueError, match="judge_startups_apart = true needs start-up check "
+                                         "runs .*startup_states = 0"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "check": {
+            "judge_startups_apart": True}}))
+    with pytest.raises(ValueError, match="judge_startups_apart must be true or false"):
+        config_from_dict(dict(TINY, iterate={"rounds": 1, "check": {
+            "judge_startups_apart": 1}}))
+
+
 def test_candidates_need_a_seeded_surrogate(monkeypatch):
     import dataclasses
 
