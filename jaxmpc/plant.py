@@ -56,7 +56,9 @@ class Plant:
         name: label used in reports.
         accurate_step: an accurate step of the same plant, kept where ``step`` is a cheap
             discretisation (the paper's single RK4 step) so that [`check_rk4_stability`][jaxmpc.plant.check_rk4_stability]
-            can tell where that discretisation is trustworthy; ``None`` otherwise.
+            can tell where that discretisation is trustworthy (scipy's Radau at the plant's
+            ``rtol`` / ``atol``; NumPy in and out, for the Python edge, not for jit);
+            ``None`` otherwise.
         integrator: the integrator ``step`` uses (``"auto"`` resolved), ``""`` for a discrete
             step.
         integrator_errors: for ``"auto"``, each candidate's error against the reference
@@ -221,9 +223,7 @@ def vector_field_plant(
             return x_next, jnp.where(ok, PLANT_OK, PLANT_SOLVE_FAILED).astype(jnp.int32)
 
         # Kept to check, at the Python edge, where the single step is trustworthy.
-        accurate_step = vector_field_plant(
-            vector_field, output, lo, hi, tau, n_x, n_y, "kvaerno5", rtol, atol, max_steps,
-            post_step, name).step
+        accurate_step = _radau_step(vector_field, tau, rtol, atol, post)
 
     else:
         solver = diffrax.Kvaerno5() if integrator == "kvaerno5" else diffrax.Tsit5()
@@ -362,6 +362,27 @@ def simulate(plant: Plant, x0, u):
     return jnp.concatenate([xs, x_last[None]], axis=0), ys, status
 
 
+def _radau_step(vector_field, tau: float, rtol: float, atol: float, post):
+    """An accurate step of ``vector_field`` over ``tau`` for checks at the Python edge:
+    scipy's Radau on the jitted field (NumPy in and out, not for jit). A compiled implicit
+    solve costs seconds of compilation for the few steps a check takes; this takes
+    milliseconds."""
+    field = jax.jit(vector_field)
+
+    def step(x, u):
+        from scipy.integrate import solve_ivp
+
+        u = jnp.asarray(u)
+        solution = solve_ivp(lambda t, x: np.asarray(field(jnp.asarray(x), u)), (0.0, tau),
+                             np.asarray(x, dtype=float), method="Radau", rtol=rtol,
+                             atol=atol)
+        x_next = np.asarray(post(jnp.asarray(solution.y[:, -1])))
+        ok = solution.success and bool(np.all(np.isfinite(x_next)))
+        return x_next, PLANT_OK if ok else PLANT_SOLVE_FAILED
+
+    return step
+
+
 def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
     """Warn where the paper's single RK4 step is outside its stable region.
 
@@ -374,13 +395,18 @@ def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
     if accurate_step is None:
         return []
     x0s = plant.check_state(x0s, "x0s")
+    inputs = (plant.u_lo, 0.5 * (plant.u_lo + plant.u_hi), plant.u_hi)
+    # Every (state, input) pair in one compiled call: one small program, not one a pair.
+    pairs_x = np.repeat(x0s, len(inputs), axis=0)
+    pairs_u = np.tile(np.stack(inputs), (len(x0s), 1))
+    fast = np.asarray(jax.jit(jax.vmap(plant.step))(jnp.asarray(pairs_x),
+                                                    jnp.asarray(pairs_u))[0])
     bad = []
-    for i, x0 in enumerate(x0s):
-        for u in (plant.u_lo, 0.5 * (plant.u_lo + plant.u_hi), plant.u_hi):
-            fast = np.asarray(plant.step(jnp.asarray(x0), jnp.asarray(u))[0])
-            accurate = np.asarray(accurate_step(jnp.asarray(x0), jnp.asarray(u))[0])
+    for i in range(len(x0s)):
+        for j, u in enumerate(inputs):
+            accurate = np.asarray(accurate_step(x0s[i], u)[0])
             scale = np.maximum(np.abs(accurate), 1e-3)
-            if not np.all(np.abs(fast - accurate) <= rtol * scale):
+            if not np.all(np.abs(fast[i * len(inputs) + j] - accurate) <= rtol * scale):
                 bad.append(i)
                 break
     if bad:

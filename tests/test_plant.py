@@ -149,6 +149,13 @@ def test_rk4_warns_outside_its_stable_region():
         bad = check_rk4_stability(rk4, [(0.05, 0.05, 0.10), (0.5, 0.0, 0.3)])
     assert bad == [1]
     assert check_rk4_stability(bailey_cstr(), [(0.5, 0.0, 0.3)]) == []
+    # The step it checks against (scipy's Radau, NumPy in and out) is the adaptive solve's.
+    adaptive = bailey_cstr(integrator="tsit5")
+    for x0, u in [((0.5, 0.0, 0.3), rk4.u_hi), ((0.05, 0.05, 0.10), rk4.u_lo)]:
+        accurate, status = rk4.accurate_step(np.array(x0), u)
+        assert status == PLANT_OK
+        np.testing.assert_allclose(accurate, adaptive.step(jnp.array(x0), jnp.array(u))[0],
+                                   rtol=1e-4, atol=1e-7)
 
 
 def test_user_plant_errors_are_caught_before_tracing():
