@@ -84,6 +84,7 @@ EARLY_STOPPING_STUDY = "docs/results/beyond_steady_early_stopping_by_time_study.
 #: on seeds 10-29.
 STARTUPS_APART_STUDY = "docs/results/beyond_steady_startups_apart_study.json"
 STARTUPS_APART = "4 + 2 start-up check runs, judged apart"
+STARTUPS_APART_CONFIRM_STUDY = "docs/results/beyond_steady_startups_apart_confirm_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -301,6 +302,14 @@ SECTIONS = {
         [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
     "startups-apart-distribution": lambda: study_distribution(STARTUPS_APART_STUDY),
     "startups-apart-per-seed": lambda: study_per_seed(STARTUPS_APART_STUDY),
+    "startups-apart-confirm-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(REJUDGE_5_29_STUDY, "as shipped")],
+         STARTUP_CHECKS: [(STARTUP_CHECKS_STUDY, STARTUP_CHECKS),
+                          (STARTUP_CONFIRM_STUDY, STARTUP_CHECKS)],
+         STARTUPS_APART: [(STARTUPS_APART_STUDY, STARTUPS_APART),
+                          (STARTUPS_APART_CONFIRM_STUDY, STARTUPS_APART)]},
+        [(5, 6, 7, 8, 9), (10, 11, 12, 13), tuple(range(5, 14))],
+        floor=1.0, max_samples=98_000),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
