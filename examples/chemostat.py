@@ -14,6 +14,7 @@ same cost as the learning labels), and compares the closed loop with it. It writ
 pipeline's run to ``<out>/<case>/`` and ``<case>.md`` / ``<case>.json`` / ``<case>.png``.
 
     python examples/chemostat.py [--case siso|mimo|both] [--out runs/chemostat]
+        [--data-seeds 1 2 3]
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from jaxmpc.config import ExperimentConfig, load_config
 from jaxmpc.diagnostics import window_key
 from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, enable_x64, prepare
+from jaxmpc.study import data_seed_overrides
 from jaxmpc.atomic import save_figure, write_text_atomic
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
@@ -95,9 +97,12 @@ def best_constant_input(setup: Setup, x0s, grid_points: int):
 
 
 def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
-             grid_points: int | None = None, progress: bool = True) -> dict:
+             grid_points: int | None = None, progress: bool = True,
+             best_constant: tuple | None = None) -> dict:
     """The pipeline's run of case ``name`` (its config with ``overrides``) and the comparison
-    with the best constant input; returns the summary dict (also written to JSON)."""
+    with the best constant input; returns the summary dict (also written to JSON).
+    ``best_constant``: ``(u, value, violation)`` of an earlier grid search from the same
+    initial states, window and cost, reused instead of searched again."""
     enable_x64()
     setup = prepare(case_config(name, overrides))
     out = Path(out_dir)
@@ -109,7 +114,7 @@ def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
     violation = bound_violation(setup, run["y"])
     x0s = np.asarray(metrics["initial_states"])
     start = time.perf_counter()
-    u_best, value_best, violation_best = best_constant_input(
+    u_best, value_best, violation_best = best_constant or best_constant_input(
         setup, x0s, grid_points or GRID_POINTS[name])
     start_t, end_t = (i * setup.plant.tau for i in score_window(setup))
     summary = {
@@ -137,6 +142,46 @@ def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
         print(f"[{name}] closed loop {value.mean():.4f} vs best constant input {u_best} "
               f"{value_best:.4f}: ratio {summary['ratio_to_best_constant']:.4f}; wrote {out}")
     return summary
+
+
+def run_seeds(name: str, out_dir: str | Path, data_seeds, overrides: dict | None = None,
+              grid_points: int | None = None, progress: bool = True) -> dict:
+    """Case ``name`` on each of ``data_seeds``: every seed site set as a study sets it
+    ([`data_seed_overrides`][jaxmpc.study.data_seed_overrides]), the config's own initial
+    states, the best constant input searched once (it depends on the states, not on the
+    data). Each seed's run goes to ``<out>/seed_<s>/``; returns the summary over the seeds
+    (also written to ``<out>/<name>_seeds.json``)."""
+    out, config = Path(out_dir), case_config(name, overrides)
+    runs, best = [], None
+    for seed in data_seeds:
+        summary = run_case(name, out / f"seed_{seed}",
+                           {**(overrides or {}), **data_seed_overrides(config, seed)},
+                           grid_points, progress, best)
+        best = best or (np.asarray(summary["best_constant_input"]),
+                        summary["best_constant_value"], summary["best_constant_violation"])
+        if summary["initial_states"] != (runs[0]["initial_states"] if runs
+                                         else summary["initial_states"]):
+            raise RuntimeError("the seeds' runs started from different initial states")
+        runs.append(summary)
+    value_best = best[1]
+    seeds = {
+        "case": name,
+        "config": runs[0]["config"],
+        "window": runs[0]["window"],
+        "initial_states": runs[0]["initial_states"],
+        "best_constant_input": best[0].tolist(),
+        "best_constant_value": value_best,
+        "per_seed": [{"data_seed": seed, "ratio_to_best_constant": run["ratio_to_best_constant"],
+                      "mean_value": run["closed_loop_mean_value"],
+                      "worst_scenario_ratio": run["closed_loop_worst_value"] / value_best,
+                      "test_mae": run["surrogate"].get("mae")}
+                     for seed, run in zip(data_seeds, runs)],
+    }
+    ratios = [row["ratio_to_best_constant"] for row in seeds["per_seed"]]
+    seeds.update(mean_ratio=float(np.mean(ratios)), worst_seed_ratio=min(ratios),
+                 worst_scenario_ratio=min(r["worst_scenario_ratio"] for r in seeds["per_seed"]))
+    write_text_atomic(out / f"{name}_seeds.json", json.dumps(seeds, indent=2))
+    return seeds
 
 
 def _write_table(summary: dict, path: Path) -> None:
@@ -197,9 +242,17 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--case", choices=["siso", "mimo", "both"], default="both")
     parser.add_argument("--out", default="runs/chemostat")
+    parser.add_argument("--data-seeds", type=int, nargs="+", default=None,
+                        help="run each case on these data seeds (every seed site set as a "
+                             "study sets it) and write <case>_seeds.json over them")
     args = parser.parse_args(argv)
+    if args.data_seeds is not None and len(set(args.data_seeds)) != len(args.data_seeds):
+        parser.error(f"--data-seeds: each seed once; got {args.data_seeds}")
     for name in (list(CASES) if args.case == "both" else [args.case]):
-        run_case(name, args.out)
+        if args.data_seeds is None:
+            run_case(name, args.out)
+        else:
+            run_seeds(name, Path(args.out) / name, args.data_seeds)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,19 @@ __all__ = ["seeded_config", "study_setups", "run_study", "study", "summarise_stu
            "study_table", "plot_study", "STUDY_FORMAT"]
 
 
+def data_seed_overrides(config: ExperimentConfig, data_seed: int) -> dict:
+    """Every seed site a data seed sets, ``{"section.key": value}``: the excitation's, the
+    data split's, the fit's (when the method's settings have a seed) and the iterative
+    rounds' (offset from the config's). What a study changes per data seed but its
+    scenarios, for a run of one seed outside a study (``config.with_values``)."""
+    overrides = {"excitation.seed": data_seed, "learning.split_seed": data_seed,
+                 "iterate.seed": config.iterate.seed + 1000 * data_seed}
+    fit_seed = config.method.method.seed_parameter(config)
+    if fit_seed is not None:
+        overrides[fit_seed[0]] = data_seed
+    return overrides
+
+
 def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> ExperimentConfig:
     """``config`` as one run of its study: the data seed in the excitation, the data split,
     the surrogate (when its settings have a ``seed``) and the iterative rounds (offset from
@@ -58,12 +71,8 @@ def seeded_config(config: ExperimentConfig, data_seed: int, spec=None) -> Experi
     data = config.to_dict()
     data.pop("study", None)
     data.pop("sweep", None)
-    set_dotted(data, "excitation.seed", data_seed)
-    set_dotted(data, "learning.split_seed", data_seed)
-    fit_seed = config.method.method.seed_parameter(config)
-    if fit_seed is not None:
-        set_dotted(data, fit_seed[0], data_seed)
-    set_dotted(data, "iterate.seed", config.iterate.seed + 1000 * data_seed)
+    for dotted, value in data_seed_overrides(config, data_seed).items():
+        set_dotted(data, dotted, value)
     if spec is None:
         spec = prepare(config).spec
     listed = [list(map(float, x)) for x in spec.initial_states] if study.spec_states else []

@@ -73,6 +73,36 @@ def test_chemostat_example_runs_tiny_for_both_cases(tmp_path):
         assert "best constant input" in (tmp_path / f"{case}.md").read_text()
 
 
+@pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
+def test_chemostat_example_over_data_seeds_sets_every_seed_site_and_searches_once(
+        tmp_path, monkeypatch):
+    from jaxmpc.study import data_seed_overrides
+
+    chemostat = load_example("chemostat")
+    tiny = {"excitation.n_samples": 3000, "features.horizon": 20,
+            "controller.search.n_iterations": 5, "surrogate.forest.n_estimators": 5,
+            "surrogate.forest.max_leaf_nodes": 50, "closed_loop.t_final": 6.0,
+            "closed_loop.windows": [[3.0, 6.0]]}
+    searches, search = [], chemostat.best_constant_input
+    monkeypatch.setattr(chemostat, "best_constant_input",
+                        lambda *a: searches.append(a) or search(*a))
+    seeds = chemostat.run_seeds("siso", tmp_path, [1, 2], tiny, grid_points=5, progress=False)
+    assert len(searches) == 1  # the grid depends on the states, searched once
+    assert [row["data_seed"] for row in seeds["per_seed"]] == [1, 2]
+    for row in seeds["per_seed"]:
+        run = json.loads((tmp_path / f"seed_{row['data_seed']}" / "siso.json").read_text())
+        assert run["config"]["excitation"]["seed"] == row["data_seed"]
+        assert run["config"]["surrogate"]["forest"]["seed"] == row["data_seed"]
+        assert row["ratio_to_best_constant"] == run["ratio_to_best_constant"]
+        assert run["best_constant_value"] == seeds["best_constant_value"]
+    ratios = [row["ratio_to_best_constant"] for row in seeds["per_seed"]]
+    assert ratios[0] != ratios[1]  # other data, another fit
+    assert seeds["worst_seed_ratio"] == min(ratios)
+    assert json.loads((tmp_path / "siso_seeds.json").read_text()) == seeds
+    config = chemostat.case_config("siso")
+    assert data_seed_overrides(config, 2)["iterate.seed"] == config.iterate.seed + 2000
+
+
 def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
     # Long runs scored late: the best constant input is the best steady state, D* = 0.7818.
     chemostat = load_example("chemostat")
