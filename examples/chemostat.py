@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -174,7 +175,7 @@ def run_seeds(name: str, out_dir: str | Path, data_seeds, overrides: dict | None
         "per_seed": [{"data_seed": seed, "ratio_to_best_constant": run["ratio_to_best_constant"],
                       "mean_value": run["closed_loop_mean_value"],
                       "worst_scenario_ratio": run["closed_loop_worst_value"] / value_best,
-                      "test_mae": run["surrogate"].get("mae")}
+                      "test_mae": run["surrogate"].get("test_mae")}
                      for seed, run in zip(data_seeds, runs)],
     }
     ratios = [row["ratio_to_best_constant"] for row in seeds["per_seed"]]
@@ -245,14 +246,24 @@ def main(argv=None):
     parser.add_argument("--data-seeds", type=int, nargs="+", default=None,
                         help="run each case on these data seeds (every seed site set as a "
                              "study sets it) and write <case>_seeds.json over them")
+    parser.add_argument("--artifact", type=Path, default=None,
+                        help="with --data-seeds and one case: also write its summary over the "
+                             "seeds here, with this command line")
     args = parser.parse_args(argv)
+    if args.artifact is not None and (args.data_seeds is None or args.case == "both"):
+        parser.error("--artifact needs --data-seeds and one --case")
     if args.data_seeds is not None and len(set(args.data_seeds)) != len(args.data_seeds):
         parser.error(f"--data-seeds: each seed once; got {args.data_seeds}")
     for name in (list(CASES) if args.case == "both" else [args.case]):
         if args.data_seeds is None:
             run_case(name, args.out)
         else:
-            run_seeds(name, Path(args.out) / name, args.data_seeds)
+            seeds = run_seeds(name, Path(args.out) / name, args.data_seeds)
+            if args.artifact is not None:
+                command = " ".join(["python examples/chemostat.py", *(argv if argv is not None
+                                                                     else sys.argv[1:])])
+                write_text_atomic(args.artifact, json.dumps({"command": command, **seeds},
+                                                            indent=2))
 
 
 if __name__ == "__main__":

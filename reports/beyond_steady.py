@@ -85,6 +85,9 @@ EARLY_STOPPING_STUDY = "docs/results/beyond_steady_early_stopping_by_time_study.
 STARTUPS_APART_STUDY = "docs/results/beyond_steady_startups_apart_study.json"
 STARTUPS_APART = "4 + 2 start-up check runs, judged apart"
 STARTUPS_APART_CONFIRM_STUDY = "docs/results/beyond_steady_startups_apart_confirm_study.json"
+#: All 6 of the regime's check runs and 2 start-ups, judged apart, 15 time units each.
+STARTUPS_SHORT_STUDY = "docs/results/beyond_steady_startups_short_checks_study.json"
+STARTUPS_SHORT = "6 + 2 start-up check runs of 15 time units, judged apart"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -175,7 +178,8 @@ def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
             met = (all(m >= TARGET for m in means) and not below and not collapsed
                    and samples <= max_samples)
             lines.append(
-                f"| {label} | {seeds[0]}–{seeds[-1]} | {', '.join(f'{m:.4f}' for m in means)} "
+                f"| {label} | {seeds[0] if len(seeds) == 1 else f'{seeds[0]}–{seeds[-1]}'} | "
+                f"{', '.join(f'{m:.4f}' for m in means)} "
                 f"| {sum(m >= TARGET for m in means)} of {len(means)} | "
                 f"{min(scenarios):.4f} ({min(scenarios) / steady:.2f}) | {below} | {collapsed} "
                 f"| {samples:,} | {'**yes**' if met else 'no'} |")
@@ -310,6 +314,13 @@ SECTIONS = {
                           (STARTUPS_APART_CONFIRM_STUDY, STARTUPS_APART)]},
         [(5, 6, 7, 8, 9), (10, 11, 12, 13), tuple(range(5, 14))],
         floor=1.0, max_samples=98_000),
+    "startups-short-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(REJUDGE_5_29_STUDY, "as shipped")],
+         STARTUPS_APART: [(STARTUPS_APART_STUDY, STARTUPS_APART),
+                          (STARTUPS_APART_CONFIRM_STUDY, STARTUPS_APART)],
+         STARTUPS_SHORT: [(STARTUPS_SHORT_STUDY, STARTUPS_SHORT)]},
+        [(5, 6, 7, 8, 9), (10,), tuple(range(5, 11))], floor=1.0, max_samples=98_000),
+    "startups-short-per-seed": lambda: study_per_seed(STARTUPS_SHORT_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }

@@ -39,6 +39,36 @@ MLP_WIDE_CONFIRM = "docs/results/mlp_wide_confirm_study.json"
 #: The variant of mlp_wide's confirmation that studies/surrogates/mlp_wide.toml ships.
 MLP_WIDE_SHIPPED = "honest fit, 3 rounds on 9 check runs"
 MLP_DOF4_CONFIRM = "docs/results/mlp_dof4_confirm_study.json"
+#: chemostat_mimo as shipped on three data seeds (issue 39, item 5), and its one-seed figure.
+CHEMOSTAT_MIMO_SEEDS = "docs/results/chemostat_mimo_seeds.json"
+CHEMOSTAT_MIMO_ONE_SEED = "docs/results/chemostat_mimo.json"
+
+
+def chemostat_seeds(path: str = CHEMOSTAT_MIMO_SEEDS,
+                    one_seed: str = CHEMOSTAT_MIMO_ONE_SEED) -> str:
+    """A chemostat case over data seeds (``examples/chemostat.py --data-seeds``) against its
+    best constant input, beside the one-seed run the results table shows."""
+    seeds, before = load(path), load(one_seed)
+    start, end = seeds["window"]
+    lines = [f"| run | data seed | value over [{start:g}, {end:g}] (mean over states) | of the "
+             f"best constant input | worst scenario, of it | test MAE |", "|---" * 6 + "|"]
+    lines.append(f"| one seed (the results table) | the config's | "
+                 f"{before['closed_loop_mean_value']:.4f} | "
+                 f"{before['ratio_to_best_constant']:.3f} | "
+                 f"{before['closed_loop_worst_value'] / before['best_constant_value']:.3f} | "
+                 f"{before['surrogate']['test_mae']:.3g} |")
+    for row in seeds["per_seed"]:
+        lines.append(f"| over seeds | {row['data_seed']} | {row['mean_value']:.4f} | "
+                     f"{row['ratio_to_best_constant']:.3f} | {row['worst_scenario_ratio']:.3f} "
+                     f"| {row['test_mae']:.3g} |")
+    u = ", ".join(f"{c:.3f}" for c in seeds["best_constant_input"])
+    return ("\n".join(lines)
+            + f"\n\nOver the {len(seeds['per_seed'])} seeds: **{seeds['mean_ratio']:.3f}** of "
+              f"the best constant input on the mean, worst seed {seeds['worst_seed_ratio']:.3f}, "
+              f"worst scenario {seeds['worst_scenario_ratio']:.3f}. The best constant input "
+              f"({u}) gives {seeds['best_constant_value']:.4f}, searched on the true plant "
+              f"from the same {len(seeds['initial_states'])} initial states."
+            + note(path, one_seed))
 
 
 def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
@@ -97,4 +127,5 @@ SECTIONS = {
         MLP_DOF4_STARTUP),
     "honest-fit-mlp-mixed": lambda: both_tables(MLP_WIDE_MIXED),
     "honest-fit-mlp-dof2-rejudge": lambda: both_tables(MLP_DOF2_REJUDGE),
+    "honest-fit-chemostat-mimo-seeds": chemostat_seeds,
 }
