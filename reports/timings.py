@@ -288,6 +288,26 @@ def speed_cli_startup() -> str:
         + measured(bench, "benchmarks/cli_startup.json"))
 
 
+def speed_rk4_check() -> str:
+    """The RK4 plant's stability check, before and after its accurate step left diffrax."""
+    bench = load("benchmarks/rk4_check.json")
+    median, ranges = bench["median_s"], bench["range_s"]
+    lines = ["| call | before: s, median (range) | after: s, median (range) | speed-up "
+             "(medians) |", "|---|---|---|---|"]
+    for call in median["before"]:
+        cells = [f"{_num(median[side][call])} ({_num(ranges[side][call][0])}–"
+                 f"{_num(ranges[side][call][1])})" for side in ("before", "after")]
+        lines.append(f"| {call} | {cells[0]} | {cells[1]} | "
+                     f"{median['before'][call] / median['after'][call]:.1f}x |")
+    rounds = len(bench["seconds"]["before"]["first call"])
+    return "\n".join(lines) + (
+        f"\n\n`check_rk4_stability` of the paper's RK4 CSTR from its {bench['states']} "
+        f"reference states, twice in a fresh process without a compilation cache (the first "
+        f"call compiles), before and after alternated, {rounds} rounds; both sides flag the "
+        f"same states ({', '.join(map(str, bench['flagged']))}). "
+        + measured(bench, "benchmarks/rk4_check.json"))
+
+
 def speed_compile_cache() -> str:
     """One data seed with the persistent compilation cache off, cold (empty) and warm."""
     bench = load("benchmarks/compile_cache.json")
@@ -343,10 +363,12 @@ SECTIONS = {
     "speed-study-workers": speed_study_workers,
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
+    "speed-rk4-check": speed_rk4_check,
     "speed-compile-cache": speed_compile_cache,
     "speed-waves": speed_waves,
     "speed-deepc": speed_deepc,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
-        "study_workers", "scale", "latency", "cli_startup", "deepc_decision", "results"))),
+        "study_workers", "scale", "latency", "cli_startup", "rk4_check", "deepc_decision",
+        "results"))),
 }
