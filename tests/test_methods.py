@@ -131,11 +131,13 @@ def test_the_multi_step_loss_lowers_the_simulation_error_of_a_one_step_fit():
     one_step = (fit_mlp(rows.features, rows.labels[:, 0], settings.mlp).params,)
     tuned = multi_step_fit(one_step, rows, train, settings, 1, 1, seed=0)
 
+    rollout = jax.jit(narx_rollout)  # one program for every start and both fits
+
     def simulation_error(params):
         errors = []
         for start in range(100, 1400, 97):
-            predicted = narx_rollout(params, jnp.asarray(y[start:start + 1]),
-                                     jnp.zeros((0, 1)), jnp.asarray(u[start:start + 40]))
+            predicted = rollout(params, jnp.asarray(y[start:start + 1]), jnp.zeros((0, 1)),
+                                jnp.asarray(u[start:start + 40]))
             errors.append(np.mean((np.asarray(predicted) - y[start + 1:start + 41]) ** 2))
         return float(np.mean(errors))
 
@@ -227,10 +229,11 @@ def test_the_gradient_search_plans_through_the_narx_rollout():
     observation = Observation(jnp.asarray(y[:10]), jnp.asarray(u[:10]))
     args = controller.prepare(params, observation, 0)
     x = jnp.array([0.3, 0.6, 0.2])
-    grad = np.asarray(jax.grad(controller.objective)(x, args))
+    grad = np.asarray(jax.jit(jax.grad(controller.objective))(x, args))
     eps = 1e-6
-    fd = [(controller.objective(x.at[i].add(eps), args)
-           - controller.objective(x.at[i].add(-eps), args)) / (2 * eps) for i in range(3)]
+    objective = jax.jit(controller.objective)  # one program for the six evaluations
+    fd = [(objective(x.at[i].add(eps), args) - objective(x.at[i].add(-eps), args)) / (2 * eps)
+          for i in range(3)]
     np.testing.assert_allclose(grad, np.asarray(fd), rtol=1e-5, atol=1e-9)
     check_controller(controller, params, observation, jax.random.PRNGKey(0))
 
