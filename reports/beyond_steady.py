@@ -88,6 +88,9 @@ STARTUPS_APART_CONFIRM_STUDY = "docs/results/beyond_steady_startups_apart_confir
 #: All 6 of the regime's check runs and 2 start-ups, judged apart, 15 time units each.
 STARTUPS_SHORT_STUDY = "docs/results/beyond_steady_startups_short_checks_study.json"
 STARTUPS_SHORT = "6 + 2 start-up check runs of 15 time units, judged apart"
+#: Two first fits judged by the check runs, 6 rounds (the same 98,000 samples).
+TWO_CANDIDATES_STUDY = "docs/results/beyond_steady_two_candidates_study.json"
+TWO_CANDIDATES = "2 first fits, 6 rounds"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -321,6 +324,11 @@ SECTIONS = {
          STARTUPS_SHORT: [(STARTUPS_SHORT_STUDY, STARTUPS_SHORT)]},
         [(5, 6, 7, 8, 9), (10,), tuple(range(5, 11))], floor=1.0, max_samples=98_000),
     "startups-short-per-seed": lambda: study_per_seed(STARTUPS_SHORT_STUDY),
+    "two-candidates-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(REJUDGE_5_29_STUDY, "as shipped")],
+         TWO_CANDIDATES: [(TWO_CANDIDATES_STUDY, TWO_CANDIDATES)]},
+        [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
+    "two-candidates-per-seed": lambda: study_per_seed(TWO_CANDIDATES_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
