@@ -55,3 +55,47 @@ def record_header(module: str, before: Path, after: Path, options: str) -> dict:
             "before_commit": commit_of(before), "after_commit": commit_of(after),
             "command": f"python -m benchmarks.{module} --before-src <checkout of "
                        f"{commit_of(before)[:7]}> {options}"}
+
+
+def timed_calls(module: str, script: str, calls: tuple[str, ...], argv, description: str,
+                agreed: Callable[[dict[str, list[dict]]], dict]) -> dict:
+    """A before-and-after benchmark of ``script`` (whose last JSON line holds ``"seconds"``,
+    one per name of ``calls``), each side a fresh process without a compilation cache, the
+    sides alternated: parses ``--before-src``, ``--after-src``, ``--rounds`` and ``--out``
+    from ``argv``, writes and returns the record (seconds, medians and ranges per side and
+    call). ``agreed(runs)``: what both sides must agree on, as the record's extra fields
+    (``RuntimeError`` where they do not)."""
+    import argparse
+    import statistics
+
+    from benchmarks.seed import ROOT
+    from jaxmpc.atomic import write_text_atomic
+
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--before-src", type=Path, required=True)
+    parser.add_argument("--after-src", type=Path, default=ROOT)
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / f"{module}.json")
+    args = parser.parse_args(argv)
+    sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
+    load_start = os.getloadavg()
+    # No persistent cache: the first call pays its compilation, as a user's first run does.
+    runs = alternate(sides, args.rounds, script, lambda side: [],
+                     env_of=lambda side, work: {"JAXMPC_COMPILATION_CACHE": "off",
+                                                "JAX_COMPILATION_CACHE_DIR": ""},
+                     show=lambda side, run: f"{side}: {run['seconds']}")
+    extra = agreed(runs)
+    seconds = {side: {call: [run["seconds"][i] for run in rows] for i, call in enumerate(calls)}
+               for side, rows in runs.items()}
+    bench = {
+        **record_header(module, args.before_src, args.after_src, f"--rounds {args.rounds}"),
+        "load_average": {"start": load_start, "end": os.getloadavg()},
+        **extra,
+        "seconds": seconds,
+        "median_s": {side: {k: statistics.median(v) for k, v in rows.items()}
+                     for side, rows in seconds.items()},
+        "range_s": {side: {k: [min(v), max(v)] for k, v in rows.items()}
+                    for side, rows in seconds.items()},
+    }
+    write_text_atomic(args.out, json.dumps(bench, indent=2))
+    return bench

@@ -288,17 +288,35 @@ def speed_cli_startup() -> str:
         + measured(bench, "benchmarks/cli_startup.json"))
 
 
-def speed_rk4_check() -> str:
-    """The RK4 plant's stability check, before and after its accurate step left diffrax."""
-    bench = load("benchmarks/rk4_check.json")
+def _before_after_calls(bench: dict, what: str) -> list[str]:
+    """A before-and-after table of a benchmark's timed calls (``median_s`` / ``range_s`` by
+    side and call), with the speed-up of the medians."""
     median, ranges = bench["median_s"], bench["range_s"]
-    lines = ["| call | before: s, median (range) | after: s, median (range) | speed-up "
+    lines = [f"| {what} | before: s, median (range) | after: s, median (range) | speed-up "
              "(medians) |", "|---|---|---|---|"]
     for call in median["before"]:
         cells = [f"{_num(median[side][call])} ({_num(ranges[side][call][0])}–"
                  f"{_num(ranges[side][call][1])})" for side in ("before", "after")]
         lines.append(f"| {call} | {cells[0]} | {cells[1]} | "
                      f"{median['before'][call] / median['after'][call]:.1f}x |")
+    return lines
+
+
+def speed_mlp_cold_fit() -> str:
+    """A process's first MLP fit, before and after the initial weights became one program."""
+    bench = load("benchmarks/mlp_cold_fit.json")
+    rounds = len(bench["seconds"]["before"]["first fit"])
+    return "\n".join(_before_after_calls(bench, "fit")) + (
+        f"\n\nA 2-member MLP (one hidden layer of 8) fitted for 3 epochs on 400 rows, twice in "
+        f"a fresh process without a compilation cache (the first fit compiles), before and "
+        f"after alternated, {rounds} rounds; both sides fit the same weights to the last bit. "
+        + measured(bench, "benchmarks/mlp_cold_fit.json"))
+
+
+def speed_rk4_check() -> str:
+    """The RK4 plant's stability check, before and after its accurate step left diffrax."""
+    bench = load("benchmarks/rk4_check.json")
+    lines = _before_after_calls(bench, "call")
     rounds = len(bench["seconds"]["before"]["first call"])
     return "\n".join(lines) + (
         f"\n\n`check_rk4_stability` of the paper's RK4 CSTR from its {bench['states']} "
@@ -364,11 +382,12 @@ SECTIONS = {
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
     "speed-rk4-check": speed_rk4_check,
+    "speed-mlp-cold-fit": speed_mlp_cold_fit,
     "speed-compile-cache": speed_compile_cache,
     "speed-waves": speed_waves,
     "speed-deepc": speed_deepc,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
-        "study_workers", "scale", "latency", "cli_startup", "rk4_check", "deepc_decision",
-        "results"))),
+        "study_workers", "scale", "latency", "cli_startup", "rk4_check", "mlp_cold_fit",
+        "deepc_decision", "results"))),
 }

@@ -152,17 +152,23 @@ def test_the_cli_startup_benchmark_times_every_command_on_both_sides(tmp_path):
     assert json.loads((tmp_path / "b.json").read_text())["seconds"] == bench["seconds"]
 
 
-@pytest.mark.slow  # two fresh processes that compile the checks: in the slow suite
-def test_the_rk4_check_benchmark_times_both_calls_on_both_sides(tmp_path):
-    from benchmarks.rk4_check import main
+@pytest.mark.slow  # two fresh processes that compile what they time: in the slow suite
+@pytest.mark.parametrize("module, calls, agreed", [
+    ("rk4_check", {"first call", "second call"}, {"flagged": [2, 5]}),  # the unstable starts
+    ("mlp_cold_fit", {"first fit", "second fit"}, {"same_weights": True}),
+])
+def test_the_timed_calls_benchmarks_time_both_calls_on_both_sides(tmp_path, module, calls,
+                                                                  agreed):
+    import importlib
 
+    main = importlib.import_module(f"benchmarks.{module}").main
     root = Path(__file__).resolve().parent.parent
-    bench = main(["--before-src", str(root), "--rounds", "1", "--out", str(tmp_path / "r.json")])
+    bench = main(["--before-src", str(root), "--rounds", "1", "--out", str(tmp_path / "b.json")])
     for side in ("before", "after"):
-        assert set(bench["seconds"][side]) == {"first call", "second call"}
+        assert set(bench["seconds"][side]) == calls
         assert all(len(v) == 1 and v[0] > 0 for v in bench["seconds"][side].values())
-    assert bench["flagged"] == [2, 5]  # the two states the single step is unstable from
-    assert json.loads((tmp_path / "r.json").read_text())["seconds"] == bench["seconds"]
+    assert {k: bench[k] for k in agreed} == agreed
+    assert json.loads((tmp_path / "b.json").read_text())["seconds"] == bench["seconds"]
 
 
 def test_the_epoch_benchmark_times_one_fit_on_both_sides_and_counts_its_arithmetic(tmp_path):

@@ -316,3 +316,21 @@ def test_members_trained_side_by_side_on_two_devices_fit_as_on_one(tmp_path):
         assert fit["same_weights"], n_members
         assert fit["history"]["2"] == fit["history"]["1"]
         assert fit["predictions"]["2"] == fit["predictions"]["1"]
+
+
+def test_the_initial_weights_are_one_compiled_program_per_network_and_the_eager_draws():
+    """Every fit of one network starts from one compiled init program (kept for the
+    process), whose weights are the eager, layer-by-layer draws' to the last bit."""
+    from jaxmpc.surrogates.mlp import _Network, _initial_weights
+
+    keys = jax.random.split(jax.random.PRNGKey(5), 2)
+    x = jnp.zeros((1, 3))
+    init = _initial_weights((4,), "tanh")
+    weights = init(keys, x)
+    assert _initial_weights((4,), "tanh") is init and init._cache_size() == 1
+    init(jax.random.split(jax.random.PRNGKey(6), 2), x)  # another seed: the same program
+    assert init._cache_size() == 1
+    network = _Network((4,), "tanh")
+    eager = jax.vmap(lambda k: network.init(k, x)["params"])(keys)
+    for a, b in zip(jax.tree_util.tree_leaves(weights), jax.tree_util.tree_leaves(eager)):
+        np.testing.assert_array_equal(a, b)

@@ -61,6 +61,16 @@ class _Network(nn.Module):
         return nn.Dense(1)(x)[..., 0]
 
 
+@functools.cache
+def _initial_weights(widths: tuple[int, ...], activation: str):
+    """``(member_keys: (M, 2), x: (1, n_features)) -> weights`` (every leaf ``(M, ...)``): each
+    member's initial weights, one compiled program per network (kept for the process).
+    Eagerly, each layer's truncated-normal draw compiles a program of its own (seconds
+    apiece in float64); compiled whole, the numbers are the same."""
+    network = _Network(widths, activation)
+    return jax.jit(jax.vmap(lambda key, x: network.init(key, x)["params"], in_axes=(0, None)))
+
+
 @struct.dataclass
 class MLPParams:
     """Weights (stacked over ``n_members``) and standardisation of a fitted MLP ensemble
@@ -420,9 +430,8 @@ def fit_mlp(features, labels, settings: MLPTrainSettings = MLPTrainSettings(),
     ys = np.asarray((labels - y_mean) / y_std).astype(dtype)
     x_train, y_train, x_val, y_val = xs[train_idx], ys[train_idx], xs[val_idx], ys[val_idx]
 
-    network = _Network(tuple(s.widths), s.activation)
     member_keys = jax.random.split(jax.random.PRNGKey(s.seed), s.n_members)
-    weights = (jax.vmap(lambda k: network.init(k, x_train[:1])["params"])(member_keys)
+    weights = (_initial_weights(tuple(s.widths), s.activation)(member_keys, x_train[:1])
                if init is None else init.weights)
     weights = jax.tree_util.tree_map(lambda a: a.astype(dtype), weights)
     devices_of = member_devices(s.n_members, devices)
