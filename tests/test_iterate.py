@@ -208,6 +208,7 @@ def test_a_refit_holds_only_when_no_judged_mean_is_lower(new, kept, holds):
     assert new_run.holds_against(kept_run) is holds
 
 
+@pytest.mark.slow  # three rounds end to end (12 s): the rule itself is tested just below
 def test_a_round_judged_apart_is_kept_only_when_neither_mean_falls(monkeypatch):
     check = dict(CHECK, startup_states=1, startup_lo=[0.0, 0.0, 0.05],
                  startup_hi=[0.1, 0.1, 0.4], judge_startups_apart=True)
