@@ -160,8 +160,7 @@ def run_seeds(name: str, out_dir: str | Path, data_seeds, overrides: dict | None
                            grid_points, progress, best)
         best = best or (np.asarray(summary["best_constant_input"]),
                         summary["best_constant_value"], summary["best_constant_violation"])
-        if summary["initial_states"] != (runs[0]["initial_states"] if runs
-                                         else summary["initial_states"]):
+        if runs and summary["initial_states"] != runs[0]["initial_states"]:
             raise RuntimeError("the seeds' runs started from different initial states")
         runs.append(summary)
     value_best = best[1]

@@ -44,13 +44,19 @@ class CheckRun(NamedTuple):
     windows: LearningSet | None = None
     startup_quality: float | None = None
 
+    @property
+    def failed(self) -> bool:
+        """A check run's plant solve failed: a scored quality is NaN."""
+        return math.isnan(self.quality) or (self.startup_quality is not None
+                                            and math.isnan(self.startup_quality))
+
     def holds_against(self, kept: CheckRun) -> bool:
         """Whether a fit with these check runs may replace the fit of ``kept``'s: no NaN,
         and no quality lower than ``kept``'s (the start-ups' judged apart, when scored)."""
         pairs = [(self.quality, kept.quality)]
         if kept.startup_quality is not None:
             pairs.append((self.startup_quality, kept.startup_quality))
-        return all(not math.isnan(new) and new >= old for new, old in pairs)
+        return not self.failed and all(new >= old for new, old in pairs)
 
 
 def run_checks(setup: Setup, controller: RecedingHorizon, params,
@@ -81,8 +87,7 @@ def checked_quality(check: CheckRun, what: str) -> float:
     """``check.quality``; ``RuntimeError`` naming ``what`` when it is NaN (a check run's
     plant solve failed): a NaN starting quality would make every later round fail its
     comparison silently."""
-    if math.isnan(check.quality) or (check.startup_quality is not None
-                                     and math.isnan(check.startup_quality)):
+    if check.failed:
         raise RuntimeError(f"iterate.check: the check runs of {what} gave a NaN quality (a "
                            f"check run failed); no fit can be judged against it")
     return check.quality
@@ -143,6 +148,6 @@ def deploy_fit(setup: Setup, learning_set: LearningSet, scored: FittedSurrogate,
     samples += full_check.plant_samples
     judged = {"check_scored": scored_check.quality, "check_all_rows": full_check.quality,
               "plant_samples": samples}
-    keep = full_check.holds_against(scored_check) or (
-        not math.isnan(full_check.quality) and math.isnan(scored_check.quality))
+    keep = full_check.holds_against(scored_check) or (not full_check.failed
+                                                      and scored_check.failed)
     return (full, full_check, judged) if keep else (scored, scored_check, judged)

@@ -12,7 +12,6 @@ that it or its starting weights saw.
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
 import numpy as np
@@ -108,8 +107,7 @@ def iterate_learning(setup: Setup, data: LearningData, fitted: FittedSurrogate,
                                        keep_windows=learn_checks)
             else:  # judged by deploy_fit: both fits' check runs are plant samples
                 record["plant_samples"] += judged["plant_samples"] - new_check.plant_samples
-            failed = math.isnan(new_check.quality) or (
-                new_check.startup_quality is not None and math.isnan(new_check.startup_quality))
+            failed = new_check.failed
             record.update(check_before=kept_check.quality, check_after=new_check.quality,
                           check_startup_before=kept_check.startup_quality,
                           check_startup_after=new_check.startup_quality,

@@ -399,14 +399,14 @@ def check_rk4_stability(plant: Plant, x0s, rtol: float = 0.05) -> list[int]:
     # Every (state, input) pair in one compiled call: one small program, not one a pair.
     pairs_x = np.repeat(x0s, len(inputs), axis=0)
     pairs_u = np.tile(np.stack(inputs), (len(x0s), 1))
-    fast = np.asarray(jax.jit(jax.vmap(plant.step))(jnp.asarray(pairs_x),
-                                                    jnp.asarray(pairs_u))[0])
+    fast = np.asarray(jax.jit(jax.vmap(plant.step))(jnp.asarray(pairs_x), jnp.asarray(
+        pairs_u))[0]).reshape(len(x0s), len(inputs), -1)  # (state, input, n_x)
     bad = []
     for i in range(len(x0s)):
         for j, u in enumerate(inputs):
             accurate = np.asarray(accurate_step(x0s[i], u)[0])
             scale = np.maximum(np.abs(accurate), 1e-3)
-            if not np.all(np.abs(fast[i * len(inputs) + j] - accurate) <= rtol * scale):
+            if not np.all(np.abs(fast[i, j] - accurate) <= rtol * scale):
                 bad.append(i)
                 break
     if bad:
