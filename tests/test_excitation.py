@@ -24,6 +24,7 @@ def test_segments_cover_the_box_with_durations_in_range():
     assert n_segments_used(u) == values.size
 
 
+@pytest.mark.users_compilation  # stored numbers to the last bit
 def test_bound_probability_puts_that_share_of_segments_at_the_bounds():
     key = jax.random.PRNGKey(1)
     plain = np.asarray(random_piecewise_constant(key, 40000, [0.049], [0.449], 1, 100))

@@ -86,6 +86,7 @@ def test_tiny_experiment_writes_metrics_figures_and_controller(tmp_path, capsys)
 
 
 # The MLP case in the slow suite, to keep the default one under 10 minutes (CI runs both).
+@pytest.mark.users_compilation  # stored numbers to the last bit
 @pytest.mark.parametrize("config", [TINY, pytest.param(TINY_MLP, marks=pytest.mark.slow)],
                          ids=["forest", "mlp"])
 def test_redesign_keeps_the_numbers_bit_for_bit(config, tmp_path):

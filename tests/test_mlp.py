@@ -109,6 +109,7 @@ def test_multistart_gradient_vmapped_equals_looped(key):
     np.testing.assert_allclose(multi.x, looped[best].x, rtol=1e-12)
 
 
+@pytest.mark.users_compilation  # vmapped equals looped to the last bit
 @pytest.mark.parametrize("solver", ["gradient", "torczon", "torczon+gradient"])
 def test_switch_margin_keeps_the_warm_plan_unless_another_start_is_clearly_lower(solver):
     # Two basins with known minima: x = 0.2 (value 0) and x = 0.8 (value -0.05). The warm
