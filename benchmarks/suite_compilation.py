@@ -59,6 +59,9 @@ def main(argv=None) -> dict:
     with tempfile.TemporaryDirectory() as work:
         checkout = Path(work) / "checkout"
         subprocess.run(["git", "clone", "-q", str(args.src.resolve()), str(checkout)], check=True)
+        # The clone's commit: the runs are of what was committed, not of a working tree.
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=checkout, capture_output=True,
+                                text=True, check=True).stdout.strip()
         for _ in range(args.rounds):
             for side, flag in SIDES.items():
                 runs[side].append(one_run(checkout, flag))
@@ -68,8 +71,8 @@ def main(argv=None) -> dict:
         raise RuntimeError(f"the sides ran different tests: {counts}")
     header = record_header("suite_compilation", args.src, args.src, f"--rounds {args.rounds}")
     header["command"] = f"python -m benchmarks.suite_compilation --rounds {args.rounds}"
-    del header["before_commit"]
-    header["commit"] = header.pop("after_commit")
+    del header["before_commit"], header["after_commit"]
+    header["commit"] = commit
     bench = {**header, "load_average": {"start": load_start, "end": os.getloadavg()},
              "passed": counts.pop(), "runs": runs,
              "median_wall_s": {s: statistics.median(r["wall_s"] for r in rows)

@@ -326,6 +326,23 @@ def speed_rk4_check() -> str:
         + measured(bench, "benchmarks/rk4_check.json"))
 
 
+def speed_suite_compilation() -> str:
+    """The README's test command with every test optimized, against the default suite's
+    compilation (most of XLA's optimization passes off)."""
+    bench = load("benchmarks/suite_compilation.json")
+    rows = ["| tests compiled | wall s, median (range) | runs |", "|---|---|---|"]
+    for side, runs in bench["runs"].items():
+        low, high = bench["range_wall_s"][side]
+        rows.append(f"| {side} | {bench['median_wall_s'][side]:.0f} ({low:.0f}–{high:.0f}) | "
+                    f"{len(runs)} |")
+    ratio = bench["median_wall_s"]["every test optimized"] / bench["median_wall_s"]["default"]
+    return "\n".join(rows) + (
+        f"\n\n`python -m pytest -q` ({bench['passed']} passed on both sides) in one clone of "
+        f"{bench['commit'][:7]}, each run a fresh process with an empty compilation cache, the "
+        f"sides alternated; only `JAX_DISABLE_MOST_OPTIMIZATIONS` differs. The default is "
+        f"{ratio:.2f}x as fast on the medians. " + measured(bench, "benchmarks/suite_compilation.json"))
+
+
 def speed_compile_cache() -> str:
     """One data seed with the persistent compilation cache off, cold (empty) and warm."""
     bench = load("benchmarks/compile_cache.json")
@@ -382,6 +399,7 @@ SECTIONS = {
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
     "speed-rk4-check": speed_rk4_check,
+    "speed-suite-compilation": speed_suite_compilation,
     "speed-mlp-cold-fit": speed_mlp_cold_fit,
     "speed-compile-cache": speed_compile_cache,
     "speed-waves": speed_waves,
@@ -389,5 +407,5 @@ SECTIONS = {
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
         "study_workers", "scale", "latency", "cli_startup", "rk4_check", "mlp_cold_fit",
-        "deepc_decision", "results"))),
+        "suite_compilation", "deepc_decision", "results"))),
 }

@@ -2,8 +2,9 @@ import os
 import tempfile
 
 # The default suite compiles its programs without most of XLA's optimization passes
-# (jax_disable_most_optimizations): its assertions hold to a tolerance, and a program compiles
-# in about two thirds of the time (the README's test command: 392 s -> 306 s on 2 cores). The
+# (jax_disable_most_optimizations): its assertions hold to a tolerance, and most of its time
+# is compiling small programs that run once (the README's test command, alternated in one
+# clone: 447 s -> 396 s on the medians, benchmarks/suite_compilation.json). The
 # tests that assert a user's numbers to the last bit, and the slow suite's headline checks,
 # compile as a user's run does (the `users_compilation` marker and the fixture below). Set
 # before jax is imported, so that the processes the tests start compile the same way.
