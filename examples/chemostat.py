@@ -36,6 +36,7 @@ from jaxmpc.experiment import run_experiment
 from jaxmpc.pipeline import Setup, enable_x64, prepare
 from jaxmpc.study import data_seed_overrides
 from jaxmpc.atomic import save_figure, write_text_atomic
+from jaxmpc.cli import parse_changes
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 CASES = {"siso": CONFIGS / "chemostat.toml", "mimo": CONFIGS / "chemostat_mimo.toml"}
@@ -248,16 +249,26 @@ def main(argv=None):
     parser.add_argument("--artifact", type=Path, default=None,
                         help="with --data-seeds and one case: also write its summary over the "
                              "seeds here, with this command line")
+    parser.add_argument("--set", action="append", metavar="KEY=VALUE",
+                        help="override one key of the case's config (repeatable), as "
+                             "`jaxmpc run --set`, e.g. iterate.rounds=3")
     args = parser.parse_args(argv)
+    try:  # every override judged against each case's config before any run
+        overrides = parse_changes(args.set)
+        names = list(CASES) if args.case == "both" else [args.case]
+        for name in names:
+            case_config(name, overrides)
+    except ValueError as error:
+        parser.error(str(error))
     if args.artifact is not None and (args.data_seeds is None or args.case == "both"):
         parser.error("--artifact needs --data-seeds and one --case")
     if args.data_seeds is not None and len(set(args.data_seeds)) != len(args.data_seeds):
         parser.error(f"--data-seeds: each seed once; got {args.data_seeds}")
-    for name in (list(CASES) if args.case == "both" else [args.case]):
+    for name in names:
         if args.data_seeds is None:
-            run_case(name, args.out)
+            run_case(name, args.out, overrides)
         else:
-            seeds = run_seeds(name, Path(args.out) / name, args.data_seeds)
+            seeds = run_seeds(name, Path(args.out) / name, args.data_seeds, overrides)
             if args.artifact is not None:
                 command = " ".join(["python examples/chemostat.py", *(argv if argv is not None
                                                                      else sys.argv[1:])])

@@ -103,6 +103,30 @@ def test_chemostat_example_over_data_seeds_sets_every_seed_site_and_searches_onc
     assert data_seed_overrides(config, 2)["iterate.seed"] == config.iterate.seed + 2000
 
 
+@pytest.mark.parametrize("argv, message", [
+    (["--set", "iterate.roundz=3"], "unknown key(s) ['roundz'] in [iterate]"),
+    (["--case", "mimo", "--set", "iterate.rounds=-1"], "[iterate] rounds must be an integer >= 0"),
+    (["--set", "rounds"], "--set 'rounds': expected section.key=value"),
+])
+def test_the_chemostat_example_refuses_a_bad_override_before_any_run(argv, message, tmp_path,
+                                                                     monkeypatch, capsys):
+    chemostat = load_example("chemostat")
+    monkeypatch.setattr(chemostat, "run_case", lambda *a, **k: pytest.fail("a run started"))
+    with pytest.raises(SystemExit) as refused:
+        chemostat.main([*argv, "--out", str(tmp_path)])
+    assert refused.value.code == 2 and message in capsys.readouterr().err
+
+
+def test_the_chemostat_examples_overrides_reach_every_seeds_run(monkeypatch, tmp_path):
+    chemostat = load_example("chemostat")
+    calls = []
+    monkeypatch.setattr(chemostat, "run_seeds",
+                        lambda name, out, seeds, overrides: calls.append(overrides) or {})
+    chemostat.main(["--case", "mimo", "--data-seeds", "4", "5", "--out", str(tmp_path),
+                    "--set", "iterate.rounds=3", "--set", 'learning.deploy="all_rows"'])
+    assert calls == [{"iterate.rounds": 3, "learning.deploy": "all_rows"}]
+
+
 def test_grid_search_finds_the_analytic_best_steady_dilution_rate():
     # Long runs scored late: the best constant input is the best steady state, D* = 0.7818.
     chemostat = load_example("chemostat")
