@@ -4,7 +4,7 @@ deployed as a fit on every row, beside the shipped setting."""
 from __future__ import annotations
 
 from jaxmpc.diagnostics import window_label
-from jaxmpc.report import distribution_table, per_seed_table
+from jaxmpc.report import distribution_table, markdown_table, per_seed_table
 from reports.artifacts import load, note, reproduce
 from reports.beyond_steady import FAST_SEED_STUDY, comparable
 
@@ -42,6 +42,12 @@ MLP_DOF4_CONFIRM = "docs/results/mlp_dof4_confirm_study.json"
 #: chemostat_mimo as shipped on three data seeds (issue 39, item 5), and its one-seed figure.
 CHEMOSTAT_MIMO_SEEDS = "docs/results/chemostat_mimo_seeds.json"
 CHEMOSTAT_MIMO_ONE_SEED = "docs/results/chemostat_mimo.json"
+#: The chemostat family's lever (three rounds that learn from their check runs, the deployed
+#: fit on every row) on chemostat_mimo: on the choosing seeds 1-3, then, as shipped and with
+#: the lever, on the held-out seeds 4-6 named before either ran.
+CHEMOSTAT_MIMO_ROUNDS = "docs/results/chemostat_mimo_seeds_rounds.json"
+CHEMOSTAT_MIMO_CONFIRM = "docs/results/chemostat_mimo_seeds_confirm.json"
+CHEMOSTAT_MIMO_ROUNDS_CONFIRM = "docs/results/chemostat_mimo_seeds_rounds_confirm.json"
 
 
 def chemostat_seeds(path: str = CHEMOSTAT_MIMO_SEEDS,
@@ -69,6 +75,43 @@ def chemostat_seeds(path: str = CHEMOSTAT_MIMO_SEEDS,
               f"({u}) gives {seeds['best_constant_value']:.4f}, searched on the true plant "
               f"from the same {len(seeds['initial_states'])} initial states."
             + note(path, one_seed))
+
+
+def lever_beside_shipped(cases: list[tuple[str, str, str]]) -> str:
+    """Per data seed, a chemostat case as shipped beside a lever (each a summary over seeds of
+    ``examples/chemostat.py --data-seeds``), for each ``(kind of seeds, shipped path, lever
+    path)``: the fraction of the best constant input on the mean over states and on the
+    worst scenario, and each set's verdict by the rule named before its runs (choosing: the
+    lever's mean and worst seed no lower than the shipped ones; held out: that, and every
+    seed of the lever at 0.98 or more)."""
+    rows, verdicts, paths = [], [], []
+    for kind, shipped_path, lever_path in cases:
+        shipped, lever = load(shipped_path), load(lever_path)
+        paths += [shipped_path, lever_path]
+        if shipped["initial_states"] != lever["initial_states"] or (
+                [r["data_seed"] for r in shipped["per_seed"]]
+                != [r["data_seed"] for r in lever["per_seed"]]):
+            raise ValueError(f"{shipped_path} and {lever_path} ran other seeds or states")
+        for old, new in zip(shipped["per_seed"], lever["per_seed"]):
+            rows.append([str(old["data_seed"]), kind,
+                         f"{old['ratio_to_best_constant']:.3f} / {old['worst_scenario_ratio']:.3f}",
+                         f"{new['ratio_to_best_constant']:.3f} / {new['worst_scenario_ratio']:.3f}",
+                         f"{old['test_mae']:.3g} / {new['test_mae']:.3g}"])
+        holds = (lever["mean_ratio"] >= shipped["mean_ratio"]
+                 and lever["worst_seed_ratio"] >= shipped["worst_seed_ratio"])
+        if kind == "held out":
+            holds = holds and lever["worst_seed_ratio"] >= 0.98
+        verdicts.append(
+            f"- {kind} seeds: shipped {shipped['mean_ratio']:.3f} on the mean over seeds (worst "
+            f"seed {shipped['worst_seed_ratio']:.3f}, worst scenario "
+            f"{shipped['worst_scenario_ratio']:.3f}); with the rounds {lever['mean_ratio']:.3f} "
+            f"(worst seed {lever['worst_seed_ratio']:.3f}, worst scenario "
+            f"{lever['worst_scenario_ratio']:.3f}): the rule "
+            + ("**holds**." if holds else "**does not hold**."))
+    table = markdown_table(["data seed", "seeds", "shipped: of the best constant input, mean / "
+                            "worst scenario", "3 rounds on check runs: mean / worst scenario",
+                            "test MAE, shipped / rounds"], rows)
+    return "\n".join(table) + "\n\n" + "\n".join(verdicts) + note(*paths)
 
 
 def deploy_beside_shipped(path: str, shipped_path: str, shipped_variant: str) -> str:
