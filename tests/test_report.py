@@ -137,6 +137,35 @@ def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monke
         topic.targets_by_seed_set({"s": [("a", "v"), ("c", "v")]}, [(1, 2)])
 
 
+def test_a_lever_beside_the_shipped_case_is_judged_by_each_seed_sets_rule(monkeypatch):
+    import reports.artifacts
+    import reports.honest_fit
+
+    def seeds(ratios, worst, name):
+        return {"command": f"cmd {name}", "initial_states": [[1.0, 2.0]],
+                "per_seed": [{"data_seed": s, "ratio_to_best_constant": r,
+                              "worst_scenario_ratio": w, "test_mae": 0.1}
+                             for s, r, w in zip((4, 5), ratios, worst)],
+                "mean_ratio": sum(ratios) / 2, "worst_seed_ratio": min(ratios),
+                "worst_scenario_ratio": min(worst)}
+
+    files = {"old": seeds([0.95, 1.0], [0.94, 0.99], "old"),
+             "up": seeds([0.99, 1.01], [0.98, 1.0], "up"),
+             "short": seeds([0.97, 1.05], [0.96, 1.0], "short")}
+    for module in (reports.artifacts, reports.honest_fit):
+        monkeypatch.setattr(module, "load", files.__getitem__)
+    text = reports.honest_fit.lever_beside_shipped([("choosing", "old", "short"),
+                                                     ("held out", "old", "up")])
+    assert "| 4 | choosing | 0.950 / 0.940 | 0.970 / 0.960 | 0.1 / 0.1 |" in text
+    assert "- choosing seeds: shipped 0.975" in text and text.count("**holds**.") == 2
+    # Held out, a lever seed under 0.98 fails the rule though the mean and worst seed rose.
+    text = reports.honest_fit.lever_beside_shipped([("held out", "old", "short")])
+    assert "**does not hold**." in text and "`cmd old; cmd short`" in text
+    files["moved"] = dict(files["up"], initial_states=[[0.0, 0.0]])
+    with pytest.raises(ValueError, match="ran other seeds or states"):
+        reports.honest_fit.lever_beside_shipped([("held out", "old", "moved")])
+
+
 def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
     from reports.peers import leads, over_seeds
 
