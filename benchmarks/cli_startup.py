@@ -1,5 +1,6 @@
 """How long the command line takes to answer where nothing heavy has to run: ``--version``,
-``--help``, ``list``, and a run refused because its ``--out`` already holds files; each a
+``--help``, ``list``, a run refused because its ``--out`` already holds files, and one
+refused for an unknown config key (judged by the config's dataclasses, after jax); each a
 fresh process, the checkouts before and after alternated, medians and ranges.
 
     python -m benchmarks.cli_startup --before-src /tmp/old [--after-src .] [--rounds 5]
@@ -24,7 +25,9 @@ from jaxmpc.atomic import write_text_atomic
 
 #: What is timed: a name and the command's arguments.
 COMMANDS = {"--version": ["--version"], "--help": ["--help"], "list": ["list"],
-            "run into a full --out": ["run", "paper_dof2", "--out", "full"]}
+            "run into a full --out": ["run", "paper_dof2", "--out", "full"],
+            "run with an unknown --set key": ["run", "paper_dof2", "--set",
+                                              "excitation.n_sample=3", "--out", "empty"]}
 
 
 def main(argv=None) -> dict:

@@ -273,9 +273,10 @@ def speed_walk() -> str:
 
 
 
-def speed_cli_startup() -> str:
-    """What the command line costs before it answers, before and after its lazy imports."""
-    bench = load("benchmarks/cli_startup.json")
+def speed_cli_startup(path: str = "benchmarks/cli_startup.json") -> str:
+    """What the command line costs before it answers, before and after a change (its lazy
+    imports: ``benchmarks/cli_startup.json``)."""
+    bench = load(path)
     median, ranges = bench["median_s"], bench["range_s"]
     lines = ["| command | before: s, median (range) | after: s, median (range) |", "|---|---|---|"]
     for command in median["before"]:
@@ -285,7 +286,7 @@ def speed_cli_startup() -> str:
     rounds = len(bench["seconds"]["before"]["--version"])
     return "\n".join(lines) + (
         f"\n\nEach a fresh process, before and after alternated, {rounds} rounds. "
-        + measured(bench, "benchmarks/cli_startup.json"))
+        + measured(bench, path))
 
 
 def _before_after_calls(bench: dict, what: str) -> list[str]:

@@ -62,3 +62,13 @@ def test_help_prints_no_markup_and_ends_with_examples(argv, tmp_path):
 def test_run_name_help_gives_that_settings_summary(tmp_path):
     out = probe(["run", "paper_dof2", "--help"], tmp_path)["out"]
     assert "paper_dof2: The paper's setting A (Fig. 6): knots {0, 10}" in out
+
+
+def test_a_config_error_is_refused_before_scikit_learn_is_imported(tmp_path):
+    # The config's sections are the library's dataclasses, so judging a key loads jax; the
+    # forest's scikit-learn (about 2 s) is imported by a fit alone.
+    result = probe(["run", "paper_dof2", "--set", "excitation.n_sample=3", "--out", "out"],
+                   tmp_path)
+    assert result["code"] == 2 and "unknown key(s) ['n_sample']" in result["err"], result
+    assert "sklearn" not in result["loaded"], result
+    assert not (tmp_path / "out").exists()

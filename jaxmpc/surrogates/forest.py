@@ -13,17 +13,20 @@ comparison give the same branch for every float32 input, points exactly on thres
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from sklearn.cluster import KMeans
-from sklearn.ensemble import RandomForestRegressor
 
 from jaxmpc._checks import (NON_NEGATIVE, SEED, at_least, check_settings, check_spread_weight,
                             finite_array, positive_int, setting)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
+
+if TYPE_CHECKING:  # scikit-learn is imported by a fit, not by loading a config (about 2 s)
+    from sklearn.cluster import KMeans
+    from sklearn.ensemble import RandomForestRegressor
 
 
 class ClusteredForest:
@@ -102,6 +105,9 @@ def fit_forest(
             forest per cluster (the paper's piecewise variant).
         seed: seeds KMeans and the forests.
     """
+    from sklearn.cluster import KMeans
+    from sklearn.ensemble import RandomForestRegressor
+
     features = finite_array(features, "features", ndim=2)
     labels = finite_array(labels, "labels", ndim=1)
     if labels.shape[0] != features.shape[0]:
