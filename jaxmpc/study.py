@@ -297,6 +297,9 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
         except ValueError as err:
             raise ValueError(f"data_seeds: {err}") from err
     config, family = family_config(config)  # a family: its members are variants
+    unknown = sorted(set(variants or ()) - set(config.study.variants))
+    if unknown:  # before any run is prepared (each prepare checks its plant: seconds)
+        raise ValueError(f"variants: no such variant(s) in [study]: {unknown}")
     out = check_output_folder(out_dir, config.input_files(), resume=True)
     if artifact is not None:
         for written in (Path(artifact), Path(artifact).with_suffix(".png")):
@@ -313,9 +316,6 @@ def _study_in(config, family, setups, out, variants, keep_from, yardstick_from,
               command) -> StudySummary:
     kept = earlier_variants(config, keep_from) if keep_from else {}
     if variants:
-        unknown = sorted(set(variants) - set(config.study.variants))
-        if unknown:
-            raise ValueError(f"variants: no such variant(s) in [study]: {unknown}")
         done = set(complete_variants(config, out, setups)) | set(kept)
         config = config.with_value("study.variants", {
             name: overrides for name, overrides in config.study.variants.items()

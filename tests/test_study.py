@@ -135,6 +135,15 @@ def test_bad_study_configs_fail_before_any_run(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_an_unknown_variant_is_refused_before_any_run_is_prepared(tmp_path, monkeypatch):
+    import jaxmpc.study
+
+    monkeypatch.setattr(jaxmpc.study, "prepare", lambda *a: pytest.fail("a run was prepared"))
+    with pytest.raises(ValueError, match=r"variants: no such variant\(s\) in \[study\]: \['nope'\]"):
+        jaxmpc.study.study(config_from_dict(TINY_STUDY), tmp_path / "out", variants=["nope"])
+    assert not (tmp_path / "out").exists()
+
+
 def test_regimes_reads_each_loops_mean_costs_and_input_period():
     from jaxmpc.diagnostics import regimes
 
