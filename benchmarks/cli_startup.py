@@ -1,6 +1,7 @@
 """How long the command line takes to answer where nothing heavy has to run: ``--version``,
 ``--help``, ``list``, a run refused because its ``--out`` already holds files, and one
-refused for an unknown config key (judged by the config's dataclasses, after jax); each a
+refused for an unknown config key (judged by the config's dataclasses, after jax), and a
+study refused for an unknown variant; each a
 fresh process, the checkouts before and after alternated, medians and ranges.
 
     python -m benchmarks.cli_startup --before-src /tmp/old [--after-src .] [--rounds 5]
@@ -27,7 +28,9 @@ from jaxmpc.atomic import write_text_atomic
 COMMANDS = {"--version": ["--version"], "--help": ["--help"], "list": ["list"],
             "run into a full --out": ["run", "paper_dof2", "--out", "full"],
             "run with an unknown --set key": ["run", "paper_dof2", "--set",
-                                              "excitation.n_sample=3", "--out", "empty"]}
+                                              "excitation.n_sample=3", "--out", "empty"],
+            "study with an unknown --variants": ["study", "beyond_steady", "--variants", "nope",
+                                                 "--out", "empty"]}
 
 
 def main(argv=None) -> dict:
