@@ -1,8 +1,8 @@
 """How long the command line takes to answer where nothing heavy has to run: ``--version``,
-``--help``, ``list``, a run refused because its ``--out`` already holds files, and one
-refused for an unknown config key (judged by the config's dataclasses, after jax), and a
-study refused for an unknown variant; each a
-fresh process, the checkouts before and after alternated, medians and ranges.
+``--help``, ``list``, a run refused because its ``--out`` already holds files, a run refused
+for an unknown config key (judged by the config's dataclasses, after jax) and a study
+refused for an unknown variant; each a fresh process, the checkouts before and after
+alternated, medians and ranges.
 
     python -m benchmarks.cli_startup --before-src /tmp/old [--after-src .] [--rounds 5]
         [--out benchmarks/cli_startup.json]
