@@ -151,7 +151,8 @@ SECTIONS = {
                                               MLP_WIDE_STARTUP, MLP_DOF4_STARTUP,
                                               MLP_WIDE_MIXED, MLP_DOF2_REJUDGE,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
-                                              DEPLOY_CONFIRM, DEPLOY_22_26, FAST_SEED_STUDY),
+                                              DEPLOY_CONFIRM, DEPLOY_22_26, FAST_SEED_STUDY,
+                                              CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
                                                               "fast seed"),
     "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped(
@@ -171,4 +172,6 @@ SECTIONS = {
     "honest-fit-mlp-mixed": lambda: both_tables(MLP_WIDE_MIXED),
     "honest-fit-mlp-dof2-rejudge": lambda: both_tables(MLP_DOF2_REJUDGE),
     "honest-fit-chemostat-mimo-seeds": chemostat_seeds,
+    "honest-fit-chemostat-mimo-rounds": lambda: lever_beside_shipped(
+        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS)]),
 }
