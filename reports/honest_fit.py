@@ -152,7 +152,9 @@ SECTIONS = {
                                               MLP_WIDE_MIXED, MLP_DOF2_REJUDGE,
                                               DEPLOY_JUDGED, DEPLOY_WITHIN_BUDGET,
                                               DEPLOY_CONFIRM, DEPLOY_22_26, FAST_SEED_STUDY,
-                                              CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS),
+                                              CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS,
+                                              CHEMOSTAT_MIMO_CONFIRM,
+                                              CHEMOSTAT_MIMO_ROUNDS_CONFIRM),
     "honest-fit-beyond-steady": lambda: deploy_beside_shipped(DEPLOY_JUDGED, FAST_SEED_STUDY,
                                                               "fast seed"),
     "honest-fit-beyond-steady-budget": lambda: deploy_beside_shipped(
@@ -173,5 +175,6 @@ SECTIONS = {
     "honest-fit-mlp-dof2-rejudge": lambda: both_tables(MLP_DOF2_REJUDGE),
     "honest-fit-chemostat-mimo-seeds": chemostat_seeds,
     "honest-fit-chemostat-mimo-rounds": lambda: lever_beside_shipped(
-        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS)]),
+        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS),
+         ("held out", CHEMOSTAT_MIMO_CONFIRM, CHEMOSTAT_MIMO_ROUNDS_CONFIRM)]),
 }
