@@ -33,12 +33,24 @@ COMMANDS = {"--version": ["--version"], "--help": ["--help"], "list": ["list"],
                                                  "--out", "empty"]}
 
 
+DEFAULT_OUT = ROOT / "benchmarks" / "cli_startup.json"
+
+
+def _out_flag(out: Path) -> str:
+    """``--out`` as the recorded command gives it: none for the default, else the path (from
+    the checkout's root where it lies inside it)."""
+    out = out.resolve()
+    if out == DEFAULT_OUT:
+        return ""
+    return f" --out {out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}"
+
+
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--before-src", type=Path, required=True)
     parser.add_argument("--after-src", type=Path, default=ROOT)
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "cli_startup.json")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT)
     args = parser.parse_args(argv)
     sides = {"before": args.before_src.resolve(), "after": args.after_src.resolve()}
     seconds = {side: {name: [] for name in COMMANDS} for side in sides}
@@ -58,7 +70,7 @@ def main(argv=None) -> dict:
                         raise RuntimeError(f"{side} {name}: {done.stderr[-2000:]}")
     bench = {
         **record_header("cli_startup", args.before_src, args.after_src,
-                        f"--rounds {args.rounds}"),
+                        f"--rounds {args.rounds}" + _out_flag(args.out)),
         "load_average": {"start": load_start, "end": os.getloadavg()},
         "seconds": seconds,
         "median_s": {side: {name: statistics.median(v) for name, v in rows.items()}

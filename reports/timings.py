@@ -399,6 +399,7 @@ SECTIONS = {
     "speed-study-workers": speed_study_workers,
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
+    "speed-cli-config-error": lambda: speed_cli_startup("benchmarks/cli_config_error.json"),
     "speed-rk4-check": speed_rk4_check,
     "speed-suite-compilation": speed_suite_compilation,
     "speed-mlp-cold-fit": speed_mlp_cold_fit,
@@ -407,6 +408,6 @@ SECTIONS = {
     "speed-deepc": speed_deepc,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
-        "study_workers", "scale", "latency", "cli_startup", "rk4_check", "mlp_cold_fit",
-        "suite_compilation", "deepc_decision", "results"))),
+        "study_workers", "scale", "latency", "cli_startup", "cli_config_error", "rk4_check",
+        "mlp_cold_fit", "suite_compilation", "deepc_decision", "results"))),
 }
