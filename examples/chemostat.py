@@ -135,6 +135,8 @@ def run_case(name: str, out_dir: str | Path, overrides: dict | None = None,
         "ratio_to_best_constant": float(value.mean() / value_best),
         "final_input_mean": run["u"][:, -50:].mean(axis=(0, 1)).tolist(),
         "plant_status": run["plant_status"].tolist(),
+        # Which refits of [iterate] its check runs kept, in order (none without rounds).
+        "rounds_kept": [r["kept"] for r in metrics["data"].get("iterate_rounds", ())],
         "timing_s": {**metrics["timing"], "grid_s": time.perf_counter() - start},
     }
     write_text_atomic(out / f"{name}.json", json.dumps(summary, indent=2))
@@ -175,7 +177,8 @@ def run_seeds(name: str, out_dir: str | Path, data_seeds, overrides: dict | None
         "per_seed": [{"data_seed": seed, "ratio_to_best_constant": run["ratio_to_best_constant"],
                       "mean_value": run["closed_loop_mean_value"],
                       "worst_scenario_ratio": run["closed_loop_worst_value"] / value_best,
-                      "test_mae": run["surrogate"].get("test_mae")}
+                      "test_mae": run["surrogate"].get("test_mae"),
+                      "rounds_kept": run["rounds_kept"]}
                      for seed, run in zip(data_seeds, runs)],
     }
     ratios = [row["ratio_to_best_constant"] for row in seeds["per_seed"]]

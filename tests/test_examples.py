@@ -95,6 +95,7 @@ def test_chemostat_example_over_data_seeds_sets_every_seed_site_and_searches_onc
         assert run["config"]["surrogate"]["forest"]["seed"] == row["data_seed"]
         assert row["ratio_to_best_constant"] == run["ratio_to_best_constant"]
         assert run["best_constant_value"] == seeds["best_constant_value"]
+        assert row["rounds_kept"] == run["rounds_kept"] == []  # no [iterate] rounds here
     ratios = [row["ratio_to_best_constant"] for row in seeds["per_seed"]]
     assert ratios[0] != ratios[1]  # other data, another fit
     assert seeds["worst_seed_ratio"] == min(ratios)
