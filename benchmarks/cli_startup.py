@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -21,7 +20,7 @@ import time
 from pathlib import Path
 
 from benchmarks.seed import ROOT
-from benchmarks.sides import record_header
+from benchmarks.sides import medians_and_ranges, record_header
 from jaxmpc.atomic import write_text_atomic
 
 #: What is timed: a name and the command's arguments.
@@ -73,10 +72,7 @@ def main(argv=None) -> dict:
                         f"--rounds {args.rounds}" + _out_flag(args.out)),
         "load_average": {"start": load_start, "end": os.getloadavg()},
         "seconds": seconds,
-        "median_s": {side: {name: statistics.median(v) for name, v in rows.items()}
-                     for side, rows in seconds.items()},
-        "range_s": {side: {name: [min(v), max(v)] for name, v in rows.items()}
-                    for side, rows in seconds.items()},
+        **medians_and_ranges(seconds),
     }
     write_text_atomic(args.out, json.dumps(bench, indent=2))
     return bench

@@ -44,17 +44,33 @@ def alternate(sides: dict[str, Path], rounds: int, script: str,
     return runs
 
 
+def machine_header() -> dict:
+    """What every timing artifact opens with: the date and the machine."""
+    return {"date": time.strftime("%Y-%m-%d"),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores"}
+
+
 def record_header(module: str, before: Path, after: Path, options: str) -> dict:
     """What every before-and-after artifact opens with: the date, the machine, both sides'
     commits and the command (``python -m benchmarks.<module> --before-src <checkout of ...>``
     and ``options``)."""
     from benchmarks.seed import commit_of
 
-    return {"date": time.strftime("%Y-%m-%d"),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPU cores",
+    return {**machine_header(),
             "before_commit": commit_of(before), "after_commit": commit_of(after),
             "command": f"python -m benchmarks.{module} --before-src <checkout of "
                        f"{commit_of(before)[:7]}> {options}"}
+
+
+def medians_and_ranges(seconds: dict[str, dict[str, list[float]]]) -> dict:
+    """``{"median_s", "range_s"}`` of ``seconds`` (``{side: {what: [s, ...]}}``): per side and
+    timed thing, the median and ``[min, max]`` of its runs."""
+    import statistics
+
+    return {"median_s": {side: {k: statistics.median(v) for k, v in rows.items()}
+                         for side, rows in seconds.items()},
+            "range_s": {side: {k: [min(v), max(v)] for k, v in rows.items()}
+                        for side, rows in seconds.items()}}
 
 
 def timed_calls(module: str, script: str, calls: tuple[str, ...], argv, description: str,
@@ -66,7 +82,6 @@ def timed_calls(module: str, script: str, calls: tuple[str, ...], argv, descript
     call). ``agreed(runs)``: what both sides must agree on, as the record's extra fields
     (``RuntimeError`` where they do not)."""
     import argparse
-    import statistics
 
     from benchmarks.seed import ROOT
     from jaxmpc.atomic import write_text_atomic
@@ -92,10 +107,7 @@ def timed_calls(module: str, script: str, calls: tuple[str, ...], argv, descript
         "load_average": {"start": load_start, "end": os.getloadavg()},
         **extra,
         "seconds": seconds,
-        "median_s": {side: {k: statistics.median(v) for k, v in rows.items()}
-                     for side, rows in seconds.items()},
-        "range_s": {side: {k: [min(v), max(v)] for k, v in rows.items()}
-                    for side, rows in seconds.items()},
+        **medians_and_ranges(seconds),
     }
     write_text_atomic(args.out, json.dumps(bench, indent=2))
     return bench

@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from benchmarks.seed import ROOT
-from benchmarks.sides import record_header
+from benchmarks.sides import machine_header
 
 SIDES = {"every test optimized": "0", "default": "1"}
 SUMMARY = re.compile(r"(\d+) passed.* in ([\d.]+)s")
@@ -69,11 +69,9 @@ def main(argv=None) -> dict:
     counts = {run["passed"] for rows in runs.values() for run in rows}
     if len(counts) != 1:
         raise RuntimeError(f"the sides ran different tests: {counts}")
-    header = record_header("suite_compilation", args.src, args.src, f"--rounds {args.rounds}")
-    header["command"] = f"python -m benchmarks.suite_compilation --rounds {args.rounds}"
-    del header["before_commit"], header["after_commit"]
-    header["commit"] = commit
-    bench = {**header, "load_average": {"start": load_start, "end": os.getloadavg()},
+    bench = {**machine_header(), "commit": commit,
+             "command": f"python -m benchmarks.suite_compilation --rounds {args.rounds}",
+             "load_average": {"start": load_start, "end": os.getloadavg()},
              "passed": counts.pop(), "runs": runs,
              "median_wall_s": {s: statistics.median(r["wall_s"] for r in rows)
                                for s, rows in runs.items()},
