@@ -1,7 +1,7 @@
 """How long the command line takes to answer where nothing heavy has to run: ``--version``,
 ``--help``, ``list``, a run refused because its ``--out`` already holds files, a run refused
-for an unknown config key (judged by the config's dataclasses, after jax) and a study
-refused for an unknown variant; each a fresh process, the checkouts before and after
+for an unknown config key or a value out of range (judged by the config's dataclasses) and a
+study refused for an unknown variant; each a fresh process, the checkouts before and after
 alternated, medians and ranges.
 
     python -m benchmarks.cli_startup --before-src /tmp/old [--after-src .] [--rounds 5]
@@ -28,6 +28,8 @@ COMMANDS = {"--version": ["--version"], "--help": ["--help"], "list": ["list"],
             "run into a full --out": ["run", "paper_dof2", "--out", "full"],
             "run with an unknown --set key": ["run", "paper_dof2", "--set",
                                               "excitation.n_sample=3", "--out", "empty"],
+            "run with a --set value out of range": ["run", "paper_dof2", "--set",
+                                                    "excitation.n_samples=-3", "--out", "empty"],
             "study with an unknown --variants": ["study", "beyond_steady", "--variants", "nope",
                                                  "--out", "empty"]}
 

@@ -219,14 +219,16 @@ def _precheck(args, out_default: str) -> Path:
 
 def _load(args):
     """The config of ``args``, with ``--set`` applied, and the CPU devices set up (before the
-    process's first JAX computation)."""
-    from jaxmpc.closed_loop import use_cpu_cores
+    process's first JAX computation). A config is read and checked without JAX: a bad key or
+    value is refused before JAX is imported."""
     from jaxmpc.config import load_config
 
     config = load_config(args.config)
     changes = parse_changes(args.set)
     if changes:
         config = config.with_values(changes)
+    from jaxmpc.closed_loop import use_cpu_cores
+
     n = args.cpu_devices if args.cpu_devices is not None else config.closed_loop.cpu_devices
     use_cpu_cores(n or None)
     return config
@@ -242,10 +244,10 @@ def _summary(path: Path | None, flag: str, required: tuple[str, ...]) -> dict | 
 
 def _run(args) -> int:
     out = _precheck(args, "{name}")
+    config = _load(args)
     from jaxmpc.experiment import run_experiment, run_sweep
     from jaxmpc.pipeline import prepare
 
-    config = _load(args)
     if config.sweep.parameter:
         for cfg in config.sweep_configs():
             prepare(cfg)
@@ -260,9 +262,9 @@ def _study(args, yardstick_run=None) -> int:
     keep_from = _summary(args.keep_from, "--keep-from", ("format", "config", "variants"))
     yardstick_from = _summary(args.yardstick_from, "--yardstick-from",
                               ("perfect_model", "initial_states", "windows"))
+    config = _load(args)
     from jaxmpc.study import study
 
-    config = _load(args)
     study(config, out, variants=args.variants, data_seeds=args.data_seeds,
           keep_from=keep_from, yardstick_from=yardstick_from,
           yardstick_run=yardstick_run, artifact=args.artifact, resume=not args.fresh,

@@ -23,10 +23,9 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import INFINITE_OK, check_settings, described, interval, setting
 
 
@@ -39,7 +38,7 @@ class Consistency(NamedTuple):
     gap in the exponential average.
     """
 
-    threshold: jax.Array = jnp.inf
+    threshold: jax.Array = np.inf
     shrink: jax.Array = 0.5
     min_radius: jax.Array = 0.05
     smoothing: jax.Array = 0.1
@@ -88,7 +87,7 @@ class ConsistencySettings:
                            jnp.asarray(float(self.consistency_smoothing)))
 
 
-def initial_trust(horizon: int, dtype=jnp.float64) -> TrustState:
+def initial_trust(horizon: int, dtype=np.float64) -> TrustState:
     """No decision yet, no gap, the whole box."""
     return TrustState(jnp.full((horizon,), jnp.nan, dtype), jnp.zeros((), dtype),
                       jnp.ones((), dtype))

@@ -15,10 +15,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import NON_NEGATIVE, as_box, check_settings, positive_int, setting
 from jaxmpc.features import MomentFeatures
 from jaxmpc.optimisers import Search
@@ -26,7 +25,7 @@ from jaxmpc.parameterisation import InputProfile
 from jaxmpc.planner import Decision, PlannedController, ProfilePlanner, make_planner
 from jaxmpc.protocol import Observation
 
-Predict = Callable[[Any, jax.Array], jax.Array]
+Predict = Callable[[Any, "jax.Array"], "jax.Array"]  # (strings: no JAX at import)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 from typing import Callable
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import non_negative_number
 
-Cost = Callable[[jax.Array, jax.Array], jax.Array]
+Cost = Callable[["jax.Array", "jax.Array"], "jax.Array"]  # (strings: no JAX at import)
 
 
 def economic_cost(alpha: float = 0.0, output_index: int = 0) -> Cost:

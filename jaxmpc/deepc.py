@@ -44,10 +44,9 @@ import dataclasses
 import time
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import (INFINITE_OK, NON_NEGATIVE, at_least, check_settings, described,
                             positive_int, setting)
 from jaxmpc.costs import Cost

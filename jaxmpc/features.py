@@ -19,9 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
-import jax.numpy as jnp
-
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import (
     MAX_RUN_SAMPLES,
     at_least,

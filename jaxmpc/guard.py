@@ -12,10 +12,9 @@ from __future__ import annotations
 import dataclasses
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import INFINITE_OK, described, setting
 from jaxmpc.consistency import Consistency, ConsistencySettings
 

@@ -33,10 +33,9 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import POSITIVE, at_least, check_settings, one_of, positive_int, setting
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.learning_set import LearningSet

@@ -15,13 +15,11 @@ The regressor is ``[phi(y_past), phi(u_past), phi(u_future)]`` ([`regressor`][ja
 from __future__ import annotations
 
 import dataclasses
-import functools
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jit, jnp
 from jaxmpc._checks import (
     MAX_BLOCKS,
     SEED,
@@ -212,7 +210,7 @@ class LearningSettings:
                                   self.split_seed, self.n_blocks)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6, 7))
+@jit(static_argnums=(3, 4, 5, 6, 7))
 def _window_rows(y, u, ks, cost, horizon, n_moments, smoothing, n_subwindows):
     """The features and labels of the windows at decisions ``ks: (chunk,)`` of the record
     ``y: (T, n_y)``, ``u: (T, n_u)``. The record is an argument, not a constant of the

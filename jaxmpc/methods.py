@@ -18,10 +18,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc.controller import make_controller
 from jaxmpc.learned_dynamics import (
     NarxSettings,

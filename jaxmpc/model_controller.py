@@ -15,9 +15,8 @@ warm-up and guard as the data-driven methods.
 from __future__ import annotations
 
 import dataclasses
-import jax
-import jax.numpy as jnp
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc.costs import Cost, check_cost
 from jaxmpc.optimisers import Search
 from jaxmpc.parameterisation import InputProfile

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jnp
 from jaxmpc._checks import described, positive_int, setting
 
 

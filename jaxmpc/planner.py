@@ -24,10 +24,9 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import as_box, non_negative_number
 from jaxmpc.consistency import trust_box
 from jaxmpc.optimisers import Search

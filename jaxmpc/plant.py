@@ -18,11 +18,9 @@ import dataclasses
 import warnings
 from typing import Any, Callable
 
-import diffrax
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import diffrax, jax, jnp
 from jaxmpc._checks import as_box, positive_int, positive_number
 
 # Status codes of a plant step, kept per scenario inside jit (diffrax's RESULTS collapsed to two).

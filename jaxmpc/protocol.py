@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
-import jax
+from jaxmpc._lazy import jax
 import numpy as np
 
 

@@ -10,9 +10,9 @@ import dataclasses
 import math
 from typing import NamedTuple
 
-import jax
 import numpy as np
 
+from jaxmpc._lazy import jax
 from jaxmpc._checks import (
     FINITE_BOX,
     MAX_CPU_DEVICES,

@@ -1,6 +1,6 @@
 """A command line that answers at once: ``--version``, ``--help``, ``list`` and ``new``
-import no numerical library, and a run into an ``--out`` that already holds files is refused
-before JAX is imported. Checked through ``sys.modules`` in a fresh process, not timed."""
+import no numerical library, and a run into an ``--out`` that already holds files, or with a
+config that does not hold, is refused before JAX is imported. Checked through ``sys.modules`` in a fresh process, not timed."""
 
 import json
 import subprocess
@@ -64,11 +64,41 @@ def test_run_name_help_gives_that_settings_summary(tmp_path):
     assert "paper_dof2: The paper's setting A (Fig. 6): knots {0, 10}" in out
 
 
-def test_a_config_error_is_refused_before_scikit_learn_is_imported(tmp_path):
-    # The config's sections are the library's dataclasses, so judging a key loads jax; the
-    # forest's scikit-learn (about 2 s) is imported by a fit alone.
-    result = probe(["run", "paper_dof2", "--set", "excitation.n_sample=3", "--out", "out"],
-                   tmp_path)
-    assert result["code"] == 2 and "unknown key(s) ['n_sample']" in result["err"], result
-    assert "sklearn" not in result["loaded"], result
+NUMERICAL = {"jax", "jaxlib", "sklearn", "flax", "optax", "diffrax"}
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "paper_dof2", "--set", "excitation.n_sample=3"], "unknown key(s) ['n_sample']"),
+    (["run", "beyond_steady", "--set", "surrogate.mlp.widths=[0]"], "widths"),
+    (["run", "paper_dof2", "--set", "excitation.n_samples=-3"], "n_samples"),
+    (["run", "paper_dof2", "--set", "closed_loop.t_final=nan"], "t_final"),
+    (["study", "beyond_steady", "--set", "iterate.check.n_states=0"], "n_states"),
+])
+def test_a_config_error_is_refused_before_jax_is_imported(argv, message, tmp_path):
+    # The config's sections are the library's dataclasses, declared beside the JAX code that
+    # uses them; those modules import JAX, flax, optax and diffrax at first use
+    # (jaxmpc._lazy), so reading and refusing a config loads none of them.
+    result = probe([*argv, "--out", "out"], tmp_path)
+    assert result["code"] == 2 and message in result["err"], result
+    assert not NUMERICAL & set(result["loaded"]), result
     assert not (tmp_path / "out").exists()
+
+
+def test_a_config_is_read_checked_and_changed_without_jax():
+    # The library's edge as the command line's: a config read, changed and checked in a
+    # fresh process imports no numerical library but numpy.
+    code = """
+import json, sys
+from jaxmpc.config import load_config
+config = load_config("beyond_steady").with_values({"iterate.rounds": 2})
+try:
+    config.with_values({"features.horizon": 0})
+    refused = False
+except ValueError:
+    refused = True
+print(json.dumps({"rounds": config.iterate.rounds, "refused": refused,
+                  "loaded": sorted(m for m in sys.modules if m.split(".")[0] in %r)}))
+""" % sorted(NUMERICAL)
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert json.loads(done.stdout) == {"rounds": 2, "refused": True, "loaded": []}

@@ -24,9 +24,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
-
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import positive_int
 from jaxmpc.optimisers.search import (
     SEARCH_NONFINITE,

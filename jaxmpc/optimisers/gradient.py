@@ -10,10 +10,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
-import jax.numpy as jnp
-import optax
-
+from jaxmpc._lazy import jax, jnp, optax
 from jaxmpc._checks import positive_int
 from jaxmpc.optimisers.torczon import torczon_search
 from jaxmpc.optimisers.search import (

@@ -14,14 +14,13 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, Callable, NamedTuple
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jax, jnp
 from jaxmpc._checks import (NON_NEGATIVE, POSITIVE, SEED, at_least, check_settings, interval,
                             non_negative_number, one_of, positive_int, setting)
 
-Objective = Callable[[jax.Array, Any], jax.Array]
+Objective = Callable[["jax.Array", Any], "jax.Array"]  # (strings: no JAX at import)
 
 # Status codes (failure is data inside jit).
 SEARCH_OK = 0

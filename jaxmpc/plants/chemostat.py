@@ -17,9 +17,9 @@ import dataclasses
 import functools
 import math
 
-import jax.numpy as jnp
 import numpy as np
 
+from jaxmpc._lazy import jnp
 from jaxmpc._checks import (
     POSITIVE,
     check_settings,

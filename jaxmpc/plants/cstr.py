@@ -8,8 +8,7 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
+from jaxmpc._lazy import jnp
 from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 CSTR_U_LO = 0.049

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import math
 
-import jax.numpy as jnp
-
+from jaxmpc._lazy import jnp
 from jaxmpc.plant import Plant, PlantSpec, vector_field_plant
 
 VDV_K1 = 5.0 / 6.0

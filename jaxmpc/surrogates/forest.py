@@ -15,11 +15,9 @@ from __future__ import annotations
 import dataclasses
 from typing import TYPE_CHECKING
 
-import jax
-import jax.numpy as jnp
 import numpy as np
-from flax import struct
 
+from jaxmpc._lazy import jax, jnp, pytree_dataclass, static_field
 from jaxmpc._checks import (NON_NEGATIVE, SEED, at_least, check_settings, check_spread_weight,
                             finite_array, positive_int, setting)
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
@@ -58,7 +56,7 @@ class ClusteredForest:
         return out
 
 
-@struct.dataclass
+@pytree_dataclass
 class ForestParams:
     """Array form of a (clustered) forest: ``K`` clusters of ``E`` trees, ``M`` nodes in all.
 
@@ -75,7 +73,7 @@ class ForestParams:
     roots: jax.Array  # (K, E) int32
     value: jax.Array  # (K, M) float: leaf values (0 on internal nodes)
     spread_weight: jax.Array  # () float: predict mean + spread_weight * std over trees
-    depth: int = struct.field(pytree_node=False)  # static: levels to walk
+    depth: int = static_field()  # static: levels to walk
 
     @property
     def n_features(self) -> int:

@@ -22,14 +22,10 @@ import functools
 import time
 from typing import NamedTuple
 
-import flax.linen as nn
-import jax
-import jax.numpy as jnp
 import numpy as np
-import optax
-from flax import struct
 from tqdm.auto import tqdm
 
+from jaxmpc._lazy import jax, jit, jnp, optax, pytree_dataclass, static_field
 from jaxmpc._checks import (
     NON_NEGATIVE,
     POSITIVE,
@@ -46,19 +42,34 @@ from jaxmpc._checks import (
 from jaxmpc.surrogates.base import Fitted, SurrogateKind, check_arrays, register_surrogate
 from jaxmpc.learning_set import validation_blocks
 
-ACTIVATIONS = {"swish": nn.swish, "tanh": jnp.tanh, "softplus": nn.softplus, "gelu": nn.gelu}
+#: The hidden layers' activations by name (``jax.nn``'s, which ``flax.linen`` re-exports).
+ACTIVATIONS = {"swish": lambda x: jax.nn.swish(x), "tanh": lambda x: jnp.tanh(x),
+               "softplus": lambda x: jax.nn.softplus(x), "gelu": lambda x: jax.nn.gelu(x)}
 
 
-class _Network(nn.Module):
-    widths: tuple[int, ...]
-    activation: str
+@functools.cache
+def _network_class():
+    """The flax module of one member, declared at its first use (flax is not imported with
+    this module, so that a config names a surrogate without it)."""
+    import flax.linen as nn
 
-    @nn.compact
-    def __call__(self, x):
-        act = ACTIVATIONS[self.activation]
-        for width in self.widths:
-            x = act(nn.Dense(width)(x))
-        return nn.Dense(1)(x)[..., 0]
+    class _Network(nn.Module):
+        widths: tuple[int, ...]
+        activation: str
+
+        @nn.compact
+        def __call__(self, x):
+            act = ACTIVATIONS[self.activation]
+            for width in self.widths:
+                x = act(nn.Dense(width)(x))
+            return nn.Dense(1)(x)[..., 0]
+
+    return _Network
+
+
+def _Network(widths: tuple[int, ...], activation: str):
+    """One member's network: ``features: (..., n_features) -> (...)``."""
+    return _network_class()(widths, activation)
 
 
 @functools.cache
@@ -71,7 +82,7 @@ def _initial_weights(widths: tuple[int, ...], activation: str):
     return jax.jit(jax.vmap(lambda key, x: network.init(key, x)["params"], in_axes=(0, None)))
 
 
-@struct.dataclass
+@pytree_dataclass
 class MLPParams:
     """Weights (stacked over ``n_members``) and standardisation of a fitted MLP ensemble
     (a pytree; ``widths`` and ``activation`` are static)."""
@@ -82,8 +93,8 @@ class MLPParams:
     y_mean: jax.Array  # ()
     y_std: jax.Array  # ()
     spread_weight: jax.Array  # ()
-    widths: tuple[int, ...] = struct.field(pytree_node=False)
-    activation: str = struct.field(pytree_node=False)
+    widths: tuple[int, ...] = static_field()
+    activation: str = static_field()
     # Support penalty (absent: ``support_centres is None``, the prediction is unchanged).
     support_centres: jax.Array | None = None  # (K, n_features), standardised units
     support_radius: jax.Array | None = None  # ()
@@ -305,7 +316,7 @@ def _optimiser(hyper):
                                                     end_value), weight_decay=weight_decay)
 
 
-@functools.partial(jax.jit, static_argnames=("widths", "activation", "batch_size"))
+@jit(static_argnames=("widths", "activation", "batch_size"))
 def _member_epoch(w, opt_state, best_w, best_val, order, rows, n_train, rows_data, n_val,
                   hyper, *, widths, activation, batch_size):
     """One member's epoch: ``n_train // batch_size`` minibatch steps through the training
