@@ -218,20 +218,22 @@ def _precheck(args, out_default: str) -> Path:
 
 
 def _load(args):
-    """The config of ``args``, with ``--set`` applied, and the CPU devices set up (before the
-    process's first JAX computation). A config is read and checked without JAX: a bad key or
-    value is refused before JAX is imported."""
+    """The config of ``args``, with ``--set`` applied: read and checked without JAX, so that
+    a bad key or value is refused before JAX is imported."""
     from jaxmpc.config import load_config
 
     config = load_config(args.config)
     changes = parse_changes(args.set)
-    if changes:
-        config = config.with_values(changes)
+    return config.with_values(changes) if changes else config
+
+
+def _use_cores(args, config) -> None:
+    """Set up the CPU devices of ``--cpu-devices`` or the config, before the process's first
+    JAX computation (this imports JAX)."""
     from jaxmpc.closed_loop import use_cpu_cores
 
     n = args.cpu_devices if args.cpu_devices is not None else config.closed_loop.cpu_devices
     use_cpu_cores(n or None)
-    return config
 
 
 def _summary(path: Path | None, flag: str, required: tuple[str, ...]) -> dict | None:
@@ -245,6 +247,7 @@ def _summary(path: Path | None, flag: str, required: tuple[str, ...]) -> dict | 
 def _run(args) -> int:
     out = _precheck(args, "{name}")
     config = _load(args)
+    _use_cores(args, config)
     from jaxmpc.experiment import run_experiment, run_sweep
     from jaxmpc.pipeline import prepare
 
@@ -263,6 +266,10 @@ def _study(args, yardstick_run=None) -> int:
     yardstick_from = _summary(args.yardstick_from, "--yardstick-from",
                               ("perfect_model", "initial_states", "windows"))
     config = _load(args)
+    from jaxmpc.study_family import chosen_runs
+
+    chosen_runs(config, args.variants, args.data_seeds)  # refused before JAX is imported
+    _use_cores(args, config)
     from jaxmpc.study import study
 
     study(config, out, variants=args.variants, data_seeds=args.data_seeds,

@@ -37,7 +37,7 @@ from jaxmpc.atomic import write_bytes_atomic, write_text_atomic
 from jaxmpc.study_cluster import RunProgress, check_scheduler, check_workers, study_client
 from jaxmpc.report import family_table, study_table
 from jaxmpc.results import RunMetrics, StudySummary
-from jaxmpc.study_family import family_config, family_summary
+from jaxmpc.study_family import chosen_runs, family_config, family_summary
 from jaxmpc.migrations import STUDY_FORMAT
 from jaxmpc.study_report import (
     plot_study,
@@ -291,15 +291,8 @@ def study(config: ExperimentConfig, out_dir: str | Path, *, variants=None, data_
     Everything is checked before the first run (``ValueError`` naming the option)."""
     check_workers(workers)
     check_scheduler(scheduler)
-    if data_seeds:
-        try:
-            config = config.with_value("study.data_seeds", list(data_seeds))
-        except ValueError as err:
-            raise ValueError(f"data_seeds: {err}") from err
-    config, family = family_config(config)  # a family: its members are variants
-    unknown = sorted(set(variants or ()) - set(config.study.variants))
-    if unknown:  # before any run is prepared (each prepare checks its plant: seconds)
-        raise ValueError(f"variants: no such variant(s) in [study]: {unknown}")
+    # Before any run is prepared (each prepare checks its plant: seconds).
+    config, family = chosen_runs(config, variants, data_seeds)
     out = check_output_folder(out_dir, config.input_files(), resume=True)
     if artifact is not None:
         for written in (Path(artifact), Path(artifact).with_suffix(".png")):

@@ -15,9 +15,34 @@ import numpy as np
 
 from jaxmpc.config import ExperimentConfig, config_from_dict
 
-__all__ = ["family_config", "family_summary", "MEMBER_SEPARATOR"]
+__all__ = ["chosen_runs", "family_config", "family_summary", "MEMBER_SEPARATOR"]
 
 MEMBER_SEPARATOR = " | "
+
+
+def chosen_runs(config: ExperimentConfig, variants=None, data_seeds=None,
+                ) -> tuple[ExperimentConfig, dict | None]:
+    """The study a command asks for: ``config`` with ``data_seeds`` (if given) as its
+    ``[study] data_seeds`` and its family's members crossed with its variants
+    ([`family_config`][jaxmpc.study_family.family_config]), and the family's record.
+
+    Judged from the config alone, without JAX: the command line refuses a bad choice before
+    JAX is imported.
+
+    Raises:
+        ValueError: a data seed that does not hold (``data_seeds``), or a name of
+            ``variants`` that is not a variant of the study (``variants``).
+    """
+    if data_seeds:
+        try:
+            config = config.with_value("study.data_seeds", list(data_seeds))
+        except ValueError as err:
+            raise ValueError(f"data_seeds: {err}") from err
+    config, family = family_config(config)  # a family: its members are variants
+    unknown = sorted(set(variants or ()) - set(config.study.variants))
+    if unknown:
+        raise ValueError(f"variants: no such variant(s) in [study]: {unknown}")
+    return config, family
 
 
 def family_config(config: ExperimentConfig) -> tuple[ExperimentConfig, dict | None]:

@@ -73,6 +73,8 @@ NUMERICAL = {"jax", "jaxlib", "sklearn", "flax", "optax", "diffrax"}
     (["run", "paper_dof2", "--set", "excitation.n_samples=-3"], "n_samples"),
     (["run", "paper_dof2", "--set", "closed_loop.t_final=nan"], "t_final"),
     (["study", "beyond_steady", "--set", "iterate.check.n_states=0"], "n_states"),
+    (["study", "beyond_steady", "--variants", "nope"], "no such variant(s) in [study]: ['nope']"),
+    (["study", "beyond_steady", "--data-seeds", "-1"], "--data-seeds"),
 ])
 def test_a_config_error_is_refused_before_jax_is_imported(argv, message, tmp_path):
     # The config's sections are the library's dataclasses, declared beside the JAX code that
