@@ -400,6 +400,7 @@ SECTIONS = {
     "speed-walk": speed_walk,
     "speed-cli-startup": speed_cli_startup,
     "speed-cli-config-error": lambda: speed_cli_startup("benchmarks/cli_config_error.json"),
+    "speed-cli-config-lazy": lambda: speed_cli_startup("benchmarks/cli_config_lazy.json"),
     "speed-rk4-check": speed_rk4_check,
     "speed-suite-compilation": speed_suite_compilation,
     "speed-mlp-cold-fit": speed_mlp_cold_fit,
@@ -408,6 +409,7 @@ SECTIONS = {
     "speed-deepc": speed_deepc,
     "reproduce-benchmarks": lambda: reproduce(*(f"benchmarks/{name}.json" for name in (
         "baseline", "profile", "defaults", "seed", "epoch", "compile_cache", "waves",
-        "study_workers", "scale", "latency", "cli_startup", "cli_config_error", "rk4_check",
+        "study_workers", "scale", "latency", "cli_startup", "cli_config_error",
+        "cli_config_lazy", "rk4_check",
         "mlp_cold_fit", "suite_compilation", "deepc_decision", "results"))),
 }
