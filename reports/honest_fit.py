@@ -48,6 +48,13 @@ CHEMOSTAT_MIMO_ONE_SEED = "docs/results/chemostat_mimo.json"
 CHEMOSTAT_MIMO_ROUNDS = "docs/results/chemostat_mimo_seeds_rounds.json"
 CHEMOSTAT_MIMO_CONFIRM = "docs/results/chemostat_mimo_seeds_confirm.json"
 CHEMOSTAT_MIMO_ROUNDS_CONFIRM = "docs/results/chemostat_mimo_seeds_rounds_confirm.json"
+#: The same rounds with the fit on every row judged by check runs of its own
+#: (``judge_deployed = true``): choosing seeds 1-6, then held-out seeds 7-9 with the shipped
+#: setting beside it there.
+CHEMOSTAT_MIMO_JUDGED = "docs/results/chemostat_mimo_seeds_judged.json"
+CHEMOSTAT_MIMO_JUDGED_4_6 = "docs/results/chemostat_mimo_seeds_judged_4_6.json"
+CHEMOSTAT_MIMO_SHIPPED_7_9 = "docs/results/chemostat_mimo_seeds_7_9.json"
+CHEMOSTAT_MIMO_JUDGED_CONFIRM = "docs/results/chemostat_mimo_seeds_judged_confirm.json"
 
 
 def chemostat_seeds(path: str = CHEMOSTAT_MIMO_SEEDS,
@@ -77,15 +84,30 @@ def chemostat_seeds(path: str = CHEMOSTAT_MIMO_SEEDS,
             + note(path, one_seed))
 
 
-def lever_beside_shipped(cases: list[tuple[str, str, str]]) -> str:
+#: The rules a lever is judged by on a set of seeds, each named before its runs: ``(shipped
+#: summary, lever summary) -> holds``.
+LEVER_RULES = {
+    # the lever's mean over seeds and its worst seed no lower than the shipped setting's
+    "no lower": lambda shipped, lever: (lever["mean_ratio"] >= shipped["mean_ratio"] and
+                                        lever["worst_seed_ratio"] >= shipped["worst_seed_ratio"]),
+    # every seed of the lever at 0.98 of the best constant input or more
+    "every seed 0.98": lambda shipped, lever: lever["worst_seed_ratio"] >= 0.98,
+}
+LEVER_RULES["no lower, every seed 0.98"] = lambda shipped, lever: (
+    LEVER_RULES["no lower"](shipped, lever) and LEVER_RULES["every seed 0.98"](shipped, lever))
+
+
+def lever_beside_shipped(cases: list[tuple[str, str, str, str]],
+                         lever: tuple[str, str] = ("3 rounds on check runs", "the rounds")) -> str:
     """Per data seed, a chemostat case as shipped beside a lever (each a summary over seeds of
     ``examples/chemostat.py --data-seeds``), for each ``(kind of seeds, shipped path, lever
-    path)``: the fraction of the best constant input on the mean over states and on the
-    worst scenario, and each set's verdict by the rule named before its runs (choosing: the
-    lever's mean and worst seed no lower than the shipped ones; held out: that, and every
-    seed of the lever at 0.98 or more)."""
+    path, rule)``: the fraction of the best constant input on the mean over states and on the
+    worst scenario, and each set's verdict by its rule (a name of
+    [`LEVER_RULES`][reports.honest_fit.LEVER_RULES], named before its runs). ``lever``: the
+    lever's column title and its name in the verdicts."""
+    column, name = lever
     rows, verdicts, paths = [], [], []
-    for kind, shipped_path, lever_path in cases:
+    for kind, shipped_path, lever_path, rule in cases:
         shipped, lever = load(shipped_path), load(lever_path)
         paths += [shipped_path, lever_path]
         if shipped["initial_states"] != lever["initial_states"] or (
@@ -97,20 +119,17 @@ def lever_beside_shipped(cases: list[tuple[str, str, str]]) -> str:
                          f"{old['ratio_to_best_constant']:.3f} / {old['worst_scenario_ratio']:.3f}",
                          f"{new['ratio_to_best_constant']:.3f} / {new['worst_scenario_ratio']:.3f}",
                          f"{old['test_mae']:.3g} / {new['test_mae']:.3g}"])
-        holds = (lever["mean_ratio"] >= shipped["mean_ratio"]
-                 and lever["worst_seed_ratio"] >= shipped["worst_seed_ratio"])
-        if kind == "held out":
-            holds = holds and lever["worst_seed_ratio"] >= 0.98
+        holds = LEVER_RULES[rule](shipped, lever)
         verdicts.append(
             f"- {kind} seeds: shipped {shipped['mean_ratio']:.3f} on the mean over seeds (worst "
             f"seed {shipped['worst_seed_ratio']:.3f}, worst scenario "
-            f"{shipped['worst_scenario_ratio']:.3f}); with the rounds {lever['mean_ratio']:.3f} "
+            f"{shipped['worst_scenario_ratio']:.3f}); with {name} {lever['mean_ratio']:.3f} "
             f"(worst seed {lever['worst_seed_ratio']:.3f}, worst scenario "
             f"{lever['worst_scenario_ratio']:.3f}): the rule "
             + ("**holds**." if holds else "**does not hold**."))
     table = markdown_table(["data seed", "seeds", "shipped: of the best constant input, mean / "
-                            "worst scenario", "3 rounds on check runs: mean / worst scenario",
-                            "test MAE, shipped / rounds"], rows)
+                            "worst scenario", f"{column}: mean / worst scenario",
+                            "test MAE, shipped / lever"], rows)
     return "\n".join(table) + "\n\n" + "\n".join(verdicts) + note(*paths)
 
 
@@ -175,6 +194,13 @@ SECTIONS = {
     "honest-fit-mlp-dof2-rejudge": lambda: both_tables(MLP_DOF2_REJUDGE),
     "honest-fit-chemostat-mimo-seeds": chemostat_seeds,
     "honest-fit-chemostat-mimo-rounds": lambda: lever_beside_shipped(
-        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS),
-         ("held out", CHEMOSTAT_MIMO_CONFIRM, CHEMOSTAT_MIMO_ROUNDS_CONFIRM)]),
+        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_ROUNDS, "no lower"),
+         ("held out", CHEMOSTAT_MIMO_CONFIRM, CHEMOSTAT_MIMO_ROUNDS_CONFIRM,
+          "no lower, every seed 0.98")]),
+    "honest-fit-chemostat-mimo-judged": lambda: lever_beside_shipped(
+        [("choosing", CHEMOSTAT_MIMO_SEEDS, CHEMOSTAT_MIMO_JUDGED, "every seed 0.98"),
+         ("choosing", CHEMOSTAT_MIMO_CONFIRM, CHEMOSTAT_MIMO_JUDGED_4_6, "every seed 0.98"),
+         ("held out", CHEMOSTAT_MIMO_SHIPPED_7_9, CHEMOSTAT_MIMO_JUDGED_CONFIRM,
+          "no lower, every seed 0.98")],
+        lever=("3 rounds, the deployed fit judged", "the deployed fit judged")),
 }

@@ -154,16 +154,25 @@ def test_a_lever_beside_the_shipped_case_is_judged_by_each_seed_sets_rule(monkey
              "short": seeds([0.97, 1.05], [0.96, 1.0], "short")}
     for module in (reports.artifacts, reports.honest_fit):
         monkeypatch.setattr(module, "load", files.__getitem__)
-    text = reports.honest_fit.lever_beside_shipped([("choosing", "old", "short"),
-                                                     ("held out", "old", "up")])
+    text = reports.honest_fit.lever_beside_shipped(
+        [("choosing", "old", "short", "no lower"),
+         ("held out", "old", "up", "no lower, every seed 0.98")])
     assert "| 4 | choosing | 0.950 / 0.940 | 0.970 / 0.960 | 0.1 / 0.1 |" in text
     assert "- choosing seeds: shipped 0.975" in text and text.count("**holds**.") == 2
     # Held out, a lever seed under 0.98 fails the rule though the mean and worst seed rose.
-    text = reports.honest_fit.lever_beside_shipped([("held out", "old", "short")])
+    text = reports.honest_fit.lever_beside_shipped(
+        [("held out", "old", "short", "no lower, every seed 0.98")])
     assert "**does not hold**." in text and "`cmd old; cmd short`" in text
+    # The rule of every seed at 0.98 alone: "up" holds it, "short" does not; the lever's
+    # names are the caller's.
+    text = reports.honest_fit.lever_beside_shipped(
+        [("choosing", "old", "up", "every seed 0.98"),
+         ("choosing", "old", "short", "every seed 0.98")], lever=("judged", "the judged fit"))
+    assert "| judged: mean / worst scenario |" in text and "with the judged fit 1.000" in text
+    assert text.count("**holds**.") == 1 and text.count("**does not hold**.") == 1
     files["moved"] = dict(files["up"], initial_states=[[0.0, 0.0]])
     with pytest.raises(ValueError, match="ran other seeds or states"):
-        reports.honest_fit.lever_beside_shipped([("held out", "old", "moved")])
+        reports.honest_fit.lever_beside_shipped([("held out", "old", "moved", "no lower")])
 
 
 def test_the_peers_lead_is_judged_per_budget_on_the_mean_and_the_worst_seed():
