@@ -91,21 +91,30 @@ def pytree_dataclass(cls):
     without flax at import): the fields made with [`static_field`][jaxmpc._lazy.static_field]
     are static, the others leaves; ``replace(**changes)`` gives a copy.
 
-    It is registered with JAX when its first instance is made: a tree can reach JAX only
-    once one exists, and ``import`` of the module that declares it needs no JAX."""
+    It is registered with JAX when its first instance is made, or unpickled (a process that
+    receives one need not have made one): a tree reaches JAX only once one exists, and
+    ``import`` of the module that declares it needs no JAX."""
     cls = dataclasses.dataclass(frozen=True)(cls)
     fields = dataclasses.fields(cls)
     data = [f.name for f in fields if not f.metadata.get("static")]
     meta = [f.name for f in fields if f.metadata.get("static")]
     dataclass_init = cls.__init__
 
-    def __init__(self, *args, **kwargs):
+    def register() -> None:
         if not cls.__dict__.get("_registered_with_jax"):
             jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=meta)
             cls._registered_with_jax = True
+
+    def __init__(self, *args, **kwargs):
+        register()
         dataclass_init(self, *args, **kwargs)
+
+    def __setstate__(self, state: dict) -> None:  # pickle and copy bypass __init__
+        register()
+        self.__dict__.update(state)
 
     functools.update_wrapper(__init__, dataclass_init)
     cls.__init__ = __init__
+    cls.__setstate__ = __setstate__
     cls.replace = lambda self, **changes: dataclasses.replace(self, **changes)
     return cls
