@@ -29,9 +29,6 @@ class LazyModule(types.ModuleType):
     import, and it can stand for a submodule (``jax.numpy``) without importing its parent.
     """
 
-    def __init__(self, name: str):
-        super().__init__(name)
-
     def __getattr__(self, attr: str):
         module = importlib.import_module(self.__name__)
         # The module's names, copied once: later reads find them without this method. A name
@@ -45,7 +42,6 @@ class LazyModule(types.ModuleType):
 
 jax = LazyModule("jax")
 jnp = LazyModule("jax.numpy")
-lax = LazyModule("jax.lax")
 optax = LazyModule("optax")
 diffrax = LazyModule("diffrax")
 
