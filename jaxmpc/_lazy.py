@@ -95,11 +95,13 @@ def pytree_dataclass(cls):
     data = [f.name for f in fields if not f.metadata.get("static")]
     meta = [f.name for f in fields if f.metadata.get("static")]
     dataclass_init = cls.__init__
+    registered = False
 
     def register() -> None:
-        if not cls.__dict__.get("_registered_with_jax"):
+        nonlocal registered
+        if not registered:
             jax.tree_util.register_dataclass(cls, data_fields=data, meta_fields=meta)
-            cls._registered_with_jax = True
+            registered = True
 
     def __init__(self, *args, **kwargs):
         register()

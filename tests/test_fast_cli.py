@@ -1,6 +1,7 @@
 """A command line that answers at once: ``--version``, ``--help``, ``list`` and ``new``
 import no numerical library, and a run into an ``--out`` that already holds files, or with a
-config that does not hold, is refused before JAX is imported. Checked through ``sys.modules`` in a fresh process, not timed."""
+config that does not hold, is refused before JAX is imported. Checked through
+``sys.modules`` in a fresh process, not timed."""
 
 import json
 import subprocess
@@ -22,6 +23,10 @@ loaded = [m for m in ("jax", "jaxlib", "sklearn", "flax", "optax", "diffrax", "n
 print(json.dumps({"code": code, "loaded": loaded, "out": out.getvalue(),
                   "err": err.getvalue()}))
 """
+
+
+#: What a refusal must not have imported.
+NUMERICAL = {"jax", "jaxlib", "sklearn", "flax", "optax", "diffrax"}
 
 
 def probe(argv, cwd) -> dict:
@@ -47,7 +52,7 @@ def test_a_full_out_folder_is_refused_before_jax_is_imported(tmp_path):
     (tmp_path / "out" / "old.txt").write_text("keep")
     result = probe(["run", "paper_dof2", "--out", "out"], tmp_path)
     assert result["code"] == 2 and "already holds files; pass --force" in result["err"]
-    assert not {"jax", "sklearn", "flax"} & set(result["loaded"]), result
+    assert not NUMERICAL & set(result["loaded"]), result
     assert (tmp_path / "out" / "old.txt").read_text() == "keep"
 
 
@@ -62,9 +67,6 @@ def test_help_prints_no_markup_and_ends_with_examples(argv, tmp_path):
 def test_run_name_help_gives_that_settings_summary(tmp_path):
     out = probe(["run", "paper_dof2", "--help"], tmp_path)["out"]
     assert "paper_dof2: The paper's setting A (Fig. 6): knots {0, 10}" in out
-
-
-NUMERICAL = {"jax", "jaxlib", "sklearn", "flax", "optax", "diffrax"}
 
 
 @pytest.mark.parametrize("argv, message", [
