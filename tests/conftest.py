@@ -1,4 +1,7 @@
+import json
 import os
+import subprocess
+import sys
 import tempfile
 
 # The default suite compiles its programs without most of XLA's optimization passes
@@ -6,7 +9,7 @@ import tempfile
 # is compiling small programs that run once (the README's test command, alternated in one
 # clone: 447 s -> 396 s on the medians, benchmarks/suite_compilation.json). The
 # tests that assert a user's numbers to the last bit, and the slow suite's headline checks,
-# compile as a user's run does (the `users_compilation` marker and the fixture below). Set
+# compile as a user's run does (the `users_compilation` marker and the hooks below). Set
 # before jax is imported, so that the processes the tests start compile the same way.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
@@ -30,6 +33,49 @@ jax.config.update("jax_numpy_rank_promotion", "allow")
 TESTS_OPTIMIZE = os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] not in ("1", "true", "True")
 _optimizing = TESTS_OPTIMIZE  # how the programs in this process's caches were compiled
 
+# The default suite also compiles for the CPU with XLA's older elemental emitters instead of
+# its fusion emitters: about a quarter less compile time over the suite (benchmarks/
+# suite_compilation.json). Unlike the optimization passes it is a process-wide XLA flag, read
+# once when the backend starts, so the tests of a user's numbers cannot switch it back: they
+# run together in one child pytest of a user's flags (`_users_outcomes`), and report its
+# outcome here. JAXMPC_TESTS_CPU_EMITTERS = "fusion" keeps XLA's default for the whole run.
+LEGACY_EMITTERS_FLAG = "--xla_cpu_use_fusion_emitters=false"
+USERS_XLA_FLAGS = "JAXMPC_TESTS_USERS_XLA_FLAGS"  # XLA_FLAGS as the run was started with
+_users_outcomes: dict | None = None  # nodeid -> (outcome, text), from the child run
+
+
+def legacy_emitters() -> bool:
+    """Whether this process compiles for the CPU with the older emitters (the default suite)."""
+    return os.environ.get("JAXMPC_TESTS_CPU_EMITTERS") == "legacy"
+
+
+def _flag_is_known(flags: str) -> bool:
+    # XLA aborts a process on a flag it does not know: try it once in a child process.
+    done = subprocess.run([sys.executable, "-c", "import jax; jax.devices('cpu')"],
+                          env={**os.environ, "XLA_FLAGS": flags}, capture_output=True,
+                          timeout=300)
+    return done.returncode == 0
+
+
+def pytest_configure(config):
+    # Decided once, in the process that starts the run (pytest-xdist's workers inherit the
+    # environment), and before any test module starts the backend: by default only the
+    # default suite's selection (-m 'not slow', the README's test command) uses the older
+    # emitters, where the installed XLA knows the flag.
+    if hasattr(config, "workerinput"):
+        return
+    before = os.environ.setdefault(USERS_XLA_FLAGS, os.environ.get("XLA_FLAGS", ""))
+    legacy_flags = f"{before} {LEGACY_EMITTERS_FLAG}".strip()
+    choice = os.environ.get("JAXMPC_TESTS_CPU_EMITTERS")
+    if choice is None:
+        choice = ("legacy" if config.getoption("markexpr") == "not slow" and not TESTS_OPTIMIZE
+                  and _flag_is_known(legacy_flags) else "fusion")
+    if choice not in ("legacy", "fusion"):
+        raise pytest.UsageError(f"JAXMPC_TESTS_CPU_EMITTERS must be 'legacy' or 'fusion'; "
+                                f"got {choice!r}")
+    os.environ["JAXMPC_TESTS_CPU_EMITTERS"] = choice
+    os.environ["XLA_FLAGS"] = legacy_flags if choice == "legacy" else before
+
 
 def compiles_as_users(item) -> bool:
     """A test whose numbers must be a user's to the last bit: marked so, or in the slow suite
@@ -40,7 +86,8 @@ def compiles_as_users(item) -> bool:
 def pytest_collection_modifyitems(config, items):
     # The marked tests of the default suite run one after another on one pytest-xdist worker
     # (--dist loadgroup), so that the flag changes, and the caches are cleared, twice a run
-    # rather than around each of them.
+    # rather than around each of them; under the older emitters, so that one child run serves
+    # them all.
     for item in items:
         if any(item.iter_markers("users_compilation")) and not TESTS_OPTIMIZE:
             item.add_marker(pytest.mark.xdist_group("users_compilation"))
@@ -51,14 +98,73 @@ def pytest_runtest_setup(item):
     # Before any of the test's fixtures, module ones included, compile. The flag is read when
     # a program is compiled, and the in-memory caches do not key on it, so a change of flag
     # clears them (rarely: the marked tests are few, and the persistent cache does key on
-    # it). The processes a test starts inherit the test's choice.
+    # it). The processes a test starts inherit the test's choice. A test the child run
+    # serves (older emitters here) compiles nothing here.
     global _optimizing
+    if legacy_emitters() and compiles_as_users(item):
+        return
     optimize = TESTS_OPTIMIZE or compiles_as_users(item)
     if optimize != _optimizing:
         jax.clear_caches()
         jax.config.update("jax_disable_most_optimizations", not optimize)
         _optimizing = optimize
     os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] = "0" if optimize else "1"
+
+
+def _run_users_tests(session) -> dict:
+    """Run every selected test of a user's numbers in one child pytest with the flags the
+    run was started with (XLA's fusion emitters, the optimization passes on); returns
+    ``{nodeid: (outcome, text)}`` from the child's reports."""
+    nodeids = [item.nodeid for item in session.items if compiles_as_users(item)]
+    with tempfile.TemporaryDirectory() as work:
+        outcomes = os.path.join(work, "outcomes.json")
+        env = {**os.environ, "XLA_FLAGS": os.environ.get(USERS_XLA_FLAGS, ""),
+               "JAXMPC_TESTS_CPU_EMITTERS": "fusion", "JAX_DISABLE_MOST_OPTIMIZATIONS": "0",
+               "JAXMPC_TESTS_OUTCOMES": outcomes}
+        done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                               "-n", "0", "-m", "users_compilation", *nodeids],
+                              cwd=session.config.rootpath, env=env, capture_output=True, text=True)
+        found = {}
+        if os.path.exists(outcomes):
+            with open(outcomes) as f:
+                found = {nodeid: tuple(row) for nodeid, row in json.load(f).items()}
+    tail = (done.stdout + done.stderr)[-4000:]
+    return {nodeid: found.get(nodeid, ("failed", f"the child run did not report it:\n{tail}"))
+            for nodeid in nodeids}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_pyfunc_call(pyfuncitem):
+    global _users_outcomes
+    if not (legacy_emitters() and compiles_as_users(pyfuncitem)):
+        return None
+    if _users_outcomes is None:
+        _users_outcomes = _run_users_tests(pyfuncitem.session)
+    outcome, text = _users_outcomes[pyfuncitem.nodeid]
+    if outcome == "skipped":
+        pytest.skip(text)
+    if outcome != "passed":
+        pytest.fail(f"in the child run of a user's flags:\n{text}", pytrace=False)
+    return True
+
+
+# In the child run of a user's flags: each test's outcome, for the run that started it.
+_child_reports: dict = {}
+
+
+def pytest_runtest_logreport(report):
+    if "JAXMPC_TESTS_OUTCOMES" not in os.environ:
+        return
+    if report.failed or report.when == "call" or (report.when == "setup" and report.skipped):
+        if _child_reports.get(report.nodeid, ("passed",))[0] == "passed":
+            _child_reports[report.nodeid] = (report.outcome, report.longreprtext)
+
+
+def pytest_sessionfinish(session):
+    path = os.environ.get("JAXMPC_TESTS_OUTCOMES")
+    if path and not hasattr(session.config, "workerinput"):
+        with open(path, "w") as f:
+            json.dump(_child_reports, f)
 
 
 @pytest.fixture
