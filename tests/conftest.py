@@ -7,8 +7,8 @@ import tempfile
 # The default suite compiles its programs without most of XLA's optimization passes
 # (jax_disable_most_optimizations): its assertions hold to a tolerance, and most of its time
 # is compiling small programs that run once (the README's test command, alternated in one
-# clone: 447 s -> 396 s on the medians, benchmarks/suite_compilation.json). The
-# tests that assert a user's numbers to the last bit, and the slow suite's headline checks,
+# clone against every test optimized: benchmarks/suite_compilation.json). The tests that
+# assert a user's numbers to the last bit, and the slow suite's headline checks,
 # compile as a user's run does (the `users_compilation` marker and the hooks below). Set
 # before jax is imported, so that the processes the tests start compile the same way.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
@@ -34,8 +34,8 @@ TESTS_OPTIMIZE = os.environ["JAX_DISABLE_MOST_OPTIMIZATIONS"] not in ("1", "true
 _optimizing = TESTS_OPTIMIZE  # how the programs in this process's caches were compiled
 
 # The default suite also compiles for the CPU with XLA's older elemental emitters instead of
-# its fusion emitters: about a quarter less compile time over the suite (benchmarks/
-# suite_compilation.json). Unlike the optimization passes it is a process-wide XLA flag, read
+# its fusion emitters, which compile faster (the same benchmark, against the fusion
+# emitters). Unlike the optimization passes it is a process-wide XLA flag, read
 # once when the backend starts, so the tests of a user's numbers cannot switch it back: they
 # run together in one child pytest of a user's flags (`_users_outcomes`), and report its
 # outcome here. JAXMPC_TESTS_CPU_EMITTERS = "fusion" keeps XLA's default for the whole run.
