@@ -42,7 +42,7 @@ SIDES = {
 }
 #: The side the others are compared with.
 DEFAULT = "default"
-SUMMARY = re.compile(r"(\d+) passed.* in ([\d.]+)s")
+SUMMARY = re.compile(r"(\d+) passed(?:, (\d+) skipped)?.* in ([\d.]+)s")
 
 
 def one_run(checkout: Path, side: str) -> dict:
@@ -60,7 +60,10 @@ def one_run(checkout: Path, side: str) -> dict:
     found = SUMMARY.search(last)
     if done.returncode or not found or "failed" in last or "error" in last:
         raise RuntimeError(f"{side}: {done.stdout[-3000:]}{done.stderr[-2000:]}")
-    return {"wall_s": wall, "pytest_s": float(found.group(2)), "passed": int(found.group(1))}
+    # A test may skip on one side only (the check of the older emitters' child run, where
+    # the side keeps the fusion emitters): the sides are compared on the tests they ran.
+    return {"wall_s": wall, "pytest_s": float(found.group(3)), "passed": int(found.group(1)),
+            "skipped": int(found.group(2) or 0)}
 
 
 def main(argv=None) -> dict:
@@ -87,7 +90,7 @@ def main(argv=None) -> dict:
             for side in args.sides:
                 runs[side].append(one_run(checkout, side))
                 print(side, runs[side][-1], flush=True)
-    counts = {run["passed"] for rows in runs.values() for run in rows}
+    counts = {run["passed"] + run["skipped"] for rows in runs.values() for run in rows}
     if len(counts) != 1:
         raise RuntimeError(f"the sides ran different tests: {counts}")
     bench = {**machine_header(), "commit": commit,
@@ -95,7 +98,7 @@ def main(argv=None) -> dict:
                         f"--sides {' '.join(repr(s) if ' ' in s else s for s in args.sides)}",
              "environments": {side: SIDES[side] for side in args.sides},
              "load_average": {"start": load_start, "end": os.getloadavg()},
-             "passed": counts.pop(), "runs": runs,
+             "tests": counts.pop(), "runs": runs,
              "median_wall_s": {s: statistics.median(r["wall_s"] for r in rows)
                                for s, rows in runs.items()},
              "range_wall_s": {s: [min(r["wall_s"] for r in rows), max(r["wall_s"] for r in rows)]
