@@ -328,20 +328,25 @@ def speed_rk4_check() -> str:
 
 
 def speed_suite_compilation() -> str:
-    """The README's test command with every test optimized, against the default suite's
-    compilation (most of XLA's optimization passes off)."""
+    """The README's test command as it compiles by default, against the same tests compiled
+    another way (benchmarks/suite_compilation.py names the sides)."""
     bench = load("benchmarks/suite_compilation.json")
-    rows = ["| tests compiled | wall s, median (range) | runs |", "|---|---|---|"]
+    rows = ["| tests compiled | environment | wall s, median (range) | runs |", "|---|---|---|---|"]
     for side, runs in bench["runs"].items():
         low, high = bench["range_wall_s"][side]
-        rows.append(f"| {side} | {bench['median_wall_s'][side]:.0f} ({low:.0f}–{high:.0f}) | "
-                    f"{len(runs)} |")
-    ratio = bench["median_wall_s"]["every test optimized"] / bench["median_wall_s"]["default"]
+        environment = ", ".join(f"`{k}={v}`" for k, v in bench["environments"][side].items())
+        rows.append(f"| {side} | {environment or 'as the README runs it'} | "
+                    f"{bench['median_wall_s'][side]:.0f} ({low:.0f}–{high:.0f}) | {len(runs)} |")
+    default = bench["median_wall_s"]["default"]
+    ratios = "; ".join(f"{median / default:.2f}x as fast as \"{side}\""
+                       for side, median in bench["median_wall_s"].items() if side != "default")
     return "\n".join(rows) + (
-        f"\n\n`python -m pytest -q` ({bench['passed']} passed on both sides) in one clone of "
+        f"\n\n`python -m pytest -q` (the same {bench['tests']} tests on every side, passed or, "
+        f"where a side keeps the fusion emitters, the check of the older emitters skipped) "
+        f"in one clone of "
         f"{bench['commit'][:7]}, each run a fresh process with an empty compilation cache, the "
-        f"sides alternated; only `JAX_DISABLE_MOST_OPTIMIZATIONS` differs. The default is "
-        f"{ratio:.2f}x as fast on the medians. " + measured(bench, "benchmarks/suite_compilation.json"))
+        f"sides alternated; only the environment differs. The default is {ratios}, on the "
+        f"medians. " + measured(bench, "benchmarks/suite_compilation.json"))
 
 
 def speed_compile_cache() -> str:
