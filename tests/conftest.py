@@ -3,6 +3,7 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 
 # The default suite compiles its programs without most of XLA's optimization passes
 # (jax_disable_most_optimizations): its assertions hold to a tolerance, and most of its time
@@ -139,7 +140,12 @@ def pytest_pyfunc_call(pyfuncitem):
     if not (legacy_emitters() and compiles_as_users(pyfuncitem)):
         return None
     if _users_outcomes is None:
+        start = time.perf_counter()
         _users_outcomes = _run_users_tests(pyfuncitem.session)
+        # Its time is this test's in --durations: the summary says so.
+        pyfuncitem.user_properties.append((
+            "child run", f"{len(_users_outcomes)} test(s) of a user's numbers in one child "
+                         f"pytest, {time.perf_counter() - start:.1f} s, timed as this test"))
     outcome, text = _users_outcomes[pyfuncitem.nodeid]
     if outcome == "skipped":
         pytest.skip(text)
@@ -197,3 +203,8 @@ def pytest_terminal_summary(terminalreporter):
         terminalreporter.section("headline figures")
         for name, text in sorted(lines):
             terminalreporter.write_line(f"{name}: {text}")
+    for outcome in ("passed", "failed", "skipped"):
+        for report in terminalreporter.stats.get(outcome, []):
+            for key, value in getattr(report, "user_properties", ()):
+                if key == "child run":
+                    terminalreporter.write_line(f"{report.nodeid}: {value}")
