@@ -48,9 +48,12 @@ SUMMARY = re.compile(r"(\d+) passed(?:, (\d+) skipped)?.* in ([\d.]+)s")
 def one_run(checkout: Path, side: str) -> dict:
     """One ``python -m pytest -q`` of ``checkout``: wall seconds, pytest's seconds and count."""
     with tempfile.TemporaryDirectory() as cache:
+        # None of the suite's own choices carries over from a shell that ran it (its
+        # JAXMPC_TESTS_* variables, and the XLA_FLAGS it started with).
         env = {name: value for name, value in os.environ.items()
-               if name not in ("JAX_DISABLE_MOST_OPTIMIZATIONS", "JAXMPC_TESTS_CPU_EMITTERS",
-                               "JAXMPC_TESTS_USERS_XLA_FLAGS")}
+               if name != "JAX_DISABLE_MOST_OPTIMIZATIONS" and not name.startswith("JAXMPC_TESTS_")}
+        if "JAXMPC_TESTS_USERS_XLA_FLAGS" in os.environ:
+            env["XLA_FLAGS"] = os.environ["JAXMPC_TESTS_USERS_XLA_FLAGS"]
         env.update(SIDES[side], PYTHONPATH=str(checkout), JAX_COMPILATION_CACHE_DIR=cache)
         start = time.perf_counter()
         done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider"],

@@ -8,10 +8,12 @@ import time
 # The default suite compiles its programs without most of XLA's optimization passes
 # (jax_disable_most_optimizations): its assertions hold to a tolerance, and most of its time
 # is compiling small programs that run once (the README's test command, alternated in one
-# clone against every test optimized: benchmarks/suite_compilation.json). The tests that
-# assert a user's numbers to the last bit, and the slow suite's headline checks,
-# compile as a user's run does (the `users_compilation` marker and the hooks below). Set
-# before jax is imported, so that the processes the tests start compile the same way.
+# clone of 738f90a against every test optimized: 447 s -> 396 s on the medians, 2026-12-25,
+# in the history of benchmarks/suite_compilation.json; its side "every test optimized"
+# measures it again). The tests that assert a user's numbers to the last bit, and the slow
+# suite's headline checks, compile as a user's run does (the `users_compilation` marker and
+# the hooks below). Set before jax is imported, so that the processes the tests start
+# compile the same way.
 os.environ.setdefault("JAX_DISABLE_MOST_OPTIMIZATIONS", "1")
 
 import jax  # noqa: E402

@@ -30,11 +30,11 @@ def test_a_test_of_a_users_numbers_compiles_as_a_users_run():
     assert not legacy_emitters()
 
 
-USERS_TESTS = '''
+USERS_TESTS = f'''
 import os
 import pytest
 
-FLAG = "--xla_cpu_use_fusion_emitters=false"
+FLAG = {LEGACY_EMITTERS_FLAG!r}
 
 def test_a_tolerance():
     assert FLAG in os.environ["XLA_FLAGS"]
