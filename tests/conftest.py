@@ -1,3 +1,4 @@
+import gc
 import json
 import os
 import subprocess
@@ -173,6 +174,16 @@ def pytest_sessionfinish(session):
     if path and not hasattr(session.config, "workerinput"):
         with open(path, "w") as f:
             json.dump(_child_reports, f)
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_unconfigure(config):
+    # After the last test, pytest collects garbage five times over to report unraisable
+    # exceptions (its unraisableexception plugin, after this hook), and each pass walks every
+    # object the process's JAX caches hold: seconds in a worker of the default suite, while
+    # the run waits for it. Those objects live until the process ends anyway, so they are
+    # frozen out of the collector; garbage made afterwards is still collected and reported.
+    gc.freeze()
 
 
 @pytest.fixture
