@@ -91,6 +91,12 @@ STARTUPS_SHORT = "6 + 2 start-up check runs of 15 time units, judged apart"
 #: Two first fits judged by the check runs, 6 rounds (the same 98,000 samples).
 TWO_CANDIDATES_STUDY = "docs/results/beyond_steady_two_candidates_study.json"
 TWO_CANDIDATES = "2 first fits, 6 rounds"
+#: Fewer excitation samples and more rounds at the same 98,000 plant samples, seeds 5-9,
+#: and the chosen variant's confirmation on seeds 10-29.
+ROUNDS_FOR_EXCITATION_STUDY = "docs/results/beyond_steady_rounds_for_excitation_study.json"
+ROUNDS_FOR_EXCITATION = "44,000 excitation samples, 8 rounds"
+ROUNDS_FOR_EXCITATION_CONFIRM_STUDY = (
+    "docs/results/beyond_steady_rounds_for_excitation_confirm_study.json")
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -329,6 +335,15 @@ SECTIONS = {
          TWO_CANDIDATES: [(TWO_CANDIDATES_STUDY, TWO_CANDIDATES)]},
         [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
     "two-candidates-per-seed": lambda: study_per_seed(TWO_CANDIDATES_STUDY),
+    "rounds-for-excitation-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(ROUNDS_FOR_EXCITATION_STUDY, "6 check runs")],
+         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION)],
+         "38,000 excitation samples, 9 rounds": [
+             (ROUNDS_FOR_EXCITATION_STUDY, "38,000 excitation samples, 9 rounds")]},
+        [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
+    "rounds-for-excitation-per-seed": lambda: study_per_seed(ROUNDS_FOR_EXCITATION_STUDY),
+    "rounds-for-excitation-distribution": lambda: study_distribution(
+        ROUNDS_FOR_EXCITATION_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }

@@ -206,18 +206,25 @@ def headline(request):
     return record
 
 
+def _recorded(terminalreporter, key: str, outcomes, when=None):
+    """``(report, value)`` of every ``(key, value)`` user property of the run's reports of
+    these outcomes (of the phase ``when`` only, when given)."""
+    for outcome in outcomes:
+        for report in terminalreporter.stats.get(outcome, []):
+            if when is not None and getattr(report, "when", None) != when:
+                continue
+            for name, value in getattr(report, "user_properties", ()):
+                if name == key:
+                    yield report, value
+
+
 def pytest_terminal_summary(terminalreporter):
-    lines = [(report.nodeid.rpartition("::")[2], value)
-             for outcome in ("passed", "failed")
-             for report in terminalreporter.stats.get(outcome, [])
-             if getattr(report, "when", None) == "call"
-             for key, value in getattr(report, "user_properties", ()) if key == "headline"]
+    lines = [(report.nodeid.rpartition("::")[2], value) for report, value in
+             _recorded(terminalreporter, "headline", ("passed", "failed"), when="call")]
     if lines:
         terminalreporter.section("headline figures")
         for name, text in sorted(lines):
             terminalreporter.write_line(f"{name}: {text}")
-    for outcome in ("passed", "failed", "skipped"):
-        for report in terminalreporter.stats.get(outcome, []):
-            for key, value in getattr(report, "user_properties", ()):
-                if key == "child run":
-                    terminalreporter.write_line(f"{report.nodeid}: {value}")
+    for report, value in _recorded(terminalreporter, "child run",
+                                   ("passed", "failed", "skipped")):
+        terminalreporter.write_line(f"{report.nodeid}: {value}")
