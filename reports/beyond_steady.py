@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
+
 from jaxmpc.diagnostics import window_label
 from jaxmpc.report import distribution_table, per_seed_table
 from reports.artifacts import ROOT, load, note
@@ -166,12 +168,7 @@ def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
              f"steady | collapsed | plant samples / seed | every target |",
              "|---" * 9 + "|"]
     for label, runs in settings.items():
-        by_seed = {}
-        for path, variant in runs:
-            for run in studies[path]["variants"][variant]["seeds"]:
-                if run["data_seed"] in by_seed:
-                    raise ValueError(f"{label}: data seed {run['data_seed']} held twice")
-                by_seed[run["data_seed"]] = run
+        by_seed = _runs_by_seed(label, runs, studies)
         for seeds in seed_sets:
             missing = [seed for seed in seeds if seed not in by_seed]
             if len(missing) == len(seeds):
@@ -198,6 +195,55 @@ def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
               f"or above {TARGET}, no scenario below {floor:g} x the steady optimum, none "
               f"collapsed, at most {max_samples:,} plant samples per seed."
             + note(*artifacts))
+
+
+def _runs_by_seed(label: str, runs, studies: dict) -> dict:
+    """``{data seed: run}`` of a setting held by ``runs`` (``(artifact, variant)`` pairs on
+    disjoint seeds); a seed held twice is a ``ValueError`` naming ``label``."""
+    by_seed = {}
+    for path, variant in runs:
+        for run in studies[path]["variants"][variant]["seeds"]:
+            if run["data_seed"] in by_seed:
+                raise ValueError(f"{label}: data seed {run['data_seed']} held twice")
+            by_seed[run["data_seed"]] = run
+    return by_seed
+
+
+def paired_by_seed(settings: dict, seeds) -> str:
+    """Two settings on the same data seeds, seed by seed: each one's mean over the seeds,
+    the sample standard deviation of its seeds' figures (how far one data seed's draw moves
+    the figure), its worst seed and how many seeds miss :data:`TARGET`; then the second
+    minus the first, seed by seed (mean, standard deviation, on how many seeds it is
+    higher) and the correlation of the two settings' figures over the seeds (near 1: a seed
+    low under one is low under the other; near 0: which seeds are low is a draw of the
+    setting's fits, not of the data). ``settings``: ``{label: [(artifact, variant), ...]}``,
+    exactly two; every seed must be held by both."""
+    if len(settings) != 2:
+        raise ValueError(f"paired_by_seed compares two settings; got {list(settings)}")
+    studies = {path: load(path) for runs in settings.values() for path, _ in runs}
+    headline, _ = comparable(list(studies.values()), "paired_by_seed")
+    by_seed = {label: _runs_by_seed(label, runs, studies) for label, runs in settings.items()}
+    missing = [seed for seed in seeds if any(seed not in runs for runs in by_seed.values())]
+    if missing:
+        raise ValueError(f"paired_by_seed: data seed(s) {missing} not held by both settings")
+    figures = {label: np.array([runs[seed]["mean"][headline] for seed in seeds])
+               for label, runs in by_seed.items()}
+    (first, x), (second, y) = figures.items()
+    span = (f"{seeds[0]}–{seeds[-1]}" if list(seeds) == list(range(seeds[0], seeds[-1] + 1))
+            else ", ".join(map(str, seeds)))
+    lines = [f"| data seeds | setting | mean y {window_label(headline)} over seeds | sd over "
+             f"seeds | worst seed | seeds under {TARGET} | correlation over seeds |",
+             "|---" * 7 + "|"]
+    for label, values in figures.items():
+        lines.append(f"| {span} | {label} | {values.mean():.4f} | {values.std(ddof=1):.4f} | "
+                     f"{values.min():.4f} | {int(np.sum(values < TARGET))} of {len(seeds)} | |")
+    d = y - x
+    lines.append(f"| {span} | the second minus the first, seed by seed | {round(float(d.mean()), 4) + 0.0:+.4f} | "
+                 f"{d.std(ddof=1):.4f} | higher on {int(np.sum(d > 0))} of {len(seeds)} | | "
+                 f"{np.corrcoef(x, y)[0, 1]:+.2f} |")
+    return ("\n".join(lines) + "\n\nsd: the sample standard deviation over the data seeds; "
+            "correlation: Pearson's, of the two settings' figures over the same seeds.\n"
+            + note(*sorted(studies)))
 
 
 def study_per_seed(path=BEYOND_STEADY_STUDY) -> str:
@@ -344,6 +390,19 @@ SECTIONS = {
     "rounds-for-excitation-per-seed": lambda: study_per_seed(ROUNDS_FOR_EXCITATION_STUDY),
     "rounds-for-excitation-distribution": lambda: study_distribution(
         ROUNDS_FOR_EXCITATION_STUDY),
+    "rounds-for-excitation-confirm-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": list(SHIPPED_5_29),
+         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION),
+                                 (ROUNDS_FOR_EXCITATION_CONFIRM_STUDY, ROUNDS_FOR_EXCITATION)]},
+        [(5, 6, 7, 8, 9), tuple(range(10, 30)), tuple(range(5, 30))],
+        floor=1.0, max_samples=98_000),
+    "rounds-for-excitation-paired": lambda: paired_by_seed(
+        {"6 check runs (as shipped)": list(SHIPPED_5_29),
+         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION),
+                                 (ROUNDS_FOR_EXCITATION_CONFIRM_STUDY, ROUNDS_FOR_EXCITATION)]},
+        tuple(range(5, 30))),
+    "rounds-for-excitation-confirm-distribution": lambda: study_distribution(
+        ROUNDS_FOR_EXCITATION_CONFIRM_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
