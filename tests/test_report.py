@@ -137,6 +137,34 @@ def test_targets_by_seed_set_judges_each_set_of_seeds_against_every_target(monke
         topic.targets_by_seed_set({"s": [("a", "v"), ("c", "v")]}, [(1, 2)])
 
 
+def test_paired_by_seed_pairs_two_settings_seed_by_seed(monkeypatch):
+    def study(means, name, first_seed=1):
+        runs = [{"data_seed": first_seed + i, "mean": {"h": m}} for i, m in enumerate(means)]
+        return {"headline": "h", "initial_states": [[0.0]], "command": f"cmd {name}",
+                "references": {"steady_opt": 0.08}, "variants": {"v": {"seeds": runs}}}
+
+    # b's seeds 1-3 are a's shifted by +0.001 (correlation 1), c's are a's reversed.
+    studies = {"a": study([0.092, 0.094, 0.096], "a"), "b": study([0.093, 0.095], "b"),
+               "b3": study([0.097], "b3", first_seed=3), "c": study([0.096, 0.094, 0.092], "c")}
+    topic = with_studies(monkeypatch, studies.__getitem__)
+    table = topic.paired_by_seed({"A": [("a", "v")], "B": [("b", "v"), ("b3", "v")]},
+                                 (1, 2, 3))
+    rows = [line for line in table.splitlines() if line.startswith("| 1–3 |")]
+    assert rows == [
+        "| 1–3 | A | 0.0940 | 0.0020 | 0.0920 | 1 of 3 | |",
+        "| 1–3 | B | 0.0950 | 0.0020 | 0.0930 | 0 of 3 | |",
+        "| 1–3 | the second minus the first, seed by seed | +0.0010 | 0.0000 | higher on 3 of "
+        "3 | | +1.00 |"]
+    assert "`cmd a; cmd b; cmd b3`" in table
+    reversed_rows = topic.paired_by_seed({"A": [("a", "v")], "C": [("c", "v")]}, (1, 2, 3))
+    assert reversed_rows.splitlines()[4].endswith("| -1.00 |")
+    assert "+0.0000 | 0.0040 | higher on 1 of 3" in reversed_rows
+    with pytest.raises(ValueError, match=r"data seed\(s\) \[3\] not held by both"):
+        topic.paired_by_seed({"A": [("a", "v")], "B": [("b", "v")]}, (1, 2, 3))
+    with pytest.raises(ValueError, match="compares two settings"):
+        topic.paired_by_seed({"A": [("a", "v")]}, (1, 2))
+
+
 def test_a_lever_beside_the_shipped_case_is_judged_by_each_seed_sets_rule(monkeypatch):
     import reports.artifacts
     import reports.honest_fit
