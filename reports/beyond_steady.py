@@ -99,6 +99,8 @@ ROUNDS_FOR_EXCITATION_STUDY = "docs/results/beyond_steady_rounds_for_excitation_
 ROUNDS_FOR_EXCITATION = "44,000 excitation samples, 8 rounds"
 ROUNDS_FOR_EXCITATION_CONFIRM_STUDY = (
     "docs/results/beyond_steady_rounds_for_excitation_confirm_study.json")
+#: An ensemble of 8 MLP members instead of 4, seeds 5-9.
+EIGHT_MEMBERS_STUDY = "docs/results/beyond_steady_eight_members_study.json"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -403,6 +405,11 @@ SECTIONS = {
         tuple(range(5, 30))),
     "rounds-for-excitation-confirm-distribution": lambda: study_distribution(
         ROUNDS_FOR_EXCITATION_CONFIRM_STUDY),
+    "eight-members-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(EIGHT_MEMBERS_STUDY, "6 check runs")],
+         "8 members": [(EIGHT_MEMBERS_STUDY, "8 members")]},
+        [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
+    "eight-members-distribution": lambda: study_distribution(EIGHT_MEMBERS_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
