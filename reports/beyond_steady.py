@@ -101,6 +101,9 @@ ROUNDS_FOR_EXCITATION_CONFIRM_STUDY = (
     "docs/results/beyond_steady_rounds_for_excitation_confirm_study.json")
 #: An ensemble of 8 MLP members instead of 4, seeds 5-9.
 EIGHT_MEMBERS_STUDY = "docs/results/beyond_steady_eight_members_study.json"
+#: The two together: 44,000 excitation samples, 8 rounds and 8 members, seeds 5-9.
+ROUNDS_AND_MEMBERS_STUDY = "docs/results/beyond_steady_rounds_and_members_study.json"
+ROUNDS_AND_MEMBERS = "44,000 excitation samples, 8 rounds, 8 members"
 #: The shipped setting over data seeds 5-29 on one version of the code: (artifact, variant)
 #: pairs on disjoint seeds, pooled by the front page's row.
 SHIPPED_5_29 = ((REJUDGE_5_29_STUDY, "as shipped"), (DEPLOY_22_26_STUDY, "as shipped"))
@@ -410,6 +413,13 @@ SECTIONS = {
          "8 members": [(EIGHT_MEMBERS_STUDY, "8 members")]},
         [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
     "eight-members-distribution": lambda: study_distribution(EIGHT_MEMBERS_STUDY),
+    "rounds-and-members-targets": lambda: targets_by_seed_set(
+        {"6 check runs (as shipped)": [(ROUNDS_AND_MEMBERS_STUDY, "6 check runs")],
+         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION)],
+         "8 members": [(EIGHT_MEMBERS_STUDY, "8 members")],
+         ROUNDS_AND_MEMBERS: [(ROUNDS_AND_MEMBERS_STUDY, ROUNDS_AND_MEMBERS)]},
+        [(5, 6, 7, 8, 9)], floor=1.0, max_samples=98_000),
+    "rounds-and-members-distribution": lambda: study_distribution(ROUNDS_AND_MEMBERS_STUDY),
     "van-de-vusse-distribution": lambda: study_distribution(VAN_DE_VUSSE_STUDY),
     "van-de-vusse-per-seed": lambda: study_per_seed(VAN_DE_VUSSE_STUDY),
 }
