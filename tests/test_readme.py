@@ -1,8 +1,10 @@
 """The README is a front page, and the documentation's code snippets run as written."""
 
-import contextlib
-import io
+import json
+import os
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,20 @@ README = ROOT / "README.md"
 #: The pages whose Python snippets run in order, as a reader would run them.
 SNIPPET_PAGES = ("docs/getting-started.md", "docs/tutorials/own-plant.md",
                  "docs/tutorials/live.md")
+
+
+#: Runs the snippets of blocks.json in order in one namespace, in this folder, and writes what
+#: each printed to printed.json.
+RUN_BLOCKS = """\
+import contextlib, io, json
+namespace, printed = {}, []
+for block in json.load(open("blocks.json")):
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        exec(compile(block, "docs", "exec"), namespace)
+    printed.append(out.getvalue())
+json.dump(printed, open("printed.json", "w"))
+"""
 
 
 def python_blocks():
@@ -56,23 +72,31 @@ NUMBER = re.compile(r"-?\d+(?:\.\d*)?(?:e[-+]?\d+)?")
 
 
 @pytest.mark.slow  # end to end: in the slow suite, to keep the default one under 10 min
-def test_library_examples_run_in_order_and_print_what_they_say(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)  # the snippets write files
+def test_library_examples_run_in_order_and_print_what_they_say(tmp_path):
+    # In a fresh Python process, as a reader runs them: the figures of a learned controller
+    # follow every bit of its fit, and a test process's state (the devices an earlier test
+    # split the CPU into, the compiler flags of the suite) moves them. Later snippets build
+    # on earlier ones: one namespace for all, each block's output apart.
     blocks = python_blocks()
     assert blocks
-    namespace = {}  # later snippets build on earlier ones, as a reader would run them
+    (tmp_path / "blocks.json").write_text(json.dumps(blocks))
+    (tmp_path / "run_blocks.py").write_text(RUN_BLOCKS)
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("XLA_FLAGS", "JAX_DISABLE_MOST_OPTIMIZATIONS")
+           and not k.startswith("JAXMPC_TESTS_")}
+    done = subprocess.run([sys.executable, "run_blocks.py"], cwd=tmp_path, env=env,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-4000:]
+    outputs = json.loads((tmp_path / "printed.json").read_text())
     checked = 0
-    for block in blocks:
-        printed = io.StringIO()
-        with contextlib.redirect_stdout(printed):
-            exec(compile(block, "docs", "exec"), namespace)
+    for block, printed in zip(blocks, outputs, strict=True):
         # Every print of a snippet says what it prints after "# ->" (rounded).
         said = [c.split("# ->", 1)[1] for c in block.splitlines() if "# ->" in c]
         if not said:
             continue
         want = [float(v) for text in said for v in NUMBER.findall(text)]
-        got = [float(v) for v in NUMBER.findall(printed.getvalue())]
-        assert len(got) == len(want), (printed.getvalue(), said)
+        got = [float(v) for v in NUMBER.findall(printed)]
+        assert len(got) == len(want), (printed, said)
         np.testing.assert_allclose(got, want, rtol=2e-3, atol=6e-5)
         checked += 1
     assert checked == 4
