@@ -99,6 +99,9 @@ ROUNDS_FOR_EXCITATION_STUDY = "docs/results/beyond_steady_rounds_for_excitation_
 ROUNDS_FOR_EXCITATION = "44,000 excitation samples, 8 rounds"
 ROUNDS_FOR_EXCITATION_CONFIRM_STUDY = (
     "docs/results/beyond_steady_rounds_for_excitation_confirm_study.json")
+#: Its runs over data seeds 5-29: (artifact, variant) pairs on disjoint seeds.
+ROUNDS_FOR_EXCITATION_5_29 = ((ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION),
+                              (ROUNDS_FOR_EXCITATION_CONFIRM_STUDY, ROUNDS_FOR_EXCITATION))
 #: An ensemble of 8 MLP members instead of 4, seeds 5-9.
 EIGHT_MEMBERS_STUDY = "docs/results/beyond_steady_eight_members_study.json"
 #: The two together: 44,000 excitation samples, 8 rounds and 8 members, seeds 5-9.
@@ -189,7 +192,7 @@ def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
             met = (all(m >= TARGET for m in means) and not below and not collapsed
                    and samples <= max_samples)
             lines.append(
-                f"| {label} | {seeds[0] if len(seeds) == 1 else f'{seeds[0]}–{seeds[-1]}'} | "
+                f"| {label} | {_seed_span(seeds)} | "
                 f"{', '.join(f'{m:.4f}' for m in means)} "
                 f"| {sum(m >= TARGET for m in means)} of {len(means)} | "
                 f"{min(scenarios):.4f} ({min(scenarios) / steady:.2f}) | {below} | {collapsed} "
@@ -200,6 +203,16 @@ def targets_by_seed_set(settings: dict, seed_sets, floor: float = FLOOR,
               f"or above {TARGET}, no scenario below {floor:g} x the steady optimum, none "
               f"collapsed, at most {max_samples:,} plant samples per seed."
             + note(*artifacts))
+
+
+def _seed_span(seeds) -> str:
+    """A set of data seeds as a table names it: ``10``, ``5–9`` (consecutive) or ``1, 3``."""
+    seeds = list(seeds)
+    if len(seeds) == 1:
+        return str(seeds[0])
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}"
+    return ", ".join(map(str, seeds))
 
 
 def _runs_by_seed(label: str, runs, studies: dict) -> dict:
@@ -234,8 +247,7 @@ def paired_by_seed(settings: dict, seeds) -> str:
     figures = {label: np.array([runs[seed]["mean"][headline] for seed in seeds])
                for label, runs in by_seed.items()}
     (first, x), (second, y) = figures.items()
-    span = (f"{seeds[0]}–{seeds[-1]}" if list(seeds) == list(range(seeds[0], seeds[-1] + 1))
-            else ", ".join(map(str, seeds)))
+    span = _seed_span(seeds)
     lines = [f"| data seeds | setting | mean y {window_label(headline)} over seeds | sd over "
              f"seeds | worst seed | seeds under {TARGET} | correlation over seeds |",
              "|---" * 7 + "|"]
@@ -243,9 +255,10 @@ def paired_by_seed(settings: dict, seeds) -> str:
         lines.append(f"| {span} | {label} | {values.mean():.4f} | {values.std(ddof=1):.4f} | "
                      f"{values.min():.4f} | {int(np.sum(values < TARGET))} of {len(seeds)} | |")
     d = y - x
-    lines.append(f"| {span} | the second minus the first, seed by seed | {round(float(d.mean()), 4) + 0.0:+.4f} | "
-                 f"{d.std(ddof=1):.4f} | higher on {int(np.sum(d > 0))} of {len(seeds)} | | "
-                 f"{np.corrcoef(x, y)[0, 1]:+.2f} |")
+    mean_difference = round(float(d.mean()), 4) + 0.0  # + 0.0: a rounded -0.0 prints +0.0000
+    lines.append(f"| {span} | the second minus the first, seed by seed | "
+                 f"{mean_difference:+.4f} | {d.std(ddof=1):.4f} | higher on "
+                 f"{int(np.sum(d > 0))} of {len(seeds)} | | {np.corrcoef(x, y)[0, 1]:+.2f} |")
     return ("\n".join(lines) + "\n\nsd: the sample standard deviation over the data seeds; "
             "correlation: Pearson's, of the two settings' figures over the same seeds.\n"
             + note(*sorted(studies)))
@@ -397,14 +410,12 @@ SECTIONS = {
         ROUNDS_FOR_EXCITATION_STUDY),
     "rounds-for-excitation-confirm-targets": lambda: targets_by_seed_set(
         {"6 check runs (as shipped)": list(SHIPPED_5_29),
-         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION),
-                                 (ROUNDS_FOR_EXCITATION_CONFIRM_STUDY, ROUNDS_FOR_EXCITATION)]},
+         ROUNDS_FOR_EXCITATION: list(ROUNDS_FOR_EXCITATION_5_29)},
         [(5, 6, 7, 8, 9), tuple(range(10, 30)), tuple(range(5, 30))],
         floor=1.0, max_samples=98_000),
     "rounds-for-excitation-paired": lambda: paired_by_seed(
         {"6 check runs (as shipped)": list(SHIPPED_5_29),
-         ROUNDS_FOR_EXCITATION: [(ROUNDS_FOR_EXCITATION_STUDY, ROUNDS_FOR_EXCITATION),
-                                 (ROUNDS_FOR_EXCITATION_CONFIRM_STUDY, ROUNDS_FOR_EXCITATION)]},
+         ROUNDS_FOR_EXCITATION: list(ROUNDS_FOR_EXCITATION_5_29)},
         tuple(range(5, 30))),
     "rounds-for-excitation-confirm-distribution": lambda: study_distribution(
         ROUNDS_FOR_EXCITATION_CONFIRM_STUDY),
